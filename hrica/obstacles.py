@@ -1,0 +1,105 @@
+r"""Obstacles O_k: what the perception produces and the avoidance measures distances to.
+
+An obstacle is a Coal collision geometry with a placement in the robot base frame. Sensed
+obstacles (clusters of the filtered point cloud) are ``coal.OcTree``\ s built from their points
+(identity placement); known obstacles of the partially known workplace (paper §II: a table, a
+fixture) are primitive Coal shapes. Both kinds enter the same sums over k (eqs 16, 20).
+
+Octree distances are conservative: a cell is a box, so the distance to the cell underestimates
+the distance to the real points by up to ``resolution · √3`` (the safe side).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import coal
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from ._validation import as_vector, positive
+from .exceptions import InvalidParameterError
+
+__all__ = ["Obstacle"]
+
+
+@dataclass
+class Obstacle:
+    """One obstacle O_k in the robot base frame.
+
+    Attributes:
+        geometry: Coal geometry (``coal.OcTree`` for sensed clusters, a primitive for known ones).
+        placement: Pose of the geometry in the base frame (identity for octrees).
+        centroid: Centre of the obstacle, shape (3,) [m].
+        velocity: Estimated linear velocity, shape (3,) [m/s] (zeros when unknown).
+        points: The points it was built from, shape (N, 3) [m], or ``None`` for known shapes.
+        resolution: Octree cell size [m] (``None`` for exact shapes): distances to it are
+            conservative by up to ``resolution · √3``.
+        label: A name for logs and views (``"cluster 0"``, ``"table"``).
+        stamp: Capture time of the data it comes from [s].
+    """
+
+    geometry: coal.CollisionGeometry
+    placement: pin.SE3 = field(default_factory=pin.SE3.Identity)
+    centroid: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    velocity: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    points: NDArray[np.float64] | None = None
+    resolution: float | None = None
+    label: str = "obstacle"
+    stamp: float = 0.0
+
+    @property
+    def is_sensed(self) -> bool:
+        """True for a point-cloud octree, False for a known shape."""
+        return self.points is not None
+
+    @classmethod
+    def from_points(
+        cls,
+        points: ArrayLike,
+        resolution: float = 0.02,
+        *,
+        velocity: ArrayLike | None = None,
+        label: str = "cluster",
+        stamp: float = 0.0,
+    ) -> Obstacle:
+        """Build a sensed obstacle: a ``coal.OcTree`` of ``points`` (N, 3) [m] at ``resolution`` [m].
+
+        Raises:
+            InvalidParameterError: no points, non-finite points or a resolution ≤ 0.
+        """
+        pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64))
+        if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0:
+            raise InvalidParameterError(
+                f"points must be a non-empty (N, 3) array, got shape {pts.shape}"
+            )
+        if not np.all(np.isfinite(pts)):
+            raise InvalidParameterError("points contain NaN or inf")
+        res = positive(resolution, "resolution")
+        vel = np.zeros(3) if velocity is None else as_vector(velocity, 3, "velocity")
+        octree = coal.makeOctree(pts, res)
+        return cls(
+            octree, pin.SE3.Identity(), pts.mean(axis=0), vel, pts, res, label, stamp
+        )
+
+    @classmethod
+    def from_shape(
+        cls,
+        shape: coal.CollisionGeometry,
+        placement: pin.SE3 | None = None,
+        *,
+        velocity: ArrayLike | None = None,
+        label: str = "known",
+        stamp: float = 0.0,
+    ) -> Obstacle:
+        """A known obstacle: a Coal primitive (sphere, box, capsule, plane, convex hull)."""
+        if isinstance(shape, coal.BVHModelBase):
+            raise InvalidParameterError(
+                "mesh obstacles are too slow to query (≈16 ms against an octree); convert the "
+                "mesh to its convex hull first (mesh.buildConvexHull(True, 'Qt'); "
+                "mesh.convex) or give a primitive"
+            )
+        M = pin.SE3.Identity() if placement is None else pin.SE3(placement)
+        vel = np.zeros(3) if velocity is None else as_vector(velocity, 3, "velocity")
+        return cls(shape, M, M.translation.copy(), vel, None, None, label, stamp)
