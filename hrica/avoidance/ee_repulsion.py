@@ -1,0 +1,202 @@
+r"""End-effector repulsion f_r (paper §IV-B, eqs 18–22), with an optional velocity-aware escape.
+
+End-effector distance
+    The end effector E is a sphere of radius ``ee_radius`` centred at the origin of the robot's
+    end-effector frame (``robot.ee_frame``). η_{E,O} is the Coal distance of that sphere to O_k
+    (obstacle first, cutoff ρ̄ seeded), and n_k the unit normal from the obstacle witness point
+    to the end effector. Beyond ρ̄ (default ρ̄ = ρ, where v_mag = v_max/(1 + e^b) ≈ 10⁻⁴ v_max)
+    an obstacle contributes nothing, as the paper states for η → ρ̄.
+
+Eqs 18–21
+    f_{E,O_k} = v_mag(η_k) d_k          (eq 18, v_mag of eq 19, d_k = n_k by default),
+    f_i = Σ_k f_{E,O_k}                  (eq 20),
+    f_r = v_mag(η_min) f_i / ‖f_i‖      (eq 21, η_min the closest obstacle's distance),
+    and the caller adds f_r to the position law: v_{p,r} = K_p e_p + ṗ_d + f_r (eq 22).
+
+Velocity-aware escape (``velocity_aware=True``)
+    The paper changes the direction of the repulsion with ḟ_r so that the end effector escapes
+    roughly normal to a fast obstacle's velocity ([8], Flacco et al. 2012) but gives no formula.
+    We use the obstacle velocity estimate v_k (``Obstacle.velocity``) as follows. The approach
+    speed is a_k = max(0, v_kᵀ n_k) (v_k towards the end effector). The escape direction
+    normal to v_k in the plane of n_k and v_k is t_k = (n_k − (n_kᵀ v̂_k) v̂_k)/‖·‖ (t_k = n_k
+    when n_k ∥ v_k, a head-on approach, or v_k = 0). A sigmoid of the same shape as eq 19,
+    with V̇_r,max (``vdot_max``) and c,
+
+        w_k = 1 / (1 + e^{(1 − 2 a_k / V̇_r,max) c}),
+
+    blends them: d_k = ((1 − w_k) n_k + w_k t_k)/‖·‖. A slow or receding obstacle gives
+    w_k ≈ 0 (pure retraction, the default law); an obstacle approaching at V̇_r,max gives
+    w_k ≈ 1 (sideways escape). Since t_kᵀ n_k ≥ 0 the escape never moves towards the obstacle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import coal
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validation import positive
+from ..exceptions import InvalidParameterError
+from ..obstacles import Obstacle
+from ..state import RobotState
+from .errors import DistanceComputationError
+from .repulsion import repulsion_magnitude
+
+__all__ = ["EERepulsionResult", "EndEffectorRepulsion"]
+
+
+class EERepulsionResult(NamedTuple):
+    """What :meth:`EndEffectorRepulsion.compute` returns, n_o obstacles.
+
+    Attributes:
+        f_r: Repulsive velocity f_r (eq 21), shape (3,) [m/s]; zeros when no obstacle is in range.
+        f_i: Sum of the per-obstacle repulsions (eq 20), shape (3,) [m/s].
+        ee_position: End-effector point (centre of the end-effector sphere), shape (3,) [m].
+        distances: η_{E,O_k}, shape (n_o,) [m]; ρ̄ for obstacles out of range.
+        within: η_{E,O_k} < ρ̄, shape (n_o,).
+        contact: η_{E,O_k} ≤ 0, shape (n_o,).
+        normals: Unit n_k from the obstacle to the end effector, shape (n_o, 3) (zeros out of
+            range).
+        directions: Unit directions d_k actually used (= n_k unless velocity-aware), shape (n_o, 3).
+        magnitudes: v_mag(η_k) (eq 19), shape (n_o,) [m/s] (0 out of range).
+        points_obstacle: Witness points on the obstacles, shape (n_o, 3) [m].
+        escape_weights: w_k of the velocity-aware escape, shape (n_o,) (zeros when off).
+        closest: Index of the closest obstacle in range, −1 if none.
+    """
+
+    f_r: NDArray[np.float64]
+    f_i: NDArray[np.float64]
+    ee_position: NDArray[np.float64]
+    distances: NDArray[np.float64]
+    within: NDArray[np.bool_]
+    contact: NDArray[np.bool_]
+    normals: NDArray[np.float64]
+    directions: NDArray[np.float64]
+    magnitudes: NDArray[np.float64]
+    points_obstacle: NDArray[np.float64]
+    escape_weights: NDArray[np.float64]
+    closest: int
+
+
+class EndEffectorRepulsion:
+    """The end-effector repulsive velocity of eqs 18–21 (see the module docstring).
+
+    Args:
+        v_max: Maximum repulsive speed v_max [m/s] (the paper: 0.35).
+        rho: Range of influence ρ [m] (the paper: 0.6).
+        b: Slope b of eq 19 (the paper: 9).
+        velocity_aware: Use the velocity-aware escape direction.
+        vdot_max: V̇_r,max [m/s] of the escape sigmoid (the paper: 1).
+        c: Slope c of the escape sigmoid (the paper: 9).
+        ee_radius: Radius of the end-effector sphere [m] (> 0).
+        rho_bar: Cutoff ρ̄ ≥ ρ [m] beyond which obstacles are ignored (default ρ).
+    """
+
+    def __init__(
+        self,
+        v_max: float = 0.35,
+        rho: float = 0.6,
+        b: float = 9.0,
+        velocity_aware: bool = False,
+        vdot_max: float = 1.0,
+        c: float = 9.0,
+        *,
+        ee_radius: float = 0.05,
+        rho_bar: float | None = None,
+    ) -> None:
+        self.v_max = positive(v_max, "v_max")
+        self.rho = positive(rho, "rho")
+        self.b = positive(b, "b")
+        self.velocity_aware = bool(velocity_aware)
+        self.vdot_max = positive(vdot_max, "vdot_max")
+        self.c = positive(c, "c")
+        self.ee_radius = positive(ee_radius, "ee_radius")
+        self.rho_bar = self.rho if rho_bar is None else positive(rho_bar, "rho_bar")
+        if self.rho_bar < self.rho:
+            raise InvalidParameterError(f"rho_bar must be >= rho = {self.rho}, got {rho_bar!r}")
+        self._sphere = coal.Sphere(self.ee_radius)
+        self._request = coal.DistanceRequest()
+        self._result = coal.DistanceResult()
+
+    def escape_weight(self, approach_speed: NDArray[np.float64]) -> NDArray[np.float64]:
+        """w = 1 / (1 + e^{(1 − 2 a / V̇_r,max) c}) of the velocity-aware escape."""
+        x = (1.0 - 2.0 * np.asarray(approach_speed, dtype=float) / self.vdot_max) * self.c
+        return np.exp(-np.logaddexp(0.0, x))
+
+    def _distance(self, obs: Obstacle, tf: coal.Transform3s):
+        res = self._result
+        res.clear()
+        res.min_distance = self.rho_bar
+        try:
+            d = coal.distance(obs.geometry, obs.placement, self._sphere, tf, self._request, res)
+        except Exception as exc:
+            raise DistanceComputationError(
+                f"Coal distance failed for the end effector vs obstacle {obs.label!r} "
+                f"({type(obs.geometry).__name__}): {exc}",
+                "end effector",
+                obs.label,
+            ) from exc
+        return float(d), np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
+
+    def compute(self, state: RobotState, obstacles: Sequence[Obstacle]) -> EERepulsionResult:
+        """f_r and the per-obstacle terms at the state's configuration.
+
+        Raises:
+            InvalidParameterError: an entry that is not an :class:`~hrica.obstacles.Obstacle`.
+            DistanceComputationError: Coal failed on an obstacle.
+        """
+        obstacles = list(obstacles)
+        n_o = len(obstacles)
+        p_e = state.ee_position
+        tf = coal.Transform3s(np.eye(3), p_e)
+        dist = np.full(n_o, self.rho_bar)
+        within = np.zeros(n_o, dtype=bool)
+        normals = np.zeros((n_o, 3))
+        p_obs = np.zeros((n_o, 3))
+        for k, obs in enumerate(obstacles):
+            if not isinstance(obs, Obstacle):
+                raise InvalidParameterError(
+                    f"obstacles[{k}] must be a hrica.obstacles.Obstacle, got {type(obs).__name__}"
+                )
+            d, po, _ = self._distance(obs, tf)
+            if not (np.isfinite(d) and np.isfinite(po).all()) or d >= self.rho_bar:
+                continue
+            v = p_e - po
+            nv = float(np.linalg.norm(v))
+            if d <= 0.0 or nv < 1e-9:  # contact: the octree normal is meaningless
+                v = p_e - np.asarray(obs.centroid, dtype=float)
+                nv = float(np.linalg.norm(v))
+            normals[k] = v / nv if nv > 1e-9 else np.array([0.0, 0.0, 1.0])
+            dist[k], within[k], p_obs[k] = d, True, po
+        mags = np.where(within, repulsion_magnitude(dist, self.v_max, self.rho, self.b), 0.0)
+        dirs = normals.copy()
+        weights = np.zeros(n_o)
+        if self.velocity_aware:
+            for k in np.flatnonzero(within):
+                vel = np.asarray(obstacles[k].velocity, dtype=float)
+                speed = float(np.linalg.norm(vel))
+                if speed < 1e-9:
+                    continue
+                vh = vel / speed
+                t = normals[k] - (normals[k] @ vh) * vh
+                nt = float(np.linalg.norm(t))
+                if nt < 1e-6:  # head-on approach: no unique sideways direction
+                    continue
+                w = float(self.escape_weight(max(0.0, float(vel @ normals[k]))))
+                d_k = (1.0 - w) * normals[k] + w * t / nt
+                dirs[k] = d_k / np.linalg.norm(d_k)
+                weights[k] = w
+        f_i = (mags[:, None] * dirs).sum(axis=0) if n_o else np.zeros(3)
+        closest = int(np.argmin(np.where(within, dist, np.inf))) if within.any() else -1
+        norm_fi = float(np.linalg.norm(f_i))
+        if closest < 0 or norm_fi < 1e-12:
+            f_r = np.zeros(3)
+        else:
+            f_r = mags[closest] * f_i / norm_fi
+        contact = within & (dist <= 0.0)
+        return EERepulsionResult(
+            f_r, f_i, p_e, dist, within, contact, normals, dirs, mags, p_obs, weights, closest
+        )

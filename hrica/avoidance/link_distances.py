@@ -1,0 +1,356 @@
+r"""Link–obstacle distances η_{L,O}, witness points, normals and the exact gradient ∇η (§IV-A).
+
+For every robot collision object L (a capsule of ``robot.collision_model`` placed at
+``state.geometry_placement(i)``) and every obstacle O_k, :class:`LinkDistanceCalculator` gives
+
+- the distance η_{L,O} [m], measured by Coal (``distance="exact"``, the default) or by the
+  paper's sphere decomposition (``distance="spheres"``, §V-B step 6: η' = η − r_s);
+- the witness points p_O on the obstacle and p_L on the link, and the unit normal
+  n = (p_L − p_O)/η pointing from the obstacle to the link;
+- the exact analytic gradient ∇η_{L,O}(θ) = J_p(p_L)ᵀ n, shape (n,), with J_p the Jacobian of
+  the witness point as a point fixed to the link's body.
+
+Exact distances
+    Coal is always called with the obstacle first (``coal-facts.md``: with the octree second the
+    witness labels are wrong), a cleared ``DistanceResult`` per query (a reused result returns a
+    stale negative value after a penetration) and the cutoff η_lim seeded into
+    ``result.min_distance`` so that the octree traversal is pruned. When nothing is closer than
+    the cutoff Coal returns the cutoff itself with NaN witness points: the pair is reported as
+    *free* (``within`` False, distance η_lim, zero normal and gradient). The seed is tightened
+    further with the previous cycle's witness cell (``warm_start``): the distance from the link
+    to that cell's witness point is an upper bound of the octree distance as long as the
+    obstacle is the same object, so the traversal only visits cells that can be closer.
+
+    Octree distances are **conservative**: a cell is a box of side ``resolution``, so the
+    distance to the cell underestimates the distance to the points by up to
+    ``resolution · √3`` — the safe side.
+
+Contact
+    η ≤ 0 is reported as contact (``contact`` True), never as a penetration depth: against an
+    octree Coal stops at the first penetrating cell and its normal is meaningless. The normal of
+    an octree contact is replaced by the direction from the obstacle centroid to the closest
+    point of the link segment, and the gradient is taken at that point; values stay finite.
+
+Static objects (on the universe joint 0, e.g. the DIA10 base column) cannot move, their
+gradient is zero: they are not measured and are listed in :attr:`LinkDistances.skipped`.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+import coal
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validation import positive
+from ..exceptions import InvalidParameterError
+from ..obstacles import Obstacle
+from ..robots.capsules import segment_of
+from ..robots.robot import Robot
+from ..state import RobotState
+from .errors import DistanceComputationError
+from .sphere_distance import SphereDistance
+
+__all__ = [
+    "DistanceMethod",
+    "LinkDistanceCalculator",
+    "LinkDistances",
+    "LinkInfo",
+    "link_distances",
+]
+
+DistanceMethod = Literal["exact", "spheres"]
+_METHODS = ("exact", "spheres")
+_WARM_MARGIN = 1e-6  # [m] added to the warm-start upper bound so Coal finds the cell again
+
+
+@dataclass(frozen=True)
+class LinkInfo:
+    """A robot collision object that is measured.
+
+    Attributes:
+        name: Name of the geometry object.
+        geometry: Its index in ``robot.collision_model``.
+        joint: Index of the Pinocchio joint that moves it (> 0).
+    """
+
+    name: str
+    geometry: int
+    joint: int
+
+
+class LinkDistances(NamedTuple):
+    """Distances of all measured links to all obstacles, n_l links × n_o obstacles.
+
+    Pairs with nothing closer than η_lim are *free*: ``within`` False, distance η_lim (a lower
+    bound of the true distance) and zero points, normal and gradient.
+
+    Attributes:
+        links: The measured links (movable collision objects), n_l entries.
+        skipped: Names of the static collision objects (universe joint) not measured.
+        labels: Obstacle labels, n_o entries.
+        eta_lim: The cutoff η_lim [m].
+        distances: η_{L,O}, shape (n_l, n_o) [m]; ≤ 0 means contact.
+        within: A witness closer than η_lim was found, shape (n_l, n_o).
+        contact: η ≤ 0, shape (n_l, n_o).
+        points_link: Witness points p_L on the links, shape (n_l, n_o, 3) [m].
+        points_obstacle: Witness points p_O on the obstacles, shape (n_l, n_o, 3) [m].
+        normals: Unit normals n from obstacle to link, shape (n_l, n_o, 3).
+        gradients: ∇η = J_p(p_L)ᵀ n, shape (n_l, n_o, n) [m/rad].
+        methods: How each pair was measured (``"exact"`` or ``"spheres"``), shape (n_l, n_o).
+    """
+
+    links: tuple[LinkInfo, ...]
+    skipped: tuple[str, ...]
+    labels: tuple[str, ...]
+    eta_lim: float
+    distances: NDArray[np.float64]
+    within: NDArray[np.bool_]
+    contact: NDArray[np.bool_]
+    points_link: NDArray[np.float64]
+    points_obstacle: NDArray[np.float64]
+    normals: NDArray[np.float64]
+    gradients: NDArray[np.float64]
+    methods: NDArray[np.str_]
+
+    @property
+    def min_distance(self) -> float:
+        """Smallest η over all pairs [m] (η_lim when all pairs are free or there are none)."""
+        return float(self.distances.min()) if self.distances.size else self.eta_lim
+
+    def link_min_distances(self) -> NDArray[np.float64]:
+        """Distance of each link to its closest obstacle, shape (n_l,) [m]."""
+        if self.distances.shape[1] == 0:
+            return np.full(len(self.links), self.eta_lim)
+        return self.distances.min(axis=1)
+
+
+def _closest_on_segment(
+    a: NDArray[np.float64], b: NDArray[np.float64], p: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Closest point to ``p`` on the segment a–b."""
+    ab = b - a
+    den = float(ab @ ab)
+    t = 0.0 if den == 0.0 else min(1.0, max(0.0, float((p - a) @ ab) / den))
+    return a + t * ab
+
+
+class LinkDistanceCalculator:
+    """Reusable link–obstacle distance computation for one robot (see the module docstring).
+
+    Holds one ``coal.DistanceRequest`` and ``coal.DistanceResult`` (cleared before each
+    query), the warm-start witnesses of the previous call and the sphere method's KD-trees.
+
+    Args:
+        robot: The robot whose collision capsules are measured.
+        eta_lim: Cutoff η_lim [m] (> 0): pairs farther apart are free.
+        distance: ``"exact"`` (Coal) or ``"spheres"`` (the paper's spheres, step 6). In sphere
+            mode, obstacles without points (known shapes) and links that are not capsules are
+            still measured by Coal.
+        lam: λ of the sphere decomposition (intervals per link); ``None`` picks
+            λ = ⌈ℓ / r⌉ per link, so that r_s ≤ r·√(5/4).
+        seed_cutoff: Seed Coal with the cutoff (turn off only to measure what it saves).
+        warm_start: Tighten the seed with the previous call's witness cell.
+        fallback: In exact mode, when Coal raises on a pair of a sensed obstacle, warn and use
+            the sphere method for it instead of raising.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        eta_lim: float = 0.6,
+        *,
+        distance: DistanceMethod = "exact",
+        lam: int | None = None,
+        seed_cutoff: bool = True,
+        warm_start: bool = True,
+        fallback: bool = True,
+    ) -> None:
+        if distance not in _METHODS:
+            raise InvalidParameterError(
+                f"distance must be one of {', '.join(_METHODS)}, got {distance!r}"
+            )
+        self.robot = robot
+        self.eta_lim = positive(eta_lim, "eta_lim")
+        self.distance: DistanceMethod = distance
+        self.seed_cutoff = bool(seed_cutoff)
+        self.warm_start = bool(warm_start) and self.seed_cutoff
+        self.fallback = bool(fallback)
+        self._spheres = SphereDistance(self.eta_lim, lam)
+        links, skipped = [], []
+        for i, go in enumerate(robot.collision_model.geometryObjects):
+            if int(go.parentJoint) == 0:
+                skipped.append(go.name)
+            else:
+                links.append(LinkInfo(go.name, i, int(go.parentJoint)))
+        self.links: tuple[LinkInfo, ...] = tuple(links)
+        self.skipped: tuple[str, ...] = tuple(skipped)
+        self._geoms = [robot.collision_model.geometryObjects[li.geometry].geometry for li in links]
+        self._request = coal.DistanceRequest()
+        self._result = coal.DistanceResult()
+        self._warm: dict[tuple[int, int], tuple[object, NDArray[np.float64]]] = {}
+
+    # ------------------------------------------------------------------ public
+    def compute(self, state: RobotState, obstacles: Sequence[Obstacle]) -> LinkDistances:
+        """Measure every link against every obstacle at the state's configuration.
+
+        Args:
+            state: Robot state after :meth:`~hrica.RobotState.update` (same robot).
+            obstacles: The obstacles O_k (sensed octrees and known shapes alike).
+
+        Raises:
+            InvalidParameterError: a state of another robot or an entry that is not an
+                :class:`~hrica.obstacles.Obstacle`.
+            DistanceComputationError: Coal failed on a pair and no fallback applies.
+        """
+        if state.robot is not self.robot and state.robot.name != self.robot.name:
+            raise InvalidParameterError(
+                f"state is of robot {state.robot.name!r}, calculator of {self.robot.name!r}"
+            )
+        obstacles = list(obstacles)
+        for k, o in enumerate(obstacles):
+            if not isinstance(o, Obstacle):
+                raise InvalidParameterError(
+                    f"obstacles[{k}] must be a hrica.obstacles.Obstacle, got {type(o).__name__}"
+                )
+        n_l, n_o, n = len(self.links), len(obstacles), state.n
+        dist = np.full((n_l, n_o), self.eta_lim)
+        within = np.zeros((n_l, n_o), dtype=bool)
+        p_link = np.zeros((n_l, n_o, 3))
+        p_obs = np.zeros((n_l, n_o, 3))
+        normals = np.zeros((n_l, n_o, 3))
+        grads = np.zeros((n_l, n_o, n))
+        methods = np.full((n_l, n_o), self.distance, dtype="<U7")
+        warm: dict[tuple[int, int], tuple[object, NDArray[np.float64]]] = {}
+        self._spheres.begin(obstacles)
+        for i, link in enumerate(self.links):
+            oMg = state.geometry_placement(link.geometry)
+            seg = segment_of(self._geoms[i], oMg)
+            for k, obs in enumerate(obstacles):
+                hit, method = self._pair(i, link, seg, oMg, obs, state, warm)
+                methods[i, k] = method
+                if hit is None:
+                    continue
+                d, po, pl, nrm = hit
+                dist[i, k], within[i, k] = d, True
+                p_obs[i, k], p_link[i, k], normals[i, k] = po, pl, nrm
+                grads[i, k] = state.point_jacobian(link.joint, pl).T @ nrm
+        self._warm = warm
+        contact = within & (dist <= 0.0)
+        return LinkDistances(
+            self.links,
+            self.skipped,
+            tuple(o.label for o in obstacles),
+            self.eta_lim,
+            dist,
+            within,
+            contact,
+            p_link,
+            p_obs,
+            normals,
+            grads,
+            methods,
+        )
+
+    # ----------------------------------------------------------------- private
+    def _pair(self, i, link, seg, oMg, obs, state, warm):
+        """One pair: ``((η, p_O, p_L, n) | None, method)``."""
+        use_spheres = self.distance == "spheres" and obs.points is not None and seg is not None
+        if use_spheres:
+            return self._spheres.pair(seg, obs), "spheres"
+        try:
+            return self._exact(i, link, seg, oMg, obs, warm), "exact"
+        except DistanceComputationError as exc:
+            if not (self.fallback and obs.points is not None and seg is not None):
+                raise
+            warnings.warn(
+                f"{exc}; using the sphere fallback for this pair",
+                RuntimeWarning,
+                stacklevel=4,
+            )
+            return self._spheres.pair(seg, obs), "spheres"
+
+    def _query(self, obs: Obstacle, geom, oMg, link: LinkInfo, seed: float | None):
+        """One cleared, optionally seeded Coal query, obstacle first: (η, p_O, p_L, n)."""
+        res = self._result
+        res.clear()
+        if seed is not None:
+            res.min_distance = seed
+        try:
+            d = coal.distance(obs.geometry, obs.placement, geom, oMg, self._request, res)
+        except Exception as exc:  # Coal raises RuntimeError/ValueError/TypeError
+            raise DistanceComputationError(
+                f"Coal distance failed for link {link.name!r} vs obstacle {obs.label!r} "
+                f"({type(obs.geometry).__name__}): {exc}",
+                link.name,
+                obs.label,
+            ) from exc
+        return float(d), res.getNearestPoint1(), res.getNearestPoint2(), res.normal
+
+    def _exact(self, i, link, seg, oMg, obs, warm):
+        lim = self.eta_lim
+        geom = self._geoms[i]
+        key = (link.geometry, id(obs.geometry))
+        seed = lim if self.seed_cutoff else None
+        prev = self._warm.get(key) if self.warm_start else None
+        if prev is not None and prev[0] is obs.geometry and seg is not None:
+            a, b, r = seg
+            ub = float(np.linalg.norm(prev[1] - _closest_on_segment(a, b, prev[1]))) - r
+            seed = min(lim, max(ub, 0.0) + _WARM_MARGIN)
+        d, po, pl, nrm = self._query(obs, geom, oMg, link, seed)
+        found = np.isfinite(po).all() and np.isfinite(pl).all() and np.isfinite(d)
+        if seed is not None and seed < lim and (not found or d >= seed):
+            # the warm bound did not hold (should not happen): redo with the plain cutoff
+            d, po, pl, nrm = self._query(obs, geom, oMg, link, lim)
+            found = np.isfinite(po).all() and np.isfinite(pl).all() and np.isfinite(d)
+        if not found or d >= lim:
+            return None
+        if not np.isfinite(d):
+            raise DistanceComputationError(
+                f"Coal returned a non-finite distance {d} for link {link.name!r} vs "
+                f"obstacle {obs.label!r}",
+                link.name,
+                obs.label,
+            )
+        warm[key] = (obs.geometry, np.array(po))
+        po, pl = np.array(po), np.array(pl)
+        if d > 0.0:
+            nrm = (pl - po) / d  # = Coal's normal (p_L − p_O = η n), renormalised
+        elif obs.points is not None or not np.isfinite(nrm).all():
+            nrm, pl = self._contact_direction(seg, pl, obs)
+        else:
+            nrm = np.array(nrm)
+        return d, po, pl, nrm
+
+    @staticmethod
+    def _contact_direction(seg, pl, obs: Obstacle):
+        """Normal and link point for a contact: from the obstacle centroid to the link axis."""
+        c = np.asarray(obs.centroid, dtype=float)
+        if seg is not None:
+            pl = _closest_on_segment(seg[0], seg[1], c)
+        v = pl - c
+        nv = float(np.linalg.norm(v))
+        if nv < 1e-9:  # the link axis passes through the centroid: push straight up
+            return np.array([0.0, 0.0, 1.0]), pl
+        return v / nv, pl
+
+
+def link_distances(
+    state: RobotState,
+    obstacles: Sequence[Obstacle],
+    eta_lim: float = 0.6,
+    *,
+    distance: DistanceMethod = "exact",
+    lam: int | None = None,
+) -> LinkDistances:
+    """Distances of all movable links of ``state.robot`` to ``obstacles`` (one-off call).
+
+    Builds a :class:`LinkDistanceCalculator` each call; in a control loop keep one instead
+    (it reuses the Coal request/result and warm-starts the cutoff).
+    """
+    calc = LinkDistanceCalculator(state.robot, eta_lim, distance=distance, lam=lam)
+    return calc.compute(state, obstacles)

@@ -1,0 +1,134 @@
+r"""The link potential field: σ = Σ_k Σ_L ∇U_{L,O_k} for the null-space term (§IV-A, eqs 14–17).
+
+With η_{L,O} and ∇η_{L,O} = J_p(p_L)ᵀ n from :class:`~hrica.avoidance.LinkDistanceCalculator`,
+
+    ∇U_{L,O} = −k/η² (1/η − 1/η_lim) ∇η        (η ≤ η_lim, else 0),
+    σ = Σ_k Σ_L ∇U_{L,O_k}                     (eq 16, summed over all links L),
+
+and the controller uses μ = W⁻¹ σ in u = J_w^† v_c + α (I − J_w^† J) μ (eq 14). Since
+∇U = s ∇η with s ≤ 0, the paper's negative gain α = −10⁻² makes α σ a positive multiple of
+∇η: the null-space motion increases the distances.
+
+Saturation: U and ∇U grow without bound as η → 0, and a contact (η ≤ 0) has no meaningful
+distance. Below ``eta_min`` the formula is evaluated at η_min — the largest repulsion the field
+produces — and the pair is flagged ``saturated`` (``contact`` when η ≤ 0). Values never become
+inf or NaN.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validation import positive
+from ..exceptions import InvalidParameterError
+from ..obstacles import Obstacle
+from ..state import RobotState
+from .link_distances import DistanceMethod, LinkDistanceCalculator, LinkDistances
+from .potential import potential, potential_gradient_scale
+
+__all__ = ["LinkFieldResult", "LinkPotentialField"]
+
+
+class LinkFieldResult(NamedTuple):
+    """What :meth:`LinkPotentialField.compute` returns (n_l links × n_o obstacles, n joints).
+
+    Attributes:
+        sigma: σ = Σ_k Σ_L ∇U_{L,O_k}, shape (n,) (eq 16).
+        distances: The link distances, witness points, normals and ∇η it was computed from.
+        eta: The η used in the formula, max(η, η_min) for pairs in range, shape (n_l, n_o) [m].
+        potentials: U_{L,O}, shape (n_l, n_o) (0 for free pairs).
+        scales: s = dU/dη with ∇U = s ∇η, shape (n_l, n_o) (≤ 0).
+        gradients: ∇U_{L,O} per pair, shape (n_l, n_o, n).
+        link_contributions: Σ_k ∇U_{L,O_k} of each link, shape (n_l, n).
+        saturated: η < η_min, evaluated at η_min, shape (n_l, n_o).
+        contact: η ≤ 0, shape (n_l, n_o).
+    """
+
+    sigma: NDArray[np.float64]
+    distances: LinkDistances
+    eta: NDArray[np.float64]
+    potentials: NDArray[np.float64]
+    scales: NDArray[np.float64]
+    gradients: NDArray[np.float64]
+    link_contributions: NDArray[np.float64]
+    saturated: NDArray[np.bool_]
+    contact: NDArray[np.bool_]
+
+    @property
+    def forces(self) -> NDArray[np.float64]:
+        """Repulsive terms f_{L,O} = −∇U_{L,O} (eq 17), shape (n_l, n_o, n)."""
+        return -self.gradients
+
+    @property
+    def any_contact(self) -> bool:
+        """True if some link touches some obstacle (η ≤ 0)."""
+        return bool(self.contact.any())
+
+
+class LinkPotentialField:
+    """Repulsive potential field of all links against all obstacles (paper §IV-A).
+
+    Args:
+        k: Gain k_{L,O} > 0 (the paper: 5).
+        eta_lim: Range of influence η_lim > 0 [m] (the paper: 0.6 m); also the Coal cutoff.
+        eta_min: Saturation distance 0 < η_min < η_lim [m]: below it the repulsion is held at
+            its value at η_min (default 0.02 m, about one octree cell, below which octree
+            distances carry no information: they are conservative by up to resolution·√3).
+        distance: ``"exact"`` (Coal, default) or ``"spheres"`` (the paper's step 6).
+        lam: λ of the sphere decomposition (``None``: λ = ⌈ℓ / r⌉ per link).
+        seed_cutoff: Seed Coal with η_lim (see :class:`LinkDistanceCalculator`).
+        warm_start: Tighten the seed with the previous call's witnesses.
+    """
+
+    def __init__(
+        self,
+        k: float = 5.0,
+        eta_lim: float = 0.6,
+        eta_min: float = 0.02,
+        *,
+        distance: DistanceMethod = "exact",
+        lam: int | None = None,
+        seed_cutoff: bool = True,
+        warm_start: bool = True,
+    ) -> None:
+        self.k = positive(k, "k")
+        self.eta_lim = positive(eta_lim, "eta_lim")
+        self.eta_min = positive(eta_min, "eta_min")
+        if self.eta_min >= self.eta_lim:
+            raise InvalidParameterError(
+                f"eta_min must be < eta_lim = {self.eta_lim}, got {eta_min!r}"
+            )
+        if distance not in ("exact", "spheres"):
+            raise InvalidParameterError(f"distance must be one of exact, spheres, got {distance!r}")
+        self.distance = distance
+        self._kw = dict(distance=distance, lam=lam, seed_cutoff=seed_cutoff, warm_start=warm_start)
+        self._calc: LinkDistanceCalculator | None = None
+
+    def calculator(self, state: RobotState) -> LinkDistanceCalculator:
+        """The distance calculator for ``state.robot`` (created on first use, then reused)."""
+        if self._calc is None or self._calc.robot is not state.robot:
+            self._calc = LinkDistanceCalculator(state.robot, self.eta_lim, **self._kw)
+        return self._calc
+
+    def compute(self, state: RobotState, obstacles: Sequence[Obstacle]) -> LinkFieldResult:
+        """σ and all per-pair terms at the state's configuration (see the module docstring)."""
+        dist = self.calculator(state).compute(state, obstacles)
+        return self.from_distances(dist)
+
+    def from_distances(self, dist: LinkDistances) -> LinkFieldResult:
+        """The field terms from already computed :class:`LinkDistances`."""
+        inside = dist.within
+        eta = np.where(inside, np.maximum(dist.distances, self.eta_min), self.eta_lim)
+        saturated = inside & (dist.distances < self.eta_min)
+        pot = np.where(inside, potential(eta, self.k, self.eta_lim), 0.0)
+        s = np.where(inside, potential_gradient_scale(eta, self.k, self.eta_lim), 0.0)
+        grads = s[:, :, None] * dist.gradients
+        per_link = grads.sum(axis=1)
+        sigma = per_link.sum(axis=0)
+        return LinkFieldResult(
+            sigma, dist, eta, pot, s, grads, per_link, saturated, dist.contact.copy()
+        )
