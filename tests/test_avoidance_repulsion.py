@@ -1,0 +1,113 @@
+"""End-effector repulsion (eqs 18–21) and the velocity-aware escape."""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import hrica
+from hrica.avoidance import EndEffectorRepulsion, repulsion_magnitude
+from hrica.obstacles import Obstacle
+
+
+@pytest.fixture(scope="module")
+def state():
+    return hrica.RobotState(hrica.load_robot("dia10_left"))
+
+
+def ball(centre, radius=0.05, velocity=None):
+    return Obstacle.from_shape(
+        coal.Sphere(radius), pin.SE3(np.eye(3), np.asarray(centre, float)), velocity=velocity
+    )
+
+
+def test_eq19_limits_stated_in_the_paper():
+    v_max, rho, b = 0.35, 0.6, 9.0
+    assert repulsion_magnitude(0.0, v_max, rho, b) == pytest.approx(v_max / (1 + np.exp(-b)))
+    assert repulsion_magnitude(rho, v_max, rho, b) == pytest.approx(v_max / (1 + np.exp(b)))
+    assert repulsion_magnitude(rho / 2, v_max, rho, b) == pytest.approx(v_max / 2)
+    assert repulsion_magnitude(50.0, v_max, rho, b) == pytest.approx(0.0, abs=1e-300)
+    eta = np.linspace(0.0, 1.0, 50)
+    assert np.all(np.diff(repulsion_magnitude(eta, v_max, rho, b)) < 0)
+
+
+def test_eq19_clamps_contact_to_the_largest_magnitude_and_rejects_nan():
+    assert repulsion_magnitude(-0.1) == repulsion_magnitude(0.0)
+    with pytest.raises(hrica.InvalidParameterError):
+        repulsion_magnitude(np.nan)
+    with pytest.raises(hrica.InvalidParameterError, match="rho"):
+        repulsion_magnitude(0.1, rho=0.0)
+
+
+def test_single_obstacle_pushes_away_along_the_normal_with_eq19_magnitude(state):
+    p = state.ee_position
+    obs = ball(p + np.array([0.3, 0.0, 0.0]))
+    res = EndEffectorRepulsion(ee_radius=0.05).compute(state, [obs])
+    eta = 0.3 - 0.05 - 0.05
+    assert res.distances[0] == pytest.approx(eta, abs=1e-7)
+    np.testing.assert_allclose(res.f_r, [-repulsion_magnitude(eta), 0.0, 0.0], atol=1e-9)
+    assert res.closest == 0
+
+
+def test_direction_from_the_sum_and_magnitude_from_the_closest(state):
+    p = state.ee_position
+    near, far = ball(p + np.array([0.2, 0.0, 0.0])), ball(p + np.array([0.0, 0.35, 0.0]))
+    res = EndEffectorRepulsion().compute(state, [far, near])
+    assert res.closest == 1
+    f_i = repulsion_magnitude(res.distances)[:, None] * res.normals
+    np.testing.assert_allclose(res.f_i, f_i.sum(axis=0), atol=1e-12)
+    assert np.linalg.norm(res.f_r) == pytest.approx(repulsion_magnitude(res.distances[1]))
+    np.testing.assert_allclose(
+        res.f_r / np.linalg.norm(res.f_r), f_i.sum(0) / np.linalg.norm(f_i.sum(0))
+    )
+
+
+def test_out_of_range_obstacles_give_no_repulsion(state):
+    res = EndEffectorRepulsion().compute(
+        state, [ball(state.ee_position + np.array([2.0, 0.0, 0.0]))]
+    )
+    np.testing.assert_array_equal(res.f_r, 0.0)
+    assert res.closest == -1 and not res.within.any()
+    empty = EndEffectorRepulsion().compute(state, [])
+    np.testing.assert_array_equal(empty.f_r, 0.0)
+
+
+def test_contact_gives_finite_maximal_repulsion_away_from_the_centroid(state):
+    p = state.ee_position
+    pts = p + np.random.default_rng(0).uniform(-0.1, 0.1, (2000, 3)) + [0.05, 0.0, 0.0]
+    res = EndEffectorRepulsion().compute(state, [Obstacle.from_points(pts, 0.02)])
+    assert res.contact[0]
+    assert np.all(np.isfinite(res.f_r))
+    assert np.linalg.norm(res.f_r) == pytest.approx(repulsion_magnitude(0.0))
+    assert res.f_r[0] < 0  # the centroid is on +x
+
+
+def test_velocity_aware_escape_turns_normal_to_a_fast_obstacle_velocity(state):
+    p = state.ee_position
+    # obstacle in front-left, moving fast along -x toward the end effector
+    obs = ball(p + np.array([0.25, 0.1, 0.0]), velocity=[-1.5, 0.0, 0.0])
+    plain = EndEffectorRepulsion().compute(state, [obs])
+    aware = EndEffectorRepulsion(velocity_aware=True).compute(state, [obs])
+    v = np.array([-1.0, 0.0, 0.0])
+    assert aware.escape_weights[0] > 0.99
+    assert abs(aware.directions[0] @ v) < 0.01  # ≈ normal to the obstacle velocity
+    assert abs(plain.directions[0] @ v) > 0.5
+    assert aware.directions[0] @ aware.normals[0] > 0  # never toward the obstacle
+    assert np.linalg.norm(aware.f_r) == pytest.approx(np.linalg.norm(plain.f_r))
+
+
+def test_velocity_aware_escape_keeps_retraction_for_slow_or_receding_obstacles(state):
+    p = state.ee_position
+    receding = ball(p + np.array([0.25, 0.1, 0.0]), velocity=[1.0, 0.0, 0.0])
+    res = EndEffectorRepulsion(velocity_aware=True).compute(state, [receding])
+    assert res.escape_weights[0] < 1e-3
+    np.testing.assert_allclose(res.directions[0], res.normals[0], atol=1e-3)
+
+
+def test_ee_parameters_are_validated():
+    with pytest.raises(hrica.InvalidParameterError, match="rho_bar"):
+        EndEffectorRepulsion(rho=0.6, rho_bar=0.5)
+    with pytest.raises(hrica.InvalidParameterError, match="v_max"):
+        EndEffectorRepulsion(v_max=-1)
