@@ -3,7 +3,8 @@ r"""End-effector repulsion f_r (paper §IV-B, eqs 18–22), with an optional vel
 End-effector distance
     The end effector E is a sphere of radius ``ee_radius`` centred at the origin of the robot's
     end-effector frame (``robot.ee_frame``). η_{E,O} is the Coal distance of that sphere to O_k
-    (obstacle first, cutoff ρ̄ seeded), and n_k the unit normal from the obstacle witness point
+    (obstacle first, cutoff ρ̄ seeded and tightened with the previous call's witness point when
+    the obstacle is the same object), and n_k the unit normal from the obstacle witness point
     to the end effector. Beyond ρ̄ (default ρ̄ = ρ, where v_mag = v_max/(1 + e^b) ≈ 10⁻⁴ v_max)
     an obstacle contributes nothing, as the paper states for η → ρ̄.
 
@@ -120,16 +121,17 @@ class EndEffectorRepulsion:
         self._sphere = coal.Sphere(self.ee_radius)
         self._request = coal.DistanceRequest()
         self._result = coal.DistanceResult()
+        self._warm: dict[int, tuple[object, NDArray[np.float64]]] = {}
 
     def escape_weight(self, approach_speed: NDArray[np.float64]) -> NDArray[np.float64]:
         """w = 1 / (1 + e^{(1 − 2 a / V̇_r,max) c}) of the velocity-aware escape."""
         x = (1.0 - 2.0 * np.asarray(approach_speed, dtype=float) / self.vdot_max) * self.c
         return np.exp(-np.logaddexp(0.0, x))
 
-    def _distance(self, obs: Obstacle, tf: coal.Transform3s):
+    def _distance(self, obs: Obstacle, tf: coal.Transform3s, seed: float):
         res = self._result
         res.clear()
-        res.min_distance = self.rho_bar
+        res.min_distance = seed
         try:
             d = coal.distance(obs.geometry, obs.placement, self._sphere, tf, self._request, res)
         except Exception as exc:
@@ -156,14 +158,26 @@ class EndEffectorRepulsion:
         within = np.zeros(n_o, dtype=bool)
         normals = np.zeros((n_o, 3))
         p_obs = np.zeros((n_o, 3))
+        warm: dict[int, tuple[object, NDArray[np.float64]]] = {}
         for k, obs in enumerate(obstacles):
             if not isinstance(obs, Obstacle):
                 raise InvalidParameterError(
                     f"obstacles[{k}] must be a hrica.obstacles.Obstacle, got {type(obs).__name__}"
                 )
-            d, po, _ = self._distance(obs, tf)
-            if not (np.isfinite(d) and np.isfinite(po).all()) or d >= self.rho_bar:
+            # warm start: the previous witness (same obstacle object) bounds the distance
+            seed = self.rho_bar
+            prev = self._warm.get(id(obs.geometry))
+            if prev is not None and prev[0] is obs.geometry:
+                ub = float(np.linalg.norm(p_e - prev[1])) - self.ee_radius
+                seed = min(seed, max(ub, 0.0) + 1e-6)
+            d, po, _ = self._distance(obs, tf, seed)
+            found = np.isfinite(d) and np.isfinite(po).all()
+            if seed < self.rho_bar and (not found or d >= seed):
+                d, po, _ = self._distance(obs, tf, self.rho_bar)
+                found = np.isfinite(d) and np.isfinite(po).all()
+            if not found or d >= self.rho_bar:
                 continue
+            warm[id(obs.geometry)] = (obs.geometry, po)
             v = p_e - po
             nv = float(np.linalg.norm(v))
             if d <= 0.0 or nv < 1e-9:  # contact: the octree normal is meaningless
@@ -171,6 +185,7 @@ class EndEffectorRepulsion:
                 nv = float(np.linalg.norm(v))
             normals[k] = v / nv if nv > 1e-9 else np.array([0.0, 0.0, 1.0])
             dist[k], within[k], p_obs[k] = d, True, po
+        self._warm = warm
         mags = np.where(within, repulsion_magnitude(dist, self.v_max, self.rho, self.b), 0.0)
         dirs = normals.copy()
         weights = np.zeros(n_o)

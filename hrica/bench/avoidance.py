@@ -1,0 +1,323 @@
+r"""Benchmark of one avoidance control cycle (``hrica bench avoidance``).
+
+One cycle, at a configuration θ_t that moves slightly from cycle to cycle (a 500 Hz loop
+whose obstacles are refreshed at 30 Hz, so the obstacles stay the same objects):
+
+1. ``RobotState.update(θ_t)`` (FK, joint Jacobians, frame and geometry placements);
+2. the distances of all movable dia10_left link capsules to the obstacles, with ∇η;
+3. the link potential gradient σ (eq 16) and the end-effector repulsion f_r (eqs 19–21);
+4. W from the joint limits (eqs 8–9), J_w^† = W⁻¹Jᵀ(J W⁻¹ Jᵀ)⁻¹ and
+   u = J_w^† v_c + α (I − J_w^† J) W⁻¹ σ (eq 14) with v_c = [K_p e_p + f_r; 0] (eq 22).
+
+Variants measured in the same run on the same cloud and trajectory:
+
+- ``exact``: Coal octree distances, cutoff η_lim seeded and warm-started (the default);
+- ``spheres``: the paper's sphere method (cKDTree of the points, built once per frame);
+- ``ckdtree``: exact capsule distances over the raw points with a scipy ``cKDTree``
+  (nearest points of samples along the capsule axis give an upper bound u; the points within
+  u + δ/2 of the samples are the candidates; then exact point–segment distances);
+- ``coal_unseeded``: Coal octree distances without the cutoff seed.
+
+The cloud is synthetic: 76,800 points (one 320×240 frame) sampled on the capsule surfaces of
+a standing person about 0.4 m in front of the arm (not the perception module's Kinect model).
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validation import positive
+from ..exceptions import InvalidParameterError
+from ..obstacles import Obstacle
+from ..robots import load_robot
+from ..robots.capsules import segment_of
+from ..state import RobotState
+
+__all__ = ["format_avoidance_table", "human_cloud", "run_avoidance_bench"]
+
+# a standing person, feet at the origin, facing -x: (a, b, r) of each body capsule [m]
+_BODY = (
+    ((0.0, 0.0, 0.95), (0.0, 0.0, 1.45), 0.16),  # torso
+    ((0.0, 0.0, 1.58), (0.0, 0.0, 1.70), 0.10),  # head
+    ((0.0, 0.22, 1.42), (-0.25, 0.25, 1.15), 0.05),  # left arm, reaching forward
+    ((0.0, -0.22, 1.42), (-0.05, -0.25, 1.00), 0.05),  # right arm
+    ((0.0, 0.10, 0.05), (0.0, 0.10, 0.88), 0.07),  # left leg
+    ((0.0, -0.10, 0.05), (0.0, -0.10, 0.88), 0.07),  # right leg
+)
+_ETA_LIM, _K, _ALPHA, _KP = 0.6, 5.0, -1e-2, 70.0
+
+
+def human_cloud(n_points: int, position: Sequence[float], rng: np.random.Generator) -> NDArray:
+    """``n_points`` points on the capsule surfaces of a standing person at ``position`` (feet).
+
+    Points are spread over the body capsules in proportion to their lateral areas, shape
+    (n_points, 3) [m].
+    """
+    if int(n_points) < len(_BODY):
+        raise InvalidParameterError(f"n_points must be >= {len(_BODY)}, got {n_points!r}")
+    pos = np.asarray(position, dtype=float)
+    areas = np.array([np.linalg.norm(np.subtract(b, a)) * r for a, b, r in _BODY])
+    counts = np.floor(areas / areas.sum() * n_points).astype(int)
+    counts[0] += int(n_points) - counts.sum()
+    out = []
+    for (a, b, r), m in zip(_BODY, counts, strict=True):
+        a, b = np.asarray(a) + pos, np.asarray(b) + pos
+        axis = (b - a) / np.linalg.norm(b - a)
+        d = rng.normal(size=(m, 3))
+        d -= (d @ axis)[:, None] * axis
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        out.append(a + rng.uniform(0.0, 1.0, (m, 1)) * (b - a) + r * d)
+    return np.vstack(out)
+
+
+def _weights(q: NDArray, lo: NDArray, hi: NDArray) -> NDArray:
+    """Diagonal of W (eqs 8–9): 1 + |∂H/∂θ_i|."""
+    dh = (hi - lo) ** 2 * (2 * q - hi - lo) / (4 * (q - hi) ** 2 * (q - lo) ** 2)
+    return 1.0 + np.abs(dh)
+
+
+def _ckdtree_distances(state, links, geoms, trees, obstacles, eta_lim):
+    """Exact capsule–point distances with cKDTrees, as :class:`LinkDistances`."""
+    from ..avoidance import LinkDistances
+
+    n_l, n_o, n = len(links), len(obstacles), state.n
+    dist = np.full((n_l, n_o), eta_lim)
+    within = np.zeros((n_l, n_o), dtype=bool)
+    p_l, p_o, nrm = np.zeros((n_l, n_o, 3)), np.zeros((n_l, n_o, 3)), np.zeros((n_l, n_o, 3))
+    grads = np.zeros((n_l, n_o, n))
+    for i, link in enumerate(links):
+        a, b, r = segment_of(geoms[i], state.geometry_placement(link.geometry))
+        ab = b - a
+        den = float(ab @ ab)
+        # samples s_j along the axis at spacing δ: every point within u of the segment is
+        # within u + δ/2 of a sample, with u the smallest sample-to-point distance
+        m = max(2, int(np.ceil(np.sqrt(den) / r)) + 1)
+        samples = a + np.linspace(0.0, 1.0, m)[:, None] * ab
+        half_step = 0.5 * np.sqrt(den) / (m - 1)
+        for k, obs in enumerate(obstacles):
+            near, _ = trees[k].query(samples, k=1, distance_upper_bound=eta_lim + r + half_step)
+            u = float(near.min())
+            if not np.isfinite(u):
+                continue
+            lists = trees[k].query_ball_point(samples, u + half_step)
+            idx = np.unique(np.concatenate([np.asarray(c, dtype=np.intp) for c in lists]))
+            pts = obs.points[idx]
+            t = np.zeros(len(pts)) if den == 0 else np.clip((pts - a) @ ab / den, 0.0, 1.0)
+            foot = a + t[:, None] * ab
+            d = np.linalg.norm(pts - foot, axis=1)
+            j = int(np.argmin(d))
+            if d[j] - r >= eta_lim or d[j] == 0.0:
+                continue
+            n_vec = (foot[j] - pts[j]) / d[j]
+            dist[i, k], within[i, k] = d[j] - r, True
+            p_o[i, k], p_l[i, k], nrm[i, k] = pts[j], foot[j] - r * n_vec, n_vec
+            grads[i, k] = state.point_jacobian(link.joint, p_l[i, k]).T @ n_vec
+    methods = np.full((n_l, n_o), "ckdtree", dtype="<U7")
+    return LinkDistances(
+        links, (), tuple(o.label for o in obstacles), eta_lim, dist, within,
+        within & (dist <= 0), p_l, p_o, nrm, grads, methods,
+    )  # fmt: skip
+
+
+def _stats(samples_ns: list[int]) -> dict[str, float]:
+    us = np.asarray(samples_ns, dtype=float) / 1e3
+    return {
+        "median_us": float(np.median(us)),
+        "p99_us": float(np.percentile(us, 99)),
+        "mean_us": float(us.mean()),
+        "n": len(us),
+    }
+
+
+def _make_cycle(robot, variant: str, obstacles: list[Obstacle]) -> Callable[[NDArray], NDArray]:
+    """A closure running one full control cycle at θ for the given distance variant."""
+    from ..avoidance import EndEffectorRepulsion, LinkDistanceCalculator, LinkPotentialField
+
+    state = RobotState(robot)
+    lo, hi = robot.lower, robot.upper
+    p_d = state.ee_position.copy()
+    eye = np.eye(robot.nv)
+    field = LinkPotentialField(
+        _K, _ETA_LIM, distance="spheres" if variant == "spheres" else "exact",
+        seed_cutoff=variant != "coal_unseeded",
+    )  # fmt: skip
+    ee = EndEffectorRepulsion()
+    if variant == "ckdtree":
+        from scipy.spatial import cKDTree
+
+        calc = LinkDistanceCalculator(robot, _ETA_LIM)
+        geoms = [robot.collision_model.geometryObjects[li.geometry].geometry for li in calc.links]
+        trees = [cKDTree(o.points) for o in obstacles]
+
+    def cycle(q: NDArray) -> NDArray:
+        state.update(q)
+        if variant == "ckdtree":
+            dist = _ckdtree_distances(state, calc.links, geoms, trees, obstacles, _ETA_LIM)
+            sigma = field.from_distances(dist).sigma
+        else:
+            sigma = field.compute(state, obstacles).sigma
+        f_r = ee.compute(state, obstacles).f_r
+        v_c = np.concatenate([_KP * (p_d - state.ee_position) + f_r, np.zeros(3)])
+        J = state.jacobian()
+        w_inv = 1.0 / _weights(state.q, lo, hi)
+        JWi = J * w_inv  # J W⁻¹
+        Jw_pinv = JWi.T @ np.linalg.inv(JWi @ J.T)
+        return Jw_pinv @ v_c + _ALPHA * (eye - Jw_pinv @ J) @ (w_inv * sigma)
+
+    return cycle
+
+
+def _time_cycles(cycle, qs: NDArray) -> list[int]:
+    cycle(qs[0])  # warm-up: builds KD-trees / warm-start witnesses
+    out = []
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for q in qs:
+            t0 = time.perf_counter_ns()
+            u = cycle(q)
+            out.append(time.perf_counter_ns() - t0)
+            if not np.all(np.isfinite(u)):
+                raise InvalidParameterError("a benchmark cycle produced a non-finite command")
+    finally:
+        if enabled:
+            gc.enable()
+    return out
+
+
+def _trajectory(robot, repeats: int) -> NDArray:
+    """θ_t = θ_home + 0.05 sin(2π t / 250) · s: a slow 500 Hz motion, shape (repeats, n)."""
+    t = np.arange(repeats)[:, None]
+    s = np.linspace(1.0, -1.0, robot.nq)[None, :]
+    return robot.q_home[None, :] + 0.05 * np.sin(2 * np.pi * t / 250.0) * s
+
+
+def _person_positions(count: int) -> list[NDArray]:
+    """Feet positions of ``count`` people around the DIA10's left arm, ≈ 0.4 m away."""
+    base = [(1.35, 0.65), (0.85, 1.45), (1.25, 1.25), (1.30, 0.05), (0.30, 1.55)]
+    return [np.array([x, y, 0.0]) for x, y in base[:count]]
+
+
+def run_avoidance_bench(
+    repeats: int = 300,
+    seed: int = 0,
+    *,
+    points: int = 76_800,
+    resolution: float = 0.02,
+    scaling_points: Sequence[int] = (76_800, 153_600, 307_200),
+    scaling_obstacles: Sequence[int] = (1, 2, 3, 4, 5),
+) -> dict:
+    """Time the full avoidance cycle; returns the ``{"avoidance": {...}}`` JSON dict.
+
+    Args:
+        repeats: Cycles timed per variant (> 0).
+        seed: Seed of the synthetic cloud.
+        points: Points of the main cloud (one 320×240 frame: 76,800).
+        resolution: Octree cell size [m].
+        scaling_points: Cloud sizes for the exact-cycle scaling with the number of points.
+        scaling_obstacles: Obstacle counts for the scaling with the number of obstacles (the
+            ``points`` points split over that many people).
+
+    Returns:
+        ``{"avoidance": {"exact": {"median_us", "p99_us", ...}, "spheres": ..., "ckdtree": ...,
+        "coal_unseeded": ..., "ratio_ckdtree_over_exact", "ratio_spheres_over_exact",
+        "ratio_unseeded_over_exact", "scaling_points": [...], "scaling_obstacles": [...],
+        "build_ms": {...}, "setup": {...}}}``.
+    """
+    if isinstance(repeats, bool) or int(repeats) != repeats or repeats < 1:
+        raise InvalidParameterError(f"repeats must be a positive integer, got {repeats!r}")
+    positive(resolution, "resolution")
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from scipy.spatial import cKDTree
+
+    from ..avoidance import LinkDistanceCalculator
+
+    robot = load_robot("dia10_left")
+    rng = np.random.default_rng(seed)
+    qs = _trajectory(robot, int(repeats))
+    cloud = human_cloud(points, _person_positions(1)[0], rng)
+    t0 = time.perf_counter()
+    human = Obstacle.from_points(cloud, resolution, label="person")
+    octree_ms = (time.perf_counter() - t0) * 1e3
+    t0 = time.perf_counter()
+    cKDTree(cloud)
+    kdtree_ms = (time.perf_counter() - t0) * 1e3
+
+    out: dict = {}
+    for variant in ("exact", "spheres", "ckdtree", "coal_unseeded"):
+        out[variant] = _stats(_time_cycles(_make_cycle(robot, variant, [human]), qs))
+    ex = out["exact"]["median_us"]
+    out["ratio_ckdtree_over_exact"] = out["ckdtree"]["median_us"] / ex
+    out["ratio_spheres_over_exact"] = out["spheres"]["median_us"] / ex
+    out["ratio_unseeded_over_exact"] = out["coal_unseeded"]["median_us"] / ex
+
+    scaling_p = []
+    for n_pts in scaling_points:
+        pts = human_cloud(int(n_pts), _person_positions(1)[0], rng)
+        t0 = time.perf_counter()
+        obs = Obstacle.from_points(pts, resolution, label="person")
+        build = (time.perf_counter() - t0) * 1e3
+        row = {"points": int(n_pts), "octree_build_ms": build}
+        row.update(_stats(_time_cycles(_make_cycle(robot, "exact", [obs]), qs)))
+        scaling_p.append(row)
+    out["scaling_points"] = scaling_p
+
+    scaling_o = []
+    for count in scaling_obstacles:
+        if not 1 <= int(count) <= 5:
+            raise InvalidParameterError(f"obstacle counts must be in 1..5, got {count!r}")
+        obstacles = [
+            Obstacle.from_points(human_cloud(points // int(count), p, rng), resolution)
+            for p in _person_positions(int(count))
+        ]
+        row = {"obstacles": int(count), "points": int(points // int(count) * int(count))}
+        row.update(_stats(_time_cycles(_make_cycle(robot, "exact", obstacles), qs)))
+        scaling_o.append(row)
+    out["scaling_obstacles"] = scaling_o
+
+    state = RobotState(robot)
+    d = LinkDistanceCalculator(robot, _ETA_LIM).compute(state, [human])
+    out["build_ms"] = {"octree": octree_ms, "ckdtree": kdtree_ms}
+    out["setup"] = {
+        "robot": robot.name,
+        "links": len(d.links),
+        "points": int(points),
+        "resolution_m": float(resolution),
+        "eta_lim_m": _ETA_LIM,
+        "repeats": int(repeats),
+        "min_link_distance_m": d.min_distance,
+        "links_within_eta_lim": int(d.within.sum()),
+    }
+    return {"avoidance": out}
+
+
+def format_avoidance_table(result: dict) -> str:
+    """A plain-text table of :func:`run_avoidance_bench`'s result."""
+    r = result["avoidance"] if "avoidance" in result else result
+    s = r["setup"]
+    lines = [
+        f"avoidance cycle: {s['robot']}, {s['links']} links, {s['points']} points at "
+        f"{s['resolution_m'] * 100:g} cm, eta_lim {s['eta_lim_m']} m, {s['repeats']} cycles "
+        f"(closest link {s['min_link_distance_m']:.3f} m, {s['links_within_eta_lim']} in range)",
+        f"{'variant':<16}{'median [us]':>13}{'p99 [us]':>11}{'/ exact':>10}",
+    ]
+    for v in ("exact", "spheres", "ckdtree", "coal_unseeded"):
+        ratio = r[v]["median_us"] / r["exact"]["median_us"]
+        lines.append(f"{v:<16}{r[v]['median_us']:>13.1f}{r[v]['p99_us']:>11.1f}{ratio:>10.2f}")
+    b = r["build_ms"]
+    lines.append(f"per-frame build: octree {b['octree']:.1f} ms, cKDTree {b['ckdtree']:.1f} ms")
+    lines.append("exact cycle vs points:     " + ", ".join(
+        f"{row['points']}: {row['median_us']:.0f}/{row['p99_us']:.0f} us "
+        f"(build {row['octree_build_ms']:.0f} ms)" for row in r["scaling_points"]
+    ))  # fmt: skip
+    lines.append("exact cycle vs obstacles:  " + ", ".join(
+        f"{row['obstacles']}: {row['median_us']:.0f}/{row['p99_us']:.0f} us"
+        for row in r["scaling_obstacles"]
+    ))  # fmt: skip
+    return "\n".join(lines)
