@@ -79,9 +79,7 @@ class Obstacle:
         res = positive(resolution, "resolution")
         vel = np.zeros(3) if velocity is None else as_vector(velocity, 3, "velocity")
         octree = coal.makeOctree(pts, res)
-        return cls(
-            octree, pin.SE3.Identity(), pts.mean(axis=0), vel, pts, res, label, stamp
-        )
+        return cls(octree, pin.SE3.Identity(), pts.mean(axis=0), vel, pts, res, label, stamp)
 
     @classmethod
     def from_shape(

@@ -1,0 +1,153 @@
+r"""The kinematic controller of the paper (eqs 6–15, 22) as one object."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validation import as_vector, positive
+from ..exceptions import InvalidParameterError
+from ..references.sample import ReferenceSample
+from ..robots.robot import Robot
+from ..state import RobotState
+from .joint_limits import joint_limit_weights
+from .laws import null_space_term, orientation_error, orientation_law, position_error, position_law
+from .pseudo_inverse import damped_weighted_pseudo_inverse
+from .velocity_limits import limit_command
+
+__all__ = ["ControlResult", "KinematicController"]
+
+
+class ControlResult(NamedTuple):
+    """Everything one controller step computed.
+
+    Attributes:
+        u: Joint velocity command, finite and within the limits, shape (n,) [rad/s].
+        u_task: J_w^† v_c, the task part before limiting, shape (n,) [rad/s].
+        u_null: α (I − J_w^† J) W⁻¹ σ, the null-space part before limiting, shape (n,) [rad/s].
+        v_c: Cartesian command [v_p; v_o], shape (6,) [m/s, rad/s].
+        e_p: Position error p_d − p, shape (3,) [m].
+        e_q: Orientation error q ∗ q_d⁻¹, [e_qs, e_qv], shape (4,).
+        weights: Diagonal of W (eq 8), shape (n,).
+        scale: Uniform velocity-limit scaling factor applied (≤ 1).
+        clipped: Joints whose outward motion was stopped at a position bound, shape (n,).
+        damping: λ² of the damped pseudo-inverse (0 away from singularities).
+        sigma_min: Smallest singular value of J W^{-1/2}.
+    """
+
+    u: NDArray[np.float64]
+    u_task: NDArray[np.float64]
+    u_null: NDArray[np.float64]
+    v_c: NDArray[np.float64]
+    e_p: NDArray[np.float64]
+    e_q: NDArray[np.float64]
+    weights: NDArray[np.float64]
+    scale: float
+    clipped: NDArray[np.bool_]
+    damping: float
+    sigma_min: float
+
+    @property
+    def position_error_norm(self) -> float:
+        """‖e_p‖ [m]."""
+        return float(np.linalg.norm(self.e_p))
+
+    @property
+    def orientation_error_norm(self) -> float:
+        """‖e_qv‖ = sin(θ/2) for an orientation error θ."""
+        return float(np.linalg.norm(self.e_q[1:]))
+
+
+class KinematicController:
+    r"""u = J_w^† v_c + α (I − J_w^† J) W⁻¹ σ (eqs 7, 14) with v_c = [v_p; v_o] (eqs 11/22, 13).
+
+    Defaults are the paper's (§VI): K_p = 70 I s⁻¹, K_o = 70 I rad s⁻¹, α = −10⁻².
+
+    Near a singularity (σ_min(J W^{-1/2}) < ``epsilon``) the pseudo-inverse is damped
+    (:func:`~hrica.control.damped_weighted_pseudo_inverse`). The output then goes through
+    :func:`~hrica.control.limit_command`: scaled into the velocity limits with its direction
+    kept, and never pushing a joint beyond ``limit_margin`` [rad] of its position limits.
+
+    Args:
+        robot: The robot to control.
+        kp: K_p [1/s] (> 0).
+        ko: K_o [1/s] (> 0).
+        alpha: α of eq 14 (the paper's −10⁻² makes α σ descend the link potential).
+        dt: Control period [s] (500 Hz), used by the position-bound guard.
+        limit_margin: Distance kept from every joint position limit [rad].
+        epsilon: Singular-region size for the damped pseudo-inverse.
+        lambda_max: Maximum damping for the damped pseudo-inverse.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        kp: float = 70.0,
+        ko: float = 70.0,
+        alpha: float = -1e-2,
+        dt: float = 1.0 / 500.0,
+        limit_margin: float = np.deg2rad(1.0),
+        epsilon: float = 0.04,
+        lambda_max: float = 0.05,
+    ) -> None:
+        self.robot = robot
+        self.kp = positive(kp, "kp")
+        self.ko = positive(ko, "ko")
+        try:
+            self.alpha = float(alpha)
+        except (TypeError, ValueError) as exc:
+            raise InvalidParameterError(f"alpha must be a number, got {alpha!r}") from exc
+        if not np.isfinite(self.alpha):
+            raise InvalidParameterError(f"alpha must be finite, got {alpha!r}")
+        self.dt = positive(dt, "dt")
+        self.limit_margin = positive(limit_margin, "limit_margin", allow_zero=True)
+        self.epsilon = positive(epsilon, "epsilon")
+        self.lambda_max = positive(lambda_max, "lambda_max", allow_zero=True)
+        self._lower = robot.lower
+        self._upper = robot.upper
+        if np.any(self._upper - self._lower <= 2 * self.limit_margin):
+            raise InvalidParameterError(
+                f"limit_margin {self.limit_margin} rad leaves no range for some joint"
+            )
+        self._vmax = robot.velocity_limit
+
+    def step(
+        self,
+        state: RobotState,
+        reference: ReferenceSample,
+        sigma: ArrayLike | None = None,
+        f_r: ArrayLike | None = None,
+    ) -> ControlResult:
+        """One control step at the state's current configuration (call ``state.update`` first).
+
+        Args:
+            state: Robot state, already updated at the measured θ.
+            reference: Desired pose and velocities at this instant.
+            sigma: σ of eq 14–16, shape (n,) (None: no secondary task).
+            f_r: End-effector repulsive velocity of eq 22, shape (3,) [m/s] (None: none).
+        """
+        q = state.q
+        J = state.jacobian()
+        e_p = position_error(reference.p_d, state.ee_position)
+        e_q = orientation_error(state.ee_quaternion, reference.q_d)
+        v_p = position_law(e_p, self.kp, reference.pdot_d, f_r)
+        v_o = orientation_law(e_q, self.ko, reference.omega_d)
+        v_c = np.concatenate((v_p, v_o))
+        w = joint_limit_weights(q, self._lower, self._upper)
+        pinv = damped_weighted_pseudo_inverse(J, w, self.epsilon, self.lambda_max)
+        u_task = pinv.matrix @ v_c
+        if sigma is None:
+            u_null = np.zeros_like(u_task)
+        else:
+            s = as_vector(sigma, state.n, "sigma", InvalidParameterError)
+            u_null = null_space_term(J, pinv.matrix, w, s, self.alpha)
+        limited = limit_command(
+            u_task + u_null, q, self._lower, self._upper, self._vmax, self.dt, self.limit_margin
+        )
+        return ControlResult(
+            limited.u, u_task, u_null, v_c, e_p, e_q, w, limited.scale, limited.clipped,
+            pinv.damping, pinv.sigma_min,
+        )  # fmt: skip
