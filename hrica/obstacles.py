@@ -64,7 +64,7 @@ class Obstacle:
         label: str = "cluster",
         stamp: float = 0.0,
     ) -> Obstacle:
-        """Build a sensed obstacle: a ``coal.OcTree`` of ``points`` (N, 3) [m] at ``resolution`` [m].
+        """A sensed obstacle: a ``coal.OcTree`` of ``points`` (N, 3) [m] at ``resolution`` [m].
 
         Raises:
             InvalidParameterError: no points, non-finite points or a resolution ≤ 0.

@@ -18,7 +18,10 @@ __all__ = [
 
 
 def quaternion_product(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
-    r"""Quaternion product a ∗ b = [a_s b_s − a_vᵀ b_v, a_s b_v + b_s a_v + a_v × b_v], shape (4,)."""
+    r"""Quaternion product, shape (4,).
+
+    a ∗ b = [a_s b_s − a_vᵀ b_v, a_s b_v + b_s a_v + a_v × b_v].
+    """
     a0, a1, a2, a3 = (float(x) for x in a)  # scalar arithmetic: np.cross costs ~20 µs
     b0, b1, b2, b3 = (float(x) for x in b)
     return np.array(

@@ -23,10 +23,10 @@
   </link>
   <joint name="left_l" type="revolute"><parent link="left_link_s"/><child link="left_link_l"/><origin xyz="0 0 0"/><axis xyz="0 0 -1"/><limit lower="-1.91986218" upper="1.91986218" velocity="2.96705973" effort="100"/></joint>
   <link name="left_link_l">
-    <collision><origin xyz="0 0.18 0" rpy="0 1.5708 1.5708"/><geometry><cylinder radius="0.12" length="0.36"/></geometry></collision>
+    <collision><origin xyz="0 0.18 0" rpy="0 1.57079632679 1.57079632679"/><geometry><cylinder radius="0.12" length="0.36"/></geometry></collision>
     <collision><origin xyz="0 0 0"/><geometry><sphere radius="0.12"/></geometry></collision>
     <collision><origin xyz="0 0.36 0"/><geometry><sphere radius="0.12"/></geometry></collision>
-    <visual><origin xyz="0 0.18 0" rpy="0 1.5708 1.5708"/><geometry><cylinder radius="0.1104" length="0.36"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
+    <visual><origin xyz="0 0.18 0" rpy="0 1.57079632679 1.57079632679"/><geometry><cylinder radius="0.1104" length="0.36"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
     <visual><origin xyz="0 0 0"/><geometry><sphere radius="0.1104"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
     <visual><origin xyz="0 0.36 0"/><geometry><sphere radius="0.1104"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
   </link>
@@ -35,10 +35,10 @@
   </link>
   <joint name="left_u" type="revolute"><parent link="left_link_e"/><child link="left_link_u"/><origin xyz="0 0 0"/><axis xyz="0 0 1"/><limit lower="-2.35619449" upper="2.35619449" velocity="2.96705973" effort="100"/></joint>
   <link name="left_link_u">
-    <collision><origin xyz="0 0.18 0" rpy="0 1.5708 1.5708"/><geometry><cylinder radius="0.085" length="0.36"/></geometry></collision>
+    <collision><origin xyz="0 0.18 0" rpy="0 1.57079632679 1.57079632679"/><geometry><cylinder radius="0.085" length="0.36"/></geometry></collision>
     <collision><origin xyz="0 0 0"/><geometry><sphere radius="0.085"/></geometry></collision>
     <collision><origin xyz="0 0.36 0"/><geometry><sphere radius="0.085"/></geometry></collision>
-    <visual><origin xyz="0 0.18 0" rpy="0 1.5708 1.5708"/><geometry><cylinder radius="0.0782" length="0.36"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
+    <visual><origin xyz="0 0.18 0" rpy="0 1.57079632679 1.57079632679"/><geometry><cylinder radius="0.0782" length="0.36"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
     <visual><origin xyz="0 0 0"/><geometry><sphere radius="0.0782"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
     <visual><origin xyz="0 0.36 0"/><geometry><sphere radius="0.0782"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
   </link>
@@ -47,29 +47,29 @@
   </link>
   <joint name="left_b" type="revolute"><parent link="left_link_r"/><child link="left_link_b"/><origin xyz="0 0 0"/><axis xyz="0 0 1"/><limit lower="-1.91986218" upper="1.91986218" velocity="3.4906585" effort="100"/></joint>
   <link name="left_link_b">
-    <collision><origin xyz="0 0.0775 0" rpy="0 1.5708 1.5708"/><geometry><cylinder radius="0.075" length="0.155"/></geometry></collision>
+    <collision><origin xyz="0 0.0775 0" rpy="0 1.57079632679 1.57079632679"/><geometry><cylinder radius="0.075" length="0.155"/></geometry></collision>
     <collision><origin xyz="0 0 0"/><geometry><sphere radius="0.075"/></geometry></collision>
     <collision><origin xyz="0 0.155 0"/><geometry><sphere radius="0.075"/></geometry></collision>
-    <visual><origin xyz="0 0.0775 0" rpy="0 1.5708 1.5708"/><geometry><cylinder radius="0.069" length="0.155"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
+    <visual><origin xyz="0 0.0775 0" rpy="0 1.57079632679 1.57079632679"/><geometry><cylinder radius="0.069" length="0.155"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
     <visual><origin xyz="0 0 0"/><geometry><sphere radius="0.069"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
     <visual><origin xyz="0 0.155 0"/><geometry><sphere radius="0.069"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
   </link>
   <joint name="left_t" type="revolute"><parent link="left_link_b"/><child link="left_link_t"/><origin xyz="0 0.155 0"/><axis xyz="0 -1 0"/><limit lower="-3.14159265" upper="3.14159265" velocity="6.98131701" effort="100"/></joint>
   <link name="left_link_t">
   </link>
-  <joint name="left_flange_joint" type="fixed"><parent link="left_link_t"/><child link="left_flange"/><origin xyz="0 0 0" rpy="-1.5708 0 0"/></joint>
+  <joint name="left_flange_joint" type="fixed"><parent link="left_link_t"/><child link="left_flange"/><origin xyz="0 0 0" rpy="-1.57079632679 0 0"/></joint>
   <link name="left_flange"/>
-  <joint name="left_ee_joint" type="fixed"><parent link="left_flange"/><child link="left_ee"/><origin xyz="0 0 0" rpy="1.5708 -1.5708 0"/></joint>
+  <joint name="left_ee_joint" type="fixed"><parent link="left_flange"/><child link="left_ee"/><origin xyz="0 0 0" rpy="1.57079632679 -1.57079632679 0"/></joint>
   <link name="left_ee"/>
   <joint name="right_s" type="revolute"><parent link="torso"/><child link="right_link_s"/><origin xyz="0.1 -0.265 0"/><axis xyz="0 1 0"/><limit lower="-3.14159265" upper="3.14159265" velocity="2.96705973" effort="100"/></joint>
   <link name="right_link_s">
   </link>
   <joint name="right_l" type="revolute"><parent link="right_link_s"/><child link="right_link_l"/><origin xyz="0 0 0"/><axis xyz="0 0 1"/><limit lower="-1.91986218" upper="1.91986218" velocity="2.96705973" effort="100"/></joint>
   <link name="right_link_l">
-    <collision><origin xyz="0 -0.18 0" rpy="0 1.5708 -1.5708"/><geometry><cylinder radius="0.12" length="0.36"/></geometry></collision>
+    <collision><origin xyz="0 -0.18 0" rpy="0 1.57079632679 -1.57079632679"/><geometry><cylinder radius="0.12" length="0.36"/></geometry></collision>
     <collision><origin xyz="0 0 0"/><geometry><sphere radius="0.12"/></geometry></collision>
     <collision><origin xyz="0 -0.36 0"/><geometry><sphere radius="0.12"/></geometry></collision>
-    <visual><origin xyz="0 -0.18 0" rpy="0 1.5708 -1.5708"/><geometry><cylinder radius="0.1104" length="0.36"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
+    <visual><origin xyz="0 -0.18 0" rpy="0 1.57079632679 -1.57079632679"/><geometry><cylinder radius="0.1104" length="0.36"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
     <visual><origin xyz="0 0 0"/><geometry><sphere radius="0.1104"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
     <visual><origin xyz="0 -0.36 0"/><geometry><sphere radius="0.1104"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
   </link>
@@ -78,10 +78,10 @@
   </link>
   <joint name="right_u" type="revolute"><parent link="right_link_e"/><child link="right_link_u"/><origin xyz="0 0 0"/><axis xyz="0 0 -1"/><limit lower="-2.35619449" upper="2.35619449" velocity="2.96705973" effort="100"/></joint>
   <link name="right_link_u">
-    <collision><origin xyz="0 -0.18 0" rpy="0 1.5708 -1.5708"/><geometry><cylinder radius="0.085" length="0.36"/></geometry></collision>
+    <collision><origin xyz="0 -0.18 0" rpy="0 1.57079632679 -1.57079632679"/><geometry><cylinder radius="0.085" length="0.36"/></geometry></collision>
     <collision><origin xyz="0 0 0"/><geometry><sphere radius="0.085"/></geometry></collision>
     <collision><origin xyz="0 -0.36 0"/><geometry><sphere radius="0.085"/></geometry></collision>
-    <visual><origin xyz="0 -0.18 0" rpy="0 1.5708 -1.5708"/><geometry><cylinder radius="0.0782" length="0.36"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
+    <visual><origin xyz="0 -0.18 0" rpy="0 1.57079632679 -1.57079632679"/><geometry><cylinder radius="0.0782" length="0.36"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
     <visual><origin xyz="0 0 0"/><geometry><sphere radius="0.0782"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
     <visual><origin xyz="0 -0.36 0"/><geometry><sphere radius="0.0782"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
   </link>
@@ -90,18 +90,18 @@
   </link>
   <joint name="right_b" type="revolute"><parent link="right_link_r"/><child link="right_link_b"/><origin xyz="0 0 0"/><axis xyz="0 0 -1"/><limit lower="-1.91986218" upper="1.91986218" velocity="3.4906585" effort="100"/></joint>
   <link name="right_link_b">
-    <collision><origin xyz="0 -0.0775 0" rpy="0 1.5708 -1.5708"/><geometry><cylinder radius="0.075" length="0.155"/></geometry></collision>
+    <collision><origin xyz="0 -0.0775 0" rpy="0 1.57079632679 -1.57079632679"/><geometry><cylinder radius="0.075" length="0.155"/></geometry></collision>
     <collision><origin xyz="0 0 0"/><geometry><sphere radius="0.075"/></geometry></collision>
     <collision><origin xyz="0 -0.155 0"/><geometry><sphere radius="0.075"/></geometry></collision>
-    <visual><origin xyz="0 -0.0775 0" rpy="0 1.5708 -1.5708"/><geometry><cylinder radius="0.069" length="0.155"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
+    <visual><origin xyz="0 -0.0775 0" rpy="0 1.57079632679 -1.57079632679"/><geometry><cylinder radius="0.069" length="0.155"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
     <visual><origin xyz="0 0 0"/><geometry><sphere radius="0.069"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
     <visual><origin xyz="0 -0.155 0"/><geometry><sphere radius="0.069"/></geometry><material name="c0.93_0.94_0.95_1"><color rgba="0.93 0.94 0.95 1"/></material></visual>
   </link>
   <joint name="right_t" type="revolute"><parent link="right_link_b"/><child link="right_link_t"/><origin xyz="0 -0.155 0"/><axis xyz="0 -1 0"/><limit lower="-3.14159265" upper="3.14159265" velocity="6.98131701" effort="100"/></joint>
   <link name="right_link_t">
   </link>
-  <joint name="right_flange_joint" type="fixed"><parent link="right_link_t"/><child link="right_flange"/><origin xyz="0 0 0" rpy="1.5708 0 0"/></joint>
+  <joint name="right_flange_joint" type="fixed"><parent link="right_link_t"/><child link="right_flange"/><origin xyz="0 0 0" rpy="1.57079632679 0 0"/></joint>
   <link name="right_flange"/>
-  <joint name="right_ee_joint" type="fixed"><parent link="right_flange"/><child link="right_ee"/><origin xyz="0 0 0" rpy="1.5708 -1.5708 0"/></joint>
+  <joint name="right_ee_joint" type="fixed"><parent link="right_flange"/><child link="right_ee"/><origin xyz="0 0 0" rpy="1.57079632679 -1.57079632679 0"/></joint>
   <link name="right_ee"/>
 </robot>

@@ -1,0 +1,17 @@
+"""The paper's experiments (§VI), run closed loop in simulation."""
+
+from .metrics import RunLog, compute_metrics
+from .run import ExperimentConfig, ExperimentResult, run_experiment
+from .tasks import P0, R0, experiment_reference, experiment_start
+
+__all__ = [
+    "P0",
+    "R0",
+    "ExperimentConfig",
+    "ExperimentResult",
+    "RunLog",
+    "compute_metrics",
+    "experiment_reference",
+    "experiment_start",
+    "run_experiment",
+]

@@ -1,0 +1,63 @@
+"""The tasks of the paper's two experiments (§VI)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ..references import ConstantPose, WaypointPath
+from ..robots.robot import Robot
+
+__all__ = ["P0", "R0", "experiment_reference", "experiment_start"]
+
+#: The paper's initial end-effector position p0 [m] (Experiment 1), base frame.
+P0 = np.array([0.816, 0.656, 1.337])
+#: The paper's R0 = I (in hrica's ``left_ee`` frame: tool pointing forward).
+R0 = np.eye(3)
+
+#: Offset of the start configuration from ``q_home`` for Experiment 1 [rad]: the arm starts
+#: near p0 (about 4 cm and 6 degrees away) and regulates to it.
+_EXP1_START_OFFSET = np.array([0.03, -0.04, 0.05, 0.03, -0.05, 0.04, 0.06, -0.06])
+
+
+def experiment_start(number: int, robot: Robot) -> np.ndarray:
+    """Start configuration θ(0) [rad], shape (n,): near p0 for 1, at p0 for 2."""
+    q = np.array(robot.q_home, dtype=float)
+    if number == 1 and robot.nq == len(_EXP1_START_OFFSET):
+        q = q + _EXP1_START_OFFSET
+    return q
+
+
+def experiment_reference(
+    number: int,
+    robot: Robot,
+    *,
+    width: float = 0.3,
+    height: float = 0.2,
+    segment_time: float = 3.0,
+) -> ConstantPose | WaypointPath:
+    """The reference of Experiment ``number``.
+
+    1. Regulation at p0, R0 (for robots other than the DIA10: the home pose).
+    2. A ``width`` × ``height`` [m] rectangle in the vertical y–z plane through p0 (the plane
+       faces the operator standing in front of the robot), four waypoints visited in a loop
+       with ``segment_time`` [s] per side at constant orientation R0. p0 is its outer upper
+       corner and the rectangle extends toward the body (−y) and down (−z): p0 is already
+       0.70 m of the wrist's 0.72 m reach from the shoulder, so a rectangle centred on p0
+       would leave the workspace at R0.
+    """
+    if robot.name.startswith("dia10"):
+        p0, R = P0, R0
+    else:
+        data = robot.model.createData()
+        pin.framesForwardKinematics(robot.model, data, robot.q_home)
+        M = data.oMf[robot.frame_id(robot.ee_frame)]
+        p0, R = M.translation.copy(), M.rotation.copy()
+    if number == 1:
+        return ConstantPose(p0, R)
+    if number == 2:
+        corners = p0 + np.array(
+            [[0.0, 0.0, 0.0], [0.0, -width, 0.0], [0.0, -width, -height], [0.0, 0.0, -height]]
+        )
+        return WaypointPath(corners, segment_time, R, loop=True)
+    raise ValueError(f"experiment must be 1 or 2, got {number}")
