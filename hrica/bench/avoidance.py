@@ -6,7 +6,8 @@ whose obstacles are refreshed at 30 Hz, so the obstacles stay the same objects):
 1. ``RobotState.update(θ_t)`` (FK, joint Jacobians, frame and geometry placements);
 2. the distances of all movable dia10_left link capsules to the obstacles, with ∇η;
 3. the link potential gradient σ (eq 16) and the end-effector repulsion f_r (eqs 19–21);
-4. W from the joint limits (eqs 8–9), J_w^† = W⁻¹Jᵀ(J W⁻¹ Jᵀ)⁻¹ and
+4. W from the joint limits (eqs 8–9, ``hrica.control.joint_limit_weights``),
+   J_w^† = W⁻¹Jᵀ(J W⁻¹ Jᵀ)⁻¹ (``hrica.control.weighted_pseudo_inverse``) and
    u = J_w^† v_c + α (I − J_w^† J) W⁻¹ σ (eq 14) with v_c = [K_p e_p + f_r; 0] (eq 22).
 
 Variants measured in the same run on the same cloud and trajectory:
@@ -76,12 +77,6 @@ def human_cloud(n_points: int, position: Sequence[float], rng: np.random.Generat
     return np.vstack(out)
 
 
-def _weights(q: NDArray, lo: NDArray, hi: NDArray) -> NDArray:
-    """Diagonal of W (eqs 8–9): 1 + |∂H/∂θ_i|."""
-    dh = (hi - lo) ** 2 * (2 * q - hi - lo) / (4 * (q - hi) ** 2 * (q - lo) ** 2)
-    return 1.0 + np.abs(dh)
-
-
 def _ckdtree_distances(state, links, geoms, trees, obstacles, eta_lim):
     """Exact capsule–point distances with cKDTrees, as :class:`LinkDistances`."""
     from ..avoidance import LinkDistances
@@ -138,6 +133,7 @@ def _stats(samples_ns: list[int]) -> dict[str, float]:
 def _make_cycle(robot, variant: str, obstacles: list[Obstacle]) -> Callable[[NDArray], NDArray]:
     """A closure running one full control cycle at θ for the given distance variant."""
     from ..avoidance import EndEffectorRepulsion, LinkDistanceCalculator, LinkPotentialField
+    from ..control import joint_limit_weights, weighted_pseudo_inverse
 
     state = RobotState(robot)
     lo, hi = robot.lower, robot.upper
@@ -165,9 +161,9 @@ def _make_cycle(robot, variant: str, obstacles: list[Obstacle]) -> Callable[[NDA
         f_r = ee.compute(state, obstacles).f_r
         v_c = np.concatenate([_KP * (p_d - state.ee_position) + f_r, np.zeros(3)])
         J = state.jacobian()
-        w_inv = 1.0 / _weights(state.q, lo, hi)
-        JWi = J * w_inv  # J W⁻¹
-        Jw_pinv = JWi.T @ np.linalg.inv(JWi @ J.T)
+        w = joint_limit_weights(state.q, lo, hi)
+        w_inv = 1.0 / w
+        Jw_pinv = weighted_pseudo_inverse(J, w)
         return Jw_pinv @ v_c + _ALPHA * (eye - Jw_pinv @ J) @ (w_inv * sigma)
 
     return cycle
