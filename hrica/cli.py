@@ -59,12 +59,21 @@ def _bench(args: argparse.Namespace) -> int:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from . import bench
 
-    which = ["control"] if args.which == "all" else [args.which]
+    runners = {
+        "control": lambda: (
+            bench.run_control_bench(repeats=args.repeats),
+            bench.format_control_table,
+        ),
+        "avoidance": lambda: (
+            bench.run_avoidance_bench(repeats=max(args.repeats // 10, 50)),
+            bench.format_avoidance_table,
+        ),
+    }
+    which = list(runners) if args.which == "all" else [args.which]
     doc: dict[str, Any] = {}
     for name in which:
-        if name == "control":
-            res = bench.run_control_bench(repeats=args.repeats)
-            print(bench.format_control_table(res))
+        res, fmt = runners[name]()
+        print(fmt(res))
         doc.update(res)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -98,7 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.set_defaults(func=_demo)
 
     b = sub.add_parser("bench", help="benchmarks (medians, p99, ratios)")
-    b.add_argument("which", nargs="?", default="all", choices=("control", "all"))
+    b.add_argument("which", nargs="?", default="all", choices=("control", "avoidance", "all"))
     b.add_argument("--json", type=Path, default=None, help="write the results JSON here")
     b.add_argument("--repeats", type=int, default=5000, help="timed calls per case")
     b.set_defaults(func=_bench)

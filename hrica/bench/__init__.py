@@ -1,5 +1,11 @@
 """Benchmarks behind ``hrica bench``: medians, p99 and ratios against same-run baselines."""
 
+from .avoidance import format_avoidance_table, run_avoidance_bench
 from .control import format_control_table, run_control_bench
 
-__all__ = ["format_control_table", "run_control_bench"]
+__all__ = [
+    "format_avoidance_table",
+    "format_control_table",
+    "run_avoidance_bench",
+    "run_control_bench",
+]
