@@ -1,0 +1,31 @@
+"""MeshCat live view, recordings and headless-browser screenshots (``hrica.viz``)."""
+
+from .browser import BrowserNotFoundError, find_chromium, meshcat_scene_ready_js, screenshot
+from .cloud_layers import CLOUD_LAYERS, OUTSIDE_INFLUENCE, OUTSIDE_WORKSPACE, ROBOT, split_cloud
+from .colours import cluster_colours, distance_colour
+from .live_view import LAYERS, LiveView
+from .server import MeshcatServer, ViewerError
+from .shapes import TriangleMesh, arrow_mesh, capsule_mesh, frustum_segments, sphere_mesh
+
+__all__ = [
+    "CLOUD_LAYERS",
+    "LAYERS",
+    "OUTSIDE_INFLUENCE",
+    "OUTSIDE_WORKSPACE",
+    "ROBOT",
+    "BrowserNotFoundError",
+    "LiveView",
+    "MeshcatServer",
+    "TriangleMesh",
+    "ViewerError",
+    "arrow_mesh",
+    "capsule_mesh",
+    "cluster_colours",
+    "distance_colour",
+    "find_chromium",
+    "frustum_segments",
+    "meshcat_scene_ready_js",
+    "screenshot",
+    "sphere_mesh",
+    "split_cloud",
+]

@@ -1,0 +1,559 @@
+r"""The MeshCat live view: robot, point cloud, repulsion vectors, reference, camera, humans.
+
+Every ``show_*`` method sends its layer at once; :meth:`LiveView.update` takes the same data
+for a whole frame and is throttled to ``rate_hz``, so a 500 Hz control loop can call it on
+every cycle: when less than ``1/rate_hz`` has passed since the last drawn frame it returns
+``False`` after one clock read. A drawn frame costs one MeshCat message per robot visual
+(its placement) plus one per changed layer: each dynamic layer (all link arrows, all witness
+segments, all human capsules ...) is a single mesh or line set rebuilt with numpy.
+
+Layers live at separate MeshCat paths (toggle them in the browser's "Open Controls" tree, or
+with :meth:`LiveView.set_visible`): ``robot``, ``cloud/obstacle``, ``cloud/robot``,
+``cloud/outside_workspace``, ``cloud/outside_influence``, ``repulsion/links``,
+``repulsion/ee``, ``reference``, ``camera``, ``humans``, ``spheres``.
+
+Repulsion (paper §IV, eqs 12–16): at each link's witness point p_i (the point of the link
+closest to the obstacle, at distance η_i) an arrow along the repulsive direction −∇η with
+length ``arrow_scale · magnitude``, the witness segment to the obstacle's closest point, both
+coloured by η_i against η_lim (:func:`~hrica.viz.distance_colour`: green at η ≥ η_lim, red
+at contact). The end-effector repulsive velocity f_r is a magenta arrow of length
+``ee_scale · ‖f_r‖`` at the end effector.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import time
+import webbrowser
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import meshcat
+import meshcat.geometry as mg
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from .._validation import as_vector, positive
+from ..exceptions import InvalidParameterError
+from ..perception.spheres import link_spheres
+from ..robots.robot import Robot
+from ..state import RobotState
+from .cloud_layers import CLOUD_LAYERS, split_cloud
+from .colours import (
+    EE_REPULSION_COLOUR,
+    LAYER_COLOURS,
+    REFERENCE_COLOUR,
+    cluster_colours,
+    distance_colour,
+)
+from .server import MeshcatServer, ViewerError
+from .shapes import (
+    TriangleMesh,
+    arrow_mesh,
+    capsule_mesh,
+    frustum_segments,
+    merge_meshes,
+    sphere_mesh,
+)
+
+__all__ = ["LAYERS", "LiveView"]
+
+#: Switchable layers (MeshCat paths under ``/meshcat``).
+LAYERS: tuple[str, ...] = (
+    "robot",
+    *(f"cloud/{layer}" for layer in CLOUD_LAYERS),
+    "repulsion/links",
+    "repulsion/ee",
+    "reference",
+    "camera",
+    "humans",
+    "spheres",
+)
+
+HUMAN_COLOUR = (0.96, 0.76, 0.62)
+SPHERE_COLOUR = (0.30, 0.60, 1.00)
+CAMERA_COLOUR = (0.0, 1.0, 1.0)
+
+
+def _points(x: ArrayLike, name: str, rows: int | None = None) -> NDArray[np.float64]:
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(f"{name} must be a numeric (N, 3) array, got {x!r}") from exc
+    if a.ndim == 1 and a.shape == (3,) and rows in (None, 1):
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise InvalidParameterError(f"{name} must have shape (N, 3), got {a.shape}")
+    if rows is not None and a.shape[0] != rows:
+        raise InvalidParameterError(f"{name} must have {rows} rows, got {a.shape[0]}")
+    if not np.all(np.isfinite(a)):
+        raise InvalidParameterError(f"{name} has non-finite entries")
+    return a
+
+
+def _f32(a: NDArray) -> NDArray[np.float32]:
+    return np.ascontiguousarray(np.asarray(a, dtype=np.float32).T)
+
+
+def _mesh_object(mesh: TriangleMesh, *, lit: bool, opacity: float = 1.0) -> mg.Mesh:
+    geometry = mg.TriangularMeshGeometry(mesh.vertices, mesh.faces, color=mesh.colours)
+    kind = mg.MeshLambertMaterial if lit else mg.MeshBasicMaterial
+    material = kind(vertexColors=True, opacity=opacity, transparent=opacity < 1.0)
+    return mg.Mesh(geometry, material)
+
+
+def _segments_object(points: NDArray, colours: NDArray) -> mg.LineSegments:
+    return mg.LineSegments(
+        mg.PointsGeometry(_f32(points), _f32(colours)),
+        mg.LineBasicMaterial(vertexColors=True, linewidth=2),
+    )
+
+
+class LiveView:
+    """A MeshCat view of a robot and what the avoidance controller sees.
+
+    Args:
+        robot: The robot to draw (its ``visual_model``: capsules for the DIA10, meshes for the
+            example-robot-data arms).
+        zmq_url: Connect to a running MeshCat server (e.g. ``"tcp://127.0.0.1:6000"``) instead
+            of starting one.
+        host: Address the started server listens on; loopback by default, ``"0.0.0.0"``
+            exposes the viewer to the network (an explicit choice).
+        open: Open the page in the default web browser.
+        rate_hz: Maximum rate of :meth:`update` frames [Hz] (> 0).
+        show_spheres: Also draw the paper's sphere decomposition of the collision capsules
+            (λ = ``sphere_lambda`` intervals per link) with each robot pose.
+        sphere_lambda: λ of the sphere decomposition (positive integer).
+        arrow_scale: Drawn length of a link arrow per unit of repulsive magnitude [m].
+        ee_scale: Drawn length of the f_r arrow per m/s [m/(m/s)].
+        max_points: Cloud points drawn per layer at most (evenly subsampled above).
+        point_size: Drawn size of a cloud point [m].
+        robot_colour: RGBA overriding the colours of the robot's visuals; None keeps them.
+
+    Raises:
+        InvalidParameterError: A parameter is outside its domain.
+        ViewerError: The server could not be started or reached.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        zmq_url: str | None = None,
+        host: str = "127.0.0.1",
+        open: bool = False,
+        rate_hz: float = 30.0,
+        show_spheres: bool = False,
+        sphere_lambda: int = 3,
+        arrow_scale: float = 0.3,
+        ee_scale: float = 1.0,
+        max_points: int = 20_000,
+        point_size: float = 0.012,
+        robot_colour: Sequence[float] | None = None,
+    ) -> None:
+        self.robot = robot
+        self.rate_hz = positive(rate_hz, "rate_hz")
+        self._period = 1.0 / self.rate_hz
+        self.arrow_scale = positive(arrow_scale, "arrow_scale")
+        self.ee_scale = positive(ee_scale, "ee_scale")
+        self.point_size = positive(point_size, "point_size")
+        if isinstance(max_points, bool) or int(max_points) != max_points or max_points < 1:
+            raise InvalidParameterError(
+                f"max_points must be a positive integer, got {max_points!r}"
+            )
+        self.max_points = int(max_points)
+        if (
+            isinstance(sphere_lambda, bool)
+            or int(sphere_lambda) != sphere_lambda
+            or sphere_lambda < 1
+        ):
+            raise InvalidParameterError(
+                f"sphere_lambda (λ) must be a positive integer, got {sphere_lambda!r}"
+            )
+        self.sphere_lambda = int(sphere_lambda)
+        self.show_spheres_with_robot = bool(show_spheres)
+        self._server: MeshcatServer | None = None
+        if zmq_url is None:
+            self._server = MeshcatServer(host)
+            zmq_url = self._server.zmq_url
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL
+                self.vis = meshcat.Visualizer(zmq_url=zmq_url)
+        except Exception as exc:  # zmq errors
+            self.close()
+            raise ViewerError(f"cannot connect to the MeshCat server at {zmq_url}: {exc}") from exc
+        self._last_frame = -np.inf
+        self._present: set[str] = set()
+        self._reference_key: bytes | None = None
+        self._state: RobotState | None = None
+        self._robot_data = robot.model.createData()
+        self._visual_data = pin.GeometryData(robot.visual_model)
+        self._load_robot(robot_colour)
+        self.recorder: Any = None
+        """The :class:`~hrica.viz.Recorder` fed by :meth:`update`, or None."""
+        self.show_robot(robot.q_home)
+        if open:
+            webbrowser.open(self.url, new=2)
+
+    # ---------------------------------------------------------------- lifecycle
+    @property
+    def url(self) -> str:
+        """Address of the viewer page, e.g. ``http://127.0.0.1:7000/static/``."""
+        return str(self.vis.url())
+
+    @property
+    def zmq_url(self) -> str:
+        """ZeroMQ address of the server (to share it with another :class:`LiveView`)."""
+        return str(self.vis.window.zmq_url)
+
+    def close(self) -> None:
+        """Close the connection and stop the server if this view started it."""
+        if getattr(self, "vis", None) is not None:
+            self.vis.window.zmq_socket.close(linger=0)
+            self.vis = None  # type: ignore[assignment]
+        if self._server is not None:
+            self._server.close()
+            self._server = None
+
+    def __enter__(self) -> LiveView:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def static_html(self) -> str:
+        """The current scene as a standalone HTML page (``vis.static_html()``)."""
+        return str(self.vis.static_html())
+
+    # ---------------------------------------------------------------- robot
+    def _load_robot(self, colour: Sequence[float] | None) -> None:
+        from pinocchio.visualize import MeshcatVisualizer
+
+        viz = MeshcatVisualizer(self.robot.model, None, self.robot.visual_model)
+        viz.initViewer(viewer=self.vis, loadModel=False)
+        viz.loadViewerModel(
+            rootNodeName="robot",
+            visual_color=None if colour is None else list(np.asarray(colour, float)),
+        )
+        self._visual_nodes = [
+            self.vis[viz.getViewerNodeName(go, pin.GeometryType.VISUAL)]
+            for go in self.robot.visual_model.geometryObjects
+        ]
+        self._visual_scales = [
+            np.asarray(go.meshScale, dtype=float) for go in self.robot.visual_model.geometryObjects
+        ]
+        self.visual_paths = [
+            viz.getViewerNodeName(go, pin.GeometryType.VISUAL)
+            for go in self.robot.visual_model.geometryObjects
+        ]
+        """MeshCat paths of the robot's visuals (relative to ``/meshcat``)."""
+
+    def visual_transforms(self, q: ArrayLike) -> list[NDArray[np.float64]]:
+        """Placements (4, 4) of the robot's visuals at θ = ``q`` (mesh scale applied)."""
+        q = as_vector(q, self.robot.nq, "q")
+        pin.forwardKinematics(self.robot.model, self._robot_data, q)
+        pin.updateGeometryPlacements(
+            self.robot.model, self._robot_data, self.robot.visual_model, self._visual_data
+        )
+        out = []
+        for k, scale in enumerate(self._visual_scales):
+            t = self._visual_data.oMg[k].homogeneous.copy()
+            t[:3, :3] *= scale[None, :]
+            out.append(t)
+        return out
+
+    def show_robot(self, q: ArrayLike) -> None:
+        """Pose the robot at θ = ``q`` (shape (n,) [rad]); with ``show_spheres``, its spheres."""
+        for node, t in zip(self._visual_nodes, self.visual_transforms(q), strict=True):
+            node.set_transform(t)
+        if self.show_spheres_with_robot:
+            centres, radii = self.robot_spheres(q)
+            self.show_spheres(centres, radii)
+
+    def robot_spheres(self, q: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Sphere decomposition (§V-B steps 3–5) of the collision capsules at ``q``.
+
+        Returns:
+            Centres, shape (S, 3) [m], and radii r_s, shape (S,) [m].
+        """
+        if self._state is None:
+            self._state = RobotState(self.robot, q)
+        else:
+            self._state.update(q)
+        centres, radii = [], []
+        for cap in self._state.capsules():
+            if cap.length == 0.0:
+                centres.append(cap.a[None, :])
+                radii.append([cap.radius])
+                continue
+            s = link_spheres(cap.a, cap.b, cap.radius, self.sphere_lambda)
+            centres.append(s.centres)
+            radii.append(np.full(len(s.centres), s.radius))
+        return np.concatenate(centres), np.concatenate(radii)
+
+    # ---------------------------------------------------------------- generic layers
+    def _set_mesh(self, layer: str, mesh: TriangleMesh, *, lit: bool, opacity: float = 1.0) -> None:
+        path = f"{layer}/geom"
+        if len(mesh.faces) == 0:
+            if path in self._present:
+                self.vis[path].delete()
+                self._present.discard(path)
+            return
+        self.vis[path].set_object(_mesh_object(mesh, lit=lit, opacity=opacity))
+        self._present.add(path)
+
+    def _set_segments(self, path: str, points: NDArray, colours: NDArray) -> None:
+        if len(points) == 0:
+            if path in self._present:
+                self.vis[path].delete()
+                self._present.discard(path)
+            return
+        self.vis[path].set_object(_segments_object(points, colours))
+        self._present.add(path)
+
+    def set_visible(self, layer: str, visible: bool) -> None:
+        """Show or hide a layer (one of :data:`LAYERS`), as the browser's tree checkbox does."""
+        if layer not in LAYERS:
+            raise InvalidParameterError(f"unknown layer {layer!r}; layers: {', '.join(LAYERS)}")
+        self.vis[layer].set_property("visible", bool(visible))
+
+    def set_camera_view(self, eye: ArrayLike, target: ArrayLike) -> None:
+        """Put the browser's camera at ``eye`` looking at ``target`` (world, shape (3,) [m])."""
+        eye = as_vector(eye, 3, "eye", InvalidParameterError)
+        target = as_vector(target, 3, "target", InvalidParameterError)
+        t = np.eye(4)
+        t[:3, 3] = target
+        self.vis["/Cameras/default"].set_transform(t)
+        d = eye - target  # the camera lives in a y-up frame rotated +90° about x
+        self.vis["/Cameras/default/rotated/<object>"].set_property(
+            "position", [float(d[0]), float(d[2]), float(-d[1])]
+        )
+
+    # ---------------------------------------------------------------- cloud
+    def _subsample(self, points: NDArray, *others: NDArray) -> tuple[NDArray, ...]:
+        if len(points) <= self.max_points:
+            return (points, *others)
+        idx = np.linspace(0, len(points) - 1, self.max_points).astype(np.int64)
+        return (points[idx], *(o[idx] for o in others))
+
+    def show_cloud(
+        self,
+        points: ArrayLike | Mapping[str, ArrayLike],
+        labels: ArrayLike | None = None,
+        *,
+        cluster_ids: ArrayLike | None = None,
+    ) -> None:
+        """Draw the point cloud, one switchable layer per filter decision.
+
+        Either ``points`` (N, 3) [m] with ``labels`` (N,) int (cluster id ≥ 0 for a kept
+        obstacle point, else :data:`~hrica.viz.ROBOT` / :data:`~hrica.viz.OUTSIDE_WORKSPACE`
+        / :data:`~hrica.viz.OUTSIDE_INFLUENCE`), or a mapping layer name → points (N_k, 3)
+        with optional ``cluster_ids`` for the ``"obstacle"`` layer. A layer left out of the
+        mapping is cleared. Kept points get one colour per cluster.
+        """
+        layers = split_cloud(points, labels, cluster_ids=cluster_ids)
+        for name in CLOUD_LAYERS:
+            pts, ids = layers[name]
+            path = f"cloud/{name}/points"
+            if len(pts) == 0:
+                if path in self._present:
+                    self.vis[path].delete()
+                    self._present.discard(path)
+                continue
+            pts, ids = self._subsample(pts, ids)
+            if name == "obstacle":
+                rgb = cluster_colours(ids)
+            else:
+                rgb = np.tile(LAYER_COLOURS[name], (len(pts), 1))
+            self.vis[path].set_object(
+                mg.Points(
+                    mg.PointsGeometry(_f32(pts), _f32(rgb)), mg.PointsMaterial(size=self.point_size)
+                )
+            )
+            self._present.add(path)
+
+    # ---------------------------------------------------------------- repulsion
+    def show_link_repulsion(
+        self,
+        witness_link: ArrayLike,
+        witness_obstacle: ArrayLike,
+        directions: ArrayLike,
+        magnitudes: ArrayLike,
+        distances: ArrayLike,
+        eta_lim: float,
+    ) -> None:
+        """Draw each link's repulsion: an arrow at its witness point and the witness segment.
+
+        Row i describes link i: ``witness_link`` p_i and ``witness_obstacle`` o_i (shape
+        (L, 3) [m]) are the closest points on the link and on the obstacle, η_i =
+        ``distances[i]`` [m]; the arrow starts at p_i along ``directions[i]`` (the repulsive
+        direction −∇η, normalised here) with length ``arrow_scale · magnitudes[i]``. Colours
+        show η_i against ``eta_lim`` (green at η ≥ η_lim, red at contact). A row with
+        η = +inf (nothing within range) is skipped, its witness points may then be NaN; the
+        witness segment is drawn for η < η_lim only.
+        """
+        dist = np.atleast_1d(np.asarray(distances, dtype=float))
+        if dist.ndim != 1 or np.isnan(dist).any():
+            raise InvalidParameterError(f"distances must be a (L,) array without NaN, got {dist}")
+        rows = np.isfinite(dist)
+        n = len(dist)
+        mag = np.atleast_1d(np.asarray(magnitudes, dtype=float))
+        if mag.shape != (n,):
+            raise InvalidParameterError(f"magnitudes must have shape ({n},), got {mag.shape}")
+        p, o, d = (
+            _points(np.asarray(a, dtype=float).reshape(n, 3)[rows], name)
+            if np.size(a) == 3 * n
+            else _points(a, name, n)  # raises with the shape that was given
+            for a, name in (
+                (witness_link, "witness_link"),
+                (witness_obstacle, "witness_obstacle"),
+                (directions, "directions"),
+            )
+        )
+        m = mag[rows]
+        if not np.all(np.isfinite(m)) or (m < 0).any():
+            raise InvalidParameterError(f"magnitudes must be finite and >= 0, got {mag.tolist()}")
+        rgb = distance_colour(dist[rows], eta_lim)
+        norm = np.linalg.norm(d, axis=1)
+        if ((norm == 0) & (m > 0)).any():
+            raise InvalidParameterError("a link with a non-zero magnitude has a zero direction")
+        unit = d / np.where(norm > 0, norm, 1.0)[:, None]
+        self._set_mesh(
+            "repulsion/links/arrows",
+            arrow_mesh(p, unit * (self.arrow_scale * m)[:, None], rgb),
+            lit=False,
+        )
+        near = dist[rows] < eta_lim  # segments of links inside the influence range only
+        seg = np.stack([p[near], o[near]], axis=1).reshape(-1, 3)
+        self._set_segments("repulsion/links/segments", seg, np.repeat(rgb[near], 2, axis=0))
+
+    def show_ee_repulsion(self, position: ArrayLike, f_r: ArrayLike) -> None:
+        """Draw the end-effector repulsive velocity f_r (3,) [m/s] as an arrow at ``position``."""
+        p = as_vector(position, 3, "position", InvalidParameterError)
+        f = as_vector(f_r, 3, "f_r", InvalidParameterError)
+        mesh = arrow_mesh(
+            p, f * self.ee_scale, EE_REPULSION_COLOUR, shaft_radius=0.01, head_radius=0.025
+        )
+        self._set_mesh("repulsion/ee", mesh, lit=False)
+
+    # ---------------------------------------------------------------- reference, camera, humans
+    def show_reference(self, path: ArrayLike, target: pin.SE3) -> None:
+        """Draw the reference path (M, 3) [m] as a yellow line and the target pose as a triad."""
+        pts = _points(path, "path")
+        if not isinstance(target, pin.SE3):
+            raise InvalidParameterError(
+                f"target must be a pinocchio.SE3, got {type(target).__name__}"
+            )
+        key = pts.tobytes() + target.homogeneous.tobytes()
+        if key == self._reference_key:
+            return
+        if len(pts) >= 2:
+            rgb = np.tile(REFERENCE_COLOUR, (len(pts), 1))
+            self.vis["reference/path"].set_object(
+                mg.Line(
+                    mg.PointsGeometry(_f32(pts), _f32(rgb)), mg.LineBasicMaterial(vertexColors=True)
+                )
+            )
+        self.vis["reference/target"].set_object(mg.triad(0.15))
+        self.vis["reference/target"].set_transform(target.homogeneous)
+        self._reference_key = key
+
+    def show_camera(
+        self, pose: pin.SE3, fx: float, fy: float, width: int, height: int, range: float
+    ) -> None:
+        """Draw a depth camera's viewing frustum (see :func:`~hrica.viz.frustum_segments`)."""
+        if not isinstance(pose, pin.SE3):
+            raise InvalidParameterError(f"pose must be a pinocchio.SE3, got {type(pose).__name__}")
+        for value, name in (
+            (fx, "fx"),
+            (fy, "fy"),
+            (width, "width"),
+            (height, "height"),
+            (range, "range"),
+        ):
+            positive(value, name)
+        seg = frustum_segments(pose, fx, fy, int(width), int(height), float(range))
+        self._set_segments("camera/frustum", seg, np.tile(CAMERA_COLOUR, (len(seg), 1)))
+
+    def show_humans(self, capsules: Sequence[Any]) -> None:
+        """Draw human body parts as capsules.
+
+        Args:
+            capsules: Each an ``(a, b, radius)`` tuple (segment ends (3,) [m], radius [m]) or an
+                object with ``a``, ``b``, ``radius`` attributes (e.g. :class:`hrica.Capsule`).
+        """
+        meshes = []
+        for k, c in enumerate(capsules):
+            a, b, r = (c.a, c.b, c.radius) if hasattr(c, "radius") else c
+            a = as_vector(a, 3, f"capsules[{k}].a", InvalidParameterError)
+            b = as_vector(b, 3, f"capsules[{k}].b", InvalidParameterError)
+            meshes.append(capsule_mesh(a, b, positive(r, f"capsules[{k}].radius"), HUMAN_COLOUR))
+        self._set_mesh("humans", merge_meshes(meshes), lit=True)
+
+    def show_spheres(self, centres: ArrayLike, radius: ArrayLike) -> None:
+        """Draw spheres (paper §V-B): centres (S, 3) [m], radius scalar or (S,) [m]."""
+        c = _points(centres, "centres")
+        r = np.broadcast_to(np.asarray(radius, dtype=float), (len(c),))
+        if not np.all(np.isfinite(r)) or (r <= 0).any():
+            raise InvalidParameterError(f"sphere radii must be finite and > 0, got {r.tolist()}")
+        self._set_mesh(
+            "spheres", sphere_mesh(c, r, SPHERE_COLOUR, sides=10, rings=4), lit=True, opacity=0.4
+        )
+
+    # ---------------------------------------------------------------- throttled frame
+    def due(self, now: float | None = None) -> bool:
+        """Whether :meth:`update` would draw now (``1/rate_hz`` passed since the last frame)."""
+        return (time.perf_counter() if now is None else now) - self._last_frame >= self._period
+
+    def update(
+        self,
+        q: ArrayLike | None = None,
+        *,
+        cloud: tuple[Any, ...] | Mapping[str, ArrayLike] | None = None,
+        link_repulsion: Mapping[str, Any] | None = None,
+        ee_repulsion: tuple[ArrayLike, ArrayLike] | None = None,
+        humans: Sequence[Any] | None = None,
+        reference: tuple[ArrayLike, pin.SE3] | None = None,
+        force: bool = False,
+    ) -> bool:
+        """Draw one frame unless the previous one is less than ``1/rate_hz`` old.
+
+        Args:
+            q: Robot configuration θ (n,) [rad].
+            cloud: ``(points, labels)`` or a layer mapping, as for :meth:`show_cloud`.
+            link_repulsion: Keyword arguments of :meth:`show_link_repulsion`.
+            ee_repulsion: ``(position, f_r)`` for :meth:`show_ee_repulsion`.
+            humans: Capsules for :meth:`show_humans`.
+            reference: ``(path, target)`` for :meth:`show_reference` (re-sent only on change).
+            force: Draw even if the last frame is recent.
+
+        Returns:
+            True if a frame was drawn, False if it was throttled (nothing else done).
+        """
+        now = time.perf_counter()
+        if not force and now - self._last_frame < self._period:
+            return False
+        self._last_frame = now
+        if q is not None:
+            self.show_robot(q)
+        if cloud is not None:
+            if isinstance(cloud, Mapping):
+                self.show_cloud(cloud)
+            else:
+                self.show_cloud(*cloud)
+        if link_repulsion is not None:
+            self.show_link_repulsion(**link_repulsion)
+        if ee_repulsion is not None:
+            self.show_ee_repulsion(*ee_repulsion)
+        if humans is not None:
+            self.show_humans(humans)
+        if reference is not None:
+            self.show_reference(*reference)
+        if self.recorder is not None:
+            self.recorder.add_frame(
+                q, cloud=cloud, link_repulsion=link_repulsion, ee_repulsion=ee_repulsion,
+                humans=humans,
+            )  # fmt: skip
+        return True
