@@ -225,3 +225,37 @@ def test_saved_static_html_renders_offline_in_chromium(view, robot, tmp_path):
     page.write_text(view.static_html())
     png = screenshot(page, tmp_path / "static.png", ready_js=meshcat_scene_ready_js(READY))
     _check_scene(_pixels(png))
+
+
+# ------------------------------------------------------------------ recordings
+def test_recording_keeps_one_frame_per_drawn_update_and_subsamples_clouds(view, robot, tmp_path):
+    rec = view.record(max_cloud_points=500, cloud_every=2)
+    try:
+        scripted_run(view, robot)  # 4 forced frames, each with a 4000+-point cloud
+    finally:
+        assert view.stop_recording() is rec
+    assert len(rec) == 4
+    info = rec.save_html(tmp_path / "run.html")
+    assert info.frames == 4 and info.clouds == 2 and info.cloud_points == 2 * 500
+    html = info.path.read_text()
+    assert "MeshCat.Viewer" in html and info.size == info.path.stat().st_size
+    assert info.size < 3_000_000, info  # the subsampled clouds keep it small
+    with pytest.raises(InvalidParameterError, match="not recording"):
+        view.save_html(tmp_path / "none.html")
+
+
+@needs_chromium
+def test_recorded_html_plays_offline_in_chromium(view, robot, tmp_path):
+    rec = view.record(max_cloud_points=1500, cloud_every=2)
+    try:
+        scripted_run(view, robot)
+    finally:
+        view.stop_recording()
+    info = rec.save_html(tmp_path / "run.html")
+    ready = meshcat_scene_ready_js(["robot/visuals/torso_0", "repulsion/links/0/shaft", "cloud/0"])
+    png = screenshot(info.path, tmp_path / "recording.png", ready_js=ready, settle=1.5)
+    img = _pixels(png)
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 200
+    assert _robot_grey(img) > 2000
+    assert _near(img, (255, 0, 0)) > 100  # the contact arrow, coloured by the animation
+    assert _near(img, (255, 0, 255)) > 50  # f_r

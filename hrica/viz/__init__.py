@@ -4,6 +4,7 @@ from .browser import BrowserNotFoundError, find_chromium, meshcat_scene_ready_js
 from .cloud_layers import CLOUD_LAYERS, OUTSIDE_INFLUENCE, OUTSIDE_WORKSPACE, ROBOT, split_cloud
 from .colours import cluster_colours, distance_colour
 from .live_view import LAYERS, LiveView
+from .recorder import Recorder, RecordingInfo
 from .server import MeshcatServer, ViewerError
 from .shapes import TriangleMesh, arrow_mesh, capsule_mesh, frustum_segments, sphere_mesh
 
@@ -16,6 +17,8 @@ __all__ = [
     "BrowserNotFoundError",
     "LiveView",
     "MeshcatServer",
+    "Recorder",
+    "RecordingInfo",
     "TriangleMesh",
     "ViewerError",
     "arrow_mesh",

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import time
 import webbrowser
 from collections.abc import Mapping, Sequence
@@ -48,6 +49,7 @@ from .colours import (
     cluster_colours,
     distance_colour,
 )
+from .recorder import Recorder, RecordingInfo
 from .server import MeshcatServer, ViewerError
 from .shapes import (
     TriangleMesh,
@@ -191,7 +193,7 @@ class LiveView:
         self._robot_data = robot.model.createData()
         self._visual_data = pin.GeometryData(robot.visual_model)
         self._load_robot(robot_colour)
-        self.recorder: Any = None
+        self.recorder: Recorder | None = None
         """The :class:`~hrica.viz.Recorder` fed by :meth:`update`, or None."""
         self.show_robot(robot.q_home)
         if open:
@@ -501,6 +503,36 @@ class LiveView:
         self._set_mesh(
             "spheres", sphere_mesh(c, r, SPHERE_COLOUR, sides=10, rings=4), lit=True, opacity=0.4
         )
+
+    # ---------------------------------------------------------------- recording
+    def record(self, **options: Any) -> Recorder:
+        """Start recording: every frame drawn by :meth:`update` is also added to a
+        :class:`~hrica.viz.Recorder` (``fps = rate_hz``; ``options`` go to the Recorder).
+
+        Returns:
+            The recorder; call its ``save_html(path)`` (or :meth:`save_html`) at the end.
+        """
+        options.setdefault("fps", self.rate_hz)
+        options.setdefault("arrow_scale", self.arrow_scale)
+        options.setdefault("ee_scale", self.ee_scale)
+        options.setdefault("point_size", self.point_size)
+        self.recorder = Recorder(self.robot, **options)
+        return self.recorder
+
+    def stop_recording(self) -> Recorder | None:
+        """Stop feeding the recorder and return it (None if none was recording)."""
+        rec, self.recorder = self.recorder, None
+        return rec
+
+    def save_html(self, path: str | os.PathLike[str]) -> RecordingInfo:
+        """Save the current recording as a standalone animated HTML page (see :class:`Recorder`).
+
+        Raises:
+            InvalidParameterError: Nothing is being recorded.
+        """
+        if self.recorder is None:
+            raise InvalidParameterError("not recording: call record() before save_html()")
+        return self.recorder.save_html(path)
 
     # ---------------------------------------------------------------- throttled frame
     def due(self, now: float | None = None) -> bool:
