@@ -259,3 +259,14 @@ def test_recorded_html_plays_offline_in_chromium(view, robot, tmp_path):
     assert _robot_grey(img) > 2000
     assert _near(img, (255, 0, 0)) > 100  # the contact arrow, coloured by the animation
     assert _near(img, (255, 0, 255)) > 50  # f_r
+
+
+def test_viewer_overhead_benchmark_reports_both_loops():
+    from hrica.viz import measure_viewer_overhead
+
+    r = measure_viewer_overhead(cycles=40, n_points=500)
+    for prefix in ("baseline_", "viewer_"):
+        for key in ("cycle_median_ms", "cycle_p99_ms", "busy_median_ms", "overruns"):
+            assert np.isfinite(r[prefix + key])
+    assert r["frames_drawn"] >= 1  # the first update always draws
+    assert r["baseline_busy_median_ms"] >= 0.2  # the 0.2 ms of dummy work is really done

@@ -4,6 +4,7 @@ from .browser import BrowserNotFoundError, find_chromium, meshcat_scene_ready_js
 from .cloud_layers import CLOUD_LAYERS, OUTSIDE_INFLUENCE, OUTSIDE_WORKSPACE, ROBOT, split_cloud
 from .colours import cluster_colours, distance_colour
 from .live_view import LAYERS, LiveView
+from .overhead import measure_viewer_overhead
 from .recorder import Recorder, RecordingInfo
 from .server import MeshcatServer, ViewerError
 from .shapes import TriangleMesh, arrow_mesh, capsule_mesh, frustum_segments, sphere_mesh
@@ -27,6 +28,7 @@ __all__ = [
     "distance_colour",
     "find_chromium",
     "frustum_segments",
+    "measure_viewer_overhead",
     "meshcat_scene_ready_js",
     "screenshot",
     "sphere_mesh",
