@@ -242,6 +242,13 @@ class DepthCamera:
         return r
 
     @cached_property
+    def ray_norms2(self) -> NDArray[np.float64]:
+        """‖ray‖² per pixel, shape (H·W,), read-only (the same in every frame)."""
+        r = np.einsum("ij,ij->i", self.rays, self.rays)
+        r.setflags(write=False)
+        return r
+
+    @cached_property
     def rays_base(self) -> NDArray[np.float64]:
         """The rays rotated into the base frame, R_rd · rays, shape (H·W, 3), read-only."""
         r = self.rays @ self.pose.rotation.T

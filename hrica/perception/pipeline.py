@@ -1,0 +1,230 @@
+r"""The perception pipeline: depth frame + capture time + joint history → obstacles O_k.
+
+Stages (paper §V, in this order), each timed:
+
+1. ``back_project`` — eqs 23–24; zero / out-of-range / non-finite pixels dropped.
+2. ``workspace_crop`` — points outside the robot's reach and below the floor cut dropped.
+3. ``self_filter`` — the robot body removed with the elements at θ(t_capture), the
+   configuration interpolated from the joint history at the frame's stamp (or the latest one
+   with ``align_capture_time=False``): points with clearance c(p) ≤ margin.
+4. ``influence_crop`` — points with clearance c(p) > η_lim dropped (out of reach of the
+   repulsive fields, eqs 15–16).
+5. ``clustering`` — Euclidean clusters of the rest (connected voxels); tiny clusters are
+   dropped as noise.
+6. ``octree`` — each cluster becomes an :class:`~hrica.obstacles.Obstacle` with a Coal
+   ``OcTree`` (default 2 cm), its centroid and a velocity from the previous frame.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validation import as_vector, positive
+from ..exceptions import InvalidParameterError
+from ..obstacles import Obstacle
+from ..robots.robot import Robot
+from .body_filter import BodyElements, BodyFilter
+from .camera import DepthCamera
+from .clustering import euclidean_clusters
+from .joint_history import JointHistory
+from .tracking import CentroidTracker
+from .workspace import Workspace
+
+__all__ = [
+    "KEPT",
+    "NOISE",
+    "OUTSIDE_INFLUENCE",
+    "OUTSIDE_WORKSPACE",
+    "ROBOT_REMOVED",
+    "STAGES",
+    "Perception",
+    "PerceptionResult",
+]
+
+#: Point fate codes of :attr:`PerceptionResult.fate`.
+KEPT, ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE, NOISE = 0, 1, 2, 3, 4
+
+#: Timed stages, in order.
+STAGES = ("back_project", "workspace_crop", "self_filter", "influence_crop", "clustering", "octree")
+
+
+class PerceptionResult(NamedTuple):
+    """What one frame gave, with every intermediate cloud for the viewer.
+
+    Attributes:
+        obstacles: The obstacles O_k (one octree per cluster), largest first.
+        points: All back-projected points, shape (N, 3) [m], base frame.
+        pixels: Flat pixel index of each point, shape (N,).
+        fate: What became of each point, shape (N,): :data:`KEPT`, :data:`ROBOT_REMOVED`,
+            :data:`OUTSIDE_WORKSPACE`, :data:`OUTSIDE_INFLUENCE` or :data:`NOISE`.
+        cluster: Cluster (obstacle) index of each kept point, −1 otherwise, shape (N,).
+        q: The configuration θ(t_capture) the self-filter used, shape (n,) [rad].
+        elements: The body elements at that configuration (step 6 offsets included).
+        stamp: Capture time [s].
+        timings_ms: Time of each stage of :data:`STAGES` and ``"total"`` [ms].
+        n_invalid: Pixels dropped as NaN / inf / negative.
+        n_no_measurement: Zero pixels.
+        n_out_of_range: Pixels outside the depth range.
+    """
+
+    obstacles: list[Obstacle]
+    points: NDArray[np.float64]
+    pixels: NDArray[np.int64]
+    fate: NDArray[np.int8]
+    cluster: NDArray[np.int64]
+    q: NDArray[np.float64]
+    elements: BodyElements
+    stamp: float
+    timings_ms: dict[str, float]
+    n_invalid: int
+    n_no_measurement: int
+    n_out_of_range: int
+
+    @property
+    def kept(self) -> NDArray[np.bool_]:
+        """Mask of the points that made it into obstacles, shape (N,)."""
+        return self.fate == KEPT
+
+    @property
+    def robot_removed(self) -> NDArray[np.bool_]:
+        """Mask of the points removed as the robot's own body, shape (N,)."""
+        return self.fate == ROBOT_REMOVED
+
+    @property
+    def outside_workspace(self) -> NDArray[np.bool_]:
+        """Mask of the points outside the workspace (or under the floor cut), shape (N,)."""
+        return self.fate == OUTSIDE_WORKSPACE
+
+    @property
+    def outside_influence(self) -> NDArray[np.bool_]:
+        """Mask of the points farther than η_lim from the robot, shape (N,)."""
+        return self.fate == OUTSIDE_INFLUENCE
+
+
+@dataclass
+class Perception:
+    """The perception pipeline of one robot and one depth camera.
+
+    Attributes:
+        robot: The robot whose body is filtered out.
+        camera: The depth camera (intrinsics, pose T_rd, range).
+        method: Body filter, one of :data:`~hrica.perception.body_filter.FILTER_METHODS`.
+        margin: Padding of the body elements [m].
+        lam: λ for the sphere method.
+        eta_lim: Range of influence η_lim [m] (the paper uses 0.6 m).
+        workspace: Workspace crop (default :meth:`Workspace.of_robot`).
+        cluster_cell: Voxel side of the Euclidean clustering [m].
+        min_cluster_points: Smaller clusters are noise.
+        octree_resolution: Octree cell size [m].
+        align_capture_time: Use θ at the frame's stamp (True) or the latest θ (False).
+        depth_scale: Units per metre of integer frames (default 1000).
+    """
+
+    robot: Robot
+    camera: DepthCamera
+    method: str = "spheres"
+    margin: float = 0.03
+    lam: int = 4
+    eta_lim: float = 0.6
+    workspace: Workspace | None = None
+    cluster_cell: float = 0.05
+    min_cluster_points: int = 30
+    octree_resolution: float = 0.02
+    align_capture_time: bool = True
+    depth_scale: float | None = None
+    tracker: CentroidTracker = field(default_factory=CentroidTracker)
+
+    def __post_init__(self) -> None:
+        self.eta_lim = positive(self.eta_lim, "eta_lim")
+        self.octree_resolution = positive(self.octree_resolution, "octree_resolution")
+        self.body = BodyFilter(self.robot, self.method, self.margin, self.lam)
+        if self.eta_lim < self.body.margin:
+            raise InvalidParameterError(
+                f"eta_lim ({self.eta_lim}) must be ≥ the filter margin ({self.body.margin})"
+            )
+        if self.workspace is None:
+            self.workspace = Workspace.of_robot(self.robot)
+        # validate clustering parameters now rather than at the first frame
+        euclidean_clusters(np.zeros((0, 3)), self.cluster_cell, self.min_cluster_points)
+
+    def configuration_at(self, stamp: float, joints: JointHistory | ArrayLike) -> NDArray:
+        """θ the self-filter uses for a frame captured at ``stamp``."""
+        if isinstance(joints, JointHistory):
+            return joints.at(stamp) if self.align_capture_time else joints.latest()
+        return as_vector(joints, self.robot.nq, "q")
+
+    def process(
+        self, depth: ArrayLike, stamp: float, joints: JointHistory | ArrayLike
+    ) -> PerceptionResult:
+        """Run every stage on one frame.
+
+        Args:
+            depth: Depth frame (H, W): ``uint16`` scaled or float metres.
+            stamp: Capture time of the frame [s].
+            joints: The joint history (θ is interpolated at ``stamp``), or θ itself (n,).
+
+        Raises:
+            DepthFrameError: wrong frame shape or dtype.
+            ConfigurationError: empty history or a θ of the wrong size.
+        """
+        timings: dict[str, float] = {}
+        t_start = t0 = time.perf_counter()
+
+        def lap(name: str) -> None:
+            nonlocal t0
+            t1 = time.perf_counter()
+            timings[name] = (t1 - t0) * 1e3
+            t0 = t1
+
+        q = self.configuration_at(stamp, joints)
+        bp = self.camera.back_project(depth, self.depth_scale)
+        pts = bp.points
+        fate = np.full(len(pts), OUTSIDE_WORKSPACE, dtype=np.int8)
+        lap("back_project")
+
+        assert self.workspace is not None
+        inside = np.flatnonzero(self.workspace.contains(pts))
+        p_in = pts[inside]
+        lap("workspace_crop")
+
+        c = self.body.clearance(p_in, q)
+        robot = c <= self.body.margin
+        fate[inside[robot]] = ROBOT_REMOVED
+        lap("self_filter")
+
+        near = ~robot & (c <= self.eta_lim)
+        fate[inside[~robot & ~near]] = OUTSIDE_INFLUENCE
+        idx = inside[near]
+        lap("influence_crop")
+
+        cl = euclidean_clusters(pts[idx], self.cluster_cell, self.min_cluster_points)
+        cluster = np.full(len(pts), -1, dtype=np.int64)
+        cluster[idx] = cl.labels
+        fate[idx] = np.where(cl.labels >= 0, KEPT, NOISE)
+        members = [idx[cl.labels == k] for k in range(cl.count)]
+        lap("clustering")
+
+        obstacles = []
+        centroids = np.array([pts[m].mean(axis=0) for m in members]).reshape(-1, 3)
+        velocities, ids = self.tracker.update(centroids, stamp)
+        for k, m in enumerate(members):
+            obstacles.append(
+                Obstacle.from_points(
+                    pts[m],
+                    self.octree_resolution,
+                    velocity=velocities[k],
+                    label=f"cluster {ids[k]}",
+                    stamp=float(stamp),
+                )
+            )
+        lap("octree")
+        timings["total"] = (time.perf_counter() - t_start) * 1e3
+        return PerceptionResult(
+            obstacles, pts, bp.pixels, fate, cluster, q, self.body.elements(q), float(stamp),
+            timings, bp.n_invalid, bp.n_no_measurement, bp.n_out_of_range,
+        )  # fmt: skip

@@ -1,0 +1,61 @@
+"""A synthetic workplace seen by a synthetic Kinect: primitives, articulated people, motions."""
+
+from .human import (
+    HUMAN_SEGMENTS,
+    PELVIS_HEIGHT,
+    HumanModel,
+    HumanPose,
+    HumanSegment,
+    human_model,
+    standing_placement,
+)
+from .kinect import KinectNoise, SyntheticFrame, SyntheticKinect
+from .labels import ENVIRONMENT, HUMAN, LABEL_NAMES, NONE, ROBOT
+from .motions import (
+    ApproachRetreat,
+    HumanMotion,
+    Keyframe,
+    KeyframedWalk,
+    RandomApproach,
+    ReachArm,
+    SegmentVelocities,
+    WalkToward,
+)
+from .primitives import Box, Plane, Primitive, SceneCapsule
+from .raycast import RayCast, pixel_window, raycast
+from .scene import Scene, paper_environment
+
+__all__ = [
+    "ENVIRONMENT",
+    "HUMAN",
+    "HUMAN_SEGMENTS",
+    "LABEL_NAMES",
+    "NONE",
+    "PELVIS_HEIGHT",
+    "ROBOT",
+    "ApproachRetreat",
+    "Box",
+    "HumanModel",
+    "HumanMotion",
+    "HumanPose",
+    "HumanSegment",
+    "Keyframe",
+    "KeyframedWalk",
+    "KinectNoise",
+    "Plane",
+    "Primitive",
+    "RandomApproach",
+    "RayCast",
+    "ReachArm",
+    "Scene",
+    "SceneCapsule",
+    "SegmentVelocities",
+    "SyntheticFrame",
+    "SyntheticKinect",
+    "WalkToward",
+    "human_model",
+    "paper_environment",
+    "pixel_window",
+    "raycast",
+    "standing_placement",
+]

@@ -1,0 +1,148 @@
+r"""A synthetic Kinect v1: ray-cast depth with the sensor's noise and per-pixel truth.
+
+Noise model (each part can be switched off, all of it with ``KinectNoise.off()``):
+
+* **Axial noise** growing with the square of the depth (Khoshelham & Elberink 2012,
+  *Accuracy and resolution of Kinect depth data for indoor mapping applications*, Sensors
+  12(2)): z ← z + N(0, σ_z²), σ_z = 1.425·10⁻³ z² [m] (1.4 mm at 1 m, 5.7 mm at 2 m).
+* **Disparity quantisation**: the sensor measures disparity δ = f b / z in steps of 1/8 px
+  (f = 580 px, baseline b = 7.5 cm), so depth comes in steps Δz ≈ z² Δδ / (f b):
+  2.9 mm at 1 m, 11.5 mm at 2 m, 46 mm at 4 m, close to the ≈ 7 cm at 5 m that Khoshelham &
+  Elberink report.
+* **Dropouts on grazing surfaces**: a pixel whose ray meets the surface at an incidence
+  angle θ beyond ``grazing_start`` is lost with probability rising linearly to 1 at
+  ``grazing_end``, and lost pixels read 0 (the sensor's "no measurement").
+* **Range gating**: depths outside the camera's [near, far] read 0.
+
+Random draws come from ``numpy.random.default_rng(seed)``: the same seed gives the same
+frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..exceptions import InvalidParameterError
+from ..perception.camera import DepthCamera
+from .raycast import raycast
+from .scene import Scene
+
+__all__ = ["KinectNoise", "SyntheticFrame", "SyntheticKinect"]
+
+
+@dataclass(frozen=True)
+class KinectNoise:
+    """Parameters of the Kinect v1 noise model (see the module docstring).
+
+    Attributes:
+        axial: k in σ_z = k z² [1/m].
+        focal: Focal length of the disparity computation f [px].
+        baseline: Projector–camera baseline b [m].
+        disparity_step: Disparity resolution Δδ [px]; 0 disables quantisation.
+        grazing_start: Incidence angle where dropouts begin [rad].
+        grazing_end: Incidence angle where every pixel is lost [rad].
+        enabled: False for exact (noise-free) depth; range gating still applies.
+    """
+
+    axial: float = 1.425e-3
+    focal: float = 580.0
+    baseline: float = 0.075
+    disparity_step: float = 0.125
+    grazing_start: float = np.deg2rad(70.0)
+    grazing_end: float = np.deg2rad(85.0)
+    enabled: bool = True
+
+    def __post_init__(self) -> None:
+        if self.axial < 0 or self.disparity_step < 0 or self.focal <= 0 or self.baseline <= 0:
+            raise InvalidParameterError(
+                "axial and disparity_step must be ≥ 0, focal and baseline > 0"
+            )
+        if not 0 <= self.grazing_start < self.grazing_end <= np.pi / 2:
+            raise InvalidParameterError(
+                "need 0 ≤ grazing_start < grazing_end ≤ π/2, got "
+                f"{self.grazing_start}, {self.grazing_end}"
+            )
+
+    @classmethod
+    def off(cls) -> KinectNoise:
+        """No noise, no quantisation, no dropouts."""
+        return cls(enabled=False)
+
+    def apply(
+        self,
+        depth: NDArray[np.float64],
+        cos_incidence: NDArray[np.float64],
+        rng: np.random.Generator,
+    ) -> NDArray[np.float64]:
+        """Noisy depth from the true depth (``inf`` = no hit → 0), same shape [m]."""
+        hit = np.isfinite(depth)
+        z = np.where(hit, depth, 0.0)
+        if not self.enabled:
+            return z
+        keep = hit.copy()
+        grazing = hit & (cos_incidence < np.cos(self.grazing_start))
+        theta = np.arccos(np.clip(cos_incidence[grazing], 0.0, 1.0))
+        p_drop = (theta - self.grazing_start) / (self.grazing_end - self.grazing_start)
+        keep[grazing] = rng.random(theta.shape) >= p_drop
+        zn = z + rng.standard_normal(depth.shape) * (self.axial * z * z)
+        if self.disparity_step > 0:
+            fb = self.focal * self.baseline
+            with np.errstate(divide="ignore"):
+                disp = np.where(zn > 0, fb / zn, 0.0)
+            disp = np.round(disp / self.disparity_step) * self.disparity_step
+            with np.errstate(divide="ignore"):
+                zn = np.where(disp > 0, fb / disp, 0.0)
+        return np.where(keep & (zn > 0), zn, 0.0)
+
+
+class SyntheticFrame(NamedTuple):
+    """One synthetic depth frame with its ground truth.
+
+    Attributes:
+        depth: Measured depth z_p, shape (H, W) [m]; 0 = no measurement.
+        depth_true: Noiseless depth of the first hit, shape (H, W) [m]; ``inf`` = no hit.
+        labels: Label of the surface each pixel sees, shape (H, W) uint8
+            (:mod:`hrica.scene.labels`); also for pixels the sensor lost (depth 0).
+        stamp: Capture time t [s].
+        q: Robot configuration at capture, shape (n,) [rad] (empty without a robot).
+    """
+
+    depth: NDArray[np.float64]
+    depth_true: NDArray[np.float64]
+    labels: NDArray[np.uint8]
+    stamp: float
+    q: NDArray[np.float64]
+
+
+class SyntheticKinect:
+    """Render :class:`~hrica.scene.Scene` frames as a Kinect v1 would see them.
+
+    Args:
+        camera: The depth camera (default ``DepthCamera.kinect_v1("320x240")`` at the
+            paper's placement).
+        noise: Noise model (``KinectNoise.off()`` for exact depth).
+        seed: Seed of the noise.
+    """
+
+    def __init__(
+        self,
+        camera: DepthCamera | None = None,
+        noise: KinectNoise | None = None,
+        seed: int | None = 0,
+    ) -> None:
+        self.camera = DepthCamera.kinect_v1() if camera is None else camera
+        self.noise = KinectNoise() if noise is None else noise
+        self.rng = np.random.default_rng(seed)
+
+    def render(self, scene: Scene, t: float, q: ArrayLike | None = None) -> SyntheticFrame:
+        """The frame captured at time ``t`` [s] with the robot at ``q`` (default its q_home)."""
+        prims, qq = scene.primitives(t, q)
+        rc = raycast(self.camera, prims)
+        z = self.noise.apply(rc.depth, rc.cos_incidence, self.rng)
+        cam = self.camera
+        z[(z < cam.near) | (z > cam.far)] = 0.0
+        return SyntheticFrame(z, rc.depth, rc.labels, float(t), qq)
