@@ -1,25 +1,43 @@
-"""Closed-loop runs of the paper's experiments: simulated robot, controller, (human, avoidance)."""
+"""Closed-loop runs of the paper's experiments: simulated robot, controller, human, Kinect.
+
+Per control cycle (``dt = 1/control_rate_hz``, 500 Hz):
+
+1. θ measured → ``state.update``; (t, θ) appended to the joint history.
+2. At the sensor rate (30 Hz) the synthetic Kinect captures the scene at t with the robot at
+   θ(t); the perception pipeline turns the frame into obstacles, which become available to the
+   controller after ``perception_latency_s`` (like the real thing, the controller always uses
+   the latest obstacles it has).
+3. The controller computes u; the simulated robot integrates it for dt (eq 1).
+4. Ground truth: the distance between the robot's and the human's capsules.
+"""
 
 from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from .._progress import Progress
-from ..control import KinematicController
+from ..controller import AvoidanceController, AvoidanceStep
 from ..exceptions import InvalidParameterError
+from ..geometry import capsule_distances
+from ..obstacles import Obstacle
+from ..references.sample import ReferenceSample
 from ..robots.registry import load_robot
 from ..sim import SimulatedRobot
 from ..state import RobotState
 from .metrics import RunLog, compute_metrics
 from .tasks import experiment_reference, experiment_start
 
-__all__ = ["ExperimentConfig", "ExperimentResult", "run_experiment"]
+__all__ = ["CycleInfo", "ExperimentConfig", "ExperimentResult", "run_experiment"]
+
+FILTERS = ("spheres", "capsules", "exact")
+DISTANCES = ("exact", "spheres")
 
 
 @dataclass(frozen=True)
@@ -27,22 +45,37 @@ class ExperimentConfig:
     """Settings of one run; the defaults are the paper's (§VI).
 
     Attributes:
-        number: 1 (regulation at p0) or 2 (rectangle of four waypoints).
+        number: 1 (regulation at p0 while the operator walks toward the robot and away) or
+            2 (rectangle of four waypoints while the operator approaches repeatedly).
         robot: Robot name for :func:`hrica.load_robot`.
         duration_s: Simulated time [s] (default 20 s for 1, 24 s for 2: two loops).
         control_rate_hz: Controller rate [Hz] (500).
         human: Simulate the operator and the synthetic Kinect.
-        avoidance: Use the link potential and end-effector repulsion.
-        kp: K_p [1/s]. ko: K_o [1/s]. alpha: α of eq 14.
-        seed: Seed of every random draw (sensor noise, human variations).
+        avoidance: Use the link potential and the end-effector repulsion.
+        filter: Robot-body filter of the perception (``spheres``, ``capsules``, ``exact``).
+        distance: Link–obstacle distances (``exact`` Coal or the paper's ``spheres``).
+        sensor_rate_hz: Depth frame rate [Hz] (30).
+        perception_latency_s: Delay from capture to obstacles available [s] (one frame).
+        resolution: Kinect resolution, ``"320x240"`` (the paper's) or ``"640x480"``.
+        noise: Kinect v1 depth noise on or off.
+        velocity_aware: Use the velocity-aware end-effector escape.
+        kp, ko, alpha: Gains of the kinematic controller.
+        seed: Seed of every random draw (sensor noise).
     """
 
     number: int = 1
     robot: str = "dia10_left"
     duration_s: float | None = None
     control_rate_hz: float = 500.0
-    human: bool = False
-    avoidance: bool = False
+    human: bool = True
+    avoidance: bool = True
+    filter: str = "exact"
+    distance: str = "exact"
+    sensor_rate_hz: float = 30.0
+    perception_latency_s: float = 1.0 / 30.0
+    resolution: str = "320x240"
+    noise: bool = True
+    velocity_aware: bool = False
     kp: float = 70.0
     ko: float = 70.0
     alpha: float = -1e-2
@@ -56,6 +89,25 @@ class ExperimentConfig:
         return 20.0 if self.number == 1 else 24.0
 
 
+class CycleInfo(NamedTuple):
+    """What an observer (a viewer, a recorder) sees at the end of each cycle.
+
+    Attributes:
+        k: Cycle index. t: Time [s]. state: Robot state at θ(t).
+        reference: The reference sample at t. step: The controller's output.
+        perception: The newest perception result, or ``None`` if none arrived this cycle.
+        humans: Ground-truth human capsules at t (empty without a human).
+    """
+
+    k: int
+    t: float
+    state: RobotState
+    reference: ReferenceSample
+    step: AvoidanceStep
+    perception: Any
+    humans: list[Any]
+
+
 @dataclass
 class ExperimentResult:
     """A finished run: its configuration, metrics (the JSON contract) and the full log."""
@@ -63,22 +115,25 @@ class ExperimentResult:
     config: ExperimentConfig
     metrics: dict[str, float | int]
     log: RunLog
+    reference_path: np.ndarray | None = None
 
     def to_json_dict(self) -> dict[str, Any]:
         """The stable JSON document (see the README)."""
         c = self.config
-        return {
+        rate = c.control_rate_hz
+        doc: dict[str, Any] = {
             "experiment": c.number,
             "robot": c.robot,
             "avoidance": c.avoidance,
             "human": c.human,
             "duration_s": c.resolved_duration(),
-            "control_rate_hz": int(c.control_rate_hz)
-            if float(c.control_rate_hz).is_integer()
-            else c.control_rate_hz,
+            "control_rate_hz": int(rate) if float(rate).is_integer() else rate,
             "seed": c.seed,
-            "metrics": self.metrics,
         }
+        if c.human:
+            doc.update(filter=c.filter, distance=c.distance, sensor_rate_hz=c.sensor_rate_hz)
+        doc["metrics"] = {k: _json_number(v) for k, v in self.metrics.items()}
+        return doc
 
     def write_json(self, path: str | Path) -> Path:
         """Write :meth:`to_json_dict` to ``path``."""
@@ -88,6 +143,13 @@ class ExperimentResult:
         return path
 
 
+def _json_number(v: float | int) -> float | int | None:
+    """JSON has no inf/NaN: a distance that never came in range is reported as null."""
+    if isinstance(v, float) and not np.isfinite(v):
+        return None
+    return v
+
+
 def _validate(config: ExperimentConfig) -> None:
     if config.number not in (1, 2):
         raise InvalidParameterError(f"experiment number must be 1 or 2, got {config.number!r}")
@@ -95,18 +157,74 @@ def _validate(config: ExperimentConfig) -> None:
         raise InvalidParameterError(f"duration_s must be > 0, got {config.duration_s!r}")
     if not config.control_rate_hz > 0:
         raise InvalidParameterError(f"control_rate_hz must be > 0, got {config.control_rate_hz!r}")
-    if config.human or config.avoidance:
+    if config.filter not in FILTERS:
+        raise InvalidParameterError(f"filter must be one of {FILTERS}, got {config.filter!r}")
+    if config.distance not in DISTANCES:
         raise InvalidParameterError(
-            "this version runs the experiments without the operator only (human=False, "
-            "avoidance=False)"
+            f"distance must be one of {DISTANCES}, got {config.distance!r}"
         )
+    if not config.sensor_rate_hz > 0 or config.perception_latency_s < 0:
+        raise InvalidParameterError("sensor_rate_hz must be > 0 and perception_latency_s ≥ 0")
 
 
-def run_experiment(config: ExperimentConfig, *, progress: bool | None = None) -> ExperimentResult:
+class _Sensing:
+    """The operator, the synthetic Kinect and the perception pipeline of one run."""
+
+    def __init__(self, config: ExperimentConfig, robot: Any) -> None:
+        from ..perception import DepthCamera
+        from ..perception.joint_history import JointHistory
+        from ..perception.pipeline import Perception
+        from ..scene import ApproachRetreat, KinectNoise, Scene, SyntheticKinect, WalkToward
+
+        motion = WalkToward() if config.number == 1 else ApproachRetreat()
+        self.motion = motion
+        self.leave_time = float(motion.duration)
+        self.scene = Scene.paper(robot, [motion])
+        camera = DepthCamera.kinect_v1(config.resolution)
+        noise = KinectNoise() if config.noise else KinectNoise.off()
+        self.kinect = SyntheticKinect(camera, noise, seed=config.seed)
+        self.perception = Perception(robot, camera, method=config.filter)
+        self.history = JointHistory(robot.nq, capacity=512)
+        self.period = 1.0 / config.sensor_rate_hz
+        self.latency = config.perception_latency_s
+        self.next_capture = 0.0
+        self.pending: list[tuple[float, Any]] = []
+        self.obstacles: list[Obstacle] = []
+        self.frame_times: list[float] = []
+        self.radii = motion.model.radii
+
+    def human_segments(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return self.motion.model.segments(self.motion.pose(t))
+
+    def tick(self, t: float, q: np.ndarray) -> Any:
+        """Advance to time t with the robot at q; return a perception result that arrived."""
+        self.history.append(t, q)
+        if t + 1e-12 >= self.next_capture:
+            self.next_capture += self.period
+            frame = self.kinect.render(self.scene, t, q)
+            t0 = time.perf_counter()
+            result = self.perception.process(frame.depth, frame.stamp, self.history)
+            self.frame_times.append(time.perf_counter() - t0)
+            self.pending.append((t + self.latency, result))
+        arrived = None
+        while self.pending and self.pending[0][0] <= t + 1e-12:
+            arrived = self.pending.pop(0)[1]
+            self.obstacles = list(arrived.obstacles)
+        return arrived
+
+
+def run_experiment(
+    config: ExperimentConfig,
+    *,
+    progress: bool | None = None,
+    observer: Callable[[CycleInfo], None] | None = None,
+) -> ExperimentResult:
     """Run Experiment ``config.number`` closed loop and return its metrics and log.
 
-    The loop per cycle (``dt = 1/control_rate_hz``): θ measured → ``state.update`` →
-    controller step → simulated robot integrates u for dt (eq 1).
+    Args:
+        config: The settings.
+        progress: Draw a progress bar (default: when stderr is a terminal).
+        observer: Called with a :class:`CycleInfo` at the end of every cycle (a viewer).
     """
     _validate(config)
     robot = load_robot(config.robot)
@@ -114,32 +232,92 @@ def run_experiment(config: ExperimentConfig, *, progress: bool | None = None) ->
     cycles = round(config.resolved_duration() / dt)
     sim = SimulatedRobot(robot, experiment_start(config.number, robot), dt)
     state = RobotState(robot, sim.q)
-    controller = KinematicController(robot, kp=config.kp, ko=config.ko, alpha=config.alpha, dt=dt)
+    controller = AvoidanceController(
+        robot,
+        avoidance=config.avoidance,
+        distance=config.distance,  # type: ignore[arg-type]
+        kp=config.kp,
+        ko=config.ko,
+        alpha=config.alpha,
+        velocity_aware=config.velocity_aware,
+        dt=dt,
+    )
     reference = experiment_reference(config.number, robot)
-    log = RunLog.allocate(cycles, robot.nq, [])
-    label = f"experiment {config.number}"
-    with Progress(cycles, label, enabled=progress) as bar:
+    sensing = _Sensing(config, robot) if config.human else None
+    link_names = [li.name for li in controller.field.calculator(state).links]
+    log = RunLog.allocate(cycles, robot.nq, link_names)
+    # every robot capsule (moving or not) takes part in the ground truth
+    with Progress(cycles, f"experiment {config.number}", enabled=progress) as bar:
         for k in range(cycles):
             t = k * dt
-            t0 = time.perf_counter()
             state.update(sim.q)
+            arrived = sensing.tick(t, state.q) if sensing is not None else None
+            obstacles = sensing.obstacles if sensing is not None else []
             ref = reference.sample(t)
-            res = controller.step(state, ref)
+            t0 = time.perf_counter()
+            if config.avoidance:
+                step = controller.step(state, ref, obstacles)
+            else:  # the paper's runs without avoidance: distances are still measured
+                step = controller.step(state, ref)
             log.cycle_time[k] = time.perf_counter() - t0
+            if step.field is not None:
+                log.link_distance[k] = _link_minima(step)
+            elif obstacles:
+                d = controller.field.calculator(state).compute(state, obstacles)
+                log.link_distance[k] = np.where(d.within, d.distances, np.inf).min(axis=1)
+            humans: list[Any] = []
+            if sensing is not None:
+                ha, hb = sensing.human_segments(t)
+                caps = state.capsules()
+                ra = np.array([c.a for c in caps])[:, None]
+                rb = np.array([c.b for c in caps])[:, None]
+                rr = np.array([c.radius for c in caps])[:, None]
+                log.human_distance[k] = float(
+                    capsule_distances(ra, rb, rr, ha[None], hb[None], sensing.radii[None]).min()
+                )
+                if observer is not None:
+                    humans = sensing.motion.capsules(t)
+            if step.repulsion is not None:
+                log.f_r_norm[k] = float(np.linalg.norm(step.repulsion.f_r))
+            res = step.control
             log.t[k] = t
             log.q[k] = state.q
-            log.u[k] = res.u
-            log.p[k] = ref.p_d - res.e_p
+            log.u[k] = step.u
             log.p_d[k] = ref.p_d
             log.e_p[k] = res.e_p
+            log.p[k] = ref.p_d - res.e_p
             log.e_qv_norm[k] = res.orientation_error_norm
-            sim.step(res.u)
-            if k % 500 == 0:
+            if observer is not None:
+                observer(CycleInfo(k, t, state, ref, step, arrived, humans))
+            sim.step(step.u)
+            if k % 250 == 0:
                 bar.update(k)
     metrics = compute_metrics(log, robot.lower, robot.upper, robot.velocity_limit)
     metrics["cycle_time_median_us"] = float(np.median(log.cycle_time) * 1e6)
     metrics["cycle_time_p99_us"] = float(np.percentile(log.cycle_time, 99) * 1e6)
-    return ExperimentResult(config, metrics, log)
+    if sensing is not None:
+        hd = log.human_distance
+        metrics["min_human_distance_m"] = float(np.min(hd))
+        metrics["time_below_0.1m_s"] = float(np.sum(hd < 0.1) * dt)
+        metrics["min_link_obstacle_distance_m"] = float(np.min(log.link_distance))
+        after = log.t >= sensing.leave_time + 2.0
+        e = np.linalg.norm(log.e_p, axis=1)
+        metrics["position_error_after_human_leaves_m"] = (
+            float(e[after].max()) if after.any() else float("nan")
+        )
+        metrics["human_leaves_at_s"] = sensing.leave_time
+        ft = np.array(sensing.frame_times)
+        metrics["perception_frames"] = len(ft)
+        metrics["perception_time_median_ms"] = float(np.median(ft) * 1e3)
+    path = reference.path() if hasattr(reference, "path") else None
+    return ExperimentResult(config, metrics, log, path)
+
+
+def _link_minima(step: AvoidanceStep) -> np.ndarray:
+    d = step.field.distances  # type: ignore[union-attr]
+    if d.distances.shape[1] == 0:
+        return np.full(d.distances.shape[0], np.inf)
+    return np.where(d.within, d.distances, np.inf).min(axis=1)
 
 
 def config_dict(config: ExperimentConfig) -> dict[str, Any]:
