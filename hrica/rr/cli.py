@@ -1,0 +1,76 @@
+"""``hrica serve-sim``: the simulated robot as a Robot Raconteur service (wired by hrica.cli)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+
+from ..exceptions import HricaError
+from ..robots.registry import load_robot
+from .server import DEFAULT_PORT, SimRobotServer
+
+__all__ = ["add_serve_sim_arguments", "serve_sim_main"]
+
+
+def add_serve_sim_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``serve-sim`` options to ``parser``."""
+    parser.add_argument("--robot", default="dia10_left", help="robot to simulate")
+    parser.add_argument(
+        "--port", type=int, default=DEFAULT_PORT, help=f"TCP port (default {DEFAULT_PORT}; 0: any)"
+    )
+    parser.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="127.0.0.1 (default, loopback only) or 0.0.0.0 (all interfaces: needs "
+        "--password-file)",
+    )
+    parser.add_argument(
+        "--password-file",
+        default=None,
+        help="Robot Raconteur password file; every client must then authenticate",
+    )
+    parser.add_argument(
+        "--command-timeout",
+        type=float,
+        default=0.020,
+        help="the robot stops when the last velocity command is older than this [s]",
+    )
+    parser.add_argument("--rate", type=float, default=500.0, help="simulation rate [Hz]")
+
+
+def serve_sim_main(args: argparse.Namespace) -> int:
+    """Serve until SIGINT/SIGTERM; print the URL first. Return the exit status."""
+    try:
+        robot = load_robot(args.robot)
+        if not args.rate > 0:
+            raise HricaError(f"--rate must be > 0 Hz, got {args.rate}")
+        server = SimRobotServer(
+            robot,
+            port=args.port,
+            host=args.host,
+            password_file=args.password_file,
+            dt=1.0 / args.rate,
+            command_timeout=args.command_timeout,
+        )
+    except HricaError as exc:
+        print(f"hrica serve-sim: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+
+    def _stop(signum: int, frame: object) -> None:
+        stop.set()
+
+    previous = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    auth = " (authentication required)" if server.authenticated else ""
+    where = "loopback only" if server.loopback else "all interfaces"
+    print(f"hrica serve-sim: {robot.name} at {server.url} [{where}]{auth}", flush=True)
+    try:
+        while not stop.wait(0.2):
+            pass
+    finally:
+        server.close()
+        for s, h in previous.items():
+            signal.signal(s, h)
+    return 0

@@ -1,0 +1,412 @@
+r"""The controller's side: any robot implementing ``com.robotraconteur.robotics.robot.Robot``.
+
+The client of the paper's set-up: the controller PC reads the measured θ from the robot's
+``robot_state`` wire and writes u of eq 1 to its ``velocity_command`` wire, every cycle.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from types import TracebackType
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validation import as_vector, positive
+from ..robots.robot import Robot
+from .backend import ROBOT_SERVICE, new_node, require_robotraconteur
+from .errors import (
+    RemoteRobotError,
+    RobotAuthenticationError,
+    RobotConnectionError,
+    RobotFaultError,
+    RobotMismatchError,
+    ServiceLostError,
+)
+
+__all__ = ["RemoteRobot", "RemoteState"]
+
+
+class RemoteState(NamedTuple):
+    """One ``robot_state`` sample of the remote robot.
+
+    Attributes:
+        q: Measured joint positions θ, shape (n,) [rad].
+        qdot: Measured joint velocities θ̇, shape (n,) [rad/s].
+        seqno: The robot's state sequence number (increases by one per robot tick).
+        stamp: The robot's clock at this state [s] (``ts`` of the state).
+    """
+
+    q: NDArray[np.float64]
+    qdot: NDArray[np.float64]
+    seqno: int
+    stamp: float
+
+
+class RemoteRobot:
+    """A velocity-controlled robot reached through Robot Raconteur; a context manager.
+
+    On construction it connects to ``url``, reads ``robot_info`` and checks it against the
+    loaded model (:meth:`check_robot_info`), waits for the first ``robot_state`` and puts the
+    robot in ``velocity_command`` mode. Leaving the ``with`` block — normally, on an error or
+    on Ctrl-C (``KeyboardInterrupt``) — halts the robot and disconnects.
+
+    A dead service is detected by :meth:`read_state`: the connection closing, or the state
+    ``seqno`` not advancing for ``stale_timeout`` [s] (a network cut, a stalled robot clock),
+    raise :class:`~hrica.rr.ServiceLostError`. The client never reconnects by itself: call
+    :meth:`reconnect` once the service is back.
+
+    Args:
+        url: Robot Raconteur URL, e.g. ``rr+tcp://127.0.0.1:58660/?service=robot``.
+        robot: The loaded model the controller uses.
+        username: User name, for services that require authentication.
+        password: Password of ``username``.
+        stale_timeout: Longest time [s] without a new state before the service counts as lost.
+        connect_timeout: Longest time [s] to connect and receive the first state.
+        limit_tolerance: Tolerance of the limit check [rad, rad/s].
+        enable: Call the robot's ``enable()`` if it is not enabled (default: refuse instead).
+
+    Raises:
+        RobotConnectionError: nothing answers at ``url``.
+        RobotAuthenticationError: the service refused the credentials.
+        RobotMismatchError: the joint names or limits do not match the model.
+        RobotFaultError: the robot cannot enter velocity mode (disabled, active errors).
+    """
+
+    def __init__(
+        self,
+        url: str,
+        robot: Robot,
+        *,
+        username: str | None = None,
+        password: str | None = None,
+        stale_timeout: float = 0.05,
+        connect_timeout: float = 5.0,
+        limit_tolerance: float = 1e-6,
+        enable: bool = False,
+    ) -> None:
+        self._RR = require_robotraconteur()
+        self.url = url
+        self.robot = robot
+        self.n = robot.nv
+        self._username = username
+        self._password = password
+        self.stale_timeout = positive(stale_timeout, "stale_timeout")
+        self.connect_timeout = positive(connect_timeout, "connect_timeout")
+        self.limit_tolerance = positive(limit_tolerance, "limit_tolerance", allow_zero=True)
+        self._enable = enable
+        self._node = new_node()
+        self._node.RequestTimeout = 2  # [s] bounds a call (e.g. halt) to a vanished service
+        self._tcp = self._RR.TcpTransport(self._node)
+        self._tcp.DefaultConnectTimeout = max(1, math.ceil(self.connect_timeout))  # whole [s]
+        self._node.RegisterTransport(self._tcp)
+        self._client: Any = None
+        self._state_wire: Any = None
+        self._command_wire: Any = None
+        self._active = False
+        self._closed_by_peer = False
+        self._state_seqno = 0
+        self.applied_command = np.zeros(self.n)
+        """The velocity the robot applied in the last state read, shape (n,) [rad/s]."""
+        try:
+            self._connect()
+        except BaseException:
+            self._node.Shutdown()
+            raise
+
+    # ---- connection --------------------------------------------------------------------
+
+    def _connect(self) -> None:
+        RR = self._RR
+        credentials = None
+        if self._password is not None:
+            credentials = {"password": RR.RobotRaconteurVarValue(self._password, "string")}
+        try:
+            self._client = self._node.ConnectService(self.url, self._username, credentials)
+        except RR.AuthenticationException as exc:
+            raise RobotAuthenticationError(
+                f"the robot service at {self.url} refused the connection: {exc} "
+                "(give username= and password= of a user in its password file)"
+            ) from exc
+        except RR.RobotRaconteurException as exc:
+            raise RobotConnectionError(f"cannot connect to a robot at {self.url}: {exc}") from exc
+        try:
+            c = self._node.GetConstants(ROBOT_SERVICE, self._client)
+            self._HALT = c["RobotCommandMode"]["halt"]
+            self._VEL = c["RobotCommandMode"]["velocity_command"]
+            self._flags = c["RobotStateFlags"]
+            self.check_robot_info(self._client.robot_info)
+            self._closed_by_peer = False
+            self._state_wire = self._client.robot_state.Connect()
+            self._state_wire.WireConnectionClosedCallback = self._on_closed
+            self._last_seqno = -1
+            self._last_change = time.perf_counter()
+            state = self._wait_first_state()
+            if self._enable and not state.robot_state_flags & self._flags["enabled"]:
+                self._client.enable()
+            mode = int(self._client.command_mode)
+            if mode not in (self._HALT, self._VEL):
+                self._client.command_mode = self._HALT
+            self._client.command_mode = self._VEL
+            self._wait_mode(self._VEL)
+            self._command_wire = self._client.velocity_command.Connect()
+            self._command = self._node.NewStructure(
+                f"{ROBOT_SERVICE}.RobotJointCommand", self._client
+            )
+            self._command_seqno = 0
+            self._active = True
+        except RR.InvalidOperationException as exc:
+            self._disconnect()
+            raise RobotFaultError(
+                f"the robot at {self.url} refused velocity-command mode: {exc}"
+            ) from exc
+        except RR.RobotRaconteurException as exc:
+            self._disconnect()
+            raise RobotConnectionError(f"robot at {self.url}: {exc}") from exc
+        except BaseException:
+            self._disconnect()
+            raise
+
+    def _on_closed(self, wire: Any) -> None:
+        self._closed_by_peer = True
+
+    def _wait_first_state(self) -> Any:
+        deadline = time.perf_counter() + self.connect_timeout
+        while time.perf_counter() < deadline:
+            ok, s, _ = self._state_wire.TryGetInValue()
+            if ok:
+                self._last_seqno = self._state_seqno = int(s.seqno)
+                self._last_change = time.perf_counter()
+                return s
+            time.sleep(0.001)
+        raise RobotConnectionError(
+            f"the robot at {self.url} sent no robot_state within {self.connect_timeout} s"
+        )
+
+    def _wait_mode(self, mode: int) -> None:
+        """Wait until a published state shows ``command_mode == mode``."""
+        deadline = time.perf_counter() + self.connect_timeout
+        while time.perf_counter() < deadline:
+            ok, s, _ = self._state_wire.TryGetInValue()
+            if ok and int(s.command_mode) == mode:
+                self._last_seqno = self._state_seqno = int(s.seqno)
+                self._last_change = time.perf_counter()
+                return
+            time.sleep(0.001)
+        raise RobotFaultError(
+            f"the robot at {self.url} did not report command mode {mode} within "
+            f"{self.connect_timeout} s"
+        )
+
+    def check_robot_info(self, info: Any) -> None:
+        """Check the remote ``robot_info`` against the model.
+
+        The joint names must be the model's, in the same order. The limits match when the
+        model never allows what the robot forbids: θ_min ≥ θ_min,robot, θ_max ≤ θ_max,robot and
+        u_max ≤ u_max,robot, each within ``limit_tolerance``.
+
+        Raises:
+            RobotMismatchError: listing every joint that differs.
+        """
+        joints = list(info.joint_info or [])
+        names = [
+            (j.joint_identifier.name if j.joint_identifier is not None else "") for j in joints
+        ]
+        if names != self.robot.joint_names:
+            raise RobotMismatchError(
+                f"the robot at {self.url} has joints {names}, but the model "
+                f"{self.robot.name!r} has {self.robot.joint_names}"
+            )
+        tol = self.limit_tolerance
+        lo, hi, vmax = self.robot.lower, self.robot.upper, self.robot.velocity_limit
+        problems = []
+        for i, j in enumerate(joints):
+            lim = j.joint_limits
+            if lim is None:
+                problems.append(f"{names[i]}: no joint_limits")
+                continue
+            if lo[i] < lim.lower - tol or hi[i] > lim.upper + tol:
+                problems.append(
+                    f"{names[i]}: model range [{lo[i]:.6g}, {hi[i]:.6g}] rad exceeds the "
+                    f"robot's [{lim.lower:.6g}, {lim.upper:.6g}]"
+                )
+            if vmax[i] > lim.velocity + tol:
+                problems.append(
+                    f"{names[i]}: model velocity limit {vmax[i]:.6g} rad/s exceeds the robot's "
+                    f"{lim.velocity:.6g}"
+                )
+        if problems:
+            raise RobotMismatchError(
+                f"the limits of the robot at {self.url} do not match the model "
+                f"{self.robot.name!r}: " + "; ".join(problems)
+            )
+
+    def _disconnect(self) -> None:
+        self._active = False
+        client, self._client = self._client, None
+        self._state_wire = self._command_wire = None
+        if client is not None:
+            try:
+                self._node.DisconnectService(client)
+            except Exception:
+                pass
+
+    def reconnect(self) -> None:
+        """Drop the current connection (if any) and connect again, with the same checks."""
+        self._disconnect()
+        self._connect()
+
+    def close(self) -> None:
+        """Halt (best effort), disconnect and shut the private node down."""
+        try:
+            if self._active:
+                self.halt()
+        except RemoteRobotError as exc:
+            warnings.warn(f"could not halt the robot at {self.url}: {exc}", stacklevel=2)
+        finally:
+            self._disconnect()
+            self._node.Shutdown()
+
+    def __enter__(self) -> RemoteRobot:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    # ---- the cycle ---------------------------------------------------------------------
+
+    def _lost(self, why: str, cause: BaseException | None = None) -> ServiceLostError:
+        self._active = False
+        err = ServiceLostError(f"lost the robot service at {self.url}: {why}")
+        err.__cause__ = cause
+        return err
+
+    def read_state(self) -> RemoteState:
+        """The latest ``robot_state``: ``(q, qdot, seqno, stamp)``.
+
+        The velocity the robot applied in that tick (its ``joint_velocity_command``) is kept
+        in :attr:`applied_command`.
+
+        Raises:
+            ServiceLostError: not connected, connection closed, or no new state for
+                ``stale_timeout``.
+            RobotFaultError: the robot left velocity mode or reports an error (while this
+                client commands it).
+        """
+        if self._state_wire is None:
+            raise self._lost("not connected (call reconnect())")
+        if self._closed_by_peer:
+            raise self._lost("the connection was closed")
+        try:
+            ok, s, _ = self._state_wire.TryGetInValue()
+        except self._RR.RobotRaconteurException as exc:
+            raise self._lost(str(exc), exc) from exc
+        now = time.perf_counter()
+        if ok and int(s.seqno) != self._last_seqno:
+            self._last_seqno = int(s.seqno)
+            self._last_change = now
+        elif now - self._last_change > self.stale_timeout:
+            raise self._lost(
+                f"no new robot_state for {1e3 * (now - self._last_change):.0f} ms "
+                f"(stale_timeout {1e3 * self.stale_timeout:.0f} ms)"
+            )
+        q = np.asarray(s.joint_position, dtype=float)
+        qdot = np.asarray(s.joint_velocity, dtype=float)
+        if q.shape != (self.n,) or not np.all(np.isfinite(q)):
+            raise RemoteRobotError(
+                f"the robot at {self.url} sent joint_position {q.tolist()}; "
+                f"{self.n} finite values expected"
+            )
+        if qdot.shape != (self.n,):
+            qdot = np.zeros(self.n)
+        if self._active and (
+            int(s.command_mode) != self._VEL or int(s.robot_state_flags) & self._flags["error"]
+        ):
+            self._active = False
+            raise RobotFaultError(
+                f"the robot at {self.url} left velocity-command mode "
+                f"(command_mode {int(s.command_mode)}): {self._errors_text()}"
+            )
+        self._state_seqno = int(s.seqno)
+        self.applied_command = np.asarray(s.joint_velocity_command, dtype=float)
+        stamp = float(s.ts[0]["microseconds"]) * 1e-6 if s.ts is not None else float("nan")
+        return RemoteState(q, qdot, int(s.seqno), stamp)
+
+    def _errors_text(self) -> str:
+        try:
+            errors = self._client.current_errors or []
+            text = "; ".join(str(e.message) for e in errors)
+        except Exception:
+            text = ""
+        return text or "no error reported"
+
+    def send_velocity(self, u: ArrayLike) -> None:
+        """Write u [rad/s], shape (n,), to the ``velocity_command`` wire.
+
+        The command carries the ``seqno`` of the last state read (``state_seqno``), so the
+        robot can ignore commands computed from old states.
+
+        Raises:
+            ConfigurationError: u of the wrong size or non-finite.
+            ServiceLostError: the service is gone.
+            RobotFaultError: this client is not in velocity mode (after a fault or halt).
+        """
+        u = as_vector(u, self.n, "u")
+        if not self._active or self._command_wire is None:
+            raise RobotFaultError(
+                f"the robot at {self.url} is not in velocity-command mode "
+                "(halted or faulted; call reconnect() or enter_velocity_mode())"
+            )
+        self._command_seqno += 1
+        try:
+            cmd = self._command  # reused: the wire packs it at once
+            cmd.seqno = self._command_seqno
+            cmd.state_seqno = self._state_seqno
+            cmd.command = u
+            self._command_wire.OutValue = cmd
+        except self._RR.RobotRaconteurException as exc:
+            raise self._lost(str(exc), exc) from exc
+
+    def halt(self) -> None:
+        """Halt the robot (its ``halt()``); the client leaves velocity mode.
+
+        Raises:
+            ServiceLostError: the service did not answer.
+        """
+        self._active = False
+        if self._client is None:
+            raise self._lost("not connected")
+        try:
+            self._client.halt()
+        except self._RR.RobotRaconteurException as exc:
+            raise self._lost(f"halt() failed: {exc}", exc) from exc
+
+    def enter_velocity_mode(self, reset_errors: bool = False) -> None:
+        """Re-enter ``velocity_command`` mode after a halt (optionally ``reset_errors()`` first).
+
+        Raises:
+            RobotFaultError: the robot refuses (disabled, active errors).
+            ServiceLostError: the service did not answer.
+        """
+        RR = self._RR
+        if self._client is None:
+            raise self._lost("not connected (call reconnect())")
+        try:
+            if reset_errors:
+                self._client.reset_errors()
+            self._client.command_mode = self._HALT
+            self._client.command_mode = self._VEL
+        except RR.InvalidOperationException as exc:
+            raise RobotFaultError(f"the robot at {self.url} refused velocity mode: {exc}") from exc
+        except RR.RobotRaconteurException as exc:
+            raise self._lost(str(exc), exc) from exc
+        self._wait_mode(self._VEL)
+        self._active = True
