@@ -108,6 +108,7 @@ class RemoteRobot:
         self._command_wire: Any = None
         self._active = False
         self._closed_by_peer = False
+        self._lost_reason: str | None = None
         self._state_seqno = 0
         self.applied_command = np.zeros(self.n)
         """The velocity the robot applied in the last state read, shape (n,) [rad/s]."""
@@ -140,6 +141,7 @@ class RemoteRobot:
             self._flags = c["RobotStateFlags"]
             self.check_robot_info(self._client.robot_info)
             self._closed_by_peer = False
+            self._lost_reason = None
             self._state_wire = self._client.robot_state.Connect()
             self._state_wire.WireConnectionClosedCallback = self._on_closed
             self._last_seqno = -1
@@ -254,9 +256,15 @@ class RemoteRobot:
             except Exception:
                 pass
 
-    def reconnect(self) -> None:
-        """Drop the current connection (if any) and connect again, with the same checks."""
+    def reconnect(self, url: str | None = None) -> None:
+        """Drop the current connection (if any) and connect again, with the same checks.
+
+        Args:
+            url: A new URL (default: the same), e.g. for a service restarted on another port.
+        """
         self._disconnect()
+        if url is not None:
+            self.url = url
         self._connect()
 
     def close(self) -> None:
@@ -285,6 +293,8 @@ class RemoteRobot:
 
     def _lost(self, why: str, cause: BaseException | None = None) -> ServiceLostError:
         self._active = False
+        if self._lost_reason is None:
+            self._lost_reason = why
         err = ServiceLostError(f"lost the robot service at {self.url}: {why}")
         err.__cause__ = cause
         return err
@@ -303,6 +313,8 @@ class RemoteRobot:
         """
         if self._state_wire is None:
             raise self._lost("not connected (call reconnect())")
+        if self._lost_reason is not None:
+            raise self._lost(f"{self._lost_reason} (call reconnect())")
         if self._closed_by_peer:
             raise self._lost("the connection was closed")
         try:
@@ -360,6 +372,8 @@ class RemoteRobot:
             RobotFaultError: this client is not in velocity mode (after a fault or halt).
         """
         u = as_vector(u, self.n, "u")
+        if self._lost_reason is not None:
+            raise self._lost(f"{self._lost_reason} (call reconnect())")
         if not self._active or self._command_wire is None:
             raise RobotFaultError(
                 f"the robot at {self.url} is not in velocity-command mode "

@@ -13,6 +13,7 @@ from ..exceptions import InvalidParameterError
 from ..robots.robot import Robot
 from .auth import read_password_file
 from .backend import ROBOT_TYPE, new_node, register_standard_types, require_robotraconteur
+from .errors import RobotConnectionError
 from .sim_service import SimulatedRobotService
 
 __all__ = ["DEFAULT_PORT", "SERVICE_NAME", "SimRobotServer"]
@@ -55,6 +56,7 @@ class SimRobotServer:
     Raises:
         InvalidParameterError: a non-loopback host without a password file, a host that is
             neither loopback nor all-interfaces, a bad port or a malformed password file.
+        RobotConnectionError: the port is taken.
     """
 
     def __init__(
@@ -91,7 +93,14 @@ class SimRobotServer:
         try:
             register_standard_types(self._node)
             self._tcp = RR.TcpTransport(self._node)
-            self._tcp.StartServer(port, loopback)
+            try:
+                self._tcp.StartServer(port, loopback)
+            except Exception as exc:  # Robot Raconteur raises a bare Exception here
+                raise RobotConnectionError(
+                    f"cannot listen on TCP port {port}: {exc} (another service on it, or a "
+                    "killed one whose connections linger in TIME_WAIT for about a minute: "
+                    "use another --port, or 0 for any free port)"
+                ) from exc
             self._node.RegisterTransport(self._tcp)
             self.service = SimulatedRobotService(
                 robot, self._node, q0=q0, dt=dt, command_timeout=command_timeout
