@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -176,6 +178,30 @@ def test_killed_service_stops_the_client_which_reconnects_only_on_request(robot)
         remote.close()
     finally:
         proc.close()
+
+
+def test_stalled_service_without_a_closed_connection_is_detected_by_its_seqno(robot):
+    # SIGSTOP: the socket stays open and silent, as in a network cut.
+    with SimServiceProcess("dia10_left") as proc:
+        remote = RemoteRobot(proc.url, robot, stale_timeout=0.1)
+        reference = _target(robot, remote.read_state().q)
+        after_stop = []
+
+        def on_cycle(cycle):
+            if cycle.k == 50:
+                os.kill(proc.pid, signal.SIGSTOP)
+            if cycle.k >= 50:
+                after_stop.append(cycle.k)
+
+        try:
+            with pytest.raises(ServiceLostError, match="no new robot_state"):
+                run_remote_loop(
+                    remote, KinematicController(robot), reference, 5.0, on_cycle=on_cycle
+                )
+            assert 0 < len(after_stop) < 150  # 0.1 s stale timeout ≈ 50 cycles at 500 Hz
+        finally:
+            os.kill(proc.pid, signal.SIGCONT)
+        remote.close()
 
 
 def test_unauthenticated_connection_to_an_authenticated_service_is_refused(robot, tmp_path):
