@@ -145,6 +145,28 @@ def test_command_outside_the_velocity_limits_is_refused_and_halts(robot, service
         remote.send_velocity(np.zeros(robot.nv))
 
 
+def test_ctrl_c_in_the_loop_halts_the_robot(robot, service):
+    with RemoteRobot(service.url, robot) as remote:
+        assert remote.command_mode == "velocity_command"
+        reference = _target(robot, remote.read_state().q)
+
+        def on_cycle(cycle):
+            if cycle.k == 20:
+                raise KeyboardInterrupt
+
+        with pytest.raises(KeyboardInterrupt):
+            run_remote_loop(remote, KinematicController(robot), reference, 5.0, on_cycle=on_cycle)
+        assert remote.command_mode == "halt"
+        with pytest.raises(RobotFaultError):
+            remote.send_velocity(np.zeros(robot.nv))
+        s0 = remote.read_state().seqno
+        s = remote.read_state()
+        while s.seqno < s0 + 2:  # two ticks surely after the halt
+            time.sleep(0.001)
+            s = remote.read_state()
+        assert np.all(s.qdot == 0.0)
+
+
 def test_killed_service_stops_the_client_which_reconnects_only_on_request(robot):
     proc = SimServiceProcess("dia10_left")
     try:

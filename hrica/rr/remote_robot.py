@@ -136,6 +136,7 @@ class RemoteRobot:
             raise RobotConnectionError(f"cannot connect to a robot at {self.url}: {exc}") from exc
         try:
             c = self._node.GetConstants(ROBOT_SERVICE, self._client)
+            self._modes = dict(c["RobotCommandMode"])
             self._HALT = c["RobotCommandMode"]["halt"]
             self._VEL = c["RobotCommandMode"]["velocity_command"]
             self._flags = c["RobotStateFlags"]
@@ -388,6 +389,21 @@ class RemoteRobot:
             self._command_wire.OutValue = cmd
         except self._RR.RobotRaconteurException as exc:
             raise self._lost(str(exc), exc) from exc
+
+    @property
+    def command_mode(self) -> str:
+        """The robot's current ``command_mode`` by name (``"halt"``, ``"velocity_command"``, ...).
+
+        Raises:
+            ServiceLostError: not connected, or the service did not answer.
+        """
+        if self._client is None:
+            raise self._lost("not connected (call reconnect())")
+        try:
+            mode = int(self._client.command_mode)
+        except self._RR.RobotRaconteurException as exc:
+            raise self._lost(str(exc), exc) from exc
+        return next((k for k, v in self._modes.items() if v == mode), str(mode))
 
     def halt(self) -> None:
         """Halt the robot (its ``halt()``); the client leaves velocity mode.
