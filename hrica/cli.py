@@ -1,4 +1,4 @@
-"""The ``hrica`` command line: experiments and benchmarks."""
+"""The ``hrica`` command line: experiments, demo, benchmarks, the simulated robot service."""
 
 from __future__ import annotations
 
@@ -6,52 +6,98 @@ import argparse
 import json
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from .exceptions import HricaError
 
-__all__ = ["main"]
+__all__ = ["build_parser", "main"]
 
 
-def _experiment(args: argparse.Namespace) -> int:
-    from .experiments import ExperimentConfig, run_experiment
+def _config(args: argparse.Namespace, number: int, **over: Any) -> Any:
+    from .experiments import ExperimentConfig
 
-    config = ExperimentConfig(
-        number=args.number,
+    kw: dict[str, Any] = dict(
+        number=number,
         robot=args.robot,
         duration_s=args.duration,
         human=not args.no_human,
-        avoidance=not args.no_avoidance and not args.no_human,
+        avoidance=not args.no_avoidance,
+        filter=args.filter,
+        distance=args.distance,
         seed=args.seed,
+        velocity_aware=args.velocity_aware,
     )
-    result = run_experiment(config, progress=not args.quiet)
-    doc = result.to_json_dict()
+    kw.update(over)
+    return ExperimentConfig(**kw)
+
+
+def _experiment(args: argparse.Namespace) -> int:
+    from .experiments import run_experiment
+
+    config = _config(args, args.number)
+    if args.robot_url:
+        from .experiments.remote import run_remote_experiment
+
+        result = run_remote_experiment(config, args.robot_url, progress=not args.quiet)
+    else:
+        observer = None
+        if args.meshcat or args.record:
+            from .robots import load_robot
+            from .viz import ExperimentView
+
+            observer = ExperimentView(
+                load_robot(config.robot), live=args.meshcat, record=args.record
+            )
+            if observer.url:
+                print(f"MeshCat live view: {observer.url}", file=sys.stderr, flush=True)
+        try:
+            result = run_experiment(config, progress=not args.quiet, observer=observer)
+        finally:
+            if observer is not None:
+                info = observer.close()
+                if info is not None:
+                    print(f"recording: {info.path} ({info.size / 1e6:.1f} MB)", file=sys.stderr)
     if args.json:
         result.write_json(args.json)
-    print(json.dumps(doc, indent=2))
+    if args.plot:
+        from .experiments.plots import write_plots
+
+        for p in write_plots(result, args.plot):
+            print(f"figure: {p}", file=sys.stderr)
+    print(json.dumps(result.to_json_dict(), indent=2))
     return 0
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from .experiments import ExperimentConfig, run_experiment
+    from .experiments import run_experiment
+    from .experiments.plots import write_plots
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     for number in (1, 2):
-        config = ExperimentConfig(number=number, duration_s=args.duration)
-        result = run_experiment(config, progress=not args.quiet)
-        path = result.write_json(out / f"experiment{number}.json")
-        m = result.metrics
-        rows.append(
-            f"experiment {number}: rms error {m['position_error_rms_m'] * 1e3:7.3f} mm, "
-            f"final {m['position_error_final_m'] * 1e3:7.4f} mm, "
-            f"min joint margin {m['joint_limit_margin_min_rad']:.3f} rad, "
-            f"non-finite commands {m['nonfinite_commands']}  -> {path}"
-        )
-    print("\n".join(rows))
+        for avoidance in (False, True):
+            config = _config(args, number, avoidance=avoidance)
+            result = run_experiment(config, progress=not args.quiet)
+            name = f"experiment{number}_{'with' if avoidance else 'without'}_avoidance"
+            path = result.write_json(out / f"{name}.json")
+            write_plots(result, out / name)
+            m = result.metrics
+            human = (
+                f"min human distance {m['min_human_distance_m'] * 100:6.1f} cm, "
+                f"time < 10 cm {m['time_below_0.1m_s']:5.2f} s, "
+                if config.human
+                else ""
+            )
+            rows.append(
+                f"experiment {number} {'with   ' if avoidance else 'without'} avoidance: "
+                f"{human}rms task error {m['position_error_rms_m'] * 1e3:6.2f} mm, "
+                f"final {m['position_error_final_m'] * 1e3:7.4f} mm, "
+                f"non-finite commands {m['nonfinite_commands']}  -> {path}"
+            )
+            print(rows[-1], flush=True)
     return 0
 
 
@@ -59,7 +105,7 @@ def _bench(args: argparse.Namespace) -> int:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from . import bench
 
-    runners = {
+    runners: dict[str, Callable[[], tuple[dict[str, Any], Callable[[dict[str, Any]], str]]]] = {
         "control": lambda: (
             bench.run_control_bench(repeats=args.repeats),
             bench.format_control_table,
@@ -68,17 +114,61 @@ def _bench(args: argparse.Namespace) -> int:
             bench.run_avoidance_bench(repeats=max(args.repeats // 10, 50)),
             bench.format_avoidance_table,
         ),
+        "perception": lambda: (
+            bench.run_perception_bench(),
+            bench.format_perception_table,
+        ),
+        "viewer": lambda: (
+            {"viewer": _viewer_overhead()},
+            lambda r: json.dumps(r["viewer"], indent=2),
+        ),
+        "rr": lambda: _rr_bench(),
     }
-    which = list(runners) if args.which == "all" else [args.which]
+    which = (
+        ["control", "perception", "avoidance", "viewer"] if args.which == "all" else [args.which]
+    )
     doc: dict[str, Any] = {}
     for name in which:
         res, fmt = runners[name]()
-        print(fmt(res))
+        print(fmt(res), flush=True)
         doc.update(res)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(doc, indent=2) + "\n")
     return 0
+
+
+def _viewer_overhead() -> dict[str, Any]:
+    from .viz import measure_viewer_overhead
+
+    return measure_viewer_overhead()
+
+
+def _rr_bench() -> tuple[dict[str, Any], Callable[[dict[str, Any]], str]]:
+    from .bench.rr import format_rr_table, run_rr_bench
+
+    return run_rr_bench(), format_rr_table
+
+
+def _serve_sim(args: argparse.Namespace) -> int:
+    from .rr.cli import serve_sim_main
+
+    return int(serve_sim_main(args))
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robot", default="dia10_left", help="robot name (default dia10_left)")
+    p.add_argument("--duration", type=float, default=None, help="simulated time [s]")
+    p.add_argument("--no-human", action="store_true", help="no operator in the scene")
+    p.add_argument("--no-avoidance", action="store_true", help="disable collision avoidance")
+    p.add_argument("--filter", default="exact", choices=("spheres", "capsules", "exact"),
+                   help="robot-body filter of the point cloud (default exact)")  # fmt: skip
+    p.add_argument("--distance", default="exact", choices=("exact", "spheres"),
+                   help="link distances: exact (Coal) or the paper's spheres")  # fmt: skip
+    p.add_argument("--velocity-aware", action="store_true",
+                   help="velocity-aware end-effector escape (Flacco et al. 2012)")  # fmt: skip
+    p.add_argument("--seed", type=int, default=0, help="seed of every random draw")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -91,26 +181,42 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("experiment", help="run one of the paper's experiments in simulation")
     e.add_argument("number", type=int, choices=(1, 2), help="1: regulation at p0; 2: rectangle")
-    e.add_argument("--robot", default="dia10_left", help="robot name (default dia10_left)")
-    e.add_argument("--duration", type=float, default=None, help="simulated time [s]")
-    e.add_argument("--no-human", action="store_true", help="no operator in the scene")
-    e.add_argument("--no-avoidance", action="store_true", help="disable collision avoidance")
-    e.add_argument("--seed", type=int, default=0, help="seed of every random draw")
+    _add_run_options(e)
     e.add_argument("--json", type=Path, default=None, help="write the result JSON here")
-    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    e.add_argument("--plot", type=Path, default=None, help="write the paper's figures here")
+    e.add_argument("--meshcat", action="store_true", help="open the live MeshCat view")
+    e.add_argument("--record", type=Path, default=None, help="save the run as an HTML animation")
+    e.add_argument(
+        "--robot-url",
+        default=None,
+        help="drive a Robot Raconteur robot, e.g. rr+tcp://127.0.0.1:58660/?service=robot",
+    )
     e.set_defaults(func=_experiment)
 
-    d = sub.add_parser("demo", help="run the paper's experiments on the default scene")
-    d.add_argument("--out", default="out/demo", help="folder for JSON results (default out/demo)")
-    d.add_argument("--duration", type=float, default=None, help="simulated time per run [s]")
-    d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d = sub.add_parser("demo", help="the paper's experiments with and without avoidance")
+    _add_run_options(d)
+    d.add_argument("--out", default="out/demo", help="folder for JSON and figures (out/demo)")
     d.set_defaults(func=_demo)
 
     b = sub.add_parser("bench", help="benchmarks (medians, p99, ratios)")
-    b.add_argument("which", nargs="?", default="all", choices=("control", "avoidance", "all"))
+    b.add_argument(
+        "which",
+        nargs="?",
+        default="all",
+        choices=("control", "perception", "avoidance", "viewer", "rr", "all"),
+    )
     b.add_argument("--json", type=Path, default=None, help="write the results JSON here")
     b.add_argument("--repeats", type=int, default=5000, help="timed calls per case")
     b.set_defaults(func=_bench)
+
+    s = sub.add_parser("serve-sim", help="serve a simulated robot over Robot Raconteur")
+    try:
+        from .rr.cli import add_serve_sim_arguments
+
+        add_serve_sim_arguments(s)
+    except HricaError:  # Robot Raconteur not installed: the command says how to get it
+        pass
+    s.set_defaults(func=_serve_sim)
     return p
 
 
@@ -122,3 +228,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except HricaError as exc:
         print(f"hrica: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("hrica: interrupted", file=sys.stderr)
+        return 130

@@ -160,9 +160,7 @@ def _validate(config: ExperimentConfig) -> None:
     if config.filter not in FILTERS:
         raise InvalidParameterError(f"filter must be one of {FILTERS}, got {config.filter!r}")
     if config.distance not in DISTANCES:
-        raise InvalidParameterError(
-            f"distance must be one of {DISTANCES}, got {config.distance!r}"
-        )
+        raise InvalidParameterError(f"distance must be one of {DISTANCES}, got {config.distance!r}")
     if not config.sensor_rate_hz > 0 or config.perception_latency_s < 0:
         raise InvalidParameterError("sensor_rate_hz must be > 0 and perception_latency_s ≥ 0")
 

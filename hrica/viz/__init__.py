@@ -3,6 +3,7 @@
 from .browser import BrowserNotFoundError, find_chromium, meshcat_scene_ready_js, screenshot
 from .cloud_layers import CLOUD_LAYERS, OUTSIDE_INFLUENCE, OUTSIDE_WORKSPACE, ROBOT, split_cloud
 from .colours import cluster_colours, distance_colour
+from .experiment_view import ExperimentView, link_repulsion_arrays
 from .live_view import LAYERS, LiveView
 from .overhead import measure_viewer_overhead
 from .recorder import Recorder, RecordingInfo
@@ -16,6 +17,7 @@ __all__ = [
     "OUTSIDE_WORKSPACE",
     "ROBOT",
     "BrowserNotFoundError",
+    "ExperimentView",
     "LiveView",
     "MeshcatServer",
     "Recorder",
@@ -28,6 +30,7 @@ __all__ = [
     "distance_colour",
     "find_chromium",
     "frustum_segments",
+    "link_repulsion_arrays",
     "measure_viewer_overhead",
     "meshcat_scene_ready_js",
     "screenshot",

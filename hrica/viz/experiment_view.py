@@ -1,0 +1,134 @@
+"""A viewer for closed-loop runs: feeds :class:`LiveView` and :class:`Recorder` from each cycle."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..robots.robot import Robot
+from .cloud_layers import OUTSIDE_INFLUENCE, OUTSIDE_WORKSPACE, ROBOT
+from .live_view import LiveView
+from .recorder import Recorder, RecordingInfo
+
+__all__ = ["ExperimentView", "link_repulsion_arrays"]
+
+# perception fates (hrica.perception.pipeline) → cloud labels of the viewer
+_FATE_TO_LABEL = {1: ROBOT, 2: OUTSIDE_WORKSPACE, 3: OUTSIDE_INFLUENCE, 4: OUTSIDE_INFLUENCE}
+
+
+def link_repulsion_arrays(step: Any) -> dict[str, Any] | None:
+    """The per-link arrow data of one controller step (closest obstacle of each link).
+
+    The arrow direction is the normal n (obstacle → link), the direction in which the link's
+    potential pushes it; the length grows with the repulsion |∂U/∂η| and saturates:
+    ``m = s / (s + s_ref)`` with s_ref the value at η = 0.1 m, so arrows stay readable from
+    η_lim down to contact.
+    """
+    field = getattr(step, "field", None)
+    if field is None:
+        return None
+    d = field.distances
+    n_l = d.distances.shape[0]
+    dist = np.full(n_l, np.inf)
+    pl = np.full((n_l, 3), np.nan)
+    po = np.full((n_l, 3), np.nan)
+    nrm = np.zeros((n_l, 3))
+    mag = np.zeros(n_l)
+    if d.distances.shape[1]:
+        masked = np.where(d.within, d.distances, np.inf)
+        k = masked.argmin(axis=1)
+        rows = np.arange(n_l)
+        hit = np.isfinite(masked[rows, k])
+        dist[hit] = masked[rows, k][hit]
+        pl[hit] = d.points_link[rows, k][hit]
+        po[hit] = d.points_obstacle[rows, k][hit]
+        nrm[hit] = d.normals[rows, k][hit]
+        s = np.abs(field.scales[rows, k])
+        eta_ref = 0.1
+        s_ref = 5.0 / eta_ref**2 * max(1 / eta_ref - 1 / d.eta_lim, 1e-9)
+        mag[hit] = (s / (s + s_ref))[hit]
+    nrm[~np.isfinite(dist)] = [0.0, 0.0, 1.0]
+    return {
+        "witness_link": pl,
+        "witness_obstacle": po,
+        "directions": nrm,
+        "magnitudes": mag,
+        "distances": dist,
+        "eta_lim": d.eta_lim,
+    }
+
+
+class ExperimentView:
+    """An observer for :func:`hrica.experiments.run_experiment`.
+
+    Draws the live view (throttled to ``rate_hz`` of wall time) and, with ``record``, adds a
+    frame to a recording every ``1/rate_hz`` of *simulated* time, so the saved page plays at
+    the speed of the run whatever the simulation's own speed.
+
+    Args:
+        robot: The robot of the run.
+        live: Open a live MeshCat view (its URL is :attr:`url`).
+        record: Path of the standalone HTML recording to write at :meth:`close`.
+        rate_hz: Frame rate of the view and of the recording [Hz].
+        host: Interface of the MeshCat server (loopback by default).
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        live: bool = True,
+        record: str | Path | None = None,
+        rate_hz: float = 30.0,
+        host: str = "127.0.0.1",
+    ) -> None:
+        self.robot = robot
+        self.view = LiveView(robot, host=host, rate_hz=rate_hz) if live else None
+        self.recorder = Recorder(robot, fps=rate_hz) if record is not None else None
+        self.record_path = Path(record) if record is not None else None
+        self._period = 1.0 / rate_hz
+        self._next_frame = 0.0
+        self._cloud: tuple[np.ndarray, np.ndarray] | None = None
+        self._reference_sent = False
+
+    @property
+    def url(self) -> str | None:
+        """URL of the live view (None without one)."""
+        return self.view.url if self.view is not None else None
+
+    def show_reference(self, path: np.ndarray | None, target: Any) -> None:
+        """Draw the reference path and target frame once."""
+        if self.view is not None and path is not None:
+            self.view.show_reference(path, target)
+
+    def __call__(self, info: Any) -> None:
+        if info.perception is not None:
+            res = info.perception
+            labels = np.where(res.fate == 0, res.cluster, 0)
+            for fate, code in _FATE_TO_LABEL.items():
+                labels = np.where(res.fate == fate, code, labels)
+            self._cloud = (res.points, labels)
+        step = info.step
+        rep = link_repulsion_arrays(step)
+        ee = None
+        if step.repulsion is not None:
+            ee = (step.repulsion.ee_position, step.repulsion.f_r)
+        layers = dict(
+            cloud=self._cloud, link_repulsion=rep, ee_repulsion=ee, humans=info.humans or None
+        )
+        if self.view is not None and self.view.due():
+            self.view.update(info.state.q, **layers)
+        if self.recorder is not None and info.t + 1e-12 >= self._next_frame:
+            self._next_frame += self._period
+            self.recorder.add_frame(info.state.q, **layers)
+
+    def close(self) -> RecordingInfo | None:
+        """Write the recording (if any) and close the live view; return the recording's info."""
+        out = None
+        if self.recorder is not None and self.record_path is not None:
+            out = self.recorder.save_html(self.record_path)
+        if self.view is not None:
+            self.view.close()
+        return out
