@@ -172,9 +172,10 @@ class _Sensing:
         from ..perception import DepthCamera
         from ..perception.joint_history import JointHistory
         from ..perception.pipeline import Perception
-        from ..scene import ApproachRetreat, KinectNoise, Scene, SyntheticKinect, WalkToward
+        from ..scene import KinectNoise, Scene, SyntheticKinect
+        from .tasks import experiment_human
 
-        motion = WalkToward() if config.number == 1 else ApproachRetreat()
+        motion = experiment_human(config.number)
         self.motion = motion
         self.leave_time = float(motion.duration)
         self.scene = Scene.paper(robot, [motion])

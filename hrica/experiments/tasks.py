@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pinocchio as pin
 
 from ..references import ConstantPose, WaypointPath
 from ..robots.robot import Robot
 
-__all__ = ["P0", "R0", "experiment_reference", "experiment_start"]
+__all__ = ["P0", "R0", "experiment_human", "experiment_reference", "experiment_start"]
 
 #: The paper's initial end-effector position p0 [m] (Experiment 1), base frame.
 P0 = np.array([0.816, 0.656, 1.337])
@@ -60,4 +62,19 @@ def experiment_reference(
             [[0.0, 0.0, 0.0], [0.0, -width, 0.0], [0.0, -width, -height], [0.0, 0.0, -height]]
         )
         return WaypointPath(corners, segment_time, R, loop=True)
+    raise ValueError(f"experiment must be 1 or 2, got {number}")
+
+
+def experiment_human(number: int) -> Any:
+    """The operator's scripted motion in Experiment ``number`` (see :mod:`hrica.scene.motions`).
+
+    1. Walks toward the robot, stands in front of the arm, walks away (:class:`WalkToward`).
+    2. Approaches and retreats repeatedly (:class:`ApproachRetreat`).
+    """
+    from ..scene import ApproachRetreat, WalkToward
+
+    if number == 1:
+        return WalkToward()
+    if number == 2:
+        return ApproachRetreat()
     raise ValueError(f"experiment must be 1 or 2, got {number}")
