@@ -5,6 +5,7 @@ notebook is executed with nbclient in a temporary working directory by a kernel 
 interpreter (``sys.executable``) with ``PYTHONPATH`` set to the directory of the ``hrica``
 this test imported, so the kernel sees the same package (the checkout, or the editable
 install in CI). The notebooks check their own claims with ``assert``: any cell error fails.
+Set ``HRICA_NOTEBOOK_OUTPUT_DIR`` to keep the executed notebooks with their outputs.
 """
 
 from __future__ import annotations
@@ -124,6 +125,10 @@ def test_notebook_runs_top_to_bottom(path: Path, tmp_path: Path) -> None:
     errors = [o for c in code for o in c.outputs if o.output_type == "error"]
     assert not errors
     print(f"{path.name}: {elapsed:.1f} s")
+    keep = os.environ.get("HRICA_NOTEBOOK_OUTPUT_DIR")
+    if keep:  # keep the executed notebook (with its outputs) for a look
+        Path(keep).mkdir(parents=True, exist_ok=True)
+        nbformat.write(nb, Path(keep) / path.name)
 
 
 # ------------------------------------------------------------------ hrica.viz.notebook helper
