@@ -1,6 +1,8 @@
 """Perception (paper §V): depth camera, point-cloud filtering, obstacles."""
 
+from .body_filter import FILTER_METHODS, BodyElements, BodyFilter
 from .camera import BackProjection, DepthCamera, Projection, look_at
+from .clustering import Clusters, euclidean_clusters
 from .depth_io import (
     KINECT_DEPTH_SCALE,
     TUM_DEPTH_SCALE,
@@ -9,17 +11,46 @@ from .depth_io import (
     load_depth,
     save_depth,
 )
+from .joint_history import JointHistory
+from .pipeline import (
+    KEPT,
+    NOISE,
+    OUTSIDE_INFLUENCE,
+    OUTSIDE_WORKSPACE,
+    ROBOT_REMOVED,
+    STAGES,
+    Perception,
+    PerceptionResult,
+)
 from .spheres import LinkSpheres, link_spheres
+from .tracking import CentroidTracker
+from .workspace import Workspace
 
 __all__ = [
+    "FILTER_METHODS",
+    "KEPT",
     "KINECT_DEPTH_SCALE",
+    "NOISE",
+    "OUTSIDE_INFLUENCE",
+    "OUTSIDE_WORKSPACE",
+    "ROBOT_REMOVED",
+    "STAGES",
     "TUM_DEPTH_SCALE",
     "BackProjection",
+    "BodyElements",
+    "BodyFilter",
+    "CentroidTracker",
+    "Clusters",
     "DepthCamera",
     "DepthFrame",
     "DepthSequence",
+    "JointHistory",
     "LinkSpheres",
+    "Perception",
+    "PerceptionResult",
     "Projection",
+    "Workspace",
+    "euclidean_clusters",
     "link_spheres",
     "load_depth",
     "look_at",

@@ -66,17 +66,24 @@ class BodyElements(NamedTuple):
     offsets: NDArray[np.float64]
 
 
+def _row_norms(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """‖x_i‖ of each row of an (N, 3) array (column-wise: faster than einsum here)."""
+    return np.sqrt(x[:, 0] * x[:, 0] + x[:, 1] * x[:, 1] + x[:, 2] * x[:, 2])
+
+
 def _segment_distance(
     p: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]
 ) -> NDArray[np.float64]:
+    """Distance from each point (N, 3) to the segment a–b, shape (N,)."""
     ba = b - a
     baba = float(ba @ ba)
     pa = p - a
     if baba < 1e-16:
-        return np.sqrt(np.einsum("ij,ij->i", pa, pa))
-    s = np.clip(pa @ ba / baba, 0.0, 1.0)
-    r = pa - s[:, None] * ba
-    return np.sqrt(np.einsum("ij,ij->i", r, r))
+        return _row_norms(pa)
+    s = pa @ (ba / baba)
+    np.clip(s, 0.0, 1.0, out=s)
+    pa -= s[:, None] * ba
+    return _row_norms(pa)
 
 
 class BodyFilter:
@@ -108,6 +115,7 @@ class BodyFilter:
         self.lam = int(lam)
         self.state = RobotState(robot)
         self._shapes = []
+        self._cache: tuple[NDArray[np.float64], BodyElements] | None = None
         if method == "exact":
             ok = (coal.Capsule, coal.Cylinder, coal.Sphere, coal.Box, coal.Ellipsoid)
             for go in robot.collision_model.geometryObjects:
@@ -121,7 +129,15 @@ class BodyFilter:
 
     # ----------------------------------------------------------------- elements
     def elements(self, q: NDArray[np.float64]) -> BodyElements:
-        """The elements at configuration θ = ``q``."""
+        """The elements at configuration θ = ``q`` (the last result is reused for the same q)."""
+        qv = np.asarray(q, dtype=np.float64)
+        if self._cache is not None and np.array_equal(self._cache[0], qv):
+            return self._cache[1]
+        el = self._elements(qv)
+        self._cache = (qv.copy(), el)
+        return el
+
+    def _elements(self, q: NDArray[np.float64]) -> BodyElements:
         self.state.update(q)
         caps = self.state.capsules()
         A, B, R, L = [], [], [], []
@@ -160,8 +176,8 @@ class BodyFilter:
         el = self.elements(q)
         if self.method == "spheres":
             # ‖p − c‖² = ‖p‖² − 2 p·c + ‖c‖² for all pairs at once, shape (N, m)
-            p2 = np.einsum("ij,ij->i", pts, pts)
-            c2 = np.einsum("ij,ij->i", el.a, el.a)
+            p2 = _row_norms(pts) ** 2
+            c2 = _row_norms(el.a) ** 2
             d2 = np.maximum(p2[:, None] - 2.0 * pts @ el.a.T + c2[None, :], 0.0)
             return np.min(np.sqrt(d2) - el.radius[None, :], axis=1)
         for a, b, r in zip(el.a, el.b, el.radius, strict=True):
@@ -171,6 +187,65 @@ class BodyFilter:
                 d = _cylinder_clearance(pts, a, b, r)
             np.minimum(out, d, out=out)
         return out
+
+    def classify(
+        self,
+        points: NDArray[np.float64],
+        q: NDArray[np.float64],
+        eta_lim: float,
+        groups: NDArray[np.int64] | None = None,
+    ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        """Robot points (c ≤ margin) and points in the range of influence (margin < c ≤ η_lim).
+
+        With ``groups`` (a group id per point, e.g. its image tile, so that a group is a
+        small patch of surface), whole groups are decided at once when possible: c is
+        1-Lipschitz, so with the group's centroid g and radius R = max ‖p − g‖ every point of
+        the group has c(p) ∈ [c(g) − R, c(g) + R]. Only groups whose interval straddles the
+        margin or η_lim are evaluated point by point. The result is the same as without
+        groups (up to round-off exactly at a threshold).
+
+        Returns:
+            ``(robot, near)``, two masks of shape (N,).
+        """
+        pts = np.asarray(points, dtype=np.float64)
+        n = len(pts)
+        if groups is None or n == 0 or not self.lipschitz:
+            c = self.clearance(pts, q)
+            robot = c <= self.margin
+            return robot, ~robot & (c <= eta_lim)
+        order = np.argsort(groups, kind="stable")
+        gs = groups[order]
+        starts = np.concatenate([[0], np.flatnonzero(gs[1:] != gs[:-1]) + 1])
+        counts = np.diff(np.append(starts, n))
+        ps = np.take(pts, order, axis=0)
+        centre = np.add.reduceat(ps, starts, axis=0) / counts[:, None]
+        own = np.repeat(np.arange(len(starts)), counts)
+        dev = ps - np.take(centre, own, axis=0)
+        dev *= dev
+        rad = np.sqrt(np.maximum.reduceat(dev.sum(axis=1), starts))
+        cg = self.clearance(centre, q)
+        lo, hi = cg - rad, cg + rad
+        g_robot = hi <= self.margin
+        g_near = (lo > self.margin) & (hi <= eta_lim)
+        g_exact = ~(g_robot | g_near | (lo > eta_lim))
+        robot_s = g_robot[own]
+        near_s = g_near[own]
+        ex = np.flatnonzero(g_exact[own])
+        if len(ex):
+            c = self.clearance(np.take(ps, ex, axis=0), q)
+            r_ex = c <= self.margin
+            robot_s[ex] = r_ex
+            near_s[ex] = ~r_ex & (c <= eta_lim)
+        robot = np.empty(n, dtype=bool)
+        near = np.empty(n, dtype=bool)
+        robot[order] = robot_s
+        near[order] = near_s
+        return robot, near
+
+    @property
+    def lipschitz(self) -> bool:
+        """True when the clearance is 1-Lipschitz (all methods but ellipsoids in ``exact``)."""
+        return not any(isinstance(s, coal.Ellipsoid) for s in self._shapes)
 
     def robot_mask(self, points: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.bool_]:
         """True for the points inside the padded elements (the robot's own points)."""

@@ -255,6 +255,11 @@ class DepthCamera:
         r.setflags(write=False)
         return r
 
+    @cached_property
+    def _rays_base_t(self) -> NDArray[np.float64]:
+        """``rays_base`` transposed to (3, H·W), contiguous per coordinate."""
+        return np.ascontiguousarray(self.rays_base.T)
+
     # ------------------------------------------------------------ eqs 23-24
     def depth_in_metres(
         self, depth: ArrayLike, depth_scale: float | None = None
@@ -309,18 +314,24 @@ class DepthCamera:
             DepthFrameError: wrong shape or dtype (see :meth:`depth_in_metres`).
         """
         z = self.depth_in_metres(depth, depth_scale).reshape(-1)
-        finite = np.isfinite(z)
-        with np.errstate(invalid="ignore"):
-            invalid = ~finite | (z < 0)
-            zero = z == 0
-            keep = (z >= self.near) & (z <= self.far)
-        n_invalid = int(np.count_nonzero(invalid))
-        n_zero = int(np.count_nonzero(zero))
-        n_out = int(z.size - n_invalid - n_zero - np.count_nonzero(keep))
+        keep = z >= self.near  # NaN compares False
+        keep &= z <= self.far
+        n_zero = int(np.count_nonzero(z == 0))
+        n_kept = int(np.count_nonzero(keep))
+        n_invalid = 0
+        if n_kept + n_zero < z.size:  # count the rest: invalid or out of range
+            with np.errstate(invalid="ignore"):
+                n_invalid = int(np.count_nonzero(~np.isfinite(z) | (z < 0)))
+        n_out = int(z.size - n_invalid - n_zero - n_kept)
         idx = np.flatnonzero(keep)
         zk = z[idx]
-        # p_r = R_rd (z_p · ray) + p_rd, with ray = ((x_p − x_d0)/f α_x, (y_p − y_d0)/f α_y, 1)
-        pts = self.rays_base[idx] * zk[:, None] + self.pose.translation
+        # p_r = R_rd (z_p · ray) + p_rd, with ray = ((x_p − x_d0)/f α_x, (y_p − y_d0)/f α_y, 1);
+        # one coordinate at a time (1-D gathers are several times faster than (N, 3) ones)
+        pts = np.empty((len(idx), 3))
+        rays_t = self._rays_base_t
+        for k in range(3):
+            np.multiply(np.take(rays_t[k], idx), zk, out=pts[:, k])
+            pts[:, k] += self.pose.translation[k]
         return BackProjection(pts, idx.astype(np.int64), n_invalid, n_zero, n_out)
 
     def project(self, points: ArrayLike) -> Projection:

@@ -123,6 +123,10 @@ class Perception:
         octree_resolution: Octree cell size [m].
         align_capture_time: Use θ at the frame's stamp (True) or the latest θ (False).
         depth_scale: Units per metre of integer frames (default 1000).
+        tile: Side [px] of the image tiles the filters decide at once when they can (see
+            :meth:`BodyFilter.classify`; same result, less work); default 4 px per 320
+            columns; 0 evaluates every point.
+        tracker: Velocity estimation from frame to frame.
     """
 
     robot: Robot
@@ -137,6 +141,7 @@ class Perception:
     octree_resolution: float = 0.02
     align_capture_time: bool = True
     depth_scale: float | None = None
+    tile: int | None = None
     tracker: CentroidTracker = field(default_factory=CentroidTracker)
 
     def __post_init__(self) -> None:
@@ -147,6 +152,11 @@ class Perception:
             raise InvalidParameterError(
                 f"eta_lim ({self.eta_lim}) must be ≥ the filter margin ({self.body.margin})"
             )
+        if self.tile is None:
+            self.tile = max(1, round(4 * self.camera.width / 320))
+        if int(self.tile) != self.tile or self.tile < 0:
+            raise InvalidParameterError(f"tile must be an integer ≥ 0, got {self.tile!r}")
+        self.tile = int(self.tile)
         if self.workspace is None:
             self.workspace = Workspace.of_robot(self.robot)
         # validate clustering parameters now rather than at the first frame
@@ -189,20 +199,25 @@ class Perception:
 
         assert self.workspace is not None
         inside = np.flatnonzero(self.workspace.contains(pts))
-        p_in = pts[inside]
+        p_in = np.take(pts, inside, axis=0)
         lap("workspace_crop")
 
-        c = self.body.clearance(p_in, q)
-        robot = c <= self.body.margin
+        groups = None
+        if self.tile > 0:
+            pix = bp.pixels[inside]
+            v, u = np.divmod(pix, self.camera.width)
+            groups = (v // self.tile) * (self.camera.width // self.tile + 1) + u // self.tile
+        robot, near = self.body.classify(p_in, q, self.eta_lim, groups)
         fate[inside[robot]] = ROBOT_REMOVED
         lap("self_filter")
 
-        near = ~robot & (c <= self.eta_lim)
         fate[inside[~robot & ~near]] = OUTSIDE_INFLUENCE
         idx = inside[near]
         lap("influence_crop")
 
-        cl = euclidean_clusters(pts[idx], self.cluster_cell, self.min_cluster_points)
+        cl = euclidean_clusters(
+            np.take(pts, idx, axis=0), self.cluster_cell, self.min_cluster_points
+        )
         cluster = np.full(len(pts), -1, dtype=np.int64)
         cluster[idx] = cl.labels
         fate[idx] = np.where(cl.labels >= 0, KEPT, NOISE)
@@ -210,12 +225,13 @@ class Perception:
         lap("clustering")
 
         obstacles = []
-        centroids = np.array([pts[m].mean(axis=0) for m in members]).reshape(-1, 3)
+        clouds = [np.take(pts, m, axis=0) for m in members]
+        centroids = np.array([c.mean(axis=0) for c in clouds]).reshape(-1, 3)
         velocities, ids = self.tracker.update(centroids, stamp)
-        for k, m in enumerate(members):
+        for k in range(len(members)):
             obstacles.append(
                 Obstacle.from_points(
-                    pts[m],
+                    clouds[k],
                     self.octree_resolution,
                     velocity=velocities[k],
                     label=f"cluster {ids[k]}",

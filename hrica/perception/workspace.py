@@ -80,7 +80,8 @@ class Workspace:
     def contains(self, points: ArrayLike) -> NDArray[np.bool_]:
         """True for points inside the ball and above the floor cut, shape (N,)."""
         p = np.asarray(points, dtype=np.float64)
-        d = p - self.centre
-        return (np.einsum("ij,ij->i", d, d) <= self.radius * self.radius) & (
-            p[:, 2] >= self.floor_z
-        )
+        c = self.centre
+        d2 = (p[:, 0] - c[0]) ** 2
+        d2 += (p[:, 1] - c[1]) ** 2
+        d2 += (p[:, 2] - c[2]) ** 2
+        return (d2 <= self.radius * self.radius) & (p[:, 2] >= self.floor_z)

@@ -213,7 +213,7 @@ class WalkToward(KeyframedWalk):
     def __init__(
         self,
         start: ArrayLike = (2.2, 2.0),
-        stop: ArrayLike = (1.25, 0.35),
+        stop: ArrayLike = (1.1, 0.35),
         speed: float = 0.8,
         dwell: float = 3.0,
         t0: float = 0.0,
@@ -262,15 +262,16 @@ class ApproachRetreat(KeyframedWalk):
 
 
 class ReachArm(HumanMotion):
-    """A person standing at ``position`` (facing the robot) reaching one arm toward it.
+    """A person standing at ``position`` facing ``target`` and reaching one arm toward it.
 
-    The shoulder flexion goes 0 → ``elevation`` and the elbow 1.2 → 0.1 rad with the
+    The shoulder flexion goes 0 → ``elevation`` and the elbow 0.3 → 0.1 rad with the
     smoothstep profile in the first ``0.3·period``, holds for ``0.2·period``, retracts in
     ``0.3·period`` and rests; repeated.
 
     Args:
         position: Floor position [m].
         arm: ``"right"`` or ``"left"``.
+        target: Floor point (x, y) the person faces [m]; default the robot's base origin.
         period: Duration of one reach [s].
         elevation: Shoulder flexion at full reach [rad] (π/2 is horizontal).
         t0: Start time [s].
@@ -284,8 +285,10 @@ class ReachArm(HumanMotion):
         elevation: float = 1.45,
         t0: float = 0.0,
         model: HumanModel | None = None,
+        target: ArrayLike = (0.0, 0.0),
     ) -> None:
         super().__init__(model)
+        self.target = np.asarray(target, float)
         if arm not in ("right", "left"):
             raise InvalidParameterError(f"arm must be 'right' or 'left', got {arm!r}")
         self.position = np.asarray(position, float)
@@ -311,12 +314,13 @@ class ReachArm(HumanMotion):
         q = self.model.configuration(
             **{
                 f"{self.arm}_shoulder_Z": r * self.elevation,
-                f"{self.arm}_elbow_Z": 1.2 - 1.1 * r,
+                f"{self.arm}_elbow_Z": 0.3 - 0.2 * r,
                 "left_knee_Z": 0.05,
                 "right_knee_Z": 0.05,
             }
         )
-        return HumanPose(standing_placement(x, y, _facing_robot(x, y)), q)
+        tx, ty = self.target
+        return HumanPose(standing_placement(x, y, _facing_robot(x - tx, y - ty)), q)
 
 
 class RandomApproach(KeyframedWalk):
