@@ -133,3 +133,28 @@ def test_pipeline_obstacles_carry_velocity_of_a_walking_person():
     v_true = w.centre_velocity(t)
     assert np.linalg.norm(v_true) > 0.5
     assert np.linalg.norm(person.velocity - v_true) < 0.25 * np.linalg.norm(v_true)
+
+
+def test_octree_from_occupied_cells_equals_the_octree_of_all_points():
+    """Same cells and same distances; only the occupancy probability of cells hit many times
+    differs (more hits, higher probability), which distance queries do not use."""
+    from hrica.perception.pipeline import octree_of
+
+    rng = np.random.default_rng(4)
+    pts = rng.normal([0.8, -0.3, 1.1], 0.3, (5000, 3))
+    cap = coal.Capsule(0.05, 0.3)
+    for res in (0.02, 0.05):
+        full, cells = coal.makeOctree(pts, res), octree_of(pts, res)
+        a, b = np.array(full.toBoxes()), np.array(cells.toBoxes())
+        a = a[np.lexsort(a[:, :3].T)]
+        b = b[np.lexsort(b[:, :3].T)]
+        np.testing.assert_allclose(a[:, [0, 1, 2, 3]], b[:, [0, 1, 2, 3]], atol=1e-12)
+        assert np.all(b[:, 4] > b[:, 5])  # every cell occupied (probability > threshold)
+        for _ in range(5):
+            M = pin.SE3(pin.SE3.Random().rotation, rng.uniform(-0.5, 2.0, 3))
+            d = []
+            for tree in (full, cells):
+                res_ = coal.DistanceResult()
+                coal.distance(tree, coal.Transform3s(), cap, M, coal.DistanceRequest(), res_)
+                d.append(res_.min_distance)
+            assert d[0] == pytest.approx(d[1], abs=1e-12)

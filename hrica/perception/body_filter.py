@@ -116,6 +116,8 @@ class BodyFilter:
         self.state = RobotState(robot)
         self._shapes = []
         self._cache: tuple[NDArray[np.float64], BodyElements] | None = None
+        self._el: BodyElements | None = None
+        self._links: list = []
         if method == "exact":
             ok = (coal.Capsule, coal.Cylinder, coal.Sphere, coal.Box, coal.Ellipsoid)
             for go in robot.collision_model.geometryObjects:
@@ -160,32 +162,82 @@ class BodyFilter:
         return BodyElements(self.method, a, b, r, link, off)
 
     # ---------------------------------------------------------------- clearance
+    def _prepare(self, q: NDArray[np.float64]) -> int:
+        """Set up the elements at q; return the number m of culling units.
+
+        The units are the elements themselves, except for ``"spheres"``, where they are the
+        links (each with its λ + 1 spheres).
+        """
+        if self.method == "exact":
+            self.state.update(q)
+            return len(self._shapes)
+        self._el = el = self.elements(q)
+        if self.method == "spheres":
+            self.state.update(q)
+            caps = self.state.capsules()
+            self._links = []
+            for i, c in enumerate(caps):
+                mine = el.link == i
+                self._links.append((c.a, c.b, c.radius, float(el.radius[mine][0]), el.a[mine]))
+            return len(self._links)
+        return len(el.radius)
+
+    def _element_clearance(
+        self, e: int, pts: NDArray[np.float64], thresholds: tuple[float, ...] = ()
+    ) -> NDArray[np.float64]:
+        """Clearance of points to unit ``e`` alone (after :meth:`_prepare`), shape (N,).
+
+        For the spheres of a link with ``thresholds`` t ≥ 0, the value v is only *faithful*:
+        (v ≤ t) ⟺ (c ≤ t) for each t, which is all the classification needs, and it is
+        cheaper: the spheres lie between the link's capsules of radius r and r_s, so with the
+        segment distance s, c ∈ [s − r_s, s − r] (for c > 0) and only points whose interval
+        contains a threshold are measured sphere by sphere.
+        """
+        if self.method == "exact":
+            M = self.state.geometry_placement(e)
+            local = (pts - M.translation) @ M.rotation
+            return _shape_clearance(self._shapes[e], local)
+        el = self._el
+        if self.method == "spheres":
+            a, b, r, rs, centres = self._links[e]
+            if not thresholds:
+                return _spheres_clearance(pts, centres, rs)
+            seg = _segment_distance(pts, a, b)
+            v = seg - rs
+            need = np.zeros(len(pts), dtype=bool)
+            for t in thresholds:
+                need |= (v <= t) & (seg - r > t)
+            idx = np.flatnonzero(need)
+            if len(idx):
+                v[idx] = _spheres_clearance(np.take(pts, idx, axis=0), centres, rs)
+            return v
+        if self.method == "capsules":
+            return _segment_distance(pts, el.a[e], el.b[e]) - el.radius[e]
+        return _cylinder_clearance(pts, el.a[e], el.b[e], el.radius[e])
+
+    def element_clearances(
+        self, points: NDArray[np.float64], q: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Clearance of each point to each element, shape (N, m) [m]."""
+        pts = np.asarray(points, dtype=np.float64)
+        m = self._prepare(q)
+        out = np.empty((len(pts), m))
+        for e in range(m):
+            out[:, e] = self._element_clearance(e, pts)
+        return out
+
     def clearance(self, points: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """c(p): distance from each point to the robot's elements, negative inside, (N,) [m]."""
+        """c(p) = min_e c_e(p): distance to the robot's elements, negative inside, (N,) [m]."""
         pts = np.asarray(points, dtype=np.float64)
         out = np.full(len(pts), np.inf)
         if len(pts) == 0:
             return out
-        if self.method == "exact":
-            self.state.update(q)
-            for k, shape in enumerate(self._shapes):
-                M = self.state.geometry_placement(k)
-                local = (pts - M.translation) @ M.rotation
-                np.minimum(out, _shape_clearance(shape, local), out=out)
-            return out
-        el = self.elements(q)
         if self.method == "spheres":
-            # ‖p − c‖² = ‖p‖² − 2 p·c + ‖c‖² for all pairs at once, shape (N, m)
-            p2 = _row_norms(pts) ** 2
-            c2 = _row_norms(el.a) ** 2
-            d2 = np.maximum(p2[:, None] - 2.0 * pts @ el.a.T + c2[None, :], 0.0)
-            return np.min(np.sqrt(d2) - el.radius[None, :], axis=1)
-        for a, b, r in zip(el.a, el.b, el.radius, strict=True):
-            if self.method == "capsules":
-                d = _segment_distance(pts, a, b) - r
-            else:
-                d = _cylinder_clearance(pts, a, b, r)
-            np.minimum(out, d, out=out)
+            el = self.elements(q)
+            return _spheres_clearance(pts, el.a, el.radius)
+        m = self._prepare(q)
+        for e in range(m):
+            np.minimum(out, self._element_clearance(e, pts), out=out)
         return out
 
     def classify(
@@ -198,20 +250,24 @@ class BodyFilter:
         """Robot points (c ≤ margin) and points in the range of influence (margin < c ≤ η_lim).
 
         With ``groups`` (a group id per point, e.g. its image tile, so that a group is a
-        small patch of surface), whole groups are decided at once when possible: c is
-        1-Lipschitz, so with the group's centroid g and radius R = max ‖p − g‖ every point of
-        the group has c(p) ∈ [c(g) − R, c(g) + R]. Only groups whose interval straddles the
-        margin or η_lim are evaluated point by point. The result is the same as without
-        groups (up to round-off exactly at a threshold).
+        small patch of surface) the work is culled per group. Each c_e is 1-Lipschitz, so with
+        the group's centroid g and radius R = max ‖p − g‖ every point of the group has
+        c_e(p) ∈ [c_e(g) − R, c_e(g) + R]. A group is decided at once when its interval for
+        c = min_e c_e lies on one side of the margin and of η_lim; otherwise its points are
+        evaluated only against the elements that can change the answer: those with
+        c_e(g) − R ≤ margin when c(g) + R ≤ η_lim already (only "robot or not" is open),
+        else those with c_e(g) − R ≤ η_lim. The result is the same as without groups (up
+        to round-off exactly at a threshold).
 
         Returns:
             ``(robot, near)``, two masks of shape (N,).
         """
         pts = np.asarray(points, dtype=np.float64)
         n = len(pts)
+        margin = self.margin
         if groups is None or n == 0 or not self.lipschitz:
             c = self.clearance(pts, q)
-            robot = c <= self.margin
+            robot = c <= margin
             return robot, ~robot & (c <= eta_lim)
         order = np.argsort(groups, kind="stable")
         gs = groups[order]
@@ -220,22 +276,39 @@ class BodyFilter:
         ps = np.take(pts, order, axis=0)
         centre = np.add.reduceat(ps, starts, axis=0) / counts[:, None]
         own = np.repeat(np.arange(len(starts)), counts)
-        dev = ps - np.take(centre, own, axis=0)
-        dev *= dev
-        rad = np.sqrt(np.maximum.reduceat(dev.sum(axis=1), starts))
-        cg = self.clearance(centre, q)
+        rad = np.sqrt(np.maximum.reduceat(_row_norms(ps - np.take(centre, own, axis=0)) ** 2,
+                                          starts))  # fmt: skip
+        ce = self.element_clearances(centre, q)  # (G, m), also prepares the elements
+        cg = _min_columns(ce)
         lo, hi = cg - rad, cg + rad
-        g_robot = hi <= self.margin
-        g_near = (lo > self.margin) & (hi <= eta_lim)
+        g_robot = hi <= margin
+        g_near = (lo > margin) & (hi <= eta_lim)
         g_exact = ~(g_robot | g_near | (lo > eta_lim))
         robot_s = g_robot[own]
         near_s = g_near[own]
-        ex = np.flatnonzero(g_exact[own])
-        if len(ex):
-            c = self.clearance(np.take(ps, ex, axis=0), q)
-            r_ex = c <= self.margin
-            robot_s[ex] = r_ex
-            near_s[ex] = ~r_ex & (c <= eta_lim)
+        ex_groups = np.flatnonzero(g_exact)
+        if len(ex_groups):
+            inside_eta = hi[ex_groups] <= eta_lim  # every point is within η_lim already
+            thr = np.where(inside_eta, margin, eta_lim)
+            relevant = (ce[ex_groups] - rad[ex_groups, None]) <= thr[:, None]
+            cmin = np.full(n, np.inf)
+            for e in range(ce.shape[1]):
+                gsel = ex_groups[relevant[:, e]]
+                if len(gsel) == 0:
+                    continue
+                lens = counts[gsel]
+                idx = np.repeat(starts[gsel] - np.cumsum(lens) + lens, lens) + np.arange(lens.sum())
+                c = self._element_clearance(e, np.take(ps, idx, axis=0), (margin, eta_lim))
+                cmin[idx] = np.minimum(cmin[idx], c)
+            lens = counts[ex_groups]
+            idx = np.repeat(starts[ex_groups] - np.cumsum(lens) + lens, lens) + np.arange(
+                lens.sum()
+            )
+            always_near = np.repeat(inside_eta, lens)
+            c = cmin[idx]
+            r_ex = c <= margin
+            robot_s[idx] = r_ex
+            near_s[idx] = ~r_ex & (always_near | (c <= eta_lim))
         robot = np.empty(n, dtype=bool)
         near = np.empty(n, dtype=bool)
         robot[order] = robot_s
@@ -252,15 +325,37 @@ class BodyFilter:
         return self.clearance(points, q) <= self.margin
 
 
+def _spheres_clearance(
+    pts: NDArray[np.float64], centres: NDArray[np.float64], radius: float | NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """min_j (‖p − c_j‖ − r_j) for all points at once, shape (N,)."""
+    # ‖p − c‖² = ‖p‖² − 2 p·c + ‖c‖², an (N, m) matrix in one product
+    p2 = _row_norms(pts) ** 2
+    c2 = _row_norms(centres) ** 2
+    d2 = p2[:, None] - 2.0 * pts @ centres.T + c2[None, :]
+    np.maximum(d2, 0.0, out=d2)
+    np.sqrt(d2, out=d2)
+    d2 -= radius
+    return _min_columns(d2)
+
+
+def _min_columns(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Row minimum of an (N, m) array with small m (faster than ``min(axis=1)`` here)."""
+    out = x[:, 0].copy()
+    for j in range(1, x.shape[1]):
+        np.minimum(out, x[:, j], out=out)
+    return out
+
+
 def _cylinder_clearance(p, a, b, r):
     """Distance to a solid flat-ended cylinder (segment a–b, radius r), negative inside."""
     ba = b - a
     L = float(np.linalg.norm(ba))
     if L < 1e-12:
-        return np.linalg.norm(p - a, axis=1) - r
+        return _row_norms(p - a) - r
     u = ba / L
     s = (p - a) @ u
-    radial = np.linalg.norm((p - a) - s[:, None] * u, axis=1) - r
+    radial = _row_norms((p - a) - s[:, None] * u) - r
     axial = np.abs(s - L / 2) - L / 2
     outside = np.sqrt(np.maximum(radial, 0) ** 2 + np.maximum(axial, 0) ** 2)
     return outside + np.minimum(np.maximum(radial, axial), 0.0)
@@ -278,9 +373,9 @@ def _shape_clearance(shape: coal.CollisionGeometry, local: NDArray[np.float64]):
         z = np.clip(local[:, 2], -h, h)
         d = local.copy()
         d[:, 2] -= z
-        return np.linalg.norm(d, axis=1) - shape.radius
+        return _row_norms(d) - shape.radius
     if isinstance(shape, coal.Sphere):
-        return np.linalg.norm(local, axis=1) - shape.radius
+        return _row_norms(local) - shape.radius
     if isinstance(shape, coal.Cylinder):
         h = shape.halfLength
         radial = np.hypot(local[:, 0], local[:, 1]) - shape.radius

@@ -63,9 +63,11 @@ def euclidean_clusters(points: ArrayLike, cell: float = 0.05, min_points: int = 
         return Clusters(np.zeros(0, np.int64), np.zeros(0, np.int64))
     if not np.all(np.isfinite(p)):
         raise InvalidParameterError("points contain NaN or inf")
-    ijk = np.floor((p - p.min(axis=0)) / cell).astype(np.int64) + 1
-    dims = ijk.max(axis=0) + 2
-    keys = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    # voxel indices per coordinate, ≥ 1 so that every neighbour index is ≥ 0; done column by
+    # column (axis-0 reductions and (N, 3) temporaries are slow in numpy)
+    cols = [((p[:, k] - p[:, k].min()) * (1.0 / cell)).astype(np.int64) + 1 for k in range(3)]
+    dims = [int(c.max()) + 2 for c in cols]
+    keys = (cols[0] * dims[1] + cols[1]) * dims[2] + cols[2]
     vox, inverse = np.unique(keys, return_inverse=True)
     nv = len(vox)
     src_list, dst_list = [], []

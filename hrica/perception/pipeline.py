@@ -21,7 +21,9 @@ import time
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
+import coal
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .._validation import as_vector, positive
@@ -44,6 +46,7 @@ __all__ = [
     "STAGES",
     "Perception",
     "PerceptionResult",
+    "octree_of",
 ]
 
 #: Point fate codes of :attr:`PerceptionResult.fate`.
@@ -51,6 +54,27 @@ KEPT, ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE, NOISE = 0, 1, 2, 3, 4
 
 #: Timed stages, in order.
 STAGES = ("back_project", "workspace_crop", "self_filter", "influence_crop", "clustering", "octree")
+
+
+def octree_of(points: NDArray[np.float64], resolution: float) -> coal.OcTree:
+    """``coal.makeOctree(points, resolution)``, built from one point per occupied cell.
+
+    Coal's octree cells are the grid cells [k·res, (k+1)·res) per axis, so the centres of the
+    occupied cells give the same octree as all the points (``toBoxes()`` identical) with
+    fewer insertions.
+    """
+    inv = 1.0 / resolution
+    cols = [np.floor(points[:, k] * inv).astype(np.int64) for k in range(3)]
+    lo = [int(c.min()) for c in cols]
+    span = [int(c.max()) - m + 1 for c, m in zip(cols, lo, strict=True)]
+    key = ((cols[0] - lo[0]) * span[1] + (cols[1] - lo[1])) * span[2] + (cols[2] - lo[2])
+    u = np.unique(key)
+    rest, k2 = np.divmod(u, span[2])
+    k0, k1 = np.divmod(rest, span[1])
+    centres = np.empty((len(u), 3))
+    for j, kj in enumerate((k0, k1, k2)):
+        centres[:, j] = (kj + lo[j] + 0.5) * resolution
+    return coal.makeOctree(centres, resolution)
 
 
 class PerceptionResult(NamedTuple):
@@ -226,16 +250,19 @@ class Perception:
 
         obstacles = []
         clouds = [np.take(pts, m, axis=0) for m in members]
-        centroids = np.array([c.mean(axis=0) for c in clouds]).reshape(-1, 3)
+        centroids = np.array([[c[:, j].mean() for j in range(3)] for c in clouds]).reshape(-1, 3)
         velocities, ids = self.tracker.update(centroids, stamp)
         for k in range(len(members)):
             obstacles.append(
-                Obstacle.from_points(
+                Obstacle(
+                    octree_of(clouds[k], self.octree_resolution),
+                    pin.SE3.Identity(),
+                    centroids[k].copy(),
+                    velocities[k].copy(),
                     clouds[k],
                     self.octree_resolution,
-                    velocity=velocities[k],
-                    label=f"cluster {ids[k]}",
-                    stamp=float(stamp),
+                    f"cluster {ids[k]}",
+                    float(stamp),
                 )
             )
         lap("octree")
