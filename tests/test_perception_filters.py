@@ -104,7 +104,18 @@ def test_capsule_clearance_equals_brute_force(robot):
 
 
 def test_tile_grouping_gives_the_same_classification(robot, frame):
+    from hrica.perception import compiled_kernels
+
     f, bp, _ = frame
+    before = compiled_kernels()
+    compiled_kernels(False)  # the numpy path is the one that uses the groups
+    try:
+        _check_tiles(robot, f, bp)
+    finally:
+        compiled_kernels(before)
+
+
+def _check_tiles(robot, f, bp):
     for method in ("spheres", "capsules", "exact", "cylinders"):
         bf = BodyFilter(robot, method)
         v, u = np.divmod(bp.pixels, 320)
@@ -124,13 +135,23 @@ def test_influence_crop_keeps_exactly_the_points_within_eta_lim(robot, frame):
     np.testing.assert_array_equal(robot_pts, c <= 0.03)
 
 
-def test_workspace_contains_the_robot_at_any_configuration(robot):
+@pytest.mark.parametrize("name", ["dia10_left", "panda"])
+def test_workspace_contains_the_robot_at_any_configuration(name):
+    robot = hrica.load_robot(name)
     ws = Workspace.of_robot(robot, padding=0.0, floor_z=-np.inf)
     rng = np.random.default_rng(5)
-    for q in rng.uniform(robot.lower, robot.upper, (200, robot.nq)):
+    worst = 0.0
+    for q in rng.uniform(robot.lower, robot.upper, (150, robot.nq)):
         for c in hrica.RobotState(robot, q).capsules():
             ends = np.array([c.a, c.b])
-            assert np.all(np.linalg.norm(ends - ws.centre, axis=1) + c.radius <= ws.radius)
+            far = float(np.max(np.linalg.norm(ends - ws.centre, axis=1))) + c.radius
+            assert far <= ws.radius + 1e-9
+            worst = max(worst, far)
+    assert worst > 0.8 * ws.radius  # the bound is not absurdly loose
+
+
+def test_workspace_crop_drops_far_points_and_the_floor(robot):
+    ws = Workspace.of_robot(robot, padding=0.0, floor_z=-np.inf)
     assert not ws.contains(np.array([[5.0, 0.0, 1.0]]))[0]
     floor = Workspace.of_robot(robot, floor_z=0.05)
     assert not floor.contains(np.array([[0.5, 0.0, 0.01]]))[0]

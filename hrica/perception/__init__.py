@@ -1,5 +1,6 @@
 """Perception (paper §V): depth camera, point-cloud filtering, obstacles."""
 
+from ._kernels import HAVE_NUMBA, compiled_kernels
 from .body_filter import FILTER_METHODS, BodyElements, BodyFilter
 from .camera import BackProjection, DepthCamera, Projection, look_at
 from .clustering import Clusters, euclidean_clusters
@@ -28,6 +29,7 @@ from .workspace import Workspace
 
 __all__ = [
     "FILTER_METHODS",
+    "HAVE_NUMBA",
     "KEPT",
     "KINECT_DEPTH_SCALE",
     "NOISE",
@@ -50,6 +52,7 @@ __all__ = [
     "PerceptionResult",
     "Projection",
     "Workspace",
+    "compiled_kernels",
     "euclidean_clusters",
     "link_spheres",
     "load_depth",

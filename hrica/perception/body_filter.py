@@ -37,6 +37,7 @@ from .._validation import positive
 from ..exceptions import InvalidParameterError
 from ..robots.robot import Robot
 from ..state import RobotState
+from . import _kernels
 from .spheres import link_spheres
 
 __all__ = ["FILTER_METHODS", "BodyElements", "BodyFilter"]
@@ -265,6 +266,10 @@ class BodyFilter:
         pts = np.asarray(points, dtype=np.float64)
         n = len(pts)
         margin = self.margin
+        if n and _kernels.compiled_kernels():
+            out = self._classify_compiled(pts, q, eta_lim)
+            if out is not None:
+                return out
         if groups is None or n == 0 or not self.lipschitz:
             c = self.clearance(pts, q)
             robot = c <= margin
@@ -314,6 +319,44 @@ class BodyFilter:
         robot[order] = robot_s
         near[order] = near_s
         return robot, near
+
+    def _classify_compiled(self, pts, q, eta_lim):
+        """The compiled per-point loop, when the elements are spheres or segments."""
+        pts = np.ascontiguousarray(pts)
+        if self.method == "spheres":
+            el = self.elements(q)
+            self.state.update(q)
+            caps = self.state.capsules()
+            order = np.argsort(el.link, kind="stable")
+            counts = np.bincount(el.link, minlength=len(caps))
+            first = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+            la = np.array([c.a for c in caps])
+            lb = np.array([c.b for c in caps])
+            lrs = np.array([el.radius[el.link == i].max() if counts[i] else 0.0
+                            for i in range(len(caps))])  # fmt: skip
+            return _kernels.classify_spheres(
+                pts, np.ascontiguousarray(el.a[order]), el.radius[order], la, lb, lrs, first,
+                self.margin, eta_lim,
+            )  # fmt: skip
+        if self.method == "capsules":
+            el = self.elements(q)
+            return _kernels.classify_segments(pts, el.a, el.b, el.radius, self.margin, eta_lim)
+        if self.method == "exact" and all(
+            isinstance(s, (coal.Capsule, coal.Sphere)) for s in self._shapes
+        ):
+            self.state.update(q)
+            a, b, r = [], [], []
+            for k, shape in enumerate(self._shapes):
+                M = self.state.geometry_placement(k)
+                h = shape.halfLength if isinstance(shape, coal.Capsule) else 0.0
+                axis = M.rotation[:, 2]
+                a.append(M.translation - h * axis)
+                b.append(M.translation + h * axis)
+                r.append(shape.radius)
+            return _kernels.classify_segments(
+                pts, np.array(a), np.array(b), np.array(r), self.margin, eta_lim
+            )
+        return None
 
     @property
     def lipschitz(self) -> bool:

@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validation import as_vector, positive
 from ..exceptions import DepthFrameError, InvalidParameterError
+from . import _kernels
 
 __all__ = [
     "KINECT_V1_DEPTH_INTRINSICS_640",
@@ -293,10 +294,9 @@ class DepthCamera:
             scale = positive(scale, "depth_scale")
         except InvalidParameterError as exc:
             raise DepthFrameError(str(exc)) from exc
-        out = d.astype(np.float64)
-        if scale != 1.0:
-            out /= scale
-        return out
+        if scale == 1.0:
+            return np.ascontiguousarray(d, dtype=np.float64)  # no copy for float64 metres
+        return d.astype(np.float64) / scale
 
     def back_project(self, depth: ArrayLike, depth_scale: float | None = None) -> BackProjection:
         """Back-project a depth frame to base-frame points (eqs 23–24), vectorised.
@@ -314,6 +314,12 @@ class DepthCamera:
             DepthFrameError: wrong shape or dtype (see :meth:`depth_in_metres`).
         """
         z = self.depth_in_metres(depth, depth_scale).reshape(-1)
+        if _kernels.compiled_kernels():
+            pts, idx, n_invalid, n_zero = _kernels.back_project_kernel(
+                z, self._rays_base_t, self.pose.translation, self.near, self.far
+            )
+            n_out = int(z.size - n_invalid - n_zero - len(idx))
+            return BackProjection(pts, idx, int(n_invalid), int(n_zero), n_out)
         keep = z >= self.near  # NaN compares False
         keep &= z <= self.far
         n_zero = int(np.count_nonzero(z == 0))

@@ -1,9 +1,9 @@
 """The workspace crop: points the robot cannot reach are dropped first (paper §V-B).
 
 The workspace is a ball around the robot's first joint that contains every collision
-capsule at every configuration, above a floor cut. It is found from the model by sampling
-configurations (seeded, so it is deterministic) and padded: a point outside it cannot touch
-the robot, so dropping it never removes a real obstacle of the arm. Points below
+capsule at every configuration, above a floor cut. Its radius is a bound from the kinematic
+chain (triangle inequality), padded: a point outside it cannot touch the robot, so dropping
+it never removes a real obstacle of the arm. Points below
 ``floor_z`` are the (known) floor and are dropped too.
 """
 
@@ -44,38 +44,41 @@ class Workspace:
         object.__setattr__(self, "floor_z", float(self.floor_z))
 
     @classmethod
-    def of_robot(
-        cls,
-        robot: Robot,
-        padding: float = 0.05,
-        floor_z: float = 0.05,
-        samples: int = 2000,
-        seed: int = 0,
-    ) -> Workspace:
-        """The ball around the first joint's origin at q_home enclosing every capsule.
+    def of_robot(cls, robot: Robot, padding: float = 0.05, floor_z: float = 0.05) -> Workspace:
+        """The ball around the first joint's origin that encloses every collision capsule.
 
-        ``samples`` seeded uniform configurations inside the joint limits (and q_home) are
-        evaluated; the radius is the largest ‖capsule end − centre‖ + capsule radius, times
-        1.02, plus ``padding`` [m].
+        For revolute joints the radius is a bound by the triangle inequality along the
+        kinematic chain: a point fixed to joint j's body is at most
+        ρ_j + ‖offset in the joint frame‖ from the centre, with ρ_j = ρ_parent + ‖t_j‖ (t_j the
+        joint's placement in its parent), ρ = 0 at the first joint and ‖origin − centre‖ for
+        other joints on the universe. Plus each capsule's radius and ``padding`` [m].
+
+        Raises:
+            InvalidParameterError: a joint that is not revolute (the bound needs them).
         """
         padding = positive(padding, "padding", allow_zero=True)
+        model = robot.model
         st = RobotState(robot)
-        centre = st.data.oMi[1].translation.copy() if robot.model.njoints > 1 else np.zeros(3)
-        rng = np.random.default_rng(seed)
-        lo, hi = robot.lower, robot.upper
-        lo = np.where(np.isfinite(lo), lo, -np.pi)
-        hi = np.where(np.isfinite(hi), hi, np.pi)
-        qs = [robot.q_home, *rng.uniform(lo, hi, (int(samples), robot.nq))]
-        reach = 0.0
-        for q in qs:
-            st.update(q)
-            for c in st.capsules():
-                reach = max(
-                    reach,
-                    float(np.linalg.norm(c.a - centre)) + c.radius,
-                    float(np.linalg.norm(c.b - centre)) + c.radius,
+        centre = st.data.oMi[1].translation.copy() if model.njoints > 1 else np.zeros(3)
+        rho = np.zeros(model.njoints)
+        for j in range(1, model.njoints):
+            short = model.joints[j].shortname()
+            if not short.startswith(("JointModelR", "JointModelRevolute")):
+                raise InvalidParameterError(
+                    f"Workspace.of_robot needs revolute joints; {model.names[j]!r} is {short}"
                 )
-        return cls(centre, 1.02 * reach + padding, floor_z)
+            parent = model.parents[j]
+            if parent == 0:
+                rho[j] = float(np.linalg.norm(st.data.oMi[j].translation - centre))
+            else:
+                rho[j] = rho[parent] + float(np.linalg.norm(model.jointPlacements[j].translation))
+        reach = 0.0
+        for c in st.capsules():
+            M = st.data.oMi[c.joint]
+            for end in (c.a, c.b):
+                local = M.rotation.T @ (end - M.translation)
+                reach = max(reach, rho[c.joint] + float(np.linalg.norm(local)) + c.radius)
+        return cls(centre, reach + padding, floor_z)
 
     def contains(self, points: ArrayLike) -> NDArray[np.bool_]:
         """True for points inside the ball and above the floor cut, shape (N,)."""

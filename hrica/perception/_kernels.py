@@ -1,0 +1,147 @@
+"""Optional compiled kernels (Numba) for the per-point loops of the perception pipeline.
+
+Numba is optional: ``pip install numba`` (extra ``hrica[fast]``). Without it every caller
+uses its numpy path, which computes the same thing; the tests check that both agree. The
+kernels are compiled on first use and cached on disk.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:  # the import probe: numba is optional
+    import numba
+except ImportError:  # pragma: no cover - exercised where numba is absent
+    numba = None
+
+__all__ = [
+    "HAVE_NUMBA",
+    "back_project_kernel",
+    "classify_segments",
+    "classify_spheres",
+    "compiled_kernels",
+]
+
+#: True when the compiled kernels are available.
+HAVE_NUMBA = numba is not None
+_enabled = HAVE_NUMBA
+
+
+def compiled_kernels(enabled: bool | None = None) -> bool:
+    """Whether the pipeline uses the compiled kernels; ``enabled`` switches them on or off.
+
+    Switching on without Numba installed keeps them off (the numpy paths compute the same).
+    Returns the state after the call.
+    """
+    global _enabled
+    if enabled is not None:
+        _enabled = bool(enabled) and HAVE_NUMBA
+    return _enabled
+
+
+if HAVE_NUMBA:
+
+    @numba.njit(cache=True, fastmath=False)
+    def _seg_dist(px, py, pz, ax, ay, az, bx, by, bz):  # pragma: no cover - compiled
+        ux, uy, uz = bx - ax, by - ay, bz - az
+        wx, wy, wz = px - ax, py - ay, pz - az
+        uu = ux * ux + uy * uy + uz * uz
+        s = 0.0
+        if uu > 1e-16:
+            s = (wx * ux + wy * uy + wz * uz) / uu
+            if s < 0.0:
+                s = 0.0
+            elif s > 1.0:
+                s = 1.0
+        dx, dy, dz = wx - s * ux, wy - s * uy, wz - s * uz
+        return np.sqrt(dx * dx + dy * dy + dz * dz)
+
+    @numba.njit(cache=True)
+    def classify_segments(pts, a, b, r, margin, eta):  # pragma: no cover - compiled
+        """Robot (c ≤ margin) and near (margin < c ≤ η) masks, c = min_e (‖p − seg_e‖ − r_e)."""
+        n = pts.shape[0]
+        m = a.shape[0]
+        robot = np.zeros(n, dtype=np.bool_)
+        near = np.zeros(n, dtype=np.bool_)
+        for i in range(n):
+            px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
+            c = np.inf
+            for e in range(m):
+                d = _seg_dist(px, py, pz, a[e, 0], a[e, 1], a[e, 2], b[e, 0], b[e, 1], b[e, 2])
+                d -= r[e]
+                if d < c:
+                    c = d
+                    if c <= margin:
+                        break
+            if c <= margin:
+                robot[i] = True
+            elif c <= eta:
+                near[i] = True
+        return robot, near
+
+    @numba.njit(cache=True)
+    def classify_spheres(
+        pts, centres, radius, link_a, link_b, link_rs, first, margin, eta
+    ):  # pragma: no cover - compiled
+        """Robot and near masks for c = min_j (‖p − c_j‖ − r_j).
+
+        The spheres of link l are ``first[l]:first[l + 1]``; they lie inside the capsule of
+        radius r_s around the link's segment, so a link whose ‖p − seg‖ − r_s is not below
+        the best c so far (or above η) cannot lower it and is skipped.
+        """
+        n = pts.shape[0]
+        robot = np.zeros(n, dtype=np.bool_)
+        near = np.zeros(n, dtype=np.bool_)
+        for i in range(n):
+            px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
+            c = np.inf
+            for lk in range(link_a.shape[0]):
+                lower = _seg_dist(
+                    px, py, pz, link_a[lk, 0], link_a[lk, 1], link_a[lk, 2],
+                    link_b[lk, 0], link_b[lk, 1], link_b[lk, 2],
+                ) - link_rs[lk]  # fmt: skip
+                if lower >= c or lower > eta:
+                    continue
+                for e in range(first[lk], first[lk + 1]):
+                    dx = px - centres[e, 0]
+                    dy = py - centres[e, 1]
+                    dz = pz - centres[e, 2]
+                    d = np.sqrt(dx * dx + dy * dy + dz * dz) - radius[e]
+                    if d < c:
+                        c = d
+                if c <= margin:
+                    break
+            if c <= margin:
+                robot[i] = True
+            elif c <= eta:
+                near[i] = True
+        return robot, near
+
+    @numba.njit(cache=True)
+    def back_project_kernel(z, rays_t, t, near, far):  # pragma: no cover - compiled
+        """Points of the pixels with near ≤ z ≤ far, their indices and the drop counts."""
+        n = z.shape[0]
+        idx = np.empty(n, dtype=np.int64)
+        k = 0
+        n_zero = 0
+        n_invalid = 0
+        for i in range(n):
+            zi = z[i]
+            if zi >= near and zi <= far:
+                idx[k] = i
+                k += 1
+            elif zi == 0.0:
+                n_zero += 1
+            elif not np.isfinite(zi) or zi < 0.0:
+                n_invalid += 1
+        pts = np.empty((k, 3))
+        for j in range(k):
+            i = idx[j]
+            zi = z[i]
+            pts[j, 0] = rays_t[0, i] * zi + t[0]
+            pts[j, 1] = rays_t[1, i] * zi + t[1]
+            pts[j, 2] = rays_t[2, i] * zi + t[2]
+        return pts, idx[:k].copy(), n_invalid, n_zero
+
+else:  # pragma: no cover
+    classify_segments = classify_spheres = back_project_kernel = None
