@@ -78,3 +78,30 @@ def test_pipeline_gives_the_same_fates_with_and_without_kernels(data):
 
 def test_switching_kernels_off_sticks(numpy_only):
     assert compiled_kernels() is False
+
+
+def test_compiled_clustering_gives_the_same_partition():
+    from hrica.perception import euclidean_clusters
+
+    rng = np.random.default_rng(3)
+    centres = rng.uniform(0, 2.0, (8, 3))
+    pts = np.concatenate([c + rng.normal(0, 0.06, (300, 3)) for c in centres])
+    for cell in (0.03, 0.05, 0.1):
+        a = _with(True, lambda c=cell: euclidean_clusters(pts, c, min_points=5))
+        b = _with(False, lambda c=cell: euclidean_clusters(pts, c, min_points=5))
+        np.testing.assert_array_equal(a.sizes, b.sizes)
+        # the same partition: a one-to-one map between the labels
+        pairs = set(zip(a.labels.tolist(), b.labels.tolist(), strict=True))
+        assert len(pairs) == len(set(a.labels.tolist())) == len(set(b.labels.tolist()))
+
+
+def test_compiled_workspace_crop_equals_numpy(data):
+    from hrica.perception import Workspace
+
+    robot, cam, f = data
+    pts = cam.back_project(f.depth).points
+    ws = Workspace.of_robot(robot)
+    a = _with(True, lambda: ws.indices(pts))
+    b = _with(False, lambda: ws.indices(pts))
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(b, np.flatnonzero(ws.contains(pts)))

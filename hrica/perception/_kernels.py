@@ -17,9 +17,11 @@ except ImportError:  # pragma: no cover - exercised where numba is absent
 __all__ = [
     "HAVE_NUMBA",
     "back_project_kernel",
+    "ball_indices",
     "classify_segments",
     "classify_spheres",
     "compiled_kernels",
+    "voxel_components",
 ]
 
 #: True when the compiled kernels are available.
@@ -143,5 +145,78 @@ if HAVE_NUMBA:
             pts[j, 2] = rays_t[2, i] * zi + t[2]
         return pts, idx[:k].copy(), n_invalid, n_zero
 
+    @numba.njit(cache=True)
+    def ball_indices(pts, c, r2, floor_z):  # pragma: no cover - compiled
+        """Indices of the points with ‖p − c‖² ≤ r² and z ≥ floor_z."""
+        n = pts.shape[0]
+        out = np.empty(n, dtype=np.int64)
+        k = 0
+        for i in range(n):
+            dx = pts[i, 0] - c[0]
+            dy = pts[i, 1] - c[1]
+            dz = pts[i, 2] - c[2]
+            if dx * dx + dy * dy + dz * dz <= r2 and pts[i, 2] >= floor_z:
+                out[k] = i
+                k += 1
+        return out[:k].copy()
+
+    @numba.njit(cache=True)
+    def _find(parent, x):  # pragma: no cover - compiled
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    @numba.njit(cache=True)
+    def voxel_components(ijk, dims):  # pragma: no cover - compiled
+        """Connected components of occupied voxels (26-neighbourhood) on a dense grid.
+
+        ``ijk`` (N, 3) voxel indices ≥ 1 with a free layer around (``dims`` includes it).
+        Returns the component of each point, numbered 0.. in order of first appearance.
+        """
+        n = ijk.shape[0]
+        d1, d2 = dims[1], dims[2]
+        grid = np.full(dims[0] * d1 * d2, -1, dtype=np.int64)
+        vox = np.empty(n, dtype=np.int64)  # voxel of each point
+        keys = np.empty(n, dtype=np.int64)  # key of each voxel
+        nv = 0
+        for i in range(n):
+            key = (ijk[i, 0] * d1 + ijk[i, 1]) * d2 + ijk[i, 2]
+            v = grid[key]
+            if v < 0:
+                v = nv
+                grid[key] = v
+                keys[nv] = key
+                nv += 1
+            vox[i] = v
+        parent = np.arange(nv)
+        for v in range(nv):
+            key = keys[v]
+            for di in range(-1, 2):
+                for dj in range(-1, 2):
+                    for dk in range(-1, 2):
+                        off = (di * d1 + dj) * d2 + dk
+                        if off <= 0:
+                            continue
+                        w = grid[key + off]
+                        if w >= 0:
+                            ra, rb = _find(parent, v), _find(parent, w)
+                            if ra != rb:
+                                if ra < rb:
+                                    parent[rb] = ra
+                                else:
+                                    parent[ra] = rb
+        comp_of_root = np.full(nv, -1, dtype=np.int64)
+        nc = 0
+        out = np.empty(n, dtype=np.int64)
+        for i in range(n):
+            r = _find(parent, vox[i])
+            if comp_of_root[r] < 0:
+                comp_of_root[r] = nc
+                nc += 1
+            out[i] = comp_of_root[r]
+        return out, nc
+
 else:  # pragma: no cover
-    classify_segments = classify_spheres = back_project_kernel = None
+    classify_segments = classify_spheres = back_project_kernel = voxel_components = None
+    ball_indices = None

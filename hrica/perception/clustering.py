@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validation import positive
 from ..exceptions import InvalidParameterError
+from . import _kernels
 
 __all__ = ["Clusters", "euclidean_clusters"]
 
@@ -24,6 +25,10 @@ __all__ = ["Clusters", "euclidean_clusters"]
 _OFFSETS = np.array(
     [(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) > (0, 0, 0)]
 )
+
+
+#: Largest dense voxel grid [cells] the compiled path allocates (else the numpy path).
+_DENSE_GRID_CELLS = 8_000_000
 
 
 class Clusters(NamedTuple):
@@ -67,6 +72,12 @@ def euclidean_clusters(points: ArrayLike, cell: float = 0.05, min_points: int = 
     # column (axis-0 reductions and (N, 3) temporaries are slow in numpy)
     cols = [((p[:, k] - p[:, k].min()) * (1.0 / cell)).astype(np.int64) + 1 for k in range(3)]
     dims = [int(c.max()) + 2 for c in cols]
+    if _kernels.compiled_kernels() and dims[0] * dims[1] * dims[2] <= _DENSE_GRID_CELLS:
+        ijk = np.empty((len(p), 3), dtype=np.int64)
+        for k in range(3):
+            ijk[:, k] = cols[k]
+        point_comp, nc = _kernels.voxel_components(ijk, np.array(dims, dtype=np.int64))
+        return _number_by_size(point_comp, int(nc), min_points)
     keys = (cols[0] * dims[1] + cols[1]) * dims[2] + cols[2]
     vox, inverse = np.unique(keys, return_inverse=True)
     nv = len(vox)
@@ -92,10 +103,14 @@ def euclidean_clusters(points: ArrayLike, cell: float = 0.05, min_points: int = 
             break
         label = new
     roots, comp = np.unique(label, return_inverse=True)
-    point_comp = comp[inverse.reshape(-1)]
-    sizes = np.bincount(point_comp, minlength=len(roots))
+    return _number_by_size(comp[inverse.reshape(-1)], len(roots), min_points)
+
+
+def _number_by_size(point_comp: NDArray[np.int64], n_comp: int, min_points: int) -> Clusters:
+    """Renumber components by decreasing size (ties: lower id first); small ones → −1."""
+    sizes = np.bincount(point_comp, minlength=n_comp)
     order = np.argsort(-sizes, kind="stable")
     keep = sizes[order] >= int(min_points)
-    remap = np.full(len(roots), -1, dtype=np.int64)
+    remap = np.full(n_comp, -1, dtype=np.int64)
     remap[order[keep]] = np.arange(int(keep.sum()))
     return Clusters(remap[point_comp], sizes[order[keep]].astype(np.int64))

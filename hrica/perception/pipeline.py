@@ -222,7 +222,7 @@ class Perception:
         lap("back_project")
 
         assert self.workspace is not None
-        inside = np.flatnonzero(self.workspace.contains(pts))
+        inside = self.workspace.indices(pts)
         p_in = np.take(pts, inside, axis=0)
         lap("workspace_crop")
 

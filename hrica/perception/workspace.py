@@ -18,6 +18,7 @@ from .._validation import as_vector, positive
 from ..exceptions import InvalidParameterError
 from ..robots.robot import Robot
 from ..state import RobotState
+from . import _kernels
 
 __all__ = ["Workspace"]
 
@@ -79,6 +80,13 @@ class Workspace:
                 local = M.rotation.T @ (end - M.translation)
                 reach = max(reach, rho[c.joint] + float(np.linalg.norm(local)) + c.radius)
         return cls(centre, reach + padding, floor_z)
+
+    def indices(self, points: NDArray[np.float64]) -> NDArray[np.int64]:
+        """Indices of the points inside (the same as ``flatnonzero(contains(points))``)."""
+        if _kernels.compiled_kernels() and len(points):
+            pts = np.ascontiguousarray(points, dtype=np.float64)
+            return _kernels.ball_indices(pts, self.centre, self.radius**2, self.floor_z)
+        return np.flatnonzero(self.contains(points))
 
     def contains(self, points: ArrayLike) -> NDArray[np.bool_]:
         """True for points inside the ball and above the floor cut, shape (N,)."""
