@@ -7,7 +7,9 @@ noise model on. Per resolution:
 
 * **Speed** — every stage of :class:`~hrica.perception.Perception` (the paper's spheres, η_lim
   = 0.6 m, 2 cm octrees) over ``repeats`` distinct frames: medians and p99 [ms]; the same
-  frames without the tile culling of the body filter (``tile=0``) are the same-run baseline.
+  frames through the numpy paths (compiled kernels off; and without the tile culling of
+  the body filter) are the same-run baselines. The 1-minute load average is recorded: the
+  machine is shared.
   Targets on the 2-core machine: total median ≤ 5 ms at 320×240, ≤ 15 ms at 640×480.
 * **Accuracy** of each self-filter (spheres, capsules, exact Coal geometry) from the
   per-pixel ground truth: the fraction of robot-labelled points that are not removed as the
@@ -30,6 +32,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..exceptions import InvalidParameterError
+from ..perception._kernels import compiled_kernels
 from ..perception.camera import DepthCamera
 from ..perception.joint_history import JointHistory
 from ..perception.pipeline import ROBOT_REMOVED, STAGES, Perception
@@ -100,7 +103,13 @@ def _bench_resolution(resolution: str, repeats: int, seed: int, accuracy_frames:
         return [o.timings_ms for o in out], out
 
     main_t, main_out = run(Perception(robot, cam, method="spheres"))
-    base_t, _ = run(Perception(robot, cam, method="spheres", tile=0))
+    compiled = compiled_kernels()
+    compiled_kernels(False)  # the same-run baseline: the numpy paths (same results)
+    try:
+        base_t, _ = run(Perception(robot, cam, method="spheres"))
+        untiled_t, _ = run(Perception(robot, cam, method="spheres", tile=0))
+    finally:
+        compiled_kernels(compiled)
     by_method = {}
     for m in _METHODS:
         tm, _ = run(Perception(robot, cam, method=m))
@@ -108,6 +117,7 @@ def _bench_resolution(resolution: str, repeats: int, seed: int, accuracy_frames:
 
     total = np.array([t["total"] for t in main_t])
     base_total = np.array([t["total"] for t in base_t])
+    untiled_total = np.array([t["total"] for t in untiled_t])
 
     # accuracy: at rest (the frames above) and with the arm moving at 1 rad/s
     acc_idx = np.linspace(0, len(frames) - 1, min(accuracy_frames, len(frames))).astype(int)
@@ -151,8 +161,11 @@ def _bench_resolution(resolution: str, repeats: int, seed: int, accuracy_frames:
         "filters": filters,
         "method": "spheres",
         "by_method_total_median_ms": by_method,
-        "baseline_untiled_total_median_ms": float(np.median(base_total)),
-        "speedup_vs_untiled": float(np.median(base_total) / med) if med > 0 else float("nan"),
+        "compiled_kernels": compiled,
+        "numpy_total_median_ms": float(np.median(base_total)),
+        "numpy_untiled_total_median_ms": float(np.median(untiled_total)),
+        "speedup_vs_numpy": float(np.median(base_total) / med) if med > 0 else float("nan"),
+        "load_average_1min": float(os.getloadavg()[0]) if hasattr(os, "getloadavg") else None,
         "render_median_ms": float(np.median(render_s) * 1e3),
         "frames": len(frames),
         "points_median": float(np.median([len(o.points) for o in main_out])),
@@ -212,8 +225,10 @@ def format_perception_table(result: dict) -> str:
         lines.append(
             f"  {d['frames']} frames, {d['points_median']:.0f} points, "
             f"{d['kept_points_median']:.0f} kept, {d['obstacles_median']:.0f} obstacles; "
-            f"untiled baseline {d['baseline_untiled_total_median_ms']:.2f} ms "
-            f"(×{d['speedup_vs_untiled']:.2f}); render {d['render_median_ms']:.1f} ms"
+            f"compiled kernels {'on' if d['compiled_kernels'] else 'off'}; numpy path "
+            f"{d['numpy_total_median_ms']:.2f} ms (×{d['speedup_vs_numpy']:.2f}), untiled "
+            f"{d['numpy_untiled_total_median_ms']:.2f} ms; render {d['render_median_ms']:.1f} ms; "
+            f"load {d['load_average_1min']}"
         )
         lines.append("  stage              median ms    p99 ms")
         for s, v in d["stages_median_ms"].items():

@@ -43,79 +43,92 @@ def compiled_kernels(enabled: bool | None = None) -> bool:
 
 if HAVE_NUMBA:
 
-    @numba.njit(cache=True, fastmath=False)
-    def _seg_dist(px, py, pz, ax, ay, az, bx, by, bz):  # pragma: no cover - compiled
-        ux, uy, uz = bx - ax, by - ay, bz - az
+    @numba.njit(cache=True)
+    def _seg_dist2(px, py, pz, ax, ay, az, ux, uy, uz, inv_uu):  # pragma: no cover - compiled
+        """‖p − seg‖² for the segment a + s u, s ∈ [0, 1] (``inv_uu`` = 1/‖u‖², 0 if u = 0)."""
         wx, wy, wz = px - ax, py - ay, pz - az
-        uu = ux * ux + uy * uy + uz * uz
-        s = 0.0
-        if uu > 1e-16:
-            s = (wx * ux + wy * uy + wz * uz) / uu
-            if s < 0.0:
-                s = 0.0
-            elif s > 1.0:
-                s = 1.0
+        s = (wx * ux + wy * uy + wz * uz) * inv_uu
+        if s < 0.0:
+            s = 0.0
+        elif s > 1.0:
+            s = 1.0
         dx, dy, dz = wx - s * ux, wy - s * uy, wz - s * uz
-        return np.sqrt(dx * dx + dy * dy + dz * dz)
+        return dx * dx + dy * dy + dz * dz
 
     @numba.njit(cache=True)
-    def classify_segments(pts, a, b, r, margin, eta):  # pragma: no cover - compiled
-        """Robot (c ≤ margin) and near (margin < c ≤ η) masks, c = min_e (‖p − seg_e‖ − r_e)."""
+    def classify_segments(pts, a, u, inv_uu, r, margin, eta):  # pragma: no cover - compiled
+        """Robot (c ≤ margin) and near (margin < c ≤ η) masks, c = min_e (‖p − seg_e‖ − r_e).
+
+        Only c ≤ η matters, so c starts at η and an element is measured (one square root)
+        only when ‖p − seg_e‖² ≤ (c + r_e)², i.e. when it can lower c.
+        """
         n = pts.shape[0]
         m = a.shape[0]
         robot = np.zeros(n, dtype=np.bool_)
         near = np.zeros(n, dtype=np.bool_)
         for i in range(n):
             px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
-            c = np.inf
+            c = eta
+            hit = False
             for e in range(m):
-                d = _seg_dist(px, py, pz, a[e, 0], a[e, 1], a[e, 2], b[e, 0], b[e, 1], b[e, 2])
-                d -= r[e]
-                if d < c:
-                    c = d
-                    if c <= margin:
-                        break
-            if c <= margin:
+                d2 = _seg_dist2(
+                    px, py, pz, a[e, 0], a[e, 1], a[e, 2], u[e, 0], u[e, 1], u[e, 2], inv_uu[e]
+                )
+                t = c + r[e]
+                if d2 <= t * t:
+                    d = np.sqrt(d2) - r[e]
+                    if d <= c:
+                        c = d
+                        hit = True
+                        if c <= margin:
+                            break
+            if hit and c <= margin:
                 robot[i] = True
-            elif c <= eta:
+            elif hit and c <= eta:
                 near[i] = True
         return robot, near
 
     @numba.njit(cache=True)
     def classify_spheres(
-        pts, centres, radius, link_a, link_b, link_rs, first, margin, eta
+        pts, centres, radius, link_a, link_u, link_inv_uu, link_rs, first, margin, eta
     ):  # pragma: no cover - compiled
         """Robot and near masks for c = min_j (‖p − c_j‖ − r_j).
 
         The spheres of link l are ``first[l]:first[l + 1]``; they lie inside the capsule of
-        radius r_s around the link's segment, so a link whose ‖p − seg‖ − r_s is not below
-        the best c so far (or above η) cannot lower it and is skipped.
+        radius r_s around the link's segment, so a link with ‖p − seg‖ − r_s > c (c starts
+        at η) cannot lower c and is skipped; squared distances avoid square roots.
         """
         n = pts.shape[0]
         robot = np.zeros(n, dtype=np.bool_)
         near = np.zeros(n, dtype=np.bool_)
         for i in range(n):
             px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
-            c = np.inf
+            c = eta
+            hit = False
             for lk in range(link_a.shape[0]):
-                lower = _seg_dist(
+                d2 = _seg_dist2(
                     px, py, pz, link_a[lk, 0], link_a[lk, 1], link_a[lk, 2],
-                    link_b[lk, 0], link_b[lk, 1], link_b[lk, 2],
-                ) - link_rs[lk]  # fmt: skip
-                if lower >= c or lower > eta:
+                    link_u[lk, 0], link_u[lk, 1], link_u[lk, 2], link_inv_uu[lk],
+                )  # fmt: skip
+                t = c + link_rs[lk]
+                if d2 > t * t:
                     continue
                 for e in range(first[lk], first[lk + 1]):
                     dx = px - centres[e, 0]
                     dy = py - centres[e, 1]
                     dz = pz - centres[e, 2]
-                    d = np.sqrt(dx * dx + dy * dy + dz * dz) - radius[e]
-                    if d < c:
-                        c = d
-                if c <= margin:
+                    s2 = dx * dx + dy * dy + dz * dz
+                    t = c + radius[e]
+                    if s2 <= t * t:
+                        d = np.sqrt(s2) - radius[e]
+                        if d <= c:
+                            c = d
+                            hit = True
+                if hit and c <= margin:
                     break
-            if c <= margin:
+            if hit and c <= margin:
                 robot[i] = True
-            elif c <= eta:
+            elif hit and c <= eta:
                 near[i] = True
         return robot, near
 

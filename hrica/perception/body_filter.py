@@ -67,6 +67,15 @@ class BodyElements(NamedTuple):
     offsets: NDArray[np.float64]
 
 
+def _segments(a: NDArray[np.float64], b: NDArray[np.float64]):
+    """Segment starts, directions u = b − a and 1/‖u‖² (0 for points), for the kernels."""
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    u = np.ascontiguousarray(b - a, dtype=np.float64)
+    uu = np.einsum("ij,ij->i", u, u)
+    inv = np.where(uu > 1e-16, 1.0 / np.where(uu > 1e-16, uu, 1.0), 0.0)
+    return a, u, inv
+
+
 def _row_norms(x: NDArray[np.float64]) -> NDArray[np.float64]:
     """‖x_i‖ of each row of an (N, 3) array (column-wise: faster than einsum here)."""
     return np.sqrt(x[:, 0] * x[:, 0] + x[:, 1] * x[:, 1] + x[:, 2] * x[:, 2])
@@ -330,32 +339,31 @@ class BodyFilter:
             order = np.argsort(el.link, kind="stable")
             counts = np.bincount(el.link, minlength=len(caps))
             first = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-            la = np.array([c.a for c in caps])
-            lb = np.array([c.b for c in caps])
+            la, lu, linv = _segments(np.array([c.a for c in caps]), np.array([c.b for c in caps]))
             lrs = np.array([el.radius[el.link == i].max() if counts[i] else 0.0
                             for i in range(len(caps))])  # fmt: skip
             return _kernels.classify_spheres(
-                pts, np.ascontiguousarray(el.a[order]), el.radius[order], la, lb, lrs, first,
-                self.margin, eta_lim,
+                pts, np.ascontiguousarray(el.a[order]), el.radius[order], la, lu, linv, lrs,
+                first, self.margin, eta_lim,
             )  # fmt: skip
         if self.method == "capsules":
             el = self.elements(q)
-            return _kernels.classify_segments(pts, el.a, el.b, el.radius, self.margin, eta_lim)
+            a, u, inv = _segments(el.a, el.b)
+            return _kernels.classify_segments(pts, a, u, inv, el.radius, self.margin, eta_lim)
         if self.method == "exact" and all(
             isinstance(s, (coal.Capsule, coal.Sphere)) for s in self._shapes
         ):
             self.state.update(q)
-            a, b, r = [], [], []
+            A, B, r = [], [], []
             for k, shape in enumerate(self._shapes):
                 M = self.state.geometry_placement(k)
                 h = shape.halfLength if isinstance(shape, coal.Capsule) else 0.0
                 axis = M.rotation[:, 2]
-                a.append(M.translation - h * axis)
-                b.append(M.translation + h * axis)
+                A.append(M.translation - h * axis)
+                B.append(M.translation + h * axis)
                 r.append(shape.radius)
-            return _kernels.classify_segments(
-                pts, np.array(a), np.array(b), np.array(r), self.margin, eta_lim
-            )
+            a, u, inv = _segments(np.array(A), np.array(B))
+            return _kernels.classify_segments(pts, a, u, inv, np.array(r), self.margin, eta_lim)
         return None
 
     @property
