@@ -23,6 +23,7 @@ def test_bench_returns_the_contract():
             assert 0.0 <= f[key] <= 1.0
             assert 0.0 <= f["moving_1rad_s_aligned"][key] <= 1.0
             assert 0.0 <= f["moving_1rad_s_latest"][key] <= 1.0
+            assert 0.0 <= f["reach"][key] <= 1.0
         assert f["robot_points"] > 1000
     json.dumps(res)  # serialisable
     table = format_perception_table(res)

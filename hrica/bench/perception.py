@@ -16,7 +16,8 @@ noise model on. Per resolution:
   robot (*leaked*), and the fraction of human-labelled points removed as the robot. Three
   cases: the arm at rest; every joint moving at 1 rad/s with the configuration interpolated
   at the capture time (*aligned*); and the same motion filtered with the latest
-  configuration, one frame period (33 ms) after the capture (*latest*).
+  configuration, one frame period (33 ms) after the capture (*latest*); and a person
+  reaching a hand to ≈ 1 cm of the robot's arm (*reach*: human points at risk).
 
 The JSON contract: ``{"perception": {"320x240": {"total_median_ms", "stages_median_ms":
 {stage: ms}, "filters": {"spheres" | "capsules" | "exact": {"robot_points_leaked_fraction",
@@ -39,7 +40,7 @@ from ..perception.pipeline import ROBOT_REMOVED, STAGES, Perception
 from ..robots.registry import load_robot
 from ..scene.kinect import KinectNoise, SyntheticKinect
 from ..scene.labels import HUMAN, ROBOT
-from ..scene.motions import WalkToward
+from ..scene.motions import ReachArm, WalkToward
 from ..scene.scene import Scene
 
 __all__ = ["PERCEPTION_TARGETS_MS", "format_perception_table", "run_perception_bench"]
@@ -133,6 +134,13 @@ def _bench_resolution(resolution: str, repeats: int, seed: int, accuracy_frames:
             hist.append(tj, q_t + qdot * (tj - t))
         frame = kinect.render(scene, t, hist.at(t))
         moving.append((frame, hist))
+    # a person reaching a hand to ≈ 1 cm of the robot's arm (human points at risk)
+    reach = ReachArm(position=(1.05, -0.1), arm="left", target=(0.816, 0.656))
+    reach_scene = Scene.paper(robot, [reach])
+    reach_frames = [
+        kinect.render(reach_scene, float(t))
+        for t in np.linspace(0.8, 2.0, min(accuracy_frames, len(frames)))
+    ]
     filters: dict[str, dict] = {}
     for m in _METHODS:
         rest = Perception(robot, cam, method=m)
@@ -148,6 +156,11 @@ def _bench_resolution(resolution: str, repeats: int, seed: int, accuracy_frames:
         entry = _fractions(_accumulate(s_rest))
         entry["moving_1rad_s_aligned"] = _fractions(_accumulate(s_al))
         entry["moving_1rad_s_latest"] = _fractions(_accumulate(s_la))
+        per = Perception(robot, cam, method=m)
+        entry["reach"] = _fractions(
+            _accumulate([_filter_stats(per.process(f.depth, f.stamp, f.q), f.labels)
+                         for f in reach_frames])
+        )  # fmt: skip
         filters[m] = entry
 
     stages = {s: float(np.median([t[s] for t in main_t])) for s in STAGES}
@@ -233,14 +246,17 @@ def format_perception_table(result: dict) -> str:
         lines.append("  stage              median ms    p99 ms")
         for s, v in d["stages_median_ms"].items():
             lines.append(f"  {s:<18} {v:9.3f} {d['stages_p99_ms'][s]:9.3f}")
-        lines.append("  filter     total ms   leaked(rest)  human rm(rest)  "
-                     "leaked(1 rad/s aligned)  leaked(1 rad/s latest)")  # fmt: skip
+        lines.append(
+            "  filter     total ms   leaked(rest)  human rm(rest)  "
+            "leaked(1 rad/s aligned)  leaked(1 rad/s latest)  human rm(reach)"
+        )
         for m, f in d["filters"].items():
             lines.append(
                 f"  {m:<9} {d['by_method_total_median_ms'][m]:9.2f} "
                 f"{f['robot_points_leaked_fraction']:13.5f} "
                 f"{f['human_points_removed_fraction']:15.5f} "
                 f"{f['moving_1rad_s_aligned']['robot_points_leaked_fraction']:24.5f} "
-                f"{f['moving_1rad_s_latest']['robot_points_leaked_fraction']:23.5f}"
+                f"{f['moving_1rad_s_latest']['robot_points_leaked_fraction']:23.5f} "
+                f"{f['reach']['human_points_removed_fraction']:16.5f}"
             )
     return "\n".join(lines)
