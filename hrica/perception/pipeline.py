@@ -13,6 +13,10 @@ Stages (paper §V, in this order), each timed:
    dropped as noise.
 6. ``octree`` — each cluster becomes an :class:`~hrica.obstacles.Obstacle` with a Coal
    ``OcTree`` (default 2 cm), its centroid and a velocity from the previous frame.
+
+With Numba installed the per-point loops of stages 1–3 and 5 run as compiled kernels
+(:func:`~hrica.perception.compiled_kernels` switches them); the numpy paths compute the same
+fates and clusters and remain the reference.
 """
 
 from __future__ import annotations
