@@ -169,17 +169,16 @@ class _Sensing:
     """The operator, the synthetic Kinect and the perception pipeline of one run."""
 
     def __init__(self, config: ExperimentConfig, robot: Any) -> None:
-        from ..perception import DepthCamera
         from ..perception.joint_history import JointHistory
         from ..perception.pipeline import Perception
         from ..scene import KinectNoise, Scene, SyntheticKinect
-        from .tasks import experiment_human
+        from .tasks import experiment_camera, experiment_human
 
         motion = experiment_human(config.number)
         self.motion = motion
         self.leave_time = float(motion.duration)
         self.scene = Scene.paper(robot, [motion])
-        camera = DepthCamera.kinect_v1(config.resolution)
+        camera = experiment_camera(config.resolution)
         noise = KinectNoise() if config.noise else KinectNoise.off()
         self.kinect = SyntheticKinect(camera, noise, seed=config.seed)
         self.perception = Perception(robot, camera, method=config.filter)

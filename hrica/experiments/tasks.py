@@ -10,7 +10,19 @@ import pinocchio as pin
 from ..references import ConstantPose, WaypointPath
 from ..robots.robot import Robot
 
-__all__ = ["P0", "R0", "experiment_human", "experiment_reference", "experiment_start"]
+__all__ = [
+    "P0",
+    "R0",
+    "experiment_camera",
+    "experiment_human",
+    "experiment_reference",
+    "experiment_start",
+]
+
+#: Where the experiments' Kinect looks: the left arm's working area. The paper puts the sensor
+#: 2.25 m in front of the robot at 0.96 m height, facing it; aimed at the robot's centre
+#: line, its 57° field of view would cut off the operator standing at the left arm.
+CAMERA_TARGET = (0.5, 0.6, 1.1)
 
 #: The paper's initial end-effector position p0 [m] (Experiment 1), base frame.
 P0 = np.array([0.816, 0.656, 1.337])
@@ -68,13 +80,25 @@ def experiment_reference(
 def experiment_human(number: int) -> Any:
     """The operator's scripted motion in Experiment ``number`` (see :mod:`hrica.scene.motions`).
 
-    1. Walks toward the robot, stands in front of the arm, walks away (:class:`WalkToward`).
-    2. Approaches and retreats repeatedly (:class:`ApproachRetreat`).
+    The operator walks up to the front-left of the robot, reaches the right hand toward the
+    arm and walks away again (:class:`~hrica.scene.walk_and_reach.WalkAndReach`): once in
+    Experiment 1, three times in Experiment 2. Without avoidance the hand ends 4 cm inside
+    the (still) upper arm; the wrist stays 0.145 m away: the paper's end-effector repulsion
+    can move the tool by only v_max/K_p = 5 mm against the position law, so an operator who
+    walks into the tool itself cannot be avoided without giving up the task.
     """
-    from ..scene import ApproachRetreat, WalkToward
+    from ..scene.walk_and_reach import WalkAndReach
 
     if number == 1:
-        return WalkToward()
+        return WalkAndReach(near=(0.85, 1.05), walk_time=2.5, reach_time=4.0)
     if number == 2:
-        return ApproachRetreat()
+        return WalkAndReach(near=(0.85, 1.05), walk_time=1.5, reach_time=2.5, cycles=3, pause=2.0)
     raise ValueError(f"experiment must be 1 or 2, got {number}")
+
+
+def experiment_camera(resolution: str = "320x240") -> Any:
+    """The experiments' Kinect v1: the paper's placement, aimed at :data:`CAMERA_TARGET`."""
+    from ..perception import DepthCamera
+    from ..perception.camera import PAPER_CAMERA_EYE
+
+    return DepthCamera.kinect_v1(resolution).aimed(PAPER_CAMERA_EYE, CAMERA_TARGET)

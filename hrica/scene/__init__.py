@@ -24,6 +24,7 @@ from .motions import (
 from .primitives import Box, Plane, Primitive, SceneCapsule
 from .raycast import RayCast, pixel_window, raycast
 from .scene import Scene, paper_environment
+from .walk_and_reach import WalkAndReach
 
 __all__ = [
     "ENVIRONMENT",
@@ -52,6 +53,7 @@ __all__ = [
     "SegmentVelocities",
     "SyntheticFrame",
     "SyntheticKinect",
+    "WalkAndReach",
     "WalkToward",
     "human_model",
     "paper_environment",
