@@ -2,10 +2,13 @@
 
 Numba is optional: ``pip install numba`` (extra ``hrica[fast]``). Without it every caller
 uses its numpy path, which computes the same thing; the tests check that both agree. The
-kernels are compiled on first use and cached on disk.
+kernels are compiled on first use and cached on disk. ``HRICA_NO_NUMBA=1`` in the
+environment starts with them off.
 """
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 
@@ -26,7 +29,7 @@ __all__ = [
 
 #: True when the compiled kernels are available.
 HAVE_NUMBA = numba is not None
-_enabled = HAVE_NUMBA
+_enabled = HAVE_NUMBA and not os.environ.get("HRICA_NO_NUMBA")
 
 
 def compiled_kernels(enabled: bool | None = None) -> bool:
