@@ -1,0 +1,339 @@
+r"""The operator, the synthetic Kinect and the perception in a separate process.
+
+Against a remote robot the control loop must keep its 500 Hz deadlines: a 30 Hz frame costs
+≈ 20 ms of rendering and ≈ 18 ms of perception, and Coal holds the GIL, so neither may run
+in the control process (a thread would still stall the loop past the robot's 20 ms command
+timeout). The split:
+
+- The control loop writes every measured sample (t, θ) into a shared-memory ring
+  (:class:`JointRing`, no pickling, no lock: the row first, then the count).
+- The worker process (``spawn`` context, lowered priority) copies new samples into its
+  :class:`~hrica.perception.joint_history.JointHistory`, and whenever the loop time reaches
+  the next slot of the 30 Hz grid it captures the scene at the newest (t, θ) (the operator at
+  t, the robot at θ(t)), runs the perception and sends the clusters back
+  (:class:`FrameClusters`: point arrays, velocities, capture stamp), not the octrees.
+- A receiver thread in the control process blocks on the pipe (the GIL is released while
+  it waits), so the loop only ever picks up complete frames (:meth:`SensingWorker.latest`).
+  The loop builds the :class:`~hrica.obstacles.Obstacle` octrees itself.
+
+The worker exits when asked (:meth:`SensingWorker.close`), when its parent dies, or on an
+error, which it reports as text; it ignores SIGINT (Ctrl-C is handled by the control process,
+which then closes the worker).
+"""
+
+from __future__ import annotations
+
+import collections
+import multiprocessing as mp
+import os
+import signal
+import threading
+import time
+from types import TracebackType
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..exceptions import HricaError
+
+__all__ = ["FrameClusters", "JointRing", "SensingWorker", "SensingWorkerError"]
+
+
+class SensingWorkerError(HricaError, RuntimeError):
+    """The sensing worker process failed to start, raised an error, or died."""
+
+
+class FrameClusters(NamedTuple):
+    """The obstacles of one depth frame, as plain arrays (what crosses the process boundary).
+
+    Attributes:
+        stamp: Capture time t of the frame, on the control loop's clock [s].
+        q: θ(t) the scene was rendered with, shape (n,) [rad].
+        points: Points of each cluster, a list of arrays (N_k, 3) [m], base frame.
+        velocities: Estimated velocity of each cluster, shape (K, 3) [m/s].
+        labels: Tracker label of each cluster (``"cluster 3"``).
+        resolution: Octree cell size to build the obstacles with [m].
+        render_ms: Time to render the frame [ms].
+        process_ms: Time of the perception pipeline [ms].
+    """
+
+    stamp: float
+    q: NDArray[np.float64]
+    points: list[NDArray[np.float64]]
+    velocities: NDArray[np.float64]
+    labels: list[str]
+    resolution: float
+    render_ms: float
+    process_ms: float
+
+
+class JointRing:
+    """A single-writer ring of samples (t, θ) in shared memory.
+
+    Layout of the shared ``float64`` array: ``[count, t_0, θ_0…, t_1, θ_1…, …]``; sample
+    ``i`` lives in row ``i mod capacity``. :meth:`write` stores the row and then the count,
+    so a reader that reads the count first never sees a half-written row (x86-64 keeps the
+    order of stores; rows about to be overwritten are not read, see :meth:`read_since`).
+
+    Args:
+        raw: The shared array, of ``1 + capacity · (1 + n)`` doubles (``ctx.RawArray('d', …)``).
+        n: Number of joints.
+        capacity: Rows.
+    """
+
+    def __init__(self, raw: Any, n: int, capacity: int) -> None:
+        self.raw = raw
+        self.n = int(n)
+        self.capacity = int(capacity)
+        buf = np.frombuffer(raw, dtype=np.float64)
+        if buf.size != 1 + self.capacity * (1 + self.n):
+            raise SensingWorkerError(
+                f"shared ring has {buf.size} doubles, {1 + self.capacity * (1 + self.n)} expected"
+            )
+        self._count = buf[:1]
+        self._rows = buf[1:].reshape(self.capacity, 1 + self.n)
+
+    @classmethod
+    def create(cls, ctx: Any, n: int, capacity: int = 1024) -> JointRing:
+        """A new zeroed ring in ``ctx``'s shared memory."""
+        return cls(ctx.RawArray("d", 1 + int(capacity) * (1 + int(n))), n, capacity)
+
+    @property
+    def count(self) -> int:
+        """Samples written so far."""
+        return int(self._count[0])
+
+    def write(self, t: float, q: ArrayLike) -> None:
+        """Append (t [s], θ [rad] of shape (n,))."""
+        c = int(self._count[0])
+        row = self._rows[c % self.capacity]
+        row[0] = t
+        row[1:] = q
+        self._count[0] = c + 1
+
+    def read_since(self, last: int) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
+        """Samples ``last … count-1`` as ``(t (m,), θ (m, n), count)``.
+
+        When the reader fell more than ``capacity - 8`` samples behind, the oldest are
+        skipped (the 8 rows next in line to be overwritten are never read).
+        """
+        c = int(self._count[0])
+        first = max(int(last), c - self.capacity + 8, 0)
+        if first >= c:
+            return np.empty(0), np.empty((0, self.n)), c
+        idx = np.arange(first, c) % self.capacity
+        rows = self._rows[idx].copy()
+        return rows[:, 0], rows[:, 1:], c
+
+
+def _worker_main(
+    config: Any, raw: Any, n: int, capacity: int, conn: Any, stop: Any, nice: int
+) -> None:
+    """Body of the worker process (module level so that ``spawn`` can import it)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        if nice:
+            os.nice(nice)
+    except OSError:
+        pass
+    parent = mp.parent_process()
+    try:
+        from ..robots.registry import load_robot
+        from .run import _Sensing
+
+        robot = load_robot(config.robot)
+        sensing = _Sensing(config, robot)
+        ring = JointRing(raw, n, capacity)
+        resolution = float(sensing.perception.octree_resolution)
+        conn.send(("ready", os.getpid()))
+        last = 0
+        next_capture = 0.0
+        history = sensing.history
+        while not stop.is_set():
+            if parent is not None and not parent.is_alive():
+                return
+            ts, qs, last = ring.read_since(last)
+            for t, q in zip(ts, qs, strict=True):
+                history.append(t, q)
+            if not len(history) or history.latest_time + 1e-12 < next_capture:
+                time.sleep(0.001)
+                continue
+            t, q = history.latest_time, history.latest()
+            while next_capture <= t + 1e-12:  # frames missed while busy are skipped
+                next_capture += sensing.period
+            w0 = time.perf_counter()
+            frame = sensing.kinect.render(sensing.scene, t, q)
+            w1 = time.perf_counter()
+            result = sensing.perception.process(frame.depth, t, history)
+            w2 = time.perf_counter()
+            obstacles = result.obstacles
+            conn.send(
+                (
+                    "frame",
+                    FrameClusters(
+                        stamp=float(t),
+                        q=np.asarray(q, dtype=float),
+                        points=[np.asarray(o.points) for o in obstacles],
+                        velocities=np.array([o.velocity for o in obstacles]).reshape(-1, 3),
+                        labels=[o.label for o in obstacles],
+                        resolution=resolution,
+                        render_ms=(w1 - w0) * 1e3,
+                        process_ms=(w2 - w1) * 1e3,
+                    ),
+                )
+            )
+    except (BrokenPipeError, EOFError):  # the parent went away
+        return
+    except BaseException as exc:  # reported to the parent, which raises it as its own error
+        try:
+            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        except Exception:
+            pass
+    finally:
+        conn.close()
+
+
+class SensingWorker:
+    """The sensing of one experiment run in a child process; a context manager.
+
+    Starts the worker (``spawn``: a fresh interpreter, no forked Robot Raconteur or Coal
+    state) and waits until it has built the scene and the perception.
+
+    Args:
+        config: The :class:`~hrica.experiments.ExperimentConfig` (human motion, Kinect,
+            filter, seed).
+        n: Number of joints of the robot.
+        capacity: Rows of the joint ring (≥ 2 s at 500 Hz by default).
+        start_timeout: Longest wait for the worker to be ready [s].
+        nice: Priority decrement of the worker (the control loop and the robot come first).
+
+    Raises:
+        SensingWorkerError: the worker failed or did not start within ``start_timeout``.
+    """
+
+    def __init__(
+        self,
+        config: Any,
+        n: int,
+        *,
+        capacity: int = 1024,
+        start_timeout: float = 120.0,
+        nice: int = 10,
+    ) -> None:
+        ctx = mp.get_context("spawn")
+        self.ring = JointRing.create(ctx, n, capacity)
+        self._conn, send = ctx.Pipe(duplex=False)
+        self._stop = ctx.Event()
+        self._frames: collections.deque[FrameClusters] = collections.deque(maxlen=8)
+        self._error: str | None = None
+        self._closing = False
+        self.frames_received = 0
+        """Frames received from the worker so far."""
+        self._proc = ctx.Process(
+            target=_worker_main,
+            args=(config, self.ring.raw, n, capacity, send, self._stop, nice),
+            name="hrica-sensing",
+            daemon=True,
+        )
+        self._proc.start()
+        self._pid = self._proc.pid
+        self._closed = False
+        send.close()  # the worker holds the only send end: its exit gives EOF here
+        try:
+            self._wait_ready(start_timeout)
+        except BaseException:
+            self.close()
+            raise
+        self._thread = threading.Thread(target=self._receive, name="hrica-sensing-rx", daemon=True)
+        self._thread.start()
+
+    def _wait_ready(self, timeout: float) -> None:
+        deadline = time.perf_counter() + timeout
+        while time.perf_counter() < deadline:
+            if self._conn.poll(0.05):
+                try:
+                    kind, payload = self._conn.recv()
+                except EOFError:
+                    break
+                if kind == "ready":
+                    return
+                raise SensingWorkerError(f"the sensing worker failed to start: {payload}")
+            if not self._proc.is_alive():
+                break
+        code = self._proc.exitcode
+        raise SensingWorkerError(
+            f"the sensing worker did not start within {timeout} s (exit code {code})"
+        )
+
+    def _receive(self) -> None:
+        while True:
+            try:
+                kind, payload = self._conn.recv()
+            except (EOFError, OSError):
+                if not self._closing and self._error is None:
+                    self._proc.join(1.0)
+                    self._error = f"the sensing worker exited (exit code {self._proc.exitcode})"
+                return
+            if kind == "frame":
+                self._frames.append(payload)
+                self.frames_received += 1
+            elif kind == "error":
+                self._error = f"the sensing worker failed: {payload}"
+
+    @property
+    def pid(self) -> int | None:
+        """Process id of the worker."""
+        return self._pid
+
+    def alive(self) -> bool:
+        """The worker process is running."""
+        return not self._closed and self._proc.is_alive()
+
+    def push(self, t: float, q: ArrayLike) -> None:
+        """Give the worker the sample (t [s], θ [rad]) of this cycle (times must not decrease)."""
+        self.ring.write(t, q)
+
+    def latest(self) -> FrameClusters | None:
+        """The newest frame received since the last call (older ones are dropped), or None.
+
+        Raises:
+            SensingWorkerError: the worker reported an error or died.
+        """
+        if self._error is not None:
+            raise SensingWorkerError(self._error)
+        frame = None
+        while self._frames:
+            frame = self._frames.popleft()
+        return frame
+
+    def close(self, timeout: float = 5.0) -> None:
+        """Stop the worker and reap it (SIGTERM, then SIGKILL, if it does not stop in time)."""
+        if self._closed:
+            return
+        self._closing = True
+        self._stop.set()
+        self._proc.join(timeout)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join(timeout)
+        if self._proc.is_alive():
+            self._proc.kill()
+            self._proc.join(timeout)
+        thread = getattr(self, "_thread", None)
+        if thread is not None:
+            thread.join(timeout)  # the worker is gone: its end of the pipe is closed, EOF
+        self._conn.close()
+        self._proc.close()
+        self._closed = True
+
+    def __enter__(self) -> SensingWorker:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
