@@ -19,7 +19,9 @@ from hrica.experiments import ExperimentConfig, experiment_start, run_experiment
 from hrica.experiments import remote as remote_mod
 from hrica.experiments.remote import run_remote_experiment
 from hrica.experiments.sensing_worker import JointRing, SensingWorker, SensingWorkerError
+from hrica.geometry import capsule_distances
 from hrica.rr import ServiceLostError, SimServiceProcess
+from hrica.scene import WalkToward
 
 
 def _children() -> set[int]:
@@ -94,6 +96,16 @@ def test_remote_experiment_1_with_the_operator_avoids_with_finite_commands(servi
     assert np.all(np.isfinite(log.human_distance)) and m["min_human_distance_m"] > 0
     robot = hrica.load_robot("dia10_left")
     assert np.all(log.q >= robot.lower) and np.all(log.q <= robot.upper)
+    # the batched ground truth equals the per-cycle capsule distances of run_experiment
+    walk, state = WalkToward(), hrica.RobotState(robot)
+    for k in np.linspace(0, len(log.t) - 1, 7).astype(int):
+        state.update(log.q[k])
+        ha, hb = walk.model.segments(walk.pose(log.t[k]))
+        best = min(
+            capsule_distances(c.a, c.b, c.radius, ha, hb, walk.model.radii).min()
+            for c in state.capsules()
+        )
+        assert log.human_distance[k] == pytest.approx(best, abs=1e-12)
     # regulation at p0 held while the operator stood at 0.2–0.3 m
     assert m["position_error_final_m"] < 0.01
     doc = result.to_json_dict()

@@ -400,22 +400,35 @@ def _ground_truth(
     sets: list[list[Obstacle]],
     set_index: np.ndarray,
 ) -> None:
-    """Fill ``log.human_distance`` (and, without avoidance, ``log.link_distance``) offline."""
+    """Fill ``log.human_distance`` (and, without avoidance, ``log.link_distance``) offline.
+
+    The robot's capsules at θ_k and the operator's at t_k, for every logged cycle k; the
+    capsule–capsule distances are evaluated in chunks of cycles at once.
+    """
     motion = _motion(config)
     radii = motion.model.radii
     state = RobotState(robot)
     calculator = None if config.avoidance else controller.field.calculator(state)
-    for k in range(len(log.t)):
+    K = len(log.t)
+    state.update(log.q[0])
+    n_caps = len(state.capsules())
+    ra, rb = np.empty((K, n_caps, 3)), np.empty((K, n_caps, 3))
+    ha, hb = np.empty((K, len(radii), 3)), np.empty((K, len(radii), 3))
+    rr = np.array([c.radius for c in state.capsules()])
+    for k in range(K):
         state.update(log.q[k])
-        ha, hb = motion.model.segments(motion.pose(float(log.t[k])))
         caps = state.capsules()
-        ra = np.array([c.a for c in caps])[:, None]
-        rb = np.array([c.b for c in caps])[:, None]
-        rr = np.array([c.radius for c in caps])[:, None]
-        log.human_distance[k] = float(
-            capsule_distances(ra, rb, rr, ha[None], hb[None], radii[None]).min()
-        )
+        ra[k] = [c.a for c in caps]
+        rb[k] = [c.b for c in caps]
+        ha[k], hb[k] = motion.model.segments(motion.pose(float(log.t[k])))
         obstacles = sets[set_index[k]]
         if calculator is not None and obstacles:
             d = calculator.compute(state, obstacles)
             log.link_distance[k] = np.where(d.within, d.distances, np.inf).min(axis=1)
+    for s in range(0, K, 512):
+        e = slice(s, min(s + 512, K))
+        d = capsule_distances(
+            ra[e, :, None], rb[e, :, None], rr[None, :, None],
+            ha[e, None], hb[e, None], radii[None, None],
+        )  # fmt: skip
+        log.human_distance[e] = d.min(axis=(1, 2))
