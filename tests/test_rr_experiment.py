@@ -19,9 +19,9 @@ from hrica.experiments import ExperimentConfig, experiment_start, run_experiment
 from hrica.experiments import remote as remote_mod
 from hrica.experiments.remote import run_remote_experiment
 from hrica.experiments.sensing_worker import JointRing, SensingWorker, SensingWorkerError
+from hrica.experiments.tasks import experiment_human
 from hrica.geometry import capsule_distances
 from hrica.rr import ServiceLostError, SimServiceProcess
-from hrica.scene import WalkToward
 
 
 def _children() -> set[int]:
@@ -97,7 +97,7 @@ def test_remote_experiment_1_with_the_operator_avoids_with_finite_commands(servi
     robot = hrica.load_robot("dia10_left")
     assert np.all(log.q >= robot.lower) and np.all(log.q <= robot.upper)
     # the batched ground truth equals the per-cycle capsule distances of run_experiment
-    walk, state = WalkToward(), hrica.RobotState(robot)
+    walk, state = experiment_human(1), hrica.RobotState(robot)
     for k in np.linspace(0, len(log.t) - 1, 7).astype(int):
         state.update(log.q[k])
         ha, hb = walk.model.segments(walk.pose(log.t[k]))

@@ -43,7 +43,7 @@ from ..state import RobotState
 from .metrics import RunLog, compute_metrics
 from .run import ExperimentConfig, ExperimentResult, _link_minima, _validate
 from .sensing_worker import FrameClusters, SensingWorker
-from .tasks import experiment_reference, experiment_start
+from .tasks import experiment_human, experiment_reference, experiment_start
 
 __all__ = ["RemoteExperimentResult", "StartMoveError", "move_to", "run_remote_experiment"]
 
@@ -351,7 +351,7 @@ def run_remote_experiment(
         metrics["min_human_distance_m"] = float(np.min(hd))
         metrics["time_below_0.1m_s"] = float(np.sum(hd < 0.1) * dt)
         metrics["min_link_obstacle_distance_m"] = float(np.min(log.link_distance))
-        leave = float(_motion(config).duration)
+        leave = float(experiment_human(config.number).duration)
         after = log.t >= leave + 2.0
         e = np.linalg.norm(log.e_p, axis=1)
         metrics["position_error_after_human_leaves_m"] = (
@@ -386,12 +386,6 @@ def _median(x: Any) -> float:
     return float(np.median(a)) if a.size else float("nan")
 
 
-def _motion(config: ExperimentConfig) -> Any:
-    from ..scene import ApproachRetreat, WalkToward
-
-    return WalkToward() if config.number == 1 else ApproachRetreat()
-
-
 def _ground_truth(
     robot: Any,
     config: ExperimentConfig,
@@ -405,7 +399,7 @@ def _ground_truth(
     The robot's capsules at θ_k and the operator's at t_k, for every logged cycle k; the
     capsule–capsule distances are evaluated in chunks of cycles at once.
     """
-    motion = _motion(config)
+    motion = experiment_human(config.number)
     radii = motion.model.radii
     state = RobotState(robot)
     calculator = None if config.avoidance else controller.field.calculator(state)
