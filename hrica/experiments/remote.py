@@ -222,8 +222,9 @@ def run_remote_experiment(
     *,
     username: str | None = None,
     password: str | None = None,
-    stale_timeout: float = 0.1,
+    stale_timeout: float = 0.25,
     connect_timeout: float = 5.0,
+    worker_nice: int = 0,
 ) -> RemoteExperimentResult:
     """Run Experiment ``config.number`` in real time on the robot at ``url``.
 
@@ -237,6 +238,8 @@ def run_remote_experiment(
             environment variables ``HRICA_RR_USERNAME`` / ``HRICA_RR_PASSWORD``).
         stale_timeout: No new robot state for this long [s] counts as a lost service.
         connect_timeout: Longest wait to connect [s].
+        worker_nice: Priority decrement of the perception process (measured under load:
+            10 starved it to 2–3 frames/s with no gain in loop rate, so 0).
 
     Raises:
         InvalidParameterError: a bad configuration.
@@ -270,7 +273,7 @@ def run_remote_experiment(
     capacity = int(np.ceil(duration * rate)) + 16
     log = RunLog.allocate(capacity, robot.nq, link_names)
     set_index = np.zeros(capacity, dtype=np.int64)
-    worker = SensingWorker(config, robot.nq) if config.human else None
+    worker = SensingWorker(config, robot.nq, nice=worker_nice) if config.human else None
     feed = _ObstacleFeed(worker) if worker is not None else None
     count = [0]
     try:
@@ -349,7 +352,8 @@ def run_remote_experiment(
         latency = np.asarray(feed.latency)
         hd = log.human_distance
         metrics["min_human_distance_m"] = float(np.min(hd))
-        metrics["time_below_0.1m_s"] = float(np.sum(hd < 0.1) * dt)
+        step_s = np.diff(log.t, append=log.t[-1] + dt)  # real cycle durations [s]
+        metrics["time_below_0.1m_s"] = float(np.sum(step_s[hd < 0.1]))
         metrics["min_link_obstacle_distance_m"] = float(np.min(log.link_distance))
         leave = float(experiment_human(config.number).duration)
         after = log.t >= leave + 2.0

@@ -7,7 +7,7 @@ timeout). The split:
 
 - The control loop writes every measured sample (t, θ) into a shared-memory ring
   (:class:`JointRing`, no pickling, no lock: the row first, then the count).
-- The worker process (``spawn`` context, lowered priority) copies new samples into its
+- The worker process (``spawn`` context) copies new samples into its
   :class:`~hrica.perception.joint_history.JointHistory`, and whenever the loop time reaches
   the next slot of the 30 Hz grid it captures the scene at the newest (t, θ) (the operator at
   t, the robot at θ(t)), runs the perception and sends the clusters back
@@ -206,7 +206,7 @@ class SensingWorker:
         n: Number of joints of the robot.
         capacity: Rows of the joint ring (≥ 2 s at 500 Hz by default).
         start_timeout: Longest wait for the worker to be ready [s].
-        nice: Priority decrement of the worker (the control loop and the robot come first).
+        nice: Priority decrement of the worker (os.nice; 0: same priority as the loop).
 
     Raises:
         SensingWorkerError: the worker failed or did not start within ``start_timeout``.
@@ -219,7 +219,7 @@ class SensingWorker:
         *,
         capacity: int = 1024,
         start_timeout: float = 120.0,
-        nice: int = 10,
+        nice: int = 0,
     ) -> None:
         ctx = mp.get_context("spawn")
         self.ring = JointRing.create(ctx, n, capacity)
