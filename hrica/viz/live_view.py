@@ -2,10 +2,19 @@ r"""The MeshCat live view: robot, point cloud, repulsion vectors, reference, cam
 
 Every ``show_*`` method sends its layer at once; :meth:`LiveView.update` takes the same data
 for a whole frame and is throttled to ``rate_hz``, so a 500 Hz control loop can call it on
-every cycle: when less than ``1/rate_hz`` has passed since the last drawn frame it returns
+every cycle: when less than ``1/rate_hz`` has passed since the last frame it returns
 ``False`` after one clock read. A drawn frame costs one MeshCat message per robot visual
 (its placement) plus one per changed layer: each dynamic layer (all link arrows, all witness
-segments, all human capsules ...) is a single mesh or line set rebuilt with numpy.
+segments, all human capsules ...) is a single mesh or line set rebuilt with numpy — several
+milliseconds, too long for a 2 ms control cycle.
+
+So by default (``background=True``) the drawing happens in a worker process
+(:mod:`hrica.viz.background`): :meth:`LiveView.update` only copies the frame's arrays and
+hands them over without waiting; the worker draws the latest frame and drops (merges) frames
+it had no time for. The ``show_*`` methods and :meth:`LiveView.static_html` run in the
+worker too, in order with the frames, and wait for it (their errors are raised in the
+caller); an error in a frame handed over by ``update()`` is raised by the next ``update()``
+or :meth:`LiveView.flush`. ``background=False`` draws in the caller's thread.
 
 Layers live at separate MeshCat paths (toggle them in the browser's "Open Controls" tree, or
 with :meth:`LiveView.set_visible`): ``robot``, ``cloud/obstacle``, ``cloud/robot``,
@@ -23,12 +32,13 @@ at contact). The end-effector repulsive velocity f_r is a magenta arrow of lengt
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import os
 import time
 import webbrowser
-from collections.abc import Mapping, Sequence
-from typing import Any
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, TypeVar
 
 import meshcat
 import meshcat.geometry as mg
@@ -41,6 +51,7 @@ from ..exceptions import InvalidParameterError
 from ..perception.spheres import link_spheres
 from ..robots.robot import Robot
 from ..state import RobotState
+from .background import DrawingWorker, FrameCounts
 from .cloud_layers import CLOUD_LAYERS, split_cloud
 from .colours import (
     EE_REPULSION_COLOUR,
@@ -106,6 +117,21 @@ def _mesh_object(mesh: TriangleMesh, *, lit: bool, opacity: float = 1.0) -> mg.M
     return mg.Mesh(geometry, material)
 
 
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _in_worker(method: _F) -> _F:
+    """Run ``method`` in the drawing worker when the view draws in the background."""
+
+    @functools.wraps(method)
+    def forward(self: LiveView, *args: Any, **kwargs: Any) -> Any:
+        if self._worker is not None:
+            return self._worker.call(method.__name__, *args, **kwargs)
+        return method(self, *args, **kwargs)
+
+    return forward  # type: ignore[return-value]
+
+
 def _segments_object(points: NDArray, colours: NDArray) -> mg.LineSegments:
     return mg.LineSegments(
         mg.PointsGeometry(_f32(points), _f32(colours)),
@@ -133,6 +159,9 @@ class LiveView:
         max_points: Cloud points drawn per layer at most (evenly subsampled above).
         point_size: Drawn size of a cloud point [m].
         robot_colour: RGBA overriding the colours of the robot's visuals; None keeps them.
+        background: Draw in a worker process (:mod:`hrica.viz.background`): ``update()``
+            hands the frame over and returns in microseconds. False draws in the caller's
+            thread (the worker's own view does).
 
     Raises:
         InvalidParameterError: A parameter is outside its domain.
@@ -154,8 +183,12 @@ class LiveView:
         max_points: int = 20_000,
         point_size: float = 0.012,
         robot_colour: Sequence[float] | None = None,
+        background: bool = True,
     ) -> None:
         self.robot = robot
+        self._worker: DrawingWorker | None = None
+        self.vis: meshcat.Visualizer | None = None
+        """The MeshCat visualizer (None when drawing in the background: it is the worker's)."""
         self.rate_hz = positive(rate_hz, "rate_hz")
         self._period = 1.0 / self.rate_hz
         self.arrow_scale = positive(arrow_scale, "arrow_scale")
@@ -180,21 +213,45 @@ class LiveView:
         if zmq_url is None:
             self._server = MeshcatServer(host)
             zmq_url = self._server.zmq_url
+        self._last_frame = -np.inf
+        self._frames_drawn = 0
+        self._state: RobotState | None = None
+        self._robot_data = robot.model.createData()
+        self._visual_data = pin.GeometryData(robot.visual_model)
+        self._visual_scales = [
+            np.asarray(go.meshScale, dtype=float) for go in self.robot.visual_model.geometryObjects
+        ]
+        self.recorder: Recorder | None = None
+        """The :class:`~hrica.viz.Recorder` fed by :meth:`update`, or None."""
+        if background:
+            options = dict(
+                rate_hz=rate_hz, show_spheres=show_spheres, sphere_lambda=sphere_lambda,
+                arrow_scale=arrow_scale, ee_scale=ee_scale, max_points=max_points,
+                point_size=point_size, robot_colour=robot_colour,
+            )  # fmt: skip
+            try:
+                self._worker = DrawingWorker(robot, zmq_url, options)
+            except ViewerError:
+                self.close()
+                raise
+            self._url = str(self._worker.info["url"])
+            self._zmq_url = str(self._worker.info["zmq_url"])
+            self.visual_paths: list[str] = list(self._worker.info["visual_paths"])
+            """MeshCat paths of the robot's visuals (relative to ``/meshcat``)."""
+            if open:
+                webbrowser.open(self.url, new=2)
+            return
         try:
             with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL
                 self.vis = meshcat.Visualizer(zmq_url=zmq_url)
         except Exception as exc:  # zmq errors
             self.close()
             raise ViewerError(f"cannot connect to the MeshCat server at {zmq_url}: {exc}") from exc
-        self._last_frame = -np.inf
+        self._url = str(self.vis.url())
+        self._zmq_url = str(self.vis.window.zmq_url)
         self._present: set[str] = set()
         self._reference_key: bytes | None = None
-        self._state: RobotState | None = None
-        self._robot_data = robot.model.createData()
-        self._visual_data = pin.GeometryData(robot.visual_model)
         self._load_robot(robot_colour)
-        self.recorder: Recorder | None = None
-        """The :class:`~hrica.viz.Recorder` fed by :meth:`update`, or None."""
         self.show_robot(robot.q_home)
         if open:
             webbrowser.open(self.url, new=2)
@@ -203,15 +260,53 @@ class LiveView:
     @property
     def url(self) -> str:
         """Address of the viewer page, e.g. ``http://127.0.0.1:7000/static/``."""
-        return str(self.vis.url())
+        return self._url
 
     @property
     def zmq_url(self) -> str:
         """ZeroMQ address of the server (to share it with another :class:`LiveView`)."""
-        return str(self.vis.window.zmq_url)
+        return self._zmq_url
+
+    @property
+    def background(self) -> bool:
+        """Whether frames are drawn by a worker process."""
+        return self._worker is not None
+
+    @property
+    def worker_pid(self) -> int | None:
+        """Process id of the drawing worker (None when drawing in the caller's thread)."""
+        return None if self._worker is None else self._worker.pid
+
+    @property
+    def server_pid(self) -> int | None:
+        """Process id of the MeshCat server this view started (None if it connected to one)."""
+        return None if self._server is None else self._server.pid
+
+    @property
+    def frame_counts(self) -> FrameCounts:
+        """Frames handed to the worker, drawn by it and merged (dropped); in the caller's
+        thread every frame is drawn."""
+        if self._worker is not None:
+            return self._worker.counts
+        return FrameCounts(self._frames_drawn, self._frames_drawn, 0)
+
+    def flush(self, timeout: float = 60.0) -> None:
+        """Wait until every frame handed over by :meth:`update` is drawn (no-op in the
+        caller's thread).
+
+        Raises:
+            Exception: The error of a frame that failed to draw in the worker.
+            ViewerError: The worker has exited or did not answer within ``timeout`` [s].
+        """
+        if self._worker is not None:
+            self._worker.flush(timeout)
 
     def close(self) -> None:
-        """Close the connection and stop the server if this view started it."""
+        """Draw the pending frame, stop the worker, close the connection and stop the server
+        if this view started it (idempotent)."""
+        if getattr(self, "_worker", None) is not None:
+            self._worker.close()
+            self._worker = None
         if getattr(self, "vis", None) is not None:
             self.vis.window.zmq_socket.close(linger=0)
             self.vis = None  # type: ignore[assignment]
@@ -225,6 +320,7 @@ class LiveView:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    @_in_worker
     def static_html(self) -> str:
         """The current scene as a standalone HTML page (``vis.static_html()``)."""
         return str(self.vis.static_html())
@@ -242,9 +338,6 @@ class LiveView:
         self._visual_nodes = [
             self.vis[viz.getViewerNodeName(go, pin.GeometryType.VISUAL)]
             for go in self.robot.visual_model.geometryObjects
-        ]
-        self._visual_scales = [
-            np.asarray(go.meshScale, dtype=float) for go in self.robot.visual_model.geometryObjects
         ]
         self.visual_paths = [
             viz.getViewerNodeName(go, pin.GeometryType.VISUAL)
@@ -266,6 +359,7 @@ class LiveView:
             out.append(t)
         return out
 
+    @_in_worker
     def show_robot(self, q: ArrayLike) -> None:
         """Pose the robot at θ = ``q`` (shape (n,) [rad]); with ``show_spheres``, its spheres."""
         for node, t in zip(self._visual_nodes, self.visual_transforms(q), strict=True):
@@ -315,12 +409,14 @@ class LiveView:
         self.vis[path].set_object(_segments_object(points, colours))
         self._present.add(path)
 
+    @_in_worker
     def set_visible(self, layer: str, visible: bool) -> None:
         """Show or hide a layer (one of :data:`LAYERS`), as the browser's tree checkbox does."""
         if layer not in LAYERS:
             raise InvalidParameterError(f"unknown layer {layer!r}; layers: {', '.join(LAYERS)}")
         self.vis[layer].set_property("visible", bool(visible))
 
+    @_in_worker
     def set_camera_view(self, eye: ArrayLike, target: ArrayLike) -> None:
         """Put the browser's camera at ``eye`` looking at ``target`` (world, shape (3,) [m])."""
         eye = as_vector(eye, 3, "eye", InvalidParameterError)
@@ -340,6 +436,7 @@ class LiveView:
         idx = np.linspace(0, len(points) - 1, self.max_points).astype(np.int64)
         return (points[idx], *(o[idx] for o in others))
 
+    @_in_worker
     def show_cloud(
         self,
         points: ArrayLike | Mapping[str, ArrayLike],
@@ -377,6 +474,7 @@ class LiveView:
             self._present.add(path)
 
     # ---------------------------------------------------------------- repulsion
+    @_in_worker
     def show_link_repulsion(
         self,
         witness_link: ArrayLike,
@@ -431,6 +529,7 @@ class LiveView:
         seg = np.stack([p[near], o[near]], axis=1).reshape(-1, 3)
         self._set_segments("repulsion/links/segments", seg, np.repeat(rgb[near], 2, axis=0))
 
+    @_in_worker
     def show_ee_repulsion(self, position: ArrayLike, f_r: ArrayLike) -> None:
         """Draw the end-effector repulsive velocity f_r (3,) [m/s] as an arrow at ``position``."""
         p = as_vector(position, 3, "position", InvalidParameterError)
@@ -441,6 +540,7 @@ class LiveView:
         self._set_mesh("repulsion/ee", mesh, lit=False)
 
     # ---------------------------------------------------------------- reference, camera, humans
+    @_in_worker
     def show_reference(self, path: ArrayLike, target: pin.SE3) -> None:
         """Draw the reference path (M, 3) [m] as a yellow line and the target pose as a triad."""
         pts = _points(path, "path")
@@ -462,6 +562,7 @@ class LiveView:
         self.vis["reference/target"].set_transform(target.homogeneous)
         self._reference_key = key
 
+    @_in_worker
     def show_camera(
         self, pose: pin.SE3, fx: float, fy: float, width: int, height: int, range: float
     ) -> None:
@@ -479,6 +580,7 @@ class LiveView:
         seg = frustum_segments(pose, fx, fy, int(width), int(height), float(range))
         self._set_segments("camera/frustum", seg, np.tile(CAMERA_COLOUR, (len(seg), 1)))
 
+    @_in_worker
     def show_humans(self, capsules: Sequence[Any]) -> None:
         """Draw human body parts as capsules.
 
@@ -494,6 +596,7 @@ class LiveView:
             meshes.append(capsule_mesh(a, b, positive(r, f"capsules[{k}].radius"), HUMAN_COLOUR))
         self._set_mesh("humans", merge_meshes(meshes), lit=True)
 
+    @_in_worker
     def show_spheres(self, centres: ArrayLike, radius: ArrayLike) -> None:
         """Draw spheres (paper §V-B): centres (S, 3) [m], radius scalar or (S,) [m]."""
         c = _points(centres, "centres")
@@ -552,6 +655,11 @@ class LiveView:
     ) -> bool:
         """Draw one frame unless the previous one is less than ``1/rate_hz`` old.
 
+        In the background (the default) the frame's arrays are copied and handed to the
+        worker, which draws the latest frame it has: the call never waits for the drawing.
+        With :meth:`record`, the frame is also added to the recording, in the caller's
+        thread (≈ a forward kinematics pass).
+
         Args:
             q: Robot configuration θ (n,) [rad].
             cloud: ``(points, labels)`` or a layer mapping, as for :meth:`show_cloud`.
@@ -562,12 +670,43 @@ class LiveView:
             force: Draw even if the last frame is recent.
 
         Returns:
-            True if a frame was drawn, False if it was throttled (nothing else done).
+            True if a frame was drawn (in the background: handed over), False if it was
+            throttled (nothing else done).
+
+        Raises:
+            Exception: In the background, the error of an earlier frame that failed to draw
+                (e.g. :class:`~hrica.exceptions.InvalidParameterError` for bad arrays).
         """
         now = time.perf_counter()
         if not force and now - self._last_frame < self._period:
             return False
         self._last_frame = now
+        frame = dict(
+            q=q, cloud=cloud, link_repulsion=link_repulsion, ee_repulsion=ee_repulsion,
+            humans=humans, reference=reference,
+        )  # fmt: skip
+        if self._worker is not None:
+            self._worker.submit(frame)
+        else:
+            self._draw(**frame)
+        if self.recorder is not None:
+            self.recorder.add_frame(
+                q, cloud=cloud, link_repulsion=link_repulsion, ee_repulsion=ee_repulsion,
+                humans=humans,
+            )  # fmt: skip
+        return True
+
+    def _draw(
+        self,
+        q: ArrayLike | None = None,
+        cloud: tuple[Any, ...] | Mapping[str, ArrayLike] | None = None,
+        link_repulsion: Mapping[str, Any] | None = None,
+        ee_repulsion: tuple[ArrayLike, ArrayLike] | None = None,
+        humans: Sequence[Any] | None = None,
+        reference: tuple[ArrayLike, pin.SE3] | None = None,
+    ) -> None:
+        """Draw the layers of one frame in this process (None: layer unchanged)."""
+        self._frames_drawn += 1
         if q is not None:
             self.show_robot(q)
         if cloud is not None:
@@ -583,9 +722,3 @@ class LiveView:
             self.show_humans(humans)
         if reference is not None:
             self.show_reference(*reference)
-        if self.recorder is not None:
-            self.recorder.add_frame(
-                q, cloud=cloud, link_repulsion=link_repulsion, ee_repulsion=ee_repulsion,
-                humans=humans,
-            )  # fmt: skip
-        return True
