@@ -265,8 +265,14 @@ def test_viewer_overhead_benchmark_reports_both_loops():
     from hrica.viz import measure_viewer_overhead
 
     r = measure_viewer_overhead(cycles=40, n_points=500)
-    for prefix in ("baseline_", "viewer_"):
+    for prefix in ("baseline_", "background_", "sync_"):
         for key in ("cycle_median_ms", "cycle_p99_ms", "busy_median_ms", "overruns"):
             assert np.isfinite(r[prefix + key])
-    assert r["frames_drawn"] >= 1  # the first update always draws
+    assert r["sync_frames_drawn"] >= 1  # the first update always draws
+    # every frame handed to the worker was drawn or merged into a later one
+    assert r["background_frames_submitted"] >= 1
+    assert (
+        r["background_frames_drawn"] + r["background_frames_merged"]
+        == r["background_frames_submitted"]
+    )
     assert r["baseline_busy_median_ms"] >= 0.2  # the 0.2 ms of dummy work is really done

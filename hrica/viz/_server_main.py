@@ -5,11 +5,18 @@ starts fast. meshcat 0.3.2's own ``meshcat.servers.zmqserver`` binds its ZeroMQ 
 127.0.0.1 but calls ``Application.listen(port)`` without an address, so the web server
 listens on **all interfaces** (0.0.0.0 and ::, checked with ``ss -ltn``). Here the web server
 listens on ``--host`` only.
+
+The server exits when its standard input closes: :class:`hrica.viz.MeshcatServer` keeps the
+other end of that pipe, so the server does not outlive the process that started it, even
+when that process is killed.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import sys
+import threading
 
 import tornado.web
 from meshcat.servers import zmqserver
@@ -32,6 +39,11 @@ class _BoundBridge(zmqserver.ZMQWebSocketBridge):
         return bound
 
 
+def _exit_when_stdin_closes() -> None:
+    sys.stdin.buffer.read()  # returns at EOF: the parent closed the pipe or died
+    os._exit(0)
+
+
 def main() -> None:
     """Start the bridge on ``--host`` and print its ZeroMQ and web URLs."""
     parser = argparse.ArgumentParser(description="MeshCat server bound to one address")
@@ -43,6 +55,7 @@ def main() -> None:
     bridge = _BoundBridge(zmq_url=zmq_url, host=args.host, port=args.web_port)
     print(f"zmq_url={bridge.zmq_url}", flush=True)
     print(f"web_url={bridge.web_url}", flush=True)
+    threading.Thread(target=_exit_when_stdin_closes, daemon=True).start()
     try:
         bridge.run()
     except KeyboardInterrupt:

@@ -22,7 +22,9 @@ Protocol (one :class:`multiprocessing.connection.Connection` over a socket pair)
 The worker is a plain ``python -m hrica.viz._worker_main`` subprocess (not
 ``multiprocessing``'s spawn, which re-imports the caller's ``__main__`` script). It ignores
 SIGINT (Ctrl-C stops the caller, whose ``close()`` stops the worker) and exits when its
-connection closes, so it does not outlive its parent even when the parent is killed.
+connection closes or when its parent process is gone (a watchdog thread: the parent's death
+may find the worker blocked in a ZeroMQ round trip to the server, which dies with the parent
+too), so it does not outlive its parent even when the parent is killed.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 import traceback
 from collections.abc import Mapping
 from multiprocessing.connection import Connection
@@ -62,11 +65,13 @@ class FrameCounts(NamedTuple):
         drawn: Frames the worker has drawn (each possibly merging several submitted ones).
         merged: Submitted frames superseded before they were sent (their layers merged
             into the next frame).
+        failed: Frames whose drawing raised (the error is raised by the next ``update()``).
     """
 
     submitted: int
     drawn: int
     merged: int
+    failed: int
 
 
 def portable_robot(robot: Robot) -> Robot:
@@ -162,7 +167,7 @@ class DrawingWorker:
         self._error: BaseException | None = None
         self._closing = False
         self._dead = False
-        self._submitted = self._drawn = self._merged = 0
+        self._submitted = self._drawn = self._merged = self._failed = 0
         atexit.register(self.close)
         try:
             self._conn.send((portable_robot(robot), zmq_url, options))
@@ -199,7 +204,7 @@ class DrawingWorker:
     def counts(self) -> FrameCounts:
         """Frames submitted, drawn and merged so far."""
         with self._cond:
-            return FrameCounts(self._submitted, self._drawn, self._merged)
+            return FrameCounts(self._submitted, self._drawn, self._merged, self._failed)
 
     def _raise_pending_error(self) -> None:
         with self._cond:
@@ -322,6 +327,7 @@ class DrawingWorker:
             if frame:
                 self._drawn += error is None
                 if error is not None:
+                    self._failed += 1
                     self._error = error
         if reply is not None:
             reply.value, reply.error = value, error
@@ -338,9 +344,16 @@ class DrawingWorker:
 
 
 # ---------------------------------------------------------------------- worker side
+def _exit_with_parent(parent: int, period: float = 0.25) -> None:
+    while os.getppid() == parent:
+        time.sleep(period)
+    os._exit(0)  # reparented: the caller died without closing us
+
+
 def serve(fd: int) -> None:
     """The worker's main loop: build the view, then draw frames and run calls until closed."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
     conn = Connection(fd)
     from .live_view import LiveView
 

@@ -127,6 +127,7 @@ def _in_worker(method: _F) -> _F:
     def forward(self: LiveView, *args: Any, **kwargs: Any) -> Any:
         if self._worker is not None:
             return self._worker.call(method.__name__, *args, **kwargs)
+        self._check_open()
         return method(self, *args, **kwargs)
 
     return forward  # type: ignore[return-value]
@@ -288,7 +289,7 @@ class LiveView:
         thread every frame is drawn."""
         if self._worker is not None:
             return self._worker.counts
-        return FrameCounts(self._frames_drawn, self._frames_drawn, 0)
+        return FrameCounts(self._frames_drawn, self._frames_drawn, 0, 0)
 
     def flush(self, timeout: float = 60.0) -> None:
         """Wait until every frame handed over by :meth:`update` is drawn (no-op in the
@@ -300,6 +301,10 @@ class LiveView:
         """
         if self._worker is not None:
             self._worker.flush(timeout)
+
+    def _check_open(self) -> None:
+        if self._worker is None and self.vis is None:
+            raise ViewerError("the live view is closed")
 
     def close(self) -> None:
         """Draw the pending frame, stop the worker, close the connection and stop the server
@@ -319,6 +324,11 @@ class LiveView:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    @_in_worker
+    def drawn_paths(self) -> list[str]:
+        """MeshCat paths (relative to ``/meshcat``) that hold a dynamic layer's object now."""
+        return sorted(self._present)
 
     @_in_worker
     def static_html(self) -> str:
@@ -680,6 +690,7 @@ class LiveView:
         now = time.perf_counter()
         if not force and now - self._last_frame < self._period:
             return False
+        self._check_open()
         self._last_frame = now
         frame = dict(
             q=q, cloud=cloud, link_repulsion=link_repulsion, ee_repulsion=ee_repulsion,

@@ -1,4 +1,4 @@
-"""Cost of the live view to a 500 Hz control loop (a benchmark for ``hrica bench``)."""
+"""Cost of the live view to a 500 Hz control loop (a benchmark for ``hrica bench viewer``)."""
 
 from __future__ import annotations
 
@@ -56,19 +56,27 @@ def measure_viewer_overhead(
     rate_hz: float = 30.0,
     n_points: int = 5000,
 ) -> dict[str, float]:
-    """Cycle times of a fixed-period loop with and without a throttled :class:`LiveView`.
+    """Cycle times of a fixed-period loop without a viewer, with a background-drawn
+    :class:`LiveView` (the default) and with one drawing in the loop's own thread.
 
     Each cycle busy-waits ``work`` [s] (a stand-in for the controller), then, in the viewer
-    run, calls ``view.update(...)`` with the pose, the link arrows, f_r and (every 15th cycle,
-    ≈ a 33 Hz camera) a labelled cloud of ``n_points``; the loop sleeps to the next multiple
-    of ``period``. Also times a throttled no-op ``update`` and a drawn frame on their own.
+    runs, calls ``view.update(...)`` (throttled to ``rate_hz``) with the pose, the link
+    arrows, f_r and (every 15th cycle, ≈ a 33 Hz camera) a labelled cloud of ``n_points``;
+    the loop sleeps to the next multiple of ``period``. Also times the ``update`` calls
+    themselves: a throttled no-op, a handed-over frame (background) and a drawn frame
+    (caller's thread).
 
     Returns:
-        ``baseline_*`` and ``viewer_*`` statistics (``cycle_median_ms``, ``cycle_p99_ms``,
-        ``cycle_max_ms``, ``busy_median_ms``, ``busy_p99_ms``, ``overruns``: cycles whose
-        work + update exceeded the period), ``noop_update_us`` (median of a throttled
-        call), ``frame_update_ms`` (median of a drawn frame, cloud included) and
-        ``frame_update_no_cloud_ms``, ``frames_drawn``.
+        For each of ``baseline_`` (no viewer), ``background_`` and ``sync_``:
+        ``cycle_median_ms``, ``cycle_p99_ms``, ``cycle_max_ms`` (start-to-start period),
+        ``busy_median_ms``, ``busy_p99_ms`` (work + update), ``overruns`` (cycles whose work +
+        update exceeded ``period``). Plus ``noop_update_us`` (median of a throttled call),
+        ``background_update_us`` / ``background_update_p99_us`` (an ``update`` that hands a
+        frame with a cloud to the worker), ``background_frames_submitted``,
+        ``background_frames_drawn``, ``background_frames_merged`` (frames the worker had no
+        time for, merged into the next), ``sync_frames_drawn``, ``sync_frame_ms`` (median
+        of a frame drawn in the caller's thread, cloud included) and
+        ``sync_frame_no_cloud_ms``.
     """
     period = positive(period, "period")
     work = positive(work, "work", allow_zero=True)
@@ -85,37 +93,56 @@ def measure_viewer_overhead(
     )  # fmt: skip
     points = rng.normal(size=(n_points, 3)) * 0.3 + [1.0, 0.3, 1.0]
     labels = rng.integers(-3, 3, n_points)
+    ee = (wl[-1], wo[-1])
 
-    baseline = _loop(cycles, period, work, lambda i: None)
-    out: dict[str, float] = {f"baseline_{k}": v for k, v in baseline.items()}
-    with LiveView(robot, rate_hz=rate_hz, max_points=n_points) as view:
-        drawn = [0]
+    out: dict[str, float] = {
+        f"baseline_{k}": v for k, v in _loop(cycles, period, work, lambda i: None).items()
+    }
+    for mode in ("background", "sync"):
+        with LiveView(
+            robot, rate_hz=rate_hz, max_points=n_points, background=mode == "background"
+        ) as view:
 
-        def step(i: int) -> None:
-            q = q0 + 0.1 * np.sin(i * period)
-            cloud = (points, labels) if i % 15 == 0 else None
-            if view.update(q, link_repulsion=link, ee_repulsion=(wl[-1], wo[-1]), cloud=cloud):
-                drawn[0] += 1
+            def step(i: int, view: LiveView = view) -> None:
+                q = q0 + 0.1 * np.sin(i * period)
+                cloud = (points, labels) if i % 15 == 0 else None
+                view.update(q, link_repulsion=link, ee_repulsion=ee, cloud=cloud)
 
-        with_view = _loop(cycles, period, work, step)
-        out.update({f"viewer_{k}": v for k, v in with_view.items()})
-        out["frames_drawn"] = drawn[0]
-        noop = []
-        view.update(q0, force=True)
-        for _ in range(2000):
-            t = time.perf_counter()
-            view.update(q0, link_repulsion=link)
-            noop.append(time.perf_counter() - t)
-        out["noop_update_us"] = float(np.median(noop) * 1e6)
-        full, light = [], []
-        for _ in range(30):
-            t = time.perf_counter()
-            view.update(q0, link_repulsion=link, ee_repulsion=(wl[-1], wo[-1]),
-                        cloud=(points, labels), force=True)  # fmt: skip
-            full.append(time.perf_counter() - t)
-            t = time.perf_counter()
-            view.update(q0, link_repulsion=link, ee_repulsion=(wl[-1], wo[-1]), force=True)
-            light.append(time.perf_counter() - t)
-        out["frame_update_ms"] = float(np.median(full) * 1e3)
-        out["frame_update_no_cloud_ms"] = float(np.median(light) * 1e3)
+            out.update({f"{mode}_{k}": v for k, v in _loop(cycles, period, work, step).items()})
+            view.flush()
+            counts = view.frame_counts
+            if mode == "background":
+                out["background_frames_submitted"] = counts.submitted
+                out["background_frames_drawn"] = counts.drawn
+                out["background_frames_merged"] = counts.merged
+                handed = []
+                for _ in range(200):
+                    t = time.perf_counter()
+                    view.update(q0, link_repulsion=link, ee_repulsion=ee, cloud=(points, labels),
+                                force=True)  # fmt: skip
+                    handed.append(time.perf_counter() - t)
+                    time.sleep(period)
+                out["background_update_us"] = float(np.median(handed) * 1e6)
+                out["background_update_p99_us"] = float(np.percentile(handed, 99) * 1e6)
+                noop = []
+                view.update(q0, force=True)
+                for _ in range(2000):
+                    t = time.perf_counter()
+                    view.update(q0, link_repulsion=link)
+                    noop.append(time.perf_counter() - t)
+                out["noop_update_us"] = float(np.median(noop) * 1e6)
+                view.flush()
+            else:
+                out["sync_frames_drawn"] = counts.drawn
+                full, light = [], []
+                for _ in range(30):
+                    t = time.perf_counter()
+                    view.update(q0, link_repulsion=link, ee_repulsion=ee, cloud=(points, labels),
+                                force=True)  # fmt: skip
+                    full.append(time.perf_counter() - t)
+                    t = time.perf_counter()
+                    view.update(q0, link_repulsion=link, ee_repulsion=ee, force=True)
+                    light.append(time.perf_counter() - t)
+                out["sync_frame_ms"] = float(np.median(full) * 1e3)
+                out["sync_frame_no_cloud_ms"] = float(np.median(light) * 1e3)
     return out

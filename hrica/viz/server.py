@@ -26,7 +26,9 @@ class MeshcatServer:
 
     Unlike ``meshcat.Visualizer()`` (whose web server in meshcat 0.3.2 listens on every
     interface), both the ZeroMQ socket and the web server listen on ``host`` only; the
-    default is loopback, any other address is an explicit choice of the caller.
+    default is loopback, any other address is an explicit choice of the caller. The server
+    stops with :meth:`close`, at interpreter exit, or when this process dies (it watches a
+    pipe from us).
 
     Args:
         host: IP address to bind (``"127.0.0.1"``; ``"0.0.0.0"`` exposes the viewer to the
@@ -49,6 +51,7 @@ class MeshcatServer:
         self.host = host
         self._proc = subprocess.Popen(
             [sys.executable, "-u", str(_MAIN), "--host", host],
+            stdin=subprocess.PIPE,  # the server exits when this pipe closes (we die)
             stdout=subprocess.PIPE,
             bufsize=0,  # unbuffered, so that select() sees every line
             stderr=subprocess.DEVNULL,  # it logs every websocket open/close: never let it block
@@ -98,8 +101,9 @@ class MeshcatServer:
             except subprocess.TimeoutExpired:
                 self._proc.kill()
                 self._proc.wait()
-        if self._proc.stdout is not None:
-            self._proc.stdout.close()
+        for pipe in (self._proc.stdin, self._proc.stdout):
+            if pipe is not None:
+                pipe.close()
         atexit.unregister(self.close)
 
     def __enter__(self) -> MeshcatServer:
