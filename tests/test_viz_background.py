@@ -187,3 +187,82 @@ def test_no_orphan_processes_when_the_caller_exits_or_is_killed(how):
         child.send_signal(signal.SIGKILL)  # no atexit: the pipes closing must stop them
     assert child.wait(timeout=30) == (0 if how == "exit" else -signal.SIGKILL)
     assert _wait_dead(pids) == []
+
+
+# ------------------------------------------------------------------ human meshes
+def test_human_mesh_joints_sit_where_the_body_capsules_start():
+    from hrica.scene import HumanPose, human_model, standing_placement
+    from hrica.viz import HumanMeshes
+
+    human = human_model()
+    meshes = HumanMeshes(human)
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-0.4, 0.4, human.nq)
+    pose = HumanPose(standing_placement(1.4, -0.2, 2.5), human.configuration())
+    pose = pose._replace(
+        q=np.clip(q, human.model.lowerPositionLimit, human.model.upperPositionLimit)
+    )
+    placements = meshes.placements(pose)
+    gos = list(meshes.visual_model.geometryObjects)
+    names = list(human.model.names)
+    checked = 0
+    for cap, seg in zip(human.capsules(pose), hrica.scene.HUMAN_SEGMENTS, strict=True):
+        if seg.joint == "universe" or any(seg.a):
+            continue  # only segments that start at their joint's origin
+        joint = names.index(seg.joint)
+        for go, m in zip(gos, placements, strict=True):
+            if go.parentJoint == joint:
+                joint_origin = (m * go.placement.inverse()).translation
+                assert np.allclose(joint_origin, cap.a, atol=1e-9), (seg.name, go.name)
+                checked += 1
+    assert checked >= 8
+    t = meshes.transforms(pose)[0]
+    assert np.allclose(np.linalg.norm(t[:3, :3], axis=0), gos[0].meshScale)
+
+
+def test_human_mesh_poses_are_validated(view):
+    import pinocchio as pin
+
+    with pytest.raises(InvalidParameterError, match="SE3"):
+        view.show_human_meshes([(np.eye(4), np.zeros(36))])
+    with pytest.raises(ConfigurationError, match="36"):
+        view.show_human_meshes([(pin.SE3.Identity(), np.zeros(5))])
+
+
+needs_chromium = pytest.mark.skipif(
+    __import__("hrica.viz", fromlist=["find_chromium"]).find_chromium() is None,
+    reason="Chromium is not installed (Debian: apt-get install -y chromium)",
+)
+
+
+def _skin(img: np.ndarray) -> int:
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(((r > 120) & (r > g + 15) & (g > b + 15) & (r - b > 50)).sum())
+
+
+@needs_chromium
+def test_human_meshes_appear_in_chromium_and_hide_when_left_out(robot, tmp_path):
+    from PIL import Image
+
+    from hrica.scene import HumanPose, human_model, standing_placement
+    from hrica.viz import HumanMeshes, meshcat_scene_ready_js, screenshot
+
+    human = human_model()
+    pose = HumanPose(
+        standing_placement(1.3, 0.4, np.pi),
+        human.configuration(left_shoulder_Z=1.2, left_elbow_Z=0.5),
+    )
+    n_meshes = len(HumanMeshes(human))  # wait for every mesh (≈ 3.5 MB), not just the first
+    ready = meshcat_scene_ready_js(
+        ["robot/visuals/torso_0", *(f"humans/meshes/0/{i}" for i in range(n_meshes))]
+    )
+    with LiveView(robot) as v:
+        v.update(robot.q_home, human_poses=[pose], force=True)
+        v.set_camera_view([3.2, -1.2, 1.6], [0.9, 0.3, 1.0])
+        shown = np.asarray(Image.open(screenshot(v.url, tmp_path / "h.png", ready_js=ready)))
+        v.update(human_poses=[], force=True)
+        v.flush()
+        hidden = np.asarray(Image.open(screenshot(v.url, tmp_path / "n.png", ready_js=ready)))
+    shown, hidden = shown[..., :3].astype(int), hidden[..., :3].astype(int)
+    assert _skin(shown) > 12_000, _skin(shown)  # the whole body (≈ 22 000 here), not a leg
+    assert _skin(hidden) < 0.1 * _skin(shown), (_skin(hidden), _skin(shown))

@@ -1,9 +1,11 @@
 """MeshCat live view, recordings and headless-browser screenshots (``hrica.viz``)."""
 
+from .background import FrameCounts
 from .browser import BrowserNotFoundError, find_chromium, meshcat_scene_ready_js, screenshot
 from .cloud_layers import CLOUD_LAYERS, OUTSIDE_INFLUENCE, OUTSIDE_WORKSPACE, ROBOT, split_cloud
 from .colours import cluster_colours, distance_colour
 from .experiment_view import ExperimentView, link_repulsion_arrays
+from .human_meshes import HumanMeshes
 from .live_view import LAYERS, LiveView
 from .overhead import measure_viewer_overhead
 from .recorder import Recorder, RecordingInfo
@@ -18,6 +20,8 @@ __all__ = [
     "ROBOT",
     "BrowserNotFoundError",
     "ExperimentView",
+    "FrameCounts",
+    "HumanMeshes",
     "LiveView",
     "MeshcatServer",
     "Recorder",

@@ -59,7 +59,9 @@ from .colours import (
     REFERENCE_COLOUR,
     cluster_colours,
     distance_colour,
+    hex_colour,
 )
+from .human_meshes import HumanMeshes
 from .recorder import Recorder, RecordingInfo
 from .server import MeshcatServer, ViewerError
 from .shapes import (
@@ -216,6 +218,8 @@ class LiveView:
             zmq_url = self._server.zmq_url
         self._last_frame = -np.inf
         self._frames_drawn = 0
+        self._human_meshes: HumanMeshes | None = None
+        self._human_mesh_slots = 0
         self._state: RobotState | None = None
         self._robot_data = robot.model.createData()
         self._visual_data = pin.GeometryData(robot.visual_model)
@@ -607,6 +611,43 @@ class LiveView:
         self._set_mesh("humans", merge_meshes(meshes), lit=True)
 
     @_in_worker
+    def show_human_meshes(self, poses: Sequence[Any]) -> None:
+        """Draw people with example-robot-data's ``human_description`` meshes.
+
+        The meshes of a person are loaded once (≈ 3.5 MB through the server), then each call
+        only poses them (see :class:`~hrica.viz.HumanMeshes`); people left out of a later
+        call are hidden. They live in the ``humans`` layer, next to :meth:`show_humans`.
+
+        Args:
+            poses: Each a :class:`~hrica.scene.HumanPose` or a ``(placement, q)`` pair:
+                standing frame (pin.SE3, origin on the floor, x facing, z up) and the 36
+                joint angles of ``human.urdf`` [rad].
+
+        Raises:
+            InvalidParameterError: A pose is not a (pin.SE3, q) pair.
+            ConfigurationError: A q does not have 36 entries.
+            ModelLoadError: The meshes cannot be loaded.
+        """
+        if self._human_meshes is None:
+            self._human_meshes = HumanMeshes()
+        hm = self._human_meshes
+        transforms = [hm.transforms(p) for p in poses]  # validate every pose first
+        skin = mg.MeshLambertMaterial(color=hex_colour(HUMAN_COLOUR))
+        for k, ts in enumerate(transforms):
+            base = f"humans/meshes/{k}"
+            if k >= self._human_mesh_slots:
+                for i, path in enumerate(hm.mesh_paths):
+                    self.vis[f"{base}/{i}"].set_object(
+                        mg.StlMeshGeometry.from_file(str(path)), skin
+                    )
+                self._human_mesh_slots = k + 1
+            self.vis[base].set_property("visible", True)
+            for i, t in enumerate(ts):
+                self.vis[f"{base}/{i}"].set_transform(t)
+        for k in range(len(poses), self._human_mesh_slots):
+            self.vis[f"humans/meshes/{k}"].set_property("visible", False)
+
+    @_in_worker
     def show_spheres(self, centres: ArrayLike, radius: ArrayLike) -> None:
         """Draw spheres (paper §V-B): centres (S, 3) [m], radius scalar or (S,) [m]."""
         c = _points(centres, "centres")
@@ -661,6 +702,7 @@ class LiveView:
         ee_repulsion: tuple[ArrayLike, ArrayLike] | None = None,
         humans: Sequence[Any] | None = None,
         reference: tuple[ArrayLike, pin.SE3] | None = None,
+        human_poses: Sequence[Any] | None = None,
         force: bool = False,
     ) -> bool:
         """Draw one frame unless the previous one is less than ``1/rate_hz`` old.
@@ -677,6 +719,8 @@ class LiveView:
             ee_repulsion: ``(position, f_r)`` for :meth:`show_ee_repulsion`.
             humans: Capsules for :meth:`show_humans`.
             reference: ``(path, target)`` for :meth:`show_reference` (re-sent only on change).
+            human_poses: People for :meth:`show_human_meshes` (``HumanPose`` or
+                ``(placement, q)``); not recorded (recordings draw ``humans`` capsules).
             force: Draw even if the last frame is recent.
 
         Returns:
@@ -694,7 +738,7 @@ class LiveView:
         self._last_frame = now
         frame = dict(
             q=q, cloud=cloud, link_repulsion=link_repulsion, ee_repulsion=ee_repulsion,
-            humans=humans, reference=reference,
+            humans=humans, reference=reference, human_poses=human_poses,
         )  # fmt: skip
         if self._worker is not None:
             self._worker.submit(frame)
@@ -715,6 +759,7 @@ class LiveView:
         ee_repulsion: tuple[ArrayLike, ArrayLike] | None = None,
         humans: Sequence[Any] | None = None,
         reference: tuple[ArrayLike, pin.SE3] | None = None,
+        human_poses: Sequence[Any] | None = None,
     ) -> None:
         """Draw the layers of one frame in this process (None: layer unchanged)."""
         self._frames_drawn += 1
@@ -733,3 +778,5 @@ class LiveView:
             self.show_humans(humans)
         if reference is not None:
             self.show_reference(*reference)
+        if human_poses is not None:
+            self.show_human_meshes(human_poses)
