@@ -266,3 +266,29 @@ def test_human_meshes_appear_in_chromium_and_hide_when_left_out(robot, tmp_path)
     shown, hidden = shown[..., :3].astype(int), hidden[..., :3].astype(int)
     assert _skin(shown) > 12_000, _skin(shown)  # the whole body (≈ 22 000 here), not a leg
     assert _skin(hidden) < 0.1 * _skin(shown), (_skin(hidden), _skin(shown))
+
+
+def test_background_and_synchronous_views_draw_the_same_layers(view, robot):
+    sync = LiveView(robot, zmq_url=view.zmq_url, background=False)
+    try:
+        assert not sync.background and sync.worker_pid is None and sync.vis is not None
+        assert sync.visual_paths == view.visual_paths
+        state = hrica.RobotState(robot)
+        caps = state.capsules()
+        n = len(caps)
+        link = dict(
+            witness_link=np.array([0.5 * (c.a + c.b) for c in caps]),
+            witness_obstacle=np.tile([1.0, 0.0, 1.0], (n, 1)),
+            directions=np.tile([0.0, 0.0, 1.0], (n, 1)),
+            magnitudes=np.full(n, 0.5), distances=np.linspace(0.05, 0.6, n), eta_lim=0.5,
+        )  # fmt: skip
+        frame = dict(cloud=_cloud(), link_repulsion=link, humans=caps[:2], force=True)
+        for v in (view, sync):
+            v.show_cloud({})
+            v.update(robot.q_home, **frame)
+        view.flush()
+        assert view.drawn_paths() == sync.drawn_paths()
+        assert {"repulsion/links/arrows/geom", "humans/geom"} <= set(sync.drawn_paths())
+        assert sync.frame_counts.drawn == sync.frame_counts.submitted
+    finally:
+        sync.close()
