@@ -82,6 +82,37 @@ class Obstacle:
         return cls(octree, pin.SE3.Identity(), pts.mean(axis=0), vel, pts, res, label, stamp)
 
     @classmethod
+    def from_mesh(
+        cls,
+        mesh: coal.BVHModelBase,
+        placement: pin.SE3 | None = None,
+        *,
+        velocity: ArrayLike | None = None,
+        label: str = "known mesh",
+        stamp: float = 0.0,
+    ) -> Obstacle:
+        """A known mesh obstacle, replaced by its convex hull (``coal.Convex``, via qhull).
+
+        Mesh-vs-octree queries cost ≈ 16 ms (``coal-facts.md``); a convex hull ≈ 0.5 ms. The hull
+        encloses the mesh, so distances to it are conservative (never larger than to the mesh).
+
+        Raises:
+            InvalidParameterError: not a Coal mesh, or qhull fails (e.g. flat or degenerate).
+        """
+        if not isinstance(mesh, coal.BVHModelBase):
+            raise InvalidParameterError(
+                f"from_mesh takes a Coal BVH mesh, got {type(mesh).__name__}; use from_shape"
+            )
+        try:
+            mesh.buildConvexHull(True, "Qt")
+            hull = mesh.convex
+        except Exception as exc:  # qhull errors come through as RuntimeError
+            raise InvalidParameterError(f"cannot build the convex hull of the mesh: {exc}") from exc
+        if hull is None:
+            raise InvalidParameterError("cannot build the convex hull of the mesh (degenerate?)")
+        return cls.from_shape(hull, placement, velocity=velocity, label=label, stamp=stamp)
+
+    @classmethod
     def from_shape(
         cls,
         shape: coal.CollisionGeometry,
