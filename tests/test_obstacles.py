@@ -31,8 +31,8 @@ def test_mesh_obstacle_becomes_a_convex_hull_with_the_exact_distance(rng):
     res = coal.DistanceResult()
     d = coal.distance(obs.geometry, obs.placement, coal.Sphere(1e-3),
                       pin.SE3(np.eye(3), probe), coal.DistanceRequest(), res)  # fmt: skip
-    # the hull's closest vertex/face can only be closer than the farthest-away points
-    brute = np.min(np.linalg.norm(pts + [1.0, 0, 0] - probe, axis=1)) - 1e-3
+    # the hull encloses the points: it is never farther than the closest point
+    brute = np.min(np.linalg.norm(pts + np.array([1.0, 0, 0]) - probe, axis=1)) - 1e-3
     assert 0 < d <= brute + 1e-9
     assert d > brute - 0.1
 
