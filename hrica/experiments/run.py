@@ -97,6 +97,7 @@ class CycleInfo(NamedTuple):
         reference: The reference sample at t. step: The controller's output.
         perception: The newest perception result, or ``None`` if none arrived this cycle.
         humans: Ground-truth human capsules at t (empty without a human).
+        human_poses: The operators' poses at t (:class:`~hrica.scene.HumanPose`), for meshes.
     """
 
     k: int
@@ -106,6 +107,7 @@ class CycleInfo(NamedTuple):
     step: AvoidanceStep
     perception: Any
     humans: list[Any]
+    human_poses: list[Any] = []  # noqa: RUF012 (NamedTuple default, never mutated)
 
 
 @dataclass
@@ -264,6 +266,7 @@ def run_experiment(
                 d = controller.field.calculator(state).compute(state, obstacles)
                 log.link_distance[k] = np.where(d.within, d.distances, np.inf).min(axis=1)
             humans: list[Any] = []
+            poses: list[Any] = []
             if sensing is not None:
                 ha, hb = sensing.human_segments(t)
                 caps = state.capsules()
@@ -275,6 +278,7 @@ def run_experiment(
                 )
                 if observer is not None:
                     humans = sensing.motion.capsules(t)
+                    poses = [sensing.motion.pose(t)]
             if step.repulsion is not None:
                 log.f_r_norm[k] = float(np.linalg.norm(step.repulsion.f_r))
             res = step.control
@@ -286,7 +290,7 @@ def run_experiment(
             log.p[k] = ref.p_d - res.e_p
             log.e_qv_norm[k] = res.orientation_error_norm
             if observer is not None:
-                observer(CycleInfo(k, t, state, ref, step, arrived, humans))
+                observer(CycleInfo(k, t, state, ref, step, arrived, humans, poses))
             sim.step(step.u)
             if k % 250 == 0:
                 bar.update(k)

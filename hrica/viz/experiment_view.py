@@ -73,6 +73,8 @@ class ExperimentView:
         record: Path of the standalone HTML recording to write at :meth:`close`.
         rate_hz: Frame rate of the view and of the recording [Hz].
         host: Interface of the MeshCat server (loopback by default).
+        human_meshes: Draw the operator with example-robot-data's STL meshes in the live view
+            (the recording keeps the capsules).
     """
 
     def __init__(
@@ -83,8 +85,10 @@ class ExperimentView:
         record: str | Path | None = None,
         rate_hz: float = 30.0,
         host: str = "127.0.0.1",
+        human_meshes: bool = True,
     ) -> None:
         self.robot = robot
+        self.human_meshes = bool(human_meshes)
         self.view = LiveView(robot, host=host, rate_hz=rate_hz) if live else None
         self.recorder = Recorder(robot, fps=rate_hz) if record is not None else None
         self.record_path = Path(record) if record is not None else None
@@ -119,7 +123,12 @@ class ExperimentView:
             cloud=self._cloud, link_repulsion=rep, ee_repulsion=ee, humans=info.humans or None
         )
         if self.view is not None and self.view.due():
-            self.view.update(info.state.q, **layers)
+            poses = getattr(info, "human_poses", None)
+            if self.human_meshes and poses:
+                live = dict(layers, humans=None)
+                self.view.update(info.state.q, human_poses=poses, **live)
+            else:
+                self.view.update(info.state.q, **layers)
         if self.recorder is not None and info.t + 1e-12 >= self._next_frame:
             self._next_frame += self._period
             self.recorder.add_frame(info.state.q, **layers)
