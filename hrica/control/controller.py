@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validation import as_vector, positive
-from ..exceptions import InvalidParameterError
+from ..exceptions import InvalidParameterError, InvalidReferenceError
 from ..references.sample import ReferenceSample
 from ..robots.robot import Robot
 from ..state import RobotState
@@ -128,7 +128,11 @@ class KinematicController:
             reference: Desired pose and velocities at this instant.
             sigma: σ of eq 14–16, shape (n,) (None: no secondary task).
             f_r: End-effector repulsive velocity of eq 22, shape (3,) [m/s] (None: none).
+
+        Raises:
+            InvalidReferenceError: a non-finite reference, or ‖q_d‖ ≠ 1 (beyond 10⁻⁶).
         """
+        _check_reference(reference)
         q = state.q
         J = state.jacobian()
         e_p = position_error(reference.p_d, state.ee_position)
@@ -151,3 +155,20 @@ class KinematicController:
             limited.u, u_task, u_null, v_c, e_p, e_q, w, limited.scale, limited.clipped,
             pinv.damping, pinv.sigma_min,
         )  # fmt: skip
+
+
+def _check_reference(ref: ReferenceSample) -> None:
+    """Reject a non-finite reference or a non-unit q_d (references normalise at construction)."""
+    flat = np.concatenate((ref.p_d, ref.pdot_d, ref.q_d, ref.omega_d))
+    if flat.shape != (13,) or not np.isfinite(flat).all():
+        raise InvalidReferenceError(
+            "reference sample needs finite p_d (3,), pdot_d (3,), q_d (4,), omega_d (3,); got "
+            f"p_d={np.asarray(ref.p_d).tolist()}, pdot_d={np.asarray(ref.pdot_d).tolist()}, "
+            f"q_d={np.asarray(ref.q_d).tolist()}, omega_d={np.asarray(ref.omega_d).tolist()}"
+        )
+    norm = float(np.sqrt(flat[6:10] @ flat[6:10]))
+    if abs(norm - 1.0) > 1e-6:
+        raise InvalidReferenceError(
+            f"reference q_d must be a unit quaternion [q_s, q_v], got norm {norm:.9g}; "
+            "normalise it (hrica.references.unit_quaternion does, with a warning)"
+        )

@@ -1,0 +1,278 @@
+r"""The safety layer: the paper's controller wrapped in a watchdog, SSM, stop ramp and fallbacks.
+
+One call per control cycle replaces ``controller.step``::
+
+    safe = layer.step(state, reference.sample(t), obstacles, t, q=q_measured)
+    ...
+    robot.send(layer.finish_cycle(elapsed))   # the held command if the cycle overran
+
+Per cycle:
+
+1. ``state.update(q)`` and the controller step run inside ``try``: if Coal or Pinocchio (or
+   the input checks in front of them) raise, the cycle falls back to the paper's sphere
+   distances (a second controller, ``distance="spheres"``), and if that fails too, to a
+   stop; the incident is recorded in :attr:`SafetyLayer.incidents`. Coal failures that the
+   distance calculator absorbs itself (its per-pair sphere fallback warns) are recorded too.
+2. A joint found outside its position limits is driven back inward at a bounded speed (the
+   controller gives it W⁻¹ = 0 and would leave it there; it never pushes it outward).
+3. The watchdog (:class:`~hrica.safety.PerceptionWatchdog`) may demand a stop.
+4. Otherwise the SSM (:class:`~hrica.safety.SpeedSeparationMonitor`) scales the command.
+5. The result passes the stop ramp (:class:`~hrica.safety.CommandRamp`, |Δu| ≤ a Δt) and,
+   last, :func:`~hrica.control.limit_command` (velocity limits, no outward motion at the
+   position bounds): the command sent is finite and within the limits whatever happened.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from enum import IntEnum
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validation import positive
+from ..control.velocity_limits import limit_command
+from ..controller import AvoidanceController, AvoidanceStep
+from ..obstacles import Obstacle
+from ..references.sample import ReferenceSample
+from ..state import RobotState
+from .deceleration import CommandRamp, deceleration_limits
+from .ssm import SpeedSeparationMonitor, SSMResult
+from .watchdog import PerceptionWatchdog, WatchdogStatus
+
+__all__ = ["CycleMode", "Incident", "SafeStep", "SafetyLayer"]
+
+
+class CycleMode(IntEnum):
+    """How the command of a cycle was computed."""
+
+    NOMINAL = 0
+    FALLBACK_SPHERES = 1
+    STOP = 2
+
+
+class Incident(NamedTuple):
+    """A failure the loop survived.
+
+    Attributes:
+        t: Time [s]. kind: ``"controller"``, ``"fallback"``, ``"state"``, ``"coal-pair"``,
+            ``"overrun"``. message: What was raised or warned.
+    """
+
+    t: float
+    kind: str
+    message: str
+
+
+class SafeStep(NamedTuple):
+    """The result of one :meth:`SafetyLayer.step`.
+
+    Attributes:
+        u: The command to send, shape (n,) [rad/s] (finite, within the limits).
+        nominal: The controller's command before SSM and ramp, shape (n,) [rad/s]
+            (zeros when the controller failed).
+        step: The controller's output (None when it failed).
+        ssm: The SSM result (None when off, stopped or without distances).
+        watchdog: The watchdog state (None without a watchdog).
+        mode: :class:`CycleMode` of the cycle.
+        recovering: Joints outside their limits driven inward, shape (n,) bool.
+    """
+
+    u: NDArray[np.float64]
+    nominal: NDArray[np.float64]
+    step: AvoidanceStep | None
+    ssm: SSMResult | None
+    watchdog: WatchdogStatus | None
+    mode: CycleMode
+    recovering: NDArray[np.bool_]
+
+    @property
+    def scale(self) -> float:
+        """SSM scale of the cycle (1 without SSM, 0 when stopped)."""
+        if self.mode == CycleMode.STOP or (self.watchdog is not None and self.watchdog.stop):
+            return 0.0
+        return 1.0 if self.ssm is None else self.ssm.scale
+
+
+def _fallback_controller(c: AvoidanceController) -> AvoidanceController:
+    r = c.repulsion
+    return AvoidanceController(
+        c.robot,
+        avoidance=c.avoidance,
+        distance="spheres",
+        kp=c.kinematic.kp,
+        ko=c.kinematic.ko,
+        alpha=c.kinematic.alpha,
+        k=c.field.k,
+        eta_lim=c.field.eta_lim,
+        v_max=r.v_max,
+        rho=r.rho,
+        b=r.b,
+        velocity_aware=r.velocity_aware,
+        vdot_max=r.vdot_max,
+        c=r.c,
+        dt=c.kinematic.dt,
+    )
+
+
+class SafetyLayer:
+    """Wrap an :class:`~hrica.controller.AvoidanceController` (see the module docstring).
+
+    Args:
+        controller: The paper's controller.
+        ssm: The monitor (None: no SSM, only watchdog, ramp and fallbacks).
+        watchdog: The perception watchdog (None: obstacle data is always trusted).
+        ramp: The stop ramp (default: a = θ̇_max / ``ssm.params.stop_time``, or / 0.25 s).
+        fallback: The controller used when the first fails (default: a copy of
+            ``controller`` with the paper's sphere distances; None to stop at once).
+        recovery_speed: Fraction of θ̇_max at most used to bring a joint back inside its
+            limits (0 < · ≤ 1).
+        recovery_gain: Gain of that recovery [1/s].
+        overrun_budget: A cycle longer than this [s] is an overrun (default: the period).
+    """
+
+    def __init__(
+        self,
+        controller: AvoidanceController,
+        *,
+        ssm: SpeedSeparationMonitor | None = None,
+        watchdog: PerceptionWatchdog | None = None,
+        ramp: CommandRamp | None = None,
+        fallback: AvoidanceController | str | None = "spheres",
+        recovery_speed: float = 0.2,
+        recovery_gain: float = 5.0,
+        overrun_budget: float | None = None,
+    ) -> None:
+        self.controller = controller
+        self.robot = controller.robot
+        kin = controller.kinematic
+        self.dt = kin.dt
+        self.ssm = ssm
+        self.watchdog = watchdog
+        if ramp is None:
+            stop = ssm.params.stop_time if ssm is not None else 0.25
+            ramp = CommandRamp(deceleration_limits(self.robot, stop), self.dt)
+        self.ramp = ramp
+        self.fallback = _fallback_controller(controller) if fallback == "spheres" else fallback
+        self.recovery_speed = positive(recovery_speed, "recovery_speed")
+        self.recovery_gain = positive(recovery_gain, "recovery_gain")
+        self.overrun_budget = (
+            self.dt if overrun_budget is None else positive(overrun_budget, "overrun_budget")
+        )
+        self._lo, self._hi, self._vmax = (
+            self.robot.lower,
+            self.robot.upper,
+            self.robot.velocity_limit,
+        )
+        self._margin = kin.limit_margin
+        self.incidents: list[Incident] = []
+        self.overruns = 0
+        self.stops = 0  # transitions into a watchdog stop
+        self._stopping = False
+        self._held = np.zeros(self.robot.nv)
+        self._last = np.zeros(self.robot.nv)
+        self._t = 0.0
+
+    # ---------------------------------------------------------------- private
+    def _run(self, controller, state, reference, obstacles, t):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", RuntimeWarning)
+            step = controller.step(state, reference, obstacles)
+        for w in caught:
+            self.incidents.append(Incident(t, "coal-pair", str(w.message)))
+        return step
+
+    def _recovery(self, q: NDArray[np.float64], u: NDArray[np.float64]):
+        lo, hi = self._lo + self._margin, self._hi - self._margin
+        below, above = q < self._lo, q > self._hi
+        out = below | above
+        if not out.any():
+            return u, out
+        cap = self.recovery_speed * self._vmax
+        target = np.clip(q, lo, hi)
+        rec = np.clip(self.recovery_gain * (target - q), -cap, cap)
+        u = u.copy()
+        u[below] = np.maximum(u[below], rec[below])
+        u[above] = np.minimum(u[above], rec[above])
+        return u, out
+
+    # ----------------------------------------------------------------- public
+    def step(
+        self,
+        state: RobotState,
+        reference: ReferenceSample,
+        obstacles: Sequence[Obstacle] = (),
+        t: float = 0.0,
+        *,
+        q: ArrayLike | None = None,
+    ) -> SafeStep:
+        """One safe cycle at time ``t`` [s]; ``q`` (measured θ) updates ``state`` first."""
+        self._t = float(t)
+        mode, step = CycleMode.NOMINAL, None
+        state_ok = True
+        if q is not None:
+            try:
+                state.update(q)
+            except Exception as exc:  # a bad measurement or a Pinocchio failure
+                self.incidents.append(Incident(t, "state", f"{type(exc).__name__}: {exc}"))
+                state_ok = False
+        if state_ok:
+            try:
+                step = self._run(self.controller, state, reference, obstacles, t)
+            except Exception as exc:
+                self.incidents.append(Incident(t, "controller", f"{type(exc).__name__}: {exc}"))
+                mode = CycleMode.FALLBACK_SPHERES
+                if self.fallback is not None:
+                    try:
+                        step = self._run(self.fallback, state, reference, obstacles, t)
+                    except Exception as exc2:
+                        msg = f"{type(exc2).__name__}: {exc2}"
+                        self.incidents.append(Incident(t, "fallback", msg))
+                if step is None:
+                    mode = CycleMode.STOP
+        else:
+            mode = CycleMode.STOP
+        n = self.robot.nv
+        nominal = np.zeros(n) if step is None else np.asarray(step.u, dtype=float)
+        if not np.isfinite(nominal).all():
+            self.incidents.append(Incident(t, "controller", "non-finite command replaced by 0"))
+            nominal, mode = np.zeros(n), CycleMode.STOP
+        target, recovering = (
+            self._recovery(state.q, nominal) if state_ok else (nominal, np.zeros(n, bool))
+        )
+        wd = self.watchdog.status(t) if self.watchdog is not None else None
+        stop = mode == CycleMode.STOP or (wd is not None and wd.stop)
+        if stop and not self._stopping:
+            self.stops += 1
+        self._stopping = stop
+        ssm = None
+        if stop:
+            target = np.zeros(n)
+        elif self.ssm is not None and step is not None and step.field is not None:
+            ssm = self.ssm.compute(state, target, step.field.distances, obstacles)
+            target = ssm.u
+        u = self.ramp(target)
+        final = limit_command(u, state.q, self._lo, self._hi, self._vmax, self.dt, self._margin).u
+        self.ramp.reset(final)
+        self._held = self._last
+        self._last = final
+        return SafeStep(final.copy(), nominal, step, ssm, wd, mode, recovering)
+
+    def finish_cycle(self, elapsed: float) -> NDArray[np.float64]:
+        """The command to apply after a cycle that took ``elapsed`` [s] of compute.
+
+        On time: the new command. An overrun (``elapsed`` > budget) is counted and the drive
+        keeps the previous command for this period (the new one arrives late); both are
+        outputs of this layer, so finite and within the limits.
+        """
+        if elapsed > self.overrun_budget:
+            self.overruns += 1
+            self.incidents.append(
+                Incident(self._t, "overrun", f"cycle took {elapsed * 1e3:.2f} ms")
+            )
+            self.ramp.reset(self._held)
+            self._last = self._held.copy()
+            return self._held.copy()
+        return self._last.copy()
