@@ -51,7 +51,8 @@ class CommandRamp:
     """Rate limit of the joint command: |u_k − u_{k−1}| ≤ a Δt per joint, direction kept.
 
     Args:
-        deceleration: a, shape (n,) [rad/s²] (> 0), e.g. :func:`deceleration_limits`.
+        deceleration: a, shape (n,) [rad/s²] (> 0; ``inf``: no limit), e.g.
+            :func:`deceleration_limits`.
         dt: Control period Δt [s].
         u0: Initial command, shape (n,) (default zero: the robot starts at rest).
 
@@ -62,9 +63,10 @@ class CommandRamp:
 
     def __init__(self, deceleration: ArrayLike, dt: float, u0: ArrayLike | None = None) -> None:
         a = np.asarray(deceleration, dtype=float)
-        if a.ndim != 1 or not np.all(np.isfinite(a)) or np.any(a <= 0):
+        if a.ndim != 1 or np.any(np.isnan(a)) or np.any(a <= 0):
             raise InvalidParameterError(
-                f"deceleration limits must be a finite vector > 0 [rad/s²], got {a.tolist()}"
+                "deceleration limits must be a vector > 0 [rad/s²] (inf: no limit), "
+                f"got {a.tolist()}"
             )
         self.deceleration = a
         self.dt = positive(dt, "dt")

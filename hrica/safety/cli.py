@@ -1,0 +1,80 @@
+"""``hrica soak``: the command-line entry of :func:`~hrica.safety.soak.run_soak`.
+
+Wire it as a sub-command::
+
+    p = sub.add_parser("soak", help="randomised closed-loop soak with the safety layer")
+    add_soak_arguments(p)
+    p.set_defaults(func=soak_main)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .soak import MUST_BE_ZERO, SAFETY_MODES, SoakConfig, run_soak
+from .ssm import SSMParameters
+
+__all__ = ["add_soak_arguments", "soak_main"]
+
+
+def add_soak_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``hrica soak`` options to ``parser``."""
+    parser.add_argument("--scenarios", type=int, default=200, help="number of scenarios N")
+    parser.add_argument("--seed", type=int, default=0, help="base seed S")
+    parser.add_argument("--json", type=Path, default=None, help="write the summary JSON here")
+    parser.add_argument("--duration", type=float, default=3.0, help="simulated s per scenario")
+    parser.add_argument("--safety", choices=SAFETY_MODES, default="ssm", help="safety layer")
+    parser.add_argument(
+        "--kinect-every", type=int, default=10, help="every k-th scenario renders frames (0: none)"
+    )
+    parser.add_argument(
+        "--human-speed", type=float, nargs=2, default=(0.5, 1.6), metavar=("LO", "HI")
+    )
+    parser.add_argument(
+        "--stop-distance", type=float, nargs=2, default=(1.3, 1.8), metavar=("LO", "HI")
+    )
+    parser.add_argument(
+        "--ssm-human-speed", type=float, default=1.6, help="v_h assumed by the SSM [m/s]"
+    )
+    parser.add_argument("--fault-probability", type=float, default=0.5)
+    parser.add_argument("--log-dir", type=Path, default=None, help="save every safety log here")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def soak_main(args: argparse.Namespace) -> int:
+    """Run the soak; print the summary; exit code 1 if a must-be-zero count is not zero."""
+    cfg = SoakConfig(
+        scenarios=args.scenarios,
+        seed=args.seed,
+        duration_s=args.duration,
+        safety=args.safety,
+        kinect_every=args.kinect_every,
+        human_speed=tuple(args.human_speed),
+        stop_distance=tuple(args.stop_distance),
+        fault_probability=args.fault_probability,
+        ssm=SSMParameters(human_speed=args.ssm_human_speed),
+        log_dir=None if args.log_dir is None else str(args.log_dir),
+    )
+    doc = run_soak(cfg, progress=False if args.no_progress else True)
+    text = json.dumps(doc, indent=2, default=str) + "\n"
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(text)
+    summary = {k: v for k, v in doc.items() if k != "details"}
+    summary["wall_time_s"] = round(doc["details"]["wall_time_s"], 1)
+    print(json.dumps(summary), file=sys.stdout)
+    return 1 if any(doc[k] for k in MUST_BE_ZERO) else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hrica.safety.cli``: the same as ``hrica soak`` before it is wired."""
+    parser = argparse.ArgumentParser(prog="hrica soak", description=__doc__.splitlines()[0])
+    add_soak_arguments(parser)
+    return soak_main(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
