@@ -38,6 +38,7 @@ __all__ = ["CycleInfo", "ExperimentConfig", "ExperimentResult", "run_experiment"
 
 FILTERS = ("spheres", "capsules", "exact")
 DISTANCES = ("exact", "spheres")
+SAFETY_PROFILES = ("off", "ssm")
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,10 @@ class ExperimentConfig:
         velocity_aware: Use the velocity-aware end-effector escape.
         kp, ko, alpha: Gains of the kinematic controller.
         seed: Seed of every random draw (sensor noise).
+        safety: ``"off"`` (the paper's controller, default) or ``"ssm"`` (the safe profile:
+            :class:`~hrica.safety.SafetyLayer` with the perception watchdog, the ISO/TS 15066
+            speed-and-separation monitor and the stop ramp).
+        watchdog_max_age_s: Max age of obstacle data in the safe profile [s].
     """
 
     number: int = 1
@@ -80,6 +85,8 @@ class ExperimentConfig:
     ko: float = 70.0
     alpha: float = -1e-2
     seed: int = 0
+    safety: str = "off"
+    watchdog_max_age_s: float = 0.1
     extra: dict[str, Any] = field(default_factory=dict)
 
     def resolved_duration(self) -> float:
@@ -161,6 +168,10 @@ def _validate(config: ExperimentConfig) -> None:
         raise InvalidParameterError(f"filter must be one of {FILTERS}, got {config.filter!r}")
     if config.distance not in DISTANCES:
         raise InvalidParameterError(f"distance must be one of {DISTANCES}, got {config.distance!r}")
+    if config.safety not in SAFETY_PROFILES:
+        raise InvalidParameterError(
+            f"safety must be one of {SAFETY_PROFILES}, got {config.safety!r}"
+        )
     if not config.sensor_rate_hz > 0 or config.perception_latency_s < 0:
         raise InvalidParameterError("sensor_rate_hz must be > 0 and perception_latency_s ≥ 0")
 
@@ -190,6 +201,8 @@ class _Sensing:
         self.obstacles: list[Obstacle] = []
         self.frame_times: list[float] = []
         self.radii = motion.model.radii
+        self.keep_digests = config.safety != "off"
+        self.digests: dict[float, bytes] = {}
 
     def human_segments(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         return self.motion.model.segments(self.motion.pose(t))
@@ -203,6 +216,10 @@ class _Sensing:
             t0 = time.perf_counter()
             result = self.perception.process(frame.depth, frame.stamp, self.history)
             self.frame_times.append(time.perf_counter() - t0)
+            if self.keep_digests:
+                from ..safety import PerceptionWatchdog
+
+                self.digests[float(frame.stamp)] = PerceptionWatchdog.fingerprint(frame.depth)
             self.pending.append((t + self.latency, result))
         arrived = None
         while self.pending and self.pending[0][0] <= t + 1e-12:
@@ -216,6 +233,7 @@ def run_experiment(
     *,
     progress: bool | None = None,
     observer: Callable[[CycleInfo], None] | None = None,
+    safety_log: str | Path | None = None,
 ) -> ExperimentResult:
     """Run Experiment ``config.number`` closed loop and return its metrics and log.
 
@@ -223,6 +241,7 @@ def run_experiment(
         config: The settings.
         progress: Draw a progress bar (default: when stderr is a terminal).
         observer: Called with a :class:`CycleInfo` at the end of every cycle (a viewer).
+        safety_log: Write the per-cycle safety log (:class:`~hrica.safety.SafetyLog`) there.
     """
     _validate(config)
     robot = load_robot(config.robot)
@@ -244,6 +263,7 @@ def run_experiment(
     sensing = _Sensing(config, robot) if config.human else None
     link_names = [li.name for li in controller.field.calculator(state).links]
     log = RunLog.allocate(cycles, robot.nq, link_names)
+    safe_run = _SafeRun(config, controller, link_names, safety_log)
     # every robot capsule (moving or not) takes part in the ground truth
     with Progress(cycles, f"experiment {config.number}", enabled=progress) as bar:
         for k in range(cycles):
@@ -253,11 +273,16 @@ def run_experiment(
             obstacles = sensing.obstacles if sensing is not None else []
             ref = reference.sample(t)
             t0 = time.perf_counter()
-            if config.avoidance:
+            if safe_run.layer is not None:
+                u_send, step = safe_run.step(state, ref, obstacles, t, arrived, sensing, t0)
+            elif config.avoidance:
                 step = controller.step(state, ref, obstacles)
             else:  # the paper's runs without avoidance: distances are still measured
                 step = controller.step(state, ref)
             log.cycle_time[k] = time.perf_counter() - t0
+            if safe_run.layer is None:
+                u_send = step.u
+                safe_run.record(t, state, step, len(obstacles), log.cycle_time[k])
             if step.field is not None:
                 log.link_distance[k] = _link_minima(step)
             elif obstacles:
@@ -280,14 +305,14 @@ def run_experiment(
             res = step.control
             log.t[k] = t
             log.q[k] = state.q
-            log.u[k] = step.u
+            log.u[k] = u_send
             log.p_d[k] = ref.p_d
             log.e_p[k] = res.e_p
             log.p[k] = ref.p_d - res.e_p
             log.e_qv_norm[k] = res.orientation_error_norm
             if observer is not None:
                 observer(CycleInfo(k, t, state, ref, step, arrived, humans))
-            sim.step(step.u)
+            sim.step(u_send)
             if k % 250 == 0:
                 bar.update(k)
     metrics = compute_metrics(log, robot.lower, robot.upper, robot.velocity_limit)
@@ -307,8 +332,89 @@ def run_experiment(
         ft = np.array(sensing.frame_times)
         metrics["perception_frames"] = len(ft)
         metrics["perception_time_median_ms"] = float(np.median(ft) * 1e3)
+    metrics.update(safe_run.finish())
     path = reference.path() if hasattr(reference, "path") else None
     return ExperimentResult(config, metrics, log, path)
+
+
+class _SafeRun:
+    """The optional safety layer and safety log of a run (nothing when both are off)."""
+
+    def __init__(self, config: ExperimentConfig, controller, links, path) -> None:
+        from ..safety import PerceptionWatchdog, SafetyLayer, SpeedSeparationMonitor
+        from ..safety.log import SafetyLog
+
+        self.layer = None
+        if config.safety == "ssm":
+            watchdog = (
+                PerceptionWatchdog(config.watchdog_max_age_s, detect_frozen=config.noise)
+                if config.human
+                else None
+            )
+            ssm = SpeedSeparationMonitor(controller.robot)
+            self.layer = SafetyLayer(controller, ssm=ssm, watchdog=watchdog)
+        self.avoidance = config.avoidance
+        self.path = path
+        self.log = SafetyLog(controller.robot.nq, links) if path is not None else None
+        self.scale_min = 1.0
+        self.last: AvoidanceStep | None = None
+
+    def step(self, state, ref, obstacles, t, arrived, sensing, t0):
+        layer = self.layer
+        if arrived is not None and layer.watchdog is not None:
+            n_pix = int(np.prod(sensing.kinect.camera.shape))
+            d = layer.controller.field.calculator(state).compute(state, arrived.obstacles)
+            layer.watchdog.observe(
+                arrived.stamp,
+                digest=sensing.digests.pop(float(arrived.stamp), None),
+                n_pixels=n_pix,
+                n_invalid=arrived.n_invalid,
+                n_blank=arrived.n_no_measurement,
+                intrusion=bool(d.contact.any()),
+            )
+        safe = layer.step(state, ref, obstacles if self.avoidance else (), t)
+        elapsed = time.perf_counter() - t0
+        overrun = elapsed > layer.overrun_budget
+        u = layer.finish_cycle(elapsed)
+        self.scale_min = min(self.scale_min, safe.scale)
+        if self.log is not None:
+            self.log.record(t, state.q, safe, obstacles=len(obstacles), cycle_time=elapsed,
+                            overrun=overrun, u=u)  # fmt: skip
+        step = safe.step
+        if step is None:  # the controller failed this cycle: report the last good terms
+            if self.last is None:
+                step = AvoidanceStep(u, layer.controller.kinematic.step(state, ref), None, None)
+            else:
+                step = self.last._replace(u=u)
+        self.last = step
+        return u, step
+
+    def record(self, t, state, step, n_obstacles, cycle_time) -> None:
+        if self.log is None:
+            return
+        from ..safety.layer import CycleMode, SafeStep
+
+        n = state.n
+        safe = SafeStep(step.u, step.u, step, None, None, CycleMode.NOMINAL, np.zeros(n, bool))
+        self.log.record(t, state.q, safe, obstacles=n_obstacles, cycle_time=cycle_time)
+
+    def finish(self) -> dict[str, float | int]:
+        out: dict[str, float | int] = {}
+        if self.layer is not None:
+            wd = self.layer.watchdog
+            out.update(
+                safety_watchdog_stops=self.layer.stops,
+                safety_overruns=self.layer.overruns,
+                safety_incidents=len(self.layer.incidents),
+                safety_ssm_scale_min=self.scale_min,
+                safety_frames_rejected=sum(wd.rejected.values()) if wd is not None else 0,
+            )
+        if self.log is not None:
+            if self.layer is not None:
+                self.log.incidents = list(self.layer.incidents)
+            self.log.save(self.path)
+            out["safety_log_records"] = self.log.count
+        return out
 
 
 def _link_minima(step: AvoidanceStep) -> np.ndarray:

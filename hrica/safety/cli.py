@@ -25,7 +25,7 @@ def add_soak_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenarios", type=int, default=200, help="number of scenarios N")
     parser.add_argument("--seed", type=int, default=0, help="base seed S")
     parser.add_argument("--json", type=Path, default=None, help="write the summary JSON here")
-    parser.add_argument("--duration", type=float, default=3.0, help="simulated s per scenario")
+    parser.add_argument("--duration", type=float, default=2.5, help="simulated s per scenario")
     parser.add_argument("--safety", choices=SAFETY_MODES, default="ssm", help="safety layer")
     parser.add_argument(
         "--kinect-every", type=int, default=10, help="every k-th scenario renders frames (0: none)"
@@ -41,6 +41,7 @@ def add_soak_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--fault-probability", type=float, default=0.5)
     parser.add_argument("--log-dir", type=Path, default=None, help="save every safety log here")
+    parser.add_argument("--first", type=int, default=0, help="index of the first scenario")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -58,7 +59,12 @@ def soak_main(args: argparse.Namespace) -> int:
         ssm=SSMParameters(human_speed=args.ssm_human_speed),
         log_dir=None if args.log_dir is None else str(args.log_dir),
     )
-    doc = run_soak(cfg, progress=False if args.no_progress else True)
+    doc = run_soak(
+        cfg,
+        progress=False if args.no_progress else True,
+        first=args.first,
+        partial=args.json,
+    )
     text = json.dumps(doc, indent=2, default=str) + "\n"
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -58,7 +58,7 @@ class Incident(NamedTuple):
 
     Attributes:
         t: Time [s]. kind: ``"controller"``, ``"fallback"``, ``"state"``, ``"coal-pair"``,
-            ``"overrun"``. message: What was raised or warned.
+            ``"overrun"``, ``"obstacle"``. message: What was raised or warned.
     """
 
     t: float
@@ -218,6 +218,13 @@ class SafetyLayer:
             except Exception as exc:  # a bad measurement or a Pinocchio failure
                 self.incidents.append(Incident(t, "state", f"{type(exc).__name__}: {exc}"))
                 state_ok = False
+        if state_ok and any(o.geometry is None for o in obstacles):
+            # Coal dereferences a None geometry (a segfault, not an exception): never pass it
+            self.incidents.append(Incident(t, "obstacle", "obstacle without a geometry"))
+            state_ok, mode = False, CycleMode.STOP
+            bad_obstacle = True
+        else:
+            bad_obstacle = False
         if state_ok:
             try:
                 step = self._run(self.controller, state, reference, obstacles, t)
@@ -240,7 +247,9 @@ class SafetyLayer:
             self.incidents.append(Incident(t, "controller", "non-finite command replaced by 0"))
             nominal, mode = np.zeros(n), CycleMode.STOP
         target, recovering = (
-            self._recovery(state.q, nominal) if state_ok else (nominal, np.zeros(n, bool))
+            self._recovery(state.q, nominal)
+            if state_ok or bad_obstacle
+            else (nominal, np.zeros(n, bool))
         )
         wd = self.watchdog.status(t) if self.watchdog is not None else None
         stop = mode == CycleMode.STOP or (wd is not None and wd.stop)
@@ -263,16 +272,15 @@ class SafetyLayer:
     def finish_cycle(self, elapsed: float) -> NDArray[np.float64]:
         """The command to apply after a cycle that took ``elapsed`` [s] of compute.
 
-        On time: the new command. An overrun (``elapsed`` > budget) is counted and the drive
-        keeps the previous command for this period (the new one arrives late); both are
-        outputs of this layer, so finite and within the limits.
+        On time: the new command. An overrun (``elapsed`` > budget) is counted, and for this
+        period the drive still runs the previous cycle's command (the new one arrives late and
+        takes effect one period later — the one period of command latency in T_r). Both are
+        outputs of this layer, so finite, within the limits and within the ramp.
         """
         if elapsed > self.overrun_budget:
             self.overruns += 1
             self.incidents.append(
                 Incident(self._t, "overrun", f"cycle took {elapsed * 1e3:.2f} ms")
             )
-            self.ramp.reset(self._held)
-            self._last = self._held.copy()
             return self._held.copy()
         return self._last.copy()

@@ -3,7 +3,7 @@ r"""Soak runs: many randomised human approaches, closed loop, with the safety la
 Each scenario (seeded by ``(seed, index)``):
 
 * **Human** — a :class:`~hrica.scene.KeyframedWalk` in the spirit of
-  :class:`~hrica.scene.RandomApproach` but shorter: start 1.8–2.4 m from the base in front
+  :class:`~hrica.scene.RandomApproach` but shorter: start 1.8–2.2 m from the base in front
   of the robot (|bearing| < 60°), walk at a random speed (``human_speed`` range) to a point
   ``stop_distance`` from the base (|bearing| < 45°), stand 0.3–1 s, walk back out.
 * **Arm task** — a constant pose within ±5 cm of p0, or a small rectangle (5–20 cm sides, in
@@ -21,6 +21,7 @@ Each scenario (seeded by ``(seed, index)``):
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -55,6 +56,7 @@ __all__ = [
     "capsule_obstacle",
     "run_scenario",
     "run_soak",
+    "summarise",
 ]
 
 SAFETY_MODES = ("ssm", "watchdog", "off")
@@ -89,12 +91,12 @@ class SoakConfig:
 
     scenarios: int = 200
     seed: int = 0
-    duration_s: float = 3.0
+    duration_s: float = 2.5
     control_rate_hz: float = 500.0
     sensor_rate_hz: float = 30.0
     perception_latency_s: float = 1.0 / 30.0
     human_speed: tuple[float, float] = (0.5, 1.6)
-    start_distance: tuple[float, float] = (1.8, 2.4)
+    start_distance: tuple[float, float] = (1.8, 2.2)
     stop_distance: tuple[float, float] = (1.3, 1.8)
     kinect_every: int = 10
     fault_probability: float = 0.5
@@ -393,22 +395,42 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
     )  # fmt: skip
 
 
-def run_soak(cfg: SoakConfig, *, progress: bool | None = None) -> dict[str, Any]:
+def run_soak(
+    cfg: SoakConfig,
+    *,
+    progress: bool | None = None,
+    first: int = 0,
+    partial: str | Path | None = None,
+) -> dict[str, Any]:
     """Run every scenario of ``cfg``; return the soak JSON document.
 
     Keys (the issue's, exactly): ``scenarios``, ``collisions``, ``min_distance_m``,
     ``nonfinite_commands``, ``velocity_limit_violations``, ``joint_limit_violations``,
     ``watchdog_stops``, ``overruns``, ``log_records``, ``cycles``; plus ``details``
     (parameters, wall time, per-fault and per-path counts).
+
+    Args:
+        cfg: The soak parameters.
+        progress: Draw a progress bar (default: on a terminal).
+        first: Index of the first scenario (to split a soak over processes: the scenarios
+            ``first … first + cfg.scenarios − 1`` are the same in any split).
+        partial: Rewrite the JSON document there after every scenario.
     """
     robot = load_robot("dia10_left")
     results: list[ScenarioResult] = []
     t_start = time.perf_counter()
     with Progress(cfg.scenarios, "soak", enabled=progress) as bar:
         for i in range(cfg.scenarios):
-            results.append(run_scenario(robot, cfg, i))
+            results.append(run_scenario(robot, cfg, first + i))
             bar.update(i + 1)
-    wall = time.perf_counter() - t_start
+            if partial is not None:
+                doc = summarise(results, cfg, time.perf_counter() - t_start)
+                Path(partial).write_text(json.dumps(doc, indent=2, default=str) + "\n")
+    return summarise(results, cfg, time.perf_counter() - t_start)
+
+
+def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> dict[str, Any]:
+    """The soak JSON document of ``results`` (see :func:`run_soak`)."""
     faults: dict[str, int] = {}
     for r in results:
         for f in r.faults:

@@ -123,6 +123,7 @@ class PerceptionWatchdog:
         stamp: float,
         *,
         depth: ArrayLike | None = None,
+        digest: bytes | None = None,
         n_pixels: int = 0,
         n_invalid: int = 0,
         n_blank: int = 0,
@@ -133,6 +134,7 @@ class PerceptionWatchdog:
         Args:
             stamp: Capture time [s].
             depth: The depth image (for the frozen-frame check), or None.
+            digest: Its :meth:`fingerprint`, if computed already (instead of ``depth``).
             n_pixels, n_invalid, n_blank: Pixel counts of the frame (from the back-projection).
             intrusion: The frame's obstacles touch a moving link (η ≤ 0).
         """
@@ -140,8 +142,8 @@ class PerceptionWatchdog:
         if not np.isfinite(stamp) or stamp <= self.last_stamp:
             self.rejected["old"] += 1
             return FrameVerdict(False, WatchdogState.STALE)
-        if depth is not None and self.detect_frozen:
-            digest = self.fingerprint(depth)
+        if (depth is not None or digest is not None) and self.detect_frozen:
+            digest = self.fingerprint(depth) if digest is None else digest
             same = digest == self._digest
             self._digest = digest
             if same:
