@@ -94,7 +94,7 @@ def test_stale_perception_ramps_to_a_stop_within_the_bound_and_resumes(robot):
     run = _run_layer(robot, layer, lambda t: [], 1.5, fresh=lambda t: not t_drop <= t < t_back)
     a = deceleration_limits(robot)
     bound = t_drop + 0.1 + float(np.max(robot.velocity_limit / a)) + 2 * DT
-    for t, safe, u in run:
+    for t, _safe, u in run:
         if bound <= t < t_back:
             assert np.all(u == 0.0)
     prev = None
@@ -111,13 +111,20 @@ def test_stale_perception_ramps_to_a_stop_within_the_bound_and_resumes(robot):
 def test_coal_raising_inside_the_loop_falls_back_and_the_loop_goes_on(robot):
     state = hrica.RobotState(robot)
     p = state.ee_position
-    good = Obstacle.from_points(p + np.random.default_rng(1).normal(0, 0.03, (300, 3)) + [0.3, 0, 0])
-    broken = Obstacle(object(), good.placement, good.centroid, good.velocity, good.points, 0.02, "bad")
+    good = Obstacle.from_points(
+        p + np.random.default_rng(1).normal(0, 0.03, (300, 3)) + [0.3, 0, 0]
+    )
+    broken = Obstacle(
+        object(), good.placement, good.centroid, good.velocity, good.points, 0.02, "bad"
+    )
     layer = SafetyLayer(AvoidanceController(robot), ssm=SpeedSeparationMonitor(robot))
     run = _run_layer(robot, layer, lambda t: [broken] if 0.1 <= t < 0.2 else [good], 0.4)
     kinds = {i.kind for i in layer.incidents}
     assert "controller" in kinds  # the EE repulsion has no sphere fallback: Coal's error
-    assert {s.mode for t, s, u in run if 0.1 <= t < 0.2} <= {CycleMode.STOP, CycleMode.FALLBACK_SPHERES}
+    assert {s.mode for t, s, u in run if 0.1 <= t < 0.2} <= {
+        CycleMode.STOP,
+        CycleMode.FALLBACK_SPHERES,
+    }
     assert all(np.isfinite(u).all() for _, _, u in run)
     assert {s.mode for t, s, u in run if t >= 0.2} == {CycleMode.NOMINAL}
 
@@ -135,7 +142,9 @@ def test_fallback_to_spheres_when_only_the_link_distances_fail(robot, monkeypatc
     ref = ConstantPose(state.ee_position)
     safe = layer.step(state, ref.sample(0.0), [], 0.0)
     assert safe.mode == CycleMode.FALLBACK_SPHERES and safe.step is not None
-    assert layer.incidents[-1].kind == "controller" and "coal exploded" in layer.incidents[-1].message
+    assert (
+        layer.incidents[-1].kind == "controller" and "coal exploded" in layer.incidents[-1].message
+    )
 
 
 def test_overrun_is_counted_and_the_held_command_is_the_previous_safe_one(robot):
