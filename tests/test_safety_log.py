@@ -95,3 +95,15 @@ def test_soak_main_writes_the_issue_keys(tmp_path, capsys):
             "log_records", "cycles"]  # fmt: skip
     assert all(k in doc for k in keys)
     assert doc["cycles"] == doc["log_records"] == 100
+
+
+def test_path_clearance_keeps_every_walking_path_away_from_the_task_point():
+    from hrica.safety.soak import _segment_clearance, _walk
+
+    p0 = np.array([0.816, 0.656])
+    cfg = SoakConfig(path_clearance=0.5)
+    for i in range(20):
+        motion, _ = _walk(np.random.default_rng([0, i]), cfg, p0)
+        kf = np.array([k[1:] for k in motion.keyframes])
+        gaps = [_segment_clearance(kf[j], kf[j + 1], p0) for j in range(len(kf) - 1)]
+        assert min(gaps) >= 0.5

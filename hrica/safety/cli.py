@@ -40,6 +40,9 @@ def add_soak_arguments(parser: argparse.ArgumentParser) -> None:
         "--ssm-human-speed", type=float, default=1.6, help="v_h assumed by the SSM [m/s]"
     )
     parser.add_argument("--fault-probability", type=float, default=0.5)
+    parser.add_argument(
+        "--path-clearance", type=float, default=0.0, help="walking paths keep this from p0 [m]"
+    )
     parser.add_argument("--log-dir", type=Path, default=None, help="save every safety log here")
     parser.add_argument("--first", type=int, default=0, help="index of the first scenario")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -56,6 +59,7 @@ def soak_main(args: argparse.Namespace) -> int:
         human_speed=tuple(args.human_speed),
         stop_distance=tuple(args.stop_distance),
         fault_probability=args.fault_probability,
+        path_clearance=args.path_clearance,
         ssm=SSMParameters(human_speed=args.ssm_human_speed),
         log_dir=None if args.log_dir is None else str(args.log_dir),
     )

@@ -87,6 +87,8 @@ class SoakConfig:
         ssm: The SSM terms.
         watchdog_max_age_s: Watchdog max age [s].
         log_dir: Write each scenario's safety log there (``None``: keep only the counts).
+        path_clearance: Smallest horizontal distance [m] of the person's straight walking
+            paths from the task point p0 (0: any path, the person may walk through the arm).
     """
 
     scenarios: int = 200
@@ -104,6 +106,7 @@ class SoakConfig:
     ssm: SSMParameters = field(default_factory=SSMParameters)
     watchdog_max_age_s: float = 0.1
     log_dir: str | None = None
+    path_clearance: float = 0.0
 
     def __post_init__(self) -> None:
         if int(self.scenarios) < 1:
@@ -156,19 +159,31 @@ def capsule_obstacle(
     return Obstacle.from_shape(coal.Capsule(radius, length), M, velocity=velocity, label=label)
 
 
-def _walk(rng: np.random.Generator, cfg: SoakConfig):
+def _segment_clearance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> float:
+    ab = b - a
+    s = float(np.clip((p - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
+    return float(np.linalg.norm(a + s * ab - p))
+
+
+def _walk(rng: np.random.Generator, cfg: SoakConfig, task_xy: np.ndarray | None = None):
     from ..scene import KeyframedWalk
 
     def point(r_range, bearing):
         r, th = rng.uniform(*r_range), rng.uniform(-bearing, bearing)
         return r * np.array([np.cos(th), np.sin(th)])
 
-    start = point(cfg.start_distance, np.pi / 3)
-    stop = point(cfg.stop_distance, np.pi / 4)
-    speed = float(rng.uniform(*cfg.human_speed))
-    t1 = float(np.linalg.norm(stop - start)) / speed
-    t2 = t1 + rng.uniform(0.3, 1.0)
-    out = point(cfg.start_distance, np.pi / 3)
+    for _ in range(1000):  # same draws in the same order; path_clearance 0 takes the first
+        start = point(cfg.start_distance, np.pi / 3)
+        stop = point(cfg.stop_distance, np.pi / 4)
+        speed = float(rng.uniform(*cfg.human_speed))
+        t1 = float(np.linalg.norm(stop - start)) / speed
+        t2 = t1 + rng.uniform(0.3, 1.0)
+        out = point(cfg.start_distance, np.pi / 3)
+        if task_xy is None or cfg.path_clearance <= 0:
+            break
+        gap = min(_segment_clearance(start, stop, task_xy), _segment_clearance(stop, out, task_xy))
+        if gap >= cfg.path_clearance:
+            break
     t3 = t2 + float(np.linalg.norm(out - stop)) / speed
     return KeyframedWalk([(0.0, *start), (t1, *stop), (t2, *stop), (t3, *out)]), speed
 
@@ -277,9 +292,9 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
     rng = np.random.default_rng([cfg.seed, index])
     dt = 1.0 / cfg.control_rate_hz
     cycles = round(cfg.duration_s / dt)
-    motion, speed = _walk(rng, cfg)
     sim = SimulatedRobot(robot, robot.q_home, dt)
     state = RobotState(robot, sim.q)
+    motion, speed = _walk(rng, cfg, state.ee_position[:2])
     reference = _task(rng, state.ee_position)
     plan = FaultPlan.random(rng, cfg.duration_s, cfg.fault_probability)
     kinect = cfg.kinect_every > 0 and index % cfg.kinect_every == cfg.kinect_every - 1
