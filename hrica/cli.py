@@ -150,6 +150,12 @@ def _rr_bench() -> tuple[dict[str, Any], Callable[[dict[str, Any]], str]]:
     return run_rr_bench(), format_rr_table
 
 
+def _soak(args: argparse.Namespace) -> int:
+    from .safety.cli import soak_main
+
+    return int(soak_main(args))
+
+
 def _serve_sim(args: argparse.Namespace) -> int:
     from .rr.cli import serve_sim_main
 
@@ -208,6 +214,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", type=Path, default=None, help="write the results JSON here")
     b.add_argument("--repeats", type=int, default=5000, help="timed calls per case")
     b.set_defaults(func=_bench)
+
+    k = sub.add_parser("soak", help="randomised human-approach scenarios with injected faults")
+    from .safety.cli import add_soak_arguments
+
+    add_soak_arguments(k)
+    k.set_defaults(func=_soak)
 
     s = sub.add_parser("serve-sim", help="serve a simulated robot over Robot Raconteur")
     try:
