@@ -49,6 +49,18 @@ class Obstacle:
     label: str = "obstacle"
     stamp: float = 0.0
 
+    def __post_init__(self) -> None:
+        # Coal segfaults on a None geometry: refuse anything that is not a Coal geometry
+        if not isinstance(self.geometry, coal.CollisionGeometry):
+            raise InvalidParameterError(
+                f"geometry must be a Coal collision geometry (coal.OcTree, coal.Sphere, "
+                f"coal.Box, coal.Capsule, ...), got {type(self.geometry).__name__}"
+            )
+        if not isinstance(self.placement, pin.SE3):
+            raise InvalidParameterError(
+                f"placement must be a pinocchio.SE3, got {type(self.placement).__name__}"
+            )
+
     @property
     def is_sensed(self) -> bool:
         """True for a point-cloud octree, False for a known shape."""

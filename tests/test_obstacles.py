@@ -53,3 +53,10 @@ def test_points_obstacle_validates_its_input():
     obs = Obstacle.from_points(np.ones((5, 3)), velocity=[0.1, 0, 0])
     assert obs.is_sensed and obs.resolution == 0.02
     np.testing.assert_allclose(obs.centroid, [1, 1, 1])
+
+
+def test_an_obstacle_without_a_coal_geometry_is_refused_before_it_reaches_coal():
+    with pytest.raises(hrica.InvalidParameterError, match="Coal collision geometry"):
+        Obstacle(None)  # type: ignore[arg-type]
+    with pytest.raises(hrica.InvalidParameterError, match="SE3"):
+        Obstacle(coal.Sphere(0.1), placement=np.eye(4))  # type: ignore[arg-type]

@@ -114,9 +114,8 @@ def test_coal_raising_inside_the_loop_falls_back_and_the_loop_goes_on(robot):
     good = Obstacle.from_points(
         p + np.random.default_rng(1).normal(0, 0.03, (300, 3)) + [0.3, 0, 0]
     )
-    broken = Obstacle(
-        object(), good.placement, good.centroid, good.velocity, good.points, 0.02, "bad"
-    )
+    broken = Obstacle.from_points(good.points, label="bad")
+    broken.geometry = object()  # corrupted after construction (the constructor refuses it)
     layer = SafetyLayer(AvoidanceController(robot), ssm=SpeedSeparationMonitor(robot))
     run = _run_layer(robot, layer, lambda t: [broken] if 0.1 <= t < 0.2 else [good], 0.4)
     kinds = {i.kind for i in layer.incidents}
@@ -179,6 +178,7 @@ def test_obstacle_without_geometry_stops_the_cycle_instead_of_crashing_coal(robo
     """coal.distance(None, ...) segfaults: the layer must never hand it a None geometry."""
     state = hrica.RobotState(robot)
     layer = SafetyLayer(AvoidanceController(robot))
-    ghost = Obstacle(None, pin.SE3.Identity(), state.ee_position, np.zeros(3), None, None, "x")
+    ghost = Obstacle.from_shape(coal.Sphere(0.1), pin.SE3(np.eye(3), state.ee_position))
+    ghost.geometry = None  # corrupted after construction (the constructor refuses it)
     safe = layer.step(state, ConstantPose(state.ee_position).sample(0.0), [ghost], 0.0)
     assert safe.mode == CycleMode.STOP and layer.incidents[-1].kind == "obstacle"
