@@ -28,6 +28,7 @@ def _config(args: argparse.Namespace, number: int, **over: Any) -> Any:
         distance=args.distance,
         seed=args.seed,
         velocity_aware=args.velocity_aware,
+        safety=args.safety,
     )
     kw.update(over)
     return ExperimentConfig(**kw)
@@ -53,7 +54,9 @@ def _experiment(args: argparse.Namespace) -> int:
             if observer.url:
                 print(f"MeshCat live view: {observer.url}", file=sys.stderr, flush=True)
         try:
-            result = run_experiment(config, progress=not args.quiet, observer=observer)
+            result = run_experiment(
+                config, progress=not args.quiet, observer=observer, safety_log=args.safety_log
+            )
         finally:
             if observer is not None:
                 info = observer.close()
@@ -173,6 +176,9 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                    help="link distances: exact (Coal) or the paper's spheres")  # fmt: skip
     p.add_argument("--velocity-aware", action="store_true",
                    help="velocity-aware end-effector escape (Flacco et al. 2012)")  # fmt: skip
+    p.add_argument("--safety", default="off", choices=("off", "ssm"),
+                   help="off: the paper's controller; ssm: watchdog + ISO/TS 15066 speed and "
+                   "separation monitoring")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="seed of every random draw")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -192,6 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--plot", type=Path, default=None, help="write the paper's figures here")
     e.add_argument("--meshcat", action="store_true", help="open the live MeshCat view")
     e.add_argument("--record", type=Path, default=None, help="save the run as an HTML animation")
+    e.add_argument("--safety-log", type=Path, default=None, help="write the per-cycle safety log")
     e.add_argument(
         "--robot-url",
         default=None,

@@ -10,7 +10,7 @@ import pytest
 import hrica
 from hrica.controller import AvoidanceController
 from hrica.obstacles import Obstacle
-from hrica.references import ConstantPose
+from hrica.references import ConstantPose, WaypointPath
 from hrica.safety import (
     CommandRamp,
     CycleMode,
@@ -72,10 +72,11 @@ def test_ramp_keeps_the_direction_and_stops_in_the_stopping_time(robot):
     assert t_s == pytest.approx(0.8 * 0.25)
 
 
-def _run_layer(robot, layer, obstacles_fn, seconds, q=None, fresh=lambda t: True):
+def _run_layer(robot, layer, obstacles_fn, seconds, q=None, fresh=lambda t: True, ref=None):
     q = robot.q_home.copy() if q is None else q
     state = hrica.RobotState(robot, q)
-    ref = ConstantPose(state.ee_position + np.array([0.0, -0.15, 0.0]))
+    if ref is None:
+        ref = ConstantPose(state.ee_position + np.array([0.0, -0.15, 0.0]))
     out = []
     for k in range(round(seconds / DT)):
         t = k * DT
@@ -91,20 +92,24 @@ def _run_layer(robot, layer, obstacles_fn, seconds, q=None, fresh=lambda t: True
 def test_stale_perception_ramps_to_a_stop_within_the_bound_and_resumes(robot):
     layer = SafetyLayer(AvoidanceController(robot), watchdog=PerceptionWatchdog(0.1))
     t_drop, t_back = 0.3, 1.0
-    run = _run_layer(robot, layer, lambda t: [], 1.5, fresh=lambda t: not t_drop <= t < t_back)
+    p0 = hrica.RobotState(robot).ee_position
+    moving = WaypointPath(p0 + np.array([[0, 0, 0], [0, -0.1, 0], [0, -0.1, -0.1]]), 0.4)
+    run = _run_layer(robot, layer, lambda t: [], 1.5, fresh=lambda t: not t_drop <= t < t_back,
+                     ref=moving)  # fmt: skip
     a = deceleration_limits(robot)
     bound = t_drop + 0.1 + float(np.max(robot.velocity_limit / a)) + 2 * DT
     for t, _safe, u in run:
         if bound <= t < t_back:
             assert np.all(u == 0.0)
     prev = None
-    for _t, _safe, u in run:  # never faster than the deceleration limit
-        if prev is not None:
+    for t, _safe, u in run:  # the stop and the resume never exceed the deceleration limit
+        if prev is not None and t_drop + 0.1 <= t < t_back + 0.5:
             assert np.all(np.abs(u - prev) <= a * DT * (1 + 1e-9))
         prev = u
     moving_before = any(np.abs(u).max() > 1e-3 for t, _, u in run if t < t_drop)
-    moving_after = any(np.abs(u).max() > 1e-3 for t, _, u in run if t > t_back + 0.05)
-    assert moving_before and moving_after
+    resumed = [np.allclose(u, s.nominal, atol=1e-12) for t, s, u in run if t > t_back + 0.5]
+    moving_after = any(np.abs(u).max() > 1e-3 for t, _, u in run if t_back < t < t_back + 0.5)
+    assert moving_before and moving_after and all(resumed)  # back to the controller's command
     assert layer.stops == 1  # the drop (data arrived before the first cycle)
 
 

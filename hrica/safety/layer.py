@@ -17,7 +17,9 @@ Per cycle:
    controller gives it W⁻¹ = 0 and would leave it there; it never pushes it outward).
 3. The watchdog (:class:`~hrica.safety.PerceptionWatchdog`) may demand a stop.
 4. Otherwise the SSM (:class:`~hrica.safety.SpeedSeparationMonitor`) scales the command.
-5. The result passes the stop ramp (:class:`~hrica.safety.CommandRamp`, |Δu| ≤ a Δt) and,
+5. While stopping, and resuming after a stop, the command passes the stop ramp
+   (:class:`~hrica.safety.CommandRamp`, |Δu| ≤ a Δt); in normal operation it does not (a
+   rate limit inside the position loop makes it oscillate). Then,
    last, :func:`~hrica.control.limit_command` (velocity limits, no outward motion at the
    position bounds): the command sent is finite and within the limits whatever happened.
 """
@@ -155,6 +157,7 @@ class SafetyLayer:
             stop = ssm.params.stop_time if ssm is not None else 0.25
             ramp = CommandRamp(deceleration_limits(self.robot, stop), self.dt)
         self.ramp = ramp
+        self._resuming = False
         self.fallback = _fallback_controller(controller) if fallback == "spheres" else fallback
         self.recovery_speed = positive(recovery_speed, "recovery_speed")
         self.recovery_gain = positive(recovery_gain, "recovery_gain")
@@ -262,7 +265,17 @@ class SafetyLayer:
         elif self.ssm is not None and step is not None and step.field is not None:
             ssm = self.ssm.compute(state, target, step.field.distances, obstacles)
             target = ssm.u
-        u = self.ramp(target)
+        # The ramp shapes stops and the resume after a stop only: rate-limiting the nominal
+        # command all the time puts a lag inside the K_p = 70 s⁻¹ position loop, which then
+        # oscillates (a limit cycle of ~1 rad/s, measured in Experiment 1).
+        if stop:
+            u = self.ramp(target)
+            self._resuming = True
+        elif self._resuming:
+            u = self.ramp(target)
+            self._resuming = not np.array_equal(u, target)
+        else:
+            u = target
         final = limit_command(u, state.q, self._lo, self._hi, self._vmax, self.dt, self._margin).u
         self.ramp.reset(final)
         self._held = self._last
