@@ -21,6 +21,7 @@ Each scenario (seeded by ``(seed, index)``):
 
 from __future__ import annotations
 
+import copy
 import json
 import time
 from dataclasses import asdict, dataclass, field
@@ -274,17 +275,13 @@ def _phantom(state: RobotState) -> Obstacle:
 
 
 def _corrupt(obs: Obstacle) -> Obstacle:
-    """The same obstacle with a geometry Coal cannot query (Coal raises on it)."""
-    return Obstacle(
-        None,
-        obs.placement,
-        obs.centroid,
-        obs.velocity,
-        obs.points,
-        obs.resolution,
-        f"corrupt {obs.label}",
-        obs.stamp,
-    )  # type: ignore[arg-type]
+    """The same obstacle with a geometry Coal cannot query: ``coal.distance`` raises a
+    Boost.Python ``ArgumentError`` on it (the constructor refuses such a geometry, so the
+    copy is corrupted after construction, as memory corruption or a bad plug-in would)."""
+    bad = copy.copy(obs)
+    bad.geometry = object()  # type: ignore[assignment]
+    bad.label = f"corrupt {obs.label}"
+    return bad
 
 
 def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
