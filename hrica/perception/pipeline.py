@@ -13,6 +13,10 @@ Stages (paper §V, in this order), each timed:
    dropped as noise.
 6. ``octree`` — each cluster becomes an :class:`~hrica.obstacles.Obstacle` with a Coal
    ``OcTree`` (default 2 cm), its centroid and a velocity from the previous frame.
+
+With Numba installed the per-point loops of stages 1–3 and 5 run as compiled kernels
+(:func:`~hrica.perception.compiled_kernels` switches them); the numpy paths compute the same
+fates and clusters and remain the reference.
 """
 
 from __future__ import annotations
@@ -21,7 +25,9 @@ import time
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
+import coal
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .._validation import as_vector, positive
@@ -44,6 +50,7 @@ __all__ = [
     "STAGES",
     "Perception",
     "PerceptionResult",
+    "octree_of",
 ]
 
 #: Point fate codes of :attr:`PerceptionResult.fate`.
@@ -51,6 +58,27 @@ KEPT, ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE, NOISE = 0, 1, 2, 3, 4
 
 #: Timed stages, in order.
 STAGES = ("back_project", "workspace_crop", "self_filter", "influence_crop", "clustering", "octree")
+
+
+def octree_of(points: NDArray[np.float64], resolution: float) -> coal.OcTree:
+    """``coal.makeOctree(points, resolution)``, built from one point per occupied cell.
+
+    Coal's octree cells are the grid cells [k·res, (k+1)·res) per axis, so the centres of the
+    occupied cells give the same octree as all the points (``toBoxes()`` identical) with
+    fewer insertions.
+    """
+    inv = 1.0 / resolution
+    cols = [np.floor(points[:, k] * inv).astype(np.int64) for k in range(3)]
+    lo = [int(c.min()) for c in cols]
+    span = [int(c.max()) - m + 1 for c, m in zip(cols, lo, strict=True)]
+    key = ((cols[0] - lo[0]) * span[1] + (cols[1] - lo[1])) * span[2] + (cols[2] - lo[2])
+    u = np.unique(key)
+    rest, k2 = np.divmod(u, span[2])
+    k0, k1 = np.divmod(rest, span[1])
+    centres = np.empty((len(u), 3))
+    for j, kj in enumerate((k0, k1, k2)):
+        centres[:, j] = (kj + lo[j] + 0.5) * resolution
+    return coal.makeOctree(centres, resolution)
 
 
 class PerceptionResult(NamedTuple):
@@ -123,6 +151,10 @@ class Perception:
         octree_resolution: Octree cell size [m].
         align_capture_time: Use θ at the frame's stamp (True) or the latest θ (False).
         depth_scale: Units per metre of integer frames (default 1000).
+        tile: Side [px] of the image tiles the filters decide at once when they can (see
+            :meth:`BodyFilter.classify`; same result, less work); default 4 px per 320
+            columns; 0 evaluates every point.
+        tracker: Velocity estimation from frame to frame.
     """
 
     robot: Robot
@@ -137,6 +169,7 @@ class Perception:
     octree_resolution: float = 0.02
     align_capture_time: bool = True
     depth_scale: float | None = None
+    tile: int | None = None
     tracker: CentroidTracker = field(default_factory=CentroidTracker)
 
     def __post_init__(self) -> None:
@@ -147,6 +180,11 @@ class Perception:
             raise InvalidParameterError(
                 f"eta_lim ({self.eta_lim}) must be ≥ the filter margin ({self.body.margin})"
             )
+        if self.tile is None:
+            self.tile = max(1, round(4 * self.camera.width / 320))
+        if int(self.tile) != self.tile or self.tile < 0:
+            raise InvalidParameterError(f"tile must be an integer ≥ 0, got {self.tile!r}")
+        self.tile = int(self.tile)
         if self.workspace is None:
             self.workspace = Workspace.of_robot(self.robot)
         # validate clustering parameters now rather than at the first frame
@@ -188,21 +226,26 @@ class Perception:
         lap("back_project")
 
         assert self.workspace is not None
-        inside = np.flatnonzero(self.workspace.contains(pts))
-        p_in = pts[inside]
+        inside = self.workspace.indices(pts)
+        p_in = np.take(pts, inside, axis=0)
         lap("workspace_crop")
 
-        c = self.body.clearance(p_in, q)
-        robot = c <= self.body.margin
+        groups = None
+        if self.tile > 0:
+            pix = bp.pixels[inside]
+            v, u = np.divmod(pix, self.camera.width)
+            groups = (v // self.tile) * (self.camera.width // self.tile + 1) + u // self.tile
+        robot, near = self.body.classify(p_in, q, self.eta_lim, groups)
         fate[inside[robot]] = ROBOT_REMOVED
         lap("self_filter")
 
-        near = ~robot & (c <= self.eta_lim)
         fate[inside[~robot & ~near]] = OUTSIDE_INFLUENCE
         idx = inside[near]
         lap("influence_crop")
 
-        cl = euclidean_clusters(pts[idx], self.cluster_cell, self.min_cluster_points)
+        cl = euclidean_clusters(
+            np.take(pts, idx, axis=0), self.cluster_cell, self.min_cluster_points
+        )
         cluster = np.full(len(pts), -1, dtype=np.int64)
         cluster[idx] = cl.labels
         fate[idx] = np.where(cl.labels >= 0, KEPT, NOISE)
@@ -210,16 +253,20 @@ class Perception:
         lap("clustering")
 
         obstacles = []
-        centroids = np.array([pts[m].mean(axis=0) for m in members]).reshape(-1, 3)
+        clouds = [np.take(pts, m, axis=0) for m in members]
+        centroids = np.array([[c[:, j].mean() for j in range(3)] for c in clouds]).reshape(-1, 3)
         velocities, ids = self.tracker.update(centroids, stamp)
-        for k, m in enumerate(members):
+        for k in range(len(members)):
             obstacles.append(
-                Obstacle.from_points(
-                    pts[m],
+                Obstacle(
+                    octree_of(clouds[k], self.octree_resolution),
+                    pin.SE3.Identity(),
+                    centroids[k].copy(),
+                    velocities[k].copy(),
+                    clouds[k],
                     self.octree_resolution,
-                    velocity=velocities[k],
-                    label=f"cluster {ids[k]}",
-                    stamp=float(stamp),
+                    f"cluster {ids[k]}",
+                    float(stamp),
                 )
             )
         lap("octree")
