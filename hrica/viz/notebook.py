@@ -68,8 +68,8 @@ def notebook_view(source: Any, *, height: int = 480, live: bool = False) -> Any:
             for views; the page then needs the kernel and a browser that reaches the server).
 
     Raises:
-        ViewerError: IPython is not installed (``pip install ipython``), or the view is
-            closed.
+        ViewerError: IPython is not installed (``pip install ipython``), or a snapshot of a
+            closed view was asked for.
         InvalidParameterError: An unsupported source, a missing file, or ``live`` for
             something that is not a running view.
     """
@@ -88,10 +88,10 @@ def notebook_view(source: Any, *, height: int = 480, live: bool = False) -> Any:
             raise InvalidParameterError("this ExperimentView has no live view (live=False)")
         source = source.view
     if isinstance(source, LiveView):
-        if getattr(source, "vis", None) is None:
-            raise ViewerError("the LiveView is closed: show it before calling close()")
-        if live:
+        if live:  # the frame stays empty once the view's server is stopped
             return HTML(iframe_html(url=source.url, height=height))
+        # in the view's drawing worker, in order after the frames handed to it; a closed
+        # view raises ViewerError
         return HTML(iframe_html(source.static_html(), height=height))
     if live:
         raise InvalidParameterError(
