@@ -12,6 +12,8 @@ Conventions (paper §III): the geometric Jacobian ``J (6, n)`` maps θ̇ to ``v 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
@@ -45,12 +47,18 @@ class RobotState:
         self.collision_data = pin.GeometryData(robot.collision_model)
         self._ee_id = robot.frame_id(robot.ee_frame)
         self._q = np.zeros(robot.nq)
+        self._shape = (robot.nq,)
         self.update(robot.q_home if q is None else q)
 
     @property
     def q(self) -> NDArray[np.float64]:
         """Configuration θ of the last :meth:`update`, shape (n,) [rad] (read-only)."""
         return self._q
+
+    @property
+    def ee_frame_id(self) -> int:
+        """Pinocchio frame index of the end effector ``robot.ee_frame``."""
+        return self._ee_id
 
     @property
     def n(self) -> int:
@@ -63,7 +71,13 @@ class RobotState:
         Raises:
             ConfigurationError: ``q`` has the wrong size or non-finite entries.
         """
-        q = as_vector(q, self.robot.nq, "q")
+        if not (
+            type(q) is np.ndarray
+            and q.shape == self._shape
+            and q.dtype == np.float64
+            and math.isfinite(q @ q)  # one BLAS call; inf/NaN (or |q| > 1e154) fail it
+        ):
+            q = as_vector(q, self.robot.nq, "q")
         self._q = q.copy()
         self._q.setflags(write=False)
         pin.computeJointJacobians(self.model, self.data, self._q)

@@ -172,3 +172,67 @@ def test_limit_command_keeps_direction_and_never_pushes_past_a_bound():
     # a non-finite command never leaves: it becomes a stop
     out = limit_command(np.array([np.nan, 0.0, 0.0]), np.zeros(3), lo, hi, vmax, 0.002, 0.01)
     np.testing.assert_array_equal(out.u, np.zeros(3))
+
+
+def _assert_same_result(a, b):
+    for name, x, y in zip(a._fields, a, b, strict=True):
+        # σ_min = √λ_min: a rounding-level change of λ_min ≈ 0 moves it by up to ~1e-8
+        atol = 1e-7 if name == "sigma_min" else 1e-12
+        np.testing.assert_allclose(x, y, rtol=1e-9, atol=atol, err_msg=name)
+
+
+@pytest.mark.parametrize("name", ["dia10_left", "dia10", "panda"])
+def test_controller_hot_path_equals_the_composition_of_the_public_formulas(name, rng, request):
+    from hrica.control import KinematicController
+    from hrica.references.sample import ReferenceSample
+
+    robot = request.getfixturevalue(name)
+    ctrl = KinematicController(robot)
+    state = hrica.RobotState(robot)
+    lo, hi = robot.lower, robot.upper
+    for trial in range(40):
+        q = rng.uniform(lo + 1e-3, hi - 1e-3)
+        if trial % 4 == 1:  # one joint a hair inside a limit, one outside the margin
+            q[trial % robot.nq] = hi[trial % robot.nq] - 1e-9
+            q[(trial + 1) % robot.nq] = lo[(trial + 1) % robot.nq] + 1e-4
+        if trial % 4 == 2:  # at (and beyond) a limit: the general path
+            q[trial % robot.nq] = hi[trial % robot.nq]
+        if trial == 3 and name == "dia10":
+            q = np.zeros(robot.nq)  # stretched arm: singular, damped
+        state.update(q)
+        qd = rng.normal(size=4)
+        ref = ReferenceSample(
+            state.ee_position + rng.normal(0, 0.2, 3),
+            rng.normal(0, 0.5, 3),
+            qd / np.linalg.norm(qd),
+            rng.normal(0, 0.5, 3),
+        )
+        sigma = rng.normal(0, 10, robot.nq) if trial % 2 else None
+        f_r = rng.normal(0, 0.3, 3) if trial % 3 else None
+        fast = ctrl.step(state, ref, sigma, f_r)
+        _assert_same_result(fast, ctrl.step_reference(state, ref, sigma, f_r))
+        # and with list inputs (the general path) the same
+        as_lists = ReferenceSample(*(list(x) for x in ref))
+        _assert_same_result(fast, ctrl.step(state, as_lists, sigma, f_r))
+    with pytest.raises(hrica.InvalidParameterError, match="sigma"):
+        ctrl.step(state, ref, np.full(robot.nq, np.nan))
+
+
+def test_limit_command_scalar_path_equals_the_numpy_function(rng):
+    from hrica.control.velocity_limits import _limit_scalar
+
+    lo, hi = -np.ones(6), np.ones(6)
+    vmax = rng.uniform(0.5, 2.0, 6)
+    m, dt = 0.01, 0.002
+    for _ in range(200):
+        u = rng.normal(0, 2, 6)
+        q = rng.uniform(-1.05, 1.05, 6)
+        if rng.uniform() < 0.1:
+            u[rng.integers(6)] = rng.choice([np.nan, np.inf, -np.inf])
+        ref = limit_command(u, q, lo, hi, vmax, dt, m)
+        ul, scale, cl = _limit_scalar(
+            u.tolist(), q.tolist(), (lo + m).tolist(), (hi - m).tolist(), vmax.tolist(), dt
+        )
+        np.testing.assert_array_equal(np.array(ul), ref.u)
+        assert scale == ref.scale
+        np.testing.assert_array_equal(np.array(cl), ref.clipped)

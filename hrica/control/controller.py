@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .._validation import as_vector, positive
@@ -12,10 +13,10 @@ from ..exceptions import InvalidParameterError
 from ..references.sample import ReferenceSample
 from ..robots.robot import Robot
 from ..state import RobotState
-from .joint_limits import joint_limit_weights
+from .joint_limits import _weights_inside, joint_limit_weights
 from .laws import null_space_term, orientation_error, orientation_law, position_error, position_law
-from .pseudo_inverse import damped_weighted_pseudo_inverse
-from .velocity_limits import limit_command
+from .pseudo_inverse import _damped, damped_weighted_pseudo_inverse
+from .velocity_limits import _limit_scalar, limit_command
 
 __all__ = ["ControlResult", "KinematicController"]
 
@@ -70,6 +71,12 @@ class KinematicController:
     :func:`~hrica.control.limit_command`: scaled into the velocity limits with its direction
     kept, and never pushing a joint beyond ``limit_margin`` [rad] of its position limits.
 
+    :meth:`step` is the control loop's hot path: with numpy float64 inputs of the right shapes
+    it evaluates the same formulas on Python floats where the vectors are 3- to n-long (a numpy
+    call on such tiny arrays costs more than the arithmetic); any other input, or a joint at or
+    beyond a limit, goes through the plain composition of the public functions
+    (:meth:`step_reference`), which it equals to rounding.
+
     Args:
         robot: The robot to control.
         kp: K_p [1/s] (> 0).
@@ -113,6 +120,16 @@ class KinematicController:
                 f"limit_margin {self.limit_margin} rad leaves no range for some joint"
             )
         self._vmax = robot.velocity_limit
+        # constants of the scalar hot path (eqs 8–9 and the position bounds of limit_command)
+        lo, hi, vmax = self._lower, self._upper, self._vmax
+        self._fast = bool(
+            np.isfinite(lo).all() and np.isfinite(hi).all() and np.isfinite(vmax).all()
+        ) and bool((vmax > 0).all())
+        self._lo_l, self._hi_l = lo.tolist(), hi.tolist()
+        self._c_l = ((hi - lo) ** 2 / 4.0).tolist()
+        self._lo_m = (lo + self.limit_margin).tolist()
+        self._hi_m = (hi - self.limit_margin).tolist()
+        self._vmax_l = vmax.tolist()
 
     def step(
         self,
@@ -128,6 +145,70 @@ class KinematicController:
             reference: Desired pose and velocities at this instant.
             sigma: σ of eq 14–16, shape (n,) (None: no secondary task).
             f_r: End-effector repulsive velocity of eq 22, shape (3,) [m/s] (None: none).
+        """
+        if not (self._fast and _plain(reference, f_r) and state.robot.nq == len(self._lo_l)):
+            return self.step_reference(state, reference, sigma, f_r)
+        q = state.q
+        ql = q.tolist()
+        wl = _weights_inside(ql, self._lo_l, self._hi_l, self._c_l)
+        if wl is None:  # a joint at or beyond a limit: W_ii = inf there
+            return self.step_reference(state, reference, sigma, f_r)
+        if sigma is not None:
+            s = as_vector(sigma, state.n, "sigma", InvalidParameterError)
+        M = state.data.oMf[state.ee_frame_id]
+        J = state.jacobian()
+        # e_p = p_d − p (eq 10) and e_q = q ∗ q_d⁻¹ (§III-C), as in position/orientation_error
+        p0, p1, p2 = M.translation.tolist()
+        d0, d1, d2 = reference.p_d.tolist()
+        ep0, ep1, ep2 = d0 - p0, d1 - p1, d2 - p2
+        a1, a2, a3, a0 = pin.Quaternion(M.rotation).coeffs().tolist()
+        b0, b1, b2, b3 = reference.q_d.tolist()
+        b1, b2, b3 = -b1, -b2, -b3
+        e0 = a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3
+        e1 = a0 * b1 + b0 * a1 + a2 * b3 - a3 * b2
+        e2 = a0 * b2 + b0 * a2 + a3 * b1 - a1 * b3
+        e3 = a0 * b3 + b0 * a3 + a1 * b2 - a2 * b1
+        if e0 < 0:
+            e0, e1, e2, e3 = -e0, -e1, -e2, -e3
+        # v_p = K_p e_p + ṗ_d (+ f_r) (eqs 11, 22), v_o = −K_o e_qv + ω_d (eq 13)
+        kp, ko = self.kp, self.ko
+        t0, t1, t2 = reference.pdot_d.tolist()
+        v0, v1, v2 = kp * ep0 + t0, kp * ep1 + t1, kp * ep2 + t2
+        if f_r is not None:
+            f0, f1, f2 = f_r.tolist()
+            v0, v1, v2 = v0 + f0, v1 + f1, v2 + f2
+        o0, o1, o2 = reference.omega_d.tolist()
+        v_c = np.array([v0, v1, v2, -ko * e1 + o0, -ko * e2 + o1, -ko * e3 + o2])
+        w = np.array(wl)
+        pinv = _damped(J, J * (1.0 / w), self.epsilon, self.lambda_max)
+        P = pinv.matrix
+        u_task = P @ v_c
+        if sigma is None:
+            u_null = np.zeros_like(u_task)
+            u_sum = u_task
+        else:
+            mu = s / w  # W⁻¹σ (eq 14)
+            u_null = self.alpha * (mu - P @ (J @ mu))
+            u_sum = u_task + u_null
+        ul, scale, cl = _limit_scalar(
+            u_sum.tolist(), ql, self._lo_m, self._hi_m, self._vmax_l, self.dt
+        )
+        return ControlResult(
+            np.array(ul), u_task, u_null, v_c, np.array([ep0, ep1, ep2]),
+            np.array([e0, e1, e2, e3]), w, scale, np.array(cl, dtype=bool),
+            pinv.damping, pinv.sigma_min,
+        )  # fmt: skip
+
+    def step_reference(
+        self,
+        state: RobotState,
+        reference: ReferenceSample,
+        sigma: ArrayLike | None = None,
+        f_r: ArrayLike | None = None,
+    ) -> ControlResult:
+        """:meth:`step` written as the composition of the public functions of eqs 7–15.
+
+        The general path (any array-like input, joints at a limit); :meth:`step` equals it.
         """
         q = state.q
         J = state.jacobian()
@@ -151,3 +232,14 @@ class KinematicController:
             limited.u, u_task, u_null, v_c, e_p, e_q, w, limited.scale, limited.clipped,
             pinv.damping, pinv.sigma_min,
         )  # fmt: skip
+
+
+def _plain(reference: ReferenceSample, f_r: object) -> bool:
+    """True if the reference (and f_r) are float64 vectors of the expected shapes."""
+    vectors = (reference.p_d, reference.pdot_d, reference.q_d, reference.omega_d)
+    for x, size in zip(vectors, (3, 3, 4, 3), strict=True):
+        if type(x) is not np.ndarray or x.shape != (size,) or x.dtype != np.float64:
+            return False
+    return f_r is None or (
+        type(f_r) is np.ndarray and f_r.shape == (3,) and f_r.dtype == np.float64
+    )

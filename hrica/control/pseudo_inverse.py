@@ -2,6 +2,7 @@ r"""The joint-limit-weighted pseudo-inverse J_w^† (paper eq 7), damped near si
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -71,20 +72,38 @@ def damped_weighted_pseudo_inverse(
         lambda_max: λ_max, the damping at the singularity.
     """
     J = np.asarray(J, dtype=float)
-    w_inv = _inverse_weights(J, w)
-    JWi = J * w_inv
-    # one symmetric eigendecomposition A = J W⁻¹ Jᵀ = V Λ Vᵀ gives both σ_min² = λ_min(A)
-    # and (A + λ² I)⁻¹ = V (Λ + λ² I)⁻¹ Vᵀ
-    # (LAPACK dsyev directly: numpy.linalg.eigh costs 3x more for a 6x6 matrix)
-    lam, V, info = lapack.dsyev(JWi @ J.T)
-    if info != 0 or not np.isfinite(lam).all():
+    return _damped(J, J * _inverse_weights(J, w), epsilon, lambda_max)
+
+
+def _damped(
+    J: NDArray[np.float64], JWi: NDArray[np.float64], epsilon: float, lambda_max: float
+) -> WeightedPseudoInverse:
+    """:func:`damped_weighted_pseudo_inverse` from J and J W⁻¹ (inputs already checked)."""
+    A = JWi @ J.T
+    # σ_min² = λ_min(A): LAPACK dsyev without eigenvectors (numpy.linalg.eigvalsh costs more
+    # for a 6x6 matrix), then (A + λ² I) X = J W⁻¹ by Cholesky (dposv): J_w^† = Xᵀ
+    lam, _, info = lapack.dsyev(A, compute_v=0)
+    if info != 0 or not all(map(math.isfinite, lam.tolist())):
         raise InvalidParameterError(f"J W⁻¹ Jᵀ could not be decomposed (J finite? info={info})")
-    sigma_min = float(np.sqrt(max(lam[0], 0.0)))
+    lam_min = float(lam[0])
+    sigma_min = math.sqrt(max(lam_min, 0.0))
     lam2 = 0.0
     if sigma_min < epsilon:
         lam2 = (1.0 - (sigma_min / epsilon) ** 2) * lambda_max**2
-    d = lam + lam2
-    if d[0] <= 0.0:  # exactly singular and no damping asked for
-        d = np.maximum(d, np.finfo(float).tiny)
+    if lam_min + lam2 > 0.0:
+        if lam2 != 0.0:
+            A.flat[:: A.shape[0] + 1] += lam2
+        _, X, info = _posv(A, JWi)
+        if info == 0:
+            return WeightedPseudoInverse(X.T, lam2, sigma_min)
+    # singular without damping (or Cholesky failed): A = V Λ Vᵀ, (A + λ² I)⁻¹ = V (Λ + λ² I)⁻¹ Vᵀ
+    # with the eigenvalues floored at the smallest positive double
+    lam, V, info = lapack.dsyev(JWi @ J.T)
+    if info != 0 or not np.isfinite(lam).all():
+        raise InvalidParameterError(f"J W⁻¹ Jᵀ could not be decomposed (J finite? info={info})")
+    d = np.maximum(lam + lam2, np.finfo(float).tiny)
     A_inv = (V / d) @ V.T
     return WeightedPseudoInverse(JWi.T @ A_inv, lam2, sigma_min)
+
+
+_posv = lapack.dposv
