@@ -38,6 +38,11 @@ class Obstacle:
             conservative by up to ``resolution · √3``.
         label: A name for logs and views (``"cluster 0"``, ``"table"``).
         stamp: Capture time of the data it comes from [s].
+        bounds: Corners ``[min, max]`` of a box in the geometry's frame (the base frame for
+            the identity placement of :meth:`from_points`) that contains every octree cell,
+            shape (2, 3) [m] (the points' box grown by one ``resolution``), or ``None`` when
+            unknown. Set by :meth:`from_points`; the avoidance skips the Coal query of a link
+            whose bounding box is farther than the cutoff from it.
     """
 
     geometry: coal.CollisionGeometry
@@ -48,6 +53,7 @@ class Obstacle:
     resolution: float | None = None
     label: str = "obstacle"
     stamp: float = 0.0
+    bounds: NDArray[np.float64] | None = None
 
     @property
     def is_sensed(self) -> bool:
@@ -79,7 +85,11 @@ class Obstacle:
         res = positive(resolution, "resolution")
         vel = np.zeros(3) if velocity is None else as_vector(velocity, 3, "velocity")
         octree = coal.makeOctree(pts, res)
-        return cls(octree, pin.SE3.Identity(), pts.mean(axis=0), vel, pts, res, label, stamp)
+        # a point lies in its cell, and a cell is within one resolution of it along each axis
+        bounds = np.array([pts.min(axis=0) - res, pts.max(axis=0) + res])
+        return cls(
+            octree, pin.SE3.Identity(), pts.mean(axis=0), vel, pts, res, label, stamp, bounds
+        )
 
     @classmethod
     def from_shape(

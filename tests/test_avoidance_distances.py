@@ -305,3 +305,58 @@ def test_bad_inputs_raise_hrica_errors(dia10):
     panda_state = hrica.RobotState(hrica.load_robot("panda"))
     with pytest.raises(hrica.InvalidParameterError, match="robot"):
         LinkDistanceCalculator(dia10).compute(panda_state, [])
+
+
+def test_obstacle_bounds_contain_every_octree_cell():
+    rng = np.random.default_rng(11)
+    for res in (0.02, 0.05):
+        obs = Obstacle.from_points(rng.normal(0.0, 0.3, (4000, 3)) + np.array([1.0, 0.5, 1.0]), res)
+        cells = np.asarray(obs.geometry.toBoxes())  # centre (3), side, occupancy, threshold
+        lo = cells[:, :3] - cells[:, 3:4] / 2
+        hi = cells[:, :3] + cells[:, 3:4] / 2
+        assert (lo >= obs.bounds[0] - 1e-12).all() and (hi <= obs.bounds[1] + 1e-12).all()
+
+
+def test_skipping_pairs_by_bounding_box_changes_no_result(dia10, monkeypatch):
+    """The box test only skips queries Coal would answer with "nothing closer than η_lim"."""
+    import dataclasses
+
+    rng = np.random.default_rng(12)
+    state = hrica.RobotState(dia10)
+    obstacles = []
+    for j, gap in enumerate((0.05, 0.3, 0.58, 0.62, 0.9)):  # around the cutoff too
+        pts = blob(rng, near_link(state, j % len(state.capsules()), rng, gap + 0.1), 800, 0.1)
+        obstacles.append(Obstacle.from_points(pts, 0.02, label=f"blob {j}"))
+    far = Obstacle.from_points(np.array([[5.0, 5.0, 1.0]]), 0.02)
+    moved = Obstacle.from_points(obstacles[1].points - np.array([0.3, 0.0, 0.0]), 0.02)
+    moved.placement = pin.SE3(pin.exp3(np.array([0.0, 0.0, 0.3])), np.array([0.3, 0.0, 0.0]))
+    obstacles += [far, moved]
+    unbounded = [dataclasses.replace(o, bounds=None) for o in obstacles]
+    with_box, without = LinkDistanceCalculator(dia10), LinkDistanceCalculator(dia10)
+    ee_box, ee_without = (
+        hrica.avoidance.EndEffectorRepulsion(),
+        hrica.avoidance.EndEffectorRepulsion(),
+    )
+    for t in range(8):
+        state.update(dia10.q_home + 0.05 * np.sin(t) * np.linspace(1, -1, dia10.nq))
+        a, b = with_box.compute(state, obstacles), without.compute(state, unbounded)
+        for name, x, y in zip(a._fields, a, b, strict=True):
+            if isinstance(x, np.ndarray):
+                np.testing.assert_array_equal(x, y, err_msg=name)
+        ra, rb = ee_box.compute(state, obstacles), ee_without.compute(state, unbounded)
+        for name, x, y in zip(ra._fields, ra, rb, strict=True):
+            np.testing.assert_array_equal(x, y, err_msg=name)
+    assert a.within.any() and not a.within.all()
+    # and it does skip: fewer Coal queries with the boxes than without
+    calls = []
+    real = link_distances_mod.coal.distance
+
+    def counting(*args):
+        calls.append(args[0])
+        return real(*args)
+
+    monkeypatch.setattr(link_distances_mod.coal, "distance", counting)
+    with_box.compute(state, obstacles)
+    n_box = len(calls)
+    without.compute(state, unbounded)
+    assert n_box < len(calls) - n_box

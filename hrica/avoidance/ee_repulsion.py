@@ -32,6 +32,7 @@ Velocity-aware escape (``velocity_aware=True``)
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -44,9 +45,12 @@ from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..state import RobotState
 from .errors import DistanceComputationError
+from .link_distances import _SKIP_MARGIN, _box_gap, _world_box
 from .repulsion import repulsion_magnitude
 
 __all__ = ["EERepulsionResult", "EndEffectorRepulsion"]
+
+_EYE3 = np.eye(3)
 
 
 class EERepulsionResult(NamedTuple):
@@ -129,6 +133,7 @@ class EndEffectorRepulsion:
         return np.exp(-np.logaddexp(0.0, x))
 
     def _distance(self, obs: Obstacle, tf: coal.Transform3s, seed: float):
+        """One cleared, seeded query, obstacle first: (η, p_O as floats, found)."""
         res = self._result
         res.clear()
         res.min_distance = seed
@@ -141,7 +146,9 @@ class EndEffectorRepulsion:
                 "end effector",
                 obs.label,
             ) from exc
-        return float(d), np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
+        d = float(d)
+        po = res.getNearestPoint1().tolist()
+        return d, po, math.isfinite(d) and all(map(math.isfinite, po))
 
     def compute(self, state: RobotState, obstacles: Sequence[Obstacle]) -> EERepulsionResult:
         """f_r and the per-obstacle terms at the state's configuration.
@@ -153,37 +160,41 @@ class EndEffectorRepulsion:
         obstacles = list(obstacles)
         n_o = len(obstacles)
         p_e = state.ee_position
-        tf = coal.Transform3s(np.eye(3), p_e)
-        dist = np.full(n_o, self.rho_bar)
+        pe = p_e.tolist()
+        tf = coal.Transform3s(_EYE3, p_e)
+        rho_bar, r_e = self.rho_bar, self.ee_radius
+        dist = np.full(n_o, rho_bar)
         within = np.zeros(n_o, dtype=bool)
         normals = np.zeros((n_o, 3))
         p_obs = np.zeros((n_o, 3))
-        warm: dict[int, tuple[object, NDArray[np.float64]]] = {}
+        warm: dict[int, tuple[object, list[float]]] = {}
         for k, obs in enumerate(obstacles):
             if not isinstance(obs, Obstacle):
                 raise InvalidParameterError(
                     f"obstacles[{k}] must be a hrica.obstacles.Obstacle, got {type(obs).__name__}"
                 )
+            box = _world_box(obs)
+            if box is not None and _box_gap((pe, pe, r_e), box) >= rho_bar + _SKIP_MARGIN:
+                continue  # Coal would find nothing closer than ρ̄
             # warm start: the previous witness (same obstacle object) bounds the distance
-            seed = self.rho_bar
+            seed = rho_bar
             prev = self._warm.get(id(obs.geometry))
             if prev is not None and prev[0] is obs.geometry:
-                ub = float(np.linalg.norm(p_e - prev[1])) - self.ee_radius
+                ub = math.dist(pe, prev[1]) - r_e
                 seed = min(seed, max(ub, 0.0) + 1e-6)
-            d, po, _ = self._distance(obs, tf, seed)
-            found = np.isfinite(d) and np.isfinite(po).all()
-            if seed < self.rho_bar and (not found or d >= seed):
-                d, po, _ = self._distance(obs, tf, self.rho_bar)
-                found = np.isfinite(d) and np.isfinite(po).all()
-            if not found or d >= self.rho_bar:
+            d, po, found = self._distance(obs, tf, seed)
+            if seed < rho_bar and (not found or d >= seed):
+                d, po, found = self._distance(obs, tf, rho_bar)
+            if not found or d >= rho_bar:
                 continue
             warm[id(obs.geometry)] = (obs.geometry, po)
-            v = p_e - po
-            nv = float(np.linalg.norm(v))
+            v = [pe[0] - po[0], pe[1] - po[1], pe[2] - po[2]]
+            nv = math.hypot(*v)
             if d <= 0.0 or nv < 1e-9:  # contact: the octree normal is meaningless
-                v = p_e - np.asarray(obs.centroid, dtype=float)
-                nv = float(np.linalg.norm(v))
-            normals[k] = v / nv if nv > 1e-9 else np.array([0.0, 0.0, 1.0])
+                c = np.asarray(obs.centroid, dtype=float).tolist()
+                v = [pe[0] - c[0], pe[1] - c[1], pe[2] - c[2]]
+                nv = math.hypot(*v)
+            normals[k] = [v[0] / nv, v[1] / nv, v[2] / nv] if nv > 1e-9 else [0.0, 0.0, 1.0]
             dist[k], within[k], p_obs[k] = d, True, po
         self._warm = warm
         mags = np.where(within, repulsion_magnitude(dist, self.v_max, self.rho, self.b), 0.0)

@@ -37,6 +37,7 @@ gradient is zero: they are not measured and are listed in :attr:`LinkDistances.s
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -44,12 +45,12 @@ from typing import Literal, NamedTuple
 
 import coal
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
 
 from .._validation import positive
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
-from ..robots.capsules import segment_of
 from ..robots.robot import Robot
 from ..state import RobotState
 from .errors import DistanceComputationError
@@ -66,6 +67,8 @@ __all__ = [
 DistanceMethod = Literal["exact", "spheres"]
 _METHODS = ("exact", "spheres")
 _WARM_MARGIN = 1e-6  # [m] added to the warm-start upper bound so Coal finds the cell again
+_SKIP_MARGIN = 1e-6  # [m] a pair is skipped when its boxes are ≥ η_lim + this apart
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 @dataclass(frozen=True)
@@ -190,6 +193,15 @@ class LinkDistanceCalculator:
         self.links: tuple[LinkInfo, ...] = tuple(links)
         self.skipped: tuple[str, ...] = tuple(skipped)
         self._geoms = [robot.collision_model.geometryObjects[li.geometry].geometry for li in links]
+        # (half-length, radius) of the capsule axis of each link (0 for a sphere), None otherwise
+        self._kinds: list[tuple[float, float] | None] = []
+        for g in self._geoms:
+            if isinstance(g, (coal.Capsule, coal.Cylinder)):
+                self._kinds.append((float(g.halfLength), float(g.radius)))
+            elif isinstance(g, coal.Sphere):
+                self._kinds.append((0.0, float(g.radius)))
+            else:
+                self._kinds.append(None)
         self._request = coal.DistanceRequest()
         self._result = coal.DistanceResult()
         self._warm: dict[tuple[int, int], tuple[object, NDArray[np.float64]]] = {}
@@ -218,28 +230,49 @@ class LinkDistanceCalculator:
                     f"obstacles[{k}] must be a hrica.obstacles.Obstacle, got {type(o).__name__}"
                 )
         n_l, n_o, n = len(self.links), len(obstacles), state.n
-        dist = np.full((n_l, n_o), self.eta_lim)
+        lim = self.eta_lim
+        dist = np.full((n_l, n_o), lim)
         within = np.zeros((n_l, n_o), dtype=bool)
         p_link = np.zeros((n_l, n_o, 3))
         p_obs = np.zeros((n_l, n_o, 3))
         normals = np.zeros((n_l, n_o, 3))
         grads = np.zeros((n_l, n_o, n))
         methods = np.full((n_l, n_o), self.distance, dtype="<U7")
-        warm: dict[tuple[int, int], tuple[object, NDArray[np.float64]]] = {}
+        warm: dict[tuple[int, int], tuple[object, list[float]]] = {}
         self._spheres.begin(obstacles)
+        spheres_mode = self.distance == "spheres"
+        # boxes of the obstacles for the bounding-box test (exact path only)
+        boxes = [None if spheres_mode else _world_box(o) for o in obstacles]
+        skip_at = lim + _SKIP_MARGIN
+        pruned: list[tuple[int, int, object]] = []  # (link, obstacle, segment) not queried
+        fell_back: set[int] = set()  # obstacles for which Coal failed on some pair
+        hits: list[tuple[int, int, int, list[float], list[float]]] = []
+        placements = state.collision_data.oMg
         for i, link in enumerate(self.links):
-            oMg = state.geometry_placement(link.geometry)
-            seg = segment_of(self._geoms[i], oMg)
+            oMg = placements[link.geometry]
+            seg = self._segment(i, oMg)
             for k, obs in enumerate(obstacles):
-                hit, method = self._pair(i, link, seg, oMg, obs, state, warm)
-                methods[i, k] = method
-                if hit is None:
+                box = boxes[k]
+                if box is not None and seg is not None and _box_gap(seg, box) >= skip_at:
+                    pruned.append((i, k, seg))  # Coal would find nothing closer than η_lim
                     continue
-                d, po, pl, nrm = hit
-                dist[i, k], within[i, k] = d, True
-                p_obs[i, k], p_link[i, k], normals[i, k] = po, pl, nrm
-                grads[i, k] = state.point_jacobian(link.joint, pl).T @ nrm
+                hit, method = self._pair(i, link, seg, oMg, obs, warm)
+                if method != self.distance:
+                    methods[i, k] = method
+                    fell_back.add(k)
+                if hit is not None:
+                    self._store(i, k, link, hit, dist, within, p_obs, p_link, normals, hits)
+        # an obstacle the exact path failed on is measured by spheres for all its pairs
+        for i, k, seg in pruned:
+            if k in fell_back:
+                methods[i, k] = "spheres"
+                hit = self._spheres.pair(_seg_arrays(seg), obstacles[k])
+                if hit is not None:
+                    self._store(
+                        i, k, self.links[i], hit, dist, within, p_obs, p_link, normals, hits
+                    )
         self._warm = warm
+        _gradients(state, hits, grads)
         contact = within & (dist <= 0.0)
         return LinkDistances(
             self.links,
@@ -257,11 +290,32 @@ class LinkDistanceCalculator:
         )
 
     # ----------------------------------------------------------------- private
-    def _pair(self, i, link, seg, oMg, obs, state, warm):
+    def _segment(self, i: int, oMg: pin.SE3):
+        """Capsule axis (a, b, r) of link ``i`` as Python floats, or ``None`` (not a capsule)."""
+        kind = self._kinds[i]
+        if kind is None:
+            return None
+        h, r = kind
+        c = oMg.translation.tolist()
+        if h == 0.0:  # a sphere
+            return c, c, r
+        z0, z1, z2 = oMg.rotation[:, 2].tolist()
+        a = [c[0] - h * z0, c[1] - h * z1, c[2] - h * z2]
+        b = [c[0] + h * z0, c[1] + h * z1, c[2] + h * z2]
+        return a, b, r
+
+    @staticmethod
+    def _store(i, k, link, hit, dist, within, p_obs, p_link, normals, hits) -> None:
+        d, po, pl, nrm = hit
+        dist[i, k], within[i, k] = d, True
+        p_obs[i, k], p_link[i, k], normals[i, k] = po, pl, nrm
+        hits.append((i, k, link.joint, pl, nrm))
+
+    def _pair(self, i, link, seg, oMg, obs, warm):
         """One pair: ``((η, p_O, p_L, n) | None, method)``."""
         use_spheres = self.distance == "spheres" and obs.points is not None and seg is not None
         if use_spheres:
-            return self._spheres.pair(seg, obs), "spheres"
+            return self._spheres.pair(_seg_arrays(seg), obs), "spheres"
         try:
             return self._exact(i, link, seg, oMg, obs, warm), "exact"
         except DistanceComputationError as exc:
@@ -272,10 +326,14 @@ class LinkDistanceCalculator:
                 RuntimeWarning,
                 stacklevel=4,
             )
-            return self._spheres.pair(seg, obs), "spheres"
+            return self._spheres.pair(_seg_arrays(seg), obs), "spheres"
 
     def _query(self, obs: Obstacle, geom, oMg, link: LinkInfo, seed: float | None):
-        """One cleared, optionally seeded Coal query, obstacle first: (η, p_O, p_L, n)."""
+        """One cleared, optionally seeded Coal query, obstacle first: (η, p_O, p_L, found).
+
+        ``found``: η and both witness points are finite (Coal's "nothing closer than the
+        seed" answer has NaN witnesses).
+        """
         res = self._result
         res.clear()
         if seed is not None:
@@ -289,7 +347,11 @@ class LinkDistanceCalculator:
                 link.name,
                 obs.label,
             ) from exc
-        return float(d), res.getNearestPoint1(), res.getNearestPoint2(), res.normal
+        d = float(d)
+        po = res.getNearestPoint1().tolist()
+        pl = res.getNearestPoint2().tolist()
+        found = math.isfinite(d) and all(map(math.isfinite, po)) and all(map(math.isfinite, pl))
+        return d, po, pl, found
 
     def _exact(self, i, link, seg, oMg, obs, warm):
         lim = self.eta_lim
@@ -298,32 +360,25 @@ class LinkDistanceCalculator:
         seed = lim if self.seed_cutoff else None
         prev = self._warm.get(key) if self.warm_start else None
         if prev is not None and prev[0] is obs.geometry and seg is not None:
-            a, b, r = seg
-            ub = float(np.linalg.norm(prev[1] - _closest_on_segment(a, b, prev[1]))) - r
+            ub = _point_segment_distance(prev[1], seg) - seg[2]
             seed = min(lim, max(ub, 0.0) + _WARM_MARGIN)
-        d, po, pl, nrm = self._query(obs, geom, oMg, link, seed)
-        found = np.isfinite(po).all() and np.isfinite(pl).all() and np.isfinite(d)
+        d, po, pl, found = self._query(obs, geom, oMg, link, seed)
         if seed is not None and seed < lim and (not found or d >= seed):
             # the warm bound did not hold (should not happen): redo with the plain cutoff
-            d, po, pl, nrm = self._query(obs, geom, oMg, link, lim)
-            found = np.isfinite(po).all() and np.isfinite(pl).all() and np.isfinite(d)
+            d, po, pl, found = self._query(obs, geom, oMg, link, lim)
         if not found or d >= lim:
             return None
-        if not np.isfinite(d):
-            raise DistanceComputationError(
-                f"Coal returned a non-finite distance {d} for link {link.name!r} vs "
-                f"obstacle {obs.label!r}",
-                link.name,
-                obs.label,
-            )
-        warm[key] = (obs.geometry, np.array(po))
-        po, pl = np.array(po), np.array(pl)
-        if d > 0.0:
-            nrm = (pl - po) / d  # = Coal's normal (p_L − p_O = η n), renormalised
-        elif obs.points is not None or not np.isfinite(nrm).all():
-            nrm, pl = self._contact_direction(seg, pl, obs)
+        warm[key] = (obs.geometry, po)
+        if d > 0.0:  # = Coal's normal (p_L − p_O = η n), renormalised
+            nrm = [(pl[0] - po[0]) / d, (pl[1] - po[1]) / d, (pl[2] - po[2]) / d]
         else:
-            nrm = np.array(nrm)
+            nrm_c = self._result.normal
+            if obs.points is not None or not np.isfinite(nrm_c).all():
+                s_arr = None if seg is None else _seg_arrays(seg)
+                nv, plv = self._contact_direction(s_arr, np.array(pl), obs)
+                nrm, pl = nv.tolist(), plv.tolist()
+            else:
+                nrm = np.array(nrm_c).tolist()
         return d, po, pl, nrm
 
     @staticmethod
@@ -337,6 +392,79 @@ class LinkDistanceCalculator:
         if nv < 1e-9:  # the link axis passes through the centroid: push straight up
             return np.array([0.0, 0.0, 1.0]), pl
         return v / nv, pl
+
+
+def _seg_arrays(seg):
+    """(a, b, r) with numpy end points, the form the sphere method and contact code take."""
+    return np.array(seg[0]), np.array(seg[1]), seg[2]
+
+
+def _point_segment_distance(p, seg) -> float:
+    """‖p − closest point of the segment a–b‖ in Python floats (``seg = (a, b, r)``)."""
+    a, b, _ = seg
+    ab0, ab1, ab2 = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    ap0, ap1, ap2 = p[0] - a[0], p[1] - a[1], p[2] - a[2]
+    den = ab0 * ab0 + ab1 * ab1 + ab2 * ab2
+    t = 0.0 if den == 0.0 else min(1.0, max(0.0, (ap0 * ab0 + ap1 * ab1 + ap2 * ab2) / den))
+    return math.sqrt((ap0 - t * ab0) ** 2 + (ap1 - t * ab1) ** 2 + (ap2 - t * ab2) ** 2)
+
+
+def _world_box(obs: Obstacle):
+    """``(lo, hi)`` corners (lists) of a base-frame box containing the obstacle, or ``None``."""
+    bounds = obs.bounds
+    if bounds is None:
+        return None
+    M = obs.placement
+    if M.isIdentity():
+        return bounds[0].tolist(), bounds[1].tolist()
+    c = M.act(0.5 * (bounds[0] + bounds[1]))  # a box in the geometry frame, moved: |R| e
+    e = np.abs(M.rotation) @ (0.5 * (bounds[1] - bounds[0]))
+    return (c - e).tolist(), (c + e).tolist()
+
+
+def _box_gap(seg, box) -> float:
+    """Distance between the box of the capsule ``seg = (a, b, r)`` and ``box = (lo, hi)``.
+
+    A lower bound of the distance from the capsule to anything inside ``box``.
+    """
+    a, b, r = seg
+    lo, hi = box
+    g2 = 0.0
+    for j in range(3):
+        if a[j] < b[j]:
+            smin, smax = a[j] - r, b[j] + r
+        else:
+            smin, smax = b[j] - r, a[j] + r
+        g = lo[j] - smax if lo[j] > smax else (smin - hi[j] if smin > hi[j] else 0.0)
+        g2 += g * g
+    return math.sqrt(g2)
+
+
+def _gradients(state: RobotState, hits, grads: NDArray[np.float64]) -> None:
+    r"""∇η = J_p(p_L)ᵀ n for every pair in range, written into ``grads``.
+
+    With the joint Jacobian [J_v; J_ω] at the joint origin o_j (LOCAL_WORLD_ALIGNED) and
+    r = p_L − o_j, J_p = J_v − Q(r) J_ω, so J_pᵀ n = J_vᵀ n + J_ωᵀ (r × n) = [J_v; J_ω]ᵀ [n; r × n]:
+    one product per pair, the joint Jacobian fetched once per joint.
+    """
+    if not hits:
+        return
+    model, data = state.model, state.data
+    jac: dict[int, tuple[NDArray[np.float64], list[float]]] = {}
+    for i, k, joint, pl, n in hits:
+        entry = jac.get(joint)
+        if entry is None:
+            entry = (
+                pin.getJointJacobian(model, data, joint, _LWA),
+                data.oMi[joint].translation.tolist(),
+            )
+            jac[joint] = entry
+        J, o = entry
+        r0, r1, r2 = pl[0] - o[0], pl[1] - o[1], pl[2] - o[2]
+        n0, n1, n2 = n
+        grads[i, k] = J.T @ np.array(
+            [n0, n1, n2, r1 * n2 - r2 * n1, r2 * n0 - r0 * n2, r0 * n1 - r1 * n0]
+        )
 
 
 def link_distances(

@@ -17,6 +17,7 @@ inf or NaN.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -28,7 +29,6 @@ from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..state import RobotState
 from .link_distances import DistanceMethod, LinkDistanceCalculator, LinkDistances
-from .potential import potential, potential_gradient_scale
 
 __all__ = ["LinkFieldResult", "LinkPotentialField"]
 
@@ -122,10 +122,26 @@ class LinkPotentialField:
     def from_distances(self, dist: LinkDistances) -> LinkFieldResult:
         """The field terms from already computed :class:`LinkDistances`."""
         inside = dist.within
-        eta = np.where(inside, np.maximum(dist.distances, self.eta_min), self.eta_lim)
-        saturated = inside & (dist.distances < self.eta_min)
-        pot = np.where(inside, potential(eta, self.k, self.eta_lim), 0.0)
-        s = np.where(inside, potential_gradient_scale(eta, self.k, self.eta_lim), 0.0)
+        d = dist.distances
+        k, lim, eta_min = self.k, self.eta_lim, self.eta_min
+        # free pairs: η = η_lim, U = 0, s = 0; the pairs in range (few) in Python floats,
+        # the formulas of potential() and potential_gradient_scale() at max(η, η_min)
+        eta = np.full(d.shape, lim)
+        pot = np.zeros(d.shape)
+        s = np.zeros(d.shape)
+        inv_lim = 1.0 / lim
+        for i, j in zip(*np.nonzero(inside), strict=True):
+            e = max(float(d[i, j]), eta_min)
+            if not math.isfinite(e):
+                raise InvalidParameterError(
+                    f"eta (η) must be finite and > 0 (saturate it at η_min first), got {e!r}"
+                )
+            eta[i, j] = e
+            if e <= lim:  # U = 0 beyond η_lim (eq 16 is defined inside the range only)
+                x = 1.0 / e - inv_lim
+                pot[i, j] = 0.5 * k * (x * x)
+                s[i, j] = -k / (e * e) * x
+        saturated = inside & (d < eta_min)
         grads = s[:, :, None] * dist.gradients
         per_link = grads.sum(axis=1)
         sigma = per_link.sum(axis=0)
