@@ -111,3 +111,10 @@ def test_ee_parameters_are_validated():
         EndEffectorRepulsion(rho=0.6, rho_bar=0.5)
     with pytest.raises(hrica.InvalidParameterError, match="v_max"):
         EndEffectorRepulsion(v_max=-1)
+
+
+def test_scalar_magnitude_of_the_control_loop_equals_eq19():
+    rep = EndEffectorRepulsion(0.35, 0.6, 9.0)
+    etas = np.concatenate([[-0.1, 0.0, 0.3, 0.6, 5.0, 500.0], np.linspace(-0.05, 1.0, 50)])
+    mine = np.array([rep._magnitude(float(e)) for e in etas])
+    np.testing.assert_allclose(mine, repulsion_magnitude(etas, 0.35, 0.6, 9.0), rtol=1e-14)

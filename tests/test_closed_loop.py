@@ -101,7 +101,9 @@ def test_null_space_joint_centring_moves_joints_without_moving_the_end_effector(
 
 
 def test_waypoint_tracking_error_is_small_between_corners(dia10_left):
-    result = run_experiment(ExperimentConfig(number=2, duration_s=13.0, human=False, avoidance=False), progress=False)
+    result = run_experiment(
+        ExperimentConfig(number=2, duration_s=13.0, human=False, avoidance=False), progress=False
+    )
     e = np.linalg.norm(result.log.e_p, axis=1)
     assert e.max() < 5e-3
     assert result.metrics["nonfinite_commands"] == 0
@@ -111,7 +113,9 @@ def test_waypoint_tracking_error_is_small_between_corners(dia10_left):
 
 
 def test_experiment_1_regulates_to_p0_from_a_nearby_start():
-    result = run_experiment(ExperimentConfig(number=1, duration_s=3.0, human=False, avoidance=False), progress=False)
+    result = run_experiment(
+        ExperimentConfig(number=1, duration_s=3.0, human=False, avoidance=False), progress=False
+    )
     m = result.metrics
     assert m["position_error_max_m"] > 0.02  # it did start away from p0
     assert m["position_error_final_m"] < 1e-6

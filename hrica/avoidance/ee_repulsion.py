@@ -46,11 +46,11 @@ from ..obstacles import Obstacle
 from ..state import RobotState
 from .errors import DistanceComputationError
 from .link_distances import _SKIP_MARGIN, _box_gap, _world_box
-from .repulsion import repulsion_magnitude
 
 __all__ = ["EERepulsionResult", "EndEffectorRepulsion"]
 
 _EYE3 = np.eye(3)
+_LOG2 = math.log(2.0)
 
 
 class EERepulsionResult(NamedTuple):
@@ -132,6 +132,18 @@ class EndEffectorRepulsion:
         x = (1.0 - 2.0 * np.asarray(approach_speed, dtype=float) / self.vdot_max) * self.c
         return np.exp(-np.logaddexp(0.0, x))
 
+    def _magnitude(self, eta: float) -> float:
+        """v_mag(η) of eq 19 in Python floats, as :func:`repulsion_magnitude` computes it."""
+        x = (max(eta, 0.0) * (2.0 / self.rho) - 1.0) * self.b
+        # log(1 + e^x) (numpy's logaddexp(0, x)) without overflow
+        if x == 0.0:
+            lse = _LOG2
+        elif x < 0.0:
+            lse = math.log1p(math.exp(x))
+        else:
+            lse = x + math.log1p(math.exp(-x))
+        return self.v_max * math.exp(-lse)
+
     def _distance(self, obs: Obstacle, tf: coal.Transform3s, seed: float):
         """One cleared, seeded query, obstacle first: (η, p_O as floats, found)."""
         res = self._result
@@ -197,11 +209,14 @@ class EndEffectorRepulsion:
             normals[k] = [v[0] / nv, v[1] / nv, v[2] / nv] if nv > 1e-9 else [0.0, 0.0, 1.0]
             dist[k], within[k], p_obs[k] = d, True, po
         self._warm = warm
-        mags = np.where(within, repulsion_magnitude(dist, self.v_max, self.rho, self.b), 0.0)
+        near = [k for k in range(n_o) if within[k]]
+        mags = np.zeros(n_o)
+        for k in near:
+            mags[k] = self._magnitude(float(dist[k]))
         dirs = normals.copy()
         weights = np.zeros(n_o)
         if self.velocity_aware:
-            for k in np.flatnonzero(within):
+            for k in near:
                 vel = np.asarray(obstacles[k].velocity, dtype=float)
                 speed = float(np.linalg.norm(vel))
                 if speed < 1e-9:
@@ -215,9 +230,9 @@ class EndEffectorRepulsion:
                 d_k = (1.0 - w) * normals[k] + w * t / nt
                 dirs[k] = d_k / np.linalg.norm(d_k)
                 weights[k] = w
-        f_i = (mags[:, None] * dirs).sum(axis=0) if n_o else np.zeros(3)
-        closest = int(np.argmin(np.where(within, dist, np.inf))) if within.any() else -1
-        norm_fi = float(np.linalg.norm(f_i))
+        f_i = mags @ dirs if n_o else np.zeros(3)  # eq 20: Σ_k v_mag(η_k) d_k
+        closest = min(near, key=lambda k: dist[k]) if near else -1
+        norm_fi = math.hypot(*f_i.tolist())
         if closest < 0 or norm_fi < 1e-12:
             f_r = np.zeros(3)
         else:

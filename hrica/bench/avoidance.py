@@ -6,9 +6,12 @@ whose obstacles are refreshed at 30 Hz, so the obstacles stay the same objects):
 1. ``RobotState.update(θ_t)`` (FK, joint Jacobians, frame and geometry placements);
 2. the distances of all movable dia10_left link capsules to the obstacles, with ∇η;
 3. the link potential gradient σ (eq 16) and the end-effector repulsion f_r (eqs 19–21);
-4. W from the joint limits (eqs 8–9, ``hrica.control.joint_limit_weights``),
-   J_w^† = W⁻¹Jᵀ(J W⁻¹ Jᵀ)⁻¹ (``hrica.control.weighted_pseudo_inverse``) and
-   u = J_w^† v_c + α (I − J_w^† J) W⁻¹ σ (eq 14) with v_c = [K_p e_p + f_r; 0] (eq 22).
+4. W from the joint limits (eqs 8–9), the damped J_w^† (eq 7) and
+   u = J_w^† v_c + α (I − J_w^† J) W⁻¹ σ (eq 14) with v_c = [K_p e_p + ṗ_d + f_r; v_o]
+   (eqs 13, 22), scaled into the joint limits.
+
+Steps 2–4 are :meth:`hrica.controller.AvoidanceController.step`, the call a user's loop makes
+(regulation at the home pose).
 
 Variants measured in the same run on the same cloud and trajectory:
 
@@ -131,42 +134,46 @@ def _stats(samples_ns: list[int]) -> dict[str, float]:
 
 
 def _make_cycle(robot, variant: str, obstacles: list[Obstacle]) -> Callable[[NDArray], NDArray]:
-    """A closure running one full control cycle at θ for the given distance variant."""
-    from ..avoidance import EndEffectorRepulsion, LinkDistanceCalculator, LinkPotentialField
-    from ..control import joint_limit_weights, weighted_pseudo_inverse
+    """A closure running one full control cycle at θ for the given distance variant.
+
+    The cycle is the product's own: ``RobotState.update`` then
+    :meth:`hrica.controller.AvoidanceController.step` (regulation at the home pose), or for
+    ``ckdtree`` the same three parts of that step with the cKDTree distances in place of Coal.
+    """
+    from ..avoidance import LinkDistanceCalculator, LinkPotentialField
+    from ..controller import AvoidanceController
+    from ..references.sample import ReferenceSample
 
     state = RobotState(robot)
-    lo, hi = robot.lower, robot.upper
-    p_d = state.ee_position.copy()
-    eye = np.eye(robot.nv)
-    field = LinkPotentialField(
-        _K, _ETA_LIM, distance="spheres" if variant == "spheres" else "exact",
-        seed_cutoff=variant != "coal_unseeded",
+    ctrl = AvoidanceController(
+        robot, distance="spheres" if variant == "spheres" else "exact", kp=_KP, alpha=_ALPHA,
+        k=_K, eta_lim=_ETA_LIM,
     )  # fmt: skip
-    ee = EndEffectorRepulsion()
-    if variant == "ckdtree":
-        from scipy.spatial import cKDTree
+    if variant == "coal_unseeded":
+        ctrl.field = LinkPotentialField(_K, _ETA_LIM, seed_cutoff=False)
+    ref = ReferenceSample(state.ee_position, np.zeros(3), state.ee_quaternion, np.zeros(3))
+    if variant != "ckdtree":
 
-        calc = LinkDistanceCalculator(robot, _ETA_LIM)
-        geoms = [robot.collision_model.geometryObjects[li.geometry].geometry for li in calc.links]
-        trees = [cKDTree(o.points) for o in obstacles]
+        def cycle(q: NDArray) -> NDArray:
+            state.update(q)
+            return ctrl.step(state, ref, obstacles).u
 
-    def cycle(q: NDArray) -> NDArray:
+        return cycle
+
+    from scipy.spatial import cKDTree
+
+    calc = LinkDistanceCalculator(robot, _ETA_LIM)
+    geoms = [robot.collision_model.geometryObjects[li.geometry].geometry for li in calc.links]
+    trees = [cKDTree(o.points) for o in obstacles]
+
+    def cycle_ckdtree(q: NDArray) -> NDArray:
         state.update(q)
-        if variant == "ckdtree":
-            dist = _ckdtree_distances(state, calc.links, geoms, trees, obstacles, _ETA_LIM)
-            sigma = field.from_distances(dist).sigma
-        else:
-            sigma = field.compute(state, obstacles).sigma
-        f_r = ee.compute(state, obstacles).f_r
-        v_c = np.concatenate([_KP * (p_d - state.ee_position) + f_r, np.zeros(3)])
-        J = state.jacobian()
-        w = joint_limit_weights(state.q, lo, hi)
-        w_inv = 1.0 / w
-        Jw_pinv = weighted_pseudo_inverse(J, w)
-        return Jw_pinv @ v_c + _ALPHA * (eye - Jw_pinv @ J) @ (w_inv * sigma)
+        dist = _ckdtree_distances(state, calc.links, geoms, trees, obstacles, _ETA_LIM)
+        sigma = ctrl.field.from_distances(dist).sigma
+        f_r = ctrl.repulsion.compute(state, obstacles).f_r
+        return ctrl.kinematic.step(state, ref, sigma, f_r).u
 
-    return cycle
+    return cycle_ckdtree
 
 
 def _time_cycles(cycle, qs: NDArray) -> list[int]:

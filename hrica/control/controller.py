@@ -2,6 +2,7 @@ r"""The kinematic controller of the paper (eqs 6–15, 22) as one object."""
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -154,7 +155,14 @@ class KinematicController:
         if wl is None:  # a joint at or beyond a limit: W_ii = inf there
             return self.step_reference(state, reference, sigma, f_r)
         if sigma is not None:
-            s = as_vector(sigma, state.n, "sigma", InvalidParameterError)
+            s = sigma
+            if not (
+                type(s) is np.ndarray
+                and s.shape == q.shape
+                and s.dtype == np.float64
+                and math.isfinite(s @ s)  # one BLAS call; inf/NaN (or |σ| > 1e154) fail it
+            ):
+                s = as_vector(sigma, state.n, "sigma", InvalidParameterError)
         M = state.data.oMf[state.ee_frame_id]
         J = state.jacobian()
         # e_p = p_d − p (eq 10) and e_q = q ∗ q_d⁻¹ (§III-C), as in position/orientation_error
