@@ -45,7 +45,7 @@ from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..state import RobotState
 from .errors import DistanceComputationError
-from .link_distances import _SKIP_MARGIN, _box_gap, _world_box
+from .link_distances import _SKIP_MARGIN, _box_gap, _filled, _world_box
 
 __all__ = ["EERepulsionResult", "EndEffectorRepulsion"]
 
@@ -175,7 +175,7 @@ class EndEffectorRepulsion:
         pe = p_e.tolist()
         tf = coal.Transform3s(_EYE3, p_e)
         rho_bar, r_e = self.rho_bar, self.ee_radius
-        dist = np.full(n_o, rho_bar)
+        dist = _filled((n_o,), rho_bar)
         within = np.zeros(n_o, dtype=bool)
         normals = np.zeros((n_o, 3))
         p_obs = np.zeros((n_o, 3))

@@ -28,7 +28,7 @@ from .._validation import positive
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..state import RobotState
-from .link_distances import DistanceMethod, LinkDistanceCalculator, LinkDistances
+from .link_distances import DistanceMethod, LinkDistanceCalculator, LinkDistances, _filled
 
 __all__ = ["LinkFieldResult", "LinkPotentialField"]
 
@@ -126,7 +126,7 @@ class LinkPotentialField:
         k, lim, eta_min = self.k, self.eta_lim, self.eta_min
         # free pairs: η = η_lim, U = 0, s = 0; the pairs in range (few) in Python floats,
         # the formulas of potential() and potential_gradient_scale() at max(η, η_min)
-        eta = np.full(d.shape, lim)
+        eta = _filled(d.shape, lim)
         pot = np.zeros(d.shape)
         s = np.zeros(d.shape)
         inv_lim = 1.0 / lim
