@@ -5,8 +5,10 @@ End-effector distance
     end-effector frame (``robot.ee_frame``). η_{E,O} is the Coal distance of that sphere to O_k
     (obstacle first, cutoff ρ̄ seeded and tightened with the previous call's witness point when
     the obstacle is the same object), and n_k the unit normal from the obstacle witness point
-    to the end effector. Beyond ρ̄ (default ρ̄ = ρ, where v_mag = v_max/(1 + e^b) ≈ 10⁻⁴ v_max)
-    an obstacle contributes nothing, as the paper states for η → ρ̄.
+    to the end effector. An obstacle whose box (``Obstacle.bounds``) is farther than ρ̄ from the
+    sphere's box is not queried (Coal would find nothing closer). Beyond ρ̄ (default ρ̄ = ρ,
+    where v_mag = v_max/(1 + e^b) ≈ 10⁻⁴ v_max) an obstacle contributes nothing, as the paper
+    states for η → ρ̄.
 
 Eqs 18–21
     f_{E,O_k} = v_mag(η_k) d_k          (eq 18, v_mag of eq 19, d_k = n_k by default),

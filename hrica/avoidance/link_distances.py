@@ -21,6 +21,13 @@ Exact distances
     to that cell's witness point is an upper bound of the octree distance as long as the
     obstacle is the same object, so the traversal only visits cells that can be closer.
 
+    Before any query, a pair whose boxes are farther apart than η_lim is skipped as free: the
+    axis-aligned box of the capsule (segment box grown by r) against ``Obstacle.bounds`` (the
+    box of the octree cells, set by ``Obstacle.from_points``). The box distance is a lower
+    bound of η, so Coal would have answered "nothing closer than η_lim" for such a pair: the
+    result is the same, without the call. If Coal fails on some pair of an obstacle and the
+    sphere fallback takes over, that obstacle's skipped pairs are measured by spheres too.
+
     Octree distances are **conservative**: a cell is a box of side ``resolution``, so the
     distance to the cell underestimates the distance to the points by up to
     ``resolution · √3`` — the safe side.

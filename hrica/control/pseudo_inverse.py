@@ -70,6 +70,11 @@ def damped_weighted_pseudo_inverse(
         w: Diagonal of W, shape (n,).
         epsilon: ε, the size of the singular region [σ units; 0.04 for J in m/rad].
         lambda_max: λ_max, the damping at the singularity.
+
+    Computed as σ_min² = λ_min(J W⁻¹ Jᵀ) (LAPACK ``dsyev``, eigenvalues only) and
+    J_w^† = Xᵀ with (J W⁻¹ Jᵀ + λ² I) X = J W⁻¹ solved by Cholesky (``dposv``); an exactly
+    singular, undamped J W⁻¹ Jᵀ goes through its eigendecomposition with the eigenvalues
+    floored at the smallest positive double (finite, very large entries).
     """
     J = np.asarray(J, dtype=float)
     return _damped(J, J * _inverse_weights(J, w), epsilon, lambda_max)
