@@ -55,6 +55,26 @@ class Obstacle:
     stamp: float = 0.0
     bounds: NDArray[np.float64] | None = None
 
+    def __post_init__(self) -> None:
+        # Coal segfaults on a None geometry: refuse anything that is not a Coal geometry
+        if not isinstance(self.geometry, coal.CollisionGeometry):
+            raise InvalidParameterError(
+                f"geometry must be a Coal collision geometry (coal.OcTree, coal.Sphere, "
+                f"coal.Box, coal.Capsule, ...), got {type(self.geometry).__name__}"
+            )
+        if not isinstance(self.placement, pin.SE3):
+            raise InvalidParameterError(
+                f"placement must be a pinocchio.SE3, got {type(self.placement).__name__}"
+            )
+        if self.bounds is not None:
+            b = np.asarray(self.bounds, dtype=np.float64)
+            if b.shape != (2, 3) or not np.isfinite(b).all() or not (b[0] <= b[1]).all():
+                raise InvalidParameterError(
+                    f"bounds must be finite [min, max] corners, shape (2, 3) with min <= max, "
+                    f"got {np.asarray(self.bounds).tolist()!r}"
+                )
+            self.bounds = b
+
     @property
     def is_sensed(self) -> bool:
         """True for a point-cloud octree, False for a known shape."""
@@ -90,6 +110,37 @@ class Obstacle:
         return cls(
             octree, pin.SE3.Identity(), pts.mean(axis=0), vel, pts, res, label, stamp, bounds
         )
+
+    @classmethod
+    def from_mesh(
+        cls,
+        mesh: coal.BVHModelBase,
+        placement: pin.SE3 | None = None,
+        *,
+        velocity: ArrayLike | None = None,
+        label: str = "known mesh",
+        stamp: float = 0.0,
+    ) -> Obstacle:
+        """A known mesh obstacle, replaced by its convex hull (``coal.Convex``, via qhull).
+
+        Mesh-vs-octree queries cost ≈ 16 ms (``coal-facts.md``); a convex hull ≈ 0.5 ms. The hull
+        encloses the mesh, so distances to it are conservative (never larger than to the mesh).
+
+        Raises:
+            InvalidParameterError: not a Coal mesh, or qhull fails (e.g. flat or degenerate).
+        """
+        if not isinstance(mesh, coal.BVHModelBase):
+            raise InvalidParameterError(
+                f"from_mesh takes a Coal BVH mesh, got {type(mesh).__name__}; use from_shape"
+            )
+        try:
+            mesh.buildConvexHull(True, "Qt")
+            hull = mesh.convex
+        except Exception as exc:  # qhull errors come through as RuntimeError
+            raise InvalidParameterError(f"cannot build the convex hull of the mesh: {exc}") from exc
+        if hull is None:
+            raise InvalidParameterError("cannot build the convex hull of the mesh (degenerate?)")
+        return cls.from_shape(hull, placement, velocity=velocity, label=label, stamp=stamp)
 
     @classmethod
     def from_shape(

@@ -360,3 +360,10 @@ def test_skipping_pairs_by_bounding_box_changes_no_result(dia10, monkeypatch):
     n_box = len(calls)
     without.compute(state, unbounded)
     assert n_box < len(calls) - n_box
+
+
+def test_obstacle_bounds_are_validated():
+    with pytest.raises(hrica.InvalidParameterError, match="bounds"):
+        Obstacle(coal.Sphere(0.1), bounds=np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]]))
+    with pytest.raises(hrica.InvalidParameterError, match="bounds"):
+        Obstacle(coal.Sphere(0.1), bounds=np.zeros(3))

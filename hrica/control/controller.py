@@ -10,7 +10,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .._validation import as_vector, positive
-from ..exceptions import InvalidParameterError
+from ..exceptions import InvalidParameterError, InvalidReferenceError
 from ..references.sample import ReferenceSample
 from ..robots.robot import Robot
 from ..state import RobotState
@@ -146,9 +146,22 @@ class KinematicController:
             reference: Desired pose and velocities at this instant.
             sigma: σ of eq 14–16, shape (n,) (None: no secondary task).
             f_r: End-effector repulsive velocity of eq 22, shape (3,) [m/s] (None: none).
+
+        Raises:
+            InvalidReferenceError: a non-finite reference, or ‖q_d‖ ≠ 1 (beyond 10⁻⁶).
         """
         if not (self._fast and _plain(reference, f_r) and state.robot.nq == len(self._lo_l)):
             return self.step_reference(state, reference, sigma, f_r)
+        d0, d1, d2 = reference.p_d.tolist()
+        t0, t1, t2 = reference.pdot_d.tolist()
+        b0, b1, b2, b3 = reference.q_d.tolist()
+        o0, o1, o2 = reference.omega_d.tolist()
+        # _check_reference in Python floats: a finite reference with ‖q_d‖ = 1 (± 10⁻⁶)
+        if not (
+            math.isfinite(d0 + d1 + d2 + t0 + t1 + t2 + o0 + o1 + o2)
+            and abs(math.sqrt(b0 * b0 + b1 * b1 + b2 * b2 + b3 * b3) - 1.0) <= 1e-6
+        ):
+            return self.step_reference(state, reference, sigma, f_r)  # raises the error
         q = state.q
         ql = q.tolist()
         wl = _weights_inside(ql, self._lo_l, self._hi_l, self._c_l)
@@ -167,10 +180,8 @@ class KinematicController:
         J = state.jacobian()
         # e_p = p_d − p (eq 10) and e_q = q ∗ q_d⁻¹ (§III-C), as in position/orientation_error
         p0, p1, p2 = M.translation.tolist()
-        d0, d1, d2 = reference.p_d.tolist()
         ep0, ep1, ep2 = d0 - p0, d1 - p1, d2 - p2
         a1, a2, a3, a0 = pin.Quaternion(M.rotation).coeffs().tolist()
-        b0, b1, b2, b3 = reference.q_d.tolist()
         b1, b2, b3 = -b1, -b2, -b3
         e0 = a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3
         e1 = a0 * b1 + b0 * a1 + a2 * b3 - a3 * b2
@@ -180,12 +191,10 @@ class KinematicController:
             e0, e1, e2, e3 = -e0, -e1, -e2, -e3
         # v_p = K_p e_p + ṗ_d (+ f_r) (eqs 11, 22), v_o = −K_o e_qv + ω_d (eq 13)
         kp, ko = self.kp, self.ko
-        t0, t1, t2 = reference.pdot_d.tolist()
         v0, v1, v2 = kp * ep0 + t0, kp * ep1 + t1, kp * ep2 + t2
         if f_r is not None:
             f0, f1, f2 = f_r.tolist()
             v0, v1, v2 = v0 + f0, v1 + f1, v2 + f2
-        o0, o1, o2 = reference.omega_d.tolist()
         v_c = np.array([v0, v1, v2, -ko * e1 + o0, -ko * e2 + o1, -ko * e3 + o2])
         w = np.array(wl)
         pinv = _damped(J, J * (1.0 / w), self.epsilon, self.lambda_max)
@@ -218,6 +227,7 @@ class KinematicController:
 
         The general path (any array-like input, joints at a limit); :meth:`step` equals it.
         """
+        _check_reference(reference)
         q = state.q
         J = state.jacobian()
         e_p = position_error(reference.p_d, state.ee_position)
@@ -251,3 +261,20 @@ def _plain(reference: ReferenceSample, f_r: object) -> bool:
     return f_r is None or (
         type(f_r) is np.ndarray and f_r.shape == (3,) and f_r.dtype == np.float64
     )
+
+
+def _check_reference(ref: ReferenceSample) -> None:
+    """Reject a non-finite reference or a non-unit q_d (references normalise at construction)."""
+    flat = np.concatenate((ref.p_d, ref.pdot_d, ref.q_d, ref.omega_d))
+    if flat.shape != (13,) or not np.isfinite(flat).all():
+        raise InvalidReferenceError(
+            "reference sample needs finite p_d (3,), pdot_d (3,), q_d (4,), omega_d (3,); got "
+            f"p_d={np.asarray(ref.p_d).tolist()}, pdot_d={np.asarray(ref.pdot_d).tolist()}, "
+            f"q_d={np.asarray(ref.q_d).tolist()}, omega_d={np.asarray(ref.omega_d).tolist()}"
+        )
+    norm = float(np.sqrt(flat[6:10] @ flat[6:10]))
+    if abs(norm - 1.0) > 1e-6:
+        raise InvalidReferenceError(
+            f"reference q_d must be a unit quaternion [q_s, q_v], got norm {norm:.9g}; "
+            "normalise it (hrica.references.unit_quaternion does, with a warning)"
+        )
