@@ -181,11 +181,18 @@ def _assert_same_result(a, b):
         np.testing.assert_allclose(x, y, rtol=1e-9, atol=atol, err_msg=name)
 
 
+@pytest.mark.parametrize("compiled", [True, False], ids=["numba", "python"])
 @pytest.mark.parametrize("name", ["dia10_left", "dia10", "panda"])
-def test_controller_hot_path_equals_the_composition_of_the_public_formulas(name, rng, request):
-    from hrica.control import KinematicController
+def test_controller_hot_path_equals_the_composition_of_the_public_formulas(
+    name, compiled, rng, request, monkeypatch
+):
+    from hrica.control import KinematicController, _kernels
     from hrica.references.sample import ReferenceSample
 
+    if compiled and _kernels.control_kernel is None:
+        pytest.skip("numba not installed (or HRICA_NO_NUMBA set): no compiled kernel")
+    if not compiled:
+        monkeypatch.setattr(_kernels, "control_kernel", None)
     robot = request.getfixturevalue(name)
     ctrl = KinematicController(robot)
     state = hrica.RobotState(robot)

@@ -14,6 +14,7 @@ from ..exceptions import InvalidParameterError, InvalidReferenceError
 from ..references.sample import ReferenceSample
 from ..robots.robot import Robot
 from ..state import RobotState
+from . import _kernels
 from .joint_limits import _weights_inside, joint_limit_weights
 from .laws import null_space_term, orientation_error, orientation_law, position_error, position_law
 from .pseudo_inverse import _damped, damped_weighted_pseudo_inverse
@@ -131,6 +132,26 @@ class KinematicController:
         self._lo_m = (lo + self.limit_margin).tolist()
         self._hi_m = (hi - self.limit_margin).tolist()
         self._vmax_l = vmax.tolist()
+        self._c_a = (hi - lo) ** 2 / 4.0
+        self._lo_m_a = lo + self.limit_margin
+        self._hi_m_a = hi - self.limit_margin
+        self._no_sigma = np.zeros(0)
+        if _kernels.control_kernel is not None and self._fast:
+            self._compile_kernel()
+
+    def _compile_kernel(self) -> None:
+        """Run the compiled kernel once (compiles it, or loads it from the disk cache)."""
+        n = len(self._lo_l)
+        q = 0.5 * (self._lower + self._upper)
+        q.setflags(write=False)  # the types RobotState gives: read-only θ, J from Pinocchio
+        J = np.zeros((6, n))
+        z = np.zeros(n)
+        _kernels.control_kernel(
+            J, q, np.zeros(6), self._no_sigma, False, self._lower, self._upper, self._c_a,
+            self._lo_m_a, self._hi_m_a, self._vmax, self.dt, self.alpha, self.epsilon,
+            self.lambda_max, z.copy(), z.copy(), z.copy(), z.copy(), np.zeros(n, np.bool_),
+            np.zeros(3),
+        )  # fmt: skip
 
     def step(
         self,
@@ -163,10 +184,12 @@ class KinematicController:
         ):
             return self.step_reference(state, reference, sigma, f_r)  # raises the error
         q = state.q
-        ql = q.tolist()
-        wl = _weights_inside(ql, self._lo_l, self._hi_l, self._c_l)
-        if wl is None:  # a joint at or beyond a limit: W_ii = inf there
-            return self.step_reference(state, reference, sigma, f_r)
+        kernel = _kernels.control_kernel
+        if kernel is None:
+            ql = q.tolist()
+            wl = _weights_inside(ql, self._lo_l, self._hi_l, self._c_l)
+            if wl is None:  # a joint at or beyond a limit: W_ii = inf there
+                return self.step_reference(state, reference, sigma, f_r)
         if sigma is not None:
             s = sigma
             if not (
@@ -176,6 +199,8 @@ class KinematicController:
                 and math.isfinite(s @ s)  # one BLAS call; inf/NaN (or |σ| > 1e154) fail it
             ):
                 s = as_vector(sigma, state.n, "sigma", InvalidParameterError)
+            if not (s.flags.writeable and s.flags.c_contiguous):
+                s = s.copy()  # the array type the kernel is compiled for
         M = state.data.oMf[state.ee_frame_id]
         J = state.jacobian()
         # e_p = p_d − p (eq 10) and e_q = q ∗ q_d⁻¹ (§III-C), as in position/orientation_error
@@ -196,6 +221,25 @@ class KinematicController:
             f0, f1, f2 = f_r.tolist()
             v0, v1, v2 = v0 + f0, v1 + f1, v2 + f2
         v_c = np.array([v0, v1, v2, -ko * e1 + o0, -ko * e2 + o1, -ko * e3 + o2])
+        e_p = np.array([ep0, ep1, ep2])
+        e_q = np.array([e0, e1, e2, e3])
+        if kernel is not None:
+            n = q.shape[0]
+            w, u_task, u_null, u = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+            clipped = np.empty(n, dtype=np.bool_)
+            out = np.empty(3)
+            status = kernel(
+                J, q, v_c, self._no_sigma if sigma is None else s, sigma is not None,
+                self._lower, self._upper, self._c_a, self._lo_m_a, self._hi_m_a, self._vmax,
+                self.dt, self.alpha, self.epsilon, self.lambda_max,
+                w, u_task, u_null, u, clipped, out,
+            )  # fmt: skip
+            if status != 0:  # a joint at a limit, or a singular J W⁻¹ Jᵀ: the general path
+                return self.step_reference(state, reference, sigma, f_r)
+            return ControlResult(
+                u, u_task, u_null, v_c, e_p, e_q, w, float(out[0]), clipped, float(out[1]),
+                float(out[2]),
+            )  # fmt: skip
         w = np.array(wl)
         pinv = _damped(J, J * (1.0 / w), self.epsilon, self.lambda_max)
         P = pinv.matrix
@@ -211,8 +255,7 @@ class KinematicController:
             u_sum.tolist(), ql, self._lo_m, self._hi_m, self._vmax_l, self.dt
         )
         return ControlResult(
-            np.array(ul), u_task, u_null, v_c, np.array([ep0, ep1, ep2]),
-            np.array([e0, e1, e2, e3]), w, scale, np.array(cl, dtype=bool),
+            np.array(ul), u_task, u_null, v_c, e_p, e_q, w, scale, np.array(cl, dtype=bool),
             pinv.damping, pinv.sigma_min,
         )  # fmt: skip
 
