@@ -303,13 +303,12 @@ class LinkDistanceCalculator:
         if kind is None:
             return None
         h, r = kind
-        c = oMg.translation.tolist()
+        r0, r1, r2, _ = oMg.homogeneous.tolist()  # one conversion: axis z = R[:, 2], centre
+        c0, c1, c2 = r0[3], r1[3], r2[3]
         if h == 0.0:  # a sphere
-            return c, c, r
-        z0, z1, z2 = oMg.rotation[:, 2].tolist()
-        a = [c[0] - h * z0, c[1] - h * z1, c[2] - h * z2]
-        b = [c[0] + h * z0, c[1] + h * z1, c[2] + h * z2]
-        return a, b, r
+            return [c0, c1, c2], [c0, c1, c2], r
+        z0, z1, z2 = h * r0[2], h * r1[2], h * r2[2]
+        return [c0 - z0, c1 - z1, c2 - z2], [c0 + z0, c1 + z1, c2 + z2], r
 
     @staticmethod
     def _store(i, k, link, hit, dist, within, p_obs, p_link, normals, hits) -> None:
@@ -441,17 +440,15 @@ def _box_gap(seg, box) -> float:
 
     A lower bound of the distance from the capsule to anything inside ``box``.
     """
-    a, b, r = seg
-    lo, hi = box
-    g2 = 0.0
-    for j in range(3):
-        if a[j] < b[j]:
-            smin, smax = a[j] - r, b[j] + r
-        else:
-            smin, smax = b[j] - r, a[j] + r
-        g = lo[j] - smax if lo[j] > smax else (smin - hi[j] if smin > hi[j] else 0.0)
-        g2 += g * g
-    return math.sqrt(g2)
+    (a0, a1, a2), (b0, b1, b2), r = seg
+    (l0, l1, l2), (h0, h1, h2) = box
+    g0 = max(l0 - max(a0, b0), min(a0, b0) - h0) - r
+    g1 = max(l1 - max(a1, b1), min(a1, b1) - h1) - r
+    g2 = max(l2 - max(a2, b2), min(a2, b2) - h2) - r
+    g0 = g0 if g0 > 0.0 else 0.0
+    g1 = g1 if g1 > 0.0 else 0.0
+    g2 = g2 if g2 > 0.0 else 0.0
+    return math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
 
 
 def _gradients(state: RobotState, hits, grads: NDArray[np.float64]) -> None:
