@@ -5,8 +5,10 @@ End-effector distance
     end-effector frame (``robot.ee_frame``). η_{E,O} is the Coal distance of that sphere to O_k
     (obstacle first, cutoff ρ̄ seeded and tightened with the previous call's witness point when
     the obstacle is the same object), and n_k the unit normal from the obstacle witness point
-    to the end effector. Beyond ρ̄ (default ρ̄ = ρ, where v_mag = v_max/(1 + e^b) ≈ 10⁻⁴ v_max)
-    an obstacle contributes nothing, as the paper states for η → ρ̄.
+    to the end effector. An obstacle whose box (``Obstacle.bounds``) is farther than ρ̄ from the
+    sphere's box is not queried (Coal would find nothing closer). Beyond ρ̄ (default ρ̄ = ρ,
+    where v_mag = v_max/(1 + e^b) ≈ 10⁻⁴ v_max) an obstacle contributes nothing, as the paper
+    states for η → ρ̄.
 
 Eqs 18–21
     f_{E,O_k} = v_mag(η_k) d_k          (eq 18, v_mag of eq 19, d_k = n_k by default),
@@ -32,6 +34,7 @@ Velocity-aware escape (``velocity_aware=True``)
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -44,9 +47,12 @@ from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..state import RobotState
 from .errors import DistanceComputationError
-from .repulsion import repulsion_magnitude
+from .link_distances import _SKIP_MARGIN, _box_gap, _filled, _world_box
 
 __all__ = ["EERepulsionResult", "EndEffectorRepulsion"]
+
+_EYE3 = np.eye(3)
+_LOG2 = math.log(2.0)
 
 
 class EERepulsionResult(NamedTuple):
@@ -128,7 +134,20 @@ class EndEffectorRepulsion:
         x = (1.0 - 2.0 * np.asarray(approach_speed, dtype=float) / self.vdot_max) * self.c
         return np.exp(-np.logaddexp(0.0, x))
 
+    def _magnitude(self, eta: float) -> float:
+        """v_mag(η) of eq 19 in Python floats, as :func:`repulsion_magnitude` computes it."""
+        x = (max(eta, 0.0) * (2.0 / self.rho) - 1.0) * self.b
+        # log(1 + e^x) (numpy's logaddexp(0, x)) without overflow
+        if x == 0.0:
+            lse = _LOG2
+        elif x < 0.0:
+            lse = math.log1p(math.exp(x))
+        else:
+            lse = x + math.log1p(math.exp(-x))
+        return self.v_max * math.exp(-lse)
+
     def _distance(self, obs: Obstacle, tf: coal.Transform3s, seed: float):
+        """One cleared, seeded query, obstacle first: (η, p_O as floats, found)."""
         res = self._result
         res.clear()
         res.min_distance = seed
@@ -141,7 +160,9 @@ class EndEffectorRepulsion:
                 "end effector",
                 obs.label,
             ) from exc
-        return float(d), np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
+        d = float(d)
+        po = res.getNearestPoint1().tolist()
+        return d, po, math.isfinite(d) and all(map(math.isfinite, po))
 
     def compute(self, state: RobotState, obstacles: Sequence[Obstacle]) -> EERepulsionResult:
         """f_r and the per-obstacle terms at the state's configuration.
@@ -153,44 +174,51 @@ class EndEffectorRepulsion:
         obstacles = list(obstacles)
         n_o = len(obstacles)
         p_e = state.ee_position
-        tf = coal.Transform3s(np.eye(3), p_e)
-        dist = np.full(n_o, self.rho_bar)
+        pe = p_e.tolist()
+        tf = coal.Transform3s(_EYE3, p_e)
+        rho_bar, r_e = self.rho_bar, self.ee_radius
+        dist = _filled((n_o,), rho_bar)
         within = np.zeros(n_o, dtype=bool)
         normals = np.zeros((n_o, 3))
         p_obs = np.zeros((n_o, 3))
-        warm: dict[int, tuple[object, NDArray[np.float64]]] = {}
+        warm: dict[int, tuple[object, list[float]]] = {}
         for k, obs in enumerate(obstacles):
             if not isinstance(obs, Obstacle):
                 raise InvalidParameterError(
                     f"obstacles[{k}] must be a hrica.obstacles.Obstacle, got {type(obs).__name__}"
                 )
+            box = _world_box(obs)
+            if box is not None and _box_gap((pe, pe, r_e), box) >= rho_bar + _SKIP_MARGIN:
+                continue  # Coal would find nothing closer than ρ̄
             # warm start: the previous witness (same obstacle object) bounds the distance
-            seed = self.rho_bar
+            seed = rho_bar
             prev = self._warm.get(id(obs.geometry))
             if prev is not None and prev[0] is obs.geometry:
-                ub = float(np.linalg.norm(p_e - prev[1])) - self.ee_radius
+                ub = math.dist(pe, prev[1]) - r_e
                 seed = min(seed, max(ub, 0.0) + 1e-6)
-            d, po, _ = self._distance(obs, tf, seed)
-            found = np.isfinite(d) and np.isfinite(po).all()
-            if seed < self.rho_bar and (not found or d >= seed):
-                d, po, _ = self._distance(obs, tf, self.rho_bar)
-                found = np.isfinite(d) and np.isfinite(po).all()
-            if not found or d >= self.rho_bar:
+            d, po, found = self._distance(obs, tf, seed)
+            if seed < rho_bar and (not found or d >= seed):
+                d, po, found = self._distance(obs, tf, rho_bar)
+            if not found or d >= rho_bar:
                 continue
             warm[id(obs.geometry)] = (obs.geometry, po)
-            v = p_e - po
-            nv = float(np.linalg.norm(v))
+            v = [pe[0] - po[0], pe[1] - po[1], pe[2] - po[2]]
+            nv = math.hypot(*v)
             if d <= 0.0 or nv < 1e-9:  # contact: the octree normal is meaningless
-                v = p_e - np.asarray(obs.centroid, dtype=float)
-                nv = float(np.linalg.norm(v))
-            normals[k] = v / nv if nv > 1e-9 else np.array([0.0, 0.0, 1.0])
+                c = np.asarray(obs.centroid, dtype=float).tolist()
+                v = [pe[0] - c[0], pe[1] - c[1], pe[2] - c[2]]
+                nv = math.hypot(*v)
+            normals[k] = [v[0] / nv, v[1] / nv, v[2] / nv] if nv > 1e-9 else [0.0, 0.0, 1.0]
             dist[k], within[k], p_obs[k] = d, True, po
         self._warm = warm
-        mags = np.where(within, repulsion_magnitude(dist, self.v_max, self.rho, self.b), 0.0)
+        near = [k for k in range(n_o) if within[k]]
+        mags = np.zeros(n_o)
+        for k in near:
+            mags[k] = self._magnitude(float(dist[k]))
         dirs = normals.copy()
         weights = np.zeros(n_o)
         if self.velocity_aware:
-            for k in np.flatnonzero(within):
+            for k in near:
                 vel = np.asarray(obstacles[k].velocity, dtype=float)
                 speed = float(np.linalg.norm(vel))
                 if speed < 1e-9:
@@ -204,9 +232,9 @@ class EndEffectorRepulsion:
                 d_k = (1.0 - w) * normals[k] + w * t / nt
                 dirs[k] = d_k / np.linalg.norm(d_k)
                 weights[k] = w
-        f_i = (mags[:, None] * dirs).sum(axis=0) if n_o else np.zeros(3)
-        closest = int(np.argmin(np.where(within, dist, np.inf))) if within.any() else -1
-        norm_fi = float(np.linalg.norm(f_i))
+        f_i = mags @ dirs if n_o else np.zeros(3)  # eq 20: Σ_k v_mag(η_k) d_k
+        closest = min(near, key=lambda k: dist[k]) if near else -1
+        norm_fi = math.hypot(*f_i.tolist())
         if closest < 0 or norm_fi < 1e-12:
             f_r = np.zeros(3)
         else:
