@@ -27,10 +27,11 @@ def _person_in_path(robot):
     state = hrica.RobotState(robot)
     p0 = state.ee_position
     centre = p0 + np.array([0.0, -0.70, 0.0])
-    a, b = centre - [0, 0, 0.35], centre + [0, 0, 0.35]
+    half = np.array([0.0, 0.0, 0.35])
+    a, b = centre - half, centre + half
     shape = coal.Capsule(0.15, 0.7)
     obstacle = Obstacle.from_shape(shape, pin.SE3(np.eye(3), centre), label="person")
-    path = WaypointPath(np.array([p0, p0 + [0.0, -0.50, 0.0]]), 2.0, loop=False)
+    path = WaypointPath(np.array([p0, p0 + np.array([0.0, -0.50, 0.0])]), 2.0, loop=False)
     return state, obstacle, path, (a, b, 0.15)
 
 
