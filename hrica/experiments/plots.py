@@ -22,10 +22,6 @@ def write_plots(result: Any, folder: str | Path) -> list[Path]:
 
     Returns the paths written.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -33,7 +29,7 @@ def write_plots(result: Any, folder: str | Path) -> list[Path]:
     tag = f"Experiment {c.number} ({'with' if c.avoidance else 'without'} avoidance)"
     out = []
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
+    fig, axes = _subplots(1, 2, figsize=(10, 4.5))
     for ax, (i, j, names) in zip(axes, [(1, 2, "yz"), (0, 1, "xy")], strict=True):
         ax.plot(log.p_d[:, i], log.p_d[:, j], "k-", lw=1.5, label="$p_d$")
         ax.plot(log.p[:, i], log.p[:, j], "C0--", lw=1.0, label="$p$")
@@ -46,7 +42,7 @@ def write_plots(result: Any, folder: str | Path) -> list[Path]:
     fig.suptitle(f"{tag}: end-effector path")
     out.append(_save(fig, folder / "path.png"))
 
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig, axes = _subplots(2, 1, figsize=(9, 6), sharex=True)
     for k, name in enumerate("xyz"):
         axes[0].plot(log.t, log.e_p[:, k] * 1e3, lw=1.0, label=f"$e_{{p{name}}}$")
     axes[0].set_ylabel("position error [mm]")
@@ -60,7 +56,7 @@ def write_plots(result: Any, folder: str | Path) -> list[Path]:
     fig.suptitle(f"{tag}: task errors")
     out.append(_save(fig, folder / "errors.png"))
 
-    fig, ax = plt.subplots(figsize=(9, 4.5))
+    fig, ax = _subplots(figsize=(9, 4.5))
     for k in range(log.u.shape[1]):
         ax.plot(log.t, log.u[:, k], lw=0.9, label=f"$u_{k + 1}$")
     ax.set_xlabel("t [s]")
@@ -70,7 +66,7 @@ def write_plots(result: Any, folder: str | Path) -> list[Path]:
     fig.suptitle(f"{tag}: joint control signals")
     out.append(_save(fig, folder / "controls.png"))
 
-    fig, ax = plt.subplots(figsize=(9, 4.5))
+    fig, ax = _subplots(figsize=(9, 4.5))
     eta_lim = 0.6
     for k, name in enumerate(log.link_names):
         d = np.where(np.isfinite(log.link_distance[:, k]), log.link_distance[:, k], np.nan)
@@ -90,10 +86,16 @@ def write_plots(result: Any, folder: str | Path) -> list[Path]:
     return out
 
 
+def _subplots(*args: Any, figsize: tuple[float, float], **kwargs: Any) -> tuple[Any, Any]:
+    """A figure on its own Agg canvas: no pyplot, so the caller's backend (e.g. a notebook's
+    inline backend) is left alone."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*args, **kwargs)
+
+
 def _save(fig: Any, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
     return path

@@ -7,6 +7,7 @@ from .colours import cluster_colours, distance_colour
 from .experiment_view import ExperimentView, link_repulsion_arrays
 from .human_meshes import HumanMeshes
 from .live_view import LAYERS, LiveView
+from .notebook import iframe_html, notebook_view
 from .overhead import measure_viewer_overhead
 from .recorder import Recorder, RecordingInfo
 from .server import MeshcatServer, ViewerError
@@ -34,9 +35,11 @@ __all__ = [
     "distance_colour",
     "find_chromium",
     "frustum_segments",
+    "iframe_html",
     "link_repulsion_arrays",
     "measure_viewer_overhead",
     "meshcat_scene_ready_js",
+    "notebook_view",
     "screenshot",
     "sphere_mesh",
     "split_cloud",
