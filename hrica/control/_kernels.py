@@ -140,7 +140,7 @@ if numba is not None and not os.environ.get("HRICA_NO_NUMBA"):
             excess = 0.0
         scale = 1.0 / excess if excess > 1.0 else 1.0
         for i in range(n):
-            x = u[i] * scale if scale < 1.0 else u[i]
+            x = min(max(u[i] * scale, -vmax[i]), vmax[i]) if scale < 1.0 else u[i]
             top = max(0.0, (hi_m[i] - q[i]) / dt)
             bottom = min(0.0, (lo_m[i] - q[i]) / dt)
             if x > top:

@@ -49,7 +49,7 @@ def limit_command(
     excess = float(np.max(np.abs(u) / velocity_limit)) if u.size else 0.0
     scale = 1.0 / excess if excess > 1.0 else 1.0
     if scale < 1.0:
-        u = u * scale
+        u = np.clip(u * scale, -velocity_limit, velocity_limit)  # clip: rounding of u·s only
     hi = np.maximum(0.0, (upper - margin - q) / dt)
     lo = np.minimum(0.0, (lower + margin - q) / dt)
     clipped = (u > hi) | (u < lo)
@@ -83,9 +83,9 @@ def _limit_scalar(
     scale = 1.0 / excess if excess > 1.0 else 1.0
     out: list[float] = []
     clipped: list[bool] = []
-    for ui, qi, lo, hi in zip(u, q, lower_m, upper_m, strict=True):
-        if scale < 1.0:
-            ui = ui * scale
+    for ui, vi, qi, lo, hi in zip(u, velocity_limit, q, lower_m, upper_m, strict=True):
+        if scale < 1.0:  # (the clip only removes the rounding of u·s past ±u_max)
+            ui = min(max(ui * scale, -vi), vi)
         top = max(0.0, (hi - qi) / dt)
         bottom = min(0.0, (lo - qi) / dt)
         if ui > top:
