@@ -19,10 +19,11 @@ except ImportError:  # pragma: no cover - exercised where numba is absent
 
 __all__ = [
     "HAVE_NUMBA",
+    "back_project_crop",
     "back_project_kernel",
     "ball_indices",
-    "classify_segments",
-    "classify_spheres",
+    "cell_keys",
+    "classify_units",
     "compiled_kernels",
     "voxel_components",
 ]
@@ -57,83 +58,6 @@ if HAVE_NUMBA:
             s = 1.0
         dx, dy, dz = wx - s * ux, wy - s * uy, wz - s * uz
         return dx * dx + dy * dy + dz * dz
-
-    @numba.njit(cache=True)
-    def classify_segments(pts, a, u, inv_uu, r, margin, eta):  # pragma: no cover - compiled
-        """Robot (c ≤ margin) and near (margin < c ≤ η) masks, c = min_e (‖p − seg_e‖ − r_e).
-
-        Only c ≤ η matters, so c starts at η and an element is measured (one square root)
-        only when ‖p − seg_e‖² ≤ (c + r_e)², i.e. when it can lower c.
-        """
-        n = pts.shape[0]
-        m = a.shape[0]
-        robot = np.zeros(n, dtype=np.bool_)
-        near = np.zeros(n, dtype=np.bool_)
-        for i in range(n):
-            px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
-            c = eta
-            hit = False
-            for e in range(m):
-                d2 = _seg_dist2(
-                    px, py, pz, a[e, 0], a[e, 1], a[e, 2], u[e, 0], u[e, 1], u[e, 2], inv_uu[e]
-                )
-                t = c + r[e]
-                if d2 <= t * t:
-                    d = np.sqrt(d2) - r[e]
-                    if d <= c:
-                        c = d
-                        hit = True
-                        if c <= margin:
-                            break
-            if hit and c <= margin:
-                robot[i] = True
-            elif hit and c <= eta:
-                near[i] = True
-        return robot, near
-
-    @numba.njit(cache=True)
-    def classify_spheres(
-        pts, centres, radius, link_a, link_u, link_inv_uu, link_rs, first, margin, eta
-    ):  # pragma: no cover - compiled
-        """Robot and near masks for c = min_j (‖p − c_j‖ − r_j).
-
-        The spheres of link l are ``first[l]:first[l + 1]``; they lie inside the capsule of
-        radius r_s around the link's segment, so a link with ‖p − seg‖ − r_s > c (c starts
-        at η) cannot lower c and is skipped; squared distances avoid square roots.
-        """
-        n = pts.shape[0]
-        robot = np.zeros(n, dtype=np.bool_)
-        near = np.zeros(n, dtype=np.bool_)
-        for i in range(n):
-            px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
-            c = eta
-            hit = False
-            for lk in range(link_a.shape[0]):
-                d2 = _seg_dist2(
-                    px, py, pz, link_a[lk, 0], link_a[lk, 1], link_a[lk, 2],
-                    link_u[lk, 0], link_u[lk, 1], link_u[lk, 2], link_inv_uu[lk],
-                )  # fmt: skip
-                t = c + link_rs[lk]
-                if d2 > t * t:
-                    continue
-                for e in range(first[lk], first[lk + 1]):
-                    dx = px - centres[e, 0]
-                    dy = py - centres[e, 1]
-                    dz = pz - centres[e, 2]
-                    s2 = dx * dx + dy * dy + dz * dz
-                    t = c + radius[e]
-                    if s2 <= t * t:
-                        d = np.sqrt(s2) - radius[e]
-                        if d <= c:
-                            c = d
-                            hit = True
-                if hit and c <= margin:
-                    break
-            if hit and c <= margin:
-                robot[i] = True
-            elif hit and c <= eta:
-                near[i] = True
-        return robot, near
 
     @numba.njit(cache=True)
     def back_project_kernel(z, rays_t, t, near, far):  # pragma: no cover - compiled
@@ -175,6 +99,147 @@ if HAVE_NUMBA:
                 out[k] = i
                 k += 1
         return out[:k].copy()
+
+    @numba.njit(cache=True)
+    def _spheres_within(px, py, pz, lo, hi, centres, radius, thr):  # pragma: no cover
+        """Whether some sphere j in ``lo:hi`` has ‖p − c_j‖ − r_j ≤ thr (thr ≥ 0)."""
+        for e in range(lo, hi):
+            dx = px - centres[e, 0]
+            dy = py - centres[e, 1]
+            dz = pz - centres[e, 2]
+            t = thr + radius[e]
+            if dx * dx + dy * dy + dz * dz <= t * t:
+                return True
+        return False
+
+    @numba.njit(cache=True)
+    def classify_units(
+        pts, la, lu, linv, lr, lrs, centres, radius, first, margin, eta
+    ):  # pragma: no cover - compiled
+        """Robot (c ≤ margin) and near (margin < c ≤ η) masks of the points.
+
+        Units k (links) have a segment a_k + s u_k (s ∈ [0, 1]), an inner radius r_k and an
+        outer radius r_s,k. A unit with an empty range ``first[k]:first[k + 1]`` is the
+        capsule of radius r_k = r_s,k; otherwise it is its spheres ``centres[first[k]:
+        first[k + 1]]`` of ``radius``, which cover the capsule of radius r_k and lie inside
+        the one of radius r_s,k: with the segment distance s, s − r_s,k > t ⇒ no sphere is
+        within t and s − r_k ≤ t ⇒ one is, and only the points in between are measured
+        sphere by sphere. The answer needs only "is some unit within max(η, margin)" and
+        "is some unit within the margin", so after the first unit within η only the margin
+        is tested, and the first unit within the margin ends the point.
+        """
+        n = pts.shape[0]
+        m = la.shape[0]
+        robot = np.zeros(n, dtype=np.bool_)
+        near = np.zeros(n, dtype=np.bool_)
+        thr1 = max(eta, margin)
+        for i in range(n):
+            px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
+            within = False
+            for k in range(m):
+                s2 = _seg_dist2(
+                    px, py, pz, la[k, 0], la[k, 1], la[k, 2], lu[k, 0], lu[k, 1], lu[k, 2],
+                    linv[k],
+                )  # fmt: skip
+                if not within:
+                    t = thr1 + lrs[k]
+                    if s2 > t * t:
+                        continue
+                    t = thr1 + lr[k]
+                    if s2 > t * t and not _spheres_within(
+                        px, py, pz, first[k], first[k + 1], centres, radius, thr1
+                    ):
+                        continue
+                    within = True
+                t = margin + lrs[k]
+                if s2 > t * t:
+                    continue
+                t = margin + lr[k]
+                if s2 <= t * t or _spheres_within(
+                    px, py, pz, first[k], first[k + 1], centres, radius, margin
+                ):
+                    robot[i] = True
+                    break
+            if within and not robot[i] and eta >= margin:
+                near[i] = True
+        return robot, near
+
+    @numba.njit(cache=True)
+    def back_project_crop(z, rays_t, t, near, far, centre, r2, floor_z):  # pragma: no cover
+        """Back-projection and workspace crop in one pass over the pixels.
+
+        Returns the points of the pixels with near ≤ z ≤ far (N, 3), their pixel indices,
+        the indices (into the points) of those inside the ball ‖p − centre‖² ≤ r² with
+        z ≥ floor_z, those points (K, 3), and the invalid and zero pixel counts.
+        """
+        n = z.shape[0]
+        pts = np.empty((n, 3))
+        pix = np.empty(n, dtype=np.int64)
+        inside = np.empty(n, dtype=np.int64)
+        p_in = np.empty((n, 3))
+        k = 0
+        kin = 0
+        n_zero = 0
+        n_invalid = 0
+        cx, cy, cz = centre[0], centre[1], centre[2]
+        for i in range(n):
+            zi = z[i]
+            if zi >= near and zi <= far:
+                x = rays_t[0, i] * zi + t[0]
+                y = rays_t[1, i] * zi + t[1]
+                w = rays_t[2, i] * zi + t[2]
+                pts[k, 0] = x
+                pts[k, 1] = y
+                pts[k, 2] = w
+                pix[k] = i
+                dx, dy, dz = x - cx, y - cy, w - cz
+                if dx * dx + dy * dy + dz * dz <= r2 and w >= floor_z:
+                    inside[kin] = k
+                    p_in[kin, 0] = x
+                    p_in[kin, 1] = y
+                    p_in[kin, 2] = w
+                    kin += 1
+                k += 1
+            elif zi == 0.0:
+                n_zero += 1
+            elif not np.isfinite(zi) or zi < 0.0:
+                n_invalid += 1
+        return pts[:k], pix[:k], inside[:kin], p_in[:kin], n_invalid, n_zero
+
+    @numba.njit(cache=True)
+    def cell_keys(points, inv, max_cells):  # pragma: no cover - compiled
+        """Occupied grid cells k = ⌊p · inv⌋ of the points, as sorted distinct keys.
+
+        key = ((k0 − lo0)·s1 + (k1 − lo1))·s2 + (k2 − lo2) with lo the smallest and s the span
+        of k per axis. Returns ``(keys, lo, span, ok)``; ``ok`` is False (and ``keys`` empty)
+        when the dense occupancy grid would exceed ``max_cells`` cells.
+        """
+        n = points.shape[0]
+        ks = np.empty((n, 3), dtype=np.int64)
+        lo = np.empty(3, dtype=np.int64)
+        hi = np.empty(3, dtype=np.int64)
+        for j in range(3):
+            lo[j] = np.iinfo(np.int64).max
+            hi[j] = np.iinfo(np.int64).min
+        for i in range(n):
+            for j in range(3):
+                v = np.int64(np.floor(points[i, j] * inv))
+                ks[i, j] = v
+                lo[j] = min(lo[j], v)
+                hi[j] = max(hi[j], v)
+        span = hi - lo + 1
+        if n == 0 or span[0] * span[1] * span[2] > max_cells:
+            return np.empty(0, dtype=np.int64), lo, span, False
+        seen = np.zeros(span[0] * span[1] * span[2], dtype=np.bool_)
+        keys = np.empty(n, dtype=np.int64)
+        nk = 0
+        for i in range(n):
+            key = ((ks[i, 0] - lo[0]) * span[1] + (ks[i, 1] - lo[1])) * span[2] + (ks[i, 2] - lo[2])
+            if not seen[key]:
+                seen[key] = True
+                keys[nk] = key
+                nk += 1
+        return np.sort(keys[:nk]), lo, span, True
 
     @numba.njit(cache=True)
     def _find(parent, x):  # pragma: no cover - compiled
@@ -234,5 +299,5 @@ if HAVE_NUMBA:
         return out, nc
 
 else:  # pragma: no cover
-    classify_segments = classify_spheres = back_project_kernel = voxel_components = None
-    ball_indices = None
+    back_project_kernel = voxel_components = None
+    ball_indices = classify_units = back_project_crop = cell_keys = None

@@ -329,9 +329,24 @@ class BodyFilter:
         near[order] = near_s
         return robot, near
 
+    @property
+    def compiled(self) -> bool:
+        """True when :meth:`classify` runs the compiled kernel (Numba on; spheres, capsules,
+        or ``"exact"`` with capsule and sphere shapes only); it then ignores ``groups``."""
+        if not _kernels.compiled_kernels():
+            return False
+        if self.method in ("spheres", "capsules"):
+            return True
+        return self.method == "exact" and all(
+            isinstance(s, (coal.Capsule, coal.Sphere)) for s in self._shapes
+        )
+
     def _classify_compiled(self, pts, q, eta_lim):
-        """The compiled per-point loop, when the elements are spheres or segments."""
+        """The compiled loop (:func:`~hrica.perception._kernels.classify_units`), or None."""
+        if not self.compiled:
+            return None
         pts = np.ascontiguousarray(pts)
+        no_spheres = np.zeros((0, 3)), np.zeros(0)
         if self.method == "spheres":
             el = self.elements(q)
             self.state.update(q)
@@ -340,19 +355,17 @@ class BodyFilter:
             counts = np.bincount(el.link, minlength=len(caps))
             first = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
             la, lu, linv = _segments(np.array([c.a for c in caps]), np.array([c.b for c in caps]))
+            lr = np.array([c.radius for c in caps], dtype=np.float64)
             lrs = np.array([el.radius[el.link == i].max() if counts[i] else 0.0
                             for i in range(len(caps))])  # fmt: skip
-            return _kernels.classify_spheres(
-                pts, np.ascontiguousarray(el.a[order]), el.radius[order], la, lu, linv, lrs,
-                first, self.margin, eta_lim,
-            )  # fmt: skip
-        if self.method == "capsules":
+            centres, radius = np.ascontiguousarray(el.a[order]), el.radius[order]
+        elif self.method == "capsules":
             el = self.elements(q)
-            a, u, inv = _segments(el.a, el.b)
-            return _kernels.classify_segments(pts, a, u, inv, el.radius, self.margin, eta_lim)
-        if self.method == "exact" and all(
-            isinstance(s, (coal.Capsule, coal.Sphere)) for s in self._shapes
-        ):
+            la, lu, linv = _segments(el.a, el.b)
+            lr = lrs = np.ascontiguousarray(el.radius, dtype=np.float64)
+            first = np.zeros(len(lr) + 1, dtype=np.int64)
+            centres, radius = no_spheres
+        else:  # exact, capsules and spheres only
             self.state.update(q)
             A, B, r = [], [], []
             for k, shape in enumerate(self._shapes):
@@ -362,9 +375,13 @@ class BodyFilter:
                 A.append(M.translation - h * axis)
                 B.append(M.translation + h * axis)
                 r.append(shape.radius)
-            a, u, inv = _segments(np.array(A), np.array(B))
-            return _kernels.classify_segments(pts, a, u, inv, np.array(r), self.margin, eta_lim)
-        return None
+            la, lu, linv = _segments(np.array(A).reshape(-1, 3), np.array(B).reshape(-1, 3))
+            lr = lrs = np.array(r, dtype=np.float64)
+            first = np.zeros(len(lr) + 1, dtype=np.int64)
+            centres, radius = no_spheres
+        return _kernels.classify_units(
+            pts, la, lu, linv, lr, lrs, centres, radius, first, self.margin, float(eta_lim)
+        )
 
     @property
     def lipschitz(self) -> bool:
