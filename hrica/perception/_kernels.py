@@ -173,15 +173,32 @@ if HAVE_NUMBA:
         z ≥ floor_z, those points (K, 3), and the invalid and zero pixel counts.
         """
         n = z.shape[0]
-        pts = np.empty((n, 3))
-        pix = np.empty(n, dtype=np.int64)
-        inside = np.empty(n, dtype=np.int64)
-        p_in = np.empty((n, 3))
+        cx, cy, cz = centre[0], centre[1], centre[2]
+        # first pass: the counts (the outputs are then allocated at their exact sizes)
         k = 0
         kin = 0
         n_zero = 0
         n_invalid = 0
-        cx, cy, cz = centre[0], centre[1], centre[2]
+        for i in range(n):
+            zi = z[i]
+            if zi >= near and zi <= far:
+                k += 1
+                dx = rays_t[0, i] * zi + t[0] - cx
+                dy = rays_t[1, i] * zi + t[1] - cy
+                w = rays_t[2, i] * zi + t[2]
+                dz = w - cz
+                if dx * dx + dy * dy + dz * dz <= r2 and w >= floor_z:
+                    kin += 1
+            elif zi == 0.0:
+                n_zero += 1
+            elif not np.isfinite(zi) or zi < 0.0:
+                n_invalid += 1
+        pts = np.empty((k, 3))
+        pix = np.empty(k, dtype=np.int64)
+        inside = np.empty(kin, dtype=np.int64)
+        p_in = np.empty((kin, 3))
+        k = 0
+        kin = 0
         for i in range(n):
             zi = z[i]
             if zi >= near and zi <= far:
@@ -200,11 +217,7 @@ if HAVE_NUMBA:
                     p_in[kin, 2] = w
                     kin += 1
                 k += 1
-            elif zi == 0.0:
-                n_zero += 1
-            elif not np.isfinite(zi) or zi < 0.0:
-                n_invalid += 1
-        return pts[:k], pix[:k], inside[:kin], p_in[:kin], n_invalid, n_zero
+        return pts, pix, inside, p_in, n_invalid, n_zero
 
     @numba.njit(cache=True)
     def cell_keys(points, inv, max_cells):  # pragma: no cover - compiled

@@ -340,6 +340,45 @@ class DepthCamera:
             pts[:, k] += self.pose.translation[k]
         return BackProjection(pts, idx.astype(np.int64), n_invalid, n_zero, n_out)
 
+    def back_project_in_ball(
+        self,
+        depth: ArrayLike,
+        centre: ArrayLike,
+        radius: float,
+        floor_z: float = -np.inf,
+        depth_scale: float | None = None,
+    ) -> tuple[BackProjection, NDArray[np.int64], NDArray[np.float64]]:
+        """:meth:`back_project`, and which points lie in a ball above a floor cut.
+
+        The points with ‖p − centre‖² ≤ radius² and z ≥ ``floor_z`` (the workspace crop of
+        :class:`~hrica.perception.Workspace`) are found in the same pass over the pixels when
+        the compiled kernels are on.
+
+        Returns:
+            ``(back_projection, inside, inside_points)``: the full back-projection, the
+            indices of the points in the ball (K,), and those points (K, 3) [m].
+
+        Raises:
+            DepthFrameError: wrong shape or dtype (see :meth:`depth_in_metres`).
+        """
+        c = np.asarray(centre, dtype=np.float64).reshape(3)
+        r2 = float(radius) ** 2
+        if _kernels.compiled_kernels():
+            z = self.depth_in_metres(depth, depth_scale).reshape(-1)
+            pts, idx, inside, p_in, n_invalid, n_zero = _kernels.back_project_crop(
+                z, self._rays_base_t, self.pose.translation, self.near, self.far, c, r2,
+                float(floor_z),
+            )  # fmt: skip
+            n_out = int(z.size - n_invalid - n_zero - len(idx))
+            return BackProjection(pts, idx, int(n_invalid), int(n_zero), n_out), inside, p_in
+        bp = self.back_project(depth, depth_scale)
+        p = bp.points
+        d2 = (p[:, 0] - c[0]) ** 2
+        d2 += (p[:, 1] - c[1]) ** 2
+        d2 += (p[:, 2] - c[2]) ** 2
+        inside = np.flatnonzero((d2 <= r2) & (p[:, 2] >= floor_z))
+        return bp, inside, np.take(p, inside, axis=0)
+
     def project(self, points: ArrayLike) -> Projection:
         """Project base-frame points into the image: the inverse of eqs 23–24.
 

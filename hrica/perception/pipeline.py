@@ -34,6 +34,7 @@ from .._validation import as_vector, positive
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
+from . import _kernels
 from .body_filter import BodyElements, BodyFilter
 from .camera import DepthCamera
 from .clustering import euclidean_clusters
@@ -60,6 +61,10 @@ KEPT, ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE, NOISE = 0, 1, 2, 3, 4
 STAGES = ("back_project", "workspace_crop", "self_filter", "influence_crop", "clustering", "octree")
 
 
+#: Largest dense occupancy grid [cells] the compiled cell deduplication allocates.
+_DENSE_OCTREE_CELLS = 4_000_000
+
+
 def octree_of(points: NDArray[np.float64], resolution: float) -> coal.OcTree:
     """``coal.makeOctree(points, resolution)``, built from one point per occupied cell.
 
@@ -68,11 +73,17 @@ def octree_of(points: NDArray[np.float64], resolution: float) -> coal.OcTree:
     fewer insertions.
     """
     inv = 1.0 / resolution
-    cols = [np.floor(points[:, k] * inv).astype(np.int64) for k in range(3)]
-    lo = [int(c.min()) for c in cols]
-    span = [int(c.max()) - m + 1 for c, m in zip(cols, lo, strict=True)]
-    key = ((cols[0] - lo[0]) * span[1] + (cols[1] - lo[1])) * span[2] + (cols[2] - lo[2])
-    u = np.unique(key)
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    ok = False
+    if _kernels.compiled_kernels() and len(pts):
+        u, lo_a, span_a, ok = _kernels.cell_keys(pts, inv, _DENSE_OCTREE_CELLS)
+        lo, span = [int(x) for x in lo_a], [int(x) for x in span_a]
+    if not ok:
+        cols = [np.floor(pts[:, k] * inv).astype(np.int64) for k in range(3)]
+        lo = [int(c.min()) for c in cols]
+        span = [int(c.max()) - m + 1 for c, m in zip(cols, lo, strict=True)]
+        key = ((cols[0] - lo[0]) * span[1] + (cols[1] - lo[1])) * span[2] + (cols[2] - lo[2])
+        u = np.unique(key)
     rest, k2 = np.divmod(u, span[2])
     k0, k1 = np.divmod(rest, span[1])
     centres = np.empty((len(u), 3))
@@ -220,18 +231,26 @@ class Perception:
             t0 = t1
 
         q = self.configuration_at(stamp, joints)
-        bp = self.camera.back_project(depth, self.depth_scale)
-        pts = bp.points
+        ws = self.workspace
+        assert ws is not None
+        if _kernels.compiled_kernels():
+            # one pass: back-projection and the workspace test (the crop lap is the rest)
+            bp, inside, p_in = self.camera.back_project_in_ball(
+                depth, ws.centre, ws.radius, ws.floor_z, self.depth_scale
+            )
+            pts = bp.points
+            lap("back_project")
+        else:
+            bp = self.camera.back_project(depth, self.depth_scale)
+            pts = bp.points
+            lap("back_project")
+            inside = ws.indices(pts)
+            p_in = np.take(pts, inside, axis=0)
         fate = np.full(len(pts), OUTSIDE_WORKSPACE, dtype=np.int8)
-        lap("back_project")
-
-        assert self.workspace is not None
-        inside = self.workspace.indices(pts)
-        p_in = np.take(pts, inside, axis=0)
         lap("workspace_crop")
 
         groups = None
-        if self.tile > 0:
+        if self.tile > 0 and not self.body.compiled:  # the compiled filter needs no tiles
             pix = bp.pixels[inside]
             v, u = np.divmod(pix, self.camera.width)
             groups = (v // self.tile) * (self.camera.width // self.tile + 1) + u // self.tile
