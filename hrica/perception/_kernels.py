@@ -25,6 +25,7 @@ __all__ = [
     "cell_keys",
     "classify_units",
     "compiled_kernels",
+    "voxel_clusters",
     "voxel_components",
 ]
 
@@ -311,6 +312,39 @@ if HAVE_NUMBA:
             out[i] = comp_of_root[r]
         return out, nc
 
+    @numba.njit(cache=True)
+    def voxel_clusters(points, inv_cell, max_cells):  # pragma: no cover - compiled
+        """:func:`voxel_components` of the voxels ⌊(p − min p) / cell⌋ + 1 of ``points``.
+
+        The voxel indices are computed as the numpy path computes them. Returns
+        ``(components, count, status)``: status 0 done, 1 a non-finite point, 2 the dense
+        grid would exceed ``max_cells`` (nothing computed for 1 and 2).
+        """
+        n = points.shape[0]
+        empty = np.empty(0, dtype=np.int64)
+        lo = np.empty(3)
+        for j in range(3):
+            lo[j] = np.inf
+        for i in range(n):
+            for j in range(3):
+                v = points[i, j]
+                if not np.isfinite(v):
+                    return empty, 0, 1
+                if v < lo[j]:
+                    lo[j] = v
+        ijk = np.empty((n, 3), dtype=np.int64)
+        dims = np.zeros(3, dtype=np.int64)
+        for i in range(n):
+            for j in range(3):
+                c = np.int64((points[i, j] - lo[j]) * inv_cell) + 1
+                ijk[i, j] = c
+                if c + 2 > dims[j]:
+                    dims[j] = c + 2
+        if dims[0] * dims[1] * dims[2] > max_cells:
+            return empty, 0, 2
+        comp, nc = voxel_components(ijk, dims)
+        return comp, nc, 0
+
 else:  # pragma: no cover
     back_project_kernel = voxel_components = None
-    ball_indices = classify_units = back_project_crop = cell_keys = None
+    ball_indices = classify_units = back_project_crop = cell_keys = voxel_clusters = None

@@ -66,18 +66,20 @@ def euclidean_clusters(points: ArrayLike, cell: float = 0.05, min_points: int = 
         raise InvalidParameterError(f"min_points must be a positive integer, got {min_points!r}")
     if len(p) == 0:
         return Clusters(np.zeros(0, np.int64), np.zeros(0, np.int64))
+    if _kernels.compiled_kernels():
+        comp, nc, status = _kernels.voxel_clusters(
+            np.ascontiguousarray(p), 1.0 / cell, _DENSE_GRID_CELLS
+        )
+        if status == 1:
+            raise InvalidParameterError("points contain NaN or inf")
+        if status == 0:
+            return _number_by_size(comp, int(nc), min_points)
     if not np.all(np.isfinite(p)):
         raise InvalidParameterError("points contain NaN or inf")
     # voxel indices per coordinate, ≥ 1 so that every neighbour index is ≥ 0; done column by
     # column (axis-0 reductions and (N, 3) temporaries are slow in numpy)
     cols = [((p[:, k] - p[:, k].min()) * (1.0 / cell)).astype(np.int64) + 1 for k in range(3)]
     dims = [int(c.max()) + 2 for c in cols]
-    if _kernels.compiled_kernels() and dims[0] * dims[1] * dims[2] <= _DENSE_GRID_CELLS:
-        ijk = np.empty((len(p), 3), dtype=np.int64)
-        for k in range(3):
-            ijk[:, k] = cols[k]
-        point_comp, nc = _kernels.voxel_components(ijk, np.array(dims, dtype=np.int64))
-        return _number_by_size(point_comp, int(nc), min_points)
     keys = (cols[0] * dims[1] + cols[1]) * dims[2] + cols[2]
     vox, inverse = np.unique(keys, return_inverse=True)
     nv = len(vox)
