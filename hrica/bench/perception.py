@@ -5,11 +5,15 @@ The frames come from the synthetic Kinect v1 (:mod:`hrica.scene`) at the paper's
 the working area in front of it and standing there (:class:`~hrica.scene.WalkToward`), the
 noise model on. Per resolution:
 
-* **Speed** — every stage of :class:`~hrica.perception.Perception` (the paper's spheres, η_lim
-  = 0.6 m, 2 cm octrees) over ``repeats`` distinct frames: medians and p99 [ms]; the same
-  frames through the numpy paths (compiled kernels off; and without the tile culling of
-  the body filter) are the same-run baselines. The 1-minute load average is recorded: the
-  machine is shared.
+* **Speed** — every stage of :class:`~hrica.perception.Perception` (the headline uses the
+  paper's spheres, the pipeline's default and its costliest filter; η_lim = 0.6 m, 2 cm
+  octrees) over ``repeats`` distinct frames: medians and p99 [ms]; the totals and stages of
+  every filter (``"exact"`` is the experiments' default) are in ``by_method_*``. Each result
+  is dropped before the next frame, as in the control loop. With the compiled kernels the
+  workspace test runs inside the back-projection pass, so ``back_project`` includes it and
+  ``workspace_crop`` is only the bookkeeping. The same frames through the numpy paths
+  (compiled kernels off; and without the tile culling of the body filter) are the same-run
+  baselines. The 1-minute load average is recorded: the machine is shared.
   Targets on the 2-core machine: total median ≤ 5 ms at 320×240, ≤ 15 ms at 640×480.
 * **Accuracy** of each self-filter (spheres, capsules, exact Coal geometry) from the
   per-pixel ground truth: the fraction of robot-labelled points that are not removed as the
@@ -97,11 +101,21 @@ def _bench_resolution(resolution: str, repeats: int, seed: int, accuracy_frames:
         frames.append(kinect.render(scene, float(t)))
         render_s.append(time.perf_counter() - t0)
 
-    def run(per: Perception) -> tuple[list[dict[str, float]], list]:
+    def run(per: Perception) -> tuple[list[dict[str, float]], list[tuple[int, int, int]]]:
+        """Timings and (points, kept points, obstacles) per frame.
+
+        Each result is dropped before the next frame, as in the control loop (keeping every
+        result alive would time fresh-memory page faults, not the pipeline).
+        """
         per.process(frames[0].depth, frames[0].stamp, frames[0].q)  # warm-up
         per.tracker.reset()
-        out = [per.process(f.depth, f.stamp, f.q) for f in frames]
-        return [o.timings_ms for o in out], out
+        timings, counts = [], []
+        for f in frames:
+            o = per.process(f.depth, f.stamp, f.q)
+            timings.append(o.timings_ms)
+            counts.append((len(o.points), int(o.kept.sum()), len(o.obstacles)))
+            del o
+        return timings, counts
 
     main_t, main_out = run(Perception(robot, cam, method="spheres"))
     compiled = compiled_kernels()
@@ -111,10 +125,11 @@ def _bench_resolution(resolution: str, repeats: int, seed: int, accuracy_frames:
         untiled_t, _ = run(Perception(robot, cam, method="spheres", tile=0))
     finally:
         compiled_kernels(compiled)
-    by_method = {}
+    by_method, by_method_stages = {}, {}
     for m in _METHODS:
         tm, _ = run(Perception(robot, cam, method=m))
         by_method[m] = float(np.median([t["total"] for t in tm]))
+        by_method_stages[m] = {s: float(np.median([t[s] for t in tm])) for s in STAGES}
 
     total = np.array([t["total"] for t in main_t])
     base_total = np.array([t["total"] for t in base_t])
@@ -174,6 +189,7 @@ def _bench_resolution(resolution: str, repeats: int, seed: int, accuracy_frames:
         "filters": filters,
         "method": "spheres",
         "by_method_total_median_ms": by_method,
+        "by_method_stages_median_ms": by_method_stages,
         "compiled_kernels": compiled,
         "numpy_total_median_ms": float(np.median(base_total)),
         "numpy_untiled_total_median_ms": float(np.median(untiled_total)),
@@ -181,9 +197,9 @@ def _bench_resolution(resolution: str, repeats: int, seed: int, accuracy_frames:
         "load_average_1min": float(os.getloadavg()[0]) if hasattr(os, "getloadavg") else None,
         "render_median_ms": float(np.median(render_s) * 1e3),
         "frames": len(frames),
-        "points_median": float(np.median([len(o.points) for o in main_out])),
-        "kept_points_median": float(np.median([int(o.kept.sum()) for o in main_out])),
-        "obstacles_median": float(np.median([len(o.obstacles) for o in main_out])),
+        "points_median": float(np.median([c[0] for c in main_out])),
+        "kept_points_median": float(np.median([c[1] for c in main_out])),
+        "obstacles_median": float(np.median([c[2] for c in main_out])),
         "target_total_median_ms": target,
         "meets_target": None if target is None else bool(med <= target),
     }

@@ -46,6 +46,10 @@ def compiled_kernels(enabled: bool | None = None) -> bool:
     return _enabled
 
 
+#: Added to every step of the carried distance bounds of :func:`classify_units` [m], so
+#: that round-off can never skip a unit that is within a threshold.
+_BOUND_SLACK = 1e-9
+
 if HAVE_NUMBA:
 
     @numba.njit(cache=True)
@@ -127,21 +131,46 @@ if HAVE_NUMBA:
         within t and s − r_k ≤ t ⇒ one is, and only the points in between are measured
         sphere by sphere. The answer needs only "is some unit within max(η, margin)" and
         "is some unit within the margin", so after the first unit within η only the margin
-        is tested, and the first unit within the margin ends the point.
+        is tested, and the first unit within the margin ends the point (the unit of the previous
+        robot point is tried first: image neighbours usually share it). Consecutive points are
+        mostly image neighbours, so a lower bound of each unit's distance is carried from
+        point to point (1-Lipschitz: it drops by the step ‖p_i − p_{i−1}‖, plus
+        :data:`_BOUND_SLACK` against round-off) and a unit is measured only when its bound
+        does not already exceed the threshold.
         """
         n = pts.shape[0]
         m = la.shape[0]
         robot = np.zeros(n, dtype=np.bool_)
         near = np.zeros(n, dtype=np.bool_)
         thr1 = max(eta, margin)
+        last = 0  # the unit that made the previous robot point (neighbours share it)
+        # lower bounds L_k ≤ s_k(p) − r_s,k at the current point, carried along the points:
+        # each s_k is 1-Lipschitz, so L_k − ‖p_i − p_{i−1}‖ bounds it at the next point
+        bound = np.full(m, -np.inf)
+        qx = qy = qz = 0.0
         for i in range(n):
             px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
-            within = False
+            dx, dy, dz = px - qx, py - qy, pz - qz
+            step = np.sqrt(dx * dx + dy * dy + dz * dz) + _BOUND_SLACK
+            qx, qy, qz = px, py, pz
             for k in range(m):
+                bound[k] -= step
+            within = False
+            for jj in range(m):
+                # units in the order last, 0, 1, …: the answer does not depend on it
+                if jj == 0:
+                    k = last
+                elif jj - 1 < last:
+                    k = jj - 1
+                else:
+                    k = jj
+                if bound[k] > (margin if within else thr1):
+                    continue  # no sphere (or the capsule) of the unit is within reach
                 s2 = _seg_dist2(
                     px, py, pz, la[k, 0], la[k, 1], la[k, 2], lu[k, 0], lu[k, 1], lu[k, 2],
                     linv[k],
                 )  # fmt: skip
+                bound[k] = np.sqrt(s2) - lrs[k]
                 if not within:
                     t = thr1 + lrs[k]
                     if s2 > t * t:
@@ -160,6 +189,7 @@ if HAVE_NUMBA:
                     px, py, pz, first[k], first[k + 1], centres, radius, margin
                 ):
                     robot[i] = True
+                    last = k
                     break
             if within and not robot[i] and eta >= margin:
                 near[i] = True

@@ -14,9 +14,10 @@ Stages (paper §V, in this order), each timed:
 6. ``octree`` — each cluster becomes an :class:`~hrica.obstacles.Obstacle` with a Coal
    ``OcTree`` (default 2 cm), its centroid and a velocity from the previous frame.
 
-With Numba installed the per-point loops of stages 1–3 and 5 run as compiled kernels
+With Numba installed the per-point loops of stages 1–3, 5 and 6 run as compiled kernels
 (:func:`~hrica.perception.compiled_kernels` switches them); the numpy paths compute the same
-fates and clusters and remain the reference.
+fates, clusters and octrees and remain the reference. The compiled stage 1 also makes the
+workspace test in the same pass over the pixels (so its time is in ``back_project``).
 """
 
 from __future__ import annotations
