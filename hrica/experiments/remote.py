@@ -41,7 +41,7 @@ from ..obstacles import Obstacle
 from ..robots.registry import load_robot
 from ..state import RobotState
 from .metrics import RunLog, compute_metrics
-from .run import ExperimentConfig, ExperimentResult, _link_minima, _validate
+from .run import ExperimentConfig, ExperimentResult, _link_minima, _validate, build_controller
 from .sensing_worker import FrameClusters, SensingWorker
 from .tasks import experiment_human, experiment_reference, experiment_start
 
@@ -257,16 +257,7 @@ def run_remote_experiment(
     duration = config.resolved_duration()
     username = username if username is not None else os.environ.get(USERNAME_ENV)
     password = password if password is not None else os.environ.get(PASSWORD_ENV)
-    controller = AvoidanceController(
-        robot,
-        avoidance=config.avoidance,
-        distance=config.distance,  # type: ignore[arg-type]
-        kp=config.kp,
-        ko=config.ko,
-        alpha=config.alpha,
-        velocity_aware=config.velocity_aware,
-        dt=dt,
-    )
+    controller = build_controller(config, robot)
     timed = _Timed(controller)
     reference = experiment_reference(config.number, robot)
     link_names = [li.name for li in controller.field.calculator(RobotState(robot)).links]

@@ -34,7 +34,13 @@ from ..state import RobotState
 from .metrics import RunLog, compute_metrics
 from .tasks import experiment_reference, experiment_start
 
-__all__ = ["CycleInfo", "ExperimentConfig", "ExperimentResult", "run_experiment"]
+__all__ = [
+    "CycleInfo",
+    "ExperimentConfig",
+    "ExperimentResult",
+    "build_controller",
+    "run_experiment",
+]
 
 FILTERS = ("spheres", "capsules", "exact")
 DISTANCES = ("exact", "spheres")
@@ -230,6 +236,20 @@ class _Sensing:
         return arrived
 
 
+def build_controller(config: ExperimentConfig, robot: Any) -> AvoidanceController:
+    """The controller a run of ``config`` uses (the paper's gains unless overridden)."""
+    return AvoidanceController(
+        robot,
+        avoidance=config.avoidance,
+        distance=config.distance,  # type: ignore[arg-type]
+        kp=config.kp,
+        ko=config.ko,
+        alpha=config.alpha,
+        velocity_aware=config.velocity_aware,
+        dt=1.0 / config.control_rate_hz,
+    )
+
+
 def run_experiment(
     config: ExperimentConfig,
     *,
@@ -251,16 +271,7 @@ def run_experiment(
     cycles = round(config.resolved_duration() / dt)
     sim = SimulatedRobot(robot, experiment_start(config.number, robot), dt)
     state = RobotState(robot, sim.q)
-    controller = AvoidanceController(
-        robot,
-        avoidance=config.avoidance,
-        distance=config.distance,  # type: ignore[arg-type]
-        kp=config.kp,
-        ko=config.ko,
-        alpha=config.alpha,
-        velocity_aware=config.velocity_aware,
-        dt=dt,
-    )
+    controller = build_controller(config, robot)
     reference = experiment_reference(config.number, robot)
     sensing = _Sensing(config, robot) if config.human else None
     link_names = [li.name for li in controller.field.calculator(state).links]

@@ -29,12 +29,12 @@ import os
 import signal
 import threading
 import time
-from types import TracebackType
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._closing import ClosesOnExit
 from ..exceptions import HricaError
 
 __all__ = ["FrameClusters", "JointRing", "SensingWorker", "SensingWorkerError"]
@@ -194,7 +194,7 @@ def _worker_main(
         conn.close()
 
 
-class SensingWorker:
+class SensingWorker(ClosesOnExit):
     """The sensing of one experiment run in a child process; a context manager.
 
     Starts the worker (``spawn``: a fresh interpreter, no forked Robot Raconteur or Coal
@@ -326,14 +326,3 @@ class SensingWorker:
         self._conn.close()
         self._proc.close()
         self._closed = True
-
-    def __enter__(self) -> SensingWorker:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()

@@ -9,12 +9,12 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from types import TracebackType
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._closing import ClosesOnExit
 from .._validation import as_vector, positive
 from ..robots.robot import Robot
 from .backend import ROBOT_SERVICE, new_node, require_robotraconteur
@@ -46,7 +46,7 @@ class RemoteState(NamedTuple):
     stamp: float
 
 
-class RemoteRobot:
+class RemoteRobot(ClosesOnExit):
     """A velocity-controlled robot reached through Robot Raconteur; a context manager.
 
     On construction it connects to ``url``, reads ``robot_info`` and checks it against the
@@ -278,17 +278,6 @@ class RemoteRobot:
         finally:
             self._disconnect()
             self._node.Shutdown()
-
-    def __enter__(self) -> RemoteRobot:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     # ---- the cycle ---------------------------------------------------------------------
 

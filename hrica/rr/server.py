@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import ipaddress
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 from numpy.typing import ArrayLike
 
+from .._closing import ClosesOnExit
 from ..exceptions import InvalidParameterError
 from ..robots.robot import Robot
 from .auth import read_password_file
@@ -36,7 +36,7 @@ def _is_loopback(host: str) -> bool:
         return False
 
 
-class SimRobotServer:
+class SimRobotServer(ClosesOnExit):
     """A Robot Raconteur node serving the simulated robot; a context manager.
 
     Security: by default the node listens on loopback only. ``host="0.0.0.0"`` (all
@@ -131,14 +131,3 @@ class SimRobotServer:
         """Stop the clock and shut the node down (clients see the connection close)."""
         self.service.close()
         self._node.Shutdown()
-
-    def __enter__(self) -> SimRobotServer:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()

@@ -7,8 +7,8 @@ import subprocess
 import sys
 import threading
 from pathlib import Path
-from types import TracebackType
 
+from .._closing import ClosesOnExit
 from .errors import RobotConnectionError
 
 __all__ = ["SimServiceProcess"]
@@ -22,7 +22,7 @@ _CHILD = (
 )
 
 
-class SimServiceProcess:
+class SimServiceProcess(ClosesOnExit):
     """``hrica serve-sim`` in a child Python process; a context manager.
 
     Waits until the child prints its URL (:attr:`url`). :meth:`kill` sends SIGKILL (a crash as
@@ -102,14 +102,3 @@ class SimServiceProcess:
                 self.kill()
         else:
             self._proc.communicate(timeout=10)
-
-    def __enter__(self) -> SimServiceProcess:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()

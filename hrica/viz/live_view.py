@@ -46,6 +46,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from .._closing import ClosesOnExit
 from .._validation import as_vector, positive
 from ..exceptions import InvalidParameterError
 from ..perception.spheres import link_spheres
@@ -142,7 +143,7 @@ def _segments_object(points: NDArray, colours: NDArray) -> mg.LineSegments:
     )
 
 
-class LiveView:
+class LiveView(ClosesOnExit):
     """A MeshCat view of a robot and what the avoidance controller sees.
 
     Args:
@@ -322,12 +323,6 @@ class LiveView:
         if self._server is not None:
             self._server.close()
             self._server = None
-
-    def __enter__(self) -> LiveView:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     @_in_worker
     def drawn_paths(self) -> list[str]:

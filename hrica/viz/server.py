@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+from .._closing import ClosesOnExit
 from ..exceptions import HricaError, InvalidParameterError
 
 __all__ = ["MeshcatServer", "ViewerError"]
@@ -21,7 +22,7 @@ class ViewerError(HricaError, RuntimeError):
     """The MeshCat server or the browser could not be started or reached."""
 
 
-class MeshcatServer:
+class MeshcatServer(ClosesOnExit):
     """The MeshCat ZeroMQ ↔ websocket bridge, run in its own process.
 
     Unlike ``meshcat.Visualizer()`` (whose web server in meshcat 0.3.2 listens on every
@@ -105,9 +106,3 @@ class MeshcatServer:
             if pipe is not None:
                 pipe.close()
         atexit.unregister(self.close)
-
-    def __enter__(self) -> MeshcatServer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
