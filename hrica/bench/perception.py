@@ -54,6 +54,7 @@ PERCEPTION_TARGETS_MS = {"320x240": 5.0, "640x480": 15.0}
 
 _METHODS = ("spheres", "capsules", "exact")
 _JOINT_RATE = 500.0  # joint history sampling [Hz], the paper's control rate
+_WARM_UP_FRAMES = 10  # untimed frames before each timed run (the allocator settles)
 
 
 def _frame_times(walk: WalkToward, n: int) -> np.ndarray:
@@ -107,7 +108,8 @@ def _bench_resolution(resolution: str, repeats: int, seed: int, accuracy_frames:
         Each result is dropped before the next frame, as in the control loop (keeping every
         result alive would time fresh-memory page faults, not the pipeline).
         """
-        per.process(frames[0].depth, frames[0].stamp, frames[0].q)  # warm-up
+        for f in frames[:_WARM_UP_FRAMES]:  # compiled kernels loaded, allocator in steady state
+            per.process(f.depth, f.stamp, f.q)
         per.tracker.reset()
         timings, counts = [], []
         for f in frames:
