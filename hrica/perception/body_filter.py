@@ -127,6 +127,7 @@ class BodyFilter:
         self._shapes = []
         self._cache: tuple[NDArray[np.float64], BodyElements] | None = None
         self._el: BodyElements | None = None
+        self._units: tuple | None = None
         self._links: list = []
         if method == "exact":
             ok = (coal.Capsule, coal.Cylinder, coal.Sphere, coal.Box, coal.Ellipsoid)
@@ -346,6 +347,13 @@ class BodyFilter:
         if not self.compiled:
             return None
         pts = np.ascontiguousarray(pts)
+        qv = np.asarray(q, dtype=np.float64)
+        if self._units is None or not np.array_equal(self._units[0], qv):
+            self._units = (qv.copy(), self._kernel_units(qv))
+        return _kernels.classify_units(pts, *self._units[1], self.margin, float(eta_lim))
+
+    def _kernel_units(self, q):
+        """The units of :func:`~hrica.perception._kernels.classify_units` at q."""
         no_spheres = np.zeros((0, 3)), np.zeros(0)
         if self.method == "spheres":
             el = self.elements(q)
@@ -379,9 +387,7 @@ class BodyFilter:
             lr = lrs = np.array(r, dtype=np.float64)
             first = np.zeros(len(lr) + 1, dtype=np.int64)
             centres, radius = no_spheres
-        return _kernels.classify_units(
-            pts, la, lu, linv, lr, lrs, centres, radius, first, self.margin, float(eta_lim)
-        )
+        return la, lu, linv, lr, lrs, centres, radius, first
 
     @property
     def lipschitz(self) -> bool:
