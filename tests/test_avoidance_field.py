@@ -125,3 +125,32 @@ def test_field_parameters_are_validated():
         LinkPotentialField(eta_min=0.7, eta_lim=0.6)
     with pytest.raises(hrica.InvalidParameterError, match="distance"):
         LinkPotentialField(distance="voxels")
+
+
+def test_field_terms_of_every_pair_match_the_array_formulas(dia10):
+    """The per-pair loop of from_distances equals potential()/potential_gradient_scale()."""
+    state = hrica.RobotState(dia10)
+    obstacles = [sphere_near_wrist(state, g, radius=r) for g, r in ((0.01, 0.05), (0.2, 0.1))]
+    obstacles.append(Obstacle.from_shape(coal.Sphere(0.1), pin.SE3(np.eye(3), np.full(3, 5.0))))
+    field = LinkPotentialField(eta_min=0.02)
+    res = field.compute(state, obstacles)
+    inside = res.distances.within
+    assert inside.sum() >= 2 and (~inside).any()
+    eta = np.maximum(res.distances.distances[inside], 0.02)
+    np.testing.assert_array_equal(res.eta[inside], eta)
+    np.testing.assert_allclose(res.potentials[inside], potential(eta, 5.0, 0.6), rtol=1e-14)
+    np.testing.assert_allclose(
+        res.scales[inside], potential_gradient_scale(eta, 5.0, 0.6), rtol=1e-14
+    )
+    np.testing.assert_array_equal(res.eta[~inside], 0.6)
+    assert not res.potentials[~inside].any() and not res.scales[~inside].any()
+
+
+def test_a_non_finite_distance_in_range_is_rejected_not_saturated(dia10):
+    state = hrica.RobotState(dia10)
+    dist = LinkPotentialField().compute(state, [sphere_near_wrist(state, 0.1)]).distances
+    for bad in (np.nan, np.inf):
+        d = dist.distances.copy()
+        d[dist.within] = bad
+        with pytest.raises(hrica.InvalidParameterError, match="finite"):
+            LinkPotentialField().from_distances(dist._replace(distances=d))

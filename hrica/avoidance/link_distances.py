@@ -255,20 +255,83 @@ class LinkDistanceCalculator:
         fell_back: set[int] = set()  # obstacles for which Coal failed on some pair
         hits: list[tuple[int, int, int, list[float], list[float]]] = []
         placements = state.collision_data.oMg
+        kinds, geoms = self._kinds, self._geoms
+        prev_warm = self._warm if self.warm_start else {}
+        seeded = self.seed_cutoff
+        sqrt = math.sqrt
         for i, link in enumerate(self.links):
             oMg = placements[link.geometry]
-            seg = self._segment(i, oMg)
+            kind = kinds[i]
+            seg = None
+            if kind is not None:  # the capsule axis (a, b, r) in floats, as _segment gives it
+                h, r = kind
+                r0, r1, r2, _ = oMg.homogeneous.tolist()
+                c0, c1, c2 = r0[3], r1[3], r2[3]
+                z0, z1, z2 = h * r0[2], h * r1[2], h * r2[2]
+                a0, a1, a2, b0, b1, b2 = c0 - z0, c1 - z1, c2 - z2, c0 + z0, c1 + z1, c2 + z2
+                seg = ([a0, a1, a2], [b0, b1, b2], r)
+                # the capsule's box, grown by r
+                lo0, hi0 = (a0, b0) if a0 <= b0 else (b0, a0)
+                lo1, hi1 = (a1, b1) if a1 <= b1 else (b1, a1)
+                lo2, hi2 = (a2, b2) if a2 <= b2 else (b2, a2)
+                lo0, lo1, lo2, hi0, hi1, hi2 = lo0 - r, lo1 - r, lo2 - r, hi0 + r, hi1 + r, hi2 + r
             for k, obs in enumerate(obstacles):
                 box = boxes[k]
-                if box is not None and seg is not None and _box_gap(seg, box) >= skip_at:
-                    pruned.append((i, k, seg))  # Coal would find nothing closer than η_lim
+                if box is not None and seg is not None:
+                    (l0, l1, l2), (u0, u1, u2) = box  # _box_gap, inlined
+                    g0 = l0 - hi0 if l0 > hi0 else (lo0 - u0 if lo0 > u0 else 0.0)
+                    g1 = l1 - hi1 if l1 > hi1 else (lo1 - u1 if lo1 > u1 else 0.0)
+                    g2 = l2 - hi2 if l2 > hi2 else (lo2 - u2 if lo2 > u2 else 0.0)
+                    if sqrt(g0 * g0 + g1 * g1 + g2 * g2) >= skip_at:
+                        pruned.append((i, k, seg))  # Coal would find nothing closer than η_lim
+                        continue
+                if spheres_mode or seg is None or not seeded:
+                    hit, method = self._pair(i, link, seg, oMg, obs, warm)
+                    if method != self.distance:
+                        methods[i, k] = method
+                        fell_back.add(k)
+                    if hit is not None:
+                        self._store(i, k, link, hit, dist, within, p_obs, p_link, normals, hits)
                     continue
-                hit, method = self._pair(i, link, seg, oMg, obs, warm)
-                if method != self.distance:
-                    methods[i, k] = method
+                # the exact, seeded path of _exact, inlined (the common case)
+                key = (link.geometry, id(obs.geometry))
+                seed = lim
+                prev = prev_warm.get(key)
+                if prev is not None and prev[0] is obs.geometry:
+                    ub = _point_segment_distance(prev[1], seg) - r
+                    seed = min(lim, max(ub, 0.0) + _WARM_MARGIN)
+                try:
+                    d, po, pl, found = self._query(obs, geoms[i], oMg, link, seed)
+                    if seed < lim and (not found or d >= seed):
+                        # the warm bound did not hold (should not happen): the plain cutoff
+                        d, po, pl, found = self._query(obs, geoms[i], oMg, link, lim)
+                except DistanceComputationError as exc:
+                    if not (self.fallback and obs.points is not None):
+                        raise
+                    warnings.warn(
+                        f"{exc}; using the sphere fallback for this pair",
+                        RuntimeWarning,
+                        stacklevel=2,
+                    )
+                    methods[i, k] = "spheres"
                     fell_back.add(k)
-                if hit is not None:
-                    self._store(i, k, link, hit, dist, within, p_obs, p_link, normals, hits)
+                    hit = self._spheres.pair(_seg_arrays(seg), obs)
+                    if hit is not None:
+                        self._store(i, k, link, hit, dist, within, p_obs, p_link, normals, hits)
+                    continue
+                if not found or d >= lim:
+                    continue
+                warm[key] = (obs.geometry, po)
+                if d > 0.0:  # = Coal's normal (p_L − p_O = η n), renormalised
+                    nrm = [(pl[0] - po[0]) / d, (pl[1] - po[1]) / d, (pl[2] - po[2]) / d]
+                else:
+                    nrm, pl = self._contact(seg, pl, obs)
+                dist[i, k] = d
+                within[i, k] = True
+                p_obs[i, k] = po
+                p_link[i, k] = pl
+                normals[i, k] = nrm
+                hits.append((i, k, link.joint, pl, nrm))
         # an obstacle the exact path failed on is measured by spheres for all its pairs
         for i, k, seg in pruned:
             if k in fell_back:
@@ -378,14 +441,17 @@ class LinkDistanceCalculator:
         if d > 0.0:  # = Coal's normal (p_L − p_O = η n), renormalised
             nrm = [(pl[0] - po[0]) / d, (pl[1] - po[1]) / d, (pl[2] - po[2]) / d]
         else:
-            nrm_c = self._result.normal
-            if obs.points is not None or not np.isfinite(nrm_c).all():
-                s_arr = None if seg is None else _seg_arrays(seg)
-                nv, plv = self._contact_direction(s_arr, np.array(pl), obs)
-                nrm, pl = nv.tolist(), plv.tolist()
-            else:
-                nrm = np.array(nrm_c).tolist()
+            nrm, pl = self._contact(seg, pl, obs)
         return d, po, pl, nrm
+
+    def _contact(self, seg, pl, obs: Obstacle):
+        """Normal and link point (lists) of a contact η ≤ 0 of the last query."""
+        nrm_c = self._result.normal
+        if obs.points is not None or not np.isfinite(nrm_c).all():
+            s_arr = None if seg is None else _seg_arrays(seg)
+            nv, plv = self._contact_direction(s_arr, np.array(pl), obs)
+            return nv.tolist(), plv.tolist()
+        return np.array(nrm_c).tolist(), pl
 
     @staticmethod
     def _contact_direction(seg, pl, obs: Obstacle):

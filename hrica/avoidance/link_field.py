@@ -130,17 +130,26 @@ class LinkPotentialField:
         pot = np.zeros(d.shape)
         s = np.zeros(d.shape)
         inv_lim = 1.0 / lim
-        for i, j in zip(*np.nonzero(inside), strict=True):
-            e = max(float(d[i, j]), eta_min)
-            if not math.isfinite(e):
-                raise InvalidParameterError(
-                    f"eta (η) must be finite and > 0 (saturate it at η_min first), got {e!r}"
-                )
-            eta[i, j] = e
-            if e <= lim:  # U = 0 beyond η_lim (eq 16 is defined inside the range only)
-                x = 1.0 / e - inv_lim
-                pot[i, j] = 0.5 * k * (x * x)
-                s[i, j] = -k / (e * e) * x
+        flat = np.flatnonzero(inside)  # row-major, the order of np.nonzero
+        if flat.size:
+            es, us, ss = [], [], []
+            for v in d.ravel()[flat].tolist():
+                e = eta_min if v <= eta_min else v  # max(η, η_min); NaN stays NaN
+                if not math.isfinite(e):
+                    raise InvalidParameterError(
+                        f"eta (η) must be finite and > 0 (saturate it at η_min first), got {e!r}"
+                    )
+                es.append(e)
+                if e <= lim:  # U = 0 beyond η_lim (eq 16 is defined inside the range only)
+                    x = 1.0 / e - inv_lim
+                    us.append(0.5 * k * (x * x))
+                    ss.append(-k / (e * e) * x)
+                else:
+                    us.append(0.0)
+                    ss.append(0.0)
+            eta.ravel()[flat] = es  # fresh C-contiguous arrays: ravel() is a view
+            pot.ravel()[flat] = us
+            s.ravel()[flat] = ss
         saturated = inside & (d < eta_min)
         grads = s[:, :, None] * dist.gradients
         per_link = grads.sum(axis=1)
