@@ -182,6 +182,7 @@ class EndEffectorRepulsion:
         normals = np.zeros((n_o, 3))
         p_obs = np.zeros((n_o, 3))
         warm: dict[int, tuple[object, list[float]]] = {}
+        near_d: list[tuple[int, float]] = []  # (k, η_k) of the obstacles in range
         for k, obs in enumerate(obstacles):
             if not isinstance(obs, Obstacle):
                 raise InvalidParameterError(
@@ -210,11 +211,12 @@ class EndEffectorRepulsion:
                 nv = math.hypot(*v)
             normals[k] = [v[0] / nv, v[1] / nv, v[2] / nv] if nv > 1e-9 else [0.0, 0.0, 1.0]
             dist[k], within[k], p_obs[k] = d, True, po
+            near_d.append((k, d))
         self._warm = warm
-        near = [k for k in range(n_o) if within[k]]
         mags = np.zeros(n_o)
-        for k in near:
-            mags[k] = self._magnitude(float(dist[k]))
+        for k, d in near_d:
+            mags[k] = self._magnitude(d)
+        near = [k for k, _ in near_d]
         dirs = normals.copy()
         weights = np.zeros(n_o)
         if self.velocity_aware:
@@ -233,7 +235,7 @@ class EndEffectorRepulsion:
                 dirs[k] = d_k / np.linalg.norm(d_k)
                 weights[k] = w
         f_i = mags @ dirs if n_o else np.zeros(3)  # eq 20: Σ_k v_mag(η_k) d_k
-        closest = min(near, key=lambda k: dist[k]) if near else -1
+        closest = min(near_d, key=lambda kd: kd[1])[0] if near_d else -1  # first of ties
         norm_fi = math.hypot(*f_i.tolist())
         if closest < 0 or norm_fi < 1e-12:
             f_r = np.zeros(3)
