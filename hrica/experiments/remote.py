@@ -41,7 +41,13 @@ from ..obstacles import Obstacle
 from ..robots.registry import load_robot
 from ..state import RobotState
 from .metrics import RunLog, compute_metrics
-from .run import ExperimentConfig, ExperimentResult, _link_minima, _validate, build_controller
+from .run import (
+    ExperimentConfig,
+    ExperimentResult,
+    build_controller,
+    link_minima,
+    validate_config,
+)
 from .sensing_worker import FrameClusters, SensingWorker
 from .tasks import experiment_human, experiment_reference, experiment_start
 
@@ -248,7 +254,7 @@ def run_remote_experiment(
         StartMoveError: the robot did not reach θ(0).
         SensingWorkerError: the perception process failed.
     """
-    _validate(config)
+    validate_config(config)
     from ..rr import RemoteRobot, run_remote_loop
 
     robot = load_robot(config.robot)
@@ -303,7 +309,7 @@ def run_remote_experiment(
                 log.e_qv_norm[k] = res.orientation_error_norm
                 log.cycle_time[k] = timed.last_s
                 if step.field is not None:
-                    log.link_distance[k] = _link_minima(step)
+                    log.link_distance[k] = link_minima(step)
                 if step.repulsion is not None:
                     log.f_r_norm[k] = float(np.linalg.norm(step.repulsion.f_r))
                 if feed is not None:

@@ -39,7 +39,9 @@ __all__ = [
     "ExperimentConfig",
     "ExperimentResult",
     "build_controller",
+    "link_minima",
     "run_experiment",
+    "validate_config",
 ]
 
 FILTERS = ("spheres", "capsules", "exact")
@@ -165,7 +167,8 @@ def _json_number(v: float | int) -> float | int | None:
     return v
 
 
-def _validate(config: ExperimentConfig) -> None:
+def validate_config(config: ExperimentConfig) -> None:
+    """Raise :class:`~hrica.InvalidParameterError` for a configuration no run can use."""
     if config.number not in (1, 2):
         raise InvalidParameterError(f"experiment number must be 1 or 2, got {config.number!r}")
     if not config.resolved_duration() > 0:
@@ -265,7 +268,7 @@ def run_experiment(
         observer: Called with a :class:`CycleInfo` at the end of every cycle (a viewer).
         safety_log: Write the per-cycle safety log (:class:`~hrica.safety.SafetyLog`) there.
     """
-    _validate(config)
+    validate_config(config)
     robot = load_robot(config.robot)
     dt = 1.0 / config.control_rate_hz
     cycles = round(config.resolved_duration() / dt)
@@ -297,7 +300,7 @@ def run_experiment(
                 u_send = step.u
                 safe_run.record(t, state, step, len(obstacles), log.cycle_time[k])
             if step.field is not None:
-                log.link_distance[k] = _link_minima(step)
+                log.link_distance[k] = link_minima(step)
             elif obstacles:
                 d = controller.field.calculator(state).compute(state, obstacles)
                 log.link_distance[k] = np.where(d.within, d.distances, np.inf).min(axis=1)
@@ -432,7 +435,8 @@ class _SafeRun:
         return out
 
 
-def _link_minima(step: AvoidanceStep) -> np.ndarray:
+def link_minima(step: AvoidanceStep) -> np.ndarray:
+    """Each link's distance to its closest obstacle in range (inf: none), shape (n_l,) [m]."""
     d = step.field.distances  # type: ignore[union-attr]
     if d.distances.shape[1] == 0:
         return np.full(d.distances.shape[0], np.inf)
