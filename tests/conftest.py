@@ -14,6 +14,12 @@ def dia10_left() -> hrica.Robot:
 
 
 @pytest.fixture(scope="session")
+def robot(dia10_left: hrica.Robot) -> hrica.Robot:
+    """The default robot of the tests: the paper's n = 8 DIA10."""
+    return dia10_left
+
+
+@pytest.fixture(scope="session")
 def dia10() -> hrica.Robot:
     return hrica.load_robot("dia10")
 

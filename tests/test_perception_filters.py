@@ -19,11 +19,6 @@ from hrica.scene import HUMAN, ROBOT, KinectNoise, ReachArm, Scene, SyntheticKin
 
 
 @pytest.fixture(scope="module")
-def robot():
-    return hrica.load_robot("dia10_left")
-
-
-@pytest.fixture(scope="module")
 def frame(robot):
     """A noise-free 320×240 frame of a person reaching toward the robot."""
     reach = ReachArm(position=(1.2, -0.2), arm="left", target=(0.816, 0.656))

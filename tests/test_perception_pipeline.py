@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import hrica
 from hrica.exceptions import ConfigurationError, DepthFrameError, InvalidParameterError
 from hrica.perception import (
     KEPT,
@@ -15,11 +14,6 @@ from hrica.perception import (
     Perception,
 )
 from hrica.scene import HUMAN, ROBOT, KinectNoise, Scene, SyntheticKinect, WalkToward
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return hrica.load_robot("dia10_left")
 
 
 @pytest.fixture(scope="module")

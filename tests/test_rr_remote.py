@@ -39,11 +39,6 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def robot() -> hrica.Robot:
-    return hrica.load_robot("dia10_left")
-
-
-@pytest.fixture(scope="module")
 def service():
     with SimServiceProcess("dia10_left") as proc:
         yield proc

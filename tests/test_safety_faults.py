@@ -25,11 +25,6 @@ from hrica.safety import (
 DT = 1 / 500
 
 
-@pytest.fixture(scope="module")
-def robot():
-    return hrica.load_robot("dia10_left")
-
-
 def test_watchdog_stops_when_data_is_older_than_max_age_and_resumes_on_fresh_data():
     wd = PerceptionWatchdog(max_age=0.1)
     assert wd.status(0.0).state == WatchdogState.NO_DATA

@@ -18,11 +18,6 @@ from hrica.safety.plot import plot_safety_log
 from hrica.safety.soak import SoakConfig, run_scenario
 
 
-@pytest.fixture(scope="module")
-def robot():
-    return hrica.load_robot("dia10_left")
-
-
 def test_log_keeps_every_record_across_chunks_and_round_trips_npz(robot, tmp_path):
     layer = SafetyLayer(AvoidanceController(robot))
     state = hrica.RobotState(robot)

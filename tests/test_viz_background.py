@@ -21,11 +21,6 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def robot() -> hrica.Robot:
-    return hrica.load_robot("dia10_left")
-
-
-@pytest.fixture(scope="module")
 def view(robot):
     v = LiveView(robot, rate_hz=30.0)
     yield v

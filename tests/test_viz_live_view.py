@@ -31,11 +31,6 @@ ETA_LIM = 0.5
 
 
 @pytest.fixture(scope="module")
-def robot() -> hrica.Robot:
-    return hrica.load_robot("dia10_left")
-
-
-@pytest.fixture(scope="module")
 def view(robot):
     v = LiveView(robot, rate_hz=30.0)
     yield v
