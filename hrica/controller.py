@@ -57,8 +57,7 @@ class AvoidanceStep(NamedTuple):
         """Smallest link–obstacle distance of this cycle [m] (inf when nothing is in range)."""
         if self.field is None:
             return float("inf")
-        d = self.field.distances
-        return float(np.min(d.distances[d.within])) if d.within.any() else float("inf")
+        return float(self.field.distances.nearest_in_range().min(initial=np.inf))
 
 
 class AvoidanceController:

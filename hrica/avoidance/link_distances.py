@@ -132,6 +132,13 @@ class LinkDistances(NamedTuple):
         """Smallest η over all pairs [m] (η_lim when all pairs are free or there are none)."""
         return float(self.distances.min()) if self.distances.size else self.eta_lim
 
+    def nearest_in_range(self) -> NDArray[np.float64]:
+        """Distance of each link to its closest obstacle within η_lim, shape (n_l,) [m]
+        (``inf`` for a link with nothing in range)."""
+        if not self.within.any():
+            return np.full(len(self.links), np.inf)
+        return np.where(self.within, self.distances, np.inf).min(axis=1)
+
     def link_min_distances(self) -> NDArray[np.float64]:
         """Distance of each link to its closest obstacle, shape (n_l,) [m]."""
         if self.distances.shape[1] == 0:

@@ -45,7 +45,6 @@ from .run import (
     ExperimentConfig,
     ExperimentResult,
     build_controller,
-    link_minima,
     validate_config,
 )
 from .sensing_worker import FrameClusters, SensingWorker
@@ -309,7 +308,7 @@ def run_remote_experiment(
                 log.e_qv_norm[k] = res.orientation_error_norm
                 log.cycle_time[k] = timed.last_s
                 if step.field is not None:
-                    log.link_distance[k] = link_minima(step)
+                    log.link_distance[k] = step.field.distances.nearest_in_range()
                 if step.repulsion is not None:
                     log.f_r_norm[k] = float(np.linalg.norm(step.repulsion.f_r))
                 if feed is not None:
@@ -419,7 +418,7 @@ def _ground_truth(
         obstacles = sets[set_index[k]]
         if calculator is not None and obstacles:
             d = calculator.compute(state, obstacles)
-            log.link_distance[k] = np.where(d.within, d.distances, np.inf).min(axis=1)
+            log.link_distance[k] = d.nearest_in_range()
     for s in range(0, K, 512):
         e = slice(s, min(s + 512, K))
         d = capsule_distances(

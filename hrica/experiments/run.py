@@ -39,7 +39,6 @@ __all__ = [
     "ExperimentConfig",
     "ExperimentResult",
     "build_controller",
-    "link_minima",
     "run_experiment",
     "validate_config",
 ]
@@ -300,10 +299,10 @@ def run_experiment(
                 u_send = step.u
                 safe_run.record(t, state, step, len(obstacles), log.cycle_time[k])
             if step.field is not None:
-                log.link_distance[k] = link_minima(step)
+                log.link_distance[k] = step.field.distances.nearest_in_range()
             elif obstacles:
                 d = controller.field.calculator(state).compute(state, obstacles)
-                log.link_distance[k] = np.where(d.within, d.distances, np.inf).min(axis=1)
+                log.link_distance[k] = d.nearest_in_range()
             humans: list[Any] = []
             poses: list[Any] = []
             if sensing is not None:
@@ -433,14 +432,6 @@ class _SafeRun:
             self.log.save(self.path)
             out["safety_log_records"] = self.log.count
         return out
-
-
-def link_minima(step: AvoidanceStep) -> np.ndarray:
-    """Each link's distance to its closest obstacle in range (inf: none), shape (n_l,) [m]."""
-    d = step.field.distances  # type: ignore[union-attr]
-    if d.distances.shape[1] == 0:
-        return np.full(d.distances.shape[0], np.inf)
-    return np.where(d.within, d.distances, np.inf).min(axis=1)
 
 
 def config_dict(config: ExperimentConfig) -> dict[str, Any]:

@@ -146,7 +146,7 @@ class SafetyLog:
             if step.field is not None:
                 d = step.field.distances
                 if d.distances.shape[1]:
-                    c["link_distance"][i] = np.where(d.within, d.distances, np.inf).min(axis=1)
+                    c["link_distance"][i] = d.nearest_in_range()
             if step.repulsion is not None:
                 f = step.repulsion.f_r
                 c["repulsion"][i] = float(np.sqrt(f @ f))
