@@ -146,6 +146,41 @@ def test_octree_distance_never_exceeds_brute_force_and_stays_within_cell_bound(n
     assert checked >= 4
 
 
+@pytest.mark.parametrize("name", ["dia10_left", "panda"])
+def test_axis_queries_equal_coal_full_capsule_distances(name):
+    """Links are queried as their axis segments (η = η_axis − r): the same η and witness as
+    Coal's own query of the full capsule, for octrees and known shapes alike."""
+    robot = hrica.load_robot(name)
+    rng = np.random.default_rng(11)
+    state = hrica.RobotState(robot)
+    calc = LinkDistanceCalculator(robot, eta_lim=0.6)
+    checked = 0
+    for _ in range(6):
+        state.update(robot.random_configuration(rng, margin=0.1))
+        centre = near_link(state, int(rng.integers(len(state.capsules()))), rng, 0.1)
+        obstacles = [
+            Obstacle.from_points(blob(rng, centre), 0.02),
+            Obstacle.from_shape(coal.Box(0.2, 0.3, 0.1), pin.SE3(np.eye(3), centre + 0.2)),
+        ]
+        out = calc.compute(state, obstacles)
+        for i, link in enumerate(out.links):
+            geom = robot.collision_model.geometryObjects[link.geometry].geometry
+            for k, obs in enumerate(obstacles):
+                res = coal.DistanceResult()
+                d = coal.distance(
+                    obs.geometry, obs.placement, geom,
+                    state.geometry_placement(link.geometry), coal.DistanceRequest(), res,
+                )  # fmt: skip
+                if not 0.0 < d < 0.6:
+                    assert out.within[i, k] == (d < 0.6)
+                    continue
+                assert out.within[i, k]
+                assert out.distances[i, k] == pytest.approx(d, abs=1e-9)
+                np.testing.assert_allclose(out.points_link[i, k], res.getNearestPoint2(), atol=1e-7)
+                checked += 1
+    assert checked >= 10
+
+
 def test_witness_points_normal_and_distance_are_consistent(dia10):
     rng = np.random.default_rng(4)
     state = hrica.RobotState(dia10)

@@ -118,3 +118,24 @@ def test_scalar_magnitude_of_the_control_loop_equals_eq19():
     etas = np.concatenate([[-0.1, 0.0, 0.3, 0.6, 5.0, 500.0], np.linspace(-0.05, 1.0, 50)])
     mine = np.array([rep._magnitude(float(e)) for e in etas])
     np.testing.assert_allclose(mine, repulsion_magnitude(etas, 0.35, 0.6, 9.0), rtol=1e-14)
+
+
+def test_ee_distance_equals_coal_full_sphere_distance_to_an_octree(state):
+    """The end-effector sphere is queried as its centre (η_E = η_centre − r_E): the same η and
+    obstacle witness as Coal's query of the full sphere."""
+    rng = np.random.default_rng(5)
+    p = state.ee_position
+    for gap in (0.08, 0.2, 0.4):
+        d = rng.normal(size=(2000, 3))
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        pts = p + np.array([gap + 0.15, 0.0, 0.0]) + 0.1 * d * rng.uniform(0, 1, (2000, 1))
+        obs = Obstacle.from_points(pts, 0.02)
+        got = EndEffectorRepulsion(ee_radius=0.05).compute(state, [obs])
+        res = coal.DistanceResult()
+        want = coal.distance(
+            obs.geometry, obs.placement, coal.Sphere(0.05), coal.Transform3s(np.eye(3), p),
+            coal.DistanceRequest(), res,
+        )  # fmt: skip
+        assert got.within[0]
+        assert got.distances[0] == pytest.approx(want, abs=1e-9)
+        np.testing.assert_allclose(got.points_obstacle[0], res.getNearestPoint1(), atol=1e-9)

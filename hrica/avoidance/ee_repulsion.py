@@ -47,11 +47,10 @@ from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..state import RobotState
 from .errors import DistanceComputationError
-from .link_distances import _SKIP_MARGIN, _box_gap, _filled, _world_box
+from .link_distances import _SKIP_MARGIN, _filled, _world_box
 
 __all__ = ["EERepulsionResult", "EndEffectorRepulsion"]
 
-_EYE3 = np.eye(3)
 _LOG2 = math.log(2.0)
 
 
@@ -124,7 +123,11 @@ class EndEffectorRepulsion:
         self.rho_bar = self.rho if rho_bar is None else positive(rho_bar, "rho_bar")
         if self.rho_bar < self.rho:
             raise InvalidParameterError(f"rho_bar must be >= rho = {self.rho}, got {rho_bar!r}")
-        self._sphere = coal.Sphere(self.ee_radius)
+        # the sphere is queried as its centre (a zero-radius sphere) and η_E = η_centre − r_E:
+        # the same distance, but Coal's octree traversal prunes cells by the query's box, which
+        # is then a point instead of a cube of side 2 r_E
+        self._centre = coal.Sphere(0.0)
+        self._tf = coal.Transform3s()
         self._request = coal.DistanceRequest()
         self._result = coal.DistanceResult()
         self._warm: dict[int, tuple[object, NDArray[np.float64]]] = {}
@@ -147,12 +150,12 @@ class EndEffectorRepulsion:
         return self.v_max * math.exp(-lse)
 
     def _distance(self, obs: Obstacle, tf: coal.Transform3s, seed: float):
-        """One cleared, seeded query, obstacle first: (η, p_O as floats, found)."""
+        """One cleared, seeded query, obstacle first: (η of the sphere, p_O as floats, found)."""
         res = self._result
         res.clear()
-        res.min_distance = seed
+        res.min_distance = seed + self.ee_radius
         try:
-            d = coal.distance(obs.geometry, obs.placement, self._sphere, tf, self._request, res)
+            d = coal.distance(obs.geometry, obs.placement, self._centre, tf, self._request, res)
         except Exception as exc:
             raise DistanceComputationError(
                 f"Coal distance failed for the end effector vs obstacle {obs.label!r} "
@@ -160,7 +163,7 @@ class EndEffectorRepulsion:
                 "end effector",
                 obs.label,
             ) from exc
-        d = float(d)
+        d = float(d) - self.ee_radius
         po = res.getNearestPoint1().tolist()
         return d, po, math.isfinite(d) and all(map(math.isfinite, po))
 
@@ -175,22 +178,30 @@ class EndEffectorRepulsion:
         n_o = len(obstacles)
         p_e = state.ee_position
         pe = p_e.tolist()
-        tf = coal.Transform3s(_EYE3, p_e)
+        pe0, pe1, pe2 = pe
+        tf = self._tf
+        tf.setTranslation(p_e)
         rho_bar, r_e = self.rho_bar, self.ee_radius
+        skip_at = rho_bar + r_e + _SKIP_MARGIN  # box gap of the centre vs ρ̄ + r_E
         dist = _filled((n_o,), rho_bar)
         within = np.zeros(n_o, dtype=bool)
         normals = np.zeros((n_o, 3))
         p_obs = np.zeros((n_o, 3))
         warm: dict[int, tuple[object, list[float]]] = {}
-        near_d: list[tuple[int, float]] = []  # (k, η_k) of the obstacles in range
+        near: list[tuple[int, float, list[float]]] = []  # (k, η_k, n_k) of those in range
         for k, obs in enumerate(obstacles):
             if not isinstance(obs, Obstacle):
                 raise InvalidParameterError(
                     f"obstacles[{k}] must be a hrica.obstacles.Obstacle, got {type(obs).__name__}"
                 )
             box = _world_box(obs)
-            if box is not None and _box_gap((pe, pe, r_e), box) >= rho_bar + _SKIP_MARGIN:
-                continue  # Coal would find nothing closer than ρ̄
+            if box is not None:  # distance of the centre to the box, inlined
+                (l0, l1, l2), (u0, u1, u2) = box
+                g0 = l0 - pe0 if l0 > pe0 else (pe0 - u0 if pe0 > u0 else 0.0)
+                g1 = l1 - pe1 if l1 > pe1 else (pe1 - u1 if pe1 > u1 else 0.0)
+                g2 = l2 - pe2 if l2 > pe2 else (pe2 - u2 if pe2 > u2 else 0.0)
+                if g0 * g0 + g1 * g1 + g2 * g2 >= skip_at * skip_at:
+                    continue  # Coal would find nothing closer than ρ̄
             # warm start: the previous witness (same obstacle object) bounds the distance
             seed = rho_bar
             prev = self._warm.get(id(obs.geometry))
@@ -203,24 +214,22 @@ class EndEffectorRepulsion:
             if not found or d >= rho_bar:
                 continue
             warm[id(obs.geometry)] = (obs.geometry, po)
-            v = [pe[0] - po[0], pe[1] - po[1], pe[2] - po[2]]
-            nv = math.hypot(*v)
+            v0, v1, v2 = pe0 - po[0], pe1 - po[1], pe2 - po[2]
+            nv = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
             if d <= 0.0 or nv < 1e-9:  # contact: the octree normal is meaningless
                 c = np.asarray(obs.centroid, dtype=float).tolist()
-                v = [pe[0] - c[0], pe[1] - c[1], pe[2] - c[2]]
-                nv = math.hypot(*v)
-            normals[k] = [v[0] / nv, v[1] / nv, v[2] / nv] if nv > 1e-9 else [0.0, 0.0, 1.0]
+                v0, v1, v2 = pe0 - c[0], pe1 - c[1], pe2 - c[2]
+                nv = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+            nk = [v0 / nv, v1 / nv, v2 / nv] if nv > 1e-9 else [0.0, 0.0, 1.0]
+            normals[k] = nk
             dist[k], within[k], p_obs[k] = d, True, po
-            near_d.append((k, d))
+            near.append((k, d, nk))
         self._warm = warm
         mags = np.zeros(n_o)
-        for k, d in near_d:
-            mags[k] = self._magnitude(d)
-        near = [k for k, _ in near_d]
-        dirs = normals.copy()
         weights = np.zeros(n_o)
-        if self.velocity_aware:
-            for k in near:
+        if self.velocity_aware and near:
+            dirs = normals.copy()
+            for k, _, _ in near:
                 vel = np.asarray(obstacles[k].velocity, dtype=float)
                 speed = float(np.linalg.norm(vel))
                 if speed < 1e-9:
@@ -234,14 +243,30 @@ class EndEffectorRepulsion:
                 d_k = (1.0 - w) * normals[k] + w * t / nt
                 dirs[k] = d_k / np.linalg.norm(d_k)
                 weights[k] = w
-        f_i = mags @ dirs if n_o else np.zeros(3)  # eq 20: Σ_k v_mag(η_k) d_k
-        closest = min(near_d, key=lambda kd: kd[1])[0] if near_d else -1  # first of ties
-        norm_fi = math.hypot(*f_i.tolist())
+            dir_of = dirs.tolist()
+        else:
+            dirs = normals  # d_k = n_k; returned as its own array below
+            dir_of = None
+        # eq 20: f_i = Σ_k v_mag(η_k) d_k; eq 21: f_r = v_mag(η_min) f_i / ‖f_i‖
+        f0 = f1 = f2 = 0.0
+        closest, m_closest, d_closest = -1, 0.0, math.inf
+        for k, d, nk in near:
+            m = self._magnitude(d)
+            mags[k] = m
+            dk = nk if dir_of is None else dir_of[k]
+            f0, f1, f2 = f0 + m * dk[0], f1 + m * dk[1], f2 + m * dk[2]
+            if d < d_closest:  # the first of ties
+                closest, m_closest, d_closest = k, m, d
+        f_i = np.array([f0, f1, f2])
+        norm_fi = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
         if closest < 0 or norm_fi < 1e-12:
             f_r = np.zeros(3)
         else:
-            f_r = mags[closest] * f_i / norm_fi
+            g = m_closest / norm_fi
+            f_r = np.array([g * f0, g * f1, g * f2])
         contact = within & (dist <= 0.0)
+        if dirs is normals:
+            dirs = normals.copy()
         return EERepulsionResult(
             f_r, f_i, p_e, dist, within, contact, normals, dirs, mags, p_obs, weights, closest
         )

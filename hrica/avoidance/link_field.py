@@ -42,10 +42,11 @@ class LinkFieldResult(NamedTuple):
         eta: The η used in the formula, max(η, η_min) for pairs in range, shape (n_l, n_o) [m].
         potentials: U_{L,O}, shape (n_l, n_o) (0 for free pairs).
         scales: s = dU/dη with ∇U = s ∇η, shape (n_l, n_o) (≤ 0).
-        gradients: ∇U_{L,O} per pair, shape (n_l, n_o, n).
-        link_contributions: Σ_k ∇U_{L,O_k} of each link, shape (n_l, n).
         saturated: η < η_min, evaluated at η_min, shape (n_l, n_o).
         contact: η ≤ 0, shape (n_l, n_o).
+
+    The per-pair terms :attr:`gradients` and :attr:`link_contributions` are computed when read
+    (the control loop needs σ only).
     """
 
     sigma: NDArray[np.float64]
@@ -53,10 +54,18 @@ class LinkFieldResult(NamedTuple):
     eta: NDArray[np.float64]
     potentials: NDArray[np.float64]
     scales: NDArray[np.float64]
-    gradients: NDArray[np.float64]
-    link_contributions: NDArray[np.float64]
     saturated: NDArray[np.bool_]
     contact: NDArray[np.bool_]
+
+    @property
+    def gradients(self) -> NDArray[np.float64]:
+        """∇U_{L,O} = s ∇η per pair, shape (n_l, n_o, n)."""
+        return self.scales[:, :, None] * self.distances.gradients
+
+    @property
+    def link_contributions(self) -> NDArray[np.float64]:
+        """Σ_k ∇U_{L,O_k} of each link, shape (n_l, n)."""
+        return self.gradients.sum(axis=1)
 
     @property
     def forces(self) -> NDArray[np.float64]:
@@ -129,11 +138,11 @@ class LinkPotentialField:
         eta = _filled(d.shape, lim)
         pot = np.zeros(d.shape)
         s = np.zeros(d.shape)
-        inv_lim = 1.0 / lim
-        flat = np.flatnonzero(inside)  # row-major, the order of np.nonzero
-        if flat.size:
+        n = dist.gradients.shape[2]
+        if inside.any():
             es, us, ss = [], [], []
-            for v in d.ravel()[flat].tolist():
+            inv_lim = 1.0 / lim
+            for v in d[inside].tolist():  # row-major, the order of the mask assignment
                 e = eta_min if v <= eta_min else v  # max(η, η_min); NaN stays NaN
                 if not math.isfinite(e):
                     raise InvalidParameterError(
@@ -147,13 +156,12 @@ class LinkPotentialField:
                 else:
                     us.append(0.0)
                     ss.append(0.0)
-            eta.ravel()[flat] = es  # fresh C-contiguous arrays: ravel() is a view
-            pot.ravel()[flat] = us
-            s.ravel()[flat] = ss
+            eta[inside] = es
+            pot[inside] = us
+            s[inside] = ss
+            # σ = Σ_k Σ_L s_{L,O} ∇η_{L,O} (eq 16), one product over the pairs
+            sigma = s.reshape(-1) @ dist.gradients.reshape(-1, n)
+        else:
+            sigma = np.zeros(n)
         saturated = inside & (d < eta_min)
-        grads = s[:, :, None] * dist.gradients
-        per_link = grads.sum(axis=1)
-        sigma = per_link.sum(axis=0)
-        return LinkFieldResult(
-            sigma, dist, eta, pot, s, grads, per_link, saturated, dist.contact.copy()
-        )
+        return LinkFieldResult(sigma, dist, eta, pot, s, saturated, dist.contact.copy())

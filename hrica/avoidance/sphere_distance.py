@@ -73,6 +73,8 @@ class SphereDistance:
 
     def begin(self, obstacles: Sequence[Obstacle]) -> None:
         """Keep the KD-trees of the obstacles of this call, drop the others."""
+        if not self._trees:  # the exact path never builds one: nothing to drop
+            return
         keep = {id(o.points) for o in obstacles if o.points is not None}
         self._trees = {k: v for k, v in self._trees.items() if k in keep}
 
