@@ -320,7 +320,16 @@ class LinkDistanceCalculator:
                 seed = lim
                 prev = prev_warm.get(key)
                 if prev is not None and prev[0] is obs.geometry:
-                    ub = _point_segment_distance(prev[1], seg) - r
+                    # ‖p − closest point of the axis‖ − r for the previous witness p
+                    # (_point_segment_distance, inlined)
+                    p0, p1, p2 = prev[1]
+                    ab0, ab1, ab2 = b0 - a0, b1 - a1, b2 - a2
+                    ap0, ap1, ap2 = p0 - a0, p1 - a1, p2 - a2
+                    den = ab0 * ab0 + ab1 * ab1 + ab2 * ab2
+                    t = (ap0 * ab0 + ap1 * ab1 + ap2 * ab2) / den if den > 0.0 else 0.0
+                    t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+                    e0, e1, e2 = ap0 - t * ab0, ap1 - t * ab1, ap2 - t * ab2
+                    ub = sqrt(e0 * e0 + e1 * e1 + e2 * e2) - r
                     seed = min(lim, max(ub, 0.0) + _WARM_MARGIN)
                 try:
                     axis, off = axes[i]
@@ -388,7 +397,7 @@ class LinkDistanceCalculator:
         return LinkDistances(
             self.links,
             self.skipped,
-            tuple(o.label for o in obstacles),
+            tuple([o.label for o in obstacles]),
             self.eta_lim,
             dist,
             within,
@@ -579,18 +588,16 @@ def _gradients(state: RobotState, hits, grads: NDArray[np.float64], support) -> 
     the velocity of the body point at the base origin, and the angular velocity), a body point
     p moves with J_p = J_v − Q(p) J_ω, so J_pᵀ n = J_vᵀ n + J_ωᵀ (p × n) = [J_v; J_ω]ᵀ [n; p × n],
     restricted to the columns of the joints that support the link's joint
-    (``getJointJacobian`` takes the same columns of ``data.J``). One product for all pairs.
+    (``getJointJacobian`` takes the same columns of ``data.J``).
     """
     if not hits:
         return
-    cols = []
-    for _, _, _, p, n in hits:
+    J = state.data.J
+    for i, k, j, p, n in hits:
         n0, n1, n2 = n
         p0, p1, p2 = p
-        cols.append([n0, n1, n2, p1 * n2 - p2 * n1, p2 * n0 - p0 * n2, p0 * n1 - p1 * n0])
-    rows = np.array(cols) @ state.data.J  # (H, 6) @ (6, nv)
-    rows *= support[[h[2] for h in hits]]
-    grads[[h[0] for h in hits], [h[1] for h in hits]] = rows
+        w = np.array([n0, n1, n2, p1 * n2 - p2 * n1, p2 * n0 - p0 * n2, p0 * n1 - p1 * n0])
+        grads[i, k] = (w @ J) * support[j]
 
 
 def _coal_error(link: LinkInfo, obs: Obstacle, exc: Exception) -> DistanceComputationError:

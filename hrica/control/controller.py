@@ -297,13 +297,15 @@ class KinematicController:
 
 def _plain(reference: ReferenceSample, f_r: object) -> bool:
     """True if the reference (and f_r) are float64 vectors of the expected shapes."""
-    vectors = (reference.p_d, reference.pdot_d, reference.q_d, reference.omega_d)
-    for x, size in zip(vectors, (3, 3, 4, 3), strict=True):
-        if type(x) is not np.ndarray or x.shape != (size,) or x.dtype != np.float64:
-            return False
-    return f_r is None or (
-        type(f_r) is np.ndarray and f_r.shape == (3,) and f_r.dtype == np.float64
-    )
+    nd, f8 = np.ndarray, np.float64
+    p, v, qd, w = reference  # unrolled: this runs at 500 Hz
+    return (
+        type(p) is nd and p.shape == (3,) and p.dtype == f8
+        and type(v) is nd and v.shape == (3,) and v.dtype == f8
+        and type(qd) is nd and qd.shape == (4,) and qd.dtype == f8
+        and type(w) is nd and w.shape == (3,) and w.dtype == f8
+        and (f_r is None or (type(f_r) is nd and f_r.shape == (3,) and f_r.dtype == f8))
+    )  # fmt: skip
 
 
 def _check_reference(ref: ReferenceSample) -> None:
