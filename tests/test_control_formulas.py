@@ -189,10 +189,10 @@ def test_controller_hot_path_equals_the_composition_of_the_public_formulas(
     from hrica.control import KinematicController, _kernels
     from hrica.references.sample import ReferenceSample
 
-    if compiled and _kernels.control_kernel is None:
+    if compiled and _kernels.step_kernel is None:
         pytest.skip("numba not installed (or HRICA_NO_NUMBA set): no compiled kernel")
     if not compiled:
-        monkeypatch.setattr(_kernels, "control_kernel", None)
+        monkeypatch.setattr(_kernels, "step_kernel", None)
     robot = request.getfixturevalue(name)
     ctrl = KinematicController(robot)
     state = hrica.RobotState(robot)

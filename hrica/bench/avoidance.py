@@ -22,6 +22,15 @@ Variants measured in the same run on the same cloud and trajectory:
   u + δ/2 of the samples are the candidates; then exact point–segment distances);
 - ``coal_unseeded``: Coal octree distances without the cutoff seed.
 
+Timing: the four variants run in interleaved rounds (each round times a block of cycles of
+every variant in turn, after an untimed warm-up of each), so that a disturbance of this shared
+2-core machine falls on all of them and the ratios stay fair. Each round also times
+``RobotState.update`` alone (pure Pinocchio C++, ≈ 4 µs in a tight loop on a quiet machine)
+as a reference of the machine's speed during the run: a round whose reference is slow was
+disturbed. Reported: median and p99 over all timed cycles, the
+median of each round, and the targets of the issue (exact median ≤ 250 µs, p99 ≤ 1 ms, faster
+than ``ckdtree``) with whether they were met.
+
 The cloud is synthetic: 76,800 points (one 320×240 frame) sampled on the capsule surfaces of
 a standing person about 0.4 m in front of the arm (not the perception module's Kinect model).
 """
@@ -43,7 +52,12 @@ from ..robots import load_robot
 from ..robots.capsules import segment_of
 from ..state import RobotState
 
-__all__ = ["format_avoidance_table", "human_cloud", "run_avoidance_bench"]
+__all__ = [
+    "AVOIDANCE_TARGETS_US",
+    "format_avoidance_table",
+    "human_cloud",
+    "run_avoidance_bench",
+]
 
 # a standing person, feet at the origin, facing -x: (a, b, r) of each body capsule [m]
 _BODY = (
@@ -55,6 +69,9 @@ _BODY = (
     ((0.0, -0.10, 0.05), (0.0, -0.10, 0.88), 0.07),  # right leg
 )
 _ETA_LIM, _K, _ALPHA, _KP = 0.6, 5.0, -1e-2, 70.0
+
+#: The issue's targets for the exact cycle on this 2-core machine [µs].
+AVOIDANCE_TARGETS_US = {"exact_median_us": 250.0, "exact_p99_us": 1000.0}
 
 
 def human_cloud(n_points: int, position: Sequence[float], rng: np.random.Generator) -> NDArray:
@@ -176,8 +193,10 @@ def _make_cycle(robot, variant: str, obstacles: list[Obstacle]) -> Callable[[NDA
     return cycle_ckdtree
 
 
-def _time_cycles(cycle, qs: NDArray) -> list[int]:
-    cycle(qs[0])  # warm-up: builds KD-trees / warm-start witnesses
+def _time_cycles(cycle, qs: NDArray, warmup: int = 1) -> list[int]:
+    """Times of ``cycle(q)`` for q in ``qs`` [ns], after ``warmup`` untimed cycles."""
+    for q in qs[:warmup]:
+        cycle(q)  # builds KD-trees / warm-start witnesses
     out = []
     enabled = gc.isenabled()
     gc.disable()
@@ -192,6 +211,42 @@ def _time_cycles(cycle, qs: NDArray) -> list[int]:
         if enabled:
             gc.enable()
     return out
+
+
+def _time_interleaved(
+    cycles: dict[str, Callable[[NDArray], NDArray]],
+    qs: NDArray,
+    rounds: int,
+    warmup: int,
+    ref_state: RobotState,
+) -> tuple[dict[str, list[list[int]]], list[list[int]]]:
+    """Round-robin timing: in each round every variant runs its next block of ``qs``.
+
+    Returns the per-round times [ns] of each variant and of the reference
+    (``RobotState.update`` alone on ``ref_state``). The warm-up runs the last ``warmup``
+    configurations untimed (the trajectory is periodic, so the first timed cycle follows on).
+    """
+    for cycle in cycles.values():
+        for q in qs[len(qs) - warmup :]:
+            cycle(q)
+    blocks = np.array_split(np.arange(len(qs)), rounds)
+    times: dict[str, list[list[int]]] = {name: [] for name in cycles}
+    ref: list[list[int]] = []
+    for block in blocks:
+        if len(block) == 0:
+            continue
+        for name, cycle in cycles.items():
+            times[name].append(_time_cycles(cycle, qs[block], warmup=0))
+        ref.append(_time_cycles(_update_only(ref_state), qs[block], warmup=0))
+    return times, ref
+
+
+def _update_only(state: RobotState) -> Callable[[NDArray], NDArray]:
+    def cycle(q: NDArray) -> NDArray:
+        state.update(q)
+        return q
+
+    return cycle
 
 
 def _trajectory(robot, repeats: int) -> NDArray:
@@ -215,6 +270,7 @@ def run_avoidance_bench(
     resolution: float = 0.02,
     scaling_points: Sequence[int] = (76_800, 153_600, 307_200),
     scaling_obstacles: Sequence[int] = (1, 2, 3, 4, 5),
+    rounds: int = 5,
 ) -> dict:
     """Time the full avoidance cycle; returns the ``{"avoidance": {...}}`` JSON dict.
 
@@ -226,6 +282,7 @@ def run_avoidance_bench(
         scaling_points: Cloud sizes for the exact-cycle scaling with the number of points.
         scaling_obstacles: Obstacle counts for the scaling with the number of obstacles (the
             ``points`` points split over that many people).
+        rounds: Interleaved rounds of the four variants (the cycles are split over them).
 
     Returns:
         ``{"avoidance": {"exact": {"median_us", "p99_us", ...}, "spheres": ..., "ckdtree": ...,
@@ -236,6 +293,8 @@ def run_avoidance_bench(
     if isinstance(repeats, bool) or int(repeats) != repeats or repeats < 1:
         raise InvalidParameterError(f"repeats must be a positive integer, got {repeats!r}")
     positive(resolution, "resolution")
+    if isinstance(rounds, bool) or int(rounds) != rounds or rounds < 1:
+        raise InvalidParameterError(f"rounds must be a positive integer, got {rounds!r}")
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from scipy.spatial import cKDTree
 
@@ -253,12 +312,25 @@ def run_avoidance_bench(
     kdtree_ms = (time.perf_counter() - t0) * 1e3
 
     out: dict = {}
-    for variant in ("exact", "spheres", "ckdtree", "coal_unseeded"):
-        out[variant] = _stats(_time_cycles(_make_cycle(robot, variant, [human]), qs))
+    variants = ("exact", "spheres", "ckdtree", "coal_unseeded")
+    cycles = {v: _make_cycle(robot, v, [human]) for v in variants}
+    n_rounds = max(1, min(int(rounds), len(qs)))
+    times, ref = _time_interleaved(cycles, qs, n_rounds, min(len(qs), 50), RobotState(robot))
+    for v in variants:
+        out[v] = _stats([t for block in times[v] for t in block])
+        out[v]["round_medians_us"] = [float(np.median(b)) / 1e3 for b in times[v]]
+    out["reference_update"] = _stats([t for block in ref for t in block])
+    out["reference_update"]["round_medians_us"] = [float(np.median(b)) / 1e3 for b in ref]
     ex = out["exact"]["median_us"]
     out["ratio_ckdtree_over_exact"] = out["ckdtree"]["median_us"] / ex
     out["ratio_spheres_over_exact"] = out["spheres"]["median_us"] / ex
     out["ratio_unseeded_over_exact"] = out["coal_unseeded"]["median_us"] / ex
+    out["targets"] = dict(AVOIDANCE_TARGETS_US)
+    out["meets_targets"] = {
+        "exact_median": bool(ex <= AVOIDANCE_TARGETS_US["exact_median_us"]),
+        "exact_p99": bool(out["exact"]["p99_us"] <= AVOIDANCE_TARGETS_US["exact_p99_us"]),
+        "faster_than_ckdtree": bool(out["ratio_ckdtree_over_exact"] > 1.0),
+    }
 
     scaling_p = []
     for n_pts in scaling_points:
@@ -313,6 +385,23 @@ def format_avoidance_table(result: dict) -> str:
     for v in ("exact", "spheres", "ckdtree", "coal_unseeded"):
         ratio = r[v]["median_us"] / r["exact"]["median_us"]
         lines.append(f"{v:<16}{r[v]['median_us']:>13.1f}{r[v]['p99_us']:>11.1f}{ratio:>10.2f}")
+    if "meets_targets" in r:
+        t, m = r["targets"], r["meets_targets"]
+
+        def ok(flag: bool) -> str:
+            return "met" if flag else "NOT met"
+
+        lines.append(
+            f"targets: exact median <= {t['exact_median_us']:.0f} us {ok(m['exact_median'])}, "
+            f"p99 <= {t['exact_p99_us']:.0f} us {ok(m['exact_p99'])}, "
+            f"faster than ckdtree {ok(m['faster_than_ckdtree'])}"
+        )
+    if "reference_update" in r:
+        ru = r["reference_update"]
+        rounds = ", ".join(f"{x:.0f}" for x in r["exact"]["round_medians_us"])
+        upd = ", ".join(f"{x:.1f}" for x in ru["round_medians_us"])
+        lines.append(f"exact median per round [us]: {rounds}")
+        lines.append(f"machine reference, RobotState.update alone per round [us]: {upd}")
     b = r["build_ms"]
     lines.append(f"per-frame build: octree {b['octree']:.1f} ms, cKDTree {b['ckdtree']:.1f} ms")
     lines.append("exact cycle vs points:     " + ", ".join(

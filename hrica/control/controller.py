@@ -136,7 +136,8 @@ class KinematicController:
         self._lo_m_a = lo + self.limit_margin
         self._hi_m_a = hi - self.limit_margin
         self._no_sigma = np.zeros(0)
-        if _kernels.control_kernel is not None and self._fast:
+        self._no_fr = np.zeros(3)
+        if _kernels.step_kernel is not None and self._fast:
             self._compile_kernel()
 
     def _compile_kernel(self) -> None:
@@ -144,13 +145,12 @@ class KinematicController:
         n = len(self._lo_l)
         q = 0.5 * (self._lower + self._upper)
         q.setflags(write=False)  # the types RobotState gives: read-only θ, J from Pinocchio
-        J = np.zeros((6, n))
-        z = np.zeros(n)
-        _kernels.control_kernel(
-            J, q, np.zeros(6), self._no_sigma, False, self._lower, self._upper, self._c_a,
+        z3 = np.zeros(3)
+        _kernels.step_kernel(
+            np.zeros((6, n)), q, np.eye(4), z3, z3, np.array([1.0, 0.0, 0.0, 0.0]), z3, z3,
+            False, self._no_sigma, False, self.kp, self.ko, self._lower, self._upper, self._c_a,
             self._lo_m_a, self._hi_m_a, self._vmax, self.dt, self.alpha, self.epsilon,
-            self.lambda_max, z.copy(), z.copy(), z.copy(), z.copy(), np.zeros(n, np.bool_),
-            np.zeros(3),
+            self.lambda_max, np.empty(4 * n + 16), np.zeros(n, np.bool_),
         )  # fmt: skip
 
     def step(
@@ -173,23 +173,8 @@ class KinematicController:
         """
         if not (self._fast and _plain(reference, f_r) and state.robot.nq == len(self._lo_l)):
             return self.step_reference(state, reference, sigma, f_r)
-        d0, d1, d2 = reference.p_d.tolist()
-        t0, t1, t2 = reference.pdot_d.tolist()
-        b0, b1, b2, b3 = reference.q_d.tolist()
-        o0, o1, o2 = reference.omega_d.tolist()
-        # _check_reference in Python floats: a finite reference with ‖q_d‖ = 1 (± 10⁻⁶)
-        if not (
-            math.isfinite(d0 + d1 + d2 + t0 + t1 + t2 + o0 + o1 + o2)
-            and abs(math.sqrt(b0 * b0 + b1 * b1 + b2 * b2 + b3 * b3) - 1.0) <= 1e-6
-        ):
-            return self.step_reference(state, reference, sigma, f_r)  # raises the error
         q = state.q
-        kernel = _kernels.control_kernel
-        if kernel is None:
-            ql = q.tolist()
-            wl = _weights_inside(ql, self._lo_l, self._hi_l, self._c_l)
-            if wl is None:  # a joint at or beyond a limit: W_ii = inf there
-                return self.step_reference(state, reference, sigma, f_r)
+        s = self._no_sigma
         if sigma is not None:
             s = sigma
             if not (
@@ -201,6 +186,41 @@ class KinematicController:
                 s = as_vector(sigma, state.n, "sigma", InvalidParameterError)
             if not (s.flags.writeable and s.flags.c_contiguous):
                 s = s.copy()  # the array type the kernel is compiled for
+        kernel = _kernels.step_kernel
+        if kernel is not None:
+            n = q.shape[0]
+            buf = np.empty(4 * n + 16)  # w, u_task, u_null, u, v_c, e_p, e_q, 3 scalars
+            clipped = np.empty(n, dtype=np.bool_)
+            status = kernel(
+                state.jacobian(), q, state.data.oMf[state.ee_frame_id].homogeneous,
+                reference.p_d, reference.pdot_d, reference.q_d, reference.omega_d,
+                self._no_fr if f_r is None else f_r, f_r is not None, s, sigma is not None,
+                self.kp, self.ko, self._lower, self._upper, self._c_a, self._lo_m_a,
+                self._hi_m_a, self._vmax, self.dt, self.alpha, self.epsilon, self.lambda_max,
+                buf, clipped,
+            )  # fmt: skip
+            if status != 0:  # a joint at a limit, a singular J W⁻¹ Jᵀ, a bad reference
+                return self.step_reference(state, reference, sigma, f_r)
+            m = 4 * n
+            return ControlResult(
+                buf[3 * n : m], buf[n : 2 * n], buf[2 * n : 3 * n], buf[m : m + 6],
+                buf[m + 6 : m + 9], buf[m + 9 : m + 13], buf[:n], float(buf[m + 13]), clipped,
+                float(buf[m + 14]), float(buf[m + 15]),
+            )  # fmt: skip
+        d0, d1, d2 = reference.p_d.tolist()
+        t0, t1, t2 = reference.pdot_d.tolist()
+        b0, b1, b2, b3 = reference.q_d.tolist()
+        o0, o1, o2 = reference.omega_d.tolist()
+        # _check_reference in Python floats: a finite reference with ‖q_d‖ = 1 (± 10⁻⁶)
+        if not (
+            math.isfinite(d0 + d1 + d2 + t0 + t1 + t2 + o0 + o1 + o2)
+            and abs(math.sqrt(b0 * b0 + b1 * b1 + b2 * b2 + b3 * b3) - 1.0) <= 1e-6
+        ):
+            return self.step_reference(state, reference, sigma, f_r)  # raises the error
+        ql = q.tolist()
+        wl = _weights_inside(ql, self._lo_l, self._hi_l, self._c_l)
+        if wl is None:  # a joint at or beyond a limit: W_ii = inf there
+            return self.step_reference(state, reference, sigma, f_r)
         M = state.data.oMf[state.ee_frame_id]
         J = state.jacobian()
         # e_p = p_d − p (eq 10) and e_q = q ∗ q_d⁻¹ (§III-C), as in position/orientation_error
@@ -223,23 +243,6 @@ class KinematicController:
         v_c = np.array([v0, v1, v2, -ko * e1 + o0, -ko * e2 + o1, -ko * e3 + o2])
         e_p = np.array([ep0, ep1, ep2])
         e_q = np.array([e0, e1, e2, e3])
-        if kernel is not None:
-            n = q.shape[0]
-            w, u_task, u_null, u = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-            clipped = np.empty(n, dtype=np.bool_)
-            out = np.empty(3)
-            status = kernel(
-                J, q, v_c, self._no_sigma if sigma is None else s, sigma is not None,
-                self._lower, self._upper, self._c_a, self._lo_m_a, self._hi_m_a, self._vmax,
-                self.dt, self.alpha, self.epsilon, self.lambda_max,
-                w, u_task, u_null, u, clipped, out,
-            )  # fmt: skip
-            if status != 0:  # a joint at a limit, or a singular J W⁻¹ Jᵀ: the general path
-                return self.step_reference(state, reference, sigma, f_r)
-            return ControlResult(
-                u, u_task, u_null, v_c, e_p, e_q, w, float(out[0]), clipped, float(out[1]),
-                float(out[2]),
-            )  # fmt: skip
         w = np.array(wl)
         pinv = _damped(J, J * (1.0 / w), self.epsilon, self.lambda_max)
         P = pinv.matrix
