@@ -592,12 +592,12 @@ def _gradients(state: RobotState, hits, grads: NDArray[np.float64], support) -> 
     """
     if not hits:
         return
-    J = state.data.J
+    JT = state.data.J.T  # (nv, 6); .dot is the fastest small product for this layout
     for i, k, j, p, n in hits:
         n0, n1, n2 = n
         p0, p1, p2 = p
         w = np.array([n0, n1, n2, p1 * n2 - p2 * n1, p2 * n0 - p0 * n2, p0 * n1 - p1 * n0])
-        grads[i, k] = (w @ J) * support[j]
+        grads[i, k] = JT.dot(w) * support[j]
 
 
 def _coal_error(link: LinkInfo, obs: Obstacle, exc: Exception) -> DistanceComputationError:

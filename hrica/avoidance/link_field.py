@@ -28,7 +28,7 @@ from .._validation import positive
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..state import RobotState
-from .link_distances import DistanceMethod, LinkDistanceCalculator, LinkDistances, _filled
+from .link_distances import DistanceMethod, LinkDistanceCalculator, LinkDistances
 
 __all__ = ["LinkFieldResult", "LinkPotentialField"]
 
@@ -132,36 +132,38 @@ class LinkPotentialField:
         """The field terms from already computed :class:`LinkDistances`."""
         inside = dist.within
         d = dist.distances
+        shape = d.shape
         k, lim, eta_min = self.k, self.eta_lim, self.eta_min
-        # free pairs: η = η_lim, U = 0, s = 0; the pairs in range (few) in Python floats,
-        # the formulas of potential() and potential_gradient_scale() at max(η, η_min)
-        eta = _filled(d.shape, lim)
-        pot = np.zeros(d.shape)
-        s = np.zeros(d.shape)
         n = dist.gradients.shape[2]
-        if inside.any():
-            es, us, ss = [], [], []
-            inv_lim = 1.0 / lim
-            for v in d[inside].tolist():  # row-major, the order of the mask assignment
-                e = eta_min if v <= eta_min else v  # max(η, η_min); NaN stays NaN
-                if not math.isfinite(e):
-                    raise InvalidParameterError(
-                        f"eta (η) must be finite and > 0 (saturate it at η_min first), got {e!r}"
-                    )
-                es.append(e)
-                if e <= lim:  # U = 0 beyond η_lim (eq 16 is defined inside the range only)
-                    x = 1.0 / e - inv_lim
-                    us.append(0.5 * k * (x * x))
-                    ss.append(-k / (e * e) * x)
-                else:
-                    us.append(0.0)
-                    ss.append(0.0)
-            eta[inside] = es
-            pot[inside] = us
-            s[inside] = ss
-            # σ = Σ_k Σ_L s_{L,O} ∇η_{L,O} (eq 16), one product over the pairs
-            sigma = s.reshape(-1) @ dist.gradients.reshape(-1, n)
+        # free pairs: η = η_lim, U = 0, s = 0; the pairs in range (few) in Python floats (lists
+        # beat numpy at this size), the formulas of potential() and potential_gradient_scale()
+        # at max(η, η_min)
+        size = d.size
+        es, us, ss, sat = [lim] * size, [0.0] * size, [0.0] * size, [False] * size
+        inv_lim = 1.0 / lim
+        any_in = False
+        for j, (v, w) in enumerate(zip(d.ravel().tolist(), inside.ravel().tolist(), strict=True)):
+            if not w:
+                continue
+            any_in = True
+            e = eta_min if v <= eta_min else v  # max(η, η_min); NaN stays NaN
+            if not math.isfinite(e):
+                raise InvalidParameterError(
+                    f"eta (η) must be finite and > 0 (saturate it at η_min first), got {e!r}"
+                )
+            es[j] = e
+            sat[j] = v < eta_min
+            if e <= lim:  # U = 0 beyond η_lim (eq 16 is defined inside the range only)
+                x = 1.0 / e - inv_lim
+                us[j] = 0.5 * k * (x * x)
+                ss[j] = -k / (e * e) * x
+        s_flat = np.array(ss)
+        if any_in:  # σ = Σ_k Σ_L s_{L,O} ∇η_{L,O} (eq 16), one product over the pairs
+            sigma = s_flat @ dist.gradients.reshape(-1, n)
         else:
             sigma = np.zeros(n)
-        saturated = inside & (d < eta_min)
+        eta = np.array(es).reshape(shape)
+        pot = np.array(us).reshape(shape)
+        s = s_flat.reshape(shape)
+        saturated = np.array(sat, dtype=bool).reshape(shape)
         return LinkFieldResult(sigma, dist, eta, pot, s, saturated, dist.contact.copy())
