@@ -5,6 +5,13 @@ obstacles (clusters of the filtered point cloud) are ``coal.OcTree``\ s built fr
 (identity placement); known obstacles of the partially known workplace (paper §II: a table, a
 fixture) are primitive Coal shapes. Both kinds enter the same sums over k (eqs 16, 20).
 
+Whether an obstacle may be a person (``human``) matters to the speed and separation monitor
+(:mod:`hrica.safety.ssm`): a person may walk toward the robot at 1.6 m/s, a known fixture (a
+table) cannot. ``human=None`` (the default) means "unknown": sensed clusters (``points`` not
+None) are then treated as possibly human, known shapes as fixtures; pass ``human=True`` for a
+person given as a known shape (e.g. ground-truth body capsules), ``human=False`` for a sensed
+object known not to be one.
+
 Octree distances are conservative: a cell is a box, so the distance to the cell underestimates
 the distance to the real points by up to ``resolution · √3`` (the safe side).
 """
@@ -43,6 +50,8 @@ class Obstacle:
             shape (2, 3) [m] (the points' box grown by one ``resolution``), or ``None`` when
             unknown. Set by :meth:`from_points`; the avoidance skips the Coal query of a link
             whose bounding box is farther than the cutoff from it.
+        human: True: a person (or possibly one), False: not a person (a fixture, a part),
+            None: unknown — see :attr:`is_human`.
     """
 
     geometry: coal.CollisionGeometry
@@ -54,6 +63,7 @@ class Obstacle:
     label: str = "obstacle"
     stamp: float = 0.0
     bounds: NDArray[np.float64] | None = None
+    human: bool | None = None
 
     def __post_init__(self) -> None:
         # Coal segfaults on a None geometry: refuse anything that is not a Coal geometry
@@ -74,11 +84,25 @@ class Obstacle:
                     f"got {np.asarray(self.bounds).tolist()!r}"
                 )
             self.bounds = b
+        if self.human is not None:
+            if not isinstance(self.human, (bool, np.bool_)):
+                raise InvalidParameterError(
+                    f"human must be True (a person), False (not a person) or None (unknown: "
+                    f"sensed clusters count as possibly human, known shapes as fixtures), got "
+                    f"{self.human!r} of type {type(self.human).__name__}"
+                )
+            self.human = bool(self.human)
 
     @property
     def is_sensed(self) -> bool:
         """True for a point-cloud octree, False for a known shape."""
         return self.points is not None
+
+    @property
+    def is_human(self) -> bool:
+        """True if the obstacle may be a person: :attr:`human` if given, else :attr:`is_sensed`
+        (a sensed cluster may be anyone; a known shape is a fixture unless declared human)."""
+        return self.is_sensed if self.human is None else self.human
 
     @classmethod
     def from_points(
@@ -89,6 +113,7 @@ class Obstacle:
         velocity: ArrayLike | None = None,
         label: str = "cluster",
         stamp: float = 0.0,
+        human: bool | None = None,
     ) -> Obstacle:
         """A sensed obstacle: a ``coal.OcTree`` of ``points`` (N, 3) [m] at ``resolution`` [m].
 
@@ -108,8 +133,9 @@ class Obstacle:
         # a point lies in its cell, and a cell is within one resolution of it along each axis
         bounds = np.array([pts.min(axis=0) - res, pts.max(axis=0) + res])
         return cls(
-            octree, pin.SE3.Identity(), pts.mean(axis=0), vel, pts, res, label, stamp, bounds
-        )
+            octree, pin.SE3.Identity(), pts.mean(axis=0), vel, pts, res, label, stamp, bounds,
+            human,
+        )  # fmt: skip
 
     @classmethod
     def from_mesh(
@@ -120,6 +146,7 @@ class Obstacle:
         velocity: ArrayLike | None = None,
         label: str = "known mesh",
         stamp: float = 0.0,
+        human: bool | None = None,
     ) -> Obstacle:
         """A known mesh obstacle, replaced by its convex hull (``coal.Convex``, via qhull).
 
@@ -140,7 +167,9 @@ class Obstacle:
             raise InvalidParameterError(f"cannot build the convex hull of the mesh: {exc}") from exc
         if hull is None:
             raise InvalidParameterError("cannot build the convex hull of the mesh (degenerate?)")
-        return cls.from_shape(hull, placement, velocity=velocity, label=label, stamp=stamp)
+        return cls.from_shape(
+            hull, placement, velocity=velocity, label=label, stamp=stamp, human=human
+        )
 
     @classmethod
     def from_shape(
@@ -151,8 +180,11 @@ class Obstacle:
         velocity: ArrayLike | None = None,
         label: str = "known",
         stamp: float = 0.0,
+        human: bool | None = None,
     ) -> Obstacle:
-        """A known obstacle: a Coal primitive (sphere, box, capsule, plane, convex hull)."""
+        """A known obstacle: a Coal primitive (sphere, box, capsule, plane, convex hull).
+
+        A fixture unless ``human=True`` (see :attr:`is_human`)."""
         if isinstance(shape, coal.BVHModelBase):
             raise InvalidParameterError(
                 "mesh obstacles are too slow to query (≈16 ms against an octree); convert the "
@@ -161,4 +193,4 @@ class Obstacle:
             )
         M = pin.SE3.Identity() if placement is None else pin.SE3(placement)
         vel = np.zeros(3) if velocity is None else as_vector(velocity, 3, "velocity")
-        return cls(shape, M, M.translation.copy(), vel, None, None, label, stamp)
+        return cls(shape, M, M.translation.copy(), vel, None, None, label, stamp, None, human)

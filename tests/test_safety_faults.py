@@ -163,7 +163,9 @@ def test_ssm_stops_an_approach_inside_the_protective_distance_but_lets_the_arm_r
     ctrl = AvoidanceController(robot)
     ssm = SpeedSeparationMonitor(robot)
     p = state.ee_position
-    sphere = Obstacle.from_shape(coal.Sphere(0.05), pin.SE3(np.eye(3), p + np.array([0.3, 0, 0])))
+    sphere = Obstacle.from_shape(
+        coal.Sphere(0.05), pin.SE3(np.eye(3), p + np.array([0.3, 0, 0])), human=True
+    )
     d = ctrl.field.compute(state, [sphere]).distances
     i = int(np.argmin(np.where(d.within, d.distances, np.inf)[:, 0]))
     g = d.gradients[i, 0]

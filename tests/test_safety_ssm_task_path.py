@@ -30,7 +30,7 @@ def _person_in_path(robot):
     half = np.array([0.0, 0.0, 0.35])
     a, b = centre - half, centre + half
     shape = coal.Capsule(0.15, 0.7)
-    obstacle = Obstacle.from_shape(shape, pin.SE3(np.eye(3), centre), label="person")
+    obstacle = Obstacle.from_shape(shape, pin.SE3(np.eye(3), centre), label="person", human=True)
     path = WaypointPath(np.array([p0, p0 + np.array([0.0, -0.50, 0.0])]), 2.0, loop=False)
     return state, obstacle, path, (a, b, 0.15)
 

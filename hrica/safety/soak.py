@@ -149,7 +149,8 @@ class ScenarioResult(NamedTuple):
 def capsule_obstacle(
     a: np.ndarray, b: np.ndarray, radius: float, velocity: np.ndarray | None = None, label=""
 ) -> Obstacle:
-    """A known obstacle for a capsule a–b of ``radius`` (Coal's capsule axis is local z)."""
+    """A person's body capsule a–b of ``radius`` as a known obstacle (Coal's capsule axis is
+    local z), declared human (the SSM applies v_h, C and Z_d to it)."""
     axis = b - a
     length = float(np.linalg.norm(axis))
     z = axis / length if length > 1e-9 else np.array([0.0, 0.0, 1.0])
@@ -157,7 +158,9 @@ def capsule_obstacle(
     x /= np.linalg.norm(x)
     R = np.column_stack((x, np.cross(z, x), z))
     M = pin.SE3(R, (a + b) / 2)
-    return Obstacle.from_shape(coal.Capsule(radius, length), M, velocity=velocity, label=label)
+    return Obstacle.from_shape(
+        coal.Capsule(radius, length), M, velocity=velocity, label=label, human=True
+    )
 
 
 def _segment_clearance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> float:
@@ -271,7 +274,9 @@ def _phantom(state: RobotState) -> Obstacle:
     caps = [c for c in state.capsules() if c.joint > 0]
     c = caps[len(caps) // 2]
     centre = (c.a + c.b) / 2
-    return Obstacle.from_shape(coal.Sphere(0.05), pin.SE3(np.eye(3), centre), label="phantom")
+    # a spurious detection stands for a sensed cluster: possibly human
+    sphere = coal.Sphere(0.05)
+    return Obstacle.from_shape(sphere, pin.SE3(np.eye(3), centre), label="phantom", human=True)
 
 
 def _corrupt(obs: Obstacle) -> Obstacle:

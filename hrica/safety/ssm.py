@@ -11,8 +11,29 @@ with v_r = −∇η·u = −nᵀ J_p(p_L) u the speed of the witness point p_L t
 (n points from the obstacle to the link, so this is dη/dt with the sign flipped) and
 T_s = max_i |u_i|/a_i the stop time of the uniform ramp of
 :class:`~hrica.safety.CommandRamp` (its stopping distance is v_r T_s / 2 = v_r² / (2 a_r) with
-a_r = v_r / T_s). The command is scaled, u ← s ū with s ∈ [0, 1]. With v̄_r = −∇η·ū and
-τ̄ = max_i |ū_i|/a_i, S_p is a quadratic in s,
+a_r = v_r / T_s). A pair is admissible when S ≥ S_p or v_r ≤ 0 (it retreats, see below).
+
+**Which terms apply to which obstacle** (:attr:`~hrica.obstacles.Obstacle.is_human`,
+:attr:`~hrica.obstacles.Obstacle.is_sensed`; ‖v_O‖ is the obstacle's tracked or declared
+speed):
+
+=====================================  ==================  =====  =====  =====
+obstacle                                v_h [m/s]            C      Z_d    Z_r
+=====================================  ==================  =====  =====  =====
+possibly human (sensed cluster, or      max(v_h, ‖v_O‖)      yes    yes    yes
+``human=True``)
+sensed, ``human=False``                 ‖v_O‖                yes    yes    yes
+known shape, not human (a fixture)      ‖v_O‖ (0: static)    no     no     yes
+=====================================  ==================  =====  =====  =====
+
+A fixture cannot walk toward the robot (only its own motion counts), and its geometry is known
+exactly, so the sensing terms (C: detection capability, Z_d: sensor noise and octree cells) do
+not apply; the robot's own uncertainty Z_r always does. Obstacles beyond the given
+``obstacles`` list count as possibly human.
+
+**Uniform scaling** (:meth:`SpeedSeparationMonitor.compute_uniform`, the safe fallback): the
+command is scaled, u ← s ū with s ∈ [0, 1]. With v̄_r = −∇η·ū and τ̄ = max_i |ū_i|/a_i, S_p is
+a quadratic in s,
 
 .. math::
     \tfrac12 \bar v_r \bar\tau\, s^2 + (v_h \bar\tau + \bar v_r T_r)\, s
@@ -20,18 +41,49 @@ a_r = v_r / T_s). The command is scaled, u ← s ū with s ∈ [0, 1]. With v̄_
 
 and the largest admissible s is its positive root s* = −2c / (b + √(b² − 4ac)) (0 when
 c ≥ 0: the separation is already below S_p at rest). The applied scale is the smallest s* over
-the pairs, capped at 1.
+the pairs, capped at 1. Its flaw: one pair at s* = 0 stops the whole arm, including the
+null-space escape that moves the other links (and the same link) away from the person.
+
+**Directional limit** (:meth:`SpeedSeparationMonitor.compute`, the default): limit only the
+motion *toward* obstacles — the admissible command closest to ū. For a stop-time bound T [s],
+joint speeds |u_i| ≤ a_i T keep T_s ≤ T, and S_p is then affine in v_r, so S ≥ S_p holds for
+
+.. math::
+    v_r \le v_{a}(T) = \max\Bigl(0,\ \frac{S - v_h (T_r + T) - C - Z_d - Z_r}{T_r + T/2}\Bigr)
+    \quad [m/s]
+
+(v_a = 0 for a pair below S_p at rest: it may only retreat). The command is the solution of
+the small QP (n = 8 unknowns, one row per pair within η_lim)
+
+.. math::
+    \min_u \tfrac12 \lVert u - \bar u\rVert^2 \quad\text{s.t.}\quad
+    -\nabla\eta_{L,O}^\top u \le v_{a,L,O}(T)\ \ \forall (L, O)\ \text{within}, \qquad
+    |u_i| \le \min(\dot\theta_{i,max},\ a_i T),
+
+solved exactly (finitely) as a least-distance programme by Lawson & Hanson's NNLS
+(:func:`project_command`). It is solved for T = τ̄ and T = s*τ̄ (the uniform command s*ū is
+feasible for the latter, so the result is never farther from ū than uniform scaling). Free
+pairs (below) are not linear in u: their S ≥ S_p is restored by a uniform scale σ ∈ [0, 1] of
+the QP's solution (σ keeps every row: a retreat stays a retreat, an approach only slows, T_s
+only shrinks). Each candidate is then **verified** with its actual u — v_r of every pair,
+T_s = max_i |u_i|/a_i and S_p recomputed — and kept only if every pair satisfies S ≥ S_p or
+v_r ≤ 10⁻⁹ m/s (``RETREAT_TOLERANCE``: numerical zero; the QP rows stay that far inside v_a)
+and |u| ≤ θ̇_max. The first verified candidate closer to ū than s*ū wins; uniform scaling is
+the fallback when none verifies or none is closer.
 
 Design choices (document, not ISO text):
 
-* A pair whose witness moves **away** (v̄_r ≤ 0) does not constrain s: the robot may always
+* A pair whose witness moves **away** (v_r ≤ 0) does not constrain: the robot may always
   retreat, which is what the paper's avoidance does; stopping it could only let the person
   close in.
 * A *free* pair (nothing within the distance cutoff η_lim) is checked at S = η_lim, a lower
   bound, with the largest speed of any point of the link's capsule (endpoint speeds plus
   ‖ω‖ r — the speed of a rigid segment is largest at an end), a bound of v_r.
-* v_h of an obstacle is max(``human_speed``, its tracked speed) (ISO/TS 15066 allows a
-  measured speed where it is higher).
+* v_h of a possibly human obstacle is max(``human_speed``, its tracked speed) (ISO/TS 15066
+  allows a measured speed where it is higher).
+* The distance of the QP is the Euclidean one in joint space [rad/s]; the reported
+  :attr:`SSMResult.scale` is the share of ū kept, ūᵀu/‖ū‖² ∈ [0, 1] (= s for uniform scaling,
+  1 only when u = ū, since 0 is admissible).
 
 Defaults (:class:`SSMParameters`) and where they come from:
 
@@ -53,6 +105,7 @@ Defaults (:class:`SSMParameters`) and where they come from:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -60,6 +113,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import nnls
 
 from .._validation import as_vector, positive
 from ..avoidance.link_distances import LinkDistances
@@ -70,9 +124,19 @@ from ..robots.robot import Robot
 from ..state import RobotState
 from .deceleration import DEFAULT_STOP_TIME_S, deceleration_limits
 
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_LOCAL = pin.ReferenceFrame.LOCAL
+#: Approach speeds up to this count as a retreat in the verification [m/s]: the round-off of
+#: the QP (≈ 10⁻¹¹ m/s); over T_r + T_s < 0.4 s it moves the link by less than a nanometre.
+RETREAT_TOLERANCE = 1e-9
+_METHODS = ("directional", "uniform")
 
-__all__ = ["SSMParameters", "SSMResult", "SpeedSeparationMonitor"]
+__all__ = [
+    "RETREAT_TOLERANCE",
+    "SSMParameters",
+    "SSMResult",
+    "SpeedSeparationMonitor",
+    "project_command",
+]
 
 
 @dataclass(frozen=True)
@@ -116,34 +180,64 @@ class SSMParameters:
 
     @property
     def margin(self) -> float:
-        """C + Z_d + Z_r [m]: the part of S_p that does not depend on any speed."""
+        """C + Z_d + Z_r [m]: the part of S_p that does not depend on any speed (a person)."""
         return self.intrusion + self.z_d + self.robot_uncertainty
 
+    def obstacle_terms(self, obstacle: Obstacle | None) -> tuple[float, float]:
+        """(v_h [m/s], C + Z_d + Z_r or Z_r [m]) of one obstacle (table of the module docstring).
+
+        ``None`` (an obstacle not given) counts as possibly human.
+        """
+        if obstacle is None:
+            return self.human_speed, self.margin
+        vx, vy, vz = (float(c) for c in obstacle.velocity)
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+        v_h = max(self.human_speed, speed) if obstacle.is_human else speed
+        sensed_terms = obstacle.is_human or obstacle.is_sensed
+        return v_h, self.margin if sensed_terms else self.robot_uncertainty
+
     def protective_distance(
-        self, robot_speed: float, stop_time: float, human_speed: float | None = None
+        self,
+        robot_speed: float,
+        stop_time: float,
+        human_speed: float | None = None,
+        margin: float | None = None,
     ) -> float:
-        """S_p [m] for a robot speed v_r [m/s] toward the person and a stop time T_s [s]."""
+        """S_p [m] for a robot speed v_r [m/s] toward the obstacle and a stop time T_s [s].
+
+        ``human_speed`` (v_h [m/s]) and ``margin`` (the constant terms [m]) default to those
+        of a person (see :meth:`obstacle_terms` for other obstacles).
+        """
         v_h = self.human_speed if human_speed is None else human_speed
+        m = self.margin if margin is None else margin
         v_r = max(float(robot_speed), 0.0)
         t_r = self.reaction_time
-        return v_h * (t_r + stop_time) + v_r * t_r + 0.5 * v_r * stop_time + self.margin
+        return v_h * (t_r + stop_time) + v_r * t_r + 0.5 * v_r * stop_time + m
 
 
 class SSMResult(NamedTuple):
     """One :meth:`SpeedSeparationMonitor.compute` (n_l links × n_o obstacles).
 
     Attributes:
-        scale: s ∈ [0, 1] applied to the command.
-        u: The scaled command s ū, shape (n,) [rad/s].
+        scale: Share of ū kept, ūᵀu/‖ū‖² ∈ [0, 1] (the scale s of uniform scaling; 1 only when
+            u = ū, 1 for ū = 0).
+        u: The limited command, shape (n,) [rad/s].
         separation: Smallest separation S over the pairs [m] (inf without obstacles; a free
             pair counts as η_lim).
-        protective_distance: S_p of the critical pair at the scaled command [m] (0 without
+        protective_distance: S_p of the critical pair at the limited command [m] (0 without
             obstacles).
         critical: (link, obstacle) index of the pair with the least S − S_p, or None.
-        directed_speed: v_r of every pair at the scaled command, shape (n_l, n_o) [m/s].
-        protective: S_p of every pair at the scaled command, shape (n_l, n_o) [m].
-        allowed: s* of every pair, shape (n_l, n_o) (inf: the pair does not constrain).
-        stop_time: T_s at the scaled command [s].
+        directed_speed: v_r of every pair at the limited command, shape (n_l, n_o) [m/s]
+            (free pairs: the link speed bound).
+        protective: S_p of every pair at the limited command, shape (n_l, n_o) [m].
+        allowed: s* of uniform scaling of every pair, shape (n_l, n_o) (inf: the pair does
+            not constrain ū).
+        stop_time: T_s at the limited command [s].
+        method: ``"nominal"`` (ū is admissible, u = ū), ``"directional"`` (the QP),
+            ``"uniform"`` (u = sū: asked for, or no closer verified QP command) or
+            ``"fallback"`` (uniform because no QP command passed the verification).
+        allowed_speed: v_a(T_s) of every pair at the applied stop time, shape (n_l, n_o)
+            [m/s] (0: it may only retreat), or None.
     """
 
     scale: float
@@ -155,20 +249,214 @@ class SSMResult(NamedTuple):
     protective: NDArray[np.float64]
     allowed: NDArray[np.float64]
     stop_time: float
+    method: str = "uniform"
+    allowed_speed: NDArray[np.float64] | None = None
 
     @property
     def limited(self) -> bool:
-        """True if the monitor slowed the command (s < 1)."""
+        """True if the monitor changed the command (s < 1)."""
         return self.scale < 1.0
 
 
+def project_command(
+    u_bar: ArrayLike,
+    A: ArrayLike,
+    b: ArrayLike,
+    lower: ArrayLike,
+    upper: ArrayLike,
+) -> NDArray[np.float64]:
+    r"""The point of {u : A u ≤ b, lower ≤ u ≤ upper} closest to ū (Euclidean).
+
+    With x = u − ū the problem min ½‖x‖² s.t. G x ≥ h, G = −[A; I; −I],
+    h = −[b − Aū; upper − ū; ū − lower], is a least-distance programme. Lawson & Hanson
+    (*Solving Least Squares Problems*, 1974, ch. 23) solve it exactly through one NNLS
+    problem, y = argmin_{y ≥ 0} ‖E y − f‖ with E = [Gᵀ; hᵀ], f = (0, …, 0, 1): the residual
+    r = E y − f gives x = −r_{1..n} / r_{n+1} (r = 0: infeasible). NNLS is Lawson–Hanson's
+    active-set method (``scipy.optimize.nnls``), finite for these m + 2n ≤ a few dozen rows.
+
+    Args:
+        u_bar: ū, shape (n,).
+        A: Rows of the half-spaces, shape (m, n) (m may be 0).
+        b: Right-hand sides, shape (m,).
+        lower: Lower bounds, shape (n,) (≤ upper).
+        upper: Upper bounds, shape (n,).
+
+    Raises:
+        InvalidParameterError: inconsistent shapes, non-finite input, lower > upper, or an
+            empty feasible set.
+    """
+    u_bar = as_vector(u_bar, None, "u_bar", InvalidParameterError)
+    n = u_bar.size
+    A = np.asarray(A, dtype=np.float64)
+    if A.size == 0:
+        A = np.zeros((0, n))
+    if A.ndim != 2 or A.shape[1] != n:
+        raise InvalidParameterError(f"A must have shape (m, {n}), got {A.shape}")
+    if not np.isfinite(A).all():
+        raise InvalidParameterError("A has non-finite entries")
+    b = as_vector(b, A.shape[0], "b", InvalidParameterError) if len(A) else np.zeros(0)
+    lo = as_vector(lower, n, "lower", InvalidParameterError)
+    hi = as_vector(upper, n, "upper", InvalidParameterError)
+    if np.any(lo > hi):
+        raise InvalidParameterError(f"lower must be <= upper, got {lo.tolist()} > {hi.tolist()}")
+    u = _least_distance(u_bar, A, b, lo, hi)
+    if u is None:
+        raise InvalidParameterError("the constraints A u <= b, lower <= u <= upper are empty")
+    return u
+
+
+def _least_distance(u_bar, A, b, lo, hi) -> NDArray[np.float64] | None:
+    """:func:`project_command` without the input checks (None: empty set).
+
+    NNLS (Lawson–Hanson's LDP) gives x to its working tolerance only (≈ 10⁻⁵ on degenerate
+    rows here), so it only warm-starts :func:`_primal_active_set`, which ends at a KKT point:
+    on NNLS's active rows when its u is feasible to round-off, else from the point of the
+    segment from u = 0 (feasible in the monitor) to its u that is feasible.
+    """
+    n = u_bar.size
+    m = len(A)
+    scale = np.sqrt((A * A).sum(axis=1)) if m else np.zeros(0)
+    keep = scale > 0
+    if not keep.all():  # a zero row: 0 ≤ b is all it says
+        if np.any(b[~keep] < 0):
+            return None
+        A, b, scale = A[keep], b[keep], scale[keep]
+        m = len(A)
+    A = A / scale[:, None]
+    b = b / scale
+    C = np.empty((m + 2 * n, n))  # C u ≤ e, rows of unit norm
+    C[:m] = A
+    C[m : m + n] = np.eye(n)
+    C[m + n :] = -np.eye(n)
+    e = np.concatenate((b, hi, -lo))
+    E = np.empty((n + 1, m + 2 * n))  # [Gᵀ; hᵀ] with G = −C, h = −(e − C ū) for x = u − ū
+    E[:n] = -C.T
+    E[n] = C @ u_bar - e
+    f = np.zeros(n + 1)
+    f[n] = 1.0
+    try:
+        y, _ = nnls(E, f, maxiter=50 * E.shape[1])
+    except RuntimeError:  # did not converge
+        return None
+    r = E @ y
+    r[n] -= 1.0
+    if not r[n] < -1e-12:  # r_{n+1} = hᵀy − 1 < 0 when feasible
+        return None
+    u = u_bar - r[:n] / r[n]
+    work: list[int] = []
+    if float(np.max(C @ u - e)) <= 1e-9:  # feasible to round-off: start on NNLS's active rows
+        rows = np.flatnonzero(y > 0)
+        if rows.size and np.linalg.matrix_rank(C[rows]) == rows.size:
+            cw = C[rows]
+            u = u + np.linalg.lstsq(cw, e[rows] - cw @ u, rcond=None)[0]  # exactly on them
+            work = rows.tolist()
+    else:
+        if not np.all(e >= 0):
+            return u  # no feasible point at hand: the caller verifies
+        cs = C @ u  # along t u from u = 0 (feasible): C (t u) ≤ e
+        grow = cs > 0
+        t = float(np.min(e[grow] / cs[grow])) if grow.any() else 1.0
+        u = min(max(t, 0.0), 1.0) * u
+    return _primal_active_set(C, e, u_bar, u, 3 * len(C) + 10, work)
+
+
+def _primal_active_set(
+    C, e, u_bar, u, max_iter: int, work: list[int] | None = None
+) -> NDArray[np.float64]:
+    """min ½‖u − ū‖² s.t. C u ≤ e from a feasible u (Nocedal & Wright, *Numerical
+    Optimization*, Alg. 16.3, with H = I): step toward the minimum on the working set W, stop
+    at the first blocking row (added to W); at the minimum on W drop the row of the most
+    negative multiplier, or stop when all are ≥ 0 (a KKT point: the optimum). Every iterate
+    is feasible. ``work``: an initial working set (independent rows active at u).
+    """
+    work = [] if work is None else list(work)
+    at_min = False  # u is the minimum on the working set (a full step was taken)
+    for _ in range(max_iter):
+        if not at_min:
+            if work:
+                cw = C[work]  # the closest point to ū with C_W y = C_W u
+                target = u_bar + np.linalg.lstsq(cw, cw @ (u - u_bar), rcond=None)[0]
+            else:
+                target = u_bar
+            p = target - u
+            at_min = bool(np.sqrt(p @ p) <= 1e-14 * (1.0 + np.sqrt(u @ u)))
+        if at_min:
+            if not work:
+                return u
+            mu = np.linalg.lstsq(C[work].T, u_bar - u, rcond=None)[0]  # ū − u = C_Wᵀ μ
+            j = int(np.argmin(mu))
+            if mu[j] >= -1e-12:
+                return u
+            work.pop(j)
+            at_min = False
+            continue
+        cp = C @ p
+        cp[work] = 0.0
+        grow = cp > 1e-9 * np.sqrt(p @ p)  # rows (unit norm) not parallel to W's
+        alpha, block = 1.0, -1
+        if grow.any():
+            idx = np.flatnonzero(grow)
+            ratios = np.maximum(e[idx] - C[idx] @ u, 0.0) / cp[idx]
+            k = int(np.argmin(ratios))
+            if ratios[k] < 1.0:
+                alpha, block = float(ratios[k]), int(idx[k])
+        u = u + alpha * p
+        if block >= 0:
+            work.append(block)
+        else:
+            at_min = True
+    return u  # iteration limit: feasible, not certified optimal (the caller verifies)
+
+
+def _allowed_scales(sep, v_h, margin, v_bar, tau: float, t_r: float) -> NDArray[np.float64]:
+    """s* of pairs with speeds s v̄_r and stop time s τ̄ (the quadratic; inf: no constraint)."""
+    vp = np.maximum(v_bar, 0.0)
+    a2 = 0.5 * vp * tau
+    a1 = v_h * tau + vp * t_r
+    a0 = v_h * t_r + margin - sep
+    den = a1 + np.sqrt(np.maximum(a1 * a1 - 4.0 * a2 * a0, 0.0))
+    root = np.divide(-2.0 * a0, den, out=np.full(den.shape, np.inf), where=den > 0)
+    return np.where(vp > 0, np.where(a0 >= 0, 0.0, root), np.inf)
+
+
+def _allowed_speed(sep, v_h, margin, t_stop: float, t_r: float) -> NDArray[np.float64]:
+    """v_a(T): the largest v_r ≥ 0 with S ≥ S_p at T_s = T [m/s] (0: retreat only)."""
+    num = sep - v_h * (t_r + t_stop) - margin
+    den = t_r + 0.5 * t_stop
+    if den <= 0:
+        return np.where(num >= 0, np.inf, 0.0)
+    return np.maximum(num / den, 0.0)
+
+
+def _protective(v_h, margin, v_r, t_s: float, t_r: float) -> NDArray[np.float64]:
+    """S_p for speeds v_r [m/s] toward the obstacle and a stop time T_s [s] [m]."""
+    return v_h * (t_r + t_s) + np.maximum(v_r, 0.0) * (t_r + 0.5 * t_s) + margin
+
+
+class _Pairs(NamedTuple):
+    """The command-independent terms of one call, per pair (n_l, n_o) (internal)."""
+
+    within: NDArray[np.bool_]  # (n_l, n_o)
+    sep: NDArray[np.float64]  # S [m] (η_lim for free pairs)
+    v_h: NDArray[np.float64]  # (1, n_o) [m/s]
+    margin: NDArray[np.float64]  # (1, n_o) [m]
+    gradients: NDArray[np.float64]  # (n_l, n_o, n) [m/rad]
+    rows: NDArray[np.float64]  # (m, n): −∇ηᵀ of the m pairs within η_lim
+    free: NDArray[np.bool_] | None  # (n_l, n_o) free pairs, None if there is none
+    free_links: NDArray[np.intp]  # (f,) the links with a free pair
+    speed_jac: NDArray[np.float64] | None  # (f, 9, n): J of both segment ends and of ω
+    radii: NDArray[np.float64] | None  # (f,) [m]
+
+
 class SpeedSeparationMonitor:
-    """Scale a joint command so that every separation stays ≥ S_p (ISO/TS 15066 §5.5.4).
+    """Limit a joint command so that every separation stays ≥ S_p (ISO/TS 15066 §5.5.4).
 
     Args:
         robot: The robot.
         params: The terms of S_p (default :class:`SSMParameters`).
         deceleration: a_i, shape (n,) [rad/s²] (default θ̇_max / ``params.stop_time``).
+        method: ``"directional"`` (default: limit only the motion toward obstacles, the QP of
+            the module docstring) or ``"uniform"`` (scale the whole command).
     """
 
     def __init__(
@@ -176,6 +464,7 @@ class SpeedSeparationMonitor:
         robot: Robot,
         params: SSMParameters | None = None,
         deceleration: ArrayLike | None = None,
+        method: str = "directional",
     ) -> None:
         self.robot = robot
         self.params = params or SSMParameters()
@@ -186,7 +475,13 @@ class SpeedSeparationMonitor:
             if np.any(a <= 0):
                 raise InvalidParameterError(f"deceleration limits must be > 0, got {a.tolist()}")
             self.deceleration = a
+        if method not in _METHODS:
+            raise InvalidParameterError(f"method must be one of {_METHODS}, got {method!r}")
+        self.method = method
+        self._vmax = np.asarray(robot.velocity_limit, dtype=np.float64)
+        self._inv_a = 1.0 / self.deceleration
 
+    # ----------------------------------------------------------------- public
     def compute(
         self,
         state: RobotState,
@@ -194,60 +489,190 @@ class SpeedSeparationMonitor:
         distances: LinkDistances,
         obstacles: Sequence[Obstacle] = (),
     ) -> SSMResult:
-        """The allowed scale of ``u`` given the link distances at the state's configuration.
+        """The limited command for ``u`` given the link distances at the state's configuration.
 
         Args:
             state: Robot state (updated at θ).
             u: Nominal command ū, shape (n,) [rad/s].
             distances: The exact link–obstacle distances at θ (e.g. ``step.field.distances``).
-            obstacles: The obstacles of ``distances`` (their tracked speeds raise v_h).
+            obstacles: The obstacles of ``distances`` (their kind and tracked speeds set v_h
+                and the constant terms, see the module docstring).
         """
-        u = as_vector(u, state.n, "u")
-        p = self.params
+        if self.method == "uniform":
+            return self.compute_uniform(state, u, distances, obstacles)
+        u_bar = as_vector(u, state.n, "u")
         n_l, n_o = distances.distances.shape
-        tau = float(np.max(np.abs(u) / self.deceleration)) if u.size else 0.0
         if n_o == 0:
-            empty = np.zeros((n_l, 0))
-            return SSMResult(1.0, u.copy(), np.inf, 0.0, None, empty, empty, empty, tau)
-        v_h = np.full(n_o, p.human_speed)
-        for k, obs in enumerate(obstacles[:n_o]):
-            v_h[k] = max(p.human_speed, float(np.linalg.norm(obs.velocity)))
-        within = distances.within
-        v_bar = -(distances.gradients @ u)  # (n_l, n_o): −dη/dt, speed toward the obstacle
-        if not within.all():
-            bound = self._link_speed_bounds(state, distances, u)
-            v_bar = np.where(within, v_bar, bound[:, None])
-        sep = np.where(within, distances.distances, distances.eta_lim)
-        vp = np.maximum(v_bar, 0.0)
-        t_r = p.reaction_time
-        a2 = 0.5 * vp * tau
-        a1 = v_h[None, :] * tau + vp * t_r
-        a0 = v_h[None, :] * t_r + p.margin - sep
-        disc = np.sqrt(np.maximum(a1 * a1 - 4.0 * a2 * a0, 0.0))
-        den = a1 + disc
-        with np.errstate(divide="ignore", invalid="ignore"):
-            root = np.where(den > 0, -2.0 * a0 / np.where(den > 0, den, 1.0), np.inf)
-        allowed = np.where(a0 >= 0, 0.0, root)
-        allowed = np.where(vp > 0, allowed, np.inf)
-        scale = float(min(1.0, allowed.min()))
-        scale = max(scale, 0.0)
-        v_s = scale * v_bar
-        t_s = scale * tau
-        vps = np.maximum(v_s, 0.0)
-        protective = v_h[None, :] * (t_r + t_s) + vps * t_r + 0.5 * vps * t_s + p.margin
-        slack = sep - protective
-        i, k = np.unravel_index(int(np.argmin(slack)), slack.shape)
+            return self._empty(u_bar, n_l)
+        pairs = self._pairs(state, distances, obstacles)
+        tau = self._tau(u_bar)
+        allowed, s_star = self._uniform(pairs, u_bar, tau)
+        if s_star >= 1.0:
+            return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal")
+        uniform = s_star * u_bar
+        best, best_dist = None, float(np.linalg.norm(uniform - u_bar)) * (1.0 - 1e-9)
+        tried = verified = False
+        for t_bound in (tau, s_star * tau):  # T = s*τ̄ only if T = τ̄ did not beat s*ū
+            if not t_bound > 0:
+                continue
+            tried = True
+            cand = self._directional(pairs, u_bar, t_bound)
+            if cand is None:
+                continue
+            verified = True
+            if float(np.linalg.norm(cand[0] - u_bar)) < best_dist:
+                best = cand
+                break
+        if best is None:
+            method = "fallback" if tried and not verified else "uniform"
+            return self._result(pairs, u_bar, uniform, s_star, allowed, method)
+        return self._result(pairs, u_bar, best[0], None, allowed, "directional", best[1])
+
+    def compute_uniform(
+        self,
+        state: RobotState,
+        u: ArrayLike,
+        distances: LinkDistances,
+        obstacles: Sequence[Obstacle] = (),
+    ) -> SSMResult:
+        """The uniform scaling u = s ū (module docstring): the safe fallback of :meth:`compute`.
+
+        Args: as :meth:`compute`.
+        """
+        u_bar = as_vector(u, state.n, "u")
+        n_l, n_o = distances.distances.shape
+        if n_o == 0:
+            return self._empty(u_bar, n_l)
+        pairs = self._pairs(state, distances, obstacles)
+        allowed, s = self._uniform(pairs, u_bar, self._tau(u_bar))
+        if s >= 1.0:
+            return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal")
+        return self._result(pairs, u_bar, s * u_bar, s, allowed, "uniform")
+
+    # ---------------------------------------------------------------- private
+    def _empty(self, u_bar: NDArray[np.float64], n_l: int) -> SSMResult:
+        empty = np.zeros((n_l, 0))
+        tau = self._tau(u_bar)
         return SSMResult(
-            scale, scale * u, float(sep.min()), float(protective[i, k]), (int(i), int(k)),
-            v_s, protective, allowed, t_s,
+            1.0, u_bar.copy(), np.inf, 0.0, None, empty, empty, empty, tau, "nominal", empty
+        )
+
+    def _tau(self, u: NDArray[np.float64]) -> float:
+        """T_s = max_i |u_i| / a_i [s]."""
+        return float((np.abs(u) * self._inv_a).max()) if u.size else 0.0
+
+    def _pairs(
+        self, state: RobotState, distances: LinkDistances, obstacles: Sequence[Obstacle]
+    ) -> _Pairs:
+        n_o = distances.distances.shape[1]
+        p = self.params
+        v_h, margin = np.empty((1, n_o)), np.empty((1, n_o))
+        for k in range(n_o):
+            v_h[0, k], margin[0, k] = p.obstacle_terms(obstacles[k] if k < len(obstacles) else None)
+        within = distances.within
+        sep = np.where(within, distances.distances, distances.eta_lim)
+        rows = -distances.gradients[within]
+        if within.all():
+            free, free_links, jac, radii = None, np.zeros(0, np.intp), None, None
+        else:
+            free = ~within
+            free_links = np.flatnonzero(free.any(axis=1))
+            jac, radii = self._link_speed_jacobians(state, distances, free_links)
+        return _Pairs(
+            within, sep, v_h, margin, distances.gradients, rows, free, free_links, jac, radii
+        )
+
+    def _speeds(self, pairs: _Pairs, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """v_r of every pair at u, (n_l, n_o) [m/s] (free pairs: the link speed bound)."""
+        v = -(pairs.gradients @ u)  # −dη/dt, the speed toward the obstacle
+        if pairs.free is not None:
+            bound = np.zeros(len(v))
+            bound[pairs.free_links] = self._link_speed_bounds(pairs.speed_jac, pairs.radii, u)
+            v = np.where(pairs.free, bound[:, None], v)
+        return v
+
+    def _uniform(
+        self, pairs: _Pairs, u_bar: NDArray[np.float64], tau: float
+    ) -> tuple[NDArray[np.float64], float]:
+        """s* of every pair and the uniform scale min(1, min s*) ≥ 0."""
+        allowed = _allowed_scales(
+            pairs.sep, pairs.v_h, pairs.margin, self._speeds(pairs, u_bar), tau,
+            self.params.reaction_time,
+        )  # fmt: skip
+        return allowed, max(float(min(1.0, allowed.min())), 0.0)
+
+    def _directional(
+        self, pairs: _Pairs, u_bar: NDArray[np.float64], t_bound: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """The QP command for the stop-time bound T = ``t_bound`` [s] and its v_r, verified,
+        or None."""
+        t_r = self.params.reaction_time
+        w = _allowed_speed(pairs.sep, pairs.v_h, pairs.margin, t_bound, t_r)[pairs.within]
+        cap = np.minimum(self._vmax, self.deceleration * t_bound)
+        # rows 1 nm/s (RETREAT_TOLERANCE) inside v_a, and still ≥ 0 so that u = 0 is feasible
+        b = np.maximum(w - RETREAT_TOLERANCE, 0.0)
+        u = _least_distance(u_bar, pairs.rows, b, -cap, cap)
+        if u is None:  # cannot happen (u = 0 is feasible): the safe side anyway
+            return None
+        u = np.clip(u, -cap, cap)
+        if pairs.free is not None:  # free pairs: uniform scale σ of the QP command
+            s = _allowed_scales(
+                pairs.sep, pairs.v_h, pairs.margin, self._speeds(pairs, u), self._tau(u), t_r
+            )
+            sigma = float(s[pairs.free].min())
+            if sigma < 1.0:
+                u = max(sigma, 0.0) * (1.0 - 1e-9) * u
+        v_r = self._verify(pairs, u)
+        return None if v_r is None else (u, v_r)
+
+    def _verify(self, pairs: _Pairs, u: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """v_r at u if |u| ≤ θ̇_max and every pair has S ≥ S_p at the actual u (v_r, T_s
+        recomputed) or retreats; None otherwise."""
+        if not (np.abs(u) <= self._vmax).all():  # also False for NaN
+            return None
+        v_r = self._speeds(pairs, u)
+        s_p = _protective(pairs.v_h, pairs.margin, v_r, self._tau(u), self.params.reaction_time)
+        return v_r if ((v_r <= RETREAT_TOLERANCE) | (s_p <= pairs.sep)).all() else None
+
+    def _result(
+        self,
+        pairs: _Pairs,
+        u_bar: NDArray[np.float64],
+        u: NDArray[np.float64],
+        scale: float | None,
+        allowed: NDArray[np.float64],
+        method: str,
+        v_r: NDArray[np.float64] | None = None,
+    ) -> SSMResult:
+        """The full (n_l, n_o) report of the command ``u`` (``v_r``: its speeds if known)."""
+        t_r = self.params.reaction_time
+        if v_r is None:
+            v_r = self._speeds(pairs, u)
+        t_s = self._tau(u)
+        protective = _protective(pairs.v_h, pairs.margin, v_r, t_s, t_r)
+        slack = pairs.sep - protective
+        i, k = np.unravel_index(int(np.argmin(slack)), slack.shape)
+        if scale is None:
+            nn = float(u_bar @ u_bar)
+            scale = 1.0 if nn == 0.0 else float(np.clip((u_bar @ u) / nn, 0.0, 1.0))
+        return SSMResult(
+            scale, u, float(pairs.sep.min()), float(protective[i, k]), (int(i), int(k)), v_r,
+            protective, allowed, t_s, method,
+            _allowed_speed(pairs.sep, pairs.v_h, pairs.margin, t_s, t_r),
         )  # fmt: skip
 
-    def _link_geometry(self, distances: LinkDistances):
-        """Per link: joint, end points in the joint frame (2, 3) and radius (cached)."""
+    def _link_maps(self, distances: LinkDistances) -> tuple[NDArray, NDArray]:
+        """Per link, the (9, 6) map from its joint twist to the velocities of its segment
+        ends and ω, and its radius (cached): shapes (n_l, 9, 6), (n_l,).
+
+        A body point x (joint frame) moves at v + ω × x = v − [x]× ω in the joint frame; rows
+        0–2 and 3–5 are the two ends, 6–8 ω. Norms do not depend on the frame, so the map is
+        constant with the joint's LOCAL Jacobian.
+        """
         key = distances.links
-        if getattr(self, "_geom_key", None) is not key:
-            gm, model = self.robot.collision_model, self.robot.model
-            joints, ends, radii = [], [], []
+        if getattr(self, "_maps_key", None) is not key:
+            gm = self.robot.collision_model
+            maps, radii = [], []
             for link in distances.links:
                 go = gm.geometryObjects[link.geometry]
                 seg = segment_of(go.geometry, go.placement)  # in the joint frame
@@ -255,35 +680,37 @@ class SpeedSeparationMonitor:
                     go.geometry.computeLocalAABB()
                     c = go.placement.translation
                     seg = (c, c, float(go.geometry.aabb_radius))
-                joints.append(link.joint)
-                ends.append(np.stack(seg[:2]))
-                radii.append(seg[2])
-            del model
-            self._geom_key = key
-            self._geom = (joints, np.array(ends), np.array(radii))
-        return self._geom
+                M = np.zeros((9, 6))
+                for e in range(2):
+                    M[3 * e : 3 * e + 3, :3] = np.eye(3)
+                    M[3 * e : 3 * e + 3, 3:] = -pin.skew(np.asarray(seg[e], dtype=np.float64))
+                M[6:, 3:] = np.eye(3)
+                maps.append(M)
+                radii.append(float(seg[2]))
+            self._maps_key = key
+            self._maps = (np.array(maps), np.array(radii))
+        return self._maps
 
+    def _link_speed_jacobians(
+        self, state: RobotState, distances: LinkDistances, links: NDArray[np.intp]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Jacobians of the segment ends and of ω of ``links`` (joint frames), (f, 9, n), and
+        their radii (f,) [m]."""
+        maps, radii = self._link_maps(distances)
+        model, data = state.model, state.data
+        joints = [distances.links[i].joint for i in links]
+        J = np.array([pin.getJointJacobian(model, data, j, _LOCAL) for j in joints])
+        return maps[links] @ J, radii[links]
+
+    @staticmethod
     def _link_speed_bounds(
-        self, state: RobotState, distances: LinkDistances, u: NDArray[np.float64]
+        jac: NDArray[np.float64], radii: NDArray[np.float64], u: NDArray[np.float64]
     ) -> NDArray[np.float64]:
-        """Largest speed of any point of each link's collision object, shape (n_l,) [m/s].
+        """Largest speed of any point of each link's collision object, shape (f,) [m/s].
 
-        The velocity of a body point x is v_o + ω × (x − o), affine in x, so over a segment its
-        norm is largest at an end; a capsule's surface adds at most ‖ω‖ r.
+        Over a segment the norm of the affine point velocity is largest at an end; a capsule's
+        surface adds at most ‖ω‖ r.
         """
-        joints, ends, radii = self._link_geometry(distances)
-        n_l = len(joints)
-        v = np.empty((n_l, 3))
-        w = np.empty((n_l, 3))
-        rel = np.empty((n_l, 2, 3))
-        for i, j in enumerate(joints):
-            tw = pin.getJointJacobian(state.model, state.data, j, _LWA) @ u
-            v[i], w[i] = tw[:3], tw[3:]
-            R = state.data.oMi[j].rotation
-            rel[i] = ends[i] @ R.T  # x − o in the world frame
-        wx, wy, wz = w[:, None, 0], w[:, None, 1], w[:, None, 2]
-        rx, ry, rz = rel[..., 0], rel[..., 1], rel[..., 2]
-        vel = v[:, None, :] + np.stack(
-            (wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx), -1
-        )
-        return np.linalg.norm(vel, axis=2).max(axis=1) + np.linalg.norm(w, axis=1) * radii
+        v = jac @ u  # (f, 9)
+        n = np.sqrt((v * v).reshape(-1, 3, 3).sum(axis=2))  # (f, 3): ‖v_end0‖, ‖v_end1‖, ‖ω‖
+        return np.maximum(n[:, 0], n[:, 1]) + n[:, 2] * radii
