@@ -20,7 +20,12 @@ import hrica
 from hrica.avoidance import LinkDistanceCalculator
 from hrica.obstacles import Obstacle
 from hrica.safety import SpeedSeparationMonitor
-from hrica.safety.ssm import RETREAT_TOLERANCE, SSMParameters, project_command
+from hrica.safety.ssm import (
+    RETREAT_TOLERANCE,
+    STOP_TIME_FRACTIONS,
+    SSMParameters,
+    project_command,
+)
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -164,6 +169,23 @@ def test_free_pair_speed_bound_is_the_fastest_capsule_point(setup):
         assert r.directed_speed[i, 0] == pytest.approx(_link_speed_bound(state, robot, link, r.u))
 
 
+def test_free_pairs_are_kept_by_a_uniform_scale_of_the_qp_command(setup):
+    """A person beyond η_lim (all pairs free) and a fast command: no QP row binds, the link
+    speed bounds do. The QP command at T = τ̄ is ū, its scale σ for the free pairs is the
+    uniform s*, so it verifies (not a "fallback") and ties with uniform scaling (kept)."""
+    robot, calc, ssm = setup
+    state = hrica.RobotState(robot)
+    far = _sphere([2.0, -2.0, 1.0], human=True)
+    d = calc.compute(state, [far])
+    assert not d.within.any()
+    u_bar = 0.8 * np.random.default_rng(5).uniform(-1, 1, robot.nv) * robot.velocity_limit
+    r = ssm.compute(state, u_bar, d, [far])
+    uni = ssm.compute_uniform(state, u_bar, d, [far])
+    assert r.method == "uniform" and 0.0 < r.scale < 1.0  # verified QP, not "fallback"
+    np.testing.assert_allclose(r.u, uni.u, rtol=1e-12)
+    _check_protective(state, robot, ssm, d, [far], r.u)
+
+
 @settings(
     max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
@@ -263,7 +285,8 @@ def _qp_of(ssm, d, obstacles, u_bar, t_bound):
 
 def test_directional_command_is_the_qp_optimum_of_an_independent_formulation(robot):
     """All pairs within η_lim (η_lim = 5 m: no free pair): the monitor's command is the optimum
-    of the QP built here, for T = τ̄ if that beats uniform scaling, else for T = s*τ̄."""
+    of the QP built here for the stop-time bound T = f τ̄ (f in STOP_TIME_FRACTIONS) whose
+    optimum is closest to ū."""
     calc = LinkDistanceCalculator(robot, eta_lim=5.0)
     ssm = SpeedSeparationMonitor(robot)
     rng = np.random.default_rng(11)
@@ -283,11 +306,9 @@ def test_directional_command_is_the_qp_optimum_of_an_independent_formulation(rob
         if r.method != "directional":
             continue
         tau = float(np.max(np.abs(u_bar) / ssm.deceleration))
-        s_star = ssm.compute_uniform(state, u_bar, d, obstacles).scale
-        qp = _qp_of(ssm, d, obstacles, u_bar, tau)
-        first = project_command(u_bar, *qp)
-        if not np.linalg.norm(first - u_bar) < (1 - s_star) * np.linalg.norm(u_bar):
-            qp = _qp_of(ssm, d, obstacles, u_bar, s_star * tau)  # the second candidate
+        qps = [_qp_of(ssm, d, obstacles, u_bar, f * tau) for f in STOP_TIME_FRACTIONS]
+        dist = [np.linalg.norm(project_command(u_bar, *qp) - u_bar) for qp in qps]
+        qp = qps[int(np.argmin(dist))]
         assert _kkt_residual(u_bar, r.u, *qp) < 1e-6  # optimal (KKT certificate)
         ref = _slsqp(u_bar, *qp, strict=False)
         if ref is not None:  # SLSQP fails on some degenerate instances (many rows with b = 0)

@@ -61,15 +61,19 @@ the small QP (n = 8 unknowns, one row per pair within η_lim)
     |u_i| \le \min(\dot\theta_{i,max},\ a_i T),
 
 solved exactly (finitely) as a least-distance programme by Lawson & Hanson's NNLS
-(:func:`project_command`). It is solved for T = τ̄ and T = s*τ̄ (the uniform command s*ū is
-feasible for the latter, so the result is never farther from ū than uniform scaling). Free
+(:func:`project_command`). It is solved for T = τ̄ and τ̄/4 (:data:`STOP_TIME_FRACTIONS`):
+at T = τ̄ (a joint at full speed: T = 0.25 s) v_h T = 0.4 m makes every pair closer than
+≈ 0.73 m to a person retreat-only, a smaller T admits approach but slows every joint (in
+Experiment 1, T = τ̄/4 gave the closest command in 69 % of the limited cycles, τ̄ in 19 %,
+τ̄/2 in 11 %). Free
 pairs (below) are not linear in u: their S ≥ S_p is restored by a uniform scale σ ∈ [0, 1] of
 the QP's solution (σ keeps every row: a retreat stays a retreat, an approach only slows, T_s
 only shrinks). Each candidate is then **verified** with its actual u — v_r of every pair,
 T_s = max_i |u_i|/a_i and S_p recomputed — and kept only if every pair satisfies S ≥ S_p or
 v_r ≤ 10⁻⁹ m/s (``RETREAT_TOLERANCE``: numerical zero; the QP rows stay that far inside v_a)
-and |u| ≤ θ̇_max. The first verified candidate closer to ū than s*ū wins; uniform scaling is
-the fallback when none verifies or none is closer.
+and |u| ≤ θ̇_max. The verified candidate closest to ū wins if it is closer than s*ū, so the
+result is never farther from ū than uniform scaling, which is also the fallback when no
+candidate verifies.
 
 Design choices (document, not ISO text):
 
@@ -129,9 +133,13 @@ _LOCAL = pin.ReferenceFrame.LOCAL
 #: the QP (≈ 10⁻¹¹ m/s); over T_r + T_s < 0.4 s it moves the link by less than a nanometre.
 RETREAT_TOLERANCE = 1e-9
 _METHODS = ("directional", "uniform")
+#: The stop-time bounds T = f τ̄ for which the QP is solved (the closest verified result wins):
+#: a small T lowers S_p (v_h T) and so admits faster approach, but caps |u_i| ≤ a_i T.
+STOP_TIME_FRACTIONS = (1.0, 0.25)
 
 __all__ = [
     "RETREAT_TOLERANCE",
+    "STOP_TIME_FRACTIONS",
     "SSMParameters",
     "SSMResult",
     "SpeedSeparationMonitor",
@@ -346,10 +354,11 @@ def _least_distance(u_bar, A, b, lo, hi) -> NDArray[np.float64] | None:
     work: list[int] = []
     if float(np.max(C @ u - e)) <= 1e-9:  # feasible to round-off: start on NNLS's active rows
         rows = np.flatnonzero(y > 0)
-        if rows.size and np.linalg.matrix_rank(C[rows]) == rows.size:
-            cw = C[rows]
-            u = u + np.linalg.lstsq(cw, e[rows] - cw @ u, rcond=None)[0]  # exactly on them
-            work = rows.tolist()
+        if rows.size:
+            step = _min_norm(C[rows], e[rows] - C[rows] @ u)  # exactly on them
+            if step is not None:
+                u = u + step
+                work = rows.tolist()
     else:
         if not np.all(e >= 0):
             return u  # no feasible point at hand: the caller verifies
@@ -358,6 +367,22 @@ def _least_distance(u_bar, A, b, lo, hi) -> NDArray[np.float64] | None:
         t = float(np.min(e[grow] / cs[grow])) if grow.any() else 1.0
         u = min(max(t, 0.0), 1.0) * u
     return _primal_active_set(C, e, u_bar, u, 3 * len(C) + 10, work)
+
+
+def _gram_solve(cw, rhs) -> NDArray[np.float64] | None:
+    """(C_W C_Wᵀ)⁻¹ rhs, or None if the rows are (numerically) dependent."""
+    gram = cw @ cw.T
+    try:
+        out = np.linalg.solve(gram, rhs)
+    except np.linalg.LinAlgError:
+        return None
+    return out
+
+
+def _min_norm(cw, rhs) -> NDArray[np.float64] | None:
+    """The minimum-norm x with C_W x = rhs (independent rows), or None if they are not."""
+    z = _gram_solve(cw, rhs)
+    return None if z is None else cw.T @ z
 
 
 def _primal_active_set(
@@ -373,17 +398,22 @@ def _primal_active_set(
     at_min = False  # u is the minimum on the working set (a full step was taken)
     for _ in range(max_iter):
         if not at_min:
-            if work:
-                cw = C[work]  # the closest point to ū with C_W y = C_W u
-                target = u_bar + np.linalg.lstsq(cw, cw @ (u - u_bar), rcond=None)[0]
-            else:
-                target = u_bar
+            target = u_bar
+            if work:  # the closest point to ū with C_W y = C_W u
+                cw = C[work]
+                step = _min_norm(cw, cw @ (u - u_bar))
+                target = u_bar + (
+                    np.linalg.lstsq(cw, cw @ (u - u_bar), rcond=None)[0] if step is None else step
+                )
             p = target - u
             at_min = bool(np.sqrt(p @ p) <= 1e-14 * (1.0 + np.sqrt(u @ u)))
         if at_min:
             if not work:
                 return u
-            mu = np.linalg.lstsq(C[work].T, u_bar - u, rcond=None)[0]  # ū − u = C_Wᵀ μ
+            cw = C[work]  # ū − u = C_Wᵀ μ
+            mu = _gram_solve(cw, cw @ (u_bar - u))
+            if mu is None:
+                mu = np.linalg.lstsq(cw.T, u_bar - u, rcond=None)[0]
             j = int(np.argmin(mu))
             if mu[j] >= -1e-12:
                 return u
@@ -512,7 +542,8 @@ class SpeedSeparationMonitor:
         uniform = s_star * u_bar
         best, best_dist = None, float(np.linalg.norm(uniform - u_bar)) * (1.0 - 1e-9)
         tried = verified = False
-        for t_bound in (tau, s_star * tau):  # T = s*τ̄ only if T = τ̄ did not beat s*ū
+        for fraction in STOP_TIME_FRACTIONS:
+            t_bound = fraction * tau
             if not t_bound > 0:
                 continue
             tried = True
@@ -520,9 +551,9 @@ class SpeedSeparationMonitor:
             if cand is None:
                 continue
             verified = True
-            if float(np.linalg.norm(cand[0] - u_bar)) < best_dist:
-                best = cand
-                break
+            dist = float(np.linalg.norm(cand[0] - u_bar))
+            if dist < best_dist:
+                best, best_dist = cand, dist
         if best is None:
             method = "fallback" if tried and not verified else "uniform"
             return self._result(pairs, u_bar, uniform, s_star, allowed, method)
