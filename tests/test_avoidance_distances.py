@@ -75,7 +75,7 @@ def fd_distance_gradient(calc, state, obstacles, q, i, k, h=1e-6):
     return g
 
 
-@pytest.mark.parametrize("name", ["dia10_left", "panda"])
+@pytest.mark.parametrize("name", ["dia10_left", "dia10", "panda"])  # dia10: a tree (two arms)
 def test_distance_gradient_matches_finite_differences_for_known_shapes(name):
     robot = hrica.load_robot(name)
     rng = np.random.default_rng(1)
