@@ -269,10 +269,21 @@ class LinkDistanceCalculator:
         warm: dict[tuple[int, int], tuple[object, list[float]]] = {}
         self._spheres.begin(obstacles)
         spheres_mode = self.distance == "spheres"
-        # boxes of the obstacles for the bounding-box test (exact path only)
-        boxes = [None if spheres_mode else _world_box(o) for o in obstacles]
+        # boxes of the obstacles for the bounding-box test (exact path only), as centre and
+        # half extents (m, e_O): per axis, two boxes are |c − m| − e_L − e_O apart
+        boxes = []
+        for o in obstacles:
+            box = None if spheres_mode else _world_box(o)
+            if box is not None:
+                (l0, l1, l2), (u0, u1, u2) = box
+                box = (
+                    0.5 * (l0 + u0), 0.5 * (l1 + u1), 0.5 * (l2 + u2),
+                    0.5 * (u0 - l0), 0.5 * (u1 - l1), 0.5 * (u2 - l2),
+                )  # fmt: skip
+            boxes.append(box)
         skip_at = lim + _SKIP_MARGIN
-        pruned: list[tuple[int, int, object]] = []  # (link, obstacle, segment) not queried
+        skip2 = skip_at * skip_at
+        pruned: list[tuple[int, int]] = []  # (link, obstacle) not queried
         fell_back: set[int] = set()  # obstacles for which Coal failed on some pair
         hits: list[tuple[int, int, int, list[float], list[float]]] = []
         placements = state.collision_data.oMg
@@ -284,29 +295,31 @@ class LinkDistanceCalculator:
         for i, link in enumerate(self.links):
             oMg = placements[link.geometry]
             kind = kinds[i]
-            seg = None
-            if kind is not None:  # the capsule axis (a, b, r) in floats, as _segment gives it
+            seg = None  # the capsule axis (a, b, r) in floats, made when first needed
+            if kind is not None:
                 h, r = kind
-                r0, r1, r2, _ = oMg.homogeneous.tolist()
+                r0, r1, r2, _ = oMg.homogeneous.tolist()  # axis z = R[:, 2], centre c
                 c0, c1, c2 = r0[3], r1[3], r2[3]
                 z0, z1, z2 = h * r0[2], h * r1[2], h * r2[2]
-                a0, a1, a2, b0, b1, b2 = c0 - z0, c1 - z1, c2 - z2, c0 + z0, c1 + z1, c2 + z2
-                seg = ([a0, a1, a2], [b0, b1, b2], r)
-                # the capsule's box, grown by r
-                lo0, hi0 = (a0, b0) if a0 <= b0 else (b0, a0)
-                lo1, hi1 = (a1, b1) if a1 <= b1 else (b1, a1)
-                lo2, hi2 = (a2, b2) if a2 <= b2 else (b2, a2)
-                lo0, lo1, lo2, hi0, hi1, hi2 = lo0 - r, lo1 - r, lo2 - r, hi0 + r, hi1 + r, hi2 + r
+                # half extents of the capsule's box: h |z_i| + r (names used below: no reuse)
+                e0, e1, e2 = abs(z0) + r, abs(z1) + r, abs(z2) + r
             for k, obs in enumerate(obstacles):
                 box = boxes[k]
-                if box is not None and seg is not None:
-                    (l0, l1, l2), (u0, u1, u2) = box  # _box_gap, inlined
-                    g0 = l0 - hi0 if l0 > hi0 else (lo0 - u0 if lo0 > u0 else 0.0)
-                    g1 = l1 - hi1 if l1 > hi1 else (lo1 - u1 if lo1 > u1 else 0.0)
-                    g2 = l2 - hi2 if l2 > hi2 else (lo2 - u2 if lo2 > u2 else 0.0)
-                    if sqrt(g0 * g0 + g1 * g1 + g2 * g2) >= skip_at:
-                        pruned.append((i, k, seg))  # Coal would find nothing closer than η_lim
+                if box is not None and kind is not None:
+                    m0, m1, m2, f0, f1, f2 = box  # _box_gap, inlined
+                    g0 = abs(c0 - m0) - e0 - f0
+                    g1 = abs(c1 - m1) - e1 - f1
+                    g2 = abs(c2 - m2) - e2 - f2
+                    g0 = g0 if g0 > 0.0 else 0.0
+                    g1 = g1 if g1 > 0.0 else 0.0
+                    g2 = g2 if g2 > 0.0 else 0.0
+                    if g0 * g0 + g1 * g1 + g2 * g2 >= skip2:
+                        pruned.append((i, k))  # Coal would find nothing closer than η_lim
                         continue
+                if seg is None and kind is not None:
+                    a0, a1, a2 = c0 - z0, c1 - z1, c2 - z2
+                    b0, b1, b2 = c0 + z0, c1 + z1, c2 + z2
+                    seg = ([a0, a1, a2], [b0, b1, b2], r)
                 if spheres_mode or seg is None or not seeded:
                     hit, method = self._pair(i, link, seg, oMg, obs, warm)
                     if method != self.distance:
@@ -328,8 +341,8 @@ class LinkDistanceCalculator:
                     den = ab0 * ab0 + ab1 * ab1 + ab2 * ab2
                     t = (ap0 * ab0 + ap1 * ab1 + ap2 * ab2) / den if den > 0.0 else 0.0
                     t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-                    e0, e1, e2 = ap0 - t * ab0, ap1 - t * ab1, ap2 - t * ab2
-                    ub = sqrt(e0 * e0 + e1 * e1 + e2 * e2) - r
+                    x0, x1, x2 = ap0 - t * ab0, ap1 - t * ab1, ap2 - t * ab2
+                    ub = sqrt(x0 * x0 + x1 * x1 + x2 * x2) - r
                     seed = min(lim, max(ub, 0.0) + _WARM_MARGIN)
                 try:
                     axis, off = axes[i]
@@ -383,9 +396,10 @@ class LinkDistanceCalculator:
                 normals[i, k] = nrm
                 hits.append((i, k, link.joint, pl, nrm))
         # an obstacle the exact path failed on is measured by spheres for all its pairs
-        for i, k, seg in pruned:
+        for i, k in pruned:
             if k in fell_back:
                 methods[i, k] = "spheres"
+                seg = self._segment(i, placements[self.links[i].geometry])
                 hit = self._spheres.pair(_seg_arrays(seg), obstacles[k])
                 if hit is not None:
                     self._store(
