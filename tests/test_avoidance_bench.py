@@ -33,8 +33,14 @@ def test_bench_returns_the_issue_json_contract():
     assert a["ratio_spheres_over_exact"] > 0
     assert [row["points"] for row in a["scaling_points"]] == [3000, 6000]
     assert [row["obstacles"] for row in a["scaling_obstacles"]] == [1, 2]
+    # interleaved rounds: every variant timed in each round, with the machine reference
+    for v in ("exact", "spheres", "ckdtree", "coal_unseeded", "reference_update"):
+        assert len(a[v]["round_medians_us"]) == 3 and min(a[v]["round_medians_us"]) > 0
+    assert a["meets_targets"]["exact_median"] == (a["exact"]["median_us"] <= 250.0)
+    assert a["meets_targets"]["faster_than_ckdtree"] == (a["ratio_ckdtree_over_exact"] > 1)
     json.dumps(r)  # serialisable
-    assert "ckdtree" in format_avoidance_table(r)
+    table = format_avoidance_table(r)
+    assert "ckdtree" in table and "targets:" in table and "per round" in table
 
 
 def test_ckdtree_baseline_is_the_exact_capsule_distance_over_the_points():
