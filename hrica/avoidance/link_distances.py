@@ -232,6 +232,8 @@ class LinkDistanceCalculator:
         self._result = coal.DistanceResult()
         self._warm: dict[tuple[int, int], tuple[object, NDArray[np.float64]]] = {}
         self._support = _support_masks(robot.model)
+        self._placements: list[pin.SE3] = []
+        self._placements_of: object = None
         self._methods = _filled((len(links), 1), distance, "<U7")  # copied per call
 
     # ------------------------------------------------------------------ public
@@ -287,13 +289,18 @@ class LinkDistanceCalculator:
         fell_back: set[int] = set()  # obstacles for which Coal failed on some pair
         hits: list[tuple[int, int, int, list[float], list[float]]] = []
         placements = state.collision_data.oMg
+        if self._placements_of is not state.collision_data:
+            # the placement proxies of the measured links (they follow RobotState.update)
+            self._placements = [placements[li.geometry] for li in self.links]
+            self._placements_of = state.collision_data
+        link_placements = self._placements
         kinds, axes = self._kinds, self._axes
         prev_warm = self._warm if self.warm_start else {}
         seeded = self.seed_cutoff
         sqrt, isfinite = math.sqrt, math.isfinite
         res, request = self._result, self._request
         for i, link in enumerate(self.links):
-            oMg = placements[link.geometry]
+            oMg = link_placements[i]
             kind = kinds[i]
             seg = None  # the capsule axis (a, b, r) in floats, made when first needed
             if kind is not None:
