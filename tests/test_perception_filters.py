@@ -40,7 +40,7 @@ def _true_clearance(points, robot, q):
     return np.min([_seg_dist(points, c.a, c.b) - c.radius for c in st.capsules()], axis=0)
 
 
-@pytest.mark.parametrize("method", ["spheres", "capsules", "exact"])
+@pytest.mark.parametrize("method", ["spheres", "capsules", "cylinders", "exact"])
 def test_each_filter_removes_robot_points_and_keeps_human_points_beyond_its_margin(
     robot, frame, method
 ):
@@ -54,6 +54,8 @@ def test_each_filter_removes_robot_points_and_keeps_human_points_beyond_its_marg
     # human points farther than the filter's padded elements reach beyond the true capsules
     el = bf.elements(f.q)
     excess = max(0.0, float(np.max(el.radius - robot_radius_of(el, robot, f.q))))
+    if method == "cylinders":  # the enclosing cylinder's rims reach beyond the capsule
+        excess = float(np.max(el.radius)) * (np.sqrt(2.0) - 1.0)
     far = hum & (_true_clearance(bp.points, robot, f.q) > bf.margin + excess)
     assert far.sum() > 1000
     assert (~removed[far]).mean() >= 0.99

@@ -6,8 +6,11 @@ capture time. Three methods:
 * ``"spheres"`` — the paper's: along each link (segment J_i–J_{i+1} of length ℓ and radius r
   from the robot's collision capsules), the λ + 1 sphere centres of
   :func:`~hrica.perception.link_spheres` with r_s² = (d/2)² + r², d = ℓ/λ (steps 3–5).
-* ``"capsules"`` / ``"cylinders"`` — the paper's alternatives: one capsule (or flat-ended
-  cylinder) of radius r per link segment.
+* ``"capsules"`` / ``"cylinders"`` — the paper's alternatives: one capsule of radius r per
+  link segment, or one flat-ended cylinder of radius r that encloses it (the segment extended
+  by r at both ends, so that the joint ends are covered too: the paper asks for elements that
+  "completely enclose the links and joints"; it reaches beyond the capsule by at most
+  r(√2 − 1) at the rims).
 * ``"exact"`` — the robot's own Coal collision geometry in its own frames (``coal.Capsule``,
   ``coal.Cylinder``, ``coal.Sphere``, ``coal.Box``, ``coal.Ellipsoid``), evaluated
   analytically. For the DIA10, whose collision model *is* joint-to-joint capsules, it
@@ -163,6 +166,11 @@ class BodyFilter:
                 n = len(ls.centres)
                 A.append(ls.centres), B.append(ls.centres)
                 R.append(np.full(n, ls.radius)), L.append(np.full(n, i))
+            elif self.method == "cylinders":  # the enclosing cylinder: the axis grown by r
+                ab = c.b - c.a
+                u = ab / c.length if c.length > 0.0 else np.array([0.0, 0.0, 1.0])
+                A.append((c.a - c.radius * u)[None]), B.append((c.b + c.radius * u)[None])
+                R.append([c.radius]), L.append([i])
             else:
                 A.append(c.a[None]), B.append(c.b[None]), R.append([c.radius]), L.append([i])
         a = np.concatenate(A) if A else np.zeros((0, 3))
