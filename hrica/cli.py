@@ -170,7 +170,8 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=None, help="simulated time [s]")
     p.add_argument("--no-human", action="store_true", help="no operator in the scene")
     p.add_argument("--no-avoidance", action="store_true", help="disable collision avoidance")
-    p.add_argument("--filter", default="exact", choices=("spheres", "capsules", "exact"),
+    p.add_argument("--filter", default="exact",
+                   choices=("spheres", "capsules", "cylinders", "exact"),
                    help="robot-body filter of the point cloud (default exact)")  # fmt: skip
     p.add_argument("--distance", default="exact", choices=("exact", "spheres"),
                    help="link distances: exact (Coal) or the paper's spheres")  # fmt: skip

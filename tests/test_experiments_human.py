@@ -73,3 +73,14 @@ def test_experiment_2_first_approach_is_avoided_and_tracking_resumes():
     back = log.t > first_leave + 1.2  # away, before the next approach
     assert e[back].max() < 3e-3  # the rectangle's ordinary tracking error
     assert res.metrics["nonfinite_commands"] == 0
+
+
+def test_cli_offers_exactly_the_filters_the_experiments_accept():
+    from hrica.cli import build_parser
+    from hrica.experiments.run import FILTERS
+
+    parser = build_parser()
+    for name in FILTERS:
+        assert parser.parse_args(["experiment", "1", "--filter", name]).filter == name
+    with pytest.raises(SystemExit):
+        parser.parse_args(["experiment", "1", "--filter", "ellipsoids"])

@@ -43,7 +43,7 @@ __all__ = [
     "validate_config",
 ]
 
-FILTERS = ("spheres", "capsules", "exact")
+FILTERS = ("spheres", "capsules", "cylinders", "exact")
 DISTANCES = ("exact", "spheres")
 SAFETY_PROFILES = ("off", "ssm")
 
@@ -60,7 +60,8 @@ class ExperimentConfig:
         control_rate_hz: Controller rate [Hz] (500).
         human: Simulate the operator and the synthetic Kinect.
         avoidance: Use the link potential and the end-effector repulsion.
-        filter: Robot-body filter of the perception (``spheres``, ``capsules``, ``exact``).
+        filter: Robot-body filter of the perception (``spheres``, ``capsules``, ``cylinders``,
+            ``exact``).
         distance: Link–obstacle distances (``exact`` Coal or the paper's ``spheres``).
         sensor_rate_hz: Depth frame rate [Hz] (30).
         perception_latency_s: Delay from capture to obstacles available [s] (one frame).
