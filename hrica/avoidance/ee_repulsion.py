@@ -5,8 +5,11 @@ End-effector distance
     end-effector frame (``robot.ee_frame``). η_{E,O} is the Coal distance of that sphere to O_k
     (obstacle first, cutoff ρ̄ seeded and tightened with the previous call's witness point when
     the obstacle is the same object), and n_k the unit normal from the obstacle witness point
-    to the end effector. An obstacle whose box (``Obstacle.bounds``) is farther than ρ̄ from the
-    sphere's box is not queried (Coal would find nothing closer). Beyond ρ̄ (default ρ̄ = ρ,
+    to the end effector. Coal is asked about the sphere's centre (a zero-radius sphere, the
+    seed grown by r_E) and η_{E,O} = η_centre − r_E: the same distance, fewer octree cells
+    visited (see :mod:`hrica.avoidance.link_distances`). An obstacle whose box
+    (``Obstacle.bounds``) is farther than ρ̄ from the sphere is not queried (Coal would find
+    nothing closer). Beyond ρ̄ (default ρ̄ = ρ,
     where v_mag = v_max/(1 + e^b) ≈ 10⁻⁴ v_max) an obstacle contributes nothing, as the paper
     states for η → ρ̄.
 

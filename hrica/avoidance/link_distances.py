@@ -28,6 +28,13 @@ Exact distances
     result is the same, without the call. If Coal fails on some pair of an obstacle and the
     sphere fallback takes over, that obstacle's skipped pairs are measured by spheres too.
 
+    A capsule link is the set of points within r of its axis segment (a sphere: of its centre),
+    so Coal is asked about the axis (a zero-radius ``coal.Capsule`` / ``coal.Sphere``) with the
+    seed grown by r, and η = η_axis − r, p_L = p_axis − r n. The distance and witnesses are
+    those of the full capsule (to 1e-13 m, tested against Coal's own capsule query), but the
+    octree traversal, which prunes cells by the query shape's axis-aligned box, visits fewer
+    cells: the axis' box is r smaller on every side (≈ 40 % less time per seeded query).
+
     Octree distances are **conservative**: a cell is a box of side ``resolution``, so the
     distance to the cell underestimates the distance to the points by up to
     ``resolution · √3`` — the safe side.
