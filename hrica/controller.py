@@ -113,6 +113,6 @@ class AvoidanceController:
             res = self.kinematic.step(state, reference)
             return AvoidanceStep(res.u, res, None, None)
         field = self.field.compute(state, obstacles)
-        rep = self.repulsion.compute(state, obstacles)
+        rep = self.repulsion.compute(state, obstacles, field.distances)
         res = self.kinematic.step(state, reference, field.sigma, rep.f_r)
         return AvoidanceStep(res.u, res, field, rep)

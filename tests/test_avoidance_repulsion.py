@@ -139,3 +139,42 @@ def test_ee_distance_equals_coal_full_sphere_distance_to_an_octree(state):
         assert got.within[0]
         assert got.distances[0] == pytest.approx(want, abs=1e-9)
         np.testing.assert_allclose(got.points_obstacle[0], res.getNearestPoint1(), atol=1e-9)
+
+
+def test_ee_distance_taken_from_the_wrist_axis_equals_a_new_point_query(monkeypatch):
+    """The DIA10's flange point ends the wrist link's axis: when that link's witness is the
+    flange point, the end-effector distance comes from it without a Coal query, and equals
+    Coal's own query of the end-effector sphere."""
+    from hrica.avoidance import LinkDistanceCalculator
+
+    robot = hrica.load_robot("dia10_left")
+    state = hrica.RobotState(robot)
+    rng = np.random.default_rng(8)
+    calc = LinkDistanceCalculator(robot, 0.6)
+    shortcut, queried = EndEffectorRepulsion(), EndEffectorRepulsion()
+    calls = []
+    real = coal.distance
+
+    def counting(*args):
+        calls.append(args)
+        return real(*args)
+
+    used = 0
+    for _ in range(12):
+        state.update(robot.q_home + rng.normal(0.0, 0.05, robot.nq))
+        p, tool = state.ee_position, state.ee_rotation[:, 0]
+        d = rng.normal(size=(3000, 3))
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        centre = p + 0.3 * tool + rng.normal(0.0, 0.05, 3)  # ahead of the tool
+        obs = Obstacle.from_points(centre + 0.1 * d * rng.uniform(0, 1, (3000, 1)), 0.02)
+        dist = calc.compute(state, [obs])
+        monkeypatch.setattr(coal, "distance", counting)
+        calls.clear()
+        a = shortcut.compute(state, [obs], dist)
+        monkeypatch.setattr(coal, "distance", real)
+        b = queried.compute(state, [obs])
+        used += not calls
+        assert a.within[0] == b.within[0]
+        assert a.distances[0] == pytest.approx(b.distances[0], abs=1e-9)
+        np.testing.assert_allclose(a.f_r, b.f_r, atol=1e-9)
+    assert used >= 4  # the shortcut was taken (no Coal query) in several of the cases
