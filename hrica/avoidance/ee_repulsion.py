@@ -141,6 +141,7 @@ class EndEffectorRepulsion:
         self._result = coal.DistanceResult()
         self._warm: dict[int, tuple[object, NDArray[np.float64]]] = {}
         self._axis_key: object = None
+        self._axis_robot: object = None
         self._axis_link: tuple[int, float] | None = None
 
     def escape_weight(self, approach_speed: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -226,9 +227,8 @@ class EndEffectorRepulsion:
         The DIA10's flange point lies on the last joint's axis at the end of the wrist link's
         axis: it is that end at every configuration.
         """
-        key = (state.robot.name, distances.links)
-        if self._axis_key != key:
-            self._axis_key, self._axis_link = key, None
+        if self._axis_key is not distances.links or self._axis_robot is not state.robot:
+            self._axis_key, self._axis_robot, self._axis_link = distances.links, state.robot, None
             p = state.ee_position
             idx = [li.geometry for li in distances.links]
             for c in state.capsules():
