@@ -60,15 +60,16 @@ the small QP (n = 8 unknowns, one row per pair within η_lim)
     -\nabla\eta_{L,O}^\top u \le v_{a,L,O}(T)\ \ \forall (L, O)\ \text{within}, \qquad
     |u_i| \le \min(\dot\theta_{i,max},\ a_i T),
 
-solved exactly (finitely) as a least-distance programme by Lawson & Hanson's NNLS
-(:func:`project_command`). It is solved for T = τ̄ and τ̄/4 (:data:`STOP_TIME_FRACTIONS`):
-at T = τ̄ (a joint at full speed: T = 0.25 s) v_h T = 0.4 m makes every pair closer than
-≈ 0.73 m to a person retreat-only, a smaller T admits approach but slows every joint (in
-Experiment 1, T = τ̄/4 gave the closest command in 69 % of the limited cycles, τ̄ in 19 %,
-τ̄/2 in 11 %). Free
-pairs (below) are not linear in u: their S ≥ S_p is restored by a uniform scale σ ∈ [0, 1] of
-the QP's solution (σ keeps every row: a retreat stays a retreat, an approach only slows, T_s
-only shrinks). Each candidate is then **verified** with its actual u — v_r of every pair,
+solved by :func:`project_command`: Lawson & Hanson's NNLS form of the least-distance
+programme, then a primal active-set method warm-started on NNLS's active rows, which ends at
+a KKT point (NNLS alone stops at its tolerance, ≈ 10⁻⁵ m/s off on degenerate rows). It is
+solved for T = τ̄ and τ̄/4 (:data:`STOP_TIME_FRACTIONS`): at T = τ̄ (a joint at full speed:
+T = 0.25 s) v_h T = 0.4 m makes every pair closer than ≈ 0.73 m to a person retreat-only; a
+smaller T admits approach but slows every joint (in Experiment 1, T = τ̄/4 gave the closest
+command in 69 % of the limited cycles, τ̄ in 19 %, τ̄/2 in 11 %). Free pairs (below) are
+not linear in u: their S ≥ S_p is restored by a uniform scale σ ∈ [0, 1] of the QP's
+solution (σ keeps every row: a retreat stays a retreat, an approach only slows, T_s only
+shrinks). Each candidate is then **verified** with its actual u — v_r of every pair,
 T_s = max_i |u_i|/a_i and S_p recomputed — and kept only if every pair satisfies S ≥ S_p or
 v_r ≤ 10⁻⁹ m/s (``RETREAT_TOLERANCE``: numerical zero; the QP rows stay that far inside v_a)
 and |u| ≤ θ̇_max. The verified candidate closest to ū wins if it is closer than s*ū, so the
@@ -279,8 +280,9 @@ def project_command(
     h = −[b − Aū; upper − ū; ū − lower], is a least-distance programme. Lawson & Hanson
     (*Solving Least Squares Problems*, 1974, ch. 23) solve it exactly through one NNLS
     problem, y = argmin_{y ≥ 0} ‖E y − f‖ with E = [Gᵀ; hᵀ], f = (0, …, 0, 1): the residual
-    r = E y − f gives x = −r_{1..n} / r_{n+1} (r = 0: infeasible). NNLS is Lawson–Hanson's
-    active-set method (``scipy.optimize.nnls``), finite for these m + 2n ≤ a few dozen rows.
+    r = E y − f gives x = −r_{1..n} / r_{n+1} (r = 0: infeasible). NNLS
+    (``scipy.optimize.nnls``) stops at a tolerance, so its solution warm-starts a primal
+    active-set method (Nocedal & Wright Alg. 16.3) that ends at a KKT point: the optimum.
 
     Args:
         u_bar: ū, shape (n,).
