@@ -123,11 +123,13 @@ def test_ssm_scale_makes_the_critical_separation_equal_to_the_protective_distanc
     ctrl = AvoidanceController(ROBOT)
     ssm = SpeedSeparationMonitor(ROBOT)
     p = state.ee_position
-    obs = Obstacle.from_shape(coal.Sphere(0.05), pin.SE3(np.eye(3), p + np.array([0.6, 0.0, 0.0])))
+    obs = Obstacle.from_shape(
+        coal.Sphere(0.05), pin.SE3(np.eye(3), p + np.array([0.6, 0.0, 0.0])), human=True
+    )  # a person's head: the human terms of S_p apply
     d = ctrl.field.compute(state, [obs]).distances
     g = d.gradients[np.argmin(np.where(d.within, d.distances, np.inf)), 0]
     u = -3.0 * g / np.linalg.norm(g) + rng.uniform(-0.3, 0.3, N)  # toward the sphere
-    res = ssm.compute(state, u, d, [obs])
+    res = ssm.compute_uniform(state, u, d, [obs])  # the quadratic in s (the safe fallback)
     assert 0.0 <= res.scale < 1.0
     tau = np.max(np.abs(u) / ssm.deceleration)
     checked = 0
