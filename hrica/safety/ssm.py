@@ -118,6 +118,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg.lapack import dgesv as _dgesv
 from scipy.optimize import nnls
 
 from .._validation import as_vector, positive
@@ -315,33 +316,59 @@ def project_command(
     return u
 
 
+class _LeastDistance(NamedTuple):
+    """The ū- and A-dependent part of :func:`_least_distance`, shared by every right-hand
+    side (internal: the monitor solves one A for several stop-time bounds)."""
+
+    u_bar: NDArray[np.float64]  # (n,)
+    keep: NDArray[np.bool_] | None  # rows of A with a non-zero norm (None: all)
+    scale: NDArray[np.float64]  # (m,) norms of the kept rows
+    C: NDArray[np.float64]  # (m + 2n, n): [A / scale; I; −I], rows of unit norm
+    minus_ct: NDArray[np.float64]  # (n, m + 2n): −Cᵀ (Gᵀ of the LDP)
+    cu: NDArray[np.float64]  # (m + 2n,): C ū
+
+
+def _least_distance_setup(u_bar, A) -> _LeastDistance:
+    """Normalise the rows of A and build C, −Cᵀ and C ū once (see :func:`_least_distance`)."""
+    n = u_bar.size
+    m = len(A)
+    scale = np.sqrt((A * A).sum(axis=1)) if m else np.zeros(0)
+    keep = scale > 0
+    if keep.all():
+        keep = None
+    else:  # a zero row: 0 ≤ b is all it says
+        A, scale = A[keep], scale[keep]
+        m = len(A)
+    C = np.empty((m + 2 * n, n))  # C u ≤ e, rows of unit norm
+    C[:m] = A / scale[:, None]
+    C[m : m + n] = np.eye(n)
+    C[m + n :] = -np.eye(n)
+    return _LeastDistance(u_bar, keep, scale, C, -C.T, C @ u_bar)
+
+
 def _least_distance(u_bar, A, b, lo, hi) -> NDArray[np.float64] | None:
-    """:func:`project_command` without the input checks (None: empty set).
+    """:func:`project_command` without the input checks (None: empty set)."""
+    return _least_distance_solve(_least_distance_setup(u_bar, A), b, lo, hi)
+
+
+def _least_distance_solve(ld: _LeastDistance, b, lo, hi) -> NDArray[np.float64] | None:
+    """:func:`project_command` for the rows of ``ld`` and the right-hand side b, lo, hi.
 
     NNLS (Lawson–Hanson's LDP) gives x to its working tolerance only (≈ 10⁻⁵ on degenerate
     rows here), so it only warm-starts :func:`_primal_active_set`, which ends at a KKT point:
     on NNLS's active rows when its u is feasible to round-off, else from the point of the
     segment from u = 0 (feasible in the monitor) to its u that is feasible.
     """
-    n = u_bar.size
-    m = len(A)
-    scale = np.sqrt((A * A).sum(axis=1)) if m else np.zeros(0)
-    keep = scale > 0
-    if not keep.all():  # a zero row: 0 ≤ b is all it says
-        if np.any(b[~keep] < 0):
+    if ld.keep is not None:
+        if np.any(b[~ld.keep] < 0):
             return None
-        A, b, scale = A[keep], b[keep], scale[keep]
-        m = len(A)
-    A = A / scale[:, None]
-    b = b / scale
-    C = np.empty((m + 2 * n, n))  # C u ≤ e, rows of unit norm
-    C[:m] = A
-    C[m : m + n] = np.eye(n)
-    C[m + n :] = -np.eye(n)
-    e = np.concatenate((b, hi, -lo))
-    E = np.empty((n + 1, m + 2 * n))  # [Gᵀ; hᵀ] with G = −C, h = −(e − C ū) for x = u − ū
-    E[:n] = -C.T
-    E[n] = C @ u_bar - e
+        b = b[ld.keep]
+    u_bar, C = ld.u_bar, ld.C
+    n = u_bar.size
+    e = np.concatenate((b / ld.scale, hi, -lo))
+    E = np.empty((n + 1, len(e)))  # [Gᵀ; hᵀ] with G = −C, h = −(e − C ū) for x = u − ū
+    E[:n] = ld.minus_ct
+    E[n] = ld.cu - e
     f = np.zeros(n + 1)
     f[n] = 1.0
     try:
@@ -372,13 +399,13 @@ def _least_distance(u_bar, A, b, lo, hi) -> NDArray[np.float64] | None:
 
 
 def _gram_solve(cw, rhs) -> NDArray[np.float64] | None:
-    """(C_W C_Wᵀ)⁻¹ rhs, or None if the rows are (numerically) dependent."""
-    gram = cw @ cw.T
-    try:
-        out = np.linalg.solve(gram, rhs)
-    except np.linalg.LinAlgError:
-        return None
-    return out
+    """(C_W C_Wᵀ)⁻¹ rhs, or None if the rows are (numerically) dependent.
+
+    LAPACK's dgesv directly (LU with partial pivoting, what ``np.linalg.solve`` calls, without
+    its ≈ 6 µs of wrapping); info > 0 is an exactly singular pivot (LinAlgError there).
+    """
+    _, _, out, info = _dgesv(cw @ cw.T, rhs)
+    return out if info == 0 else None
 
 
 def _min_norm(cw, rhs) -> NDArray[np.float64] | None:
@@ -440,12 +467,14 @@ def _primal_active_set(
     return u  # iteration limit: feasible, not certified optimal (the caller verifies)
 
 
-def _allowed_scales(sep, v_h, margin, v_bar, tau: float, t_r: float) -> NDArray[np.float64]:
-    """s* of pairs with speeds s v̄_r and stop time s τ̄ (the quadratic; inf: no constraint)."""
+def _allowed_scales(a0, v_h, v_bar, tau: float, t_r: float) -> NDArray[np.float64]:
+    """s* of pairs with speeds s v̄_r and stop time s τ̄ (the quadratic; inf: no constraint).
+
+    ``a0`` = v_h T_r + C + Z_d + Z_r − S, the constant coefficient (command-independent).
+    """
     vp = np.maximum(v_bar, 0.0)
     a2 = 0.5 * vp * tau
     a1 = v_h * tau + vp * t_r
-    a0 = v_h * t_r + margin - sep
     den = a1 + np.sqrt(np.maximum(a1 * a1 - 4.0 * a2 * a0, 0.0))
     root = np.divide(-2.0 * a0, den, out=np.full(den.shape, np.inf), where=den > 0)
     return np.where(vp > 0, np.where(a0 >= 0, 0.0, root), np.inf)
@@ -466,18 +495,30 @@ def _protective(v_h, margin, v_r, t_s: float, t_r: float) -> NDArray[np.float64]
 
 
 class _Pairs(NamedTuple):
-    """The command-independent terms of one call, per pair (n_l, n_o) (internal)."""
+    """The command-independent terms of one call, per pair (n_l, n_o) (internal).
+
+    Everything that does not depend on the command is computed once per call and shared by
+    the uniform scale, both stop-time candidates, their verification and the report.
+    """
 
     within: NDArray[np.bool_]  # (n_l, n_o)
     sep: NDArray[np.float64]  # S [m] (η_lim for free pairs)
     v_h: NDArray[np.float64]  # (1, n_o) [m/s]
     margin: NDArray[np.float64]  # (1, n_o) [m]
-    gradients: NDArray[np.float64]  # (n_l, n_o, n) [m/rad]
+    a0: NDArray[np.float64]  # (n_l, n_o): v_h T_r + margin − S [m]
     rows: NDArray[np.float64]  # (m, n): −∇ηᵀ of the m pairs within η_lim
+    sep_w: NDArray[np.float64]  # (m,) S of the pairs within
+    v_h_w: NDArray[np.float64]  # (m,)
+    margin_w: NDArray[np.float64]  # (m,)
     free: NDArray[np.bool_] | None  # (n_l, n_o) free pairs, None if there is none
     free_links: NDArray[np.intp]  # (f,) the links with a free pair
-    speed_jac: NDArray[np.float64] | None  # (f, 9, n): J of both segment ends and of ω
     radii: NDArray[np.float64] | None  # (f,) [m]
+    a0_f: NDArray[np.float64]  # (number of free pairs,) a0 of the free pairs
+    v_h_f: NDArray[np.float64]  # (number of free pairs,)
+    stack: NDArray[np.float64]  # (n_l n_o + 9 f, n): [∇η of every pair; J of the segment
+    #   ends and ω of the free links] — one product gives every speed of a command
+    n_pairs: int  # n_l n_o
+    sep_min: float  # smallest S [m]
 
 
 class SpeedSeparationMonitor:
@@ -538,18 +579,21 @@ class SpeedSeparationMonitor:
             return self._empty(u_bar, n_l)
         pairs = self._pairs(state, distances, obstacles)
         tau = self._tau(u_bar)
-        allowed, s_star = self._uniform(pairs, u_bar, tau)
+        allowed, s_star, v_bar = self._uniform(pairs, u_bar, tau)
         if s_star >= 1.0:
-            return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal")
+            return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal", v_bar)
         uniform = s_star * u_bar
         best, best_dist = None, float(np.linalg.norm(uniform - u_bar)) * (1.0 - 1e-9)
         tried = verified = False
+        qp = None  # the rows of the QP, shared by the stop-time bounds
         for fraction in STOP_TIME_FRACTIONS:
             t_bound = fraction * tau
             if not t_bound > 0:
                 continue
             tried = True
-            cand = self._directional(pairs, u_bar, t_bound)
+            if qp is None:
+                qp = _least_distance_setup(u_bar, pairs.rows)
+            cand = self._directional(pairs, qp, t_bound)
             if cand is None:
                 continue
             verified = True
@@ -577,9 +621,9 @@ class SpeedSeparationMonitor:
         if n_o == 0:
             return self._empty(u_bar, n_l)
         pairs = self._pairs(state, distances, obstacles)
-        allowed, s = self._uniform(pairs, u_bar, self._tau(u_bar))
+        allowed, s, v_bar = self._uniform(pairs, u_bar, self._tau(u_bar))
         if s >= 1.0:
-            return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal")
+            return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal", v_bar)
         return self._result(pairs, u_bar, s * u_bar, s, allowed, "uniform")
 
     # ---------------------------------------------------------------- private
@@ -597,73 +641,87 @@ class SpeedSeparationMonitor:
     def _pairs(
         self, state: RobotState, distances: LinkDistances, obstacles: Sequence[Obstacle]
     ) -> _Pairs:
-        n_o = distances.distances.shape[1]
+        n_l, n_o = distances.distances.shape
         p = self.params
         v_h, margin = np.empty((1, n_o)), np.empty((1, n_o))
         for k in range(n_o):
             v_h[0, k], margin[0, k] = p.obstacle_terms(obstacles[k] if k < len(obstacles) else None)
         within = distances.within
         sep = np.where(within, distances.distances, distances.eta_lim)
-        rows = -distances.gradients[within]
+        a0 = v_h * p.reaction_time + margin - sep
+        gradients = distances.gradients
+        n = gradients.shape[-1]
+        grads = gradients.reshape(n_l * n_o, n)
+        rows = -gradients[within]
+        cols = np.nonzero(within)[1]
+        sep_w, v_h_w, margin_w = sep[within], v_h[0, cols], margin[0, cols]
         if within.all():
-            free, free_links, jac, radii = None, np.zeros(0, np.intp), None, None
+            free, free_links, radii = None, np.zeros(0, np.intp), None
+            a0_f = v_h_f = np.zeros(0)
+            stack = grads
         else:
             free = ~within
             free_links = np.flatnonzero(free.any(axis=1))
             jac, radii = self._link_speed_jacobians(state, distances, free_links)
+            a0_f, v_h_f = a0[free], v_h[0, np.nonzero(free)[1]]
+            stack = np.concatenate((grads, jac.reshape(-1, n)))
         return _Pairs(
-            within, sep, v_h, margin, distances.gradients, rows, free, free_links, jac, radii
-        )
+            within, sep, v_h, margin, a0, rows, sep_w, v_h_w, margin_w, free, free_links,
+            radii, a0_f, v_h_f, stack, n_l * n_o, float(sep.min()),
+        )  # fmt: skip
 
     def _speeds(self, pairs: _Pairs, u: NDArray[np.float64]) -> NDArray[np.float64]:
         """v_r of every pair at u, (n_l, n_o) [m/s] (free pairs: the link speed bound)."""
-        v = -(pairs.gradients @ u)  # −dη/dt, the speed toward the obstacle
+        w = pairs.stack @ u
+        v = -w[: pairs.n_pairs].reshape(pairs.within.shape)  # −dη/dt, the speed toward O
         if pairs.free is not None:
             bound = np.zeros(len(v))
-            bound[pairs.free_links] = self._link_speed_bounds(pairs.speed_jac, pairs.radii, u)
+            bound[pairs.free_links] = self._link_speed_bounds(w[pairs.n_pairs :], pairs.radii)
             v = np.where(pairs.free, bound[:, None], v)
         return v
 
     def _uniform(
         self, pairs: _Pairs, u_bar: NDArray[np.float64], tau: float
-    ) -> tuple[NDArray[np.float64], float]:
-        """s* of every pair and the uniform scale min(1, min s*) ≥ 0."""
-        allowed = _allowed_scales(
-            pairs.sep, pairs.v_h, pairs.margin, self._speeds(pairs, u_bar), tau,
-            self.params.reaction_time,
-        )  # fmt: skip
-        return allowed, max(float(min(1.0, allowed.min())), 0.0)
+    ) -> tuple[NDArray[np.float64], float, NDArray[np.float64]]:
+        """s* of every pair, the uniform scale min(1, min s*) ≥ 0 and v̄_r (the speeds at ū)."""
+        v_bar = self._speeds(pairs, u_bar)
+        allowed = _allowed_scales(pairs.a0, pairs.v_h, v_bar, tau, self.params.reaction_time)
+        return allowed, max(float(min(1.0, allowed.min())), 0.0), v_bar
 
     def _directional(
-        self, pairs: _Pairs, u_bar: NDArray[np.float64], t_bound: float
+        self, pairs: _Pairs, qp: _LeastDistance, t_bound: float
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
         """The QP command for the stop-time bound T = ``t_bound`` [s] and its v_r, verified,
-        or None."""
+        or None (``qp``: the QP's rows and ū, shared by the bounds)."""
         t_r = self.params.reaction_time
-        w = _allowed_speed(pairs.sep, pairs.v_h, pairs.margin, t_bound, t_r)[pairs.within]
+        w = _allowed_speed(pairs.sep_w, pairs.v_h_w, pairs.margin_w, t_bound, t_r)
         cap = np.minimum(self._vmax, self.deceleration * t_bound)
         # rows 1 nm/s (RETREAT_TOLERANCE) inside v_a, and still ≥ 0 so that u = 0 is feasible
         b = np.maximum(w - RETREAT_TOLERANCE, 0.0)
-        u = _least_distance(u_bar, pairs.rows, b, -cap, cap)
+        u = _least_distance_solve(qp, b, -cap, cap)
         if u is None:  # cannot happen (u = 0 is feasible): the safe side anyway
             return None
         u = np.clip(u, -cap, cap)
+        v_r = None
         if pairs.free is not None:  # free pairs: uniform scale σ of the QP command
-            s = _allowed_scales(
-                pairs.sep, pairs.v_h, pairs.margin, self._speeds(pairs, u), self._tau(u), t_r
-            )
-            sigma = float(s[pairs.free].min())
+            v_r = self._speeds(pairs, u)
+            s = _allowed_scales(pairs.a0_f, pairs.v_h_f, v_r[pairs.free], self._tau(u), t_r)
+            sigma = float(s.min())
             if sigma < 1.0:
                 u = max(sigma, 0.0) * (1.0 - 1e-9) * u
-        v_r = self._verify(pairs, u)
+                v_r = None
+        v_r = self._verify(pairs, u, v_r)
         return None if v_r is None else (u, v_r)
 
-    def _verify(self, pairs: _Pairs, u: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    def _verify(
+        self, pairs: _Pairs, u: NDArray[np.float64], v_r: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64] | None:
         """v_r at u if |u| ≤ θ̇_max and every pair has S ≥ S_p at the actual u (v_r, T_s
-        recomputed) or retreats; None otherwise."""
+        recomputed) or retreats; None otherwise (``v_r``: the speeds at u if known)."""
         if not (np.abs(u) <= self._vmax).all():  # also False for NaN
             return None
-        v_r = self._speeds(pairs, u)
+        if v_r is None:
+            v_r = self._speeds(pairs, u)
         s_p = _protective(pairs.v_h, pairs.margin, v_r, self._tau(u), self.params.reaction_time)
         return v_r if ((v_r <= RETREAT_TOLERANCE) | (s_p <= pairs.sep)).all() else None
 
@@ -684,12 +742,12 @@ class SpeedSeparationMonitor:
         t_s = self._tau(u)
         protective = _protective(pairs.v_h, pairs.margin, v_r, t_s, t_r)
         slack = pairs.sep - protective
-        i, k = np.unravel_index(int(np.argmin(slack)), slack.shape)
+        i, k = divmod(int(np.argmin(slack)), slack.shape[1])
         if scale is None:
             nn = float(u_bar @ u_bar)
             scale = 1.0 if nn == 0.0 else float(np.clip((u_bar @ u) / nn, 0.0, 1.0))
         return SSMResult(
-            scale, u, float(pairs.sep.min()), float(protective[i, k]), (int(i), int(k)), v_r,
+            scale, u, pairs.sep_min, float(protective[i, k]), (i, k), v_r,
             protective, allowed, t_s, method,
             _allowed_speed(pairs.sep, pairs.v_h, pairs.margin, t_s, t_r),
         )  # fmt: skip
@@ -737,13 +795,13 @@ class SpeedSeparationMonitor:
 
     @staticmethod
     def _link_speed_bounds(
-        jac: NDArray[np.float64], radii: NDArray[np.float64], u: NDArray[np.float64]
+        v: NDArray[np.float64], radii: NDArray[np.float64]
     ) -> NDArray[np.float64]:
-        """Largest speed of any point of each link's collision object, shape (f,) [m/s].
+        """Largest speed of any point of each link's collision object, shape (f,) [m/s], from
+        the velocities ``v`` = J u of its segment ends and ω, shape (9 f,).
 
         Over a segment the norm of the affine point velocity is largest at an end; a capsule's
         surface adds at most ‖ω‖ r.
         """
-        v = jac @ u  # (f, 9)
         n = np.sqrt((v * v).reshape(-1, 3, 3).sum(axis=2))  # (f, 3): ‖v_end0‖, ‖v_end1‖, ‖ω‖
         return np.maximum(n[:, 0], n[:, 1]) + n[:, 2] * radii
