@@ -467,57 +467,63 @@ def _primal_active_set(
     return u  # iteration limit: feasible, not certified optimal (the caller verifies)
 
 
-def _allowed_scales(a0, v_h, v_bar, tau: float, t_r: float) -> NDArray[np.float64]:
+# Per-pair arithmetic on Python float lists (row-major over the n_l × n_o pairs): a few to a
+# few tens of pairs, where one numpy call costs more than the whole loop. Same IEEE operations
+# in the same order as the array form of the module docstring.
+def _allowed_scales(a0, v_h, v_bar, tau: float, t_r: float) -> list[float]:
     """s* of pairs with speeds s v̄_r and stop time s τ̄ (the quadratic; inf: no constraint).
 
     ``a0`` = v_h T_r + C + Z_d + Z_r − S, the constant coefficient (command-independent).
     """
-    vp = np.maximum(v_bar, 0.0)
-    a2 = 0.5 * vp * tau
-    a1 = v_h * tau + vp * t_r
-    den = a1 + np.sqrt(np.maximum(a1 * a1 - 4.0 * a2 * a0, 0.0))
-    root = np.divide(-2.0 * a0, den, out=np.full(den.shape, np.inf), where=den > 0)
-    return np.where(vp > 0, np.where(a0 >= 0, 0.0, root), np.inf)
+    out = []
+    for a, vh, v in zip(a0, v_h, v_bar, strict=True):
+        if not v > 0:  # retreats (or still): no constraint
+            out.append(math.inf)
+        elif a >= 0:  # S ≤ S_p at rest
+            out.append(0.0)
+        else:
+            a2 = 0.5 * v * tau
+            a1 = vh * tau + v * t_r
+            den = a1 + math.sqrt(max(a1 * a1 - 4.0 * a2 * a, 0.0))
+            out.append(-2.0 * a / den if den > 0 else math.inf)
+    return out
 
 
-def _allowed_speed(sep, v_h, margin, t_stop: float, t_r: float) -> NDArray[np.float64]:
+def _allowed_speed(sep, v_h, margin, t_stop: float, t_r: float) -> list[float]:
     """v_a(T): the largest v_r ≥ 0 with S ≥ S_p at T_s = T [m/s] (0: retreat only)."""
-    num = sep - v_h * (t_r + t_stop) - margin
+    t = t_r + t_stop
     den = t_r + 0.5 * t_stop
     if den <= 0:
-        return np.where(num >= 0, np.inf, 0.0)
-    return np.maximum(num / den, 0.0)
+        return [
+            math.inf if s - vh * t - m >= 0 else 0.0
+            for s, vh, m in zip(sep, v_h, margin, strict=True)
+        ]
+    return [max((s - vh * t - m) / den, 0.0) for s, vh, m in zip(sep, v_h, margin, strict=True)]
 
 
-def _protective(v_h, margin, v_r, t_s: float, t_r: float) -> NDArray[np.float64]:
+def _protective(v_h, margin, v_r, t_s: float, t_r: float) -> list[float]:
     """S_p for speeds v_r [m/s] toward the obstacle and a stop time T_s [s] [m]."""
-    return v_h * (t_r + t_s) + np.maximum(v_r, 0.0) * (t_r + 0.5 * t_s) + margin
+    t, k = t_r + t_s, t_r + 0.5 * t_s
+    return [vh * t + max(v, 0.0) * k + m for vh, m, v in zip(v_h, margin, v_r, strict=True)]
 
 
 class _Pairs(NamedTuple):
-    """The command-independent terms of one call, per pair (n_l, n_o) (internal).
+    """The command-independent terms of one call (internal). Lists are row-major over the
+    n_l × n_o pairs; everything here is computed once per call and shared by the uniform
+    scale, both stop-time candidates, their verification and the report."""
 
-    Everything that does not depend on the command is computed once per call and shared by
-    the uniform scale, both stop-time candidates, their verification and the report.
-    """
-
-    within: NDArray[np.bool_]  # (n_l, n_o)
-    sep: NDArray[np.float64]  # S [m] (η_lim for free pairs)
-    v_h: NDArray[np.float64]  # (1, n_o) [m/s]
-    margin: NDArray[np.float64]  # (1, n_o) [m]
-    a0: NDArray[np.float64]  # (n_l, n_o): v_h T_r + margin − S [m]
-    rows: NDArray[np.float64]  # (m, n): −∇ηᵀ of the m pairs within η_lim
-    sep_w: NDArray[np.float64]  # (m,) S of the pairs within
-    v_h_w: NDArray[np.float64]  # (m,)
-    margin_w: NDArray[np.float64]  # (m,)
-    free: NDArray[np.bool_] | None  # (n_l, n_o) free pairs, None if there is none
-    free_links: NDArray[np.intp]  # (f,) the links with a free pair
-    radii: NDArray[np.float64] | None  # (f,) [m]
-    a0_f: NDArray[np.float64]  # (number of free pairs,) a0 of the free pairs
-    v_h_f: NDArray[np.float64]  # (number of free pairs,)
+    shape: tuple[int, int]  # (n_l, n_o)
+    sep: list[float]  # S [m] (η_lim for free pairs)
+    v_h: list[float]  # [m/s]
+    margin: list[float]  # [m]
+    a0: list[float]  # v_h T_r + margin − S [m]
+    within_idx: list[int]  # the m pairs within η_lim
+    rows: NDArray[np.float64]  # (m, n): −∇ηᵀ of the pairs within η_lim
+    free_idx: list[int]  # the free pairs
+    free_bound: list[int]  # per pair: index of its link in the free links, or −1
+    radii: list[float]  # (f,) [m] of the free links
     stack: NDArray[np.float64]  # (n_l n_o + 9 f, n): [∇η of every pair; J of the segment
-    #   ends and ω of the free links] — one product gives every speed of a command
-    n_pairs: int  # n_l n_o
+    #   ends and ω of the f free links] — one product gives every speed of a command
     sep_min: float  # smallest S [m]
 
 
@@ -553,6 +559,7 @@ class SpeedSeparationMonitor:
         self.method = method
         self._vmax = np.asarray(robot.velocity_limit, dtype=np.float64)
         self._inv_a = 1.0 / self.deceleration
+        self._inv_a_l = self._inv_a.tolist()
 
     # ----------------------------------------------------------------- public
     def compute(
@@ -636,77 +643,90 @@ class SpeedSeparationMonitor:
 
     def _tau(self, u: NDArray[np.float64]) -> float:
         """T_s = max_i |u_i| / a_i [s]."""
-        return float((np.abs(u) * self._inv_a).max()) if u.size else 0.0
+        if not u.size:
+            return 0.0
+        return max([abs(x) * ia for x, ia in zip(u.tolist(), self._inv_a_l, strict=True)])
 
     def _pairs(
         self, state: RobotState, distances: LinkDistances, obstacles: Sequence[Obstacle]
     ) -> _Pairs:
         n_l, n_o = distances.distances.shape
         p = self.params
-        v_h, margin = np.empty((1, n_o)), np.empty((1, n_o))
-        for k in range(n_o):
-            v_h[0, k], margin[0, k] = p.obstacle_terms(obstacles[k] if k < len(obstacles) else None)
-        within = distances.within
-        sep = np.where(within, distances.distances, distances.eta_lim)
-        a0 = v_h * p.reaction_time + margin - sep
+        t_r = p.reaction_time
+        terms = [p.obstacle_terms(obstacles[k] if k < len(obstacles) else None) for k in range(n_o)]
+        v_h = [t[0] for t in terms] * n_l
+        margin = [t[1] for t in terms] * n_l
+        flat = distances.within.ravel().tolist()
+        eta_lim = distances.eta_lim
+        sep = [
+            d if w else eta_lim
+            for d, w in zip(distances.distances.ravel().tolist(), flat, strict=True)
+        ]
+        a0 = [vh * t_r + m - s for vh, m, s in zip(v_h, margin, sep, strict=True)]
         gradients = distances.gradients
         n = gradients.shape[-1]
         grads = gradients.reshape(n_l * n_o, n)
-        rows = -gradients[within]
-        cols = np.nonzero(within)[1]
-        sep_w, v_h_w, margin_w = sep[within], v_h[0, cols], margin[0, cols]
-        if within.all():
-            free, free_links, radii = None, np.zeros(0, np.intp), None
-            a0_f = v_h_f = np.zeros(0)
-            stack = grads
+        within_idx = [i for i, w in enumerate(flat) if w]
+        free_idx = [i for i, w in enumerate(flat) if not w]
+        rows = -grads[within_idx]
+        if not free_idx:
+            free_bound, radii, stack = [-1] * len(flat), [], grads
         else:
-            free = ~within
-            free_links = np.flatnonzero(free.any(axis=1))
-            jac, radii = self._link_speed_jacobians(state, distances, free_links)
-            a0_f, v_h_f = a0[free], v_h[0, np.nonzero(free)[1]]
+            free_links = sorted({i // n_o for i in free_idx})
+            slot = {link: j for j, link in enumerate(free_links)}
+            free_bound = [-1 if w else slot[i // n_o] for i, w in enumerate(flat)]
+            jac, r = self._link_speed_jacobians(state, distances, np.array(free_links, np.intp))
+            radii = r.tolist()
             stack = np.concatenate((grads, jac.reshape(-1, n)))
         return _Pairs(
-            within, sep, v_h, margin, a0, rows, sep_w, v_h_w, margin_w, free, free_links,
-            radii, a0_f, v_h_f, stack, n_l * n_o, float(sep.min()),
+            (n_l, n_o), sep, v_h, margin, a0, within_idx, rows, free_idx, free_bound, radii,
+            stack, min(sep),
         )  # fmt: skip
 
-    def _speeds(self, pairs: _Pairs, u: NDArray[np.float64]) -> NDArray[np.float64]:
-        """v_r of every pair at u, (n_l, n_o) [m/s] (free pairs: the link speed bound)."""
-        w = pairs.stack @ u
-        v = -w[: pairs.n_pairs].reshape(pairs.within.shape)  # −dη/dt, the speed toward O
-        if pairs.free is not None:
-            bound = np.zeros(len(v))
-            bound[pairs.free_links] = self._link_speed_bounds(w[pairs.n_pairs :], pairs.radii)
-            v = np.where(pairs.free, bound[:, None], v)
-        return v
+    def _speeds(self, pairs: _Pairs, u: NDArray[np.float64]) -> list[float]:
+        """v_r of every pair at u, row-major (n_l n_o,) [m/s] (free pairs: the link speed
+        bound, :meth:`_link_speed_bounds`)."""
+        w = (pairs.stack @ u).tolist()
+        if not pairs.free_idx:
+            return [-x for x in w]  # −dη/dt, the speed toward the obstacle
+        bounds = self._link_speed_bounds(w[len(pairs.sep) :], pairs.radii)
+        return [-x if j < 0 else bounds[j] for x, j in zip(w, pairs.free_bound, strict=False)]
 
     def _uniform(
         self, pairs: _Pairs, u_bar: NDArray[np.float64], tau: float
-    ) -> tuple[NDArray[np.float64], float, NDArray[np.float64]]:
+    ) -> tuple[list[float], float, list[float]]:
         """s* of every pair, the uniform scale min(1, min s*) ≥ 0 and v̄_r (the speeds at ū)."""
         v_bar = self._speeds(pairs, u_bar)
         allowed = _allowed_scales(pairs.a0, pairs.v_h, v_bar, tau, self.params.reaction_time)
-        return allowed, max(float(min(1.0, allowed.min())), 0.0), v_bar
+        return allowed, max(min(1.0, min(allowed)), 0.0), v_bar
 
     def _directional(
         self, pairs: _Pairs, qp: _LeastDistance, t_bound: float
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    ) -> tuple[NDArray[np.float64], list[float]] | None:
         """The QP command for the stop-time bound T = ``t_bound`` [s] and its v_r, verified,
         or None (``qp``: the QP's rows and ū, shared by the bounds)."""
         t_r = self.params.reaction_time
-        w = _allowed_speed(pairs.sep_w, pairs.v_h_w, pairs.margin_w, t_bound, t_r)
+        wi = pairs.within_idx
+        sep, v_h, margin = pairs.sep, pairs.v_h, pairs.margin
+        w = _allowed_speed(
+            [sep[i] for i in wi], [v_h[i] for i in wi], [margin[i] for i in wi], t_bound, t_r
+        )
         cap = np.minimum(self._vmax, self.deceleration * t_bound)
         # rows 1 nm/s (RETREAT_TOLERANCE) inside v_a, and still ≥ 0 so that u = 0 is feasible
-        b = np.maximum(w - RETREAT_TOLERANCE, 0.0)
+        b = np.array([max(x - RETREAT_TOLERANCE, 0.0) for x in w], dtype=np.float64)
         u = _least_distance_solve(qp, b, -cap, cap)
         if u is None:  # cannot happen (u = 0 is feasible): the safe side anyway
             return None
         u = np.clip(u, -cap, cap)
         v_r = None
-        if pairs.free is not None:  # free pairs: uniform scale σ of the QP command
+        if pairs.free_idx:  # free pairs: uniform scale σ of the QP command
             v_r = self._speeds(pairs, u)
-            s = _allowed_scales(pairs.a0_f, pairs.v_h_f, v_r[pairs.free], self._tau(u), t_r)
-            sigma = float(s.min())
+            fi = pairs.free_idx
+            s = _allowed_scales(
+                [pairs.a0[i] for i in fi], [v_h[i] for i in fi], [v_r[i] for i in fi],
+                self._tau(u), t_r,
+            )  # fmt: skip
+            sigma = min(s)
             if sigma < 1.0:
                 u = max(sigma, 0.0) * (1.0 - 1e-9) * u
                 v_r = None
@@ -714,8 +734,8 @@ class SpeedSeparationMonitor:
         return None if v_r is None else (u, v_r)
 
     def _verify(
-        self, pairs: _Pairs, u: NDArray[np.float64], v_r: NDArray[np.float64] | None = None
-    ) -> NDArray[np.float64] | None:
+        self, pairs: _Pairs, u: NDArray[np.float64], v_r: list[float] | None = None
+    ) -> list[float] | None:
         """v_r at u if |u| ≤ θ̇_max and every pair has S ≥ S_p at the actual u (v_r, T_s
         recomputed) or retreats; None otherwise (``v_r``: the speeds at u if known)."""
         if not (np.abs(u) <= self._vmax).all():  # also False for NaN
@@ -723,7 +743,10 @@ class SpeedSeparationMonitor:
         if v_r is None:
             v_r = self._speeds(pairs, u)
         s_p = _protective(pairs.v_h, pairs.margin, v_r, self._tau(u), self.params.reaction_time)
-        return v_r if ((v_r <= RETREAT_TOLERANCE) | (s_p <= pairs.sep)).all() else None
+        ok = all(
+            v <= RETREAT_TOLERANCE or p <= s for v, p, s in zip(v_r, s_p, pairs.sep, strict=True)
+        )
+        return v_r if ok else None
 
     def _result(
         self,
@@ -731,9 +754,9 @@ class SpeedSeparationMonitor:
         u_bar: NDArray[np.float64],
         u: NDArray[np.float64],
         scale: float | None,
-        allowed: NDArray[np.float64],
+        allowed: list[float],
         method: str,
-        v_r: NDArray[np.float64] | None = None,
+        v_r: list[float] | None = None,
     ) -> SSMResult:
         """The full (n_l, n_o) report of the command ``u`` (``v_r``: its speeds if known)."""
         t_r = self.params.reaction_time
@@ -741,15 +764,17 @@ class SpeedSeparationMonitor:
             v_r = self._speeds(pairs, u)
         t_s = self._tau(u)
         protective = _protective(pairs.v_h, pairs.margin, v_r, t_s, t_r)
-        slack = pairs.sep - protective
-        i, k = divmod(int(np.argmin(slack)), slack.shape[1])
+        slack = [s - p for s, p in zip(pairs.sep, protective, strict=True)]
+        j = min(range(len(slack)), key=slack.__getitem__)  # the first least, as np.argmin
         if scale is None:
             nn = float(u_bar @ u_bar)
             scale = 1.0 if nn == 0.0 else float(np.clip((u_bar @ u) / nn, 0.0, 1.0))
+        shape = pairs.shape
+        a_s = _allowed_speed(pairs.sep, pairs.v_h, pairs.margin, t_s, t_r)
         return SSMResult(
-            scale, u, pairs.sep_min, float(protective[i, k]), (i, k), v_r,
-            protective, allowed, t_s, method,
-            _allowed_speed(pairs.sep, pairs.v_h, pairs.margin, t_s, t_r),
+            scale, u, pairs.sep_min, protective[j], divmod(j, shape[1]),
+            np.array(v_r).reshape(shape), np.array(protective).reshape(shape),
+            np.array(allowed).reshape(shape), t_s, method, np.array(a_s).reshape(shape),
         )  # fmt: skip
 
     def _link_maps(self, distances: LinkDistances) -> tuple[NDArray, NDArray]:
@@ -794,14 +819,18 @@ class SpeedSeparationMonitor:
         return maps[links] @ J, radii[links]
 
     @staticmethod
-    def _link_speed_bounds(
-        v: NDArray[np.float64], radii: NDArray[np.float64]
-    ) -> NDArray[np.float64]:
-        """Largest speed of any point of each link's collision object, shape (f,) [m/s], from
-        the velocities ``v`` = J u of its segment ends and ω, shape (9 f,).
+    def _link_speed_bounds(v: list[float], radii: list[float]) -> list[float]:
+        """Largest speed of any point of each link's collision object, (f,) [m/s], from the
+        velocities ``v`` = J u of its segment ends and ω (9 per link).
 
         Over a segment the norm of the affine point velocity is largest at an end; a capsule's
         surface adds at most ‖ω‖ r.
         """
-        n = np.sqrt((v * v).reshape(-1, 3, 3).sum(axis=2))  # (f, 3): ‖v_end0‖, ‖v_end1‖, ‖ω‖
-        return np.maximum(n[:, 0], n[:, 1]) + n[:, 2] * radii
+        out = []
+        for j, r in enumerate(radii):
+            x = v[9 * j : 9 * j + 9]
+            n0 = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])  # ‖v_end0‖
+            n1 = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])  # ‖v_end1‖
+            n2 = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8])  # ‖ω‖
+            out.append(max(n0, n1) + n2 * r)
+        return out
