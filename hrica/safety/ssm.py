@@ -590,7 +590,8 @@ class SpeedSeparationMonitor:
         if s_star >= 1.0:
             return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal", v_bar)
         uniform = s_star * u_bar
-        best, best_dist = None, float(np.linalg.norm(uniform - u_bar)) * (1.0 - 1e-9)
+        d = uniform - u_bar  # ‖·‖ as np.linalg.norm: √(dᵀd)
+        best, best_dist = None, math.sqrt(float(d @ d)) * (1.0 - 1e-9)
         tried = verified = False
         qp = None  # the rows of the QP, shared by the stop-time bounds
         for fraction in STOP_TIME_FRACTIONS:
@@ -604,7 +605,8 @@ class SpeedSeparationMonitor:
             if cand is None:
                 continue
             verified = True
-            dist = float(np.linalg.norm(cand[0] - u_bar))
+            d = cand[0] - u_bar
+            dist = math.sqrt(float(d @ d))
             if dist < best_dist:
                 best, best_dist = cand, dist
         if best is None:
@@ -714,10 +716,11 @@ class SpeedSeparationMonitor:
         cap = np.minimum(self._vmax, self.deceleration * t_bound)
         # rows 1 nm/s (RETREAT_TOLERANCE) inside v_a, and still ≥ 0 so that u = 0 is feasible
         b = np.array([max(x - RETREAT_TOLERANCE, 0.0) for x in w], dtype=np.float64)
-        u = _least_distance_solve(qp, b, -cap, cap)
+        lo = -cap
+        u = _least_distance_solve(qp, b, lo, cap)
         if u is None:  # cannot happen (u = 0 is feasible): the safe side anyway
             return None
-        u = np.clip(u, -cap, cap)
+        u = np.minimum(np.maximum(u, lo), cap)  # = np.clip, without its overhead
         v_r = None
         if pairs.free_idx:  # free pairs: uniform scale σ of the QP command
             v_r = self._speeds(pairs, u)
@@ -768,7 +771,7 @@ class SpeedSeparationMonitor:
         j = min(range(len(slack)), key=slack.__getitem__)  # the first least, as np.argmin
         if scale is None:
             nn = float(u_bar @ u_bar)
-            scale = 1.0 if nn == 0.0 else float(np.clip((u_bar @ u) / nn, 0.0, 1.0))
+            scale = 1.0 if nn == 0.0 else min(max(float(u_bar @ u) / nn, 0.0), 1.0)
         shape = pairs.shape
         a_s = _allowed_speed(pairs.sep, pairs.v_h, pairs.margin, t_s, t_r)
         return SSMResult(
