@@ -319,3 +319,17 @@ def test_the_fast_monitor_returns_what_the_frozen_slow_monitor_returned(robot):
         methods[r.method] = methods.get(r.method, 0) + 1
     # the instances exercise the QP, not only the early exit
     assert methods.get("directional", 0) >= 30 and methods.get("nominal", 0) >= 10, methods
+
+
+def test_the_public_nnls_path_gives_the_same_commands(robot, monkeypatch):
+    """Without SciPy's compiled NNLS routine at hand the monitor calls ``scipy.optimize.nnls``:
+    the same results."""
+    import hrica.safety.ssm as ssm_module
+
+    ssm = SpeedSeparationMonitor(robot)
+    instances = list(_instances(robot, 40, seed=11))
+    fast = [ssm.compute(*inst) for inst in instances]
+    monkeypatch.setattr(ssm_module, "_NNLS_RAW", None)
+    for inst, r in zip(instances, fast, strict=True):
+        _assert_same(ssm.compute(*inst), r)
+    assert sum(r.method == "directional" for r in fast) >= 10

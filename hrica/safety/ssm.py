@@ -121,6 +121,11 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg.lapack import dgesv as _dgesv
 from scipy.optimize import nnls
 
+try:  # the compiled routine behind scipy.optimize.nnls (same result, no re-validation)
+    from scipy.optimize._nnls import _nnls as _NNLS_RAW
+except ImportError:  # another SciPy layout: the public function
+    _NNLS_RAW = None
+
 from .._validation import as_vector, positive
 from ..avoidance.link_distances import LinkDistances
 from ..exceptions import InvalidParameterError
@@ -326,6 +331,7 @@ class _LeastDistance(NamedTuple):
     C: NDArray[np.float64]  # (m + 2n, n): [A / scale; I; −I], rows of unit norm
     minus_ct: NDArray[np.float64]  # (n, m + 2n): −Cᵀ (Gᵀ of the LDP)
     cu: NDArray[np.float64]  # (m + 2n,): C ū
+    f: NDArray[np.float64]  # (n + 1,): (0, …, 0, 1), NNLS's target
 
 
 def _least_distance_setup(u_bar, A) -> _LeastDistance:
@@ -343,7 +349,9 @@ def _least_distance_setup(u_bar, A) -> _LeastDistance:
     C[:m] = A / scale[:, None]
     C[m : m + n] = np.eye(n)
     C[m + n :] = -np.eye(n)
-    return _LeastDistance(u_bar, keep, scale, C, -C.T, C @ u_bar)
+    f = np.zeros(n + 1)
+    f[n] = 1.0
+    return _LeastDistance(u_bar, keep, scale, C, -C.T, C @ u_bar, f)
 
 
 def _least_distance(u_bar, A, b, lo, hi) -> NDArray[np.float64] | None:
@@ -369,11 +377,8 @@ def _least_distance_solve(ld: _LeastDistance, b, lo, hi) -> NDArray[np.float64] 
     E = np.empty((n + 1, len(e)))  # [Gᵀ; hᵀ] with G = −C, h = −(e − C ū) for x = u − ū
     E[:n] = ld.minus_ct
     E[n] = ld.cu - e
-    f = np.zeros(n + 1)
-    f[n] = 1.0
-    try:
-        y, _ = nnls(E, f, maxiter=50 * E.shape[1])
-    except RuntimeError:  # did not converge
+    y = _nnls(E, ld.f, 50 * E.shape[1])
+    if y is None:  # did not converge
         return None
     r = E @ y
     r[n] -= 1.0
@@ -384,7 +389,8 @@ def _least_distance_solve(ld: _LeastDistance, b, lo, hi) -> NDArray[np.float64] 
     if float(np.max(C @ u - e)) <= 1e-9:  # feasible to round-off: start on NNLS's active rows
         rows = np.flatnonzero(y > 0)
         if rows.size:
-            step = _min_norm(C[rows], e[rows] - C[rows] @ u)  # exactly on them
+            cr = C[rows]
+            step = _min_norm(cr, e[rows] - cr @ u)  # exactly on them
             if step is not None:
                 u = u + step
                 work = rows.tolist()
@@ -396,6 +402,21 @@ def _least_distance_solve(ld: _LeastDistance, b, lo, hi) -> NDArray[np.float64] 
         t = float(np.min(e[grow] / cs[grow])) if grow.any() else 1.0
         u = min(max(t, 0.0), 1.0) * u
     return _primal_active_set(C, e, u_bar, u, 3 * len(C) + 10, work)
+
+
+def _nnls(E, f, maxiter: int) -> NDArray[np.float64] | None:
+    """argmin_{y ≥ 0} ‖E y − f‖ (``scipy.optimize.nnls``), None if it did not converge.
+
+    E (C-contiguous, finite: built by the caller) goes straight to SciPy's compiled routine
+    when it is importable (the public wrapper re-validates both arrays, ≈ 5 µs a call).
+    """
+    if _NNLS_RAW is not None:
+        y, _, info = _NNLS_RAW(E, f, maxiter)
+        return None if info == 3 else y
+    try:
+        return nnls(E, f, maxiter=maxiter)[0]
+    except RuntimeError:
+        return None
 
 
 def _gram_solve(cw, rhs) -> NDArray[np.float64] | None:
