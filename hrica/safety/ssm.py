@@ -419,19 +419,20 @@ def _nnls(E, f, maxiter: int) -> NDArray[np.float64] | None:
         return None
 
 
-def _gram_solve(cw, rhs) -> NDArray[np.float64] | None:
-    """(C_W C_Wᵀ)⁻¹ rhs, or None if the rows are (numerically) dependent.
+def _gram_solve(cw, rhs, gram=None) -> NDArray[np.float64] | None:
+    """(C_W C_Wᵀ)⁻¹ rhs, or None if the rows are (numerically) dependent (``gram``: C_W C_Wᵀ
+    if at hand).
 
     LAPACK's dgesv directly (LU with partial pivoting, what ``np.linalg.solve`` calls, without
     its ≈ 6 µs of wrapping); info > 0 is an exactly singular pivot (LinAlgError there).
     """
-    _, _, out, info = _dgesv(cw @ cw.T, rhs)
+    _, _, out, info = _dgesv(cw @ cw.T if gram is None else gram, rhs)
     return out if info == 0 else None
 
 
-def _min_norm(cw, rhs) -> NDArray[np.float64] | None:
+def _min_norm(cw, rhs, gram=None) -> NDArray[np.float64] | None:
     """The minimum-norm x with C_W x = rhs (independent rows), or None if they are not."""
-    z = _gram_solve(cw, rhs)
+    z = _gram_solve(cw, rhs, gram)
     return None if z is None else cw.T @ z
 
 
@@ -446,33 +447,40 @@ def _primal_active_set(
     """
     work = [] if work is None else list(work)
     at_min = False  # u is the minimum on the working set (a full step was taken)
+    cw = gram = None  # C_W and C_W C_Wᵀ of the current W (None: W changed)
     for _ in range(max_iter):
         if not at_min:
             target = u_bar
             if work:  # the closest point to ū with C_W y = C_W u
-                cw = C[work]
-                step = _min_norm(cw, cw @ (u - u_bar))
+                if cw is None:
+                    cw = C[work]
+                    gram = cw @ cw.T
+                step = _min_norm(cw, cw @ (u - u_bar), gram)
                 target = u_bar + (
                     np.linalg.lstsq(cw, cw @ (u - u_bar), rcond=None)[0] if step is None else step
                 )
             p = target - u
-            at_min = bool(np.sqrt(p @ p) <= 1e-14 * (1.0 + np.sqrt(u @ u)))
+            p_norm = math.sqrt(float(p @ p))
+            at_min = p_norm <= 1e-14 * (1.0 + math.sqrt(float(u @ u)))
         if at_min:
             if not work:
                 return u
-            cw = C[work]  # ū − u = C_Wᵀ μ
-            mu = _gram_solve(cw, cw @ (u_bar - u))
+            if cw is None:
+                cw = C[work]  # ū − u = C_Wᵀ μ
+                gram = cw @ cw.T
+            mu = _gram_solve(cw, cw @ (u_bar - u), gram)
             if mu is None:
                 mu = np.linalg.lstsq(cw.T, u_bar - u, rcond=None)[0]
             j = int(np.argmin(mu))
             if mu[j] >= -1e-12:
                 return u
             work.pop(j)
+            cw = gram = None
             at_min = False
             continue
         cp = C @ p
         cp[work] = 0.0
-        grow = cp > 1e-9 * np.sqrt(p @ p)  # rows (unit norm) not parallel to W's
+        grow = cp > 1e-9 * p_norm  # rows (unit norm) not parallel to W's
         alpha, block = 1.0, -1
         if grow.any():
             idx = np.flatnonzero(grow)
@@ -483,6 +491,7 @@ def _primal_active_set(
         u = u + alpha * p
         if block >= 0:
             work.append(block)
+            cw = gram = None
         else:
             at_min = True
     return u  # iteration limit: feasible, not certified optimal (the caller verifies)
