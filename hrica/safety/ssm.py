@@ -499,7 +499,8 @@ def _primal_active_set(
 
 # Per-pair arithmetic on Python float lists (row-major over the n_l × n_o pairs): a few to a
 # few tens of pairs, where one numpy call costs more than the whole loop. Same IEEE operations
-# in the same order as the array form of the module docstring.
+# in the same order as the array form of the module docstring; ``0.0 if x < 0.0 else x`` is
+# max(x, 0.0) (as np.maximum for NaN) without a call.
 def _allowed_scales(a0, v_h, v_bar, tau: float, t_r: float) -> list[float]:
     """s* of pairs with speeds s v̄_r and stop time s τ̄ (the quadratic; inf: no constraint).
 
@@ -514,7 +515,8 @@ def _allowed_scales(a0, v_h, v_bar, tau: float, t_r: float) -> list[float]:
         else:
             a2 = 0.5 * v * tau
             a1 = vh * tau + v * t_r
-            den = a1 + math.sqrt(max(a1 * a1 - 4.0 * a2 * a, 0.0))
+            disc = a1 * a1 - 4.0 * a2 * a
+            den = a1 + math.sqrt(0.0 if disc < 0.0 else disc)
             out.append(-2.0 * a / den if den > 0 else math.inf)
     return out
 
@@ -528,13 +530,16 @@ def _allowed_speed(sep, v_h, margin, t_stop: float, t_r: float) -> list[float]:
             math.inf if s - vh * t - m >= 0 else 0.0
             for s, vh, m in zip(sep, v_h, margin, strict=True)
         ]
-    return [max((s - vh * t - m) / den, 0.0) for s, vh, m in zip(sep, v_h, margin, strict=True)]
+    out = [(s - vh * t - m) / den for s, vh, m in zip(sep, v_h, margin, strict=True)]
+    return [0.0 if x < 0.0 else x for x in out]
 
 
 def _protective(v_h, margin, v_r, t_s: float, t_r: float) -> list[float]:
     """S_p for speeds v_r [m/s] toward the obstacle and a stop time T_s [s] [m]."""
     t, k = t_r + t_s, t_r + 0.5 * t_s
-    return [vh * t + max(v, 0.0) * k + m for vh, m, v in zip(v_h, margin, v_r, strict=True)]
+    return [
+        vh * t + (0.0 if v < 0.0 else v) * k + m for vh, m, v in zip(v_h, margin, v_r, strict=True)
+    ]
 
 
 class _Pairs(NamedTuple):
@@ -745,7 +750,8 @@ class SpeedSeparationMonitor:
         )
         cap = np.minimum(self._vmax, self.deceleration * t_bound)
         # rows 1 nm/s (RETREAT_TOLERANCE) inside v_a, and still ≥ 0 so that u = 0 is feasible
-        b = np.array([max(x - RETREAT_TOLERANCE, 0.0) for x in w], dtype=np.float64)
+        b = [x - RETREAT_TOLERANCE for x in w]
+        b = np.array([0.0 if x < 0.0 else x for x in b], dtype=np.float64)
         lo = -cap
         u = _least_distance_solve(qp, b, lo, cap)
         if u is None:  # cannot happen (u = 0 is feasible): the safe side anyway
@@ -865,5 +871,5 @@ class SpeedSeparationMonitor:
             n0 = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])  # ‖v_end0‖
             n1 = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])  # ‖v_end1‖
             n2 = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8])  # ‖ω‖
-            out.append(max(n0, n1) + n2 * r)
+            out.append((n1 if n1 > n0 else n0) + n2 * r)
         return out
