@@ -178,3 +178,15 @@ def test_ee_distance_taken_from_the_wrist_axis_equals_a_new_point_query(monkeypa
         assert a.distances[0] == pytest.approx(b.distances[0], abs=1e-9)
         np.testing.assert_allclose(a.f_r, b.f_r, atol=1e-9)
     assert used >= 4  # the shortcut was taken (no Coal query) in several of the cases
+
+
+@pytest.mark.parametrize("res", [0.02, 0.05, 0.013])
+def test_octree_leaves_are_cells_of_the_grid_the_wrist_shortcut_assumes(res):
+    """The end-effector shortcut finds the witness cell on the grid (j + ½)·res: every leaf of
+    a Coal octree is such a cell, also where a dense block could have been merged."""
+    rng = np.random.default_rng(3)
+    pts = np.vstack([rng.normal(0, 0.4, (3000, 3)), rng.uniform(0.5, 0.7, (60000, 3))])
+    boxes = np.asarray(coal.makeOctree(pts, res).toBoxes())
+    np.testing.assert_allclose(boxes[:, 3], res, rtol=1e-12)
+    j = boxes[:, :3] / res - 0.5
+    np.testing.assert_allclose(j, np.round(j), atol=1e-9)

@@ -165,16 +165,17 @@ class EndEffectorRepulsion:
         """(η_E, p_O) of obstacle k from the link whose axis ends at the end effector, or
         (NaN, None) when that does not apply.
 
-        It applies to a sensed obstacle (an octree of cells of side ``resolution`` centred on
-        the grid (j + ½)·res, identity placement) whose pair with that link was measured exactly
+        It applies to an octree obstacle (cells of side res centred on the grid (j + ½)·res,
+        identity placement) whose pair with that link was measured exactly
         in range with the axis witness at the end-effector point: the link's obstacle witness
         lies on the nearest cell; that cell (the one containing p_O − ½ res n) is measured
         exactly from the point (the point clamped to the box), which is what Coal's point query
         computes, without traversing the octree again.
         """
-        res = obs.resolution
-        if obs.points is None or not res or not obs.placement.isIdentity():
+        geom = obs.geometry
+        if not isinstance(geom, coal.OcTree) or not obs.placement.isIdentity():
             return math.nan, None
+        res = geom.getResolution()  # the octree's own cell size
         i, r_l = axis
         if not distances.within[i, k] or distances.methods[i, k] != "exact":
             return math.nan, None
