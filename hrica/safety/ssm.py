@@ -118,7 +118,13 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg.lapack import dgesv as _dgesv
 from scipy.optimize import nnls
+
+try:  # the compiled routine behind scipy.optimize.nnls (same result, no re-validation)
+    from scipy.optimize._nnls import _nnls as _NNLS_RAW
+except ImportError:  # another SciPy layout: the public function
+    _NNLS_RAW = None
 
 from .._validation import as_vector, positive
 from ..avoidance.link_distances import LinkDistances
@@ -315,38 +321,64 @@ def project_command(
     return u
 
 
+class _LeastDistance(NamedTuple):
+    """The ū- and A-dependent part of :func:`_least_distance`, shared by every right-hand
+    side (internal: the monitor solves one A for several stop-time bounds)."""
+
+    u_bar: NDArray[np.float64]  # (n,)
+    keep: NDArray[np.bool_] | None  # rows of A with a non-zero norm (None: all)
+    scale: NDArray[np.float64]  # (m,) norms of the kept rows
+    C: NDArray[np.float64]  # (m + 2n, n): [A / scale; I; −I], rows of unit norm
+    minus_ct: NDArray[np.float64]  # (n, m + 2n): −Cᵀ (Gᵀ of the LDP)
+    cu: NDArray[np.float64]  # (m + 2n,): C ū
+    f: NDArray[np.float64]  # (n + 1,): (0, …, 0, 1), NNLS's target
+
+
+def _least_distance_setup(u_bar, A) -> _LeastDistance:
+    """Normalise the rows of A and build C, −Cᵀ and C ū once (see :func:`_least_distance`)."""
+    n = u_bar.size
+    m = len(A)
+    scale = np.sqrt((A * A).sum(axis=1)) if m else np.zeros(0)
+    keep = scale > 0
+    if keep.all():
+        keep = None
+    else:  # a zero row: 0 ≤ b is all it says
+        A, scale = A[keep], scale[keep]
+        m = len(A)
+    C = np.empty((m + 2 * n, n))  # C u ≤ e, rows of unit norm
+    C[:m] = A / scale[:, None]
+    C[m : m + n] = np.eye(n)
+    C[m + n :] = -np.eye(n)
+    f = np.zeros(n + 1)
+    f[n] = 1.0
+    return _LeastDistance(u_bar, keep, scale, C, -C.T, C @ u_bar, f)
+
+
 def _least_distance(u_bar, A, b, lo, hi) -> NDArray[np.float64] | None:
-    """:func:`project_command` without the input checks (None: empty set).
+    """:func:`project_command` without the input checks (None: empty set)."""
+    return _least_distance_solve(_least_distance_setup(u_bar, A), b, lo, hi)
+
+
+def _least_distance_solve(ld: _LeastDistance, b, lo, hi) -> NDArray[np.float64] | None:
+    """:func:`project_command` for the rows of ``ld`` and the right-hand side b, lo, hi.
 
     NNLS (Lawson–Hanson's LDP) gives x to its working tolerance only (≈ 10⁻⁵ on degenerate
     rows here), so it only warm-starts :func:`_primal_active_set`, which ends at a KKT point:
     on NNLS's active rows when its u is feasible to round-off, else from the point of the
     segment from u = 0 (feasible in the monitor) to its u that is feasible.
     """
-    n = u_bar.size
-    m = len(A)
-    scale = np.sqrt((A * A).sum(axis=1)) if m else np.zeros(0)
-    keep = scale > 0
-    if not keep.all():  # a zero row: 0 ≤ b is all it says
-        if np.any(b[~keep] < 0):
+    if ld.keep is not None:
+        if np.any(b[~ld.keep] < 0):
             return None
-        A, b, scale = A[keep], b[keep], scale[keep]
-        m = len(A)
-    A = A / scale[:, None]
-    b = b / scale
-    C = np.empty((m + 2 * n, n))  # C u ≤ e, rows of unit norm
-    C[:m] = A
-    C[m : m + n] = np.eye(n)
-    C[m + n :] = -np.eye(n)
-    e = np.concatenate((b, hi, -lo))
-    E = np.empty((n + 1, m + 2 * n))  # [Gᵀ; hᵀ] with G = −C, h = −(e − C ū) for x = u − ū
-    E[:n] = -C.T
-    E[n] = C @ u_bar - e
-    f = np.zeros(n + 1)
-    f[n] = 1.0
-    try:
-        y, _ = nnls(E, f, maxiter=50 * E.shape[1])
-    except RuntimeError:  # did not converge
+        b = b[ld.keep]
+    u_bar, C = ld.u_bar, ld.C
+    n = u_bar.size
+    e = np.concatenate((b / ld.scale, hi, -lo))
+    E = np.empty((n + 1, len(e)))  # [Gᵀ; hᵀ] with G = −C, h = −(e − C ū) for x = u − ū
+    E[:n] = ld.minus_ct
+    E[n] = ld.cu - e
+    y = _nnls(E, ld.f, 50 * E.shape[1])
+    if y is None:  # did not converge
         return None
     r = E @ y
     r[n] -= 1.0
@@ -357,7 +389,8 @@ def _least_distance(u_bar, A, b, lo, hi) -> NDArray[np.float64] | None:
     if float(np.max(C @ u - e)) <= 1e-9:  # feasible to round-off: start on NNLS's active rows
         rows = np.flatnonzero(y > 0)
         if rows.size:
-            step = _min_norm(C[rows], e[rows] - C[rows] @ u)  # exactly on them
+            cr = C[rows]
+            step = _min_norm(cr, e[rows] - cr @ u)  # exactly on them
             if step is not None:
                 u = u + step
                 work = rows.tolist()
@@ -371,19 +404,35 @@ def _least_distance(u_bar, A, b, lo, hi) -> NDArray[np.float64] | None:
     return _primal_active_set(C, e, u_bar, u, 3 * len(C) + 10, work)
 
 
-def _gram_solve(cw, rhs) -> NDArray[np.float64] | None:
-    """(C_W C_Wᵀ)⁻¹ rhs, or None if the rows are (numerically) dependent."""
-    gram = cw @ cw.T
+def _nnls(E, f, maxiter: int) -> NDArray[np.float64] | None:
+    """argmin_{y ≥ 0} ‖E y − f‖ (``scipy.optimize.nnls``), None if it did not converge.
+
+    E (C-contiguous, finite: built by the caller) goes straight to SciPy's compiled routine
+    when it is importable (the public wrapper re-validates both arrays, ≈ 5 µs a call).
+    """
+    if _NNLS_RAW is not None:
+        y, _, info = _NNLS_RAW(E, f, maxiter)
+        return None if info == 3 else y
     try:
-        out = np.linalg.solve(gram, rhs)
-    except np.linalg.LinAlgError:
+        return nnls(E, f, maxiter=maxiter)[0]
+    except RuntimeError:
         return None
-    return out
 
 
-def _min_norm(cw, rhs) -> NDArray[np.float64] | None:
+def _gram_solve(cw, rhs, gram=None) -> NDArray[np.float64] | None:
+    """(C_W C_Wᵀ)⁻¹ rhs, or None if the rows are (numerically) dependent (``gram``: C_W C_Wᵀ
+    if at hand).
+
+    LAPACK's dgesv directly (LU with partial pivoting, what ``np.linalg.solve`` calls, without
+    its ≈ 6 µs of wrapping); info > 0 is an exactly singular pivot (LinAlgError there).
+    """
+    _, _, out, info = _dgesv(cw @ cw.T if gram is None else gram, rhs)
+    return out if info == 0 else None
+
+
+def _min_norm(cw, rhs, gram=None) -> NDArray[np.float64] | None:
     """The minimum-norm x with C_W x = rhs (independent rows), or None if they are not."""
-    z = _gram_solve(cw, rhs)
+    z = _gram_solve(cw, rhs, gram)
     return None if z is None else cw.T @ z
 
 
@@ -398,33 +447,40 @@ def _primal_active_set(
     """
     work = [] if work is None else list(work)
     at_min = False  # u is the minimum on the working set (a full step was taken)
+    cw = gram = None  # C_W and C_W C_Wᵀ of the current W (None: W changed)
     for _ in range(max_iter):
         if not at_min:
             target = u_bar
             if work:  # the closest point to ū with C_W y = C_W u
-                cw = C[work]
-                step = _min_norm(cw, cw @ (u - u_bar))
+                if cw is None:
+                    cw = C[work]
+                    gram = cw @ cw.T
+                step = _min_norm(cw, cw @ (u - u_bar), gram)
                 target = u_bar + (
                     np.linalg.lstsq(cw, cw @ (u - u_bar), rcond=None)[0] if step is None else step
                 )
             p = target - u
-            at_min = bool(np.sqrt(p @ p) <= 1e-14 * (1.0 + np.sqrt(u @ u)))
+            p_norm = math.sqrt(float(p @ p))
+            at_min = p_norm <= 1e-14 * (1.0 + math.sqrt(float(u @ u)))
         if at_min:
             if not work:
                 return u
-            cw = C[work]  # ū − u = C_Wᵀ μ
-            mu = _gram_solve(cw, cw @ (u_bar - u))
+            if cw is None:
+                cw = C[work]  # ū − u = C_Wᵀ μ
+                gram = cw @ cw.T
+            mu = _gram_solve(cw, cw @ (u_bar - u), gram)
             if mu is None:
                 mu = np.linalg.lstsq(cw.T, u_bar - u, rcond=None)[0]
             j = int(np.argmin(mu))
             if mu[j] >= -1e-12:
                 return u
             work.pop(j)
+            cw = gram = None
             at_min = False
             continue
         cp = C @ p
         cp[work] = 0.0
-        grow = cp > 1e-9 * np.sqrt(p @ p)  # rows (unit norm) not parallel to W's
+        grow = cp > 1e-9 * p_norm  # rows (unit norm) not parallel to W's
         alpha, block = 1.0, -1
         if grow.any():
             idx = np.flatnonzero(grow)
@@ -435,49 +491,75 @@ def _primal_active_set(
         u = u + alpha * p
         if block >= 0:
             work.append(block)
+            cw = gram = None
         else:
             at_min = True
     return u  # iteration limit: feasible, not certified optimal (the caller verifies)
 
 
-def _allowed_scales(sep, v_h, margin, v_bar, tau: float, t_r: float) -> NDArray[np.float64]:
-    """s* of pairs with speeds s v̄_r and stop time s τ̄ (the quadratic; inf: no constraint)."""
-    vp = np.maximum(v_bar, 0.0)
-    a2 = 0.5 * vp * tau
-    a1 = v_h * tau + vp * t_r
-    a0 = v_h * t_r + margin - sep
-    den = a1 + np.sqrt(np.maximum(a1 * a1 - 4.0 * a2 * a0, 0.0))
-    root = np.divide(-2.0 * a0, den, out=np.full(den.shape, np.inf), where=den > 0)
-    return np.where(vp > 0, np.where(a0 >= 0, 0.0, root), np.inf)
+# Per-pair arithmetic on Python float lists (row-major over the n_l × n_o pairs): a few to a
+# few tens of pairs, where one numpy call costs more than the whole loop. Same IEEE operations
+# in the same order as the array form of the module docstring; ``0.0 if x < 0.0 else x`` is
+# max(x, 0.0) (as np.maximum for NaN) without a call.
+def _allowed_scales(a0, v_h, v_bar, tau: float, t_r: float) -> list[float]:
+    """s* of pairs with speeds s v̄_r and stop time s τ̄ (the quadratic; inf: no constraint).
+
+    ``a0`` = v_h T_r + C + Z_d + Z_r − S, the constant coefficient (command-independent).
+    """
+    out = []
+    for a, vh, v in zip(a0, v_h, v_bar, strict=True):
+        if not v > 0:  # retreats (or still): no constraint
+            out.append(math.inf)
+        elif a >= 0:  # S ≤ S_p at rest
+            out.append(0.0)
+        else:
+            a2 = 0.5 * v * tau
+            a1 = vh * tau + v * t_r
+            disc = a1 * a1 - 4.0 * a2 * a
+            den = a1 + math.sqrt(0.0 if disc < 0.0 else disc)
+            out.append(-2.0 * a / den if den > 0 else math.inf)
+    return out
 
 
-def _allowed_speed(sep, v_h, margin, t_stop: float, t_r: float) -> NDArray[np.float64]:
+def _allowed_speed(sep, v_h, margin, t_stop: float, t_r: float) -> list[float]:
     """v_a(T): the largest v_r ≥ 0 with S ≥ S_p at T_s = T [m/s] (0: retreat only)."""
-    num = sep - v_h * (t_r + t_stop) - margin
+    t = t_r + t_stop
     den = t_r + 0.5 * t_stop
     if den <= 0:
-        return np.where(num >= 0, np.inf, 0.0)
-    return np.maximum(num / den, 0.0)
+        return [
+            math.inf if s - vh * t - m >= 0 else 0.0
+            for s, vh, m in zip(sep, v_h, margin, strict=True)
+        ]
+    out = [(s - vh * t - m) / den for s, vh, m in zip(sep, v_h, margin, strict=True)]
+    return [0.0 if x < 0.0 else x for x in out]
 
 
-def _protective(v_h, margin, v_r, t_s: float, t_r: float) -> NDArray[np.float64]:
+def _protective(v_h, margin, v_r, t_s: float, t_r: float) -> list[float]:
     """S_p for speeds v_r [m/s] toward the obstacle and a stop time T_s [s] [m]."""
-    return v_h * (t_r + t_s) + np.maximum(v_r, 0.0) * (t_r + 0.5 * t_s) + margin
+    t, k = t_r + t_s, t_r + 0.5 * t_s
+    return [
+        vh * t + (0.0 if v < 0.0 else v) * k + m for vh, m, v in zip(v_h, margin, v_r, strict=True)
+    ]
 
 
 class _Pairs(NamedTuple):
-    """The command-independent terms of one call, per pair (n_l, n_o) (internal)."""
+    """The command-independent terms of one call (internal). Lists are row-major over the
+    n_l × n_o pairs; everything here is computed once per call and shared by the uniform
+    scale, both stop-time candidates, their verification and the report."""
 
-    within: NDArray[np.bool_]  # (n_l, n_o)
-    sep: NDArray[np.float64]  # S [m] (η_lim for free pairs)
-    v_h: NDArray[np.float64]  # (1, n_o) [m/s]
-    margin: NDArray[np.float64]  # (1, n_o) [m]
-    gradients: NDArray[np.float64]  # (n_l, n_o, n) [m/rad]
-    rows: NDArray[np.float64]  # (m, n): −∇ηᵀ of the m pairs within η_lim
-    free: NDArray[np.bool_] | None  # (n_l, n_o) free pairs, None if there is none
-    free_links: NDArray[np.intp]  # (f,) the links with a free pair
-    speed_jac: NDArray[np.float64] | None  # (f, 9, n): J of both segment ends and of ω
-    radii: NDArray[np.float64] | None  # (f,) [m]
+    shape: tuple[int, int]  # (n_l, n_o)
+    sep: list[float]  # S [m] (η_lim for free pairs)
+    v_h: list[float]  # [m/s]
+    margin: list[float]  # [m]
+    a0: list[float]  # v_h T_r + margin − S [m]
+    within_idx: list[int]  # the m pairs within η_lim
+    rows: NDArray[np.float64]  # (m, n): −∇ηᵀ of the pairs within η_lim
+    free_idx: list[int]  # the free pairs
+    free_bound: list[int]  # per pair: index of its link in the free links, or −1
+    radii: list[float]  # (f,) [m] of the free links
+    stack: NDArray[np.float64]  # (n_l n_o + 9 f, n): [∇η of every pair; J of the segment
+    #   ends and ω of the f free links] — one product gives every speed of a command
+    sep_min: float  # smallest S [m]
 
 
 class SpeedSeparationMonitor:
@@ -512,6 +594,7 @@ class SpeedSeparationMonitor:
         self.method = method
         self._vmax = np.asarray(robot.velocity_limit, dtype=np.float64)
         self._inv_a = 1.0 / self.deceleration
+        self._inv_a_l = self._inv_a.tolist()
 
     # ----------------------------------------------------------------- public
     def compute(
@@ -538,22 +621,27 @@ class SpeedSeparationMonitor:
             return self._empty(u_bar, n_l)
         pairs = self._pairs(state, distances, obstacles)
         tau = self._tau(u_bar)
-        allowed, s_star = self._uniform(pairs, u_bar, tau)
+        allowed, s_star, v_bar = self._uniform(pairs, u_bar, tau)
         if s_star >= 1.0:
-            return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal")
+            return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal", v_bar)
         uniform = s_star * u_bar
-        best, best_dist = None, float(np.linalg.norm(uniform - u_bar)) * (1.0 - 1e-9)
+        d = uniform - u_bar  # ‖·‖ as np.linalg.norm: √(dᵀd)
+        best, best_dist = None, math.sqrt(float(d @ d)) * (1.0 - 1e-9)
         tried = verified = False
+        qp = None  # the rows of the QP, shared by the stop-time bounds
         for fraction in STOP_TIME_FRACTIONS:
             t_bound = fraction * tau
             if not t_bound > 0:
                 continue
             tried = True
-            cand = self._directional(pairs, u_bar, t_bound)
+            if qp is None:
+                qp = _least_distance_setup(u_bar, pairs.rows)
+            cand = self._directional(pairs, qp, t_bound)
             if cand is None:
                 continue
             verified = True
-            dist = float(np.linalg.norm(cand[0] - u_bar))
+            d = cand[0] - u_bar
+            dist = math.sqrt(float(d @ d))
             if dist < best_dist:
                 best, best_dist = cand, dist
         if best is None:
@@ -577,9 +665,9 @@ class SpeedSeparationMonitor:
         if n_o == 0:
             return self._empty(u_bar, n_l)
         pairs = self._pairs(state, distances, obstacles)
-        allowed, s = self._uniform(pairs, u_bar, self._tau(u_bar))
+        allowed, s, v_bar = self._uniform(pairs, u_bar, self._tau(u_bar))
         if s >= 1.0:
-            return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal")
+            return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal", v_bar)
         return self._result(pairs, u_bar, s * u_bar, s, allowed, "uniform")
 
     # ---------------------------------------------------------------- private
@@ -592,80 +680,112 @@ class SpeedSeparationMonitor:
 
     def _tau(self, u: NDArray[np.float64]) -> float:
         """T_s = max_i |u_i| / a_i [s]."""
-        return float((np.abs(u) * self._inv_a).max()) if u.size else 0.0
+        if not u.size:
+            return 0.0
+        return max([abs(x) * ia for x, ia in zip(u.tolist(), self._inv_a_l, strict=True)])
 
     def _pairs(
         self, state: RobotState, distances: LinkDistances, obstacles: Sequence[Obstacle]
     ) -> _Pairs:
-        n_o = distances.distances.shape[1]
+        n_l, n_o = distances.distances.shape
         p = self.params
-        v_h, margin = np.empty((1, n_o)), np.empty((1, n_o))
-        for k in range(n_o):
-            v_h[0, k], margin[0, k] = p.obstacle_terms(obstacles[k] if k < len(obstacles) else None)
-        within = distances.within
-        sep = np.where(within, distances.distances, distances.eta_lim)
-        rows = -distances.gradients[within]
-        if within.all():
-            free, free_links, jac, radii = None, np.zeros(0, np.intp), None, None
+        t_r = p.reaction_time
+        terms = [p.obstacle_terms(obstacles[k] if k < len(obstacles) else None) for k in range(n_o)]
+        v_h = [t[0] for t in terms] * n_l
+        margin = [t[1] for t in terms] * n_l
+        flat = distances.within.ravel().tolist()
+        eta_lim = distances.eta_lim
+        sep = [
+            d if w else eta_lim
+            for d, w in zip(distances.distances.ravel().tolist(), flat, strict=True)
+        ]
+        a0 = [vh * t_r + m - s for vh, m, s in zip(v_h, margin, sep, strict=True)]
+        gradients = distances.gradients
+        n = gradients.shape[-1]
+        grads = gradients.reshape(n_l * n_o, n)
+        within_idx = [i for i, w in enumerate(flat) if w]
+        free_idx = [i for i, w in enumerate(flat) if not w]
+        rows = -grads[within_idx]
+        if not free_idx:
+            free_bound, radii, stack = [-1] * len(flat), [], grads
         else:
-            free = ~within
-            free_links = np.flatnonzero(free.any(axis=1))
-            jac, radii = self._link_speed_jacobians(state, distances, free_links)
+            free_links = sorted({i // n_o for i in free_idx})
+            slot = {link: j for j, link in enumerate(free_links)}
+            free_bound = [-1 if w else slot[i // n_o] for i, w in enumerate(flat)]
+            jac, r = self._link_speed_jacobians(state, distances, np.array(free_links, np.intp))
+            radii = r.tolist()
+            stack = np.concatenate((grads, jac.reshape(-1, n)))
         return _Pairs(
-            within, sep, v_h, margin, distances.gradients, rows, free, free_links, jac, radii
-        )
+            (n_l, n_o), sep, v_h, margin, a0, within_idx, rows, free_idx, free_bound, radii,
+            stack, min(sep),
+        )  # fmt: skip
 
-    def _speeds(self, pairs: _Pairs, u: NDArray[np.float64]) -> NDArray[np.float64]:
-        """v_r of every pair at u, (n_l, n_o) [m/s] (free pairs: the link speed bound)."""
-        v = -(pairs.gradients @ u)  # −dη/dt, the speed toward the obstacle
-        if pairs.free is not None:
-            bound = np.zeros(len(v))
-            bound[pairs.free_links] = self._link_speed_bounds(pairs.speed_jac, pairs.radii, u)
-            v = np.where(pairs.free, bound[:, None], v)
-        return v
+    def _speeds(self, pairs: _Pairs, u: NDArray[np.float64]) -> list[float]:
+        """v_r of every pair at u, row-major (n_l n_o,) [m/s] (free pairs: the link speed
+        bound, :meth:`_link_speed_bounds`)."""
+        w = (pairs.stack @ u).tolist()
+        if not pairs.free_idx:
+            return [-x for x in w]  # −dη/dt, the speed toward the obstacle
+        bounds = self._link_speed_bounds(w[len(pairs.sep) :], pairs.radii)
+        return [-x if j < 0 else bounds[j] for x, j in zip(w, pairs.free_bound, strict=False)]
 
     def _uniform(
         self, pairs: _Pairs, u_bar: NDArray[np.float64], tau: float
-    ) -> tuple[NDArray[np.float64], float]:
-        """s* of every pair and the uniform scale min(1, min s*) ≥ 0."""
-        allowed = _allowed_scales(
-            pairs.sep, pairs.v_h, pairs.margin, self._speeds(pairs, u_bar), tau,
-            self.params.reaction_time,
-        )  # fmt: skip
-        return allowed, max(float(min(1.0, allowed.min())), 0.0)
+    ) -> tuple[list[float], float, list[float]]:
+        """s* of every pair, the uniform scale min(1, min s*) ≥ 0 and v̄_r (the speeds at ū)."""
+        v_bar = self._speeds(pairs, u_bar)
+        allowed = _allowed_scales(pairs.a0, pairs.v_h, v_bar, tau, self.params.reaction_time)
+        return allowed, max(min(1.0, min(allowed)), 0.0), v_bar
 
     def _directional(
-        self, pairs: _Pairs, u_bar: NDArray[np.float64], t_bound: float
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        self, pairs: _Pairs, qp: _LeastDistance, t_bound: float
+    ) -> tuple[NDArray[np.float64], list[float]] | None:
         """The QP command for the stop-time bound T = ``t_bound`` [s] and its v_r, verified,
-        or None."""
+        or None (``qp``: the QP's rows and ū, shared by the bounds)."""
         t_r = self.params.reaction_time
-        w = _allowed_speed(pairs.sep, pairs.v_h, pairs.margin, t_bound, t_r)[pairs.within]
+        wi = pairs.within_idx
+        sep, v_h, margin = pairs.sep, pairs.v_h, pairs.margin
+        w = _allowed_speed(
+            [sep[i] for i in wi], [v_h[i] for i in wi], [margin[i] for i in wi], t_bound, t_r
+        )
         cap = np.minimum(self._vmax, self.deceleration * t_bound)
         # rows 1 nm/s (RETREAT_TOLERANCE) inside v_a, and still ≥ 0 so that u = 0 is feasible
-        b = np.maximum(w - RETREAT_TOLERANCE, 0.0)
-        u = _least_distance(u_bar, pairs.rows, b, -cap, cap)
+        b = [x - RETREAT_TOLERANCE for x in w]
+        b = np.array([0.0 if x < 0.0 else x for x in b], dtype=np.float64)
+        lo = -cap
+        u = _least_distance_solve(qp, b, lo, cap)
         if u is None:  # cannot happen (u = 0 is feasible): the safe side anyway
             return None
-        u = np.clip(u, -cap, cap)
-        if pairs.free is not None:  # free pairs: uniform scale σ of the QP command
+        u = np.minimum(np.maximum(u, lo), cap)  # = np.clip, without its overhead
+        v_r = None
+        if pairs.free_idx:  # free pairs: uniform scale σ of the QP command
+            v_r = self._speeds(pairs, u)
+            fi = pairs.free_idx
             s = _allowed_scales(
-                pairs.sep, pairs.v_h, pairs.margin, self._speeds(pairs, u), self._tau(u), t_r
-            )
-            sigma = float(s[pairs.free].min())
+                [pairs.a0[i] for i in fi], [v_h[i] for i in fi], [v_r[i] for i in fi],
+                self._tau(u), t_r,
+            )  # fmt: skip
+            sigma = min(s)
             if sigma < 1.0:
                 u = max(sigma, 0.0) * (1.0 - 1e-9) * u
-        v_r = self._verify(pairs, u)
+                v_r = None
+        v_r = self._verify(pairs, u, v_r)
         return None if v_r is None else (u, v_r)
 
-    def _verify(self, pairs: _Pairs, u: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    def _verify(
+        self, pairs: _Pairs, u: NDArray[np.float64], v_r: list[float] | None = None
+    ) -> list[float] | None:
         """v_r at u if |u| ≤ θ̇_max and every pair has S ≥ S_p at the actual u (v_r, T_s
-        recomputed) or retreats; None otherwise."""
+        recomputed) or retreats; None otherwise (``v_r``: the speeds at u if known)."""
         if not (np.abs(u) <= self._vmax).all():  # also False for NaN
             return None
-        v_r = self._speeds(pairs, u)
+        if v_r is None:
+            v_r = self._speeds(pairs, u)
         s_p = _protective(pairs.v_h, pairs.margin, v_r, self._tau(u), self.params.reaction_time)
-        return v_r if ((v_r <= RETREAT_TOLERANCE) | (s_p <= pairs.sep)).all() else None
+        ok = all(
+            v <= RETREAT_TOLERANCE or p <= s for v, p, s in zip(v_r, s_p, pairs.sep, strict=True)
+        )
+        return v_r if ok else None
 
     def _result(
         self,
@@ -673,9 +793,9 @@ class SpeedSeparationMonitor:
         u_bar: NDArray[np.float64],
         u: NDArray[np.float64],
         scale: float | None,
-        allowed: NDArray[np.float64],
+        allowed: list[float],
         method: str,
-        v_r: NDArray[np.float64] | None = None,
+        v_r: list[float] | None = None,
     ) -> SSMResult:
         """The full (n_l, n_o) report of the command ``u`` (``v_r``: its speeds if known)."""
         t_r = self.params.reaction_time
@@ -683,15 +803,17 @@ class SpeedSeparationMonitor:
             v_r = self._speeds(pairs, u)
         t_s = self._tau(u)
         protective = _protective(pairs.v_h, pairs.margin, v_r, t_s, t_r)
-        slack = pairs.sep - protective
-        i, k = np.unravel_index(int(np.argmin(slack)), slack.shape)
+        slack = [s - p for s, p in zip(pairs.sep, protective, strict=True)]
+        j = min(range(len(slack)), key=slack.__getitem__)  # the first least, as np.argmin
         if scale is None:
             nn = float(u_bar @ u_bar)
-            scale = 1.0 if nn == 0.0 else float(np.clip((u_bar @ u) / nn, 0.0, 1.0))
+            scale = 1.0 if nn == 0.0 else min(max(float(u_bar @ u) / nn, 0.0), 1.0)
+        shape = pairs.shape
+        a_s = _allowed_speed(pairs.sep, pairs.v_h, pairs.margin, t_s, t_r)
         return SSMResult(
-            scale, u, float(pairs.sep.min()), float(protective[i, k]), (int(i), int(k)), v_r,
-            protective, allowed, t_s, method,
-            _allowed_speed(pairs.sep, pairs.v_h, pairs.margin, t_s, t_r),
+            scale, u, pairs.sep_min, protective[j], divmod(j, shape[1]),
+            np.array(v_r).reshape(shape), np.array(protective).reshape(shape),
+            np.array(allowed).reshape(shape), t_s, method, np.array(a_s).reshape(shape),
         )  # fmt: skip
 
     def _link_maps(self, distances: LinkDistances) -> tuple[NDArray, NDArray]:
@@ -736,14 +858,18 @@ class SpeedSeparationMonitor:
         return maps[links] @ J, radii[links]
 
     @staticmethod
-    def _link_speed_bounds(
-        jac: NDArray[np.float64], radii: NDArray[np.float64], u: NDArray[np.float64]
-    ) -> NDArray[np.float64]:
-        """Largest speed of any point of each link's collision object, shape (f,) [m/s].
+    def _link_speed_bounds(v: list[float], radii: list[float]) -> list[float]:
+        """Largest speed of any point of each link's collision object, (f,) [m/s], from the
+        velocities ``v`` = J u of its segment ends and ω (9 per link).
 
         Over a segment the norm of the affine point velocity is largest at an end; a capsule's
         surface adds at most ‖ω‖ r.
         """
-        v = jac @ u  # (f, 9)
-        n = np.sqrt((v * v).reshape(-1, 3, 3).sum(axis=2))  # (f, 3): ‖v_end0‖, ‖v_end1‖, ‖ω‖
-        return np.maximum(n[:, 0], n[:, 1]) + n[:, 2] * radii
+        out = []
+        for j, r in enumerate(radii):
+            x = v[9 * j : 9 * j + 9]
+            n0 = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])  # ‖v_end0‖
+            n1 = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])  # ‖v_end1‖
+            n2 = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8])  # ‖ω‖
+            out.append((n1 if n1 > n0 else n0) + n2 * r)
+        return out
