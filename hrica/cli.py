@@ -251,3 +251,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("hrica: interrupted", file=sys.stderr)
         return 130
+
+
+if __name__ == "__main__":  # python -m hrica.cli (python -m hrica works too)
+    sys.exit(main())
