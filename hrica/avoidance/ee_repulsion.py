@@ -279,11 +279,10 @@ class EndEffectorRepulsion:
                     f"obstacles[{k}] must be a hrica.obstacles.Obstacle, got {type(obs).__name__}"
                 )
             box = _world_box(obs)
-            if box is not None:  # distance of the centre to the box, inlined
-                (l0, l1, l2), (u0, u1, u2) = box
-                g0 = l0 - pe0 if l0 > pe0 else (pe0 - u0 if pe0 > u0 else 0.0)
-                g1 = l1 - pe1 if l1 > pe1 else (pe1 - u1 if pe1 > u1 else 0.0)
-                g2 = l2 - pe2 if l2 > pe2 else (pe2 - u2 if pe2 > u2 else 0.0)
+            if box is not None:  # distance of the centre to the box
+                m0, m1, m2, h0, h1, h2 = box
+                g0, g1, g2 = abs(pe0 - m0) - h0, abs(pe1 - m1) - h1, abs(pe2 - m2) - h2
+                g0, g1, g2 = max(g0, 0.0), max(g1, 0.0), max(g2, 0.0)
                 if g0 * g0 + g1 * g1 + g2 * g2 >= skip_at * skip_at:
                     continue  # Coal would find nothing closer than ρ̄
             d = math.nan

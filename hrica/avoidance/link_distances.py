@@ -280,16 +280,7 @@ class LinkDistanceCalculator:
         spheres_mode = self.distance == "spheres"
         # boxes of the obstacles for the bounding-box test (exact path only), as centre and
         # half extents (m, e_O): per axis, two boxes are |c − m| − e_L − e_O apart
-        boxes = []
-        for o in obstacles:
-            box = None if spheres_mode else _world_box(o)
-            if box is not None:
-                (l0, l1, l2), (u0, u1, u2) = box
-                box = (
-                    0.5 * (l0 + u0), 0.5 * (l1 + u1), 0.5 * (l2 + u2),
-                    0.5 * (u0 - l0), 0.5 * (u1 - l1), 0.5 * (u2 - l2),
-                )  # fmt: skip
-            boxes.append(box)
+        boxes = [None if spheres_mode else _world_box(o) for o in obstacles]
         skip_at = lim + _SKIP_MARGIN
         skip2 = skip_at * skip_at
         pruned: list[tuple[int, int]] = []  # (link, obstacle) not queried
@@ -320,7 +311,7 @@ class LinkDistanceCalculator:
             for k, obs in enumerate(obstacles):
                 box = boxes[k]
                 if box is not None and kind is not None:
-                    m0, m1, m2, f0, f1, f2 = box  # _box_gap, inlined
+                    m0, m1, m2, f0, f1, f2 = box
                     g0 = abs(c0 - m0) - e0 - f0
                     g1 = abs(c1 - m1) - e1 - f1
                     g2 = abs(c2 - m2) - e2 - f2
@@ -570,32 +561,18 @@ def _point_segment_distance(p, seg) -> float:
 
 
 def _world_box(obs: Obstacle):
-    """``(lo, hi)`` corners (lists) of a base-frame box containing the obstacle, or ``None``."""
+    """Centre m and half extents e of a base-frame box containing the obstacle, as the float
+    tuple ``(m0, m1, m2, e0, e1, e2)``, or ``None``. Per axis, a point or box is
+    |c − m| − e (− its own half extent) away from it."""
     bounds = obs.bounds
     if bounds is None:
         return None
+    c = 0.5 * (bounds[0] + bounds[1])
+    e = 0.5 * (bounds[1] - bounds[0])
     M = obs.placement
-    if M.isIdentity():
-        return bounds[0].tolist(), bounds[1].tolist()
-    c = M.act(0.5 * (bounds[0] + bounds[1]))  # a box in the geometry frame, moved: |R| e
-    e = np.abs(M.rotation) @ (0.5 * (bounds[1] - bounds[0]))
-    return (c - e).tolist(), (c + e).tolist()
-
-
-def _box_gap(seg, box) -> float:
-    """Distance between the box of the capsule ``seg = (a, b, r)`` and ``box = (lo, hi)``.
-
-    A lower bound of the distance from the capsule to anything inside ``box``.
-    """
-    (a0, a1, a2), (b0, b1, b2), r = seg
-    (l0, l1, l2), (h0, h1, h2) = box
-    g0 = max(l0 - max(a0, b0), min(a0, b0) - h0) - r
-    g1 = max(l1 - max(a1, b1), min(a1, b1) - h1) - r
-    g2 = max(l2 - max(a2, b2), min(a2, b2) - h2) - r
-    g0 = g0 if g0 > 0.0 else 0.0
-    g1 = g1 if g1 > 0.0 else 0.0
-    g2 = g2 if g2 > 0.0 else 0.0
-    return math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+    if not M.isIdentity():  # a box in the geometry frame, moved: centre M c, half extents |R| e
+        c, e = M.act(c), np.abs(M.rotation) @ e
+    return (*c.tolist(), *e.tolist())
 
 
 def _support_masks(model: pin.Model) -> NDArray[np.float64]:
