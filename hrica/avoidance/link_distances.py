@@ -292,11 +292,9 @@ class LinkDistanceCalculator:
             self._placements = [placements[li.geometry] for li in self.links]
             self._placements_of = state.collision_data
         link_placements = self._placements
-        kinds, axes = self._kinds, self._axes
+        kinds = self._kinds
         prev_warm = self._warm if self.warm_start else {}
         seeded = self.seed_cutoff
-        sqrt, isfinite = math.sqrt, math.isfinite
-        res, request = self._result, self._request
         for i, link in enumerate(self.links):
             oMg = link_placements[i]
             kind = kinds[i]
@@ -333,49 +331,21 @@ class LinkDistanceCalculator:
                     if hit is not None:
                         self._store(i, k, link, hit, dist, within, p_obs, p_link, normals, hits)
                     continue
-                # the exact, seeded path of _exact and _query, inlined (the common case)
+                # the exact, seeded path of _exact, inlined (the common case)
                 key = (link.geometry, id(obs.geometry))
                 seed = lim
                 prev = prev_warm.get(key)
                 if prev is not None and prev[0] is obs.geometry:
-                    # ‖p − closest point of the axis‖ − r for the previous witness p
-                    # (_point_segment_distance, inlined)
-                    p0, p1, p2 = prev[1]
-                    ab0, ab1, ab2 = b0 - a0, b1 - a1, b2 - a2
-                    ap0, ap1, ap2 = p0 - a0, p1 - a1, p2 - a2
-                    den = ab0 * ab0 + ab1 * ab1 + ab2 * ab2
-                    t = (ap0 * ab0 + ap1 * ab1 + ap2 * ab2) / den if den > 0.0 else 0.0
-                    t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-                    x0, x1, x2 = ap0 - t * ab0, ap1 - t * ab1, ap2 - t * ab2
-                    ub = sqrt(x0 * x0 + x1 * x1 + x2 * x2) - r
+                    ub = _point_segment_distance(prev[1], seg) - r
                     seed = min(lim, max(ub, 0.0) + _WARM_MARGIN)
                 try:
-                    axis, off = axes[i]
-                    res.clear()
-                    res.min_distance = seed + off
-                    d = coal.distance(obs.geometry, obs.placement, axis, oMg, request, res)
-                    po = res.getNearestPoint1().tolist()
-                    pl = res.getNearestPoint2().tolist()
-                    # found: η and both witnesses finite (Coal's "nothing closer than the seed"
-                    # answer has NaN witnesses; a NaN or inf in the sum fails isfinite)
-                    found = isfinite(d + po[0] + po[1] + po[2] + pl[0] + pl[1] + pl[2])
-                    if off and found:  # from the axis to the capsule surface (_query)
-                        if d > 0.0:
-                            f = off / d
-                            pl = [
-                                pl[0] - f * (pl[0] - po[0]),
-                                pl[1] - f * (pl[1] - po[1]),
-                                pl[2] - f * (pl[2] - po[2]),
-                            ]
-                        d -= off
+                    d, po, pl, found = self._query(obs, i, oMg, link, seed)
                     if seed < lim and (not found or d >= seed):
                         # the warm bound did not hold (should not happen): the plain cutoff
                         d, po, pl, found = self._query(obs, i, oMg, link, lim)
-                except Exception as exc:  # Coal raises RuntimeError/ValueError/TypeError
-                    if not isinstance(exc, DistanceComputationError):
-                        exc = _coal_error(link, obs, exc)
+                except DistanceComputationError as exc:
                     if not (self.fallback and obs.points is not None):
-                        raise exc from exc.__cause__
+                        raise
                     warnings.warn(
                         f"{exc}; using the sphere fallback for this pair",
                         RuntimeWarning,
@@ -487,11 +457,13 @@ class LinkDistanceCalculator:
         d = float(d)
         po = res.getNearestPoint1().tolist()
         pl = res.getNearestPoint2().tolist()
-        found = math.isfinite(d) and all(map(math.isfinite, po)) and all(map(math.isfinite, pl))
-        if off and found:
+        # a NaN or inf anywhere fails isfinite of the sum
+        found = math.isfinite(d + po[0] + po[1] + po[2] + pl[0] + pl[1] + pl[2])
+        if off and found:  # from the axis to the capsule surface
             if d > 0.0:
                 f = off / d
-                pl = [pl[j] - f * (pl[j] - po[j]) for j in range(3)]
+                pl = [pl[0] - f * (pl[0] - po[0]), pl[1] - f * (pl[1] - po[1]),
+                      pl[2] - f * (pl[2] - po[2])]  # fmt: skip
             d -= off
         return d, po, pl, found
 
