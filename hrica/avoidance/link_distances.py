@@ -293,8 +293,6 @@ class LinkDistanceCalculator:
             self._placements_of = state.collision_data
         link_placements = self._placements
         kinds = self._kinds
-        prev_warm = self._warm if self.warm_start else {}
-        seeded = self.seed_cutoff
         for i, link in enumerate(self.links):
             oMg = link_placements[i]
             kind = kinds[i]
@@ -323,53 +321,12 @@ class LinkDistanceCalculator:
                     a0, a1, a2 = c0 - z0, c1 - z1, c2 - z2
                     b0, b1, b2 = c0 + z0, c1 + z1, c2 + z2
                     seg = ([a0, a1, a2], [b0, b1, b2], r)
-                if spheres_mode or seg is None or not seeded:
-                    hit, method = self._pair(i, link, seg, oMg, obs, warm)
-                    if method != self.distance:
-                        methods[i, k] = method
-                        fell_back.add(k)
-                    if hit is not None:
-                        self._store(i, k, link, hit, dist, within, p_obs, p_link, normals, hits)
-                    continue
-                # the exact, seeded path of _exact, inlined (the common case)
-                key = (link.geometry, id(obs.geometry))
-                seed = lim
-                prev = prev_warm.get(key)
-                if prev is not None and prev[0] is obs.geometry:
-                    ub = _point_segment_distance(prev[1], seg) - r
-                    seed = min(lim, max(ub, 0.0) + _WARM_MARGIN)
-                try:
-                    d, po, pl, found = self._query(obs, i, oMg, link, seed)
-                    if seed < lim and (not found or d >= seed):
-                        # the warm bound did not hold (should not happen): the plain cutoff
-                        d, po, pl, found = self._query(obs, i, oMg, link, lim)
-                except DistanceComputationError as exc:
-                    if not (self.fallback and obs.points is not None):
-                        raise
-                    warnings.warn(
-                        f"{exc}; using the sphere fallback for this pair",
-                        RuntimeWarning,
-                        stacklevel=2,
-                    )
-                    methods[i, k] = "spheres"
+                hit, method = self._pair(i, link, seg, oMg, obs, warm)
+                if method != self.distance:
+                    methods[i, k] = method
                     fell_back.add(k)
-                    hit = self._spheres.pair(_seg_arrays(seg), obs)
-                    if hit is not None:
-                        self._store(i, k, link, hit, dist, within, p_obs, p_link, normals, hits)
-                    continue
-                if not found or d >= lim:
-                    continue
-                warm[key] = (obs.geometry, po)
-                if d > 0.0:  # = Coal's normal (p_L − p_O = η n), renormalised
-                    nrm = [(pl[0] - po[0]) / d, (pl[1] - po[1]) / d, (pl[2] - po[2]) / d]
-                else:
-                    nrm, pl = self._contact(seg, pl, obs)
-                dist[i, k] = d
-                within[i, k] = True
-                p_obs[i, k] = po
-                p_link[i, k] = pl
-                normals[i, k] = nrm
-                hits.append((i, k, link.joint, pl, nrm))
+                if hit is not None:
+                    self._store(i, k, link, hit, dist, within, p_obs, p_link, normals, hits)
         # an obstacle the exact path failed on is measured by spheres for all its pairs
         for i, k in pruned:
             if k in fell_back:
