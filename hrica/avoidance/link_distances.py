@@ -213,10 +213,10 @@ class LinkDistanceCalculator:
                 links.append(LinkInfo(go.name, i, int(go.parentJoint)))
         self.links: tuple[LinkInfo, ...] = tuple(links)
         self.skipped: tuple[str, ...] = tuple(skipped)
-        self._geoms = [robot.collision_model.geometryObjects[li.geometry].geometry for li in links]
+        geoms = [robot.collision_model.geometryObjects[li.geometry].geometry for li in links]
         # (half-length, radius) of the capsule axis of each link (0 for a sphere), None otherwise
         self._kinds: list[tuple[float, float] | None] = []
-        for g in self._geoms:
+        for g in geoms:
             if isinstance(g, (coal.Capsule, coal.Cylinder)):
                 self._kinds.append((float(g.halfLength), float(g.radius)))
             elif isinstance(g, coal.Sphere):
@@ -226,9 +226,9 @@ class LinkDistanceCalculator:
         # what Coal is asked about each link: a capsule (sphere) is the set of points within r of
         # its axis segment (centre), so η = η_axis − r; the axis' box is r smaller on every side
         # than the capsule's, and Coal's octree traversal, which prunes cells by that box, visits
-        # fewer of them (≈ 40 % less time per query, same distance and witnesses to 1e-16 m)
+        # fewer of them (≈ 40 % less time per query, same distance and witnesses to 1e-13 m)
         self._axes: list[tuple[coal.CollisionGeometry, float]] = []
-        for g in self._geoms:
+        for g in geoms:
             if isinstance(g, coal.Capsule):
                 self._axes.append((coal.Capsule(0.0, 2.0 * float(g.halfLength)), float(g.radius)))
             elif isinstance(g, coal.Sphere):
