@@ -237,6 +237,10 @@ def build_parser() -> argparse.ArgumentParser:
     except HricaError:  # Robot Raconteur not installed: the command says how to get it
         pass
     s.set_defaults(func=_serve_sim)
+
+    from .robots.cli import register as register_robot  # hrica robot (branch yourrobot)
+
+    register_robot(sub)
     return p
 
 

@@ -2,21 +2,22 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+import os
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import coal
 import numpy as np
 import pinocchio as pin
 
 from ..exceptions import ConfigurationError, ModelLoadError, UnknownRobotError
-from .capsules import capsulize
+from .capsules import capsulize, mesh_to_capsules
 from .dia10 import DIA10_ARM_JOINTS, DIA10_P0_CONFIGURATION, dia10_srdf, dia10_urdf
 from .example_robot_data import example_robot_data_share
 from .robot import Robot
+from .urdf import load_urdf
 
-__all__ = ["DEFAULT_RIGHT_ARM_POSTURE", "available_robots", "load_robot"]
+__all__ = ["DEFAULT_RIGHT_ARM_POSTURE", "available_robots", "is_robot_path", "load_robot"]
 
 #: Posture [rad] at which ``dia10_left`` locks the right arm (right_s ... right_t): folded down
 #: and forward, flange at (0.30, -0.42, 0.80) m pointing down, clear of torso and column.
@@ -69,26 +70,47 @@ def available_robots() -> list[str]:
 
 
 def load_robot(
-    name: str,
+    name: str | os.PathLike[str],
     ee_frame: str | None = None,
     *,
     right_arm_posture: tuple[float, ...] | np.ndarray | None = None,
+    srdf: str | os.PathLike[str] | None = None,
+    package_dirs: Sequence[str | os.PathLike[str]] = (),
+    locked_joints: Mapping[str, float] | None = None,
+    home: Sequence[float] | np.ndarray | None = None,
 ) -> Robot:
-    """Load a robot by name.
+    """Load a robot by name, or any fixed-base arm from its URDF file.
 
     Args:
         name: One of :func:`available_robots`: ``"dia10"`` (15 axes), ``"dia10_left"`` (the
-            paper's n = 8: waist + left arm, right arm locked), or an example-robot-data arm.
+            paper's n = 8: waist + left arm, right arm locked), or an example-robot-data arm;
+            or the path of a ``.urdf`` file (see :func:`~hrica.robots.urdf.load_urdf`).
         ee_frame: End-effector frame; defaults to ``left_ee`` for the DIA10, the tool frame
-            for the others.
+            for the others, the one leaf frame at the chain's tip for a URDF file.
         right_arm_posture: For ``dia10_left``: the 7 locked right-arm angles [rad]
             (default :data:`DEFAULT_RIGHT_ARM_POSTURE`).
+        srdf, package_dirs, locked_joints, home: For a URDF file: the SRDF that disables
+            self-collision pairs, the folders of ``package://`` meshes, joints fixed at a
+            value, q_home [rad].
 
     Raises:
         UnknownRobotError: ``name`` is not known (the message lists the valid names).
         InvalidFrameError: ``ee_frame`` is not a frame of the model.
-        ModelLoadError: The URDF/SRDF cannot be read.
+        ModelLoadError: The URDF/SRDF cannot be read or describes no arm hrica can drive.
     """
+    if is_robot_path(name):
+        if right_arm_posture is not None:
+            raise ConfigurationError("right_arm_posture applies to 'dia10_left' only")
+        return load_urdf(
+            name, srdf=srdf, ee_frame=ee_frame, package_dirs=package_dirs,
+            locked_joints=locked_joints, home=home,
+        )  # fmt: skip
+    name = str(name)
+    if srdf is not None or package_dirs or locked_joints or home is not None:
+        raise ConfigurationError(
+            "srdf, package_dirs, locked_joints and home apply to a URDF path, not to the "
+            f"registered robot {name!r}"
+        )
     loaders: dict[str, Callable[[], Robot]] = {
         "dia10": lambda: _load_dia10(ee_frame),
         "dia10_left": lambda: _load_dia10_left(ee_frame, right_arm_posture),
@@ -155,39 +177,8 @@ def _load_dia10_left(ee_frame: str | None, posture: tuple[float, ...] | np.ndarr
 
 
 def _mesh_to_capsule(geom: pin.GeometryModel) -> pin.GeometryModel:
-    """Replace each mesh by the capsule that encloses its vertices (axis by PCA)."""
-    out = pin.GeometryModel()
-    for go in geom.geometryObjects:
-        g = go.geometry
-        if isinstance(g, coal.BVHModelBase):
-            v = np.asarray(g.vertices(), dtype=float)
-            if len(v) < 2:
-                continue
-            c = v.mean(axis=0)
-            _, _, vt = np.linalg.svd(v - c, full_matrices=False)
-            axis = vt[0]
-            t = (v - c) @ axis
-            radial = np.linalg.norm((v - c) - np.outer(t, axis), axis=1)
-            r = float(radial.max())
-            # shrink the segment so that its end spheres still cover the extreme vertices
-            cap = np.sqrt(np.maximum(r**2 - radial**2, 0.0))  # half-chord of each vertex
-            t_hi = float(np.max(t - cap))
-            t_lo = float(np.min(t + cap))
-            if t_hi < t_lo:
-                t_hi = t_lo = 0.5 * (t_hi + t_lo)
-            mid = c + 0.5 * (t_hi + t_lo) * axis
-            length = max(t_hi - t_lo, 1e-6)
-            z = np.array([0.0, 0.0, 1.0])
-            rot = pin.Quaternion.FromTwoVectors(z, axis).matrix()
-            local = pin.SE3(rot, mid)
-            new = pin.GeometryObject(
-                go.name, go.parentJoint, go.parentFrame, go.placement * local,
-                coal.Capsule(r, length),
-            )  # fmt: skip
-            out.addGeometryObject(new)
-        else:
-            out.addGeometryObject(go.copy())
-    return out
+    """Each mesh replaced by its enclosing capsule (see :func:`~hrica.robots.mesh_to_capsules`)."""
+    return mesh_to_capsules(geom)[0]
 
 
 def _load_erd(name: str, ee_frame: str | None) -> Robot:
@@ -197,23 +188,21 @@ def _load_erd(name: str, ee_frame: str | None) -> Robot:
     urdf = root / spec.urdf
     if not urdf.is_file():
         raise ModelLoadError(f"{name}: URDF {urdf} is missing from example-robot-data")
-    try:
-        model, collision, visual = pin.buildModelsFromUrdf(str(urdf), package_dirs=[str(share)])
-    except (RuntimeError, ValueError) as exc:
-        raise ModelLoadError(f"{name}: cannot parse {urdf}: {exc}") from exc
-    collision = _mesh_to_capsule(capsulize(collision))
-    if spec.locked:
-        q_ref = pin.neutral(model)
-        for j, v in spec.locked.items():
-            q_ref[model.idx_qs[model.getJointId(j)]] = v
-        lock = [model.getJointId(j) for j in spec.locked]
-        model, (collision, visual) = pin.buildReducedModel(model, [collision, visual], lock, q_ref)
-    srdf = str(root / spec.srdf) if spec.srdf else None
-    pairs = _pairs(collision, model, srdf, False)
-    return Robot(
-        name, model, collision, visual, ee_frame or spec.ee_frame,
-        np.array(_HOME[name], dtype=float), pairs, str(urdf),
-    )  # fmt: skip
+    return load_urdf(
+        urdf,
+        srdf=root / spec.srdf if spec.srdf else None,
+        ee_frame=ee_frame or spec.ee_frame,
+        package_dirs=[share],
+        locked_joints=spec.locked,
+        home=_HOME[name],
+        name=name,
+    )
+
+
+def is_robot_path(name: str | os.PathLike[str]) -> bool:
+    """True if ``name`` names a URDF file rather than a registered robot."""
+    s = os.fspath(name)
+    return s.lower().endswith(".urdf") or os.sep in s or "/" in s
 
 
 def _source_path(robot: Robot) -> Path | None:

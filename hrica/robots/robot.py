@@ -10,6 +10,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..exceptions import InvalidFrameError
+from .capsules import CapsuleFit
 
 __all__ = ["Robot"]
 
@@ -30,6 +31,8 @@ class Robot:
         q_home: A natural configuration inside the limits, shape (n,) [rad].
         collision_pairs: Pairs of collision-object indices that may collide (SRDF applied).
         source: Where the model came from (a path or ``"generated"``).
+        capsule_fits: How each collision mesh was replaced by a capsule (empty without meshes).
+        notes: Decisions taken while loading (continuous joints, mimic joints locked, ...).
     """
 
     name: str
@@ -40,6 +43,8 @@ class Robot:
     q_home: NDArray[np.float64]
     collision_pairs: tuple[tuple[int, int], ...] = field(default=())
     source: str = "generated"
+    capsule_fits: tuple[CapsuleFit, ...] = field(default=())
+    notes: tuple[str, ...] = field(default=())
 
     def __post_init__(self) -> None:
         if not self.model.existFrame(self.ee_frame):
