@@ -179,6 +179,9 @@ def _prepare(
         if kind == "fixed":
             continue
         lo, hi, vel = _limit(j)
+        lim = j.find("limit")
+        if lim is not None and lim.get("effort") is None:
+            lim.set("effort", "0")  # urdfdom wants one; hrica commands velocities, not torques
         if kind == "continuous":
             lim = j.find("limit")
             if lim is None:
@@ -189,6 +192,9 @@ def _prepare(
             lo, hi = CONTINUOUS_RANGE
             notes.append(f"continuous joint {name!r} loaded as revolute over [-2π, 2π]")
         if name in locked:
+            if j.find("limit") is None:  # urdfdom insists on one; the value is fixed anyway
+                v = repr(locked[name])
+                ET.SubElement(j, "limit", lower=v, upper=v, velocity="0", effort="0")
             continue
         lo = 0.0 if lo is None else lo
         hi = 0.0 if hi is None else hi
