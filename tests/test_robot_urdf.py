@@ -143,7 +143,7 @@ def test_mimic_joint_follows_its_locked_master():
     robot = hrica.load_robot(urdf, locked_joints={"panda_finger_joint1": 0.03})
     assert robot.nq == 7
     assert any("panda_finger_joint2" in n and "0.03" in n for n in robot.notes)
-    with pytest.raises(hrica.ModelLoadError, match="mimics 'panda_finger_joint1'.*locked_joints"):
+    with pytest.raises(hrica.ModelLoadError, match=r"mimics 'panda_finger_joint1'.*locked_joints"):
         hrica.load_robot(urdf)
 
 
@@ -272,10 +272,10 @@ def test_no_end_effector_frame_is_our_error(toy):
         '<axis xyz="1 0 0"/><limit lower="-1" upper="1" velocity="1"/></joint>'
     )
     path = _write(toy, _arm(extra=branch))
-    with pytest.raises(hrica.ModelLoadError, match="branch into 2 tips.*ee_frame="):
+    with pytest.raises(hrica.ModelLoadError, match=r"branch into 2 tips.*ee_frame="):
         hrica.load_robot(path)
     assert hrica.load_robot(path, ee_frame="tool").nq == 3
-    with pytest.raises(hrica.InvalidFrameError, match="'flange'.*valid frames"):
+    with pytest.raises(hrica.InvalidFrameError, match=r"'flange'.*valid frames"):
         hrica.load_robot(_write(toy, _arm()), ee_frame="flange")
 
 
