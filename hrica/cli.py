@@ -241,6 +241,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .robots.cli import register as register_robot  # hrica robot (branch yourrobot)
 
     register_robot(sub)
+    from .replay.cli import register as register_replay  # record-sim, replay, calibrate-camera
+
+    register_replay(sub)
     return p
 
 

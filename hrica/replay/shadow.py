@@ -1,0 +1,328 @@
+r"""Shadow-mode replay: perception and the controller on a recording, nothing commanded.
+
+For a :class:`~hrica.replay.Recording` and a robot:
+
+1. Joint states are matched to the model's joints **by name** (extra names are ignored and
+   listed; a model joint missing from the messages is a :class:`BagError`). A joint state
+   older than the one before it is dropped and counted (``joint_states_out_of_order``).
+2. Each depth frame, in recording order, runs the perception pipeline at its header stamp
+   t_c with θ(t_c) interpolated from the joint states (the capture-time self-filter). A frame
+   stamped at or before the previous one is dropped (``out_of_order``); a frame with no joint
+   state within ``max_joint_gap`` (50 ms) of t_c is dropped (``no_joint_state``). Both are
+   counted and reported, never replayed with a guessed θ.
+3. Per frame the controller is evaluated at θ(t_c) with the frame's obstacles: η per link,
+   σ (eq 16), f_r (eq 21) and the command u it would have sent (eq 22). The reference is
+   the end-effector pose at θ(t_c) itself (hold the pose): u is then the avoidance's reaction
+   alone.
+4. The controller also runs at every joint-state stamp t_j ≥ the first frame (as a control
+   loop driven by the joint states would), with the obstacles of the newest frame captured at
+   or before t_j; these commands are checked against u_max (``commands_over_limits`` must
+   be 0) and give the minimum distance of each link over the run.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from ..controller import AvoidanceController
+from ..perception.camera import DepthCamera
+from ..perception.joint_history import JointHistory
+from ..perception.pipeline import Perception
+from ..references.constant_pose import ConstantPose
+from ..references.sample import ReferenceSample
+from ..robots.robot import Robot
+from ..state import RobotState
+from .recording import BagError, Recording
+from .synthetic import base_frame_of
+from .tf import lookup
+
+__all__ = ["MAX_JOINT_GAP_S", "ReplayResult", "ShadowFrame", "camera_of", "replay"]
+
+#: A frame needs a joint state this close to its stamp [s].
+MAX_JOINT_GAP_S = 0.05
+
+
+class ShadowFrame(NamedTuple):
+    """What one replayed frame gave.
+
+    Attributes:
+        stamp_ns: Header stamp [ns]. t: Seconds since the recording's first stamp [s].
+        q: θ(t_c), shape (n,) [rad]. obstacles: Number of obstacles.
+        centroids: Obstacle centroids, shape (n_o, 3) [m]. sizes: Points per obstacle (n_o,).
+        link_distances: Distance of each link to its nearest obstacle in range (n_l,) [m]
+            (``inf``: none in range). sigma: σ, shape (n,). f_r: f_r, shape (3,) [m/s].
+        u: The command the controller would have sent, shape (n,) [rad/s].
+        perception_ms: Time of the perception pipeline [ms] (measured, not part of results).
+    """
+
+    stamp_ns: int
+    t: float
+    q: NDArray[np.float64]
+    obstacles: int
+    centroids: NDArray[np.float64]
+    sizes: NDArray[np.int64]
+    link_distances: NDArray[np.float64]
+    sigma: NDArray[np.float64]
+    f_r: NDArray[np.float64]
+    u: NDArray[np.float64]
+    perception_ms: float
+
+
+@dataclass
+class ReplayResult:
+    """The replayed frames and the summary (see :meth:`summary`)."""
+
+    frames: list[ShadowFrame]
+    link_names: list[str]
+    counts: dict[str, Any]
+    camera: DepthCamera
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON summary: frames, dropped frames, obstacle counts, min distance per link,
+        commands over limits."""
+        obs = [f.obstacles for f in self.frames]
+        d = self.counts["min_link_distance"]
+        pose = self.camera.pose
+        q = pin.Quaternion(pose.rotation)
+        return {
+            "frames": self.counts["frames"],
+            "replayed_frames": len(self.frames),
+            "dropped_frames": dict(self.counts["dropped"]),
+            "joint_states": self.counts["joint_states"],
+            "joint_states_out_of_order": self.counts["joint_states_out_of_order"],
+            "ignored_joint_names": self.counts["ignored_joint_names"],
+            "obstacles_per_frame": {
+                "max": max(obs, default=0),
+                "mean": float(np.mean(obs)) if obs else 0.0,
+                "frames_with_obstacles": int(sum(o > 0 for o in obs)),
+            },
+            "min_distance_per_link_m": {
+                n: (float(v) if np.isfinite(v) else None)
+                for n, v in zip(self.link_names, d, strict=True)
+            },
+            "min_distance_m": float(d.min()) if d.size and np.isfinite(d.min()) else None,
+            "controller_steps": self.counts["steps"],
+            "commands_over_limits": self.counts["over_limits"],
+            "nonfinite_commands": self.counts["nonfinite"],
+            "max_f_r_norm_m_s": self.counts["max_f_r"],
+            "camera": {
+                "width": self.camera.width,
+                "height": self.camera.height,
+                "fx": self.camera.fx,
+                "fy": self.camera.fy,
+                "cx": self.camera.cx,
+                "cy": self.camera.cy,
+                "pose_xyz_qwxyz": [*pose.translation.tolist(), q.w, q.x, q.y, q.z],
+            },  # fmt: skip
+            "perception_time_median_ms": float(np.median([f.perception_ms for f in self.frames]))
+            if self.frames
+            else None,
+        }
+
+    def to_json_dict(self) -> dict[str, Any]:
+        """Summary plus every frame."""
+
+        def num(x: NDArray) -> list:
+            return [None if not np.isfinite(v) else float(v) for v in np.ravel(x)]
+
+        doc = self.summary()
+        doc["link_names"] = self.link_names
+        doc["frames_detail"] = [
+            {
+                "stamp_ns": f.stamp_ns,
+                "t": f.t,
+                "q": num(f.q),
+                "obstacles": f.obstacles,
+                "centroids": f.centroids.tolist(),
+                "points": f.sizes.tolist(),
+                "link_distances_m": num(f.link_distances),
+                "sigma": num(f.sigma),
+                "f_r": num(f.f_r),
+                "u": num(f.u),
+            }  # fmt: skip
+            for f in self.frames
+        ]
+        return doc
+
+    def write_json(self, path: str | Path) -> Path:
+        """Write :meth:`to_json_dict` to ``path``."""
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(json.dumps(self.to_json_dict(), indent=1) + "\n")
+        return p
+
+
+def _columns(robot: Robot, names: tuple[str, ...]) -> tuple[list[int], list[str]]:
+    where = {n: i for i, n in enumerate(names)}
+    missing = [j for j in robot.joint_names if j not in where]
+    if missing:
+        raise BagError(
+            f"the joint states have no position for {missing} of robot {robot.name!r}; their "
+            f"names: {list(names)}; model joints: {robot.joint_names}"
+        )
+    return [where[j] for j in robot.joint_names], [n for n in names if n not in robot.joint_names]
+
+
+def camera_of(
+    recording: Recording,
+    robot: Robot,
+    *,
+    camera_pose: pin.SE3 | None = None,
+    camera_frame: str | None = None,
+    base_frame: str | None = None,
+    near: float = 0.8,
+    far: float = 4.0,
+) -> DepthCamera:
+    """The :class:`DepthCamera` of a recording: its intrinsics and T_base_camera (given, or
+    looked up in the recording's transforms from ``base_frame`` (default the robot's root
+    link) to ``camera_frame`` (default the camera info's, else the images' frame id)).
+
+    Raises:
+        BagError: a distorted camera, frames of another size than the camera info, no
+            transform chain.
+    """
+    info = recording.camera
+    info.check_undistorted()
+    for f in recording.frames:
+        if f.depth.shape != (info.height, info.width):
+            raise BagError(
+                f"depth frame at {f.stamp_ns} ns is {f.depth.shape[1]}×{f.depth.shape[0]}, the "
+                f"camera info says {info.width}×{info.height}"
+            )
+    if camera_pose is None:
+        frame = camera_frame or info.frame_id or recording.frames[0].frame_id
+        if not frame:
+            raise BagError("the recording names no camera frame; give --camera-frame or a pose")
+        camera_pose = lookup(recording.transforms, base_frame or base_frame_of(robot), frame)
+    stamps = np.array([f.stamp_ns for f in recording.frames], dtype=float)
+    dt = np.diff(stamps)
+    rate = 1e9 / float(np.median(dt)) if len(dt) and np.median(dt) > 0 else 30.0
+    return DepthCamera(info.width, info.height, info.fx, info.fy, info.cx, info.cy,
+                       camera_pose, near, far, rate)  # fmt: skip
+
+
+def replay(
+    recording: Recording,
+    robot: Robot,
+    *,
+    camera: DepthCamera | None = None,
+    camera_pose: pin.SE3 | None = None,
+    camera_frame: str | None = None,
+    base_frame: str | None = None,
+    max_joint_gap: float = MAX_JOINT_GAP_S,
+    filter: str = "exact",
+    distance: str = "exact",
+    progress: Any = None,
+) -> ReplayResult:
+    """Replay ``recording`` in shadow mode (see the module docstring).
+
+    Args:
+        recording: The recorded run.
+        robot: The robot of the recording.
+        camera: The camera to use as it is; default :func:`camera_of` the recording with
+            ``camera_pose`` / ``camera_frame`` / ``base_frame``.
+        max_joint_gap: A frame needs a joint state within this time of its stamp [s].
+        filter: Robot-body filter of the perception. distance: Link distance method.
+        progress: Called with (frames done, frames total), if given.
+
+    Raises:
+        BagError: joint names that do not match the model, a distorted camera, no extrinsics.
+    """
+    cols, ignored = _columns(robot, recording.joints.names)
+    t0 = recording.t0_ns
+    js_t = (recording.joints.stamps_ns.astype(np.int64) - t0) * 1e-9
+    js_q = np.asarray(recording.joints.positions, dtype=float)[:, cols]
+    keep = np.ones(len(js_t), dtype=bool)
+    last = -np.inf
+    for i, t in enumerate(js_t):
+        if t < last:
+            keep[i] = False
+        else:
+            last = t
+    js_t, js_q = js_t[keep], js_q[keep]
+    if not len(js_t):
+        raise BagError("the recording has no joint state")
+    history = JointHistory(robot.nq, capacity=max(2, len(js_t)))
+    for t, q in zip(js_t, js_q, strict=True):
+        history.append(t, q)
+    cam = camera or camera_of(recording, robot, camera_pose=camera_pose,
+                              camera_frame=camera_frame, base_frame=base_frame)  # fmt: skip
+    perception = Perception(robot, cam, method=filter)
+    dt = float(np.median(np.diff(js_t))) if len(js_t) > 1 else 1.0 / 500.0
+    dt = dt if dt > 0 else 1.0 / 500.0
+    frame_ctrl = AvoidanceController(robot, distance=distance, dt=dt)  # type: ignore[arg-type]
+    loop_ctrl = AvoidanceController(robot, distance=distance, dt=dt)  # type: ignore[arg-type]
+    frame_state, loop_state = RobotState(robot), RobotState(robot)
+    links = [li.name for li in frame_ctrl.field.calculator(frame_state).links]
+    dropped = {"out_of_order": 0, "no_joint_state": 0}
+    frames: list[ShadowFrame] = []
+    u_max = robot.velocity_limit
+    min_d = np.full(len(links), np.inf)
+    counts = {"steps": 0, "over_limits": 0, "nonfinite": 0, "max_f_r": 0.0}
+
+    def hold(state: RobotState) -> ReferenceSample:
+        return ConstantPose(state.ee_position, state.ee_rotation).sample(0.0)
+
+    def loop_step(t: float, q: NDArray[np.float64], obstacles: list) -> None:
+        loop_state.update(q)
+        step = loop_ctrl.step(loop_state, hold(loop_state), obstacles)
+        counts["steps"] += 1
+        if not np.all(np.isfinite(step.u)):
+            counts["nonfinite"] += 1
+        elif np.any(np.abs(step.u) > u_max * (1 + 1e-9)):
+            counts["over_limits"] += 1
+        if step.field is not None:
+            np.minimum(min_d, step.field.distances.nearest_in_range(), out=min_d)
+        if step.repulsion is not None:
+            counts["max_f_r"] = max(counts["max_f_r"], float(np.linalg.norm(step.repulsion.f_r)))
+
+    obstacles: list = []
+    j = int(np.searchsorted(js_t, (recording.frames[0].stamp_ns - t0) * 1e-9, side="left"))
+    last_frame = -np.inf
+    for k, img in enumerate(recording.frames):
+        t = (img.stamp_ns - t0) * 1e-9
+        if t <= last_frame:
+            dropped["out_of_order"] += 1
+            continue
+        near = float(np.min(np.abs(js_t - t)))
+        if near > max_joint_gap:
+            dropped["no_joint_state"] += 1
+            continue
+        while j < len(js_t) and js_t[j] < t:  # the control loop up to the capture
+            loop_step(js_t[j], js_q[j], obstacles)
+            j += 1
+        last_frame = t
+        t_start = time.perf_counter()
+        perception.depth_scale = img.depth_scale  # uint16 mm or float32 m
+        res = perception.process(img.depth, t, history)
+        ms = (time.perf_counter() - t_start) * 1e3
+        obstacles = list(res.obstacles)
+        frame_state.update(res.q)
+        step = frame_ctrl.step(frame_state, hold(frame_state), obstacles)
+        assert step.field is not None and step.repulsion is not None
+        frames.append(ShadowFrame(
+            img.stamp_ns, t, res.q.copy(), len(obstacles),
+            np.array([o.centroid for o in obstacles]).reshape(-1, 3),
+            np.array([len(o.points) for o in obstacles], dtype=np.int64),
+            step.field.distances.nearest_in_range(), step.field.sigma.copy(),
+            step.repulsion.f_r.copy(), step.u.copy(), ms,
+        ))  # fmt: skip
+        if progress is not None:
+            progress(k + 1, len(recording.frames))
+    while j < len(js_t):
+        loop_step(js_t[j], js_q[j], obstacles)
+        j += 1
+    counts.update(
+        frames=len(recording.frames), dropped=dropped, joint_states=int(keep.size),
+        joint_states_out_of_order=int((~keep).sum()), ignored_joint_names=ignored,
+        min_link_distance=min_d,
+    )  # fmt: skip
+    return ReplayResult(frames, links, counts, cam)
