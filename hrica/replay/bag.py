@@ -337,7 +337,7 @@ def write_bag(
              "/tf": "tf", "/tf_static": "tf"}  # fmt: skip
     with writer:
         conns: dict[str, Any] = {}
-        for _, _, topic, msg in events:
+        for _, _, topic, _msg in events:
             if topic not in conns:
                 extra = {"latching": 1} if ros1 and topic == "/tf_static" else {}
                 conns[topic] = writer.add_connection(topic, _TYPES[types[topic]],

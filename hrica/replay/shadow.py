@@ -121,7 +121,7 @@ class ReplayResult:
                 "cx": self.camera.cx,
                 "cy": self.camera.cy,
                 "pose_xyz_qwxyz": [*pose.translation.tolist(), q.w, q.x, q.y, q.z],
-            },  # fmt: skip
+            },
             "perception_time_median_ms": float(np.median([f.perception_ms for f in self.frames]))
             if self.frames
             else None,
@@ -147,7 +147,7 @@ class ReplayResult:
                 "sigma": num(f.sigma),
                 "f_r": num(f.f_r),
                 "u": num(f.u),
-            }  # fmt: skip
+            }
             for f in self.frames
         ]
         return doc

@@ -107,7 +107,7 @@ def record_sim(
     n_joints = int(np.floor(duration * joint_rate)) + 1
     stamps = START_NS + np.round(np.arange(n_joints) * 1e9 / joint_rate).astype(np.int64)
     q = sim_configuration(robot, (stamps - START_NS) * 1e-9)
-    names = tuple(reversed(robot.joint_names)) + ("gripper_joint",)
+    names = (*reversed(robot.joint_names), "gripper_joint")
     positions = np.column_stack([q[:, ::-1], np.full(n_joints, 0.01)])
     info = CameraInfo(camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy,
                       "plumb_bob", (0.0,) * 5, CAMERA_FRAME)  # fmt: skip
