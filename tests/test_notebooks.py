@@ -24,7 +24,14 @@ from hrica.exceptions import InvalidParameterError
 NOTEBOOK_DIR = Path(__file__).resolve().parents[1] / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 #: The notebooks the issue asks for; each must exist.
-EXPECTED = ("01_kinematics", "02_perception", "03_experiments", "04_live_view")
+EXPECTED = (
+    "01_kinematics",
+    "02_perception",
+    "03_experiments",
+    "04_live_view",
+    "05_replay_bag",
+    "06_urdf_capsules",
+)
 #: Seconds a single cell may take (the experiments' cell on a loaded 2-core machine).
 CELL_TIMEOUT = 600
 HRICA_ROOT = Path(hrica.__file__).resolve().parents[1]

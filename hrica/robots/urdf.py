@@ -72,6 +72,8 @@ def resolve_mesh(
         pkg, _, rest = filename[len("package://") :].partition("/")
         cands = [d / pkg / rest for d in _search_dirs(urdf, package_dirs)]
         cands += [a / rest for a in urdf.resolve().parents if a.name == pkg]
+        if not cands:
+            tried.append(f"no folder {pkg!r} in package_dirs, ROS_PACKAGE_PATH or the URDF's path")
     elif filename.startswith("file://"):
         cands = [Path(filename[len("file://") :])]
     else:
