@@ -245,11 +245,16 @@ def test_record_sim_and_replay_commands(tmp_path, capsys):
     info = json.loads(capsys.readouterr().out)
     assert info["format"] == "ros1" and info["frames"] == 4
     out = tmp_path / "replay.json"
-    assert main(["replay", str(bag), "--json", str(out)]) == 0
+    assert main(["replay", str(bag), "--json", str(out), "--plot", str(tmp_path / "fig")]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["replayed_frames"] == 4 and summary["commands_over_limits"] == 0
     doc = json.loads(out.read_text())
     assert len(doc["frames_detail"]) == 4 and len(doc["frames_detail"][0]["u"]) == 8
+    assert sorted(p.name for p in (tmp_path / "fig").iterdir()) == [
+        "commands.png",
+        "distances.png",
+        "obstacles.png",
+    ]
     assert main(["replay", str(bag), "--depth-topic", "/nope"]) == 2
     assert "not in the bag" in capsys.readouterr().err
     folder = tmp_path / "folder"

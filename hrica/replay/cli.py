@@ -113,6 +113,7 @@ def add_replay_arguments(p: argparse.ArgumentParser) -> None:
                    choices=("spheres", "capsules", "cylinders", "exact"))  # fmt: skip
     p.add_argument("--distance", default="exact", choices=("exact", "spheres"))
     p.add_argument("--json", type=Path, default=None, help="write summary + every frame here")
+    p.add_argument("--plot", type=Path, default=None, help="write the figures into this folder")
 
 
 def load_recording(args: argparse.Namespace) -> Any:
@@ -140,6 +141,11 @@ def replay_main(args: argparse.Namespace) -> int:
                     filter=args.filter, distance=args.distance)  # fmt: skip
     if args.json is not None:
         result.write_json(args.json)
+    if args.plot is not None:
+        from .plots import write_replay_plots
+
+        for path in write_replay_plots(result, args.plot):
+            print(f"figure: {path}", file=sys.stderr)
     summary = result.summary()
     print(json.dumps(summary, indent=2))
     return 1 if summary["commands_over_limits"] or summary["nonfinite_commands"] else 0
