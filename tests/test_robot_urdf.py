@@ -318,3 +318,12 @@ def test_hrica_robot_command_prints_joints_capsules_and_pairs(toy, capsys, tmp_p
     doc = json.loads(out_json.read_text())
     assert doc["collision"][1]["volume_over_hull"] > 1
     assert main(["robot", str(toy / "absent.urdf")]) == 2
+
+
+def test_view_overlays_the_visual_meshes_and_the_fitted_capsules(toy):
+    from hrica.robots.cli import show_fit
+
+    robot = hrica.load_robot(_write(toy, _arm()))
+    with show_fit(robot) as view:
+        assert "fit_capsules/geom" in view.drawn_paths()
+        assert len(view.visual_paths) == len(robot.visual_model.geometryObjects)

@@ -165,10 +165,9 @@ def format_description(doc: dict[str, Any]) -> str:
 
 def show_fit(robot: Robot, q: np.ndarray | None = None, **view_options: Any) -> Any:
     """A MeshCat :class:`~hrica.viz.LiveView` with the visual meshes (half transparent) and
-    the collision capsules (orange) at ``q`` (default q_home)."""
+    the collision capsules (orange, path ``fit_capsules/geom``) at ``q`` (default q_home)."""
     from ..state import RobotState
     from ..viz import LiveView, capsule_mesh
-    from ..viz.live_view import _mesh_object
     from ..viz.shapes import merge_meshes
 
     q = robot.q_home if q is None else q
@@ -180,9 +179,7 @@ def show_fit(robot: Robot, q: np.ndarray | None = None, **view_options: Any) -> 
         seg = segment_of(go.geometry, state.geometry_placement(i))
         if seg is not None:
             meshes.append(capsule_mesh(seg[0], seg[1], seg[2], (1.0, 0.55, 0.1)))
-    if meshes:
-        view.vis["fit/capsules"].set_object(_mesh_object(merge_meshes(meshes), lit=True,
-                                                         opacity=0.45))  # fmt: skip
+    view._set_mesh("fit_capsules", merge_meshes(meshes), lit=True, opacity=0.45)
     return view
 
 
