@@ -1,6 +1,7 @@
 """The directional SSM command: limit only the motion toward obstacles, and obstacle kinds.
 
-Checks: the QP against an independent solver (SLSQP), S ≥ S_p (or a retreat) for every pair at
+Checks: the QP against an independent formulation solved by two proven QP solvers
+(ProxSuite and DAQP), S ≥ S_p (or a retreat) for every pair at
 the command actually returned (recomputed here from the distances and an independent link-speed
 bound), u = ū when nothing constrains, a retreat that survives where uniform scaling stops, and
 that a static table no longer slows the arm where a person at the same distance does.
@@ -14,7 +15,7 @@ import pinocchio as pin
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from scipy.optimize import minimize, nnls
+from scipy.optimize import nnls
 
 import hrica
 from hrica.avoidance import LinkDistanceCalculator
@@ -31,31 +32,30 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 # ---------------------------------------------------------------- the QP itself
-def _slsqp(u_bar, A, b, lo, hi, *, strict=True):
-    """An independent solution of min ½‖u − ū‖² s.t. A u ≤ b, lo ≤ u ≤ hi (None if SLSQP
-    fails and not ``strict``)."""
-    norm = np.linalg.norm(A, axis=1) if len(A) else np.zeros(0)
-    A, b = A[norm > 0] / norm[norm > 0, None], b[norm > 0] / norm[norm > 0]  # same set
-    cons = [{"type": "ineq", "fun": lambda u: b - A @ u, "jac": lambda u: -A}] if len(A) else []
-    x0 = np.clip(np.zeros_like(u_bar), lo, hi)  # 0 is feasible in every instance below
-    res = minimize(
-        lambda u: 0.5 * (u - u_bar) @ (u - u_bar),
-        x0,
-        jac=lambda u: u - u_bar,
-        bounds=list(zip(lo, hi, strict=True)),
-        constraints=cons,
-        method="SLSQP",
-        options={"ftol": 1e-12, "maxiter": 500},
-    )
-    # status 8 (line search at the round-off level) still ends at the optimum: check feasibility
-    ok = res.success or res.status == 8
-    assert ok or not strict, res.message
-    if not ok:
-        return None
-    assert (
-        np.all(A @ res.x <= b + 1e-8) and np.all(res.x <= hi + 1e-8) and np.all(res.x >= lo - 1e-8)
-    )
-    return res.x
+def _reference_qp(u_bar, A, b, lo, hi):
+    """An independent solution of min ½‖u − ū‖² s.t. A u ≤ b, lo ≤ u ≤ hi from two proven
+    QP solvers (ProxSuite's dense proxQP and DAQP, through qpsolvers), which must agree.
+
+    Both are checked feasible here; the optimum is unique (strictly convex objective), so two
+    independent methods that agree pin it down: proxQP (augmented Lagrangian, solved to 1e-11)
+    agrees with DAQP (dual active set, exact to round-off) to ≈ 1e-6 on these instances, and
+    DAQP's point is returned.
+    """
+    from qpsolvers import solve_qp
+
+    n = len(u_bar)
+    G, h = (A, b) if len(A) else (None, None)
+    sols = []
+    for solver, opts in (
+        ("proxqp", {"eps_abs": 1e-11, "eps_rel": 0.0}),
+        ("daqp", {}),
+    ):
+        x = solve_qp(np.eye(n), -u_bar, G, h, lb=lo, ub=hi, solver=solver, **opts)
+        assert x is not None, f"{solver} found no solution"
+        assert np.all(A @ x <= b + 1e-8) and np.all(x <= hi + 1e-8) and np.all(x >= lo - 1e-8)
+        sols.append(x)
+    np.testing.assert_allclose(sols[0], sols[1], atol=1e-5)
+    return sols[1]
 
 
 def _kkt_residual(u_bar, u, A, b, lo, hi, tol=1e-9):
@@ -86,11 +86,11 @@ def test_projection_matches_an_independent_solver_on_random_instances():
         hi = rng.uniform(0.2, 3.0, n)
         lo = -hi
         u = project_command(u_bar, A, b, lo, hi)
-        ref = _slsqp(u_bar, A, b, lo, hi)
+        ref = _reference_qp(u_bar, A, b, lo, hi)
         assert np.all(A @ u <= b + 1e-9) and np.all(u <= hi + 1e-12) and np.all(u >= lo - 1e-12)
         # optimal: never farther than the reference, and the optimum is unique (strictly convex)
         assert np.linalg.norm(u - u_bar) <= np.linalg.norm(ref - u_bar) + 1e-7
-        np.testing.assert_allclose(u, ref, atol=1e-5)
+        np.testing.assert_allclose(u, ref, atol=1e-7)
         assert _kkt_residual(u_bar, u, A, b, lo, hi) < 1e-9
 
 
@@ -290,7 +290,7 @@ def test_directional_command_is_the_qp_optimum_of_an_independent_formulation(rob
     calc = LinkDistanceCalculator(robot, eta_lim=5.0)
     ssm = SpeedSeparationMonitor(robot)
     rng = np.random.default_rng(11)
-    checked = compared = 0
+    checked = 0
     for _ in range(12):
         state = hrica.RobotState(robot)
         caps = [c for c in state.capsules() if c.joint]
@@ -310,12 +310,10 @@ def test_directional_command_is_the_qp_optimum_of_an_independent_formulation(rob
         dist = [np.linalg.norm(project_command(u_bar, *qp) - u_bar) for qp in qps]
         qp = qps[int(np.argmin(dist))]
         assert _kkt_residual(u_bar, r.u, *qp) < 1e-6  # optimal (KKT certificate)
-        ref = _slsqp(u_bar, *qp, strict=False)
-        if ref is not None:  # SLSQP fails on some degenerate instances (many rows with b = 0)
-            np.testing.assert_allclose(r.u, ref, atol=1e-5)
-            compared += 1
+        ref = _reference_qp(u_bar, *qp)
+        np.testing.assert_allclose(r.u, ref, atol=1e-7)
         checked += 1
-    assert checked >= 6 and compared >= 4
+    assert checked >= 6
 
 
 # --------------------------------------------------------------- obstacle kinds
