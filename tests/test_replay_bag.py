@@ -245,7 +245,10 @@ def test_record_sim_and_replay_commands(tmp_path, capsys):
     info = json.loads(capsys.readouterr().out)
     assert info["format"] == "ros1" and info["frames"] == 4
     out = tmp_path / "replay.json"
-    assert main(["replay", str(bag), "--json", str(out), "--plot", str(tmp_path / "fig")]) == 0
+    page = tmp_path / "replay.html"
+    argv = ["replay", str(bag), "--json", str(out), "--plot", str(tmp_path / "fig")]
+    assert main([*argv, "--record", str(page)]) == 0
+    assert page.stat().st_size > 100_000  # the standalone MeshCat page with its frames
     summary = json.loads(capsys.readouterr().out)
     assert summary["replayed_frames"] == 4 and summary["commands_over_limits"] == 0
     doc = json.loads(out.read_text())

@@ -114,6 +114,8 @@ def add_replay_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--distance", default="exact", choices=("exact", "spheres"))
     p.add_argument("--json", type=Path, default=None, help="write summary + every frame here")
     p.add_argument("--plot", type=Path, default=None, help="write the figures into this folder")
+    p.add_argument("--meshcat", action="store_true", help="open the live MeshCat view")
+    p.add_argument("--record", type=Path, default=None, help="save the replay as an HTML page")
 
 
 def load_recording(args: argparse.Namespace) -> Any:
@@ -137,8 +139,22 @@ def replay_main(args: argparse.Namespace) -> int:
     cam = camera_of(rec, robot, camera_pose=pose_from_args(args.camera_pose),
                     camera_frame=args.camera_frame, base_frame=args.base_frame,
                     near=args.near, far=args.far)  # fmt: skip
-    result = replay(rec, robot, camera=cam, max_joint_gap=args.max_joint_gap,
-                    filter=args.filter, distance=args.distance)  # fmt: skip
+    observer = None
+    if args.meshcat or args.record:
+        from ..viz import ExperimentView
+
+        observer = ExperimentView(robot, live=args.meshcat, record=args.record,
+                                  rate_hz=cam.rate, human_meshes=False)  # fmt: skip
+        if observer.url:
+            print(f"MeshCat live view: {observer.url}", file=sys.stderr, flush=True)
+    try:
+        result = replay(rec, robot, camera=cam, max_joint_gap=args.max_joint_gap,
+                        filter=args.filter, distance=args.distance, observer=observer)  # fmt: skip
+    finally:
+        if observer is not None:
+            info = observer.close()
+            if info is not None:
+                print(f"recording: {info.path} ({info.size / 1e6:.1f} MB)", file=sys.stderr)
     if args.json is not None:
         result.write_json(args.json)
     if args.plot is not None:

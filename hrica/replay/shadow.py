@@ -221,6 +221,7 @@ def replay(
     filter: str = "exact",
     distance: str = "exact",
     progress: Any = None,
+    observer: Any = None,
 ) -> ReplayResult:
     """Replay ``recording`` in shadow mode (see the module docstring).
 
@@ -232,6 +233,8 @@ def replay(
         max_joint_gap: A frame needs a joint state within this time of its stamp [s].
         filter: Robot-body filter of the perception. distance: Link distance method.
         progress: Called with (frames done, frames total), if given.
+        observer: Called with a :class:`~hrica.experiments.run.CycleInfo` per replayed frame
+            (e.g. :class:`~hrica.viz.ExperimentView` for ``--meshcat`` / ``--record``).
 
     Raises:
         BagError: joint names that do not match the model, a distorted camera, no extrinsics.
@@ -306,7 +309,8 @@ def replay(
         ms = (time.perf_counter() - t_start) * 1e3
         obstacles = list(res.obstacles)
         frame_state.update(res.q)
-        step = frame_ctrl.step(frame_state, hold(frame_state), obstacles)
+        ref = hold(frame_state)
+        step = frame_ctrl.step(frame_state, ref, obstacles)
         assert step.field is not None and step.repulsion is not None
         frames.append(ShadowFrame(
             img.stamp_ns, t, res.q.copy(), len(obstacles),
@@ -315,6 +319,10 @@ def replay(
             step.field.distances.nearest_in_range(), step.field.sigma.copy(),
             step.repulsion.f_r.copy(), step.u.copy(), ms,
         ))  # fmt: skip
+        if observer is not None:
+            from ..experiments.run import CycleInfo
+
+            observer(CycleInfo(k, t, frame_state, ref, step, res, [], []))
         if progress is not None:
             progress(k + 1, len(recording.frames))
     while j < len(js_t):
