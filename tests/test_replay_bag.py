@@ -29,7 +29,7 @@ from hrica.replay import (
     write_bag,
     write_folder,
 )
-from hrica.replay.bag import decode_depth
+from hrica.replay.bag import BagFrames, decode_depth
 from hrica.replay.tf import lookup
 
 DEPTH = "/camera/depth/image_raw"
@@ -52,7 +52,7 @@ def runs(robot):
 def _in_memory(robot, rec: Recording, pose: pin.SE3):
     """The pipeline run by hand on the recording's own arrays: no bag, no replay module."""
     n = robot.nq
-    t0 = min(min(f.stamp_ns for f in rec.frames), int(rec.joints.stamps_ns.min()))
+    t0 = min(rec.frames[0].stamp_ns, int(rec.joints.stamps_ns.min()))
     q = rec.joints.positions[:, :n][:, ::-1]  # record_sim writes the names reversed + a gripper
     assert list(rec.joints.names[:n][::-1]) == robot.joint_names
     history = JointHistory(n, capacity=len(q))
@@ -85,6 +85,9 @@ def test_bag_replay_gives_the_obstacles_and_commands_of_the_in_memory_pipeline(
     rec, pose = runs[encoding]
     bag = write_bag(tmp_path / name, rec, format=fmt)
     back = read_bag(bag, DEPTH)
+    assert isinstance(back.frames, BagFrames)  # read one image at a time, not all at once
+    assert len(back.frames) == len(rec.frames)
+    assert back.frames[-1].stamp_ns == rec.frames[-1].stamp_ns
     assert [f.stamp_ns for f in back.frames] == [f.stamp_ns for f in rec.frames]
     for a, b in zip(rec.frames, back.frames, strict=True):
         assert a.depth.dtype == b.depth.dtype
@@ -227,7 +230,7 @@ def test_distorted_camera_is_refused_and_extrinsics_must_be_found(robot, runs):
     with pytest.raises(BagError, match="moves during the recording"):
         replay(dataclasses.replace(rec, transforms=moving), robot)
     small = dataclasses.replace(rec.camera, width=160)
-    with pytest.raises(BagError, match="320×240, the camera info says 160×240"):
+    with pytest.raises(BagError, match="is 320×240; the camera info says 160×240"):
         replay(dataclasses.replace(rec, camera=small), robot)
 
 

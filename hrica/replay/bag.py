@@ -10,8 +10,10 @@ order, any row padding), ``sensor_msgs/CameraInfo``, ``sensor_msgs/JointState``,
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, overload
 
 import numpy as np
 import pinocchio as pin
@@ -26,7 +28,7 @@ from .recording import (
     Transform,
 )
 
-__all__ = ["BAG_FORMATS", "read_bag", "write_bag"]
+__all__ = ["BAG_FORMATS", "BagFrames", "read_bag", "write_bag"]
 
 #: Formats :func:`write_bag` writes.
 BAG_FORMATS = ("ros1", "ros2", "ros2-mcap")
@@ -121,6 +123,39 @@ def _se3(tr: Any) -> pin.SE3:
     return pin.SE3(q.matrix(), np.array([float(t.x), float(t.y), float(t.z)]))
 
 
+class BagFrames(Sequence[DepthImage]):
+    """The depth images of one topic of a bag, read one at a time (a bag may hold gigabytes).
+
+    Iterating reads the bag once in recording order; indexing reads up to the image.
+    """
+
+    def __init__(self, path: Path, topic: str, count: int) -> None:
+        self.path, self.topic, self.count = path, topic, int(count)
+
+    def __len__(self) -> int:
+        return self.count
+
+    def __iter__(self) -> Iterator[DepthImage]:
+        from rosbags.highlevel import AnyReader
+
+        with AnyReader([self.path], default_typestore=_typestore(self.path.suffix == ".bag")) as r:
+            conns = [c for c in r.connections if c.topic == self.topic]
+            for conn, _, raw in r.messages(connections=conns):
+                yield decode_depth(r.deserialize(raw, conn.msgtype), self.topic)
+
+    @overload
+    def __getitem__(self, i: int) -> DepthImage: ...
+    @overload
+    def __getitem__(self, i: slice) -> list[DepthImage]: ...
+    def __getitem__(self, i: int | slice) -> DepthImage | list[DepthImage]:
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(self.count))]
+        k = i + self.count if i < 0 else i
+        if not 0 <= k < self.count:
+            raise IndexError(f"frame {i} of {self.count}")
+        return next(itertools.islice(iter(self), k, None))
+
+
 def read_bag(
     path: str | Path,
     depth_topic: str,
@@ -164,8 +199,9 @@ def read_bag(
             if topics[topic] != _TYPES[kind]:
                 raise BagError(f"{p}: {topic} is {topics[topic]}, expected {_TYPES[kind]}")
         tf_topics = {t for t in ("/tf", "/tf_static") if topics.get(t) == _TYPES["tf"]}
-        conns = [c for c in reader.connections if c.topic in set(wanted) | tf_topics]
-        frames: list[DepthImage] = []
+        count = sum(c.msgcount for c in reader.connections if c.topic == depth_topic)
+        conns = [c for c in reader.connections
+                 if c.topic in {camera_info_topic, joint_topic} | tf_topics]  # fmt: skip
         info: CameraInfo | None = None
         stamps: list[int] = []
         positions: list[np.ndarray] = []
@@ -173,9 +209,7 @@ def read_bag(
         transforms: list[Transform] = []
         for conn, _, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
-            if conn.topic == depth_topic:
-                frames.append(decode_depth(msg, depth_topic))
-            elif conn.topic == camera_info_topic:
+            if conn.topic == camera_info_topic:
                 info = info or _camera_info(msg)
             elif conn.topic == joint_topic:
                 n = tuple(str(x) for x in msg.name)
@@ -204,8 +238,10 @@ def read_bag(
     finally:
         reader.close()
     del typesys
-    if not frames:
+    if not count:
         raise BagError(f"{p}: no message on {depth_topic}")
+    frames = BagFrames(p, depth_topic, count)
+    frames[0]  # an unknown encoding fails here, not in the middle of a replay
     if info is None:
         raise BagError(f"{p}: no message on {camera_info_topic}")
     if names is None:

@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Sequence
 from decimal import Decimal, InvalidOperation
 from pathlib import Path
+from typing import overload
 
 import numpy as np
 import pinocchio as pin
@@ -28,7 +30,7 @@ import pinocchio as pin
 from ..perception.depth_io import DepthSequence, save_depth
 from .recording import BagError, CameraInfo, DepthImage, JointStates, Recording, Transform
 
-__all__ = ["read_folder", "write_folder"]
+__all__ = ["FolderFrames", "read_folder", "write_folder"]
 
 
 def _seconds(ns: int) -> str:
@@ -86,6 +88,26 @@ def write_folder(folder: str | Path, recording: Recording) -> Path:
     return root
 
 
+class FolderFrames(Sequence[DepthImage]):
+    """The frames of a depth folder, each read when asked for (float64 metres)."""
+
+    def __init__(self, seq: DepthSequence, stamps_ns: list[int], frame_id: str) -> None:
+        self.seq, self.stamps_ns, self.frame_id = seq, stamps_ns, frame_id
+
+    def __len__(self) -> int:
+        return len(self.seq)
+
+    @overload
+    def __getitem__(self, i: int) -> DepthImage: ...
+    @overload
+    def __getitem__(self, i: slice) -> list[DepthImage]: ...
+    def __getitem__(self, i: int | slice) -> DepthImage | list[DepthImage]:
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        f = self.seq[i]
+        return DepthImage(self.stamps_ns[i], f.depth, "64FC1", self.frame_id)
+
+
 def read_folder(folder: str | Path, *, depth_scale: float | None = None) -> Recording:
     """Read a depth folder (see the module docstring).
 
@@ -107,11 +129,9 @@ def read_folder(folder: str | Path, *, depth_scale: float | None = None) -> Reco
             parts = line.split()
             if parts and not parts[0].startswith("#"):
                 exact[str(root / parts[1])] = _ns(parts[0], f"{listing}:{n}")
-    frames = []
-    for i in range(len(seq)):
-        f = seq[i]
-        ns = exact.get(str(f.path), round(f.stamp * 1e9))
-        frames.append(DepthImage(ns, f.depth, "64FC1", ""))
+    stamps_ns = [
+        exact.get(str(f), round(s * 1e9)) for f, s in zip(seq.files, seq.stamps, strict=True)
+    ]
     jpath = root / "joint_states.csv"
     if not jpath.is_file():
         raise BagError(f"{jpath}: missing; write 'stamp,<joint names>' then one row per state")
@@ -149,6 +169,6 @@ def read_folder(folder: str | Path, *, depth_scale: float | None = None) -> Reco
         ]  # fmt: skip
     except (KeyError, TypeError, ValueError) as exc:
         raise BagError(f"{cpath}: {exc!r}; see hrica.replay.folder for the format") from exc
-    frames = [DepthImage(f.stamp_ns, f.depth, f.encoding, cam.frame_id) for f in frames]
+    frames = FolderFrames(seq, stamps_ns, cam.frame_id)
     joints = JointStates(np.array(stamps, dtype=np.int64), names, np.array(pos, dtype=float))
     return Recording(frames, cam, joints, transforms, str(root))

@@ -8,6 +8,7 @@ recording's first stamp (float64 keeps 0.2 ns there; absolute UNIX seconds would
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -137,14 +138,15 @@ class Recording:
     """A recorded run.
 
     Attributes:
-        frames: Depth images in recording order.
+        frames: Depth images in recording order: a list, or a lazy sequence that reads one
+            image at a time from the bag or folder (:class:`~hrica.replay.bag.BagFrames`).
         camera: Intrinsics.
         joints: Joint states.
         transforms: ``/tf_static`` and ``/tf`` transforms.
         source: Where it was read from.
     """
 
-    frames: list[DepthImage]
+    frames: Sequence[DepthImage]
     camera: CameraInfo
     joints: JointStates
     transforms: list[Transform] = field(default_factory=list)
@@ -152,8 +154,9 @@ class Recording:
 
     @property
     def t0_ns(self) -> int:
-        """The first stamp of the recording [ns] (time 0 of :meth:`seconds`)."""
-        stamps = [f.stamp_ns for f in self.frames]
+        """Time 0 of :meth:`seconds` [ns]: the first frame's or the earliest joint state's
+        stamp, whichever is earlier (the frames are not all read for it)."""
+        stamps = [self.frames[0].stamp_ns] if len(self.frames) else []
         if len(self.joints.stamps_ns):
             stamps.append(int(np.min(self.joints.stamps_ns)))
         return min(stamps) if stamps else 0

@@ -22,6 +22,7 @@ For a :class:`~hrica.replay.Recording` and a robot:
 
 from __future__ import annotations
 
+import itertools
 import json
 import time
 from dataclasses import dataclass
@@ -191,20 +192,16 @@ def camera_of(
     """
     info = recording.camera
     info.check_undistorted()
-    for f in recording.frames:
-        if f.depth.shape != (info.height, info.width):
-            raise BagError(
-                f"depth frame at {f.stamp_ns} ns is {f.depth.shape[1]}×{f.depth.shape[0]}, the "
-                f"camera info says {info.width}×{info.height}"
-            )
+    if not len(recording.frames):
+        raise BagError("the recording has no depth frame")
+    first_two = list(itertools.islice(iter(recording.frames), 2))
     if camera_pose is None:
-        frame = camera_frame or info.frame_id or recording.frames[0].frame_id
+        frame = camera_frame or info.frame_id or first_two[0].frame_id
         if not frame:
             raise BagError("the recording names no camera frame; give --camera-frame or a pose")
         camera_pose = lookup(recording.transforms, base_frame or base_frame_of(robot), frame)
-    stamps = np.array([f.stamp_ns for f in recording.frames], dtype=float)
-    dt = np.diff(stamps)
-    rate = 1e9 / float(np.median(dt)) if len(dt) and np.median(dt) > 0 else 30.0
+    dt = np.diff([float(f.stamp_ns) for f in first_two])
+    rate = 1e9 / float(dt[0]) if len(dt) and dt[0] > 0 else 30.0
     return DepthCamera(info.width, info.height, info.fx, info.fy, info.cx, info.cy,
                        camera_pose, near, far, rate)  # fmt: skip
 
@@ -253,9 +250,10 @@ def replay(
     js_t, js_q = js_t[keep], js_q[keep]
     if not len(js_t):
         raise BagError("the recording has no joint state")
-    history = JointHistory(robot.nq, capacity=max(2, len(js_t)))
-    for t, q in zip(js_t, js_q, strict=True):
-        history.append(t, q)
+    # fed as the replay advances: every state up to the frame and the first one after it, so
+    # θ(t_c) is interpolated between the same two states as with the whole history
+    history = JointHistory(robot.nq, capacity=256)
+    fed = 0
     cam = camera or camera_of(recording, robot, camera_pose=camera_pose,
                               camera_frame=camera_frame, base_frame=base_frame)  # fmt: skip
     perception = Perception(robot, cam, method=filter)
@@ -288,20 +286,31 @@ def replay(
             counts["max_f_r"] = max(counts["max_f_r"], float(np.linalg.norm(step.repulsion.f_r)))
 
     obstacles: list = []
-    j = int(np.searchsorted(js_t, (recording.frames[0].stamp_ns - t0) * 1e-9, side="left"))
+    j = -1  # set at the first replayed frame
     last_frame = -np.inf
     for k, img in enumerate(recording.frames):
         t = (img.stamp_ns - t0) * 1e-9
         if t <= last_frame:
             dropped["out_of_order"] += 1
             continue
-        near = float(np.min(np.abs(js_t - t)))
+        i = int(np.searchsorted(js_t, t))  # the joint states are in time order now
+        near = min(abs(js_t[i] - t) if i < len(js_t) else np.inf, t - js_t[i - 1] if i else np.inf)
         if near > max_joint_gap:
             dropped["no_joint_state"] += 1
             continue
+        if img.depth.shape != cam.shape:
+            raise BagError(
+                f"depth frame {k} (stamp {img.stamp_ns} ns) is {img.depth.shape[1]}×"
+                f"{img.depth.shape[0]}; the camera info says {cam.width}×{cam.height}"
+            )
+        if j < 0:  # the control loop starts at the first frame
+            j = int(np.searchsorted(js_t, t, side="left"))
         while j < len(js_t) and js_t[j] < t:  # the control loop up to the capture
             loop_step(js_t[j], js_q[j], obstacles)
             j += 1
+        while fed < len(js_t) and (fed == 0 or js_t[fed - 1] <= t):
+            history.append(js_t[fed], js_q[fed])
+            fed += 1
         last_frame = t
         t_start = time.perf_counter()
         perception.depth_scale = img.depth_scale  # uint16 mm or float32 m
@@ -325,7 +334,7 @@ def replay(
             observer(CycleInfo(k, t, frame_state, ref, step, res, [], []))
         if progress is not None:
             progress(k + 1, len(recording.frames))
-    while j < len(js_t):
+    while 0 <= j < len(js_t):
         loop_step(js_t[j], js_q[j], obstacles)
         j += 1
     counts.update(
