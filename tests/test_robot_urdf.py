@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -313,7 +314,6 @@ def test_hrica_robot_command_prints_joints_capsules_and_pairs(toy, capsys, tmp_p
     assert main(["robot", str(_write(toy, _arm())), "--json", str(out_json)]) == 0
     text = capsys.readouterr().out
     assert "j1" in text and "Capsule" in text and "collision pairs: 3" in text
-    import json
 
     doc = json.loads(out_json.read_text())
     assert doc["collision"][1]["volume_over_hull"] > 1
@@ -327,3 +327,23 @@ def test_view_overlays_the_visual_meshes_and_the_fitted_capsules(toy):
     with show_fit(robot) as view:
         assert "fit_capsules/geom" in view.drawn_paths()
         assert len(view.visual_paths) == len(robot.visual_model.geometryObjects)
+
+
+def test_a_robot_description_file_carries_the_options_wherever_a_name_goes(tmp_path):
+    desc = tmp_path / "ur5.json"
+    desc.write_text(json.dumps({
+        "urdf": str(ROBOTS / "ur_description/urdf/ur5_robot.urdf"),
+        "srdf": str(ROBOTS / "ur_description/srdf/ur5.srdf"),
+        "home": [0.0, -1.2, 1.6, -1.9, -1.5708, 0.0], "name": "my_ur5",
+    }))  # fmt: skip
+    robot = hrica.load_robot(desc)
+    named = hrica.load_robot("ur5")
+    assert robot.name == "my_ur5" and robot.collision_pairs == named.collision_pairs
+    np.testing.assert_array_equal(robot.q_home, named.q_home)
+    from hrica.experiments import ExperimentConfig, run_experiment
+
+    result = run_experiment(ExperimentConfig(robot=str(desc), human=False, duration_s=0.02))
+    assert result.metrics["nonfinite_commands"] == 0
+    desc.write_text(json.dumps({"urdf": "x.urdf", "colour": "red"}))
+    with pytest.raises(hrica.ModelLoadError, match=r"unknown keys \['colour'\]"):
+        hrica.load_robot(desc)

@@ -4,7 +4,7 @@ from .capsules import Capsule, CapsuleFit, capsulize, mesh_to_capsules
 from .dia10 import DIA10_P0_CONFIGURATION, Dia10Geometry, dia10_srdf, dia10_urdf, write_dia10_files
 from .registry import DEFAULT_RIGHT_ARM_POSTURE, available_robots, is_robot_path, load_robot
 from .robot import Robot
-from .urdf import load_urdf, resolve_mesh
+from .urdf import load_robot_file, load_urdf, resolve_mesh
 
 __all__ = [
     "DEFAULT_RIGHT_ARM_POSTURE",
@@ -19,6 +19,7 @@ __all__ = [
     "dia10_urdf",
     "is_robot_path",
     "load_robot",
+    "load_robot_file",
     "load_urdf",
     "mesh_to_capsules",
     "resolve_mesh",

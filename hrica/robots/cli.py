@@ -57,7 +57,7 @@ def add_robot_options(parser: argparse.ArgumentParser) -> None:
 
 def robot_from_args(spec: str, args: argparse.Namespace) -> Robot:
     """The one place the command line turns ``--robot NAME|PATH.urdf`` into a :class:`Robot`."""
-    if not is_robot_path(spec):
+    if not is_robot_path(spec) or spec.lower().endswith(".json"):
         return load_robot(spec, getattr(args, "ee_frame", None))
     return load_robot(
         spec,

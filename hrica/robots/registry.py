@@ -15,7 +15,7 @@ from .capsules import capsulize, mesh_to_capsules
 from .dia10 import DIA10_ARM_JOINTS, DIA10_P0_CONFIGURATION, dia10_srdf, dia10_urdf
 from .example_robot_data import example_robot_data_share
 from .robot import Robot
-from .urdf import load_urdf
+from .urdf import load_robot_file, load_urdf
 
 __all__ = ["DEFAULT_RIGHT_ARM_POSTURE", "available_robots", "is_robot_path", "load_robot"]
 
@@ -84,7 +84,8 @@ def load_robot(
     Args:
         name: One of :func:`available_robots`: ``"dia10"`` (15 axes), ``"dia10_left"`` (the
             paper's n = 8: waist + left arm, right arm locked), or an example-robot-data arm;
-            or the path of a ``.urdf`` file (see :func:`~hrica.robots.urdf.load_urdf`).
+            or the path of a ``.urdf`` file (see :func:`~hrica.robots.urdf.load_urdf`) or of
+            a ``.json`` robot description (:func:`~hrica.robots.urdf.load_robot_file`).
         ee_frame: End-effector frame; defaults to ``left_ee`` for the DIA10, the tool frame
             for the others, the one leaf frame at the chain's tip for a URDF file.
         right_arm_posture: For ``dia10_left``: the 7 locked right-arm angles [rad]
@@ -101,6 +102,10 @@ def load_robot(
     if is_robot_path(name):
         if right_arm_posture is not None:
             raise ConfigurationError("right_arm_posture applies to 'dia10_left' only")
+        if os.fspath(name).lower().endswith(".json"):
+            if ee_frame or srdf or package_dirs or locked_joints or home is not None:
+                raise ConfigurationError(f"{name}: the description file sets the options")
+            return load_robot_file(name)
         return load_urdf(
             name, srdf=srdf, ee_frame=ee_frame, package_dirs=package_dirs,
             locked_joints=locked_joints, home=home,
@@ -200,9 +205,10 @@ def _load_erd(name: str, ee_frame: str | None) -> Robot:
 
 
 def is_robot_path(name: str | os.PathLike[str]) -> bool:
-    """True if ``name`` names a URDF file rather than a registered robot."""
+    """True if ``name`` names a file (``.urdf``, or a ``.json`` robot description) rather than
+    a registered robot."""
     s = os.fspath(name)
-    return s.lower().endswith(".urdf") or os.sep in s or "/" in s
+    return s.lower().endswith((".urdf", ".json")) or os.sep in s or "/" in s
 
 
 def _source_path(robot: Robot) -> Path | None:

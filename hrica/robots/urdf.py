@@ -41,7 +41,7 @@ from ..exceptions import ConfigurationError, ModelLoadError
 from .capsules import capsulize, mesh_to_capsules
 from .robot import Robot
 
-__all__ = ["CONTINUOUS_RANGE", "JOINT_TYPES", "load_urdf", "resolve_mesh"]
+__all__ = ["CONTINUOUS_RANGE", "JOINT_TYPES", "load_robot_file", "load_urdf", "resolve_mesh"]
 
 #: Position range a continuous joint is given [rad].
 CONTINUOUS_RANGE = (-2.0 * math.pi, 2.0 * math.pi)
@@ -348,3 +348,48 @@ def load_urdf(
         robot_name, model, collision, visual, ee, q_home, pairs, str(p),
         capsule_fits=fits, notes=tuple(notes),
     )  # fmt: skip
+
+
+#: Keys of a robot description file (:func:`load_robot_file`).
+ROBOT_FILE_KEYS = ("urdf", "srdf", "ee_frame", "package_dirs", "locked_joints", "home", "name")
+
+
+def load_robot_file(path: str | Path) -> Robot:
+    """Load the robot a JSON description file names, so that one path carries everything::
+
+        {"urdf": "urdf/arm.urdf", "srdf": "srdf/arm.srdf", "ee_frame": "tool0",
+         "package_dirs": [".."], "locked_joints": {"finger": 0.02}, "home": [0, -1.2, ...]}
+
+    Relative paths are taken from the file's folder. Wherever a robot name is accepted
+    (``--robot``, ``ExperimentConfig.robot``) such a file's path is accepted too.
+
+    Raises:
+        ModelLoadError: unreadable JSON, unknown keys, no ``urdf``; and what :func:`load_urdf`
+            raises.
+    """
+    import json
+
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text())
+    except (OSError, ValueError) as exc:
+        raise ModelLoadError(f"{p}: not a readable robot description ({exc})") from exc
+    if not isinstance(doc, dict) or "urdf" not in doc:
+        raise ModelLoadError(f"{p}: a robot description is a JSON object with a 'urdf' path")
+    unknown = sorted(set(doc) - set(ROBOT_FILE_KEYS))
+    if unknown:
+        raise ModelLoadError(f"{p}: unknown keys {unknown}; valid: {', '.join(ROBOT_FILE_KEYS)}")
+    here = p.resolve().parent
+
+    def rel(x: str) -> Path:
+        return Path(x) if Path(x).is_absolute() else here / x
+
+    return load_urdf(
+        rel(doc["urdf"]),
+        srdf=rel(doc["srdf"]) if doc.get("srdf") else None,
+        ee_frame=doc.get("ee_frame"),
+        package_dirs=[rel(d) for d in doc.get("package_dirs", [])],
+        locked_joints=doc.get("locked_joints"),
+        home=doc.get("home"),
+        name=doc.get("name"),
+    )
