@@ -292,12 +292,11 @@ def _info(store: Any, cam: CameraInfo, ns: int, ros1: bool) -> Any:
 
 
 def _joint_state(store: Any, js: JointStates, i: int, ros1: bool) -> Any:
-    n = len(js.names)
     return store.types[_TYPES["joints"]](
         header=_header(store, int(js.stamps_ns[i]), "", ros1), name=list(js.names),
         position=np.asarray(js.positions[i], dtype=float), velocity=np.zeros(0),
         effort=np.zeros(0),
-    ) if n else None  # fmt: skip
+    )  # fmt: skip
 
 
 def _tf(store: Any, transforms: list[Transform], ros1: bool) -> Any:
