@@ -51,7 +51,7 @@ JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
 _EE_WORDS = ("tcp", "tool", "end_effector", "eef", "ee", "flange", "grasp")
 
 
-def _search_dirs(urdf: Path, package_dirs: Sequence[str | Path]) -> list[Path]:
+def _search_dirs(package_dirs: Sequence[str | Path]) -> list[Path]:
     dirs = [Path(d) for d in package_dirs]
     dirs += [Path(d) for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
     return dirs
@@ -70,7 +70,7 @@ def resolve_mesh(
     tried: list[str] = []
     if filename.startswith("package://"):
         pkg, _, rest = filename[len("package://") :].partition("/")
-        cands = [d / pkg / rest for d in _search_dirs(urdf, package_dirs)]
+        cands = [d / pkg / rest for d in _search_dirs(package_dirs)]
         cands += [a / rest for a in urdf.resolve().parents if a.name == pkg]
         if not cands:
             tried.append(f"no folder {pkg!r} in package_dirs, ROS_PACKAGE_PATH or the URDF's path")
@@ -159,7 +159,6 @@ def _prepare(
         raise ConfigurationError(
             f"locked_joints names {unknown}, not joints of {path.name}; joints: {', '.join(names)}"
         )
-    by_name = {j.get("name"): j for j in joints}
     for j in joints:  # mimic joints: locked with their master, or refused
         m = j.find("mimic")
         if m is None:
@@ -227,7 +226,6 @@ def _prepare(
                     else:
                         link.remove(el)
                         notes.append(f"visual mesh {fn!r} of {link.get('name')!r} not found")
-    del by_name
     return ET.tostring(root, encoding="unicode"), notes
 
 
