@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .exceptions import ConfigurationError, InvalidParameterError
+from .exceptions import ArgumentTypeError, ConfigurationError, InvalidParameterError
 
 
 def as_vector(
@@ -38,3 +38,103 @@ def positive(value: float, name: str, *, allow_zero: bool = False) -> float:
         bound = ">= 0" if allow_zero else "> 0"
         raise InvalidParameterError(f"{name} must be finite and {bound}, got {value!r}")
     return v
+
+
+_STEP_TYPES: tuple[type, type, type] | None = None
+
+
+def _step_types() -> tuple[type, type, type]:
+    """(RobotState, ReferenceSample, Robot), imported on first use (no import cycle)."""
+    global _STEP_TYPES
+    if _STEP_TYPES is None:
+        from .references.sample import ReferenceSample
+        from .robots.robot import Robot
+        from .state import RobotState
+
+        _STEP_TYPES = (RobotState, ReferenceSample, Robot)
+    return _STEP_TYPES
+
+
+def check_step_arguments(robot: object, state: object, reference: object) -> None:
+    """Refuse a controller step's ``state`` and ``reference`` unless they are a
+    :class:`~hrica.RobotState` of the controller's robot and a
+    :class:`~hrica.references.ReferenceSample`, saying what to pass instead.
+
+    Costs two type tests when the arguments are right (it runs every control cycle).
+
+    Raises:
+        ArgumentTypeError: a ``Robot``, an array or anything else as ``state``; a reference
+            object (``ConstantPose``, ``WaypointPath``) or anything else as ``reference``.
+        InvalidParameterError: a state of another robot.
+    """
+    RobotState, ReferenceSample, Robot = _STEP_TYPES or _step_types()
+    if type(state) is not RobotState and not isinstance(state, RobotState):
+        if isinstance(state, Robot):
+            hint = "a Robot; make its state once with hrica.RobotState(robot)"
+        elif isinstance(state, np.ndarray | list | tuple):
+            hint = "a configuration; keep a hrica.RobotState and call state.update(q) first"
+        else:
+            hint = f"{type(state).__name__}"
+        raise ArgumentTypeError(
+            f"state must be a hrica.RobotState (updated with state.update(q) each cycle), "
+            f"got {hint}"
+        )
+    if state.robot is not robot and (
+        state.robot.name != robot.name or state.robot.nq != robot.nq  # type: ignore[attr-defined]
+    ):
+        raise InvalidParameterError(
+            f"state is of robot {state.robot.name!r} (n = {state.robot.nq}), the controller "
+            f"of robot {robot.name!r} (n = {robot.nq}); make the state with "  # type: ignore[attr-defined]
+            f"hrica.RobotState(controller.robot)"
+        )
+    if type(reference) is not ReferenceSample and not isinstance(reference, ReferenceSample):
+        if hasattr(reference, "sample"):
+            hint = (
+                f"the {type(reference).__name__} itself; pass its value at time t, "
+                f"reference.sample(t)"
+            )
+        else:
+            hint = (
+                f"{type(reference).__name__}; build one with "
+                f"ReferenceSample(p_d, pdot_d, q_d, omega_d) or reference.sample(t)"
+            )
+        raise ArgumentTypeError(
+            f"reference must be a hrica.references.ReferenceSample (the desired pose at one "
+            f"instant), got {hint}"
+        )
+
+
+def check_avoidance_step(
+    robot: object, state: object, reference: object, obstacles: object
+) -> list:
+    """:func:`check_step_arguments` plus the per-cycle obstacle re-check
+    (:func:`hrica.obstacle_checks.recheck_obstacles`); returns the obstacles as a list.
+
+    Raises:
+        ArgumentTypeError, InvalidParameterError: see :func:`check_step_arguments`.
+        InvalidObstacleError: an entry that is not an obstacle, or one no longer measurable.
+    """
+    check_step_arguments(robot, state, reference)
+    if isinstance(obstacles, str | bytes) or not hasattr(obstacles, "__iter__"):
+        raise ArgumentTypeError(
+            f"obstacles must be a sequence of hrica.obstacles.Obstacle (may be empty), "
+            f"got {type(obstacles).__name__}"
+        )
+    from .obstacle_checks import recheck_obstacles
+
+    return recheck_obstacles(obstacles)  # type: ignore[arg-type]
+
+
+def require_robot(robot: object, where: str) -> None:
+    """Refuse anything but a :class:`~hrica.Robot` (a robot *name* gets the call to make).
+
+    Raises:
+        ArgumentTypeError: ``robot`` is not a ``Robot``.
+    """
+    Robot = (_STEP_TYPES or _step_types())[2]
+    if not isinstance(robot, Robot):
+        hint = f"hrica.load_robot({robot!r})" if isinstance(robot, str) else "hrica.load_robot(name)"
+        raise ArgumentTypeError(
+            f"{where} takes a hrica.Robot, got {type(robot).__name__} {robot!r}; load it with "
+            f"{hint}"
+        )

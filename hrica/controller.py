@@ -25,6 +25,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from ._validation import check_avoidance_step
 from .avoidance import EERepulsionResult, EndEffectorRepulsion, LinkFieldResult, LinkPotentialField
 from .avoidance.link_distances import DistanceMethod
 from .control import ControlResult, KinematicController
@@ -109,6 +110,7 @@ class AvoidanceController:
         obstacles: Sequence[Obstacle] = (),
     ) -> AvoidanceStep:
         """One control cycle at the state's configuration (call ``state.update`` first)."""
+        obstacles = check_avoidance_step(self.robot, state, reference, obstacles)
         if not self.avoidance:
             res = self.kinematic.step(state, reference)
             return AvoidanceStep(res.u, res, None, None)

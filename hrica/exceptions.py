@@ -11,10 +11,12 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 __all__ = [
+    "ArgumentTypeError",
     "ConfigurationError",
     "DepthFrameError",
     "HricaError",
     "InvalidFrameError",
+    "InvalidObstacleError",
     "InvalidParameterError",
     "InvalidReferenceError",
     "ModelLoadError",
@@ -81,3 +83,17 @@ class InvalidReferenceError(HricaError, ValueError):
 
 class DepthFrameError(HricaError, ValueError):
     """A depth frame of the wrong shape, dtype or depth scale."""
+
+
+class InvalidObstacleError(InvalidParameterError):
+    """An obstacle that cannot be measured: a non-finite placement, a size that is not finite
+    and > 0, an unknown geometry kind, or an octree without occupied cells.
+
+    Raised at construction and again where obstacles enter the controller (a shape mutated
+    after construction cannot vanish from the distance computation silently).
+    """
+
+
+class ArgumentTypeError(HricaError, TypeError):
+    """An argument of the wrong kind (a ``Robot`` where a ``RobotState`` belongs, a reference
+    object where its sample at time t belongs, ...); the message says what to pass."""

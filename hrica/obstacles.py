@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._validation import as_vector, positive
 from .exceptions import InvalidParameterError
+from .obstacle_checks import checked_placement, validate_obstacle
 
 __all__ = ["Obstacle"]
 
@@ -92,6 +93,7 @@ class Obstacle:
                     f"{self.human!r} of type {type(self.human).__name__}"
                 )
             self.human = bool(self.human)
+        self._checked = validate_obstacle(self)  # sizes, placement, cells (obstacle_checks)
 
     @property
     def is_sensed(self) -> bool:
@@ -191,6 +193,6 @@ class Obstacle:
                 "mesh to its convex hull first (mesh.buildConvexHull(True, 'Qt'); "
                 "mesh.convex) or give a primitive"
             )
-        M = pin.SE3.Identity() if placement is None else pin.SE3(placement)
+        M = checked_placement(placement)
         vel = np.zeros(3) if velocity is None else as_vector(velocity, 3, "velocity")
         return cls(shape, M, M.translation.copy(), vel, None, None, label, stamp, None, human)

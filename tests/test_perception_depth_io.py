@@ -110,3 +110,60 @@ def test_sequence_errors(tmp_path):
     (tmp_path / "depth.txt").write_text("1.0 missing.png\n")
     with pytest.raises(DepthFrameError, match="does not exist"):
         DepthSequence(tmp_path)
+
+
+def test_every_single_byte_corruption_of_a_constant_png_is_refused(tmp_path):
+    # issue 14 case 6: Pillow loaded such files with tens of thousands of pixels at 0
+    p = save_depth(tmp_path / "c.png", np.full((240, 320), 1.5))
+    good = p.read_bytes()
+    bad = tmp_path / "bad.png"
+    loaded = []
+    for pos in range(8, len(good)):  # every byte after the signature
+        b = bytearray(good)
+        b[pos] ^= 0xFF
+        bad.write_bytes(bytes(b))
+        try:
+            d, _ = load_depth(bad)
+        except DepthFrameError as exc:
+            assert "bad.png" in str(exc)
+        else:
+            loaded.append((pos, int((d != 1.5).sum())))
+    assert loaded == []
+    np.testing.assert_array_equal(load_depth(p)[0], 1.5)
+
+
+def test_a_png_whose_image_data_has_the_wrong_size_is_refused(tmp_path):
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+
+    ihdr = struct.pack(">IIBBBBB", 4, 3, 16, 0, 0, 0, 0)
+    rows = b"".join(b"\x00" + np.full(4, 1500, ">u2").tobytes() for _ in range(2))  # 2 of 3
+    png = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(rows))
+    (tmp_path / "short.png").write_bytes(png + chunk(b"IEND", b""))
+    with pytest.raises(DepthFrameError, match="needs 27"):
+        load_depth(tmp_path / "short.png")
+    (tmp_path / "noend.png").write_bytes(png)
+    with pytest.raises(DepthFrameError, match="truncated"):
+        load_depth(tmp_path / "noend.png")
+
+
+def test_a_truncated_npz_names_the_file(tmp_path):
+    p = save_depth(tmp_path / "frame.npz", np.full((4, 5), 1.5), stamp=1.0)
+    (tmp_path / "cut.npz").write_bytes(p.read_bytes()[: len(p.read_bytes()) // 2])
+    with pytest.raises(DepthFrameError, match=r"cut\.npz.*truncated or corrupt"):
+        load_depth(tmp_path / "cut.npz")
+
+
+def test_a_nan_stamp_in_a_file_or_a_list_is_refused(tmp_path):
+    save_depth(tmp_path / "a.npz", np.full((4, 5), 1.5), stamp=float("nan"))
+    with pytest.raises(DepthFrameError, match="finite"):
+        load_depth(tmp_path / "a.npz")
+    seq = tmp_path / "seq"
+    seq.mkdir()
+    save_depth(seq / "f.npy", np.full((4, 5), 1.5))
+    (seq / "depth.txt").write_text("nan f.npy\n")
+    with pytest.raises(DepthFrameError, match="depth.txt:1"):
+        DepthSequence(seq)

@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from .._validation import as_vector, positive
+from .._validation import as_vector, check_step_arguments, positive
 from ..exceptions import InvalidParameterError, InvalidReferenceError
 from ..references.sample import ReferenceSample
 from ..robots.robot import Robot
@@ -171,6 +171,7 @@ class KinematicController:
         Raises:
             InvalidReferenceError: a non-finite reference, or ‖q_d‖ ≠ 1 (beyond 10⁻⁶).
         """
+        check_step_arguments(self.robot, state, reference)
         if not (self._fast and _plain(reference, f_r) and state.robot.nq == len(self._lo_l)):
             return self.step_reference(state, reference, sigma, f_r)
         q = state.q

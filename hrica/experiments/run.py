@@ -388,6 +388,7 @@ class _SafeRun:
                 n_pixels=n_pix,
                 n_invalid=arrived.n_invalid,
                 n_blank=arrived.n_no_measurement,
+                n_out_of_range=arrived.n_out_of_range,
                 intrusion=bool(d.contact.any()),
             )
         safe = layer.step(state, ref, obstacles if self.avoidance else (), t)

@@ -17,6 +17,10 @@ Every reader returns float64 metres, so the result feeds
 
 from __future__ import annotations
 
+import math
+import struct
+import zipfile
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import NamedTuple
@@ -80,6 +84,67 @@ def _to_metres(arr: np.ndarray, depth_scale: float | None, path: Path) -> NDArra
     )
 
 
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: Samples per pixel of the PNG colour types (grey, RGB, palette, grey + alpha, RGBA).
+_PNG_SAMPLES = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
+
+
+def _verify_png(p: Path) -> None:
+    """Check a PNG's structure before its pixels are trusted: every chunk's CRC-32, the
+    image data's zlib stream (Adler-32) and its size, height · (1 + ⌈width · samples ·
+    bit depth / 8⌉) bytes for a non-interlaced image. (Pillow does not check the CRC of the
+    image data: a corrupted frame loaded with tens of thousands of pixels silently 0.)
+
+    Raises:
+        DepthFrameError: what is wrong, naming the file.
+    """
+    data = p.read_bytes()
+    if not data.startswith(_PNG_SIGNATURE):
+        raise DepthFrameError(f"{p}: not a PNG file (bad signature)")
+    pos, idat, header, ended = len(_PNG_SIGNATURE), [], None, False
+    while pos + 12 <= len(data):
+        (length,) = struct.unpack(">I", data[pos : pos + 4])
+        kind = data[pos + 4 : pos + 8]
+        body = data[pos + 8 : pos + 8 + length]
+        if len(body) != length or pos + 12 + length > len(data):
+            raise DepthFrameError(f"{p}: PNG truncated in a {kind!r} chunk")
+        (crc,) = struct.unpack(">I", data[pos + 8 + length : pos + 12 + length])
+        if zlib.crc32(kind + body) != crc:
+            raise DepthFrameError(f"{p}: PNG {kind.decode('latin-1')} chunk fails its CRC check")
+        if kind == b"IHDR" and length == 13:
+            header = struct.unpack(">IIBBBBB", body)
+        elif kind == b"IDAT":
+            idat.append(body)
+        elif kind == b"IEND":
+            ended = True
+            break
+        pos += 12 + length
+    if header is None or not idat or not ended:
+        raise DepthFrameError(f"{p}: PNG truncated or incomplete (no IHDR, IDAT or IEND)")
+    width, height, bits, colour, _, _, interlace = header
+    try:
+        raw = zlib.decompress(b"".join(idat))
+    except zlib.error as exc:
+        raise DepthFrameError(f"{p}: PNG image data is corrupt ({exc})") from exc
+    if interlace == 0 and colour in _PNG_SAMPLES:
+        row = -(-width * _PNG_SAMPLES[colour] * bits // 8)
+        if len(raw) != height * (1 + row):
+            raise DepthFrameError(
+                f"{p}: PNG image data holds {len(raw)} bytes, a {width}×{height} image of "
+                f"{bits}-bit samples needs {height * (1 + row)}"
+            )
+
+
+def _finite_stamp(value: object, p: Path) -> float:
+    try:
+        stamp = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as exc:
+        raise DepthFrameError(f"{p}: stamp must be a number [s], got {value!r}") from exc
+    if not math.isfinite(stamp):
+        raise DepthFrameError(f"{p}: stamp must be a finite time [s], got {stamp!r}")
+    return stamp
+
+
 def load_depth(
     path: str | Path, depth_scale: float | None = None
 ) -> tuple[NDArray[np.float64], float | None]:
@@ -105,6 +170,7 @@ def load_depth(
     if suffix == ".png":
         from PIL import Image
 
+        _verify_png(p)
         try:
             with Image.open(p) as im:
                 mode = im.mode
@@ -132,11 +198,13 @@ def load_depth(
                     )
                 arr = z["depth"]
                 if "stamp" in z:
-                    stamp = float(z["stamp"])
+                    stamp = _finite_stamp(z["stamp"], p)
                 if depth_scale is None and "depth_scale" in z:
                     depth_scale = float(z["depth_scale"])
-    except (OSError, ValueError) as exc:
-        raise DepthFrameError(f"{p}: not a readable numpy file ({exc})") from exc
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise DepthFrameError(
+            f"{p}: not a readable numpy file, truncated or corrupt? ({type(exc).__name__}: {exc})"
+        ) from exc
     return _to_metres(arr, depth_scale, p), stamp
 
 
@@ -236,6 +304,8 @@ class DepthSequence:
             parts = line.split()
             try:
                 stamp = float(parts[0])
+                if not math.isfinite(stamp):
+                    raise ValueError(stamp)
             except ValueError as exc:
                 raise DepthFrameError(
                     f"{listing}:{n}: expected '<stamp> <file>', got {line!r}"

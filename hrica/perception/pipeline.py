@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from .._validation import as_vector, positive
+from .._validation import as_vector, positive, require_robot
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
@@ -40,6 +40,7 @@ from .body_filter import BodyElements, BodyFilter
 from .camera import DepthCamera
 from .clustering import euclidean_clusters
 from .joint_history import JointHistory
+from .plausibility import warn_if_implausible
 from .tracking import CentroidTracker
 from .workspace import Workspace
 
@@ -185,6 +186,7 @@ class Perception:
     tracker: CentroidTracker = field(default_factory=CentroidTracker)
 
     def __post_init__(self) -> None:
+        require_robot(self.robot, "Perception")
         self.eta_lim = positive(self.eta_lim, "eta_lim")
         self.octree_resolution = positive(self.octree_resolution, "octree_resolution")
         self.body = BodyFilter(self.robot, self.method, self.margin, self.lam)
@@ -231,6 +233,7 @@ class Perception:
             timings[name] = (t1 - t0) * 1e3
             t0 = t1
 
+        self.plausibility = warn_if_implausible(depth, stamp, self.camera, self.depth_scale)
         q = self.configuration_at(stamp, joints)
         ws = self.workspace
         assert ws is not None

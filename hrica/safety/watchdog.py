@@ -34,6 +34,7 @@ from numpy.typing import ArrayLike
 
 from .._validation import positive
 from ..exceptions import InvalidParameterError
+from ..perception.plausibility import MAX_OUT_OF_RANGE_FRACTION
 
 __all__ = ["FrameVerdict", "PerceptionWatchdog", "WatchdogState", "WatchdogStatus"]
 
@@ -110,7 +111,9 @@ class PerceptionWatchdog:
         self._digest: bytes | None = None
         self._intrusion = False
         self._last_reject = WatchdogState.NO_DATA
-        self.rejected: dict[str, int] = {"frozen": 0, "invalid": 0, "intrusion": 0, "old": 0}
+        self.rejected: dict[str, int] = {
+            "frozen": 0, "invalid": 0, "intrusion": 0, "old": 0, "implausible": 0
+        }  # fmt: skip
 
     @staticmethod
     def fingerprint(depth: ArrayLike) -> bytes:
@@ -128,6 +131,7 @@ class PerceptionWatchdog:
         n_invalid: int = 0,
         n_blank: int = 0,
         intrusion: bool = False,
+        n_out_of_range: int = 0,
     ) -> FrameVerdict:
         """Take a frame captured at ``stamp`` [s] that has just become available.
 
@@ -136,6 +140,9 @@ class PerceptionWatchdog:
             depth: The depth image (for the frozen-frame check), or None.
             digest: Its :meth:`fingerprint`, if computed already (instead of ``depth``).
             n_pixels, n_invalid, n_blank: Pixel counts of the frame (from the back-projection).
+            n_out_of_range: Pixels outside the depth range: more than
+                :data:`~hrica.perception.plausibility.MAX_OUT_OF_RANGE_FRACTION` of them
+                (millimetres given as metres, a wrong depth scale) reject the frame.
             intrusion: The frame's obstacles touch a moving link (η ≤ 0).
         """
         stamp = float(stamp)
@@ -155,6 +162,10 @@ class PerceptionWatchdog:
             or n_blank > self.max_blank_fraction * n_pixels
         ):
             self.rejected["invalid"] += 1
+            self._last_reject = WatchdogState.INVALID
+            return FrameVerdict(False, WatchdogState.INVALID)
+        if n_pixels > 0 and n_out_of_range > MAX_OUT_OF_RANGE_FRACTION * n_pixels:
+            self.rejected["implausible"] += 1
             self._last_reject = WatchdogState.INVALID
             return FrameVerdict(False, WatchdogState.INVALID)
         self.last_stamp = stamp
