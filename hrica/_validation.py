@@ -133,7 +133,8 @@ def require_robot(robot: object, where: str) -> None:
     """
     Robot = (_STEP_TYPES or _step_types())[2]
     if not isinstance(robot, Robot):
-        hint = f"hrica.load_robot({robot!r})" if isinstance(robot, str) else "hrica.load_robot(name)"
+        name = repr(robot) if isinstance(robot, str) else "name"
+        hint = f"hrica.load_robot({name})"
         raise ArgumentTypeError(
             f"{where} takes a hrica.Robot, got {type(robot).__name__} {robot!r}; load it with "
             f"{hint}"

@@ -140,7 +140,7 @@ def test_a_valid_sphere_near_the_arm_repels_it(loop):
         (lambda o: setattr(o.geometry, "radius", _NAN), "radius"),
         (lambda o: setattr(o.geometry, "radius", -1.0), "radius"),
         (lambda o: o.placement.translation.__setitem__(0, _NAN), "placement"),
-        (lambda o: setattr(o, "placement", pin.SE3(np.eye(3), np.array([_NAN, 0, 0]))), "placement"),
+        (lambda o: setattr(o, "placement", _at([_NAN, 0, 0])), "placement"),
         (lambda o: setattr(o, "geometry", coal.Sphere(_NAN)), "radius"),
         (lambda o: o.velocity.__setitem__(1, np.inf), "velocity"),
     ],
@@ -183,7 +183,7 @@ def test_the_controller_says_to_make_a_state_from_a_robot(loop, dia10_left):
 
 def test_the_controller_refuses_a_state_of_another_robot(loop, panda):
     ctrl, _, ref = loop
-    with pytest.raises(hrica.InvalidParameterError, match="'panda'.*'dia10_left'"):
+    with pytest.raises(hrica.InvalidParameterError, match=r"'panda'.*'dia10_left'"):
         ctrl.step(hrica.RobotState(panda), ref)
 
 

@@ -137,7 +137,8 @@ def test_a_png_whose_image_data_has_the_wrong_size_is_refused(tmp_path):
     import zlib
 
     def chunk(kind: bytes, body: bytes) -> bytes:
-        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+        crc = struct.pack(">I", zlib.crc32(kind + body))
+        return struct.pack(">I", len(body)) + kind + body + crc
 
     ihdr = struct.pack(">IIBBBBB", 4, 3, 16, 0, 0, 0, 0)
     rows = b"".join(b"\x00" + np.full(4, 1500, ">u2").tobytes() for _ in range(2))  # 2 of 3
@@ -165,5 +166,5 @@ def test_a_nan_stamp_in_a_file_or_a_list_is_refused(tmp_path):
     seq.mkdir()
     save_depth(seq / "f.npy", np.full((4, 5), 1.5))
     (seq / "depth.txt").write_text("nan f.npy\n")
-    with pytest.raises(DepthFrameError, match="depth.txt:1"):
+    with pytest.raises(DepthFrameError, match=r"depth\.txt:1"):
         DepthSequence(seq)

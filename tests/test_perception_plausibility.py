@@ -80,7 +80,7 @@ def test_the_millimetre_frame_gives_the_same_obstacles_with_its_scale(frame, per
         (np.ones(CAM.shape, bool), "bool cannot be a depth image"),
         (np.ones(CAM.shape, complex), "complex128 cannot be a depth image"),
         (np.full(CAM.shape, -5, np.int32), "≥ 0"),
-        (np.zeros(CAM.shape + (3,)), "2-D"),
+        (np.zeros((*CAM.shape, 3)), "2-D"),
     ],
 )
 def test_a_frame_that_cannot_be_a_depth_image_raises(per, robot, depth, what):
