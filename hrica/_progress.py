@@ -1,4 +1,9 @@
-"""A dependency-free progress bar for long runs (writes to stderr, only on a terminal)."""
+"""A dependency-free progress bar for long runs (writes to stderr).
+
+On a terminal the bar is redrawn in place (``\\r``, at most 10 times a second); on anything
+else (a log file, a CI console, a pipe) it writes one line per 10 % instead, so logs hold no
+``\\r`` redraws.
+"""
 
 from __future__ import annotations
 
@@ -8,13 +13,13 @@ from typing import TextIO
 
 
 class Progress:
-    """``with Progress(total, "exp 1") as bar: bar.update(k)`` — redraws at most 10 times a second.
+    """``with Progress(total, "exp 1") as bar: bar.update(k)``.
 
     Args:
         total: Number of steps.
         label: Text before the bar.
-        enabled: Draw at all (default: only when ``stream`` is a terminal).
-        stream: Where to draw (default ``sys.stderr``).
+        enabled: Report at all (default: only when ``stream`` is a terminal).
+        stream: Where to write (default ``sys.stderr``).
     """
 
     def __init__(
@@ -23,8 +28,11 @@ class Progress:
         self.total = max(int(total), 1)
         self.label = label
         self.stream = stream or sys.stderr
-        self.enabled = self.stream.isatty() if enabled is None else enabled
+        isatty = getattr(self.stream, "isatty", None)
+        self.terminal = bool(isatty()) if callable(isatty) else False
+        self.enabled = self.terminal if enabled is None else bool(enabled)
         self._last = 0.0
+        self._decile = 0  # the last 10 % step written (non-terminal)
         self._start = time.perf_counter()
 
     def __enter__(self) -> Progress:
@@ -34,19 +42,27 @@ class Progress:
         """Show ``done`` of ``total`` steps."""
         if not self.enabled:
             return
+        frac = min(max(done / self.total, 0.0), 1.0)
         now = time.perf_counter()
+        elapsed = now - self._start
+        if not self.terminal:
+            decile = int(frac * 10 + 1e-9)
+            if decile > self._decile:
+                self._decile = decile
+                self.stream.write(f"{self.label} {decile * 10:3d}% {elapsed:6.1f}s\n")
+                self.stream.flush()
+            return
         if now - self._last < 0.1 and done < self.total:
             return
         self._last = now
-        frac = min(done / self.total, 1.0)
         width = 30
         bar = "#" * int(frac * width) + "-" * (width - int(frac * width))
-        elapsed = now - self._start
         self.stream.write(f"\r{self.label} [{bar}] {frac * 100:5.1f}% {elapsed:6.1f}s")
         self.stream.flush()
 
     def __exit__(self, *exc: object) -> None:
         if self.enabled:
             self.update(self.total)
-            self.stream.write("\n")
-            self.stream.flush()
+            if self.terminal:
+                self.stream.write("\n")
+                self.stream.flush()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -139,3 +141,24 @@ def require_robot(robot: object, where: str) -> None:
             f"{where} takes a hrica.Robot, got {type(robot).__name__} {robot!r}; load it with "
             f"{hint}"
         )
+
+
+def at_least_one_period(duration: float, rate: float, name: str = "duration") -> int:
+    """The number of cycles ``round(duration · rate)`` of a run, if it is finite and ≥ 1.
+
+    Raises:
+        InvalidParameterError: a non-finite duration, or one shorter than one period.
+    """
+    d, r = float(duration), float(rate)
+    if not (math.isfinite(d) and math.isfinite(r) and d > 0 and r > 0):
+        raise InvalidParameterError(
+            f"{name} must be a finite time > 0 [s] at a finite rate > 0 [Hz], got {duration!r} "
+            f"at {rate!r} Hz"
+        )
+    cycles = round(d * r)
+    if cycles < 1:
+        raise InvalidParameterError(
+            f"{name} {duration!r} s is shorter than one control period ({1 / r:g} s at {r:g} Hz)"
+            f"; give at least {1 / r:g} s"
+        )
+    return cycles

@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from . import _cli_checks as checks
 from .exceptions import HricaError
 
 __all__ = ["build_parser", "main"]
@@ -37,6 +38,8 @@ def _config(args: argparse.Namespace, number: int, **over: Any) -> Any:
 def _experiment(args: argparse.Namespace) -> int:
     from .experiments import run_experiment
 
+    checks.check_output_paths(args)
+    post = checks.PostProcessing()
     config = _config(args, args.number)
     if args.robot_url:
         from .experiments.remote import run_remote_experiment
@@ -59,29 +62,33 @@ def _experiment(args: argparse.Namespace) -> int:
             )
         finally:
             if observer is not None:
-                info = observer.close()
-                if info is not None:
-                    print(f"recording: {info.path} ({info.size / 1e6:.1f} MB)", file=sys.stderr)
+                with post.step("recording"):
+                    info = observer.close()
+                    if info is not None:
+                        print(f"recording: {info.path} ({info.size / 1e6:.1f} MB)", file=sys.stderr)
+    print(json.dumps(result.to_json_dict(), indent=2), flush=True)
     if args.json:
         result.write_json(args.json)
     if args.plot:
         from .experiments.plots import write_plots
 
-        for p in write_plots(result, args.plot):
-            print(f"figure: {p}", file=sys.stderr)
-    print(json.dumps(result.to_json_dict(), indent=2))
-    return 0
+        with post.step("figures"):
+            for p in write_plots(result, args.plot):
+                print(f"figure: {p}", file=sys.stderr)
+    return post.exit_code()
 
 
 def _demo(args: argparse.Namespace) -> int:
     from .experiments import run_experiment
     from .experiments.plots import write_plots
 
-    out = Path(args.out)
+    out = checks.check_output_folder(args.out, "--out")
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     for number in (1, 2):
         for avoidance in (False, True):
+            what = f"experiment {number} {'with' if avoidance else 'without'} avoidance"
+            print(f"run {len(rows) + 1} of 4: {what}", file=sys.stderr, flush=True)
             config = _config(args, number, avoidance=avoidance)
             result = run_experiment(config, progress=not args.quiet)
             name = f"experiment{number}_{'with' if avoidance else 'without'}_avoidance"
@@ -167,7 +174,8 @@ def _serve_sim(args: argparse.Namespace) -> int:
 
 def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robot", default="dia10_left", help="robot name (default dia10_left)")
-    p.add_argument("--duration", type=float, default=None, help="simulated time [s]")
+    p.add_argument("--duration", type=checks.duration, default=None,
+                   help="simulated time [s] (default 20 for experiment 1, 24 for 2)")  # fmt: skip
     p.add_argument("--no-human", action="store_true", help="no operator in the scene")
     p.add_argument("--no-avoidance", action="store_true", help="disable collision avoidance")
     p.add_argument("--filter", default="exact",
@@ -237,7 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
     except HricaError:  # Robot Raconteur not installed: the command says how to get it
         pass
     s.set_defaults(func=_serve_sim)
-    return p
+    return checks.finish_parser(p)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -23,6 +23,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .._progress import Progress
+from .._validation import at_least_one_period
 from ..controller import AvoidanceController, AvoidanceStep
 from ..exceptions import InvalidParameterError
 from ..geometry import capsule_distances
@@ -175,6 +176,7 @@ def validate_config(config: ExperimentConfig) -> None:
         raise InvalidParameterError(f"duration_s must be > 0, got {config.duration_s!r}")
     if not config.control_rate_hz > 0:
         raise InvalidParameterError(f"control_rate_hz must be > 0, got {config.control_rate_hz!r}")
+    at_least_one_period(config.resolved_duration(), config.control_rate_hz, "duration_s")
     if config.filter not in FILTERS:
         raise InvalidParameterError(f"filter must be one of {FILTERS}, got {config.filter!r}")
     if config.distance not in DISTANCES:

@@ -14,6 +14,7 @@ import json
 import sys
 from pathlib import Path
 
+from .. import _cli_checks as checks
 from .soak import MUST_BE_ZERO, SAFETY_MODES, SoakConfig, run_soak
 from .ssm import SSMParameters
 
@@ -22,10 +23,12 @@ __all__ = ["add_soak_arguments", "soak_main"]
 
 def add_soak_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``hrica soak`` options to ``parser``."""
-    parser.add_argument("--scenarios", type=int, default=200, help="number of scenarios N")
+    parser.add_argument("--scenarios", type=checks.count, default=200, help="number of scenarios N")
     parser.add_argument("--seed", type=int, default=0, help="base seed S")
     parser.add_argument("--json", type=Path, default=None, help="write the summary JSON here")
-    parser.add_argument("--duration", type=float, default=2.5, help="simulated s per scenario")
+    parser.add_argument(
+        "--duration", type=checks.duration, default=2.5, help="simulated s per scenario"
+    )
     parser.add_argument("--safety", choices=SAFETY_MODES, default="ssm", help="safety layer")
     parser.add_argument(
         "--kinect-every", type=int, default=10, help="every k-th scenario renders frames (0: none)"
@@ -39,7 +42,8 @@ def add_soak_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--ssm-human-speed", type=float, default=1.6, help="v_h assumed by the SSM [m/s]"
     )
-    parser.add_argument("--fault-probability", type=float, default=0.5)
+    parser.add_argument("--fault-probability", type=checks.probability, default=0.5,
+                        help="probability of faults in a scenario, in [0, 1]")  # fmt: skip
     parser.add_argument(
         "--path-clearance", type=float, default=0.0, help="walking paths keep this from p0 [m]"
     )
@@ -50,6 +54,9 @@ def add_soak_arguments(parser: argparse.ArgumentParser) -> None:
 
 def soak_main(args: argparse.Namespace) -> int:
     """Run the soak; print the summary; exit code 1 if a must-be-zero count is not zero."""
+    checks.check_output_paths(args)
+    if args.json is not None:  # run_soak rewrites it after every scenario
+        args.json.parent.mkdir(parents=True, exist_ok=True)
     cfg = SoakConfig(
         scenarios=args.scenarios,
         seed=args.seed,
@@ -70,12 +77,11 @@ def soak_main(args: argparse.Namespace) -> int:
         partial=args.json,
     )
     text = json.dumps(doc, indent=2, default=str) + "\n"
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text)
     summary = {k: v for k, v in doc.items() if k != "details"}
     summary["wall_time_s"] = round(doc["details"]["wall_time_s"], 1)
-    print(json.dumps(summary), file=sys.stdout)
+    print(json.dumps(summary), file=sys.stdout, flush=True)
+    if args.json is not None:
+        args.json.write_text(text)
     return 1 if any(doc[k] for k in MUST_BE_ZERO) else 0
 
 
