@@ -4,9 +4,9 @@ to a later step (issue 14, cases 3–5); progress output without a terminal has 
 from __future__ import annotations
 
 import io
-import re
 import json
 import os
+import re
 
 import pytest
 
