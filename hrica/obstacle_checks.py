@@ -54,9 +54,8 @@ def _nonneg(x: float) -> bool:
 
 
 def _finite_array(a: Any) -> bool:
-    """All entries finite (the sum of squares overflows only beyond |x| ≈ 1e154)."""
-    v = np.asarray(a, dtype=np.float64).ravel()
-    return bool(math.isfinite(v @ v))
+    """All entries finite."""
+    return bool(np.isfinite(np.asarray(a, dtype=np.float64)).all())
 
 
 def _sphere(g: coal.Sphere) -> str | None:
@@ -198,7 +197,7 @@ def _placement_problem(M: Any, *, full: bool) -> str | None:
 def _vector_problem(obs: Obstacle) -> str | None:
     for name in ("centroid", "velocity"):
         v = getattr(obs, name)
-        if not (isinstance(v, np.ndarray) and v.shape == (3,) and math.isfinite(v @ v)):
+        if not (isinstance(v, np.ndarray) and v.shape == (3,) and math.isfinite(v.sum())):
             try:
                 a = np.asarray(v, dtype=np.float64)
             except (TypeError, ValueError):

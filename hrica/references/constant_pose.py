@@ -22,12 +22,13 @@ def unit_quaternion(q: ArrayLike, name: str = "quaternion") -> np.ndarray:
         InvalidReferenceError: non-finite entries or a (near-)zero norm.
     """
     q = as_vector(q, 4, name, InvalidReferenceError)
-    norm = float(np.linalg.norm(q))
+    big = float(np.abs(q).max())
+    norm = big * float(np.linalg.norm(q / big)) if big > 1e150 else float(np.linalg.norm(q))
     if norm < 1e-9:
         raise InvalidReferenceError(f"{name} has zero norm; a unit quaternion [q_s, q_v] is needed")
     if abs(norm - 1.0) > 1e-6:
         warnings.warn(f"{name} had norm {norm:.6g}; normalised to a unit quaternion", stacklevel=3)
-    return q / norm
+    return q / big / (norm / big) if big > 1e150 else q / norm  # ‖q‖ may overflow (1e300)
 
 
 class ConstantPose:
