@@ -12,8 +12,9 @@ An obstacle that Coal cannot measure does not raise inside Coal: a sphere of rad
 * :func:`recheck_obstacles` — the cheap check of every control cycle (a few µs per
   obstacle): the same sizes and a finite placement, velocity and centroid, so a shape
   mutated after construction (``sphere.radius = nan``, ``octree.setOccupancyThres(1.0)``)
-  raises instead of vanishing. An octree is recounted only when its node count or its
-  thresholds changed; a geometry replaced by another object gets the full check.
+  raises instead of vanishing. An octree whose node count or occupancy thresholds changed
+  raises too (new thresholds turn cells free); a geometry replaced by another object gets
+  the full check.
 
 Both raise :class:`~hrica.exceptions.InvalidObstacleError` naming the obstacle (its label
 and its index in the list) and what is valid.
@@ -145,6 +146,20 @@ def _octree_key(g: coal.OcTree) -> tuple[float, ...]:
     return (g.size(), g.getOccupancyThres(), g.getFreeThres(), g.getDefaultOccupancy())
 
 
+def _has_occupied_cells(g: coal.OcTree) -> bool:
+    """At least one cell reads as occupied.
+
+    O(1) for an octree with nodes and an occupancy threshold ≤ 0.5: ``coal.makeOctree``
+    only inserts hits (occupancy ≥ 0.7 per cell), so every leaf of such a tree is occupied;
+    otherwise the cells are counted (``toBoxes``, O(cells): ≈ 0.2 ms for 300 cells).
+    """
+    if g.size() == 0:
+        return False
+    if g.getOccupancyThres() <= 0.5:
+        return True
+    return len(g.toBoxes()) > 0
+
+
 class _Checked(NamedTuple):
     """What :func:`validate_obstacle` found, kept on the obstacle for the cheap re-check."""
 
@@ -185,6 +200,9 @@ def _placement_problem(M: Any, *, full: bool) -> str | None:
     if not isinstance(M, pin.SE3):
         return f"placement must be a pinocchio.SE3, got {type(M).__name__}"
     H = M.homogeneous
+    r0, r1, r2, _ = H.tolist()  # Python floats: cheaper than numpy calls on a 4×4
+    if not full and math.isfinite(sum(r0) + sum(r1) + sum(r2)):
+        return None  # (a sum overflowing to inf falls through to the exact test)
     if not _finite_array(H):
         return f"placement must be finite, got translation {M.translation.tolist()!r}"
     if full:
@@ -197,7 +215,7 @@ def _placement_problem(M: Any, *, full: bool) -> str | None:
 def _vector_problem(obs: Obstacle) -> str | None:
     for name in ("centroid", "velocity"):
         v = getattr(obs, name)
-        if not (isinstance(v, np.ndarray) and v.shape == (3,) and math.isfinite(v.sum())):
+        if not (type(v) is np.ndarray and v.shape == (3,) and math.isfinite(sum(v.tolist()))):
             try:
                 a = np.asarray(v, dtype=np.float64)
             except (TypeError, ValueError):
@@ -227,7 +245,7 @@ def validate_obstacle(obs: Obstacle) -> _Checked:
         raise _fail(obs, problem)
     key = None
     if isinstance(g, coal.OcTree):
-        if len(g.toBoxes()) == 0:
+        if not _has_occupied_cells(g):
             raise _fail(
                 obs,
                 "octree has no occupied cells (it would be invisible to the distance "
@@ -237,6 +255,9 @@ def validate_obstacle(obs: Obstacle) -> _Checked:
     return _Checked(g, check, key)
 
 
+_OBSTACLE: type | None = None  # hrica.obstacles.Obstacle, imported on first use (no cycle)
+
+
 def recheck_obstacles(obstacles: Iterable[Any]) -> list[Obstacle]:
     """The cheap per-cycle check of the obstacles entering the controller, as a list.
 
@@ -244,11 +265,14 @@ def recheck_obstacles(obstacles: Iterable[Any]) -> list[Obstacle]:
         InvalidObstacleError: an entry that is not an ``Obstacle``, or one that became
             unmeasurable since it was made (which entry, which obstacle, what is wrong).
     """
-    from .obstacles import Obstacle
+    global _OBSTACLE
+    if _OBSTACLE is None:
+        from .obstacles import Obstacle
 
+        _OBSTACLE = Obstacle
     out = obstacles if type(obstacles) is list else list(obstacles)
     for k, obs in enumerate(out):
-        if not isinstance(obs, Obstacle):
+        if type(obs) is not _OBSTACLE and not isinstance(obs, _OBSTACLE):
             raise InvalidObstacleError(
                 f"obstacles[{k}] must be a hrica.obstacles.Obstacle (Obstacle.from_points, "
                 f"from_shape or from_mesh), got {type(obs).__name__}"
@@ -263,10 +287,12 @@ def recheck_obstacles(obstacles: Iterable[Any]) -> list[Obstacle]:
             continue
         problem = rec.check(g)
         if problem is None and rec.octree_key is not None and _octree_key(g) != rec.octree_key:
-            if len(g.toBoxes()) == 0:
-                problem = "octree has no occupied cells any more (its thresholds were changed?)"
-            else:
-                obs._checked = rec._replace(octree_key=_octree_key(g))
+            # new thresholds turn cells free (0.6 already loses some of makeOctree's cells)
+            empty = "" if _has_occupied_cells(g) else ": it has no occupied cells any more"
+            problem = (
+                f"octree changed after construction (node count or occupancy thresholds)"
+                f"{empty}; make a new Obstacle from the points"
+            )
         if problem is None:
             problem = _placement_problem(obs.placement, full=False) or _vector_problem(obs)
         if problem is not None:

@@ -60,7 +60,7 @@ def test_fuzz_load_robot_refuses_unknown_names_with_the_valid_ones(name):
     assert all(n in str(err) for n in hrica.available_robots())
 
 
-@given(st.lists(ANY_FLOAT, min_size=0, max_size=10))
+@given(st.one_of(st.lists(ANY_FLOAT, min_size=8, max_size=8), st.lists(ANY_FLOAT, max_size=10)))
 def test_fuzz_state_update_gives_a_finite_state_or_a_configuration_error(env, q):
     robot, _, _, _ = env
     state = hrica.RobotState(robot)

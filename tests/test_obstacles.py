@@ -165,6 +165,16 @@ def test_an_octree_emptied_after_construction_cannot_vanish_from_the_controller(
         ctrl.step(state, ref, [obs])
 
 
+def test_an_octree_whose_threshold_changed_at_all_is_refused_by_the_controller(loop, rng):
+    # at 0.6 some of makeOctree's cells (occupancy ≈ 0.7 per hit) may already read as free
+    ctrl, state, ref = loop
+    obs = Obstacle.from_points(np.array([0.5, 0.7, 1.3]) + 0.05 * rng.normal(size=(50, 3)))
+    ctrl.step(state, ref, [obs])
+    obs.geometry.setOccupancyThres(0.6)
+    with pytest.raises(InvalidObstacleError, match="changed after construction"):
+        ctrl.step(state, ref, [obs])
+
+
 def test_the_controller_says_to_sample_a_reference_object(loop, dia10_left):
     ctrl, state, _ = loop
     with pytest.raises(ArgumentTypeError, match=r"reference.sample\(t\)"):
