@@ -189,3 +189,23 @@ def test_nonfinite_configuration_inside_the_safety_layer_stops_and_is_logged(dia
         safe = layer.step(state, _sample(p=state.ee_position), [], 0.0, q=np.full(8, np.nan))
     assert np.all(safe.u == 0.0)
     assert layer.incidents and layer.incidents[0].kind == "state"
+
+
+def test_an_obstacle_mutated_inside_the_safety_layer_is_counted_reported_and_stops(dia10_left):
+    # the safe profile does not raise: the incident names the obstacle, the robot stops
+    import coal
+    import pinocchio as pin
+
+    layer = SafetyLayer(AvoidanceController(dia10_left))
+    state = hrica.RobotState(dia10_left)
+    ref = _sample(p=state.ee_position)
+    at = pin.SE3(np.eye(3), state.ee_position + np.array([0.3, 0.0, 0.0]))
+    ball = Obstacle.from_shape(coal.Sphere(0.1), at, label="ball")
+    assert layer.step(state, ref, [ball], 0.0).mode.name == "NOMINAL" and not layer.incidents
+    ball.geometry.radius = float("nan")
+    safe = layer.step(state, ref, [ball], 0.002)
+    assert safe.mode.name == "STOP"
+    kinds = [i.kind for i in layer.incidents]
+    assert kinds == ["controller", "fallback"]
+    assert "InvalidObstacleError" in layer.incidents[0].message
+    assert "ball" in layer.incidents[0].message and "radius" in layer.incidents[0].message

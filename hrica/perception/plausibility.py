@@ -173,9 +173,15 @@ def warn_if_implausible(
     :meth:`Perception.process <hrica.perception.Perception.process>`.
 
     Raises:
-        DepthFrameError: the frame cannot be a depth image (see :func:`check_depth_input`).
+        DepthFrameError: the frame cannot be a depth image (see :func:`check_depth_input`),
+            or not of this camera (its shape).
     """
     d = check_depth_input(depth, stamp, camera.near, depth_scale)
+    if d.shape != camera.shape:
+        raise DepthFrameError(
+            f"depth frame has shape {d.shape}; this camera is {camera.width}×{camera.height}, "
+            f"so the frame must have shape {camera.shape} (rows, columns)"
+        )
     verdict = assess_depth_frame(d, camera.near, camera.far, depth_scale)
     if not verdict.plausible:
         warnings.warn(
