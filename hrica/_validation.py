@@ -162,3 +162,20 @@ def at_least_one_period(duration: float, rate: float, name: str = "duration") ->
             f"; give at least {1 / r:g} s"
         )
     return cycles
+
+
+def check_perception_arguments(robot: object, camera: object) -> None:
+    """A :class:`~hrica.Robot` and a :class:`~hrica.perception.DepthCamera` for
+    :class:`~hrica.perception.Perception`, or an error that says how to make them.
+
+    Raises:
+        ArgumentTypeError: either is of another kind (a robot name, a camera name).
+    """
+    require_robot(robot, "Perception")
+    from .perception.camera import DepthCamera
+
+    if not isinstance(camera, DepthCamera):
+        raise ArgumentTypeError(
+            f"Perception takes a hrica.perception.DepthCamera, got {type(camera).__name__} "
+            f"{camera!r}; e.g. DepthCamera.kinect_v1('320x240')"
+        )

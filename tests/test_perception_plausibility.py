@@ -121,3 +121,8 @@ def test_the_watchdog_rejects_a_frame_out_of_range_and_stops_the_robot(frame, pe
     )  # fmt: skip
     assert not verdict.accepted and wd.rejected["implausible"] == 1
     assert wd.status(0.2).stop  # no accepted frame since 0.0: stale after max_age
+
+
+def test_perception_says_how_to_make_a_camera(robot):
+    with pytest.raises(TypeError, match=r"DepthCamera.kinect_v1\('320x240'\)"):
+        Perception(robot, "kinect")  # type: ignore[arg-type]

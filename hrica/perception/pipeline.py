@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from .._validation import as_vector, positive, require_robot
+from .._validation import as_vector, check_perception_arguments, positive
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
@@ -186,7 +186,7 @@ class Perception:
     tracker: CentroidTracker = field(default_factory=CentroidTracker)
 
     def __post_init__(self) -> None:
-        require_robot(self.robot, "Perception")
+        check_perception_arguments(self.robot, self.camera)
         self.eta_lim = positive(self.eta_lim, "eta_lim")
         self.octree_resolution = positive(self.octree_resolution, "octree_resolution")
         self.body = BodyFilter(self.robot, self.method, self.margin, self.lam)
