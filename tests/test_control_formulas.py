@@ -186,13 +186,14 @@ def _assert_same_result(a, b):
 def test_controller_hot_path_equals_the_composition_of_the_public_formulas(
     name, compiled, rng, request, monkeypatch
 ):
-    from hrica.control import KinematicController, _kernels
+    from hrica import fast
+    from hrica.control import KinematicController
     from hrica.references.sample import ReferenceSample
 
-    if compiled and _kernels.step_kernel is None:
-        pytest.skip("numba not installed (or HRICA_NO_NUMBA set): no compiled kernel")
+    if compiled and not fast.enabled():
+        pytest.skip("numba not installed (or HRICA_FAST=0): no compiled kernel")
     if not compiled:
-        monkeypatch.setattr(_kernels, "step_kernel", None)
+        monkeypatch.setattr(fast, "_enabled", False)
     robot = request.getfixturevalue(name)
     ctrl = KinematicController(robot)
     state = hrica.RobotState(robot)

@@ -101,15 +101,11 @@ def test_capsule_clearance_equals_brute_force(robot):
 
 
 def test_tile_grouping_gives_the_same_classification(robot, frame):
-    from hrica.perception import compiled_kernels
+    from hrica import fast
 
     f, bp, _ = frame
-    before = compiled_kernels()
-    compiled_kernels(False)  # the numpy path is the one that uses the groups
-    try:
+    with fast.disabled():  # the numpy path is the one that uses the groups
         _check_tiles(robot, f, bp)
-    finally:
-        compiled_kernels(before)
 
 
 def _check_tiles(robot, f, bp):

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import hrica
-from hrica.perception import BodyFilter, DepthCamera, Perception, compiled_kernels
+from hrica import fast
+from hrica.perception import BodyFilter, DepthCamera, Perception
 from hrica.perception._kernels import HAVE_NUMBA
 from hrica.scene import KinectNoise, ReachArm, Scene, SyntheticKinect
 
@@ -24,19 +25,17 @@ def data():
 
 @pytest.fixture
 def numpy_only():
-    before = compiled_kernels()
-    compiled_kernels(False)
-    yield
-    compiled_kernels(before)
+    with fast.disabled():
+        yield
 
 
 def _with(flag, fn):
-    before = compiled_kernels()
-    compiled_kernels(flag)
+    before = fast.enabled()
+    fast.set_enabled(flag)
     try:
         return fn()
     finally:
-        compiled_kernels(before)
+        fast.set_enabled(before)
 
 
 def test_back_projection_kernel_equals_numpy(data):
@@ -77,7 +76,7 @@ def test_pipeline_gives_the_same_fates_with_and_without_kernels(data):
 
 
 def test_switching_kernels_off_sticks(numpy_only):
-    assert compiled_kernels() is False
+    assert fast.enabled() is False
 
 
 def test_compiled_clustering_gives_the_same_partition():

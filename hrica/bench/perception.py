@@ -36,8 +36,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .. import fast
 from ..exceptions import InvalidParameterError
-from ..perception._kernels import compiled_kernels
 from ..perception.camera import DepthCamera
 from ..perception.joint_history import JointHistory
 from ..perception.pipeline import ROBOT_REMOVED, STAGES, Perception
@@ -120,13 +120,10 @@ def _bench_resolution(resolution: str, repeats: int, seed: int, accuracy_frames:
         return timings, counts
 
     main_t, main_out = run(Perception(robot, cam, method="spheres"))
-    compiled = compiled_kernels()
-    compiled_kernels(False)  # the same-run baseline: the numpy paths (same results)
-    try:
+    compiled = fast.enabled()
+    with fast.disabled():  # the same-run baseline: the numpy paths (same results)
         base_t, _ = run(Perception(robot, cam, method="spheres"))
         untiled_t, _ = run(Perception(robot, cam, method="spheres", tile=0))
-    finally:
-        compiled_kernels(compiled)
     by_method, by_method_stages = {}, {}
     for m in _METHODS:
         tm, _ = run(Perception(robot, cam, method=m))

@@ -19,15 +19,15 @@ v_o = −K_o e_qv + ω_d (eq 13); all outputs go into one buffer (one allocation
 They return a status instead of raising: 0 done, 1 a joint is not strictly inside its limits,
 2 the decomposition failed (J W⁻¹ Jᵀ not positive definite after damping), 3 (step_kernel) a
 non-finite reference or ‖q_d‖ ≠ 1 beyond 10⁻⁶; the caller then takes its general path
-(which raises for 3). Numba is optional (extra ``hrica[fast]``); without it, or with
-``HRICA_NO_NUMBA=1`` in the environment, the controller uses its Python path, which computes
-the same (the tests check that both agree). The kernel is compiled once and cached on disk.
+(which raises for 3). Numba is optional (extra ``hrica[fast]``); without it, or with the
+switch :mod:`hrica.fast` off (``HRICA_FAST=0``), the controller uses its Python path, which
+computes the same (the tests check that both agree). The kernel is compiled once and cached
+on disk.
 """
 
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
@@ -41,7 +41,7 @@ __all__ = ["HAVE_KERNEL", "control_kernel", "step_kernel"]
 control_kernel = None
 step_kernel = None
 
-if numba is not None and not os.environ.get("HRICA_NO_NUMBA"):
+if numba is not None:
 
     @numba.njit(cache=True)
     def _control_kernel(  # pragma: no cover - compiled
@@ -241,5 +241,6 @@ if numba is not None and not os.environ.get("HRICA_NO_NUMBA"):
     control_kernel = _control_kernel
     step_kernel = _step_kernel
 
-#: True when the compiled kernel is available (Numba installed, not disabled).
+#: True when the compiled kernel is available (Numba installed); :func:`hrica.fast.enabled`
+#: says whether it runs.
 HAVE_KERNEL = step_kernel is not None

@@ -9,6 +9,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from .. import fast
 from .._validation import as_vector, positive
 from ..exceptions import InvalidParameterError, InvalidReferenceError
 from ..references.sample import ReferenceSample
@@ -137,7 +138,7 @@ class KinematicController:
         self._hi_m_a = hi - self.limit_margin
         self._no_sigma = np.zeros(0)
         self._no_fr = np.zeros(3)
-        if _kernels.step_kernel is not None and self._fast:
+        if fast.enabled() and self._fast:
             self._compile_kernel()
 
     def _compile_kernel(self) -> None:
@@ -186,7 +187,7 @@ class KinematicController:
                 s = as_vector(sigma, state.n, "sigma", InvalidParameterError)
             if not (s.flags.writeable and s.flags.c_contiguous):
                 s = s.copy()  # the array type the kernel is compiled for
-        kernel = _kernels.step_kernel
+        kernel = _kernels.step_kernel if fast.enabled() else None
         if kernel is not None:
             n = q.shape[0]
             buf = np.empty(4 * n + 16)  # w, u_task, u_null, u, v_c, e_p, e_q, 3 scalars

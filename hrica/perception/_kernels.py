@@ -1,16 +1,18 @@
 """Optional compiled kernels (Numba) for the per-point loops of the perception pipeline.
 
-Numba is optional: ``pip install numba`` (extra ``hrica[fast]``). Without it every caller
-uses its numpy path, which computes the same thing; the tests check that both agree. The
-kernels are compiled on first use and cached on disk. ``HRICA_NO_NUMBA=1`` in the
-environment starts with them off.
+Numba is optional: ``pip install numba`` (extra ``hrica[fast]``). Without it, or with the
+switch :mod:`hrica.fast` off (``HRICA_FAST=0``), every caller uses its numpy path, which
+computes the same thing; the tests check that both agree. The kernels are compiled on first
+use and cached on disk.
 """
 
 from __future__ import annotations
 
-import os
+import warnings
 
 import numpy as np
+
+from .. import fast
 
 try:  # the import probe: numba is optional
     import numba
@@ -29,21 +31,25 @@ __all__ = [
     "voxel_components",
 ]
 
-#: True when the compiled kernels are available.
+#: True when the compiled kernels are available (Numba imports).
 HAVE_NUMBA = numba is not None
-_enabled = HAVE_NUMBA and not os.environ.get("HRICA_NO_NUMBA")
 
 
 def compiled_kernels(enabled: bool | None = None) -> bool:
-    """Whether the pipeline uses the compiled kernels; ``enabled`` switches them on or off.
+    """Deprecated: use :func:`hrica.fast.enabled` / :func:`hrica.fast.set_enabled`.
 
-    Switching on without Numba installed keeps them off (the numpy paths compute the same).
-    Returns the state after the call.
+    Whether the compiled paths run; ``enabled`` switches them (all of hrica's, not only the
+    pipeline's) on or off. Returns the state after the call.
     """
-    global _enabled
+    warnings.warn(
+        "hrica.perception.compiled_kernels is deprecated: use hrica.fast.enabled(), "
+        "hrica.fast.set_enabled(flag) or the context manager hrica.fast.disabled()",
+        DeprecationWarning,
+        stacklevel=2,
+    )
     if enabled is not None:
-        _enabled = bool(enabled) and HAVE_NUMBA
-    return _enabled
+        fast.set_enabled(enabled)
+    return fast.enabled()
 
 
 #: Added to every step of the carried distance bounds of :func:`classify_units` [m], so

@@ -36,6 +36,7 @@ import coal
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import fast
 from .._validation import positive
 from ..exceptions import InvalidParameterError
 from ..robots.robot import Robot
@@ -284,7 +285,7 @@ class BodyFilter:
         pts = np.asarray(points, dtype=np.float64)
         n = len(pts)
         margin = self.margin
-        if n and _kernels.compiled_kernels():
+        if n and fast.enabled():
             out = self._classify_compiled(pts, q, eta_lim)
             if out is not None:
                 return out
@@ -342,7 +343,7 @@ class BodyFilter:
     def compiled(self) -> bool:
         """True when :meth:`classify` runs the compiled kernel (Numba on; spheres, capsules,
         or ``"exact"`` with capsule and sphere shapes only); it then ignores ``groups``."""
-        if not _kernels.compiled_kernels():
+        if not fast.enabled():
             return False
         if self.method in ("spheres", "capsules"):
             return True

@@ -28,6 +28,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from .. import fast
 from .._validation import as_vector, positive
 from ..exceptions import DepthFrameError, InvalidParameterError
 from . import _kernels
@@ -314,7 +315,7 @@ class DepthCamera:
             DepthFrameError: wrong shape or dtype (see :meth:`depth_in_metres`).
         """
         z = self.depth_in_metres(depth, depth_scale).reshape(-1)
-        if _kernels.compiled_kernels():
+        if fast.enabled():
             pts, idx, n_invalid, n_zero = _kernels.back_project_kernel(
                 z, self._rays_base_t, self.pose.translation, self.near, self.far
             )
@@ -363,7 +364,7 @@ class DepthCamera:
         """
         c = np.asarray(centre, dtype=np.float64).reshape(3)
         r2 = float(radius) ** 2
-        if _kernels.compiled_kernels():
+        if fast.enabled():
             z = self.depth_in_metres(depth, depth_scale).reshape(-1)
             pts, idx, inside, p_in, n_invalid, n_zero = _kernels.back_project_crop(
                 z, self._rays_base_t, self.pose.translation, self.near, self.far, c, r2,

@@ -15,6 +15,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import fast
 from .._validation import positive
 from ..exceptions import InvalidParameterError
 from . import _kernels
@@ -66,7 +67,7 @@ def euclidean_clusters(points: ArrayLike, cell: float = 0.05, min_points: int = 
         raise InvalidParameterError(f"min_points must be a positive integer, got {min_points!r}")
     if len(p) == 0:
         return Clusters(np.zeros(0, np.int64), np.zeros(0, np.int64))
-    if _kernels.compiled_kernels():
+    if fast.enabled():
         comp, nc, status = _kernels.voxel_clusters(
             np.ascontiguousarray(p), 1.0 / cell, _DENSE_GRID_CELLS
         )

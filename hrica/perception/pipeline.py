@@ -15,7 +15,7 @@ Stages (paper §V, in this order), each timed:
    ``OcTree`` (default 2 cm), its centroid and a velocity from the previous frame.
 
 With Numba installed the per-point loops of stages 1–3, 5 and 6 run as compiled kernels
-(:func:`~hrica.perception.compiled_kernels` switches them); the numpy paths compute the same
+(the switch :mod:`hrica.fast` chooses them); the numpy paths compute the same
 fates, clusters and octrees and remain the reference. The compiled stage 1 also makes the
 workspace test in the same pass over the pixels (so its time is in ``back_project``).
 """
@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from .. import fast
 from .._validation import as_vector, positive
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
@@ -76,7 +77,7 @@ def octree_of(points: NDArray[np.float64], resolution: float) -> coal.OcTree:
     inv = 1.0 / resolution
     pts = np.ascontiguousarray(points, dtype=np.float64)
     ok = False
-    if _kernels.compiled_kernels() and len(pts):
+    if fast.enabled() and len(pts):
         u, lo_a, span_a, ok = _kernels.cell_keys(pts, inv, _DENSE_OCTREE_CELLS)
         lo, span = [int(x) for x in lo_a], [int(x) for x in span_a]
     if not ok:
@@ -234,7 +235,7 @@ class Perception:
         q = self.configuration_at(stamp, joints)
         ws = self.workspace
         assert ws is not None
-        if _kernels.compiled_kernels():
+        if fast.enabled():
             # one pass: back-projection and the workspace test (the crop lap is the rest)
             bp, inside, p_in = self.camera.back_project_in_ball(
                 depth, ws.centre, ws.radius, ws.floor_z, self.depth_scale

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import fast
 from .._validation import as_vector, positive
 from ..exceptions import InvalidParameterError
 from ..robots.robot import Robot
@@ -83,7 +84,7 @@ class Workspace:
 
     def indices(self, points: NDArray[np.float64]) -> NDArray[np.int64]:
         """Indices of the points inside (the same as ``flatnonzero(contains(points))``)."""
-        if _kernels.compiled_kernels() and len(points):
+        if fast.enabled() and len(points):
             pts = np.ascontiguousarray(points, dtype=np.float64)
             return _kernels.ball_indices(pts, self.centre, self.radius**2, self.floor_z)
         return np.flatnonzero(self.contains(points))
