@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import hrica
+from hrica import AvoidanceController
 from hrica.control import KinematicController
-from hrica.controller import AvoidanceController
 from hrica.obstacles import Obstacle
 from hrica.references import ReferenceSample
 from hrica.safety import SafetyLayer, SpeedSeparationMonitor

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import hrica
+from hrica import AvoidanceController
 from hrica.avoidance import EndEffectorRepulsion, LinkPotentialField
 from hrica.control import KinematicController, joint_limit_weights, limit_command
-from hrica.controller import AvoidanceController
 from hrica.exceptions import (
     ConfigurationError,
     DepthFrameError,

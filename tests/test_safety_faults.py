@@ -8,7 +8,7 @@ import pinocchio as pin
 import pytest
 
 import hrica
-from hrica.controller import AvoidanceController
+from hrica import AvoidanceController
 from hrica.obstacles import Obstacle
 from hrica.references import ConstantPose, WaypointPath
 from hrica.safety import (

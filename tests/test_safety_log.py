@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import hrica
-from hrica.controller import AvoidanceController
+from hrica import AvoidanceController
 from hrica.exceptions import InvalidParameterError
 from hrica.references import ConstantPose
 from hrica.safety import SafetyLayer

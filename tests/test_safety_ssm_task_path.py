@@ -13,7 +13,7 @@ import pinocchio as pin
 import pytest
 
 import hrica
-from hrica.controller import AvoidanceController
+from hrica import AvoidanceController
 from hrica.geometry import capsule_distances
 from hrica.obstacles import Obstacle
 from hrica.references import WaypointPath

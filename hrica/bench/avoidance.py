@@ -10,7 +10,7 @@ whose obstacles are refreshed at 30 Hz, so the obstacles stay the same objects):
    u = J_w^† v_c + α (I − J_w^† J) W⁻¹ σ (eq 14) with v_c = [K_p e_p + ṗ_d + f_r; v_o]
    (eqs 13, 22), scaled into the joint limits.
 
-Steps 2–4 are :meth:`hrica.controller.AvoidanceController.step`, the call a user's loop makes
+Steps 2–4 are :meth:`hrica.control.AvoidanceController.step`, the call a user's loop makes
 (regulation at the home pose).
 
 Variants measured in the same run on the same cloud and trajectory:
@@ -154,11 +154,11 @@ def _make_cycle(robot, variant: str, obstacles: list[Obstacle]) -> Callable[[NDA
     """A closure running one full control cycle at θ for the given distance variant.
 
     The cycle is the product's own: ``RobotState.update`` then
-    :meth:`hrica.controller.AvoidanceController.step` (regulation at the home pose), or for
+    :meth:`hrica.control.AvoidanceController.step` (regulation at the home pose), or for
     ``ckdtree`` the same three parts of that step with the cKDTree distances in place of Coal.
     """
     from ..avoidance import LinkDistanceCalculator, LinkPotentialField
-    from ..controller import AvoidanceController
+    from ..control.avoidance import AvoidanceController
     from ..references.sample import ReferenceSample
 
     state = RobotState(robot)

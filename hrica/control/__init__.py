@@ -1,7 +1,14 @@
-"""Kinematic control (paper §III): weighted pseudo-inverse, pose laws, null space."""
+"""The controllers of the paper and their formulas.
 
-from .controller import ControlResult, KinematicController
+- :class:`KinematicController` (:mod:`~hrica.control.kinematic`, §III): weighted pseudo-inverse,
+  pose laws, null space;
+- :class:`AvoidanceController` (:mod:`~hrica.control.avoidance`, §III–IV): the kinematic
+  controller with the link potential field and the end-effector repulsion.
+"""
+
+from .avoidance import AvoidanceController, AvoidanceStep
 from .joint_limits import joint_limit_gradient, joint_limit_weights
+from .kinematic import ControlResult, KinematicController
 from .laws import null_space_term, orientation_error, orientation_law, position_error, position_law
 from .pseudo_inverse import (
     WeightedPseudoInverse,
@@ -17,6 +24,8 @@ from .quaternion import (
 from .velocity_limits import LimitedCommand, limit_command
 
 __all__ = [
+    "AvoidanceController",
+    "AvoidanceStep",
     "ControlResult",
     "KinematicController",
     "LimitedCommand",

@@ -20,20 +20,27 @@ with
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .avoidance import EERepulsionResult, EndEffectorRepulsion, LinkFieldResult, LinkPotentialField
-from .avoidance.link_distances import DistanceMethod
-from .control import ControlResult, KinematicController
-from .obstacles import Obstacle
-from .references.sample import ReferenceSample
-from .robots.robot import Robot
-from .state import RobotState
+from ..avoidance import EERepulsionResult, EndEffectorRepulsion, LinkFieldResult, LinkPotentialField
+from ..exceptions import InvalidParameterError
+from ..obstacles import Obstacle
+from ..references.sample import ReferenceSample
+from ..robots.robot import Robot
+from ..state import RobotState
+from .kinematic import ControlResult, KinematicController
 
 __all__ = ["AvoidanceController", "AvoidanceStep"]
+
+#: The paper's parameters accepted by name (hrica ≤ 0.1), and the part each one builds.
+_PARAMETERS = {
+    "kinematic": ("kp", "ko", "alpha", "dt"),
+    "field": ("k", "eta_lim", "distance"),
+    "repulsion": ("v_max", "rho", "b", "velocity_aware", "vdot_max", "c"),
+}
 
 
 class AvoidanceStep(NamedTuple):
@@ -61,45 +68,104 @@ class AvoidanceStep(NamedTuple):
 
 
 class AvoidanceController:
-    """The paper's controller with collision avoidance; defaults are the paper's (§VI).
+    """The paper's controller with collision avoidance, composed of its three parts.
+
+    ``AvoidanceController(robot)`` is the paper's controller (§VI: K_p = K_o = 70, α = −10⁻²,
+    k = 5, η_lim = 0.6 m, v_max = 0.35 m/s, ρ = 0.6 m, b = 9, exact Coal distances). Other
+    parts are passed as objects::
+
+        AvoidanceController(
+            robot,
+            kinematic=KinematicController(robot, kp=50.0),
+            field=LinkPotentialField(k=5.0, eta_lim=0.6, distance="spheres"),
+            repulsion=EndEffectorRepulsion(v_max=0.35, rho=0.6, b=9.0),
+        )
+
+    and :meth:`with_spheres` gives the same controller with the paper's sphere distances.
 
     Args:
         robot: The robot.
+        kinematic: u from v_c and σ (eqs 7–15; default :class:`KinematicController` (robot)).
+        field: σ of the link potential (eqs 16–17; default :class:`LinkPotentialField` ()).
+        repulsion: f_r of the end effector (eqs 18–22; default
+            :class:`~hrica.avoidance.EndEffectorRepulsion` ()).
         avoidance: Use the repulsive fields (``False``: the paper's "without avoidance" runs).
-        distance: ``"exact"`` (Coal, default) or ``"spheres"`` (the paper's method).
-        kp, ko, alpha: Gains of the kinematic controller (70, 70, −10⁻²).
-        k: k_{L,O} of the link potential (5).
-        eta_lim: η_lim, range of influence of the link potential [m] (0.6).
-        v_max, rho, b: Parameters of the end-effector repulsion (0.35 m/s, 0.6 m, 9).
-        velocity_aware: Use the velocity-aware escape direction (V̇_r,max = 1 m/s, c = 9).
-        dt: Control period [s] (1/500).
+        **parameters: The parts' parameters by name instead of a part (hrica ≤ 0.1):
+            ``kp, ko, alpha, dt`` (kinematic), ``k, eta_lim, distance`` (field: ``"exact"``
+            or ``"spheres"``), ``v_max, rho, b, velocity_aware, vdot_max, c`` (repulsion).
+
+    Raises:
+        InvalidParameterError: An unknown parameter, a parameter together with the part it
+            would build, or a part of the wrong type or for another robot.
     """
 
     def __init__(
         self,
         robot: Robot,
         *,
+        kinematic: KinematicController | None = None,
+        field: LinkPotentialField | None = None,
+        repulsion: EndEffectorRepulsion | None = None,
         avoidance: bool = True,
-        distance: DistanceMethod = "exact",
-        kp: float = 70.0,
-        ko: float = 70.0,
-        alpha: float = -1e-2,
-        k: float = 5.0,
-        eta_lim: float = 0.6,
-        v_max: float = 0.35,
-        rho: float = 0.6,
-        b: float = 9.0,
-        velocity_aware: bool = False,
-        vdot_max: float = 1.0,
-        c: float = 9.0,
-        dt: float = 1.0 / 500.0,
+        **parameters: Any,
     ) -> None:
+        given = {"kinematic": kinematic, "field": field, "repulsion": repulsion}
+        unknown = set(parameters) - {p for names in _PARAMETERS.values() for p in names}
+        if unknown:
+            raise InvalidParameterError(
+                f"unknown AvoidanceController parameters {sorted(unknown)}; valid: "
+                + "; ".join(f"{part}: {', '.join(names)}" for part, names in _PARAMETERS.items())
+            )
+        kw = {}
+        for part, names in _PARAMETERS.items():
+            kw[part] = {p: parameters[p] for p in names if p in parameters}
+            if kw[part] and given[part] is not None:
+                raise InvalidParameterError(
+                    f"give {part}= or its parameters {sorted(kw[part])}, not both"
+                )
         self.robot = robot
         self.avoidance = bool(avoidance)
-        self.kinematic = KinematicController(robot, kp=kp, ko=ko, alpha=alpha, dt=dt)
-        self.field = LinkPotentialField(k, eta_lim, distance=distance)
-        self.repulsion = EndEffectorRepulsion(
-            v_max, rho, b, velocity_aware=velocity_aware, vdot_max=vdot_max, c=c
+        self.kinematic = (
+            kinematic if kinematic is not None else KinematicController(robot, **kw["kinematic"])
+        )
+        self.field = field if field is not None else LinkPotentialField(**kw["field"])
+        self.repulsion = (
+            repulsion if repulsion is not None else EndEffectorRepulsion(**kw["repulsion"])
+        )
+        for name, obj, cls in (
+            ("kinematic", self.kinematic, KinematicController),
+            ("field", self.field, LinkPotentialField),
+            ("repulsion", self.repulsion, EndEffectorRepulsion),
+        ):
+            if not isinstance(obj, cls):
+                raise InvalidParameterError(
+                    f"{name} must be a {cls.__name__}, got {type(obj).__name__}"
+                )
+        if self.kinematic.robot.nq != robot.nq:
+            raise InvalidParameterError(
+                f"kinematic controls {self.kinematic.robot.name!r} "
+                f"({self.kinematic.robot.nq} joints), not {robot.name!r} ({robot.nq} joints)"
+            )
+
+    def with_spheres(self) -> AvoidanceController:
+        """The same controller with the paper's sphere distances (§IV step 6) for the links.
+
+        Same kinematic controller, same k, η_lim, η_min and end-effector repulsion; new field
+        and repulsion objects (each keeps its own warm start), e.g. the fallback of
+        :class:`~hrica.safety.SafetyLayer`.
+        """
+        f, r = self.field, self.repulsion
+        field = LinkPotentialField(f.k, f.eta_lim, f.eta_min, **{**f._kw, "distance": "spheres"})
+        repulsion = EndEffectorRepulsion(
+            r.v_max, r.rho, r.b, r.velocity_aware, r.vdot_max, r.c,
+            ee_radius=r.ee_radius, rho_bar=r.rho_bar,
+        )  # fmt: skip
+        return AvoidanceController(
+            self.robot,
+            kinematic=self.kinematic,
+            field=field,
+            repulsion=repulsion,
+            avoidance=self.avoidance,
         )
 
     def step(

@@ -34,7 +34,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .._progress import Progress
-from ..controller import AvoidanceController
+from ..control.avoidance import AvoidanceController
 from ..exceptions import HricaError
 from ..geometry import capsule_distances
 from ..obstacles import Obstacle

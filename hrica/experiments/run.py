@@ -23,7 +23,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .._progress import Progress
-from ..controller import AvoidanceController, AvoidanceStep
+from ..control.avoidance import AvoidanceController, AvoidanceStep
 from ..exceptions import InvalidParameterError
 from ..geometry import capsule_distances
 from ..obstacles import Obstacle

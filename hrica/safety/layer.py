@@ -35,8 +35,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validation import positive
+from ..control.avoidance import AvoidanceController, AvoidanceStep
 from ..control.velocity_limits import limit_command
-from ..controller import AvoidanceController, AvoidanceStep
 from ..obstacles import Obstacle
 from ..references.sample import ReferenceSample
 from ..state import RobotState
@@ -98,29 +98,8 @@ class SafeStep(NamedTuple):
         return 1.0 if self.ssm is None else self.ssm.scale
 
 
-def _fallback_controller(c: AvoidanceController) -> AvoidanceController:
-    r = c.repulsion
-    return AvoidanceController(
-        c.robot,
-        avoidance=c.avoidance,
-        distance="spheres",
-        kp=c.kinematic.kp,
-        ko=c.kinematic.ko,
-        alpha=c.kinematic.alpha,
-        k=c.field.k,
-        eta_lim=c.field.eta_lim,
-        v_max=r.v_max,
-        rho=r.rho,
-        b=r.b,
-        velocity_aware=r.velocity_aware,
-        vdot_max=r.vdot_max,
-        c=r.c,
-        dt=c.kinematic.dt,
-    )
-
-
 class SafetyLayer:
-    """Wrap an :class:`~hrica.controller.AvoidanceController` (see the module docstring).
+    """Wrap an :class:`~hrica.control.AvoidanceController` (see the module docstring).
 
     Args:
         controller: The paper's controller.
@@ -158,7 +137,7 @@ class SafetyLayer:
             ramp = CommandRamp(deceleration_limits(self.robot, stop), self.dt)
         self.ramp = ramp
         self._resuming = False
-        self.fallback = _fallback_controller(controller) if fallback == "spheres" else fallback
+        self.fallback = controller.with_spheres() if fallback == "spheres" else fallback
         self.recovery_speed = positive(recovery_speed, "recovery_speed")
         self.recovery_gain = positive(recovery_gain, "recovery_gain")
         self.overrun_budget = (

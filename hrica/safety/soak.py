@@ -34,7 +34,7 @@ import pinocchio as pin
 
 from .._progress import Progress
 from ..avoidance.link_distances import LinkDistanceCalculator
-from ..controller import AvoidanceController
+from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
 from ..geometry import capsule_distances
 from ..obstacles import Obstacle
