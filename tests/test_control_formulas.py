@@ -181,19 +181,17 @@ def _assert_same_result(a, b):
         np.testing.assert_allclose(x, y, rtol=1e-9, atol=atol, err_msg=name)
 
 
-@pytest.mark.parametrize("compiled", [True, False], ids=["numba", "python"])
 @pytest.mark.parametrize("name", ["dia10_left", "dia10", "panda"])
-def test_controller_hot_path_equals_the_composition_of_the_public_formulas(
-    name, compiled, rng, request, monkeypatch
+def test_compiled_step_equals_the_composition_of_the_public_formulas(
+    name, rng, request, monkeypatch
 ):
     from hrica import fast
     from hrica.control import KinematicController
     from hrica.references.sample import ReferenceSample
 
-    if compiled and not fast.enabled():
-        pytest.skip("numba not installed (or HRICA_FAST=0): no compiled kernel")
-    if not compiled:
-        monkeypatch.setattr(fast, "_enabled", False)
+    if not fast.available():
+        pytest.skip("numba not installed: no compiled kernel")
+    monkeypatch.setattr(fast, "_enabled", True)
     robot = request.getfixturevalue(name)
     ctrl = KinematicController(robot)
     state = hrica.RobotState(robot)
@@ -226,21 +224,22 @@ def test_controller_hot_path_equals_the_composition_of_the_public_formulas(
         ctrl.step(state, ref, np.full(robot.nq, np.nan))
 
 
-def test_limit_command_scalar_path_equals_the_numpy_function(rng):
-    from hrica.control.velocity_limits import _limit_scalar
+def test_with_the_switch_off_the_step_is_the_reference_and_never_calls_the_kernel(
+    dia10_left, monkeypatch
+):
+    from hrica import fast
+    from hrica.control import KinematicController, _kernels
+    from hrica.references import ConstantPose
 
-    lo, hi = -np.ones(6), np.ones(6)
-    vmax = rng.uniform(0.5, 2.0, 6)
-    m, dt = 0.01, 0.002
-    for _ in range(200):
-        u = rng.normal(0, 2, 6)
-        q = rng.uniform(-1.05, 1.05, 6)
-        if rng.uniform() < 0.1:
-            u[rng.integers(6)] = rng.choice([np.nan, np.inf, -np.inf])
-        ref = limit_command(u, q, lo, hi, vmax, dt, m)
-        ul, scale, cl = _limit_scalar(
-            u.tolist(), q.tolist(), (lo + m).tolist(), (hi - m).tolist(), vmax.tolist(), dt
-        )
-        np.testing.assert_array_equal(np.array(ul), ref.u)
-        assert scale == ref.scale
-        np.testing.assert_array_equal(np.array(cl), ref.clipped)
+    def kernel(*args):
+        raise AssertionError("the compiled kernel ran with hrica.fast off")
+
+    state = hrica.RobotState(dia10_left)
+    state.update(dia10_left.q_home + 0.05)
+    ref = ConstantPose(state.ee_position + 0.01).sample(0.0)
+    sigma = np.linspace(-1.0, 1.0, dia10_left.nq)
+    with fast.disabled():
+        monkeypatch.setattr(_kernels, "step_kernel", kernel)
+        ctrl = KinematicController(dia10_left)
+        step = ctrl.step(state, ref, sigma)
+        _assert_same_result(step, ctrl.step_reference(state, ref, sigma))

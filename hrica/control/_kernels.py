@@ -1,27 +1,31 @@
-r"""Optional compiled kernel (Numba) for the numerical part of one controller step.
+r"""The compiled path (Numba) of :meth:`hrica.control.KinematicController.step`.
 
-:func:`control_kernel` evaluates, for J (6, n) and θ strictly inside its limits, the same
-formulas as :meth:`hrica.control.KinematicController.step_reference`:
+The definition of the step is :meth:`~hrica.control.KinematicController.step_reference`, the
+composition of the public formulas; :func:`step_kernel` evaluates the same formulas in one
+compiled call (the tests check both agree to rounding), for J (6, n) and θ strictly inside
+its limits:
 
-- W_ii = 1 + |∂H/∂θ_i| (eqs 8–9), with c_i = (θ_max − θ_min)²/4, d⁺ = θ − θ_max, d⁻ = θ − θ_min:
-  ∂H/∂θ_i = c_i (d⁺ + d⁻)/(d⁺ d⁻)²;
+- e_p = p_d − p (eq 10); the quaternion q of R (the algorithm of Eigen's
+  ``Quaternion(Matrix3)``, which ``pin.Quaternion`` uses, so the same numbers),
+  e_q = q ∗ q_d⁻¹ with e_qs ≥ 0; v_p = K_p e_p + ṗ_d + f_r (eqs 11, 22) and
+  v_o = −K_o e_qv + ω_d (eq 13), as :mod:`~hrica.control.laws`;
+- W_ii = 1 + |∂H/∂θ_i| (eqs 8–9), with c_i = (θ_max − θ_min)²/4, d⁺ = θ − θ_max,
+  d⁻ = θ − θ_min: ∂H/∂θ_i = c_i (d⁺ + d⁻)/(d⁺ d⁻)², as :func:`joint_limit_weights`;
 - σ_min² = λ_min(J W⁻¹ Jᵀ), λ² = (1 − (σ_min/ε)²) λ_max² below ε, and J_w^† = Xᵀ with
   (J W⁻¹ Jᵀ + λ² I) X = J W⁻¹ (Cholesky), as :func:`damped_weighted_pseudo_inverse`;
-- u_task = J_w^† v_c, u_null = α (μ − J_w^† J μ) with μ = W⁻¹ σ (eq 14);
+- u_task = J_w^† v_c, u_null = α (μ − J_w^† J μ) with μ = W⁻¹ σ (eq 14), as
+  :func:`null_space_term`;
 - the velocity scaling and position bounds of :func:`limit_command`.
 
-:func:`step_kernel` adds the errors and laws in front of it, from the end-effector placement
-and the reference sample: e_p = p_d − p (eq 10), the quaternion q of R (the algorithm of
-Eigen's ``Quaternion(Matrix3)``, which ``pin.Quaternion`` uses, so the same numbers),
-e_q = q ∗ q_d⁻¹ with e_qs ≥ 0, v_p = K_p e_p + ṗ_d + f_r (eqs 11, 22) and
-v_o = −K_o e_qv + ω_d (eq 13); all outputs go into one buffer (one allocation per step).
-
-They return a status instead of raising: 0 done, 1 a joint is not strictly inside its limits,
-2 the decomposition failed (J W⁻¹ Jᵀ not positive definite after damping), 3 (step_kernel) a
-non-finite reference or ‖q_d‖ ≠ 1 beyond 10⁻⁶; the caller then takes its general path
-(which raises for 3). Numba is optional (extra ``hrica[fast]``); without it, or with the
-switch :mod:`hrica.fast` off (``HRICA_FAST=0``), the controller uses its Python path, which
-computes the same (the tests check that both agree). The kernel is compiled once and cached
+``step_kernel(J, q, H, reference, f_r, sigma, limits, gains, buf, clipped)``: J (6, n),
+θ (n,), H the end-effector placement (4, 4), the reference as a plain tuple (p_d, ṗ_d, q_d,
+ω_d), f_r (3,) or (0,) for none, σ (n,) or (0,) for none, the joint limits (6, n) of
+:func:`kernel_limits` (rows :data:`LIMIT_ROWS`), the :data:`GAINS` (6,); the outputs go into
+``buf`` (:func:`buffer_views`) and ``clipped`` (n,). It returns a status instead of raising:
+0 done, 1 a joint is not strictly inside its limits, 2 the decomposition failed (J W⁻¹ Jᵀ not
+positive definite after damping), 3 a non-finite reference or ‖q_d‖ ≠ 1 beyond 10⁻⁶; the
+caller then takes the general path (which raises for 3). Numba is optional (extra
+``hrica[fast]``); :mod:`hrica.fast` switches this path. The kernel is compiled once and cached
 on disk.
 """
 
@@ -36,26 +40,59 @@ try:  # the import probe: numba is optional
 except ImportError:  # pragma: no cover - exercised where numba is absent
     numba = None
 
-__all__ = ["HAVE_KERNEL", "control_kernel", "step_kernel"]
+__all__ = ["GAINS", "HAVE_KERNEL", "LIMIT_ROWS", "buffer_views", "kernel_limits", "step_kernel"]
 
-control_kernel = None
+
+#: Rows of the ``limits`` argument of :func:`step_kernel`, each (n,).
+LIMIT_ROWS = ("lower", "upper", "c", "lower_m", "upper_m", "vmax")
+#: Entries of the ``gains`` argument of :func:`step_kernel`.
+GAINS = ("kp", "ko", "dt", "alpha", "epsilon", "lambda_max")
+
+
+def kernel_limits(
+    lower: np.ndarray, upper: np.ndarray, vmax: np.ndarray, margin: float
+) -> np.ndarray:
+    """The ``limits`` of :func:`step_kernel`, (6, n): θ_min, θ_max [rad], c = (θ_max − θ_min)²/4
+    (eq 9), the position bounds θ_min + m, θ_max − m [rad] and the velocity limits [rad/s]."""
+    return np.stack(
+        (lower, upper, (upper - lower) ** 2 / 4.0, lower + margin, upper - margin, vmax)
+    )
+
+
+def buffer_views(buf: np.ndarray, n: int) -> tuple[np.ndarray, ...]:
+    """The outputs in the one buffer of a step, shape (4 n + 16,), as views.
+
+    ``(w, u_task, u_null, u, v_c, e_p, e_q, scalars)``: shapes (n,) ×4, (6,), (3,), (4,) and
+    (3,) = [scale, λ², σ_min].
+    """
+    m = 4 * n
+    return (
+        buf[0:n], buf[n : 2 * n], buf[2 * n : 3 * n], buf[3 * n : m],
+        buf[m : m + 6], buf[m + 6 : m + 9], buf[m + 9 : m + 13], buf[m + 13 : m + 16],
+    )  # fmt: skip
+
+
 step_kernel = None
 
 if numba is not None:
+    _views = numba.njit(cache=True)(buffer_views)
 
     @numba.njit(cache=True)
-    def _control_kernel(  # pragma: no cover - compiled
-        J, q, v_c, sigma, has_sigma, lo, hi, c, lo_m, hi_m, vmax, dt, alpha, eps, lam_max,
-        w, u_task, u_null, u, clipped, out,
-    ):  # fmt: skip
-        m, n = J.shape
-        for i in range(n):
-            dh = q[i] - hi[i]
-            dl = q[i] - lo[i]
+    def _weights(q, lower, upper, c, w):  # pragma: no cover - compiled
+        """W_ii = 1 + |∂H/∂θ_i| (eqs 8–9); False if a joint is not strictly inside."""
+        for i in range(q.shape[0]):
+            dh = q[i] - upper[i]
+            dl = q[i] - lower[i]
             p = dh * dl
             if not p < 0.0:
-                return 1
+                return False
             w[i] = 1.0 + abs(c[i] * (dh + dl) / (p * p))
+        return True
+
+    @numba.njit(cache=True)
+    def _pseudo_inverse(J, w, epsilon, lambda_max, out):  # pragma: no cover - compiled
+        """X = J_w^†ᵀ, (m, n), by Cholesky of J W⁻¹ Jᵀ + λ² I; None if not positive definite."""
+        m, n = J.shape
         JWi = np.empty((m, n))
         for r in range(m):
             for i in range(n):
@@ -68,76 +105,57 @@ if numba is not None:
                     acc += JWi[r, i] * J[s, i]
                 A[r, s] = acc
         lam = np.linalg.eigvalsh(A)
-        for k in range(m):
-            if not math.isfinite(lam[k]):
-                return 2
+        for j in range(m):
+            if not math.isfinite(lam[j]):
+                return None
         lam_min = lam[0]
         sigma_min = math.sqrt(max(lam_min, 0.0))
         lam2 = 0.0
-        if sigma_min < eps:
-            lam2 = (1.0 - (sigma_min / eps) ** 2) * lam_max**2
+        if sigma_min < epsilon:
+            lam2 = (1.0 - (sigma_min / epsilon) ** 2) * lambda_max**2
         if not lam_min + lam2 > 0.0:
-            return 2
+            return None
         for r in range(m):
             A[r, r] += lam2
-        # Cholesky A = L Lᵀ (lower), in place
+        # Cholesky A = L Lᵀ (lower)
         L = np.zeros((m, m))
         for j in range(m):
             d = A[j, j]
-            for k in range(j):
-                d -= L[j, k] * L[j, k]
+            for i in range(j):
+                d -= L[j, i] * L[j, i]
             if not d > 0.0:
-                return 2
+                return None
             L[j, j] = math.sqrt(d)
             for r in range(j + 1, m):
                 s = A[r, j]
-                for k in range(j):
-                    s -= L[r, k] * L[j, k]
+                for i in range(j):
+                    s -= L[r, i] * L[j, i]
                 L[r, j] = s / L[j, j]
         # X = A⁻¹ J W⁻¹: L Y = JWi, Lᵀ X = Y (column by column)
         X = np.empty((m, n))
         for i in range(n):
             for r in range(m):
                 s = JWi[r, i]
-                for k in range(r):
-                    s -= L[r, k] * X[k, i]
+                for j in range(r):
+                    s -= L[r, j] * X[j, i]
                 X[r, i] = s / L[r, r]
             for r in range(m - 1, -1, -1):
                 s = X[r, i]
-                for k in range(r + 1, m):
-                    s -= L[k, r] * X[k, i]
+                for j in range(r + 1, m):
+                    s -= L[j, r] * X[j, i]
                 X[r, i] = s / L[r, r]
-        # u_task = Xᵀ v_c; u_null = α (μ − Xᵀ (J μ)), μ = σ / w
-        for i in range(n):
-            acc = 0.0
-            for r in range(m):
-                acc += X[r, i] * v_c[r]
-            u_task[i] = acc
-        if has_sigma:
-            mu = np.empty(n)
-            for i in range(n):
-                mu[i] = sigma[i] / w[i]
-            t = np.zeros(m)
-            for r in range(m):
-                acc = 0.0
-                for i in range(n):
-                    acc += J[r, i] * mu[i]
-                t[r] = acc
-            for i in range(n):
-                acc = 0.0
-                for r in range(m):
-                    acc += X[r, i] * t[r]
-                u_null[i] = alpha * (mu[i] - acc)
-        else:
-            for i in range(n):
-                u_null[i] = 0.0
-        # limit_command: uniform scaling into the velocity limits, then the position bounds
+        out[1] = lam2
+        out[2] = sigma_min
+        return X
+
+    @numba.njit(cache=True)
+    def _limit(q, lower_m, upper_m, vmax, dt, u, clipped):  # pragma: no cover - compiled
+        """limit_command in place: uniform scaling into vmax, then the position bounds."""
+        n = q.shape[0]
         excess = 0.0
         finite = True
         for i in range(n):
-            x = u_task[i] + u_null[i]
-            u[i] = x
-            a = abs(x)
+            a = abs(u[i])
             if not a < np.inf:
                 finite = False
             elif a / vmax[i] > excess:
@@ -149,73 +167,68 @@ if numba is not None:
         scale = 1.0 / excess if excess > 1.0 else 1.0
         for i in range(n):
             x = min(max(u[i] * scale, -vmax[i]), vmax[i]) if scale < 1.0 else u[i]
-            top = max(0.0, (hi_m[i] - q[i]) / dt)
-            bottom = min(0.0, (lo_m[i] - q[i]) / dt)
-            if x > top:
-                u[i] = top
-                clipped[i] = True
-            elif x < bottom:
-                u[i] = bottom
-                clipped[i] = True
-            else:
-                u[i] = x
-                clipped[i] = False
-        out[0] = scale
-        out[1] = lam2
-        out[2] = sigma_min
-        return 0
+            top = max(0.0, (upper_m[i] - q[i]) / dt)
+            bottom = min(0.0, (lower_m[i] - q[i]) / dt)
+            clipped[i] = x > top or x < bottom
+            u[i] = top if x > top else (bottom if x < bottom else x)
+        return scale
 
     @numba.njit(cache=True)
-    def _step_kernel(  # pragma: no cover - compiled
-        J, q, H, p_d, pdot_d, q_d, omega_d, f_r, has_fr, sigma, has_sigma, kp, ko,
-        lo, hi, c, lo_m, hi_m, vmax, dt, alpha, eps, lam_max, buf, clipped,
-    ):  # fmt: skip
+    def _quaternion(H):  # pragma: no cover - compiled
+        """The unit quaternion (w, x, y, z) of R = H[:3, :3] (Eigen's ``Quaternion(Matrix3)``)."""
+        t = H[0, 0] + H[1, 1] + H[2, 2]
+        if t > 0.0:
+            t = math.sqrt(t + 1.0)
+            s = 0.5 / t
+            return (
+                0.5 * t, (H[2, 1] - H[1, 2]) * s, (H[0, 2] - H[2, 0]) * s, (H[1, 0] - H[0, 1]) * s
+            )  # fmt: skip
+        i = 0
+        if H[1, 1] > H[0, 0]:
+            i = 1
+        if H[2, 2] > H[i, i]:
+            i = 2
+        j = (i + 1) % 3
+        k = (j + 1) % 3
+        v = np.zeros(3)
+        t = math.sqrt(H[i, i] - H[j, j] - H[k, k] + 1.0)
+        v[i] = 0.5 * t
+        t = 0.5 / t
+        v[j] = (H[j, i] + H[i, j]) * t
+        v[k] = (H[k, i] + H[i, k]) * t
+        return (H[k, j] - H[j, k]) * t, v[0], v[1], v[2]
+
+    @numba.njit(cache=True)
+    def _step_kernel(J, q, H, ref, f_r, sigma, limits, gains, buf, clipped):  # pragma: no cover
         n = q.shape[0]
+        w, u_task, u_null, u, v_c, e_p, e_q, out = _views(buf, n)
+        p_d, pdot_d, q_d, omega_d = ref
+        lower, upper, c, lower_m, upper_m, vmax = (
+            limits[0],
+            limits[1],
+            limits[2],
+            limits[3],
+            limits[4],
+            limits[5],
+        )
+        kp, ko, dt, alpha, epsilon, lambda_max = (
+            gains[0],
+            gains[1],
+            gains[2],
+            gains[3],
+            gains[4],
+            gains[5],
+        )
         # a finite reference with a unit q_d (± 10⁻⁶), as _check_reference
-        b0, b1, b2, b3 = q_d[0], q_d[1], q_d[2], q_d[3]
         acc = 0.0
         for i in range(3):
             acc += p_d[i] + pdot_d[i] + omega_d[i]
+        b0, b1, b2, b3 = q_d[0], q_d[1], q_d[2], q_d[3]
         norm = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2 + b3 * b3)
         if not (math.isfinite(acc) and abs(norm - 1.0) <= 1e-6):
             return 3
-        w = buf[0:n]
-        u_task = buf[n : 2 * n]
-        u_null = buf[2 * n : 3 * n]
-        u = buf[3 * n : 4 * n]
-        v_c = buf[4 * n : 4 * n + 6]
-        e_p = buf[4 * n + 6 : 4 * n + 9]
-        e_q = buf[4 * n + 9 : 4 * n + 13]
-        out = buf[4 * n + 13 : 4 * n + 16]
-        # the quaternion of R = H[:3, :3] (Eigen's algorithm), [x, y, z, w]
-        m00, m01, m02 = H[0, 0], H[0, 1], H[0, 2]
-        m10, m11, m12 = H[1, 0], H[1, 1], H[1, 2]
-        m20, m21, m22 = H[2, 0], H[2, 1], H[2, 2]
-        t = m00 + m11 + m22
-        if t > 0.0:
-            t = math.sqrt(t + 1.0)
-            a0 = 0.5 * t
-            t = 0.5 / t
-            a1 = (m21 - m12) * t
-            a2 = (m02 - m20) * t
-            a3 = (m10 - m01) * t
-        else:
-            i = 0
-            if m11 > m00:
-                i = 1
-            if m22 > (m00 if i == 0 else m11):
-                i = 2
-            qv = np.zeros(3)
-            j = (i + 1) % 3
-            k = (j + 1) % 3
-            t = math.sqrt(H[i, i] - H[j, j] - H[k, k] + 1.0)
-            qv[i] = 0.5 * t
-            t = 0.5 / t
-            a0 = (H[k, j] - H[j, k]) * t
-            qv[j] = (H[j, i] + H[i, j]) * t
-            qv[k] = (H[k, i] + H[i, k]) * t
-            a1, a2, a3 = qv[0], qv[1], qv[2]
         # e_q = q ∗ q_d⁻¹ (§III-C), e_qs ≥ 0
+        a0, a1, a2, a3 = _quaternion(H)
         b1, b2, b3 = -b1, -b2, -b3
         e0 = a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3
         e1 = a0 * b1 + b0 * a1 + a2 * b3 - a3 * b2
@@ -224,21 +237,42 @@ if numba is not None:
         if e0 < 0:
             e0, e1, e2, e3 = -e0, -e1, -e2, -e3
         e_q[0], e_q[1], e_q[2], e_q[3] = e0, e1, e2, e3
+        # e_p = p_d − p (eq 10), v_p = K_p e_p + ṗ_d (+ f_r) (eqs 11, 22), v_o = −K_o e_qv + ω_d
         for i in range(3):
             e_p[i] = p_d[i] - H[i, 3]
-            v = kp * e_p[i] + pdot_d[i]
-            if has_fr:
-                v = v + f_r[i]
-            v_c[i] = v
-        v_c[3] = -ko * e1 + omega_d[0]
-        v_c[4] = -ko * e2 + omega_d[1]
-        v_c[5] = -ko * e3 + omega_d[2]
-        return _control_kernel(
-            J, q, v_c, sigma, has_sigma, lo, hi, c, lo_m, hi_m, vmax, dt, alpha, eps, lam_max,
-            w, u_task, u_null, u, clipped, out,
-        )  # fmt: skip
+            v_c[i] = kp * e_p[i] + pdot_d[i]
+            if f_r.shape[0]:
+                v_c[i] = v_c[i] + f_r[i]
+            v_c[3 + i] = -ko * e_q[1 + i] + omega_d[i]
+        if not _weights(q, lower, upper, c, w):
+            return 1
+        X = _pseudo_inverse(J, w, epsilon, lambda_max, out)
+        if X is None:
+            return 2
+        m = J.shape[0]
+        # u_task = J_w^† v_c; u_null = α (μ − J_w^† J μ), μ = W⁻¹ σ (eq 14)
+        for i in range(n):
+            acc = 0.0
+            for r in range(m):
+                acc += X[r, i] * v_c[r]
+            u_task[i] = acc
+            u_null[i] = 0.0
+        if sigma.shape[0]:
+            mu = sigma / w
+            t = np.zeros(m)
+            for r in range(m):
+                for i in range(n):
+                    t[r] += J[r, i] * mu[i]
+            for i in range(n):
+                acc = 0.0
+                for r in range(m):
+                    acc += X[r, i] * t[r]
+                u_null[i] = alpha * (mu[i] - acc)
+        for i in range(n):
+            u[i] = u_task[i] + u_null[i]
+        out[0] = _limit(q, lower_m, upper_m, vmax, dt, u, clipped)
+        return 0
 
-    control_kernel = _control_kernel
     step_kernel = _step_kernel
 
 #: True when the compiled kernel is available (Numba installed); :func:`hrica.fast.enabled`

@@ -76,23 +76,3 @@ def joint_limit_weights(q: ArrayLike, lower: ArrayLike, upper: ArrayLike) -> NDA
         return 1.0 + np.abs(g)
     w = 1.0 + np.abs(joint_limit_gradient(q, lo, hi))
     return np.where(inside, w, np.inf)
-
-
-def _weights_inside(
-    q: list[float], lower: list[float], upper: list[float], c: list[float]
-) -> list[float] | None:
-    """W_ii of eq 8 in scalar arithmetic for a control loop, ``None`` if a joint is not inside.
-
-    ``c = (θ_max − θ_min)²/4`` per joint (precomputed). With d⁺ = θ − θ_max and d⁻ = θ − θ_min,
-    eq 9 is ∂H/∂θ = c (d⁺ + d⁻)/(d⁺ d⁻)², and θ is strictly inside its range iff d⁺ d⁻ < 0.
-    For n ≤ 15 this beats a dozen numpy calls on (n,) arrays.
-    """
-    out = []
-    for qi, lo, hi, ci in zip(q, lower, upper, c, strict=True):
-        dh = qi - hi
-        dl = qi - lo
-        p = dh * dl
-        if not p < 0.0:
-            return None
-        out.append(1.0 + abs(ci * (dh + dl) / (p * p)))
-    return out

@@ -6,7 +6,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .. import fast
@@ -16,10 +15,10 @@ from ..references.sample import ReferenceSample
 from ..robots.robot import Robot
 from ..state import RobotState
 from . import _kernels
-from .joint_limits import _weights_inside, joint_limit_weights
+from .joint_limits import joint_limit_weights
 from .laws import null_space_term, orientation_error, orientation_law, position_error, position_law
-from .pseudo_inverse import _damped, damped_weighted_pseudo_inverse
-from .velocity_limits import _limit_scalar, limit_command
+from .pseudo_inverse import damped_weighted_pseudo_inverse
+from .velocity_limits import limit_command
 
 __all__ = ["ControlResult", "KinematicController"]
 
@@ -74,11 +73,11 @@ class KinematicController:
     :func:`~hrica.control.limit_command`: scaled into the velocity limits with its direction
     kept, and never pushing a joint beyond ``limit_margin`` [rad] of its position limits.
 
-    :meth:`step` is the control loop's hot path: with numpy float64 inputs of the right shapes
-    it evaluates the same formulas on Python floats where the vectors are 3- to n-long (a numpy
-    call on such tiny arrays costs more than the arithmetic); any other input, or a joint at or
-    beyond a limit, goes through the plain composition of the public functions
-    (:meth:`step_reference`), which it equals to rounding.
+    :meth:`step_reference` is the definition: the composition of the public functions of
+    eqs 7–15. :meth:`step` is the control loop's call: with the compiled path on
+    (:mod:`hrica.fast`) and numpy float64 inputs of the right shapes it runs one compiled
+    kernel that evaluates the same formulas (equal to rounding, tested); any other input, a
+    joint at or beyond a limit, or the switch off, goes through :meth:`step_reference`.
 
     Args:
         robot: The robot to control.
@@ -123,36 +122,31 @@ class KinematicController:
                 f"limit_margin {self.limit_margin} rad leaves no range for some joint"
             )
         self._vmax = robot.velocity_limit
-        # constants of the scalar hot path (eqs 8–9 and the position bounds of limit_command)
         lo, hi, vmax = self._lower, self._upper, self._vmax
-        self._fast = bool(
+        # the compiled path needs finite limits (the general path handles any)
+        self._compilable = bool(
             np.isfinite(lo).all() and np.isfinite(hi).all() and np.isfinite(vmax).all()
         ) and bool((vmax > 0).all())
-        self._lo_l, self._hi_l = lo.tolist(), hi.tolist()
-        self._c_l = ((hi - lo) ** 2 / 4.0).tolist()
-        self._lo_m = (lo + self.limit_margin).tolist()
-        self._hi_m = (hi - self.limit_margin).tolist()
-        self._vmax_l = vmax.tolist()
-        self._c_a = (hi - lo) ** 2 / 4.0
-        self._lo_m_a = lo + self.limit_margin
-        self._hi_m_a = hi - self.limit_margin
-        self._no_sigma = np.zeros(0)
-        self._no_fr = np.zeros(3)
-        if fast.enabled() and self._fast:
+        self._limits = _kernels.kernel_limits(lo, hi, vmax, self.limit_margin)
+        self._none = np.zeros(0)  # "no σ", "no f_r" for the kernel
+        if fast.enabled() and self._compilable:
             self._compile_kernel()
 
     def _compile_kernel(self) -> None:
         """Run the compiled kernel once (compiles it, or loads it from the disk cache)."""
-        n = len(self._lo_l)
+        n = self.robot.nq
         q = 0.5 * (self._lower + self._upper)
         q.setflags(write=False)  # the types RobotState gives: read-only θ, J from Pinocchio
         z3 = np.zeros(3)
+        ref = (z3, z3, np.array([1.0, 0.0, 0.0, 0.0]), z3)
         _kernels.step_kernel(
-            np.zeros((6, n)), q, np.eye(4), z3, z3, np.array([1.0, 0.0, 0.0, 0.0]), z3, z3,
-            False, self._no_sigma, False, self.kp, self.ko, self._lower, self._upper, self._c_a,
-            self._lo_m_a, self._hi_m_a, self._vmax, self.dt, self.alpha, self.epsilon,
-            self.lambda_max, np.empty(4 * n + 16), np.zeros(n, np.bool_),
+            np.zeros((6, n)), q, np.eye(4), ref, self._none, self._none, self._limits,
+            self._gains(), np.empty(4 * n + 16), np.zeros(n, np.bool_),
         )  # fmt: skip
+
+    def _gains(self) -> np.ndarray:
+        """The gains of the compiled kernel (:data:`~hrica.control._kernels.GAINS`)."""
+        return np.array((self.kp, self.ko, self.dt, self.alpha, self.epsilon, self.lambda_max))
 
     def step(
         self,
@@ -172,10 +166,13 @@ class KinematicController:
         Raises:
             InvalidReferenceError: a non-finite reference, or ‖q_d‖ ≠ 1 (beyond 10⁻⁶).
         """
-        if not (self._fast and _plain(reference, f_r) and state.robot.nq == len(self._lo_l)):
-            return self.step_reference(state, reference, sigma, f_r)
         q = state.q
-        s = self._no_sigma
+        n = q.shape[0]
+        if not (
+            fast.enabled() and self._compilable and n == self.robot.nq and _plain(reference, f_r)
+        ):
+            return self.step_reference(state, reference, sigma, f_r)
+        s = self._none
         if sigma is not None:
             s = sigma
             if not (
@@ -184,84 +181,22 @@ class KinematicController:
                 and s.dtype == np.float64
                 and math.isfinite(s @ s)  # one BLAS call; inf/NaN (or |σ| > 1e154) fail it
             ):
-                s = as_vector(sigma, state.n, "sigma", InvalidParameterError)
+                return self.step_reference(state, reference, sigma, f_r)  # validates σ
             if not (s.flags.writeable and s.flags.c_contiguous):
                 s = s.copy()  # the array type the kernel is compiled for
-        kernel = _kernels.step_kernel if fast.enabled() else None
-        if kernel is not None:
-            n = q.shape[0]
-            buf = np.empty(4 * n + 16)  # w, u_task, u_null, u, v_c, e_p, e_q, 3 scalars
-            clipped = np.empty(n, dtype=np.bool_)
-            status = kernel(
-                state.jacobian(), q, state.data.oMf[state.ee_frame_id].homogeneous,
-                reference.p_d, reference.pdot_d, reference.q_d, reference.omega_d,
-                self._no_fr if f_r is None else f_r, f_r is not None, s, sigma is not None,
-                self.kp, self.ko, self._lower, self._upper, self._c_a, self._lo_m_a,
-                self._hi_m_a, self._vmax, self.dt, self.alpha, self.epsilon, self.lambda_max,
-                buf, clipped,
-            )  # fmt: skip
-            if status != 0:  # a joint at a limit, a singular J W⁻¹ Jᵀ, a bad reference
-                return self.step_reference(state, reference, sigma, f_r)
-            m = 4 * n
-            return ControlResult(
-                buf[3 * n : m], buf[n : 2 * n], buf[2 * n : 3 * n], buf[m : m + 6],
-                buf[m + 6 : m + 9], buf[m + 9 : m + 13], buf[:n], float(buf[m + 13]), clipped,
-                float(buf[m + 14]), float(buf[m + 15]),
-            )  # fmt: skip
-        d0, d1, d2 = reference.p_d.tolist()
-        t0, t1, t2 = reference.pdot_d.tolist()
-        b0, b1, b2, b3 = reference.q_d.tolist()
-        o0, o1, o2 = reference.omega_d.tolist()
-        # _check_reference in Python floats: a finite reference with ‖q_d‖ = 1 (± 10⁻⁶)
-        if not (
-            math.isfinite(d0 + d1 + d2 + t0 + t1 + t2 + o0 + o1 + o2)
-            and abs(math.sqrt(b0 * b0 + b1 * b1 + b2 * b2 + b3 * b3) - 1.0) <= 1e-6
-        ):
-            return self.step_reference(state, reference, sigma, f_r)  # raises the error
-        ql = q.tolist()
-        wl = _weights_inside(ql, self._lo_l, self._hi_l, self._c_l)
-        if wl is None:  # a joint at or beyond a limit: W_ii = inf there
-            return self.step_reference(state, reference, sigma, f_r)
-        M = state.data.oMf[state.ee_frame_id]
-        J = state.jacobian()
-        # e_p = p_d − p (eq 10) and e_q = q ∗ q_d⁻¹ (§III-C), as in position/orientation_error
-        p0, p1, p2 = M.translation.tolist()
-        ep0, ep1, ep2 = d0 - p0, d1 - p1, d2 - p2
-        a1, a2, a3, a0 = pin.Quaternion(M.rotation).coeffs().tolist()
-        b1, b2, b3 = -b1, -b2, -b3
-        e0 = a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3
-        e1 = a0 * b1 + b0 * a1 + a2 * b3 - a3 * b2
-        e2 = a0 * b2 + b0 * a2 + a3 * b1 - a1 * b3
-        e3 = a0 * b3 + b0 * a3 + a1 * b2 - a2 * b1
-        if e0 < 0:
-            e0, e1, e2, e3 = -e0, -e1, -e2, -e3
-        # v_p = K_p e_p + ṗ_d (+ f_r) (eqs 11, 22), v_o = −K_o e_qv + ω_d (eq 13)
-        kp, ko = self.kp, self.ko
-        v0, v1, v2 = kp * ep0 + t0, kp * ep1 + t1, kp * ep2 + t2
-        if f_r is not None:
-            f0, f1, f2 = f_r.tolist()
-            v0, v1, v2 = v0 + f0, v1 + f1, v2 + f2
-        v_c = np.array([v0, v1, v2, -ko * e1 + o0, -ko * e2 + o1, -ko * e3 + o2])
-        e_p = np.array([ep0, ep1, ep2])
-        e_q = np.array([e0, e1, e2, e3])
-        w = np.array(wl)
-        pinv = _damped(J, J * (1.0 / w), self.epsilon, self.lambda_max)
-        P = pinv.matrix
-        u_task = P @ v_c
-        if sigma is None:
-            u_null = np.zeros_like(u_task)
-            u_sum = u_task
-        else:
-            mu = s / w  # W⁻¹σ (eq 14)
-            u_null = self.alpha * (mu - P @ (J @ mu))
-            u_sum = u_task + u_null
-        ul, scale, cl = _limit_scalar(
-            u_sum.tolist(), ql, self._lo_m, self._hi_m, self._vmax_l, self.dt
-        )
-        return ControlResult(
-            np.array(ul), u_task, u_null, v_c, e_p, e_q, w, scale, np.array(cl, dtype=bool),
-            pinv.damping, pinv.sigma_min,
+        buf = np.empty(4 * n + 16)
+        clipped = np.empty(n, dtype=np.bool_)
+        status = _kernels.step_kernel(
+            state.jacobian(), q, state.data.oMf[state.ee_frame_id].homogeneous, tuple(reference),
+            self._none if f_r is None else f_r, s, self._limits, self._gains(), buf, clipped,
         )  # fmt: skip
+        if status != 0:  # a joint at a limit, a singular J W⁻¹ Jᵀ, a bad reference
+            return self.step_reference(state, reference, sigma, f_r)
+        w, u_task, u_null, u, v_c, e_p, e_q, out = _kernels.buffer_views(buf, n)
+        scale, damping, sigma_min = out.tolist()
+        return ControlResult(
+            u, u_task, u_null, v_c, e_p, e_q, w, scale, clipped, damping, sigma_min
+        )
 
     def step_reference(
         self,
@@ -270,9 +205,10 @@ class KinematicController:
         sigma: ArrayLike | None = None,
         f_r: ArrayLike | None = None,
     ) -> ControlResult:
-        """:meth:`step` written as the composition of the public functions of eqs 7–15.
+        """The definition of :meth:`step`: the composition of the public functions of eqs 7–15.
 
-        The general path (any array-like input, joints at a limit); :meth:`step` equals it.
+        Takes any array-like input and joints at a limit; the compiled path of :meth:`step`
+        is tested equal to it.
         """
         _check_reference(reference)
         q = state.q

@@ -2,7 +2,6 @@ r"""Keep a joint velocity command within the robot's limits."""
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -56,45 +55,3 @@ def limit_command(
     if clipped.any():
         u = np.clip(u, lo, hi)
     return LimitedCommand(u, scale, clipped)
-
-
-def _limit_scalar(
-    u: list[float],
-    q: list[float],
-    lower_m: list[float],
-    upper_m: list[float],
-    velocity_limit: list[float],
-    dt: float,
-) -> tuple[list[float], float, list[bool]]:
-    """:func:`limit_command` in scalar arithmetic; ``lower_m = θ_min + m``, ``upper_m = θ_max − m``.
-
-    Returns ``(u, scale, clipped)`` as lists (cheaper than numpy for the n ≤ 15 of one robot).
-    The limits must be finite and ``velocity_limit`` > 0 (the caller checks once).
-    """
-    excess = 0.0
-    for ui, vi in zip(u, velocity_limit, strict=True):
-        a = abs(ui)
-        if not a < math.inf:  # inf or NaN: a non-finite command becomes a stop
-            u = [0.0] * len(u)
-            excess = 0.0
-            break
-        if a / vi > excess:
-            excess = a / vi
-    scale = 1.0 / excess if excess > 1.0 else 1.0
-    out: list[float] = []
-    clipped: list[bool] = []
-    for ui, vi, qi, lo, hi in zip(u, velocity_limit, q, lower_m, upper_m, strict=True):
-        if scale < 1.0:  # (the clip only removes the rounding of u·s past ±u_max)
-            ui = min(max(ui * scale, -vi), vi)
-        top = max(0.0, (hi - qi) / dt)
-        bottom = min(0.0, (lo - qi) / dt)
-        if ui > top:
-            out.append(top)
-            clipped.append(True)
-        elif ui < bottom:
-            out.append(bottom)
-            clipped.append(True)
-        else:
-            out.append(ui)
-            clipped.append(False)
-    return out, scale, clipped
