@@ -12,10 +12,8 @@ from PIL import Image
 
 import hrica
 from hrica.exceptions import ConfigurationError, InvalidParameterError
+from hrica.perception import PointFate
 from hrica.viz import (
-    OUTSIDE_INFLUENCE,
-    OUTSIDE_WORKSPACE,
-    ROBOT,
     LiveView,
     find_chromium,
     meshcat_scene_ready_js,
@@ -56,9 +54,9 @@ def scripted_run(view: LiveView, robot: hrica.Robot) -> dict:
         labels = np.concatenate(
             [
                 rng.integers(0, 2, 2000),
-                np.full(1500, OUTSIDE_WORKSPACE),
-                np.full(len(body), ROBOT),
-                np.full(500, OUTSIDE_INFLUENCE),
+                np.full(1500, -PointFate.OUTSIDE_WORKSPACE),
+                np.full(len(body), -PointFate.ROBOT_REMOVED),
+                np.full(500, -PointFate.OUTSIDE_INFLUENCE),
             ]
         )
         wl = body

@@ -9,13 +9,12 @@ import pinocchio as pin
 import pytest
 
 from hrica.exceptions import InvalidParameterError
+from hrica.perception import PointFate
 from hrica.viz import (
     CLOUD_LAYERS,
-    OUTSIDE_INFLUENCE,
-    OUTSIDE_WORKSPACE,
-    ROBOT,
     arrow_mesh,
     capsule_mesh,
+    cloud_labels,
     distance_colour,
     frustum_segments,
     split_cloud,
@@ -127,7 +126,7 @@ def test_distance_colour_runs_green_to_red_and_rejects_nan():
 def test_split_cloud_is_a_partition_of_the_labelled_points():
     rng = np.random.default_rng(4)
     pts = rng.normal(size=(500, 3))
-    labels = rng.choice([0, 1, 2, ROBOT, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE], size=500)
+    labels = rng.choice([0, 1, 2, *(-f for f in PointFate if f != PointFate.KEPT)], size=500)
     layers = split_cloud(pts, labels)
     assert set(layers) == set(CLOUD_LAYERS)
     assert sum(len(p) for p, _ in layers.values()) == 500
@@ -135,7 +134,52 @@ def test_split_cloud_is_a_partition_of_the_labelled_points():
     assert np.array_equal(np.unique(together, axis=0), np.unique(pts, axis=0))
     obstacle, ids = layers["obstacle"]
     assert np.array_equal(obstacle, pts[labels >= 0]) and np.array_equal(ids, labels[labels >= 0])
-    assert np.array_equal(layers["robot"][0], pts[labels == ROBOT])
+    assert np.array_equal(layers["robot"][0], pts[labels == -PointFate.ROBOT_REMOVED])
+    far = np.isin(labels, [-PointFate.OUTSIDE_INFLUENCE, -PointFate.NOISE])
+    assert np.array_equal(layers["outside_influence"][0], pts[far])
+
+
+def test_the_viewer_layers_are_the_pipeline_fates():
+    rng = np.random.default_rng(5)
+    pts = rng.normal(size=(300, 3))
+    fate = rng.choice(list(PointFate), size=300)
+    cluster = np.where(fate == PointFate.KEPT, rng.integers(0, 3, 300), -1)
+    layers = split_cloud(pts, cloud_labels(fate, cluster))
+    for layer, fates in [
+        ("obstacle", [PointFate.KEPT]),
+        ("robot", [PointFate.ROBOT_REMOVED]),
+        ("outside_workspace", [PointFate.OUTSIDE_WORKSPACE]),
+        ("outside_influence", [PointFate.OUTSIDE_INFLUENCE, PointFate.NOISE]),
+    ]:
+        assert np.array_equal(layers[layer][0], pts[np.isin(fate, fates)]), layer
+    np.testing.assert_array_equal(layers["obstacle"][1], cluster[fate == PointFate.KEPT])
+    with pytest.raises(InvalidParameterError, match="two"):
+        cloud_labels(fate, cluster[:-1])
+
+
+def test_one_fate_enum_for_perception_and_viewer_and_the_old_viewer_names_still_work():
+    import hrica.perception
+    import hrica.perception.pipeline
+    import hrica.viz
+
+    assert hrica.viz.PointFate is hrica.perception.PointFate
+    assert hrica.perception.OUTSIDE_WORKSPACE is PointFate.OUTSIDE_WORKSPACE == 2
+    assert list(PointFate) == [0, 1, 2, 3, 4]
+    assert hrica.perception.pipeline.NOISE is PointFate.NOISE
+    for name, fate in [
+        ("ROBOT", PointFate.ROBOT_REMOVED),
+        ("OUTSIDE_WORKSPACE", PointFate.OUTSIDE_WORKSPACE),
+        ("OUTSIDE_INFLUENCE", PointFate.OUTSIDE_INFLUENCE),
+    ]:
+        with pytest.warns(DeprecationWarning, match="PointFate"):
+            assert getattr(hrica.viz, name) == -fate
+    with pytest.raises(AttributeError):
+        _ = hrica.viz.NO_SUCH_LABEL
+    # the ground truth of a pixel is another enum, with its values of before
+    from hrica.scene import LABEL_NAMES, ROBOT, PixelLabel
+
+    assert ROBOT is PixelLabel.ROBOT == 1
+    assert LABEL_NAMES == {0: "none", 1: "robot", 2: "human", 3: "environment"}
 
 
 def test_split_cloud_rejects_unknown_labels_layers_and_shapes():

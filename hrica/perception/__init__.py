@@ -12,6 +12,7 @@ from .depth_io import (
     load_depth,
     save_depth,
 )
+from .fate import PointFate
 from .joint_history import JointHistory
 from .pipeline import (
     KEPT,
@@ -50,6 +51,7 @@ __all__ = [
     "LinkSpheres",
     "Perception",
     "PerceptionResult",
+    "PointFate",
     "Projection",
     "Workspace",
     "compiled_kernels",

@@ -40,6 +40,7 @@ from . import _kernels
 from .body_filter import BodyElements, BodyFilter
 from .camera import DepthCamera
 from .clustering import euclidean_clusters
+from .fate import PointFate
 from .joint_history import JointHistory
 from .tracking import CentroidTracker
 from .workspace import Workspace
@@ -56,8 +57,8 @@ __all__ = [
     "octree_of",
 ]
 
-#: Point fate codes of :attr:`PerceptionResult.fate`.
-KEPT, ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE, NOISE = 0, 1, 2, 3, 4
+#: Point fate codes of :attr:`PerceptionResult.fate`: the members of :class:`PointFate`.
+KEPT, ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE, NOISE = PointFate  # 0, 1, 2, 3, 4
 
 #: Timed stages, in order.
 STAGES = ("back_project", "workspace_crop", "self_filter", "influence_crop", "clustering", "octree")
@@ -101,8 +102,8 @@ class PerceptionResult(NamedTuple):
         obstacles: The obstacles O_k (one octree per cluster), largest first.
         points: All back-projected points, shape (N, 3) [m], base frame.
         pixels: Flat pixel index of each point, shape (N,).
-        fate: What became of each point, shape (N,): :data:`KEPT`, :data:`ROBOT_REMOVED`,
-            :data:`OUTSIDE_WORKSPACE`, :data:`OUTSIDE_INFLUENCE` or :data:`NOISE`.
+        fate: What became of each point, shape (N,): a :class:`PointFate` value (KEPT,
+            ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE or NOISE).
         cluster: Cluster (obstacle) index of each kept point, −1 otherwise, shape (N,).
         q: The configuration θ(t_capture) the self-filter used, shape (n,) [rad].
         elements: The body elements at that configuration (step 6 offsets included).

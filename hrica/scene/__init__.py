@@ -10,7 +10,7 @@ from .human import (
     standing_placement,
 )
 from .kinect import KinectNoise, SyntheticFrame, SyntheticKinect
-from .labels import ENVIRONMENT, HUMAN, LABEL_NAMES, NONE, ROBOT
+from .labels import ENVIRONMENT, HUMAN, LABEL_NAMES, NONE, ROBOT, PixelLabel
 from .motions import (
     ApproachRetreat,
     HumanMotion,
@@ -43,6 +43,7 @@ __all__ = [
     "Keyframe",
     "KeyframedWalk",
     "KinectNoise",
+    "PixelLabel",
     "Plane",
     "Primitive",
     "RandomApproach",

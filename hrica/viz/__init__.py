@@ -1,8 +1,11 @@
 """MeshCat live view, recordings and headless-browser screenshots (``hrica.viz``)."""
 
+from typing import Any
+
+from . import cloud_layers
 from .background import FrameCounts
 from .browser import BrowserNotFoundError, find_chromium, meshcat_scene_ready_js, screenshot
-from .cloud_layers import CLOUD_LAYERS, OUTSIDE_INFLUENCE, OUTSIDE_WORKSPACE, ROBOT, split_cloud
+from .cloud_layers import CLOUD_LAYERS, PointFate, cloud_labels, split_cloud
 from .colours import cluster_colours, distance_colour
 from .experiment_view import ExperimentView, link_repulsion_arrays
 from .human_meshes import HumanMeshes
@@ -13,24 +16,30 @@ from .recorder import Recorder, RecordingInfo
 from .server import MeshcatServer, ViewerError
 from .shapes import TriangleMesh, arrow_mesh, capsule_mesh, frustum_segments, sphere_mesh
 
+
+def __getattr__(name: str) -> Any:
+    if name in cloud_layers._DEPRECATED:  # ROBOT, ... of hrica ≤ 0.1: −PointFate
+        return cloud_layers._deprecated_label(name, 3)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = [
     "CLOUD_LAYERS",
     "LAYERS",
-    "OUTSIDE_INFLUENCE",
-    "OUTSIDE_WORKSPACE",
-    "ROBOT",
     "BrowserNotFoundError",
     "ExperimentView",
     "FrameCounts",
     "HumanMeshes",
     "LiveView",
     "MeshcatServer",
+    "PointFate",
     "Recorder",
     "RecordingInfo",
     "TriangleMesh",
     "ViewerError",
     "arrow_mesh",
     "capsule_mesh",
+    "cloud_labels",
     "cluster_colours",
     "distance_colour",
     "find_chromium",

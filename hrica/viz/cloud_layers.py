@@ -1,40 +1,73 @@
 """The layers of a filtered point cloud: what the perception filters decided for each point.
 
-Integer labels, one per point: a cluster id ≥ 0 for a point kept as obstacle, or one of the
-negative codes below for a rejected point.
+Integer labels, one per point: a cluster id ≥ 0 for a point kept as obstacle, or −fate
+(:class:`~hrica.perception.PointFate`) for a rejected point; :func:`cloud_labels` makes them
+from a :class:`~hrica.perception.PerceptionResult`'s ``fate`` and ``cluster``.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import InvalidParameterError
+from ..perception.fate import PointFate
 
-__all__ = [
-    "CLOUD_LAYERS",
-    "OUTSIDE_INFLUENCE",
-    "OUTSIDE_WORKSPACE",
-    "ROBOT",
-    "split_cloud",
-]
-
-#: Label of a point removed as the robot's own body.
-ROBOT = -1
-#: Label of a point outside the workspace box.
-OUTSIDE_WORKSPACE = -2
-#: Label of a point farther than the influence range η_lim from the robot.
-OUTSIDE_INFLUENCE = -3
+__all__ = ["CLOUD_LAYERS", "PointFate", "cloud_labels", "split_cloud"]
 
 #: Layer names, in drawing order: kept obstacle points, then the three rejected sets.
 CLOUD_LAYERS: tuple[str, ...] = ("obstacle", "robot", "outside_workspace", "outside_influence")
-_CODE = {
-    "robot": ROBOT,
-    "outside_workspace": OUTSIDE_WORKSPACE,
-    "outside_influence": OUTSIDE_INFLUENCE,
+#: Label (−fate) → layer of a rejected point; noise is drawn with the far points.
+_LAYER_OF_LABEL = {
+    -PointFate.ROBOT_REMOVED: "robot",
+    -PointFate.OUTSIDE_WORKSPACE: "outside_workspace",
+    -PointFate.OUTSIDE_INFLUENCE: "outside_influence",
+    -PointFate.NOISE: "outside_influence",
 }
+#: The labels of hrica ≤ 0.1 (hrica.viz.ROBOT == −1, ...): −fate of the same points.
+_DEPRECATED = {
+    "ROBOT": ("ROBOT_REMOVED", -PointFate.ROBOT_REMOVED),
+    "OUTSIDE_WORKSPACE": ("OUTSIDE_WORKSPACE", -PointFate.OUTSIDE_WORKSPACE),
+    "OUTSIDE_INFLUENCE": ("OUTSIDE_INFLUENCE", -PointFate.OUTSIDE_INFLUENCE),
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _DEPRECATED:
+        return _deprecated_label(name, 3)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _deprecated_label(name: str, stacklevel: int) -> int:
+    fate, value = _DEPRECATED[name]
+    warnings.warn(
+        f"hrica.viz.{name} is deprecated: a rejected point's label is -PointFate, "
+        f"here -PointFate.{fate} == {value} (hrica.perception.PointFate; "
+        "hrica.viz.cloud_labels(fate, cluster) builds the labels)",
+        DeprecationWarning,
+        stacklevel=stacklevel,
+    )
+    return value
+
+
+def cloud_labels(fate: ArrayLike, cluster: ArrayLike) -> NDArray[np.int64]:
+    """Labels for :func:`split_cloud`: the cluster id of a kept point, else −fate, shape (N,).
+
+    Args:
+        fate: :class:`~hrica.perception.PointFate` of each point, shape (N,).
+        cluster: Cluster id of each point (used where fate is KEPT), shape (N,).
+    """
+    f = np.asarray(fate, dtype=np.int64)
+    c = np.asarray(cluster, dtype=np.int64)
+    if f.shape != c.shape or f.ndim != 1:
+        raise InvalidParameterError(
+            f"fate and cluster must be two (N,) arrays, got shapes {f.shape} and {c.shape}"
+        )
+    return np.where(f == PointFate.KEPT, c, -f)
 
 
 def _cloud(x: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -58,8 +91,8 @@ def split_cloud(
 
     Args:
         points: Points (N, 3) [m] with ``labels``, or a mapping layer → points (N_k, 3).
-        labels: (N,) integers: cluster id ≥ 0, :data:`ROBOT`, :data:`OUTSIDE_WORKSPACE` or
-            :data:`OUTSIDE_INFLUENCE`.
+        labels: (N,) integers: cluster id ≥ 0 for a kept point, −fate
+            (:class:`~hrica.perception.PointFate`) for a rejected one (:func:`cloud_labels`).
         cluster_ids: With a mapping, the (N_obstacle,) cluster ids of the ``"obstacle"`` layer
             (default all 0).
 
@@ -105,16 +138,15 @@ def split_cloud(
                 f"got shape {lab_f.shape} dtype {lab_f.dtype}"
             )
         lab = lab_f.astype(np.int64)
-    bad = lab[(lab < 0) & ~np.isin(lab, list(_CODE.values()))]
+    bad = lab[(lab < 0) & ~np.isin(lab, list(_LAYER_OF_LABEL))]
     if len(bad):
         raise InvalidParameterError(
-            f"unknown labels {sorted(set(bad.tolist()))}: use a cluster id >= 0, "
-            f"ROBOT={ROBOT}, OUTSIDE_WORKSPACE={OUTSIDE_WORKSPACE}, "
-            f"OUTSIDE_INFLUENCE={OUTSIDE_INFLUENCE}"
+            f"unknown labels {sorted(set(bad.tolist()))}: use a cluster id >= 0 or -fate, "
+            + ", ".join(f"{-f}: {f.name}" for f in PointFate if f != PointFate.KEPT)
         )
     keep = lab >= 0
     out["obstacle"] = (pts[keep], lab[keep])
-    for name, code in _CODE.items():
-        sel = lab == code
+    for name in CLOUD_LAYERS[1:]:
+        sel = np.isin(lab, [c for c, layer in _LAYER_OF_LABEL.items() if layer == name])
         out[name] = (pts[sel], np.zeros(int(sel.sum()), dtype=np.int64))
     return out

@@ -8,14 +8,11 @@ from typing import Any
 import numpy as np
 
 from ..robots.robot import Robot
-from .cloud_layers import OUTSIDE_INFLUENCE, OUTSIDE_WORKSPACE, ROBOT
+from .cloud_layers import cloud_labels
 from .live_view import LiveView
 from .recorder import Recorder, RecordingInfo
 
 __all__ = ["ExperimentView", "link_repulsion_arrays"]
-
-# perception fates (hrica.perception.pipeline) → cloud labels of the viewer
-_FATE_TO_LABEL = {1: ROBOT, 2: OUTSIDE_WORKSPACE, 3: OUTSIDE_INFLUENCE, 4: OUTSIDE_INFLUENCE}
 
 
 def link_repulsion_arrays(step: Any) -> dict[str, Any] | None:
@@ -110,10 +107,7 @@ class ExperimentView:
     def __call__(self, info: Any) -> None:
         if info.perception is not None:
             res = info.perception
-            labels = np.where(res.fate == 0, res.cluster, 0)
-            for fate, code in _FATE_TO_LABEL.items():
-                labels = np.where(res.fate == fate, code, labels)
-            self._cloud = (res.points, labels)
+            self._cloud = (res.points, cloud_labels(res.fate, res.cluster))
         step = info.step
         rep = link_repulsion_arrays(step)
         ee = None

@@ -456,8 +456,8 @@ class LiveView(ClosesOnExit):
         """Draw the point cloud, one switchable layer per filter decision.
 
         Either ``points`` (N, 3) [m] with ``labels`` (N,) int (cluster id ≥ 0 for a kept
-        obstacle point, else :data:`~hrica.viz.ROBOT` / :data:`~hrica.viz.OUTSIDE_WORKSPACE`
-        / :data:`~hrica.viz.OUTSIDE_INFLUENCE`), or a mapping layer name → points (N_k, 3)
+        obstacle point, else −fate (:class:`~hrica.perception.PointFate`, see
+        :func:`~hrica.viz.cloud_labels`)), or a mapping layer name → points (N_k, 3)
         with optional ``cluster_ids`` for the ``"obstacle"`` layer. A layer left out of the
         mapping is cleared. Kept points get one colour per cluster.
         """
