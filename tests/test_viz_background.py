@@ -287,3 +287,36 @@ def test_background_and_synchronous_views_draw_the_same_layers(view, robot):
         assert sync.frame_counts.drawn == sync.frame_counts.submitted
     finally:
         sync.close()
+
+
+def test_the_viewer_modules_import_each_other_without_a_circle():
+    import ast
+    from pathlib import Path
+
+    import hrica.viz
+
+    root = Path(hrica.viz.__file__).parent
+    graph = {}
+    for path in root.glob("*.py"):
+        deps = set()
+        for node in ast.walk(ast.parse(path.read_text())):  # also imports inside functions
+            if isinstance(node, ast.ImportFrom):
+                if node.level == 1 and node.module:
+                    deps.add(node.module.split(".")[0])
+                elif node.level == 0 and (node.module or "").startswith("hrica.viz."):
+                    deps.add(node.module.split(".")[2])
+        graph[path.stem] = deps - {"__init__"}
+    state = {}
+
+    def visit(m, chain):
+        if state.get(m) == "done":
+            return
+        assert state.get(m) != "open", f"import circle: {' -> '.join([*chain, m])}"
+        state[m] = "open"
+        for d in sorted(graph.get(m, ())):
+            visit(d, [*chain, m])
+        state[m] = "done"
+
+    for m in sorted(graph):
+        visit(m, [])
+    assert "live_view" not in graph["background"]

@@ -20,7 +20,8 @@ Protocol (one :class:`multiprocessing.connection.Connection` over a socket pair)
   :meth:`DrawingWorker.submit`, :meth:`~DrawingWorker.call` or :meth:`~DrawingWorker.flush`.
 
 The worker is a plain ``python -m hrica.viz._worker_main`` subprocess (not
-``multiprocessing``'s spawn, which re-imports the caller's ``__main__`` script). It ignores
+``multiprocessing``'s spawn, which re-imports the caller's ``__main__`` script); its loop
+lives there, so this module does not import :mod:`~hrica.viz.live_view`. It ignores
 SIGINT (Ctrl-C stops the caller, whose ``close()`` stops the worker) and exits when its
 connection closes or when its parent process is gone (a watchdog thread: the parent's death
 may find the worker blocked in a ZeroMQ round trip to the server, which dies with the parent
@@ -34,12 +35,10 @@ import collections
 import dataclasses
 import os
 import pickle
-import signal
 import socket
 import subprocess
 import sys
 import threading
-import time
 import traceback
 from collections.abc import Mapping
 from multiprocessing.connection import Connection
@@ -52,7 +51,7 @@ import pinocchio as pin
 from ..robots.robot import Robot
 from .server import ViewerError
 
-__all__ = ["DrawingWorker", "FrameCounts", "portable_robot", "serve"]
+__all__ = ["DrawingWorker", "FrameCounts", "portable_robot"]
 
 _PACKAGE_ROOT = Path(__file__).resolve().parents[2]
 
@@ -341,53 +340,3 @@ class DrawingWorker:
         for *_, reply in calls:
             reply.error = err
             reply.done.set()
-
-
-# ---------------------------------------------------------------------- worker side
-def _exit_with_parent(parent: int, period: float = 0.25) -> None:
-    while os.getppid() == parent:
-        time.sleep(period)
-    os._exit(0)  # reparented: the caller died without closing us
-
-
-def serve(fd: int) -> None:
-    """The worker's main loop: build the view, then draw frames and run calls until closed."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
-    conn = Connection(fd)
-    from .live_view import LiveView
-
-    try:
-        robot, zmq_url, options = conn.recv()
-        view = LiveView(robot, zmq_url=zmq_url, background=False, **options)
-    except EOFError:
-        return
-    except Exception as exc:
-        conn.send(("error", _portable_error(exc)))
-        return
-    try:
-        conn.send(
-            ("ready", {"url": view.url, "zmq_url": view.zmq_url, "visual_paths": view.visual_paths})
-        )
-        while True:
-            try:
-                kind, payload = conn.recv()
-            except (EOFError, OSError):
-                return  # the caller is gone
-            if kind == "close":
-                return
-            try:
-                if kind == "frame":
-                    view._draw(**payload)
-                    out = None
-                else:
-                    name, args, kwargs = payload
-                    out = None if name == "_noop" else getattr(view, name)(*args, **kwargs)
-                conn.send(("ok", out))
-            except (EOFError, OSError, BrokenPipeError):
-                return
-            except Exception as exc:
-                conn.send(("error", _portable_error(exc)))
-    finally:
-        view.close()
-        conn.close()
