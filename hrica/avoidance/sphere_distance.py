@@ -15,7 +15,7 @@ Since r_s ≥ r the spheres bulge out of the capsule between centres: η' undere
 capsule distance by up to r_s − r (the safe side, like the octree's cell bound).
 
 Nearest points come from a ``scipy.spatial.cKDTree`` per obstacle (built once per obstacle
-object, i.e. once per perception frame) when scipy is installed, otherwise by brute force.
+object, i.e. once per perception frame).
 """
 
 from __future__ import annotations
@@ -25,35 +25,13 @@ from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..perception import link_spheres
 
-try:  # optional: a KD-tree makes the nearest-point query O(log N)
-    from scipy.spatial import cKDTree
-except ImportError:  # pragma: no cover - scipy is in the test extra
-    cKDTree = None
-
 __all__ = ["SphereDistance"]
-
-_CHUNK = 8192
-
-
-def _brute_nearest(
-    points: NDArray[np.float64], centres: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
-    """Nearest point of ``points`` (N, 3) to each centre (m, 3): distances and indices."""
-    best = np.full(len(centres), np.inf)
-    idx = np.zeros(len(centres), dtype=np.intp)
-    for s in range(0, len(points), _CHUNK):
-        chunk = points[s : s + _CHUNK]
-        d2 = ((centres[:, None, :] - chunk[None, :, :]) ** 2).sum(axis=2)
-        j = d2.argmin(axis=1)
-        dj = d2[np.arange(len(centres)), j]
-        better = dj < best
-        best[better], idx[better] = dj[better], j[better] + s
-    return np.sqrt(best), idx
 
 
 class SphereDistance:
@@ -101,10 +79,7 @@ class SphereDistance:
             )
         sp = self.spheres(seg)
         bound = self.eta_lim + sp.radius
-        if cKDTree is not None:
-            d, idx = self._tree(obs.points).query(sp.centres, k=1, distance_upper_bound=bound)
-        else:
-            d, idx = _brute_nearest(obs.points, sp.centres)
+        d, idx = self._tree(obs.points).query(sp.centres, k=1, distance_upper_bound=bound)
         j = int(np.argmin(d))
         if not np.isfinite(d[j]) or d[j] >= bound:
             return None

@@ -245,13 +245,6 @@ def dia10_urdf(geometry: Dia10Geometry | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _link_of(joint: str) -> str:
-    if joint == "waist":
-        return "torso"
-    side, j = joint.split("_")
-    return f"{side}_link_{j}"
-
-
 def dia10_srdf(geometry: Dia10Geometry | None = None) -> str:
     """Return the SRDF: collision pairs disabled between links that always touch.
 

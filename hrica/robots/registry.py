@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from pathlib import Path
 
 import coal
 import numpy as np
@@ -214,7 +213,3 @@ def _load_erd(name: str, ee_frame: str | None) -> Robot:
         name, model, collision, visual, ee_frame or spec.ee_frame,
         np.array(_HOME[name], dtype=float), pairs, str(urdf),
     )  # fmt: skip
-
-
-def _source_path(robot: Robot) -> Path | None:
-    return Path(robot.source) if robot.source != "generated" else None

@@ -92,10 +92,6 @@ class _Frame:
     cloud: int | None = None  # index of the cloud keyframe shown from this frame on
 
 
-def _quaternion_xyzw(rotation: NDArray) -> list[float]:
-    return [float(c) for c in pin.Quaternion(rotation).coeffs()]
-
-
 def _y_to(direction: NDArray) -> NDArray:
     """Rotation taking MeshCat's cylinder axis +y to ``direction``."""
     r = axis_frames(direction)[0]  # columns x, y, z with z = direction
