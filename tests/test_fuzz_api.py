@@ -19,7 +19,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 import hrica
-from hrica.controller import AvoidanceController
+from hrica.control.avoidance import AvoidanceController
 from hrica.exceptions import InvalidObstacleError
 from hrica.obstacles import Obstacle
 from hrica.references import ConstantPose, ReferenceSample, WaypointPath

@@ -63,7 +63,7 @@ def test_an_obstacle_without_a_coal_geometry_is_refused_before_it_reaches_coal()
 
 
 # ---------------------------------------------------------------- issue 14: fail loud
-from hrica.controller import AvoidanceController  # noqa: E402
+from hrica.control.avoidance import AvoidanceController  # noqa: E402
 from hrica.exceptions import ArgumentTypeError, InvalidObstacleError  # noqa: E402
 from hrica.references import ConstantPose  # noqa: E402
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from .._progress import Progress
 from .._validation import at_least_one_period
-from ..controller import AvoidanceController, AvoidanceStep
+from ..control.avoidance import AvoidanceController, AvoidanceStep
 from ..exceptions import InvalidParameterError
 from ..geometry import capsule_distances
 from ..obstacles import Obstacle
