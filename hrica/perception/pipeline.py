@@ -32,7 +32,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .. import fast
-from .._validation import as_vector, positive
+from .._validation import as_vector, check_perception_arguments, positive
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
@@ -42,6 +42,7 @@ from .camera import DepthCamera
 from .clustering import euclidean_clusters
 from .fate import PointFate
 from .joint_history import JointHistory
+from .plausibility import warn_if_implausible
 from .tracking import CentroidTracker
 from .workspace import Workspace
 
@@ -187,6 +188,7 @@ class Perception:
     tracker: CentroidTracker = field(default_factory=CentroidTracker)
 
     def __post_init__(self) -> None:
+        check_perception_arguments(self.robot, self.camera)
         self.eta_lim = positive(self.eta_lim, "eta_lim")
         self.octree_resolution = positive(self.octree_resolution, "octree_resolution")
         self.body = BodyFilter(self.robot, self.method, self.margin, self.lam)
@@ -233,6 +235,7 @@ class Perception:
             timings[name] = (t1 - t0) * 1e3
             t0 = t1
 
+        self.plausibility = warn_if_implausible(depth, stamp, self.camera, self.depth_scale)
         q = self.configuration_at(stamp, joints)
         ws = self.workspace
         assert ws is not None
