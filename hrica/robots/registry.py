@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -209,7 +208,3 @@ def is_robot_path(name: str | os.PathLike[str]) -> bool:
     a registered robot."""
     s = os.fspath(name)
     return s.lower().endswith((".urdf", ".json")) or os.sep in s or "/" in s
-
-
-def _source_path(robot: Robot) -> Path | None:
-    return Path(robot.source) if robot.source != "generated" else None
