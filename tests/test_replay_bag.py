@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip("rosbags")
 
 import hrica
-from hrica.controller import AvoidanceController
+from hrica import AvoidanceController
 from hrica.perception import DepthCamera, JointHistory, Perception
 from hrica.references.constant_pose import ConstantPose
 from hrica.replay import (

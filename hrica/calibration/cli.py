@@ -39,6 +39,9 @@ def add_calibrate_arguments(p: argparse.ArgumentParser) -> None:
 
 def calibrate_main(args: argparse.Namespace) -> int:
     """Print the pose (and the ``--camera-pose`` argument for ``hrica replay``)."""
+    from .._cli_checks import check_output_paths
+
+    check_output_paths(args)  # a bad --json path fails before the work
     from ..replay.cli import load_recording, pose_from_args
     from ..replay.shadow import _columns, camera_of
     from ..robots.cli import robot_from_args

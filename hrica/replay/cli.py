@@ -131,6 +131,9 @@ def load_recording(args: argparse.Namespace) -> Any:
 
 def replay_main(args: argparse.Namespace) -> int:
     """Replay in shadow mode; print the summary; exit 1 if a command exceeded the limits."""
+    from .._cli_checks import check_output_paths
+
+    check_output_paths(args)  # a bad --json / --plot / --record fails before the run
     from ..robots.cli import robot_from_args
     from .shadow import camera_of, replay
 

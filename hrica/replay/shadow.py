@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from ..controller import AvoidanceController
+from ..control import AvoidanceController
 from ..perception.camera import DepthCamera
 from ..perception.joint_history import JointHistory
 from ..perception.pipeline import Perception

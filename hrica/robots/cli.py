@@ -185,6 +185,9 @@ def show_fit(robot: Robot, q: np.ndarray | None = None, **view_options: Any) -> 
 
 def robot_main(args: argparse.Namespace) -> int:
     """Print the description; with ``--view`` keep the MeshCat overlay open (Ctrl-C ends)."""
+    from .._cli_checks import check_output_paths
+
+    check_output_paths(args)  # a bad --json path fails before the work
     robot = robot_from_args(args.robot, args)
     doc = describe(robot)
     print(format_description(doc))
