@@ -159,6 +159,45 @@ def _soak(args: argparse.Namespace) -> int:
     return int(soak_main(args))
 
 
+def _run(args: argparse.Namespace) -> int:
+    from .controller import AvoidanceController
+    from .runner import CapsuleSensing, KinectSensing, ProgressObserver, run
+    from .scenarios import Scenario
+
+    scenario = Scenario.from_toml(args.scenario)
+    if args.seed is not None:
+        scenario = scenario.with_(seed=args.seed)
+    robot = scenario.robot
+    controller = AvoidanceController(
+        robot, avoidance=not args.no_avoidance, distance=args.distance, dt=scenario.dt
+    )
+    if not scenario.people:
+        sensing = None
+    elif args.sensing == "kinect":
+        sensing = KinectSensing(scenario, args.filter)
+    else:
+        sensing = CapsuleSensing(scenario, controller.field.eta_lim)
+    safety = None
+    if args.safety == "ssm":
+        from .safety import PerceptionWatchdog, SafetyLayer, SpeedSeparationMonitor
+
+        watchdog = PerceptionWatchdog() if sensing is not None else None
+        safety = SafetyLayer(controller, ssm=SpeedSeparationMonitor(robot), watchdog=watchdog)
+    bar = ProgressObserver(scenario.cycles, scenario.name or "run", enabled=not args.quiet)
+    result = run(scenario, controller=controller, sensing=sensing, safety=safety,
+                 observers=[bar], avoidance=not args.no_avoidance)  # fmt: skip
+    doc = result.to_json_dict(
+        avoidance=not args.no_avoidance, sensing=args.sensing if sensing else None,
+        filter=args.filter, distance=args.distance, safety=args.safety,
+    )  # fmt: skip
+    text = json.dumps(doc, indent=2)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(text + "\n")
+    print(text)
+    return 0
+
+
 def _serve_sim(args: argparse.Namespace) -> int:
     from .rr.cli import serve_sim_main
 
@@ -211,6 +250,23 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(d)
     d.add_argument("--out", default="out/demo", help="folder for JSON and figures (out/demo)")
     d.set_defaults(func=_demo)
+
+    r = sub.add_parser("run", help="run a scenario file (TOML; see hrica.scenarios.toml)")
+    r.add_argument("scenario", type=Path, help="the scenario file")
+    r.add_argument("--sensing", default="kinect", choices=("kinect", "capsules"),
+                   help="synthetic Kinect + perception, or the people's true capsules")  # fmt: skip
+    r.add_argument("--no-avoidance", action="store_true", help="disable collision avoidance")
+    r.add_argument("--filter", default="exact",
+                   choices=("spheres", "capsules", "cylinders", "exact"),
+                   help="robot-body filter of the point cloud (default exact)")  # fmt: skip
+    r.add_argument("--distance", default="exact", choices=("exact", "spheres"),
+                   help="link distances: exact (Coal) or the paper's spheres")  # fmt: skip
+    r.add_argument("--safety", default="off", choices=("off", "ssm"),
+                   help="off: the paper's controller; ssm: the safe profile")  # fmt: skip
+    r.add_argument("--seed", type=int, default=None, help="override the file's seed")
+    r.add_argument("--json", type=Path, default=None, help="write the result JSON here")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_run)
 
     b = sub.add_parser("bench", help="benchmarks (medians, p99, ratios)")
     b.add_argument(

@@ -19,6 +19,11 @@ integrates eq 1 on its own 500 Hz clock; this process is the controller PC of th
    the logged (t, θ) — the same quantities as :func:`~hrica.experiments.run_experiment`,
    kept out of the real-time loop.
 
+The loop itself is :func:`hrica.runner.run`, the same as in simulation; this module holds
+only the Robot Raconteur parts: :class:`RemoteDriver` (the robot strategy: connect, move to
+θ(0), :func:`~hrica.rr.run_remote_loop` on the wall clock) and :class:`WorkerSensing` (the
+sensing strategy: frames from the worker process, octrees built in the cycles' slack).
+
 Faults: a lost service (killed, network cut) raises :class:`~hrica.rr.ServiceLostError`
 within ``stale_timeout``; the robot is halted (best effort), the worker process is stopped
 and reaped, and the error propagates (the CLI prints it and exits non-zero).
@@ -33,24 +38,29 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .._progress import Progress
-from ..controller import AvoidanceController
 from ..exceptions import HricaError
-from ..geometry import capsule_distances
 from ..obstacles import Obstacle
 from ..robots.registry import load_robot
+from ..runner import Frame, ProgressObserver, run
 from ..state import RobotState
-from .metrics import RunLog, compute_metrics
 from .run import (
     ExperimentConfig,
     ExperimentResult,
     build_controller,
+    experiment_scenario,
+    safety_layer,
     validate_config,
 )
 from .sensing_worker import FrameClusters, SensingWorker
-from .tasks import experiment_human, experiment_reference, experiment_start
 
-__all__ = ["RemoteExperimentResult", "StartMoveError", "move_to", "run_remote_experiment"]
+__all__ = [
+    "RemoteDriver",
+    "RemoteExperimentResult",
+    "StartMoveError",
+    "WorkerSensing",
+    "move_to",
+    "run_remote_experiment",
+]
 
 #: Environment variables with the credentials of an authenticated robot service.
 USERNAME_ENV, PASSWORD_ENV = "HRICA_RR_USERNAME", "HRICA_RR_PASSWORD"
@@ -146,20 +156,6 @@ def move_to(
     return err[0]
 
 
-class _Timed:
-    """The controller, with the time of each ``step`` recorded (``RunLog.cycle_time``)."""
-
-    def __init__(self, controller: AvoidanceController) -> None:
-        self.controller = controller
-        self.last_s = 0.0
-
-    def step(self, state: RobotState, reference: Any, **kwargs: Any) -> Any:
-        t0 = time.perf_counter()
-        out = self.controller.step(state, reference, **kwargs)
-        self.last_s = time.perf_counter() - t0
-        return out
-
-
 class _ObstacleFeed:
     """Frames from the worker → complete obstacle sets, one octree built per :meth:`work`."""
 
@@ -212,12 +208,106 @@ class _ObstacleFeed:
             self._frame, self._built = None, []
 
 
-def _trim(log: RunLog, k: int) -> RunLog:
-    return RunLog(
-        log.t[:k], log.q[:k], log.u[:k], log.p[:k], log.p_d[:k], log.e_p[:k],
-        log.e_qv_norm[:k], log.cycle_time[:k], log.link_distance[:k], log.human_distance[:k],
-        log.f_r_norm[:k], list(log.link_names),
-    )  # fmt: skip
+def _median(x: Any) -> float:
+    a = np.asarray(x, dtype=float)
+    return float(np.median(a)) if a.size else float("nan")
+
+
+class WorkerSensing:
+    """The sensing strategy of a remote run: the :class:`SensingWorker` process and the feed.
+
+    ``poll`` pushes (t, θ) into the worker's ring and returns the newest *complete* obstacle
+    set once (a :class:`~hrica.runner.Frame` stamped with its capture time); ``idle`` builds
+    at most one octree in the cycle's slack.
+    """
+
+    def __init__(self, config: ExperimentConfig, nq: int, nice: int = 0) -> None:
+        self.worker = SensingWorker(config, nq, nice=nice)
+        self.feed = _ObstacleFeed(self.worker)
+        self._given = 0
+
+    def poll(self, t: float, q: np.ndarray) -> list[Frame]:
+        self.worker.push(t, q)
+        feed = self.feed
+        if len(feed.sets) - 1 > self._given:
+            self._given = len(feed.sets) - 1
+            return [Frame(float(feed.current_stamp), feed.current)]
+        return []
+
+    def idle(self, t: float) -> None:
+        self.feed.work(t)
+
+    def metrics(self) -> dict[str, float | int]:
+        feed = self.feed
+        latency = np.asarray(feed.latency)
+        return {
+            "perception_frames": len(feed.process_ms),
+            "perception_frames_used": len(latency),
+            "perception_frames_dropped": int(feed.dropped),
+            "perception_time_median_ms": _median(feed.process_ms),
+            "render_time_median_ms": _median(feed.render_ms),
+            "perception_latency_median_ms": _median(latency * 1e3),
+            "perception_latency_p99_ms": (
+                float(np.percentile(latency, 99) * 1e3) if latency.size else float("nan")
+            ),
+            "octree_build_median_ms": _median(np.asarray(feed.build_s) * 1e3),
+        }
+
+    def close(self) -> None:
+        self.worker.close()
+
+
+class _Command(NamedTuple):
+    u: np.ndarray
+
+
+class _LoopStep:
+    """:func:`~hrica.rr.run_remote_loop`'s controller: one cycle of the runner's loop."""
+
+    def __init__(self, loop: Any) -> None:
+        self.loop, self.k = loop, 0
+
+    def step(self, state: RobotState, t: float, **_: Any) -> _Command:
+        u = self.loop.command(self.k, t, state.q)
+        self.k += 1
+        return _Command(u)
+
+
+class _Clock:
+    def sample(self, t: float) -> float:
+        return t
+
+
+class RemoteDriver:
+    """The robot strategy of a remote run: a Robot Raconteur robot on the wall clock.
+
+    ``drive`` connects (:class:`~hrica.rr.RemoteRobot`), moves to θ(0) (:func:`move_to`) and
+    runs the scenario's cycles with :func:`~hrica.rr.run_remote_loop` (absolute deadlines).
+    """
+
+    realtime = True
+
+    def __init__(self, url: str, robot: Any, **connect: Any) -> None:
+        self.url, self.robot, self.connect = url, robot, connect
+        self.stats: Any = None
+
+    def drive(self, scenario: Any, loop: Any) -> dict[str, float | int]:
+        from ..rr import RemoteRobot, run_remote_loop
+
+        rate = scenario.control_rate_hz
+        with RemoteRobot(self.url, self.robot, **self.connect) as remote:
+            move_to(remote, scenario.q0, rate_hz=rate)
+            stats = run_remote_loop(
+                remote, _LoopStep(loop), _Clock(), scenario.duration_s, rate,
+                on_cycle=lambda c: loop.sent(c.k, c.t),
+            )  # fmt: skip
+        self.stats = stats
+        return {
+            "loop_cycles": int(stats.cycles),
+            "loop_overruns": int(stats.overruns),
+            "loop_work_median_us": float(stats.work_median_us),
+            "loop_work_p99_us": float(stats.work_p99_us),
+        }
 
 
 def run_remote_experiment(
@@ -254,175 +344,45 @@ def run_remote_experiment(
         SensingWorkerError: the perception process failed.
     """
     validate_config(config)
-    from ..rr import RemoteRobot, run_remote_loop
-
     robot = load_robot(config.robot)
-    rate = config.control_rate_hz
-    dt = 1.0 / rate
-    duration = config.resolved_duration()
-    username = username if username is not None else os.environ.get(USERNAME_ENV)
-    password = password if password is not None else os.environ.get(PASSWORD_ENV)
+    scenario = experiment_scenario(config, robot)
     controller = build_controller(config, robot)
-    timed = _Timed(controller)
-    reference = experiment_reference(config.number, robot)
-    link_names = [li.name for li in controller.field.calculator(RobotState(robot)).links]
-    capacity = int(np.ceil(duration * rate)) + 16
-    log = RunLog.allocate(capacity, robot.nq, link_names)
-    set_index = np.zeros(capacity, dtype=np.int64)
-    worker = SensingWorker(config, robot.nq, nice=worker_nice) if config.human else None
-    feed = _ObstacleFeed(worker) if worker is not None else None
-    count = [0]
+    driver = RemoteDriver(
+        url,
+        robot,
+        username=username if username is not None else os.environ.get(USERNAME_ENV),
+        password=password if password is not None else os.environ.get(PASSWORD_ENV),
+        stale_timeout=stale_timeout,
+        connect_timeout=connect_timeout,
+    )
+    sensing = WorkerSensing(config, robot.nq, nice=worker_nice) if config.human else None
+    bar = ProgressObserver(scenario.cycles + 16, f"experiment {config.number} @ {url}", progress)
     try:
-        with (
-            RemoteRobot(
-                url,
-                robot,
-                username=username,
-                password=password,
-                stale_timeout=stale_timeout,
-                connect_timeout=connect_timeout,
-            ) as remote,
-            Progress(capacity, f"experiment {config.number} @ {url}", progress) as bar,
-        ):
-            move_to(remote, experiment_start(config.number, robot), rate_hz=rate)
-
-            def before_step(t: float, state: RobotState) -> dict[str, Any]:
-                if feed is None:
-                    return {}
-                feed.worker.push(t, state.q)
-                return {"obstacles": feed.current} if config.avoidance else {}
-
-            def after_send(c: Any) -> bool:
-                k = c.k
-                if k >= capacity:
-                    return False
-                step = c.result
-                res = step.control
-                log.t[k] = c.t
-                log.q[k] = c.robot_state.q
-                log.u[k] = step.u
-                sample_p_d = reference.sample(c.t).p_d
-                log.p_d[k] = sample_p_d
-                log.e_p[k] = res.e_p
-                log.p[k] = sample_p_d - res.e_p
-                log.e_qv_norm[k] = res.orientation_error_norm
-                log.cycle_time[k] = timed.last_s
-                if step.field is not None:
-                    log.link_distance[k] = step.field.distances.nearest_in_range()
-                if step.repulsion is not None:
-                    log.f_r_norm[k] = float(np.linalg.norm(step.repulsion.f_r))
-                if feed is not None:
-                    set_index[k] = len(feed.sets) - 1
-                    feed.work(c.t)
-                count[0] = k + 1
-                if k % 250 == 0:
-                    bar.update(k)
-                return True
-
-            stats = run_remote_loop(
-                remote,
-                timed,
-                reference,
-                duration,
-                rate,
-                on_cycle=after_send,
-                step_kwargs=before_step,
-            )
+        res = run(
+            scenario,
+            controller=controller,
+            sensing=sensing,
+            safety=safety_layer(config, controller),
+            observers=[bar],
+            robot=driver,
+            avoidance=config.avoidance,
+        )
     finally:
-        if worker is not None:
-            worker.close()
-    k = count[0]
-    if k == 0:
+        if sensing is not None:
+            sensing.close()
+    if res.log.t.size == 0:
         raise HricaError(f"the run against {url} completed no control cycle")
-    log = _trim(log, k)
-    metrics = compute_metrics(log, robot.lower, robot.upper, robot.velocity_limit)
-    metrics["cycle_time_median_us"] = float(np.median(log.cycle_time) * 1e6)
-    metrics["cycle_time_p99_us"] = float(np.percentile(log.cycle_time, 99) * 1e6)
-    metrics["loop_cycles"] = int(stats.cycles)
-    metrics["loop_overruns"] = int(stats.overruns)
-    metrics["loop_work_median_us"] = float(stats.work_median_us)
-    metrics["loop_work_p99_us"] = float(stats.work_p99_us)
-    latency = np.zeros(0)
-    if feed is not None:
-        _ground_truth(robot, config, controller, log, feed.sets, set_index[:k])
-        latency = np.asarray(feed.latency)
-        hd = log.human_distance
-        metrics["min_human_distance_m"] = float(np.min(hd))
-        step_s = np.diff(log.t, append=log.t[-1] + dt)  # real cycle durations [s]
-        metrics["time_below_0.1m_s"] = float(np.sum(step_s[hd < 0.1]))
-        metrics["min_link_obstacle_distance_m"] = float(np.min(log.link_distance))
-        leave = float(experiment_human(config.number).duration)
-        after = log.t >= leave + 2.0
-        e = np.linalg.norm(log.e_p, axis=1)
-        metrics["position_error_after_human_leaves_m"] = (
-            float(e[after].max()) if after.any() else float("nan")
-        )
-        metrics["human_leaves_at_s"] = leave
-        metrics["perception_frames"] = len(feed.process_ms)
-        metrics["perception_frames_used"] = len(latency)
-        metrics["perception_frames_dropped"] = int(feed.dropped)
-        metrics["perception_time_median_ms"] = _median(feed.process_ms)
-        metrics["render_time_median_ms"] = _median(feed.render_ms)
-        metrics["perception_latency_median_ms"] = _median(latency * 1e3)
-        metrics["perception_latency_p99_ms"] = (
-            float(np.percentile(latency, 99) * 1e3) if latency.size else float("nan")
-        )
-        metrics["octree_build_median_ms"] = _median(np.asarray(feed.build_s) * 1e3)
-    path = reference.path() if hasattr(reference, "path") else None
+    reference = scenario.reference
+    stats = driver.stats
     return RemoteExperimentResult(
         config,
-        metrics,
-        log,
-        path,
+        res.metrics,
+        res.log,
+        reference.path() if hasattr(reference, "path") else None,
         robot_url=url,
         loop_rate_hz=stats.loop_rate_hz,
         overrun_fraction=stats.overrun_fraction,
-        perception_latency_s=latency,
+        perception_latency_s=(
+            np.asarray(sensing.feed.latency) if sensing is not None else np.zeros(0)
+        ),
     )
-
-
-def _median(x: Any) -> float:
-    a = np.asarray(x, dtype=float)
-    return float(np.median(a)) if a.size else float("nan")
-
-
-def _ground_truth(
-    robot: Any,
-    config: ExperimentConfig,
-    controller: AvoidanceController,
-    log: RunLog,
-    sets: list[list[Obstacle]],
-    set_index: np.ndarray,
-) -> None:
-    """Fill ``log.human_distance`` (and, without avoidance, ``log.link_distance``) offline.
-
-    The robot's capsules at θ_k and the operator's at t_k, for every logged cycle k; the
-    capsule–capsule distances are evaluated in chunks of cycles at once.
-    """
-    motion = experiment_human(config.number)
-    radii = motion.model.radii
-    state = RobotState(robot)
-    calculator = None if config.avoidance else controller.field.calculator(state)
-    K = len(log.t)
-    state.update(log.q[0])
-    n_caps = len(state.capsules())
-    ra, rb = np.empty((K, n_caps, 3)), np.empty((K, n_caps, 3))
-    ha, hb = np.empty((K, len(radii), 3)), np.empty((K, len(radii), 3))
-    rr = np.array([c.radius for c in state.capsules()])
-    for k in range(K):
-        state.update(log.q[k])
-        caps = state.capsules()
-        ra[k] = [c.a for c in caps]
-        rb[k] = [c.b for c in caps]
-        ha[k], hb[k] = motion.model.segments(motion.pose(float(log.t[k])))
-        obstacles = sets[set_index[k]]
-        if calculator is not None and obstacles:
-            d = calculator.compute(state, obstacles)
-            log.link_distance[k] = d.nearest_in_range()
-    for s in range(0, K, 512):
-        e = slice(s, min(s + 512, K))
-        d = capsule_distances(
-            ra[e, :, None], rb[e, :, None], rr[None, :, None],
-            ha[e, None], hb[e, None], radii[None, None],
-        )  # fmt: skip
-        log.human_distance[e] = d.min(axis=(1, 2))

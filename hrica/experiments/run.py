@@ -1,45 +1,38 @@
-"""Closed-loop runs of the paper's experiments: simulated robot, controller, human, Kinect.
+"""The paper's experiments (§VI) as configurations of the one runner (:func:`hrica.runner.run`).
 
-Per control cycle (``dt = 1/control_rate_hz``, 500 Hz):
-
-1. θ measured → ``state.update``; (t, θ) appended to the joint history.
-2. At the sensor rate (30 Hz) the synthetic Kinect captures the scene at t with the robot at
-   θ(t); the perception pipeline turns the frame into obstacles, which become available to the
-   controller after ``perception_latency_s`` (like the real thing, the controller always uses
-   the latest obstacles it has).
-3. The controller computes u; the simulated robot integrates it for dt (eq 1).
-4. Ground truth: the distance between the robot's and the human's capsules.
+:class:`ExperimentConfig` → the :class:`~hrica.scenarios.Scenario` of Experiment 1 or 2
+(:func:`experiment_scenario`), the synthetic Kinect + perception as the sensing strategy, the
+paper's controller (or the safe profile around it), the simulated robot; the runner's cycle
+is described in :mod:`hrica.runner.run`.
 """
 
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
-from .._progress import Progress
-from ..controller import AvoidanceController, AvoidanceStep
+from ..controller import AvoidanceController
 from ..exceptions import InvalidParameterError
-from ..geometry import capsule_distances
-from ..obstacles import Obstacle
-from ..references.sample import ReferenceSample
 from ..robots.registry import load_robot
-from ..sim import SimulatedRobot
+from ..runner import CycleInfo, KinectSensing, ProgressObserver, RunLog, SafetyLogObserver, run
+from ..runner.run import json_number
+from ..scenarios import Scenario, experiment
 from ..state import RobotState
-from .metrics import RunLog, compute_metrics
-from .tasks import experiment_reference, experiment_start
 
 __all__ = [
     "CycleInfo",
     "ExperimentConfig",
     "ExperimentResult",
     "build_controller",
+    "experiment_scenario",
+    "experiment_sensing",
     "run_experiment",
+    "safety_layer",
     "validate_config",
 ]
 
@@ -104,27 +97,6 @@ class ExperimentConfig:
         return 20.0 if self.number == 1 else 24.0
 
 
-class CycleInfo(NamedTuple):
-    """What an observer (a viewer, a recorder) sees at the end of each cycle.
-
-    Attributes:
-        k: Cycle index. t: Time [s]. state: Robot state at θ(t).
-        reference: The reference sample at t. step: The controller's output.
-        perception: The newest perception result, or ``None`` if none arrived this cycle.
-        humans: Ground-truth human capsules at t (empty without a human).
-        human_poses: The operators' poses at t (:class:`~hrica.scene.HumanPose`), for meshes.
-    """
-
-    k: int
-    t: float
-    state: RobotState
-    reference: ReferenceSample
-    step: AvoidanceStep
-    perception: Any
-    humans: list[Any]
-    human_poses: list[Any] = []  # noqa: RUF012 (NamedTuple default, never mutated)
-
-
 @dataclass
 class ExperimentResult:
     """A finished run: its configuration, metrics (the JSON contract) and the full log."""
@@ -149,7 +121,7 @@ class ExperimentResult:
         }
         if c.human:
             doc.update(filter=c.filter, distance=c.distance, sensor_rate_hz=c.sensor_rate_hz)
-        doc["metrics"] = {k: _json_number(v) for k, v in self.metrics.items()}
+        doc["metrics"] = {k: json_number(v) for k, v in self.metrics.items()}
         return doc
 
     def write_json(self, path: str | Path) -> Path:
@@ -158,13 +130,6 @@ class ExperimentResult:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(self.to_json_dict(), indent=2) + "\n")
         return path
-
-
-def _json_number(v: float | int) -> float | int | None:
-    """JSON has no inf/NaN: a distance that never came in range is reported as null."""
-    if isinstance(v, float) and not np.isfinite(v):
-        return None
-    return v
 
 
 def validate_config(config: ExperimentConfig) -> None:
@@ -187,56 +152,44 @@ def validate_config(config: ExperimentConfig) -> None:
         raise InvalidParameterError("sensor_rate_hz must be > 0 and perception_latency_s ≥ 0")
 
 
-class _Sensing:
-    """The operator, the synthetic Kinect and the perception pipeline of one run."""
+def experiment_scenario(config: ExperimentConfig, robot: Any = None) -> Scenario:
+    """The :class:`~hrica.scenarios.Scenario` of ``config`` (Experiment 1 or 2 on its robot)."""
+    robot = load_robot(config.robot) if robot is None else robot
+    return experiment(
+        config.number,
+        robot,
+        duration_s=config.resolved_duration(),
+        human=config.human,
+        seed=config.seed,
+        resolution=config.resolution,
+        control_rate_hz=config.control_rate_hz,
+        sensor_rate_hz=config.sensor_rate_hz,
+        perception_latency_s=config.perception_latency_s,
+    )
 
-    def __init__(self, config: ExperimentConfig, robot: Any) -> None:
-        from ..perception.joint_history import JointHistory
-        from ..perception.pipeline import Perception
-        from ..scene import KinectNoise, Scene, SyntheticKinect
-        from .tasks import experiment_camera, experiment_human
 
-        motion = experiment_human(config.number)
-        self.motion = motion
-        self.leave_time = float(motion.duration)
-        self.scene = Scene.paper(robot, [motion])
-        camera = experiment_camera(config.resolution)
-        noise = KinectNoise() if config.noise else KinectNoise.off()
-        self.kinect = SyntheticKinect(camera, noise, seed=config.seed)
-        self.perception = Perception(robot, camera, method=config.filter)
-        self.history = JointHistory(robot.nq, capacity=512)
-        self.period = 1.0 / config.sensor_rate_hz
-        self.latency = config.perception_latency_s
-        self.next_capture = 0.0
-        self.pending: list[tuple[float, Any]] = []
-        self.obstacles: list[Obstacle] = []
-        self.frame_times: list[float] = []
-        self.radii = motion.model.radii
-        self.keep_digests = config.safety != "off"
-        self.digests: dict[float, bytes] = {}
+def experiment_sensing(config: ExperimentConfig, scenario: Scenario) -> KinectSensing | None:
+    """The synthetic Kinect + perception of ``config`` (None without the operator)."""
+    return KinectSensing(scenario, config.filter, config.noise) if config.human else None
 
-    def human_segments(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        return self.motion.model.segments(self.motion.pose(t))
 
-    def tick(self, t: float, q: np.ndarray) -> Any:
-        """Advance to time t with the robot at q; return a perception result that arrived."""
-        self.history.append(t, q)
-        if t + 1e-12 >= self.next_capture:
-            self.next_capture += self.period
-            frame = self.kinect.render(self.scene, t, q)
-            t0 = time.perf_counter()
-            result = self.perception.process(frame.depth, frame.stamp, self.history)
-            self.frame_times.append(time.perf_counter() - t0)
-            if self.keep_digests:
-                from ..safety import PerceptionWatchdog
+def _Sensing(config: ExperimentConfig, robot: Any) -> KinectSensing:
+    """The operator's Kinect and perception (used by the sensing worker process)."""
+    return KinectSensing(experiment_scenario(config, robot), config.filter, config.noise)
 
-                self.digests[float(frame.stamp)] = PerceptionWatchdog.fingerprint(frame.depth)
-            self.pending.append((t + self.latency, result))
-        arrived = None
-        while self.pending and self.pending[0][0] <= t + 1e-12:
-            arrived = self.pending.pop(0)[1]
-            self.obstacles = list(arrived.obstacles)
-        return arrived
+
+def safety_layer(config: ExperimentConfig, controller: AvoidanceController) -> Any:
+    """The safe profile's :class:`~hrica.safety.SafetyLayer` (None for ``safety="off"``)."""
+    if config.safety != "ssm":
+        return None
+    from ..safety import PerceptionWatchdog, SafetyLayer, SpeedSeparationMonitor
+
+    watchdog = (
+        PerceptionWatchdog(config.watchdog_max_age_s, detect_frozen=config.noise)
+        if config.human
+        else None
+    )
+    return SafetyLayer(controller, ssm=SpeedSeparationMonitor(controller.robot), watchdog=watchdog)
 
 
 def build_controller(config: ExperimentConfig, robot: Any) -> AvoidanceController:
@@ -270,169 +223,28 @@ def run_experiment(
     """
     validate_config(config)
     robot = load_robot(config.robot)
-    dt = 1.0 / config.control_rate_hz
-    cycles = round(config.resolved_duration() / dt)
-    sim = SimulatedRobot(robot, experiment_start(config.number, robot), dt)
-    state = RobotState(robot, sim.q)
+    scenario = experiment_scenario(config, robot)
     controller = build_controller(config, robot)
-    reference = experiment_reference(config.number, robot)
-    sensing = _Sensing(config, robot) if config.human else None
-    link_names = [li.name for li in controller.field.calculator(state).links]
-    log = RunLog.allocate(cycles, robot.nq, link_names)
-    safe_run = _SafeRun(config, controller, link_names, safety_log)
-    # every robot capsule (moving or not) takes part in the ground truth
-    with Progress(cycles, f"experiment {config.number}", enabled=progress) as bar:
-        for k in range(cycles):
-            t = k * dt
-            state.update(sim.q)
-            arrived = sensing.tick(t, state.q) if sensing is not None else None
-            obstacles = sensing.obstacles if sensing is not None else []
-            ref = reference.sample(t)
-            t0 = time.perf_counter()
-            if safe_run.layer is not None:
-                u_send, step = safe_run.step(state, ref, obstacles, t, arrived, sensing, t0)
-            elif config.avoidance:
-                step = controller.step(state, ref, obstacles)
-            else:  # the paper's runs without avoidance: distances are still measured
-                step = controller.step(state, ref)
-            log.cycle_time[k] = time.perf_counter() - t0
-            if safe_run.layer is None:
-                u_send = step.u
-                safe_run.record(t, state, step, len(obstacles), log.cycle_time[k])
-            if step.field is not None:
-                log.link_distance[k] = step.field.distances.nearest_in_range()
-            elif obstacles:
-                d = controller.field.calculator(state).compute(state, obstacles)
-                log.link_distance[k] = d.nearest_in_range()
-            humans: list[Any] = []
-            poses: list[Any] = []
-            if sensing is not None:
-                ha, hb = sensing.human_segments(t)
-                caps = state.capsules()
-                ra = np.array([c.a for c in caps])[:, None]
-                rb = np.array([c.b for c in caps])[:, None]
-                rr = np.array([c.radius for c in caps])[:, None]
-                log.human_distance[k] = float(
-                    capsule_distances(ra, rb, rr, ha[None], hb[None], sensing.radii[None]).min()
-                )
-                if observer is not None:
-                    humans = sensing.motion.capsules(t)
-                    poses = [sensing.motion.pose(t)]
-            if step.repulsion is not None:
-                log.f_r_norm[k] = float(np.linalg.norm(step.repulsion.f_r))
-            res = step.control
-            log.t[k] = t
-            log.q[k] = state.q
-            log.u[k] = u_send
-            log.p_d[k] = ref.p_d
-            log.e_p[k] = res.e_p
-            log.p[k] = ref.p_d - res.e_p
-            log.e_qv_norm[k] = res.orientation_error_norm
-            if observer is not None:
-                observer(CycleInfo(k, t, state, ref, step, arrived, humans, poses))
-            sim.step(u_send)
-            if k % 250 == 0:
-                bar.update(k)
-    metrics = compute_metrics(log, robot.lower, robot.upper, robot.velocity_limit)
-    metrics["cycle_time_median_us"] = float(np.median(log.cycle_time) * 1e6)
-    metrics["cycle_time_p99_us"] = float(np.percentile(log.cycle_time, 99) * 1e6)
-    if sensing is not None:
-        hd = log.human_distance
-        metrics["min_human_distance_m"] = float(np.min(hd))
-        metrics["time_below_0.1m_s"] = float(np.sum(hd < 0.1) * dt)
-        metrics["min_link_obstacle_distance_m"] = float(np.min(log.link_distance))
-        after = log.t >= sensing.leave_time + 2.0
-        e = np.linalg.norm(log.e_p, axis=1)
-        metrics["position_error_after_human_leaves_m"] = (
-            float(e[after].max()) if after.any() else float("nan")
-        )
-        metrics["human_leaves_at_s"] = sensing.leave_time
-        ft = np.array(sensing.frame_times)
-        metrics["perception_frames"] = len(ft)
-        metrics["perception_time_median_ms"] = float(np.median(ft) * 1e3)
-    metrics.update(safe_run.finish())
+    layer = safety_layer(config, controller)
+    observers: list[Any] = [
+        ProgressObserver(scenario.cycles, f"experiment {config.number}", enabled=progress)
+    ]
+    if observer is not None:
+        observers.append(observer)
+    if safety_log is not None:
+        links = [li.name for li in controller.field.calculator(RobotState(robot)).links]
+        observers.append(SafetyLogObserver(robot.nq, links, safety_log))
+    res = run(
+        scenario,
+        controller=controller,
+        sensing=experiment_sensing(config, scenario),
+        safety=layer,
+        observers=observers,
+        avoidance=config.avoidance,
+    )
+    reference = scenario.reference
     path = reference.path() if hasattr(reference, "path") else None
-    return ExperimentResult(config, metrics, log, path)
-
-
-class _SafeRun:
-    """The optional safety layer and safety log of a run (nothing when both are off)."""
-
-    def __init__(self, config: ExperimentConfig, controller, links, path) -> None:
-        from ..safety import PerceptionWatchdog, SafetyLayer, SpeedSeparationMonitor
-        from ..safety.log import SafetyLog
-
-        self.layer = None
-        if config.safety == "ssm":
-            watchdog = (
-                PerceptionWatchdog(config.watchdog_max_age_s, detect_frozen=config.noise)
-                if config.human
-                else None
-            )
-            ssm = SpeedSeparationMonitor(controller.robot)
-            self.layer = SafetyLayer(controller, ssm=ssm, watchdog=watchdog)
-        self.avoidance = config.avoidance
-        self.path = path
-        self.log = SafetyLog(controller.robot.nq, links) if path is not None else None
-        self.scale_min = 1.0
-        self.last: AvoidanceStep | None = None
-
-    def step(self, state, ref, obstacles, t, arrived, sensing, t0):
-        layer = self.layer
-        if arrived is not None and layer.watchdog is not None:
-            n_pix = int(np.prod(sensing.kinect.camera.shape))
-            d = layer.controller.field.calculator(state).compute(state, arrived.obstacles)
-            layer.watchdog.observe(
-                arrived.stamp,
-                digest=sensing.digests.pop(float(arrived.stamp), None),
-                n_pixels=n_pix,
-                n_invalid=arrived.n_invalid,
-                n_blank=arrived.n_no_measurement,
-                intrusion=bool(d.contact.any()),
-            )
-        safe = layer.step(state, ref, obstacles if self.avoidance else (), t)
-        elapsed = time.perf_counter() - t0
-        overrun = elapsed > layer.overrun_budget
-        u = layer.finish_cycle(elapsed)
-        self.scale_min = min(self.scale_min, safe.scale)
-        if self.log is not None:
-            self.log.record(t, state.q, safe, obstacles=len(obstacles), cycle_time=elapsed,
-                            overrun=overrun, u=u)  # fmt: skip
-        step = safe.step
-        if step is None:  # the controller failed this cycle: report the last good terms
-            if self.last is None:
-                step = AvoidanceStep(u, layer.controller.kinematic.step(state, ref), None, None)
-            else:
-                step = self.last._replace(u=u)
-        self.last = step
-        return u, step
-
-    def record(self, t, state, step, n_obstacles, cycle_time) -> None:
-        if self.log is None:
-            return
-        from ..safety.layer import CycleMode, SafeStep
-
-        n = state.n
-        safe = SafeStep(step.u, step.u, step, None, None, CycleMode.NOMINAL, np.zeros(n, bool))
-        self.log.record(t, state.q, safe, obstacles=n_obstacles, cycle_time=cycle_time)
-
-    def finish(self) -> dict[str, float | int]:
-        out: dict[str, float | int] = {}
-        if self.layer is not None:
-            wd = self.layer.watchdog
-            out.update(
-                safety_watchdog_stops=self.layer.stops,
-                safety_overruns=self.layer.overruns,
-                safety_incidents=len(self.layer.incidents),
-                safety_ssm_scale_min=self.scale_min,
-                safety_frames_rejected=sum(wd.rejected.values()) if wd is not None else 0,
-            )
-        if self.log is not None:
-            if self.layer is not None:
-                self.log.incidents = list(self.layer.incidents)
-            self.log.save(self.path)
-            out["safety_log_records"] = self.log.count
-        return out
+    return ExperimentResult(config, res.metrics, res.log, path)
 
 
 def config_dict(config: ExperimentConfig) -> dict[str, Any]:

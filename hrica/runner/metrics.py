@@ -1,13 +1,19 @@
-"""Metrics of a closed-loop run: the ``metrics`` block of the experiment JSON."""
+"""Metrics of a closed-loop run: the ``metrics`` block of every run's JSON, in one place.
+
+:class:`RunLog` is what :func:`hrica.runner.run` records per cycle; :func:`compute_metrics`
+gives the free-space block, :func:`run_metrics` the whole block of a run (free space, measured
+times beside, the people's ground truth, sensing and robot extras).
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["RunLog", "compute_metrics"]
+__all__ = ["RunLog", "compute_metrics", "run_metrics", "trim"]
 
 
 @dataclass
@@ -26,6 +32,9 @@ class RunLog:
         link_distance: Distance of each link to the closest obstacle, shape (K, L) [m] (inf: free).
         human_distance: Ground-truth robot–human distance, shape (K,) [m] (nan without human).
         f_r_norm: ‖f_r‖, shape (K,) [m/s].
+        link_names: Names of the links of ``link_distance``.
+        joint_limit_violation: The robot hit a hard stop or left its limits in the cycle's
+            step, shape (K,) bool.
     """
 
     t: NDArray[np.float64]
@@ -40,6 +49,7 @@ class RunLog:
     human_distance: NDArray[np.float64]
     f_r_norm: NDArray[np.float64]
     link_names: list[str] = field(default_factory=list)
+    joint_limit_violation: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
 
     @classmethod
     def allocate(cls, cycles: int, n: int, links: list[str]) -> RunLog:
@@ -48,7 +58,7 @@ class RunLog:
         return cls(
             z(cycles), z((cycles, n)), z((cycles, n)), z((cycles, 3)), z((cycles, 3)),
             z((cycles, 3)), z(cycles), z(cycles), np.full((cycles, len(links)), np.inf),
-            np.full(cycles, np.nan), z(cycles), list(links),
+            np.full(cycles, np.nan), z(cycles), list(links), np.zeros(cycles, bool),
         )  # fmt: skip
 
 
@@ -70,4 +80,70 @@ def compute_metrics(
         "joint_speed_ratio_max": float(np.nanmax(np.where(np.isfinite(ratio), ratio, np.nan))),
         "nonfinite_commands": int((~finite).sum()),
         "cycles": len(log.t),
+    }
+
+
+def trim(log: RunLog, k: int) -> RunLog:
+    """The first ``k`` records of ``log`` (a real-time run that ended early)."""
+    return RunLog(
+        log.t[:k], log.q[:k], log.u[:k], log.p[:k], log.p_d[:k], log.e_p[:k],
+        log.e_qv_norm[:k], log.cycle_time[:k], log.link_distance[:k], log.human_distance[:k],
+        log.f_r_norm[:k], list(log.link_names), log.joint_limit_violation[:k],
+    )  # fmt: skip
+
+
+def _median_ms(x: Any) -> float:
+    a = np.asarray(x, dtype=float)
+    return float(np.median(a) * 1e3) if a.size else float("nan")
+
+
+def run_metrics(
+    log: RunLog,
+    robot: Any,
+    *,
+    dt: float,
+    people: bool,
+    leave_time: float = float("nan"),
+    realtime: bool = False,
+    extra: dict[str, float | int] | None = None,
+    sensing: dict[str, float | int] | None = None,
+) -> dict[str, float | int]:
+    """The ``metrics`` block of a run.
+
+    Free space (:func:`compute_metrics`), the measured controller time
+    (``cycle_time_median_us``/``p99_us``), the robot strategy's ``extra`` keys; with people:
+    ``min_human_distance_m`` (ground truth, capsules), ``time_below_0.1m_s`` (cycles × dt,
+    or the real cycle durations of a real-time run), ``min_link_obstacle_distance_m`` (the
+    controller's distances to the obstacles it used; inf → null in JSON: never in range),
+    ``position_error_after_human_leaves_m`` (max ‖e_p‖ from 2 s after ``leave_time``) and
+    the sensing strategy's keys.
+    """
+    m = compute_metrics(log, robot.lower, robot.upper, robot.velocity_limit)
+    m["cycle_time_median_us"] = float(np.median(log.cycle_time) * 1e6)
+    m["cycle_time_p99_us"] = float(np.percentile(log.cycle_time, 99) * 1e6)
+    m.update(extra or {})
+    if people:
+        hd = log.human_distance
+        m["min_human_distance_m"] = float(np.min(hd))
+        if realtime:
+            step_s = np.diff(log.t, append=log.t[-1] + dt)  # real cycle durations [s]
+            m["time_below_0.1m_s"] = float(np.sum(step_s[hd < 0.1]))
+        else:
+            m["time_below_0.1m_s"] = float(np.sum(hd < 0.1) * dt)
+        m["min_link_obstacle_distance_m"] = float(np.min(log.link_distance))
+        after = log.t >= leave_time + 2.0
+        e = np.linalg.norm(log.e_p, axis=1)
+        m["position_error_after_human_leaves_m"] = (
+            float(e[after].max()) if after.any() else float("nan")
+        )
+        m["human_leaves_at_s"] = leave_time
+        m.update(sensing or {})
+    return m
+
+
+def compute_times(log: RunLog) -> dict[str, float]:
+    """Measured controller time per cycle [ms]: reported beside, never used in a decision."""
+    return {
+        "compute_time_ms_median": _median_ms(log.cycle_time),
+        "compute_time_ms_p99": float(np.percentile(log.cycle_time, 99) * 1e3),
     }

@@ -1,19 +1,16 @@
 r"""Soak runs: many randomised human approaches, closed loop, with the safety layer and faults.
 
-Each scenario (seeded by ``(seed, index)``):
+Each scenario (seeded by ``(seed, index)``) is drawn by :func:`hrica.scenarios.soak_scenario`
+(walk, task, faults) and run by :func:`hrica.runner.run` with the safety profile:
 
-* **Human** — a :class:`~hrica.scene.KeyframedWalk` in the spirit of
-  :class:`~hrica.scene.RandomApproach` but shorter: start 1.8–2.2 m from the base in front
-  of the robot (|bearing| < 60°), walk at a random speed (``human_speed`` range) to a point
-  ``stop_distance`` from the base (|bearing| < 45°), stand 0.3–1 s, walk back out.
-* **Arm task** — a constant pose within ±5 cm of p0, or a small rectangle (5–20 cm sides, in
-  the yz or xz plane, 0.8–1.5 s per side) around a point near p0.
-* **Faults** — :meth:`FaultPlan.random` (up to two of :data:`~hrica.safety.faults.FAULT_KINDS`).
-* **Sensing** — by default (for speed) the obstacles are the person's ground-truth body
-  capsules (``Obstacle.from_shape(coal.Capsule)``), sampled at the sensor rate and delivered
-  after the perception latency — the timing of the real pipeline without rendering. Every
-  ``kinect_every``-th scenario instead renders each frame with the synthetic Kinect (noise on)
-  and runs the full perception pipeline (exact body filter, clustering, octrees).
+* **Sensing** — by default (for speed) :class:`~hrica.runner.CapsuleSensing`: the person's
+  ground-truth body capsules as obstacles, sampled at the sensor rate and delivered after the
+  perception latency — the timing of the real pipeline without rendering. Every
+  ``kinect_every``-th scenario instead uses :class:`~hrica.runner.KinectSensing` (the
+  synthetic Kinect, noise on, and the full perception pipeline).
+* **Clock** — simulated time only: a cycle is an overrun only under an injected ``overrun``
+  fault (the measured compute time is reported beside, ``compute_time_ms_*``), so the same
+  seed gives the same counts on any machine.
 * **Checks per cycle** — the command is finite and within the velocity limits, θ stays within
   its limits (the simulated robot's hard stops are counted as violations), and the ground-truth
   capsule distance between robot and person (``≤ 0``: a collision).
@@ -21,32 +18,26 @@ Each scenario (seeded by ``(seed, index)``):
 
 from __future__ import annotations
 
-import copy
 import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
-import coal
 import numpy as np
-import pinocchio as pin
 
 from .._progress import Progress
-from ..avoidance.link_distances import LinkDistanceCalculator
 from ..controller import AvoidanceController
 from ..exceptions import InvalidParameterError
-from ..geometry import capsule_distances
-from ..obstacles import Obstacle
-from ..references import ConstantPose, WaypointPath, rectangle_waypoints
 from ..robots.registry import load_robot
 from ..robots.robot import Robot
-from ..sim import SimulatedRobot
+from ..runner import CapsuleSensing, KinectSensing, SafetyLogObserver, capsule_obstacle, run
+from ..scenarios.random import draw_walk as _walk  # noqa: F401 (old name)
+from ..scenarios.random import segment_clearance as _segment_clearance  # noqa: F401
+from ..scenarios.random import soak_scenario
 from ..state import RobotState
 from .deceleration import CommandRamp
-from .faults import INVALID_FRACTION, OVERRUN_EXTRA_S, FaultPlan
 from .layer import SafetyLayer
-from .log import SafetyLog
 from .ssm import SpeedSeparationMonitor, SSMParameters
 from .watchdog import PerceptionWatchdog
 
@@ -127,7 +118,7 @@ class SoakConfig:
 
 
 class ScenarioResult(NamedTuple):
-    """Counts of one scenario (the soak JSON sums them)."""
+    """Counts of one scenario (the soak JSON sums them); the compute times are measured."""
 
     index: int
     kinect: bool
@@ -144,162 +135,14 @@ class ScenarioResult(NamedTuple):
     log_records: int
     incidents: int
     min_ssm_scale: float
+    compute_time_ms_median: float = float("nan")
+    compute_time_ms_p99: float = float("nan")
 
 
-def capsule_obstacle(
-    a: np.ndarray, b: np.ndarray, radius: float, velocity: np.ndarray | None = None, label=""
-) -> Obstacle:
-    """A person's body capsule a–b of ``radius`` as a known obstacle (Coal's capsule axis is
-    local z), declared human (the SSM applies v_h, C and Z_d to it)."""
-    axis = b - a
-    length = float(np.linalg.norm(axis))
-    z = axis / length if length > 1e-9 else np.array([0.0, 0.0, 1.0])
-    x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
-    x /= np.linalg.norm(x)
-    R = np.column_stack((x, np.cross(z, x), z))
-    M = pin.SE3(R, (a + b) / 2)
-    return Obstacle.from_shape(
-        coal.Capsule(radius, length), M, velocity=velocity, label=label, human=True
-    )
-
-
-def _segment_clearance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> float:
-    ab = b - a
-    s = float(np.clip((p - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
-    return float(np.linalg.norm(a + s * ab - p))
-
-
-def _walk(rng: np.random.Generator, cfg: SoakConfig, task_xy: np.ndarray | None = None):
-    from ..scene import KeyframedWalk
-
-    def point(r_range, bearing):
-        r, th = rng.uniform(*r_range), rng.uniform(-bearing, bearing)
-        return r * np.array([np.cos(th), np.sin(th)])
-
-    for _ in range(1000):  # same draws in the same order; path_clearance 0 takes the first
-        start = point(cfg.start_distance, np.pi / 3)
-        stop = point(cfg.stop_distance, np.pi / 4)
-        speed = float(rng.uniform(*cfg.human_speed))
-        t1 = float(np.linalg.norm(stop - start)) / speed
-        t2 = t1 + rng.uniform(0.3, 1.0)
-        out = point(cfg.start_distance, np.pi / 3)
-        if task_xy is None or cfg.path_clearance <= 0:
-            break
-        gap = min(_segment_clearance(start, stop, task_xy), _segment_clearance(stop, out, task_xy))
-        if gap >= cfg.path_clearance:
-            break
-    t3 = t2 + float(np.linalg.norm(out - stop)) / speed
-    return KeyframedWalk([(0.0, *start), (t1, *stop), (t2, *stop), (t3, *out)]), speed
-
-
-def _task(rng: np.random.Generator, p0: np.ndarray):
-    if rng.uniform() < 0.5:
-        return ConstantPose(p0 + rng.uniform(-0.05, 0.05, 3))
-    centre = p0 + rng.uniform(-0.05, 0.05, 3)
-    corners = rectangle_waypoints(
-        centre, rng.uniform(0.05, 0.2), rng.uniform(0.05, 0.2), str(rng.choice(["yz", "xz"]))
-    )
-    return WaypointPath(corners, float(rng.uniform(0.8, 1.5)), start=p0)
-
-
-class _Frame(NamedTuple):
-    stamp: float
-    obstacles: list[Obstacle]
-    digest_source: np.ndarray | None
-    n_pixels: int
-    n_invalid: int
-    n_blank: int
-
-
-class _CapsuleSensing:
-    """Ground-truth human capsules as obstacles at the sensor rate (no rendering)."""
-
-    def __init__(self, motion, robot_caps_fn, eta_lim: float) -> None:
-        self.motion = motion
-        self.robot_caps = robot_caps_fn
-        self.keep = eta_lim + 0.15  # prefilter: both move < 0.15 m in a frame + latency
-        self._last_digest: np.ndarray | None = None
-        self._noise = np.random.default_rng(0)
-
-    def capture(self, t: float, q: np.ndarray, plan: FaultPlan, segments=None) -> _Frame:
-        ha, hb = self.motion.model.segments(self.motion.pose(t)) if segments is None else segments
-        hr = self.motion.model.radii
-        ra, rb, rr = self.robot_caps()
-        d = capsule_distances(ra[:, None], rb[:, None], rr[:, None], ha[None], hb[None], hr[None])
-        near = np.flatnonzero(d.min(axis=0) < self.keep)
-        v = self.motion.centre_velocity(t)
-        obstacles = [capsule_obstacle(ha[k], hb[k], float(hr[k]), v, f"human {k}") for k in near]
-        # a real image is never bit-identical to the previous one (sensor noise): emulate it
-        digest = np.concatenate((ha.ravel(), hb.ravel(), self._noise.normal(size=4)))
-        if plan.active("frozen", t) and self._last_digest is not None:
-            digest = self._last_digest  # the stuck driver repeats the last data
-        self._last_digest = digest
-        n = 320 * 240
-        n_invalid = int(INVALID_FRACTION * n) if plan.active("invalid", t) else 0
-        return _Frame(t, obstacles, digest, n, n_invalid, 0)
-
-
-class _KinectSensing:
-    """The synthetic Kinect (noise on) and the full perception pipeline."""
-
-    def __init__(self, robot: Robot, motion, seed: int) -> None:
-        from ..perception import DepthCamera
-        from ..perception.joint_history import JointHistory
-        from ..perception.pipeline import Perception
-        from ..scene import KinectNoise, Scene, SyntheticKinect
-
-        self.scene = Scene.paper(robot, [motion])
-        camera = DepthCamera.kinect_v1("320x240")
-        self.kinect = SyntheticKinect(camera, KinectNoise(), seed=seed)
-        self.perception = Perception(robot, camera, method="exact")
-        self.history = JointHistory(robot.nq, capacity=512)
-        self.rng = np.random.default_rng(seed + 1)
-        self._last: np.ndarray | None = None
-
-    def capture(self, t: float, q: np.ndarray, plan: FaultPlan, segments=None) -> _Frame:
-        depth = self.kinect.render(self.scene, t, q).depth
-        if plan.active("frozen", t) and self._last is not None:
-            depth = self._last
-        elif plan.active("invalid", t):
-            depth = depth.copy()
-            depth[self.rng.uniform(size=depth.shape) < INVALID_FRACTION] = np.nan
-        self._last = depth
-        res = self.perception.process(depth, t, self.history)
-        return _Frame(
-            t, list(res.obstacles), depth, depth.size, res.n_invalid, res.n_no_measurement
-        )
-
-
-def _phantom(state: RobotState) -> Obstacle:
-    caps = [c for c in state.capsules() if c.joint > 0]
-    c = caps[len(caps) // 2]
-    centre = (c.a + c.b) / 2
-    # a spurious detection stands for a sensed cluster: possibly human
-    sphere = coal.Sphere(0.05)
-    return Obstacle.from_shape(sphere, pin.SE3(np.eye(3), centre), label="phantom", human=True)
-
-
-def _corrupt(obs: Obstacle) -> Obstacle:
-    """The same obstacle with a geometry Coal cannot query: ``coal.distance`` raises a
-    Boost.Python ``ArgumentError`` on it (the constructor refuses such a geometry, so the
-    copy is corrupted after construction, as memory corruption or a bad plug-in would)."""
-    bad = copy.copy(obs)
-    bad.geometry = object()  # type: ignore[assignment]
-    bad.label = f"corrupt {obs.label}"
-    return bad
-
-
-def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
-    """Simulate scenario ``index`` of ``cfg`` closed loop; return its counts."""
-    rng = np.random.default_rng([cfg.seed, index])
+def safety_layer(robot: Robot, cfg: SoakConfig) -> SafetyLayer:
+    """The soak's layer: ``ssm`` (watchdog + SSM + ramp), ``watchdog`` (no SSM) or ``off``
+    (the paper's controller alone, no watchdog, SSM or ramp; the fallbacks still catch)."""
     dt = 1.0 / cfg.control_rate_hz
-    cycles = round(cfg.duration_s / dt)
-    sim = SimulatedRobot(robot, robot.q_home, dt)
-    state = RobotState(robot, sim.q)
-    motion, speed = _walk(rng, cfg, state.ee_position[:2])
-    reference = _task(rng, state.ee_position)
-    plan = FaultPlan.random(rng, cfg.duration_s, cfg.fault_probability)
-    kinect = cfg.kinect_every > 0 and index % cfg.kinect_every == cfg.kinect_every - 1
     controller = AvoidanceController(robot, dt=dt)
     ssm = SpeedSeparationMonitor(robot, cfg.ssm) if cfg.safety == "ssm" else None
     watchdog = (
@@ -307,108 +150,33 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
         if cfg.safety != "off"
         else None
     )
-    # "off": the paper's controller alone (no watchdog, SSM or ramp); fallbacks still catch
     ramp = CommandRamp(np.full(robot.nv, np.inf), dt) if cfg.safety == "off" else None
-    layer = SafetyLayer(controller, ssm=ssm, watchdog=watchdog, ramp=ramp)
-    calc = LinkDistanceCalculator(robot, controller.field.eta_lim)
-    links = [li.name for li in calc.links]
-    log = SafetyLog(robot.nq, links)
+    return SafetyLayer(controller, ssm=ssm, watchdog=watchdog, ramp=ramp)
 
-    def robot_caps():
-        caps = state.capsules()
-        return (
-            np.array([c.a for c in caps]),
-            np.array([c.b for c in caps]),
-            np.array([c.radius for c in caps]),
-        )
 
+def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
+    """Simulate scenario ``index`` of ``cfg`` closed loop; return its counts."""
+    scenario, speed, kinect = soak_scenario(robot, cfg, index)
+    layer = safety_layer(robot, cfg)
+    controller = layer.controller
     if kinect:
-        sensing: Any = _KinectSensing(robot, motion, seed=cfg.seed * 100003 + index)
+        sensing: Any = KinectSensing(scenario)
     else:
-        sensing = _CapsuleSensing(motion, robot_caps, controller.field.eta_lim)
-    period, latency = 1.0 / cfg.sensor_rate_hz, cfg.perception_latency_s
-    next_capture, pending = 0.0, []
-    obstacles: list[Obstacle] = []
-    vmax = robot.velocity_limit
-    counts = dict(collisions=0, nonfinite=0, vel=0, jl=0)
-    d_min, s_min = np.inf, 1.0
-    for k in range(cycles):
-        t = k * dt
-        q_meas = sim.q
-        if plan.active("encoder", t):
-            q_meas = np.full_like(q_meas, np.nan)
-        if kinect:
-            sensing.history.append(t, sim.q)
-        human = motion.model.segments(motion.pose(t))
-        if t + 1e-12 >= next_capture:
-            next_capture += period
-            if not plan.active("stale", t):
-                pending.append((t + latency, sensing.capture(t, sim.q, plan, human)))
-        while pending and pending[0][0] <= t + 1e-12:
-            frame = pending.pop(0)[1]
-            obs = list(frame.obstacles)
-            if plan.active("phantom", frame.stamp):
-                obs.append(_phantom(state))
-            if plan.active("coal", frame.stamp) and obs:
-                obs[0] = _corrupt(obs[0])
-            intrusion = False
-            if watchdog is not None and obs:
-                try:
-                    intrusion = bool(calc.compute(state, obs).contact.any())
-                except Exception:  # a corrupt obstacle: the controller cycle will report it
-                    intrusion = False
-            verdict = (
-                watchdog.observe(
-                    frame.stamp,
-                    depth=frame.digest_source,
-                    n_pixels=frame.n_pixels,
-                    n_invalid=frame.n_invalid,
-                    n_blank=frame.n_blank,
-                    intrusion=intrusion,
-                )
-                if watchdog is not None
-                else None
-            )
-            if verdict is None or verdict.accepted:
-                obstacles = obs
-        t0 = time.perf_counter()
-        safe = layer.step(state, reference.sample(t), obstacles, t, q=q_meas)
-        elapsed = time.perf_counter() - t0
-        if plan.active("overrun", t):
-            elapsed += OVERRUN_EXTRA_S
-        overrun = elapsed > layer.overrun_budget
-        u = layer.finish_cycle(elapsed)
-        log.record(
-            t, state.q, safe, obstacles=len(obstacles), cycle_time=elapsed, overrun=overrun, u=u
-        )
-        if not np.isfinite(u).all():
-            counts["nonfinite"] += 1
-        elif np.any(np.abs(u) > vmax * (1 + 1e-9)):
-            counts["vel"] += 1
-        if safe.ssm is not None:
-            s_min = min(s_min, safe.ssm.scale)
-        ra, rb, rr = robot_caps()
-        ha, hb = human
-        gt = float(
-            capsule_distances(
-                ra[:, None], rb[:, None], rr[:, None], ha[None], hb[None], motion.model.radii[None]
-            ).min()
-        )
-        d_min = min(d_min, gt)
-        counts["collisions"] += gt <= 0.0
-        stops_before = sim.hard_stops
-        sim.step(u if np.isfinite(u).all() else np.zeros_like(u))
-        q = sim.q
-        counts["jl"] += int(
-            sim.hard_stops > stops_before or np.any(q < robot.lower) or np.any(q > robot.upper)
-        )
-    log.incidents = list(layer.incidents)
-    if cfg.log_dir is not None:
-        log.save(Path(cfg.log_dir) / f"scenario_{index:04d}.npz")
+        sensing = CapsuleSensing(scenario, controller.field.eta_lim)
+    links = [li.name for li in controller.field.calculator(RobotState(robot)).links]
+    path = None if cfg.log_dir is None else Path(cfg.log_dir) / f"scenario_{index:04d}.npz"
+    log_obs = SafetyLogObserver(robot.nq, links, path)
+    res = run(scenario, sensing=sensing, safety=layer, observers=[log_obs])
+    log, m = res.log, res.metrics
+    finite = np.isfinite(log.u).all(axis=1)
+    too_fast = np.any(np.abs(log.u) > robot.velocity_limit * (1 + 1e-9), axis=1)
+    hd = log.human_distance
     return ScenarioResult(
-        index, kinect, plan.kinds, speed, cycles, int(counts["collisions"]), d_min,
-        counts["nonfinite"], counts["vel"], counts["jl"], layer.stops, layer.overruns,
-        log.count, len(layer.incidents), s_min,
+        index, kinect, scenario.faults.kinds, speed, len(log.t), int(np.sum(hd <= 0.0)),
+        float(np.min(hd)), int((~finite).sum()), int((finite & too_fast).sum()),
+        int(log.joint_limit_violation.sum()), layer.stops, layer.overruns, log_obs.log.count,
+        len(layer.incidents), res.ssm_scale_min, m["compute_time_ms_median"],
+        m["compute_time_ms_p99"],
     )  # fmt: skip
 
 
@@ -465,6 +233,8 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
         "overruns": int(sum(r.overruns for r in results)),
         "log_records": int(sum(r.log_records for r in results)),
         "cycles": int(sum(r.cycles for r in results)),
+        "compute_time_ms_median": float(np.median([r.compute_time_ms_median for r in results])),
+        "compute_time_ms_p99": float(max(r.compute_time_ms_p99 for r in results)),
         "details": {
             "wall_time_s": wall,
             "parameters": params,
