@@ -61,7 +61,7 @@ def test_a_toml_scenario_with_its_own_person_and_task_runs_through_hrica_run(tmp
     robot = scenario.robot
     tool = hrica.RobotState(robot, robot.q_home).ee_position
     assert robot.name == "panda" and scenario.duration_s == 2.0 and scenario.seed == 3
-    np.testing.assert_allclose(scenario.reference.waypoints[1], tool + [0.0, 0.08, 0.0])
+    np.testing.assert_allclose(scenario.reference.waypoints[1], tool + np.array([0.0, 0.08, 0.0]))
     assert len(scenario.fixtures) == 1 and len(scenario.people) == 1
     kf = scenario.people[0].keyframes
     assert kf[1].x == pytest.approx(tool[0] + 0.35) and kf[1].y == pytest.approx(tool[1] - 0.35)
@@ -84,10 +84,10 @@ def test_a_toml_scenario_with_its_own_person_and_task_runs_through_hrica_run(tmp
 def test_a_scenario_file_with_a_mistake_says_what_is_wrong(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('robot = "panda"\ncolour = "red"\n[task]\nposition = [0, 0, 1]\n')
-    with pytest.raises(InvalidParameterError, match="unknown scenario keys.*colour"):
+    with pytest.raises(InvalidParameterError, match=r"unknown scenario keys.*colour"):
         load_scenario(bad)
     bad.write_text('robot = "panda"\n[task]\nkind = "circle"\n')
-    with pytest.raises(InvalidParameterError, match="task.kind must be"):
+    with pytest.raises(InvalidParameterError, match=r"task\.kind must be"):
         load_scenario(bad)
     bad.write_text('robot = "panda"\n[task]\nposition = [0, 1]\n')
     with pytest.raises(InvalidParameterError, match=r"task.position must be a list of 3"):

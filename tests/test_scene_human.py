@@ -8,9 +8,7 @@ import pytest
 from hrica.exceptions import ConfigurationError, InvalidParameterError
 from hrica.scene import (
     HUMAN_SEGMENTS,
-    ApproachRetreat,
     HumanPose,
-    RandomApproach,
     ReachArm,
     WalkToward,
     human_model,
@@ -101,16 +99,6 @@ def test_segment_velocities_match_the_walking_speed():
     np.testing.assert_allclose(w.velocities(t_mid).a, (a1 - a0) / (2 * h), atol=1e-3)
 
 
-def test_approach_retreat_comes_close_once_per_cycle():
-    m = ApproachRetreat(period=6.0, cycles=3)
-    ts = np.arange(0.0, 18.0, 0.1)
-    d = np.array([np.hypot(*m.floor_state(t)[:2]) for t in ts])
-    near = d < np.hypot(1.15, 0.55) + 1e-6
-    # three separate intervals of standing near
-    assert np.count_nonzero(np.diff(near.astype(int)) == 1) == 3
-    assert d.max() == pytest.approx(np.hypot(2.0, 1.2))
-
-
 def test_reach_arm_moves_the_hand_toward_the_robot():
     m = ReachArm(position=(1.25, 0.45), period=4.0)
     hand = lambda t: next(c for c in m.capsules(t) if c.name == "right_hand").b  # noqa: E731
@@ -121,18 +109,9 @@ def test_reach_arm_moves_the_hand_toward_the_robot():
     assert m.reach(1.6) == 1.0 and m.reach(3.5) == 0.0
 
 
-def test_random_approach_is_seeded():
-    a, b, c = RandomApproach(seed=1), RandomApproach(seed=1), RandomApproach(seed=2)
-    assert a.keyframes == b.keyframes and a.keyframes != c.keyframes
-    r = [np.hypot(k.x, k.y) for k in a.keyframes]
-    assert all(0.9 <= ri <= 1.4 or 2.5 <= ri <= 3.5 for ri in r)
-    for t in np.linspace(0, a.duration, 40):  # always in front of the robot
-        assert a.floor_state(t)[0] > 0.4
-
-
 def test_bad_keyframes_raise():
-    with pytest.raises(InvalidParameterError, match="period"):
-        ApproachRetreat(period=-1)
+    with pytest.raises(InvalidParameterError, match="speed"):
+        WalkToward(speed=-1)
     with pytest.raises(InvalidParameterError):
         ReachArm(arm="middle")
     from hrica.scene import KeyframedWalk

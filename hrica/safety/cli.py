@@ -1,11 +1,4 @@
-"""``hrica soak``: the command-line entry of :func:`~hrica.safety.soak.run_soak`.
-
-Wire it as a sub-command::
-
-    p = sub.add_parser("soak", help="randomised closed-loop soak with the safety layer")
-    add_soak_arguments(p)
-    p.set_defaults(func=soak_main)
-"""
+"""``hrica soak``: the command-line entry of :func:`~hrica.safety.soak.run_soak`."""
 
 from __future__ import annotations
 
@@ -77,14 +70,3 @@ def soak_main(args: argparse.Namespace) -> int:
     summary["wall_time_s"] = round(doc["details"]["wall_time_s"], 1)
     print(json.dumps(summary), file=sys.stdout)
     return 1 if any(doc[k] for k in MUST_BE_ZERO) else 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m hrica.safety.cli``: the same as ``hrica soak`` before it is wired."""
-    parser = argparse.ArgumentParser(prog="hrica soak", description=__doc__.splitlines()[0])
-    add_soak_arguments(parser)
-    return soak_main(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

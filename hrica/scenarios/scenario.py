@@ -21,7 +21,7 @@ def _default_fixtures() -> tuple[Any, ...]:
     return tuple(paper_environment())
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Scenario:
     """One closed-loop situation, independent of how it is sensed, controlled or driven.
 

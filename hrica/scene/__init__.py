@@ -12,11 +12,9 @@ from .human import (
 from .kinect import KinectNoise, SyntheticFrame, SyntheticKinect
 from .labels import ENVIRONMENT, HUMAN, LABEL_NAMES, NONE, ROBOT
 from .motions import (
-    ApproachRetreat,
     HumanMotion,
     Keyframe,
     KeyframedWalk,
-    RandomApproach,
     ReachArm,
     SegmentVelocities,
     WalkToward,
@@ -34,7 +32,6 @@ __all__ = [
     "NONE",
     "PELVIS_HEIGHT",
     "ROBOT",
-    "ApproachRetreat",
     "Box",
     "HumanModel",
     "HumanMotion",
@@ -45,7 +42,6 @@ __all__ = [
     "KinectNoise",
     "Plane",
     "Primitive",
-    "RandomApproach",
     "RayCast",
     "ReachArm",
     "Scene",

@@ -9,11 +9,11 @@ standing faces the robot (the base origin), the heading turning with the same pr
 gait is a sinusoid of the walked distance (stride 1.3 m): hips ±0.35 rad, knees up to
 0.6 rad, arms ±0.3 rad in counter-phase; it fades out as the speed drops to zero.
 
-* :class:`WalkToward` — Experiment 1: walk from ≈ 3 m to the robot's working area in front
+* :class:`WalkToward` — walk from ≈ 3 m to the robot's working area in front
   (x ≈ 1.0–1.3 m, near p0 = [0.816, 0.656, 1.337] m), stand, walk back.
-* :class:`ApproachRetreat` — Experiment 2: approach and retreat repeatedly.
 * :class:`ReachArm` — a person standing in front of the robot reaching an arm toward it.
-* :class:`RandomApproach` — seeded random approaches for soak tests.
+* :class:`~hrica.scene.WalkAndReach` — the experiments' operator (walk up, reach, walk away);
+  the soak's random walks are drawn by :func:`hrica.scenarios.soak_scenario`.
 
 Segment velocities are the central difference of the exact capsule end points,
 v(t) ≈ (p(t + h) − p(t − h)) / 2h with h = 1 ms.
@@ -33,11 +33,9 @@ from ..robots.capsules import Capsule
 from .human import HumanModel, HumanPose, human_model, standing_placement
 
 __all__ = [
-    "ApproachRetreat",
     "HumanMotion",
     "Keyframe",
     "KeyframedWalk",
-    "RandomApproach",
     "ReachArm",
     "SegmentVelocities",
     "WalkToward",
@@ -230,37 +228,6 @@ class WalkToward(KeyframedWalk):
         super().__init__(kf, model)
 
 
-class ApproachRetreat(KeyframedWalk):
-    """Experiment 2: approach ``near`` from ``far`` and retreat, ``cycles`` times.
-
-    Args:
-        far: Retreat position [m].
-        near: Closest position, in front of the robot [m].
-        period: Duration of one approach + retreat [s] (a quarter of it standing near).
-        cycles: Number of repetitions.
-        t0: Start time [s].
-    """
-
-    def __init__(
-        self,
-        far: ArrayLike = (2.0, 1.2),
-        near: ArrayLike = (1.15, 0.55),
-        period: float = 6.0,
-        cycles: int = 3,
-        t0: float = 0.0,
-        model: HumanModel | None = None,
-    ) -> None:
-        f, n = np.asarray(far, float), np.asarray(near, float)
-        period = positive(period, "period")
-        if int(cycles) != cycles or cycles < 1:
-            raise InvalidParameterError(f"cycles must be a positive integer, got {cycles!r}")
-        kf = [(t0, *f)]
-        for c in range(int(cycles)):
-            t = t0 + c * period
-            kf += [(t + 0.375 * period, *n), (t + 0.625 * period, *n), (t + period, *f)]
-        super().__init__(kf, model)
-
-
 class ReachArm(HumanMotion):
     """A person standing at ``position`` facing ``target`` and reaching one arm toward it.
 
@@ -321,48 +288,3 @@ class ReachArm(HumanMotion):
         )
         tx, ty = self.target
         return HumanPose(standing_placement(x, y, _facing_robot(x - tx, y - ty)), q)
-
-
-class RandomApproach(KeyframedWalk):
-    """Seeded random approaches for soak tests.
-
-    Each approach starts on the ring 2.5–3.5 m from the base in front of the robot
-    (x > 0.5 m), walks at 0.5–1.4 m/s to a point 0.9–1.4 m from the base in front
-    (|bearing| < 60°), stands 0.5–2.5 s and retreats to a new random far point.
-
-    Args:
-        seed: Random seed (same seed, same motion).
-        approaches: Number of approaches.
-        t0: Start time [s].
-    """
-
-    def __init__(
-        self, seed: int = 0, approaches: int = 5, t0: float = 0.0, model: HumanModel | None = None
-    ) -> None:
-        rng = np.random.default_rng(seed)
-        self.seed = seed
-
-        def far() -> NDArray[np.float64]:
-            while True:
-                r, b = rng.uniform(2.5, 3.5), rng.uniform(-np.pi / 2, np.pi / 2)
-                p = r * np.array([np.cos(b), np.sin(b)])
-                if p[0] > 0.5:
-                    return p
-
-        def near() -> NDArray[np.float64]:
-            r, b = rng.uniform(0.9, 1.4), rng.uniform(-np.pi / 3, np.pi / 3)
-            return r * np.array([np.cos(b), np.sin(b)])
-
-        p = far()
-        t = float(t0)
-        kf = [(t, *p)]
-        for _ in range(int(approaches)):
-            n = near()
-            t += float(np.linalg.norm(n - p)) / rng.uniform(0.5, 1.4)
-            kf.append((t, *n))
-            t += rng.uniform(0.5, 2.5)
-            kf.append((t, *n))
-            p = far()
-            t += float(np.linalg.norm(p - n)) / rng.uniform(0.5, 1.4)
-            kf.append((t, *p))
-        super().__init__(kf, model)
