@@ -160,7 +160,7 @@ def _soak(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .controller import AvoidanceController
+    from .control.avoidance import AvoidanceController
     from .runner import CapsuleSensing, KinectSensing, ProgressObserver, run
     from .scenarios import Scenario
 

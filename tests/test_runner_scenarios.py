@@ -19,7 +19,7 @@ import pytest
 
 import hrica
 from hrica.cli import main
-from hrica.controller import AvoidanceController
+from hrica.control.avoidance import AvoidanceController
 from hrica.exceptions import InvalidParameterError
 from hrica.references import ConstantPose
 from hrica.runner import CapsuleSensing, run

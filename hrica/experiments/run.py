@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ..controller import AvoidanceController
+from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
 from ..robots.registry import load_robot
 from ..runner import CycleInfo, KinectSensing, ProgressObserver, RunLog, SafetyLogObserver, run

@@ -15,7 +15,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 from .._progress import Progress
-from ..controller import AvoidanceStep
+from ..control.avoidance import AvoidanceStep
 from ..references.sample import ReferenceSample
 from ..state import RobotState
 

@@ -29,7 +29,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from ..controller import AvoidanceController, AvoidanceStep
+from ..control.avoidance import AvoidanceController, AvoidanceStep
 from ..obstacles import Obstacle
 from ..safety.faults import OVERRUN_EXTRA_S
 from ..scenarios.scenario import Scenario

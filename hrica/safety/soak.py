@@ -27,7 +27,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .._progress import Progress
-from ..controller import AvoidanceController
+from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
 from ..robots.registry import load_robot
 from ..robots.robot import Robot
