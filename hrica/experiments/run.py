@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -89,7 +89,6 @@ class ExperimentConfig:
     seed: int = 0
     safety: str = "off"
     watchdog_max_age_s: float = 0.1
-    extra: dict[str, Any] = field(default_factory=dict)
 
     def resolved_duration(self) -> float:
         """The duration [s], with the per-experiment default filled in."""
@@ -248,7 +247,3 @@ def run_experiment(
     path = reference.path() if hasattr(reference, "path") else None
     return ExperimentResult(config, res.metrics, res.log, path)
 
-
-def config_dict(config: ExperimentConfig) -> dict[str, Any]:
-    """The configuration as a plain dict (for logs)."""
-    return asdict(config)
