@@ -268,3 +268,25 @@ def test_record_sim_and_replay_commands(tmp_path, capsys):
     capsys.readouterr()
     assert main(["replay", str(folder)]) == 0
     assert json.loads(capsys.readouterr().out)["replayed_frames"] == 4
+
+
+def test_shadow_mode_is_the_one_runner_on_the_recorded_configurations(robot, runs, monkeypatch):
+    import hrica.runner
+
+    seen = []
+    real = hrica.runner.run
+
+    def spy(*args, **kwargs):
+        seen.append(real(*args, **kwargs))
+        return seen[-1]
+
+    monkeypatch.setattr(hrica.runner, "run", spy)
+    rec, _ = runs["16UC1"]
+    summary = replay(rec, robot).summary()
+    (result,) = seen
+    first = rec.frames[0].stamp_ns
+    recorded = rec.joints.positions[rec.joints.stamps_ns >= first][:, : robot.nq][:, ::-1]
+    np.testing.assert_array_equal(result.log.q, recorded)  # θ replayed, never integrated
+    assert summary["controller_steps"] == len(result.log.t) == len(recorded)
+    assert np.all(np.abs(result.log.u) <= robot.velocity_limit * (1 + 1e-9))
+    assert np.isfinite(result.log.link_distance).any()  # the operator was in range

@@ -17,7 +17,10 @@ For a :class:`~hrica.replay.Recording` and a robot:
 4. The controller also runs at every joint-state stamp t_j ≥ the first frame (as a control
    loop driven by the joint states would), with the obstacles of the newest frame captured at
    or before t_j; these commands are checked against u_max (``commands_over_limits`` must
-   be 0) and give the minimum distance of each link over the run.
+   be 0) and give the minimum distance of each link over the run. This loop is
+   :func:`hrica.runner.run` — the one runner of the simulated and remote runs — with the
+   recording as its sensing strategy (:class:`RecordedSensing`) and a robot strategy that
+   replays the recorded θ and commands nothing (:class:`ShadowDriver`).
 """
 
 from __future__ import annotations
@@ -206,6 +209,126 @@ def camera_of(
                        camera_pose, near, far, rate)  # fmt: skip
 
 
+class RecordedSensing:
+    """The recording as a sensing strategy of :func:`hrica.runner.run` (step 2 of the module
+    docstring): ``poll(t, q)`` processes the frames stamped up to t, each at its own stamp
+    with θ(t_c) from the recorded joint states (the q the runner passes is not used), and
+    evaluates the controller at θ(t_c) for the per-frame record."""
+
+    def __init__(self, recording, robot, camera, js_t, js_q, *, t0_ns, max_joint_gap,
+                 filter, distance, dt, progress=None) -> None:  # fmt: skip
+        self.robot, self.js_t, self.js_q = robot, js_t, js_q
+        self.t0_ns, self.max_joint_gap, self.progress = t0_ns, max_joint_gap, progress
+        self.camera = camera
+        self.total = len(recording.frames)
+        self.images = iter(enumerate(recording.frames))
+        self.next: tuple[int, Any] | None = next(self.images, None)
+        self.perception = Perception(robot, camera, method=filter)
+        # fed as the replay advances: every state up to the frame and the first one after it,
+        # so θ(t_c) is interpolated between the same two states as with the whole history
+        self.history = JointHistory(robot.nq, capacity=256)
+        self.fed = 0
+        self.controller = AvoidanceController(robot, distance=distance, dt=dt)  # type: ignore[arg-type]
+        self.state = RobotState(robot)
+        self.links = [li.name for li in self.controller.field.calculator(self.state).links]
+        self.dropped = {"out_of_order": 0, "no_joint_state": 0}
+        self.frames: list[ShadowFrame] = []
+        self.last = -np.inf
+
+    def seconds(self, stamp_ns: int) -> float:
+        return (stamp_ns - self.t0_ns) * 1e-9
+
+    def poll(self, t: float, q: NDArray[np.float64]) -> list[Any]:
+        from ..runner import Frame
+
+        out = []
+        while self.next is not None and self.seconds(self.next[1].stamp_ns) <= t:
+            k, img = self.next
+            self.next = next(self.images, None)
+            res = self._process(k, img)
+            if res is not None:
+                n_pix = int(np.prod(self.camera.shape))
+                out.append(Frame(
+                    res.stamp, list(res.obstacles), n_pixels=n_pix, n_invalid=res.n_invalid,
+                    n_blank=res.n_no_measurement, n_out_of_range=res.n_out_of_range, result=res,
+                ))  # fmt: skip
+            if self.progress is not None:
+                self.progress(k + 1, self.total)
+        return out
+
+    def _process(self, k: int, img: Any) -> Any:
+        t, js_t = self.seconds(img.stamp_ns), self.js_t
+        if t <= self.last:
+            self.dropped["out_of_order"] += 1
+            return None
+        i = int(np.searchsorted(js_t, t))  # the joint states are in time order
+        near = min(abs(js_t[i] - t) if i < len(js_t) else np.inf, t - js_t[i - 1] if i else np.inf)
+        if near > self.max_joint_gap:
+            self.dropped["no_joint_state"] += 1
+            return None
+        cam = self.camera
+        if img.depth.shape != cam.shape:
+            raise BagError(
+                f"depth frame {k} (stamp {img.stamp_ns} ns) is {img.depth.shape[1]}×"
+                f"{img.depth.shape[0]}; the camera info says {cam.width}×{cam.height}"
+            )
+        while self.fed < len(js_t) and (self.fed == 0 or js_t[self.fed - 1] <= t):
+            self.history.append(js_t[self.fed], self.js_q[self.fed])
+            self.fed += 1
+        self.last = t
+        t_start = time.perf_counter()
+        self.perception.depth_scale = img.depth_scale  # uint16 mm or float metres
+        res = self.perception.process(img.depth, t, self.history)
+        ms = (time.perf_counter() - t_start) * 1e3
+        obstacles = list(res.obstacles)
+        self.state.update(res.q)
+        step = self.controller.step(self.state, hold(self.state), obstacles)
+        assert step.field is not None and step.repulsion is not None
+        self.frames.append(ShadowFrame(
+            img.stamp_ns, t, res.q.copy(), len(obstacles),
+            np.array([o.centroid for o in obstacles]).reshape(-1, 3),
+            np.array([len(o.points) for o in obstacles], dtype=np.int64),
+            step.field.distances.nearest_in_range(), step.field.sigma.copy(),
+            step.repulsion.f_r.copy(), step.u.copy(), ms,
+        ))  # fmt: skip
+        return res
+
+
+def hold(state: RobotState) -> ReferenceSample:
+    """The reference of shadow mode: the end-effector pose at the state's θ, at rest."""
+    return ConstantPose(state.ee_position, state.ee_rotation).sample(0.0)
+
+
+class _HoldRecorded:
+    """``sample(t)``: the end-effector pose at the recorded θ(t) (a cycle's own θ)."""
+
+    def __init__(self, robot: Robot, js_t: NDArray, js_q: NDArray) -> None:
+        self.js_t, self.js_q = js_t, js_q
+        self.state = RobotState(robot)
+
+    def sample(self, t: float) -> ReferenceSample:
+        i = min(int(np.searchsorted(self.js_t, t)), len(self.js_t) - 1)
+        self.state.update(self.js_q[i])
+        return hold(self.state)
+
+
+class ShadowDriver:
+    """The robot strategy of shadow mode: cycles at the recorded joint-state stamps with the
+    recorded θ; the command is logged, never sent or integrated."""
+
+    realtime = False
+
+    def __init__(self, js_t: NDArray, js_q: NDArray) -> None:
+        self.js_t, self.js_q = js_t, js_q
+
+    def drive(self, scenario: Any, loop: Any) -> dict[str, float | int]:
+        for k, (t, q) in enumerate(zip(self.js_t, self.js_q, strict=True)):
+            loop.command(k, float(t), q)
+            if loop.sent(k, float(t), False) is False:
+                break
+        return {}
+
+
 def replay(
     recording: Recording,
     robot: Robot,
@@ -220,7 +343,8 @@ def replay(
     progress: Any = None,
     observer: Any = None,
 ) -> ReplayResult:
-    """Replay ``recording`` in shadow mode (see the module docstring).
+    """Replay ``recording`` in shadow mode (see the module docstring): the control loop is
+    :func:`hrica.runner.run` with :class:`RecordedSensing` and :class:`ShadowDriver`.
 
     Args:
         recording: The recorded run.
@@ -230,12 +354,15 @@ def replay(
         max_joint_gap: A frame needs a joint state within this time of its stamp [s].
         filter: Robot-body filter of the perception. distance: Link distance method.
         progress: Called with (frames done, frames total), if given.
-        observer: Called with a :class:`~hrica.experiments.run.CycleInfo` per replayed frame
-            (e.g. :class:`~hrica.viz.ExperimentView` for ``--meshcat`` / ``--record``).
+        observer: An observer of the runner's cycles (e.g. :class:`~hrica.viz.ExperimentView`
+            for ``--meshcat`` / ``--record``).
 
     Raises:
         BagError: joint names that do not match the model, a distorted camera, no extrinsics.
     """
+    from ..runner import run
+    from ..scenarios import Scenario
+
     cols, ignored = _columns(robot, recording.joints.names)
     t0 = recording.t0_ns
     js_t = (recording.joints.stamps_ns.astype(np.int64) - t0) * 1e-9
@@ -250,96 +377,40 @@ def replay(
     js_t, js_q = js_t[keep], js_q[keep]
     if not len(js_t):
         raise BagError("the recording has no joint state")
-    # fed as the replay advances: every state up to the frame and the first one after it, so
-    # θ(t_c) is interpolated between the same two states as with the whole history
-    history = JointHistory(robot.nq, capacity=256)
-    fed = 0
     cam = camera or camera_of(recording, robot, camera_pose=camera_pose,
                               camera_frame=camera_frame, base_frame=base_frame)  # fmt: skip
-    perception = Perception(robot, cam, method=filter)
     dt = float(np.median(np.diff(js_t))) if len(js_t) > 1 else 1.0 / 500.0
     dt = dt if dt > 0 else 1.0 / 500.0
-    frame_ctrl = AvoidanceController(robot, distance=distance, dt=dt)  # type: ignore[arg-type]
-    loop_ctrl = AvoidanceController(robot, distance=distance, dt=dt)  # type: ignore[arg-type]
-    frame_state, loop_state = RobotState(robot), RobotState(robot)
-    links = [li.name for li in frame_ctrl.field.calculator(frame_state).links]
-    dropped = {"out_of_order": 0, "no_joint_state": 0}
-    frames: list[ShadowFrame] = []
+    sensing = RecordedSensing(recording, robot, cam, js_t, js_q, t0_ns=t0,
+                              max_joint_gap=max_joint_gap, filter=filter, distance=distance,
+                              dt=dt, progress=progress)  # fmt: skip
+    first = sensing.seconds(recording.frames[0].stamp_ns)
+    j0 = int(np.searchsorted(js_t, first, side="left"))  # the loop starts at the first frame
+    steps = len(js_t) - j0
     u_max = robot.velocity_limit
-    min_d = np.full(len(links), np.inf)
-    counts = {"steps": 0, "over_limits": 0, "nonfinite": 0, "max_f_r": 0.0}
-
-    def hold(state: RobotState) -> ReferenceSample:
-        return ConstantPose(state.ee_position, state.ee_rotation).sample(0.0)
-
-    def loop_step(t: float, q: NDArray[np.float64], obstacles: list) -> None:
-        loop_state.update(q)
-        step = loop_ctrl.step(loop_state, hold(loop_state), obstacles)
-        counts["steps"] += 1
-        if not np.all(np.isfinite(step.u)):
-            counts["nonfinite"] += 1
-        elif np.any(np.abs(step.u) > u_max * (1 + 1e-9)):
-            counts["over_limits"] += 1
-        if step.field is not None:
-            np.minimum(min_d, step.field.distances.nearest_in_range(), out=min_d)
-        if step.repulsion is not None:
-            counts["max_f_r"] = max(counts["max_f_r"], float(np.linalg.norm(step.repulsion.f_r)))
-
-    obstacles: list = []
-    j = -1  # set at the first replayed frame
-    last_frame = -np.inf
-    for k, img in enumerate(recording.frames):
-        t = (img.stamp_ns - t0) * 1e-9
-        if t <= last_frame:
-            dropped["out_of_order"] += 1
-            continue
-        i = int(np.searchsorted(js_t, t))  # the joint states are in time order now
-        near = min(abs(js_t[i] - t) if i < len(js_t) else np.inf, t - js_t[i - 1] if i else np.inf)
-        if near > max_joint_gap:
-            dropped["no_joint_state"] += 1
-            continue
-        if img.depth.shape != cam.shape:
-            raise BagError(
-                f"depth frame {k} (stamp {img.stamp_ns} ns) is {img.depth.shape[1]}×"
-                f"{img.depth.shape[0]}; the camera info says {cam.width}×{cam.height}"
-            )
-        if j < 0:  # the control loop starts at the first frame
-            j = int(np.searchsorted(js_t, t, side="left"))
-        while j < len(js_t) and js_t[j] < t:  # the control loop up to the capture
-            loop_step(js_t[j], js_q[j], obstacles)
-            j += 1
-        while fed < len(js_t) and (fed == 0 or js_t[fed - 1] <= t):
-            history.append(js_t[fed], js_q[fed])
-            fed += 1
-        last_frame = t
-        t_start = time.perf_counter()
-        perception.depth_scale = img.depth_scale  # uint16 mm or float32 m
-        res = perception.process(img.depth, t, history)
-        ms = (time.perf_counter() - t_start) * 1e3
-        obstacles = list(res.obstacles)
-        frame_state.update(res.q)
-        ref = hold(frame_state)
-        step = frame_ctrl.step(frame_state, ref, obstacles)
-        assert step.field is not None and step.repulsion is not None
-        frames.append(ShadowFrame(
-            img.stamp_ns, t, res.q.copy(), len(obstacles),
-            np.array([o.centroid for o in obstacles]).reshape(-1, 3),
-            np.array([len(o.points) for o in obstacles], dtype=np.int64),
-            step.field.distances.nearest_in_range(), step.field.sigma.copy(),
-            step.repulsion.f_r.copy(), step.u.copy(), ms,
-        ))  # fmt: skip
-        if observer is not None:
-            from ..experiments.run import CycleInfo
-
-            observer(CycleInfo(k, t, frame_state, ref, step, res, [], []))
-        if progress is not None:
-            progress(k + 1, len(recording.frames))
-    while 0 <= j < len(js_t):
-        loop_step(js_t[j], js_q[j], obstacles)
-        j += 1
+    counts: dict[str, Any] = {"steps": steps, "over_limits": 0, "nonfinite": 0, "max_f_r": 0.0}
+    min_d = np.full(len(sensing.links), np.inf)
+    if steps:
+        scenario = Scenario(
+            robot, _HoldRecorded(robot, js_t, js_q), start=js_q[j0], fixtures=(),
+            cameras=(cam,), duration_s=steps / (1.0 / dt), control_rate_hz=1.0 / dt,
+            sensor_rate_hz=cam.rate, perception_latency_s=0.0, name="replay",
+        )  # fmt: skip
+        controller = AvoidanceController(robot, distance=distance, dt=dt)  # type: ignore[arg-type]
+        result = run(scenario, controller=controller, sensing=sensing,
+                     observers=() if observer is None else (observer,),
+                     robot=ShadowDriver(js_t[j0:], js_q[j0:]))  # fmt: skip
+        log = result.log
+        finite = np.isfinite(log.u).all(axis=1)
+        counts["steps"] = len(log.t)
+        counts["nonfinite"] = int((~finite).sum())
+        counts["over_limits"] = int((np.abs(log.u[finite]) > u_max * (1 + 1e-9)).any(axis=1).sum())
+        counts["max_f_r"] = float(np.nanmax(log.f_r_norm, initial=0.0))
+        min_d = log.link_distance.min(axis=0, initial=np.inf)
+    sensing.poll(np.inf, js_q[-1])  # frames after the last joint state (within the gap)
     counts.update(
-        frames=len(recording.frames), dropped=dropped, joint_states=int(keep.size),
+        frames=sensing.total, dropped=sensing.dropped, joint_states=int(keep.size),
         joint_states_out_of_order=int((~keep).sum()), ignored_joint_names=ignored,
         min_link_distance=min_d,
     )  # fmt: skip
-    return ReplayResult(frames, links, counts, cam)
+    return ReplayResult(sensing.frames, sensing.links, counts, cam)
