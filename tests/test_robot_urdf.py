@@ -285,8 +285,10 @@ def test_not_a_urdf_and_other_bad_inputs_are_our_errors(toy):
         hrica.load_robot(_write(toy, "<robot><link name='a'>"))
     with pytest.raises(hrica.ModelLoadError, match="root element is <sdf>"):
         hrica.load_robot(_write(toy, "<sdf/>"))
-    with pytest.raises(hrica.ModelLoadError, match="no such URDF"):
+    with pytest.raises(hrica.UnknownRobotError, match=r"absent\.urdf'; available robots: .*path"):
         hrica.load_robot(toy / "absent.urdf")
+    with pytest.raises(hrica.ModelLoadError, match="no such URDF"):
+        hrica.robots.load_urdf(toy / "absent.urdf")
     no_collision = re.sub(r"<collision>.*?</collision>", "", _arm(), flags=re.S)
     with pytest.raises(hrica.ModelLoadError, match="no <collision> geometry"):
         hrica.load_robot(_write(toy, no_collision))

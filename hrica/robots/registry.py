@@ -110,6 +110,10 @@ def load_robot(
             locked_joints=locked_joints, home=home,
         )  # fmt: skip
     name = str(name)
+    if name not in available_robots():
+        err = UnknownRobotError(name, available_robots())
+        err.args = (f"{err}; or the path of an existing .urdf file or .json robot description",)
+        raise err
     if srdf is not None or package_dirs or locked_joints or home is not None:
         raise ConfigurationError(
             "srdf, package_dirs, locked_joints and home apply to a URDF path, not to the "
@@ -204,7 +208,7 @@ def _load_erd(name: str, ee_frame: str | None) -> Robot:
 
 
 def is_robot_path(name: str | os.PathLike[str]) -> bool:
-    """True if ``name`` names a file (``.urdf``, or a ``.json`` robot description) rather than
-    a registered robot."""
+    """True if ``name`` is an existing file (a ``.urdf``, or a ``.json`` robot description)
+    and not a registered robot name (a name always means the registered robot)."""
     s = os.fspath(name)
-    return s.lower().endswith((".urdf", ".json")) or os.sep in s or "/" in s
+    return s not in available_robots() and os.path.isfile(s)
