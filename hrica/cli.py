@@ -159,6 +159,18 @@ def _soak(args: argparse.Namespace) -> int:
     return int(soak_main(args))
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from .cluster.cli import sweep_main
+
+    return int(sweep_main(args))
+
+
+def _report(args: argparse.Namespace) -> int:
+    from .cluster.cli import report_main
+
+    return int(report_main(args))
+
+
 def _serve_sim(args: argparse.Namespace) -> int:
     from .rr.cli import serve_sim_main
 
@@ -228,6 +240,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_soak_arguments(k)
     k.set_defaults(func=_soak)
+
+    from .cluster.cli import add_report_arguments, add_sweep_arguments
+
+    w = sub.add_parser("sweep", help="soak scenarios over a grid of settings (TOML), on Ray")
+    add_sweep_arguments(w)
+    w.set_defaults(func=_sweep)
+    r = sub.add_parser("report", help="HTML report of a sweep: contact rates and bounds")
+    add_report_arguments(r)
+    r.set_defaults(func=_report)
 
     s = sub.add_parser("serve-sim", help="serve a simulated robot over Robot Raconteur")
     try:

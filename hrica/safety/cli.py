@@ -46,6 +46,9 @@ def add_soak_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log-dir", type=Path, default=None, help="save every safety log here")
     parser.add_argument("--first", type=int, default=0, help="index of the first scenario")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from ..cluster.cli import add_ray_arguments
+
+    add_ray_arguments(parser)
 
 
 def soak_main(args: argparse.Namespace) -> int:
@@ -63,12 +66,21 @@ def soak_main(args: argparse.Namespace) -> int:
         ssm=SSMParameters(human_speed=args.ssm_human_speed),
         log_dir=None if args.log_dir is None else str(args.log_dir),
     )
-    doc = run_soak(
-        cfg,
-        progress=False if args.no_progress else True,
-        first=args.first,
-        partial=args.json,
-    )
+    if getattr(args, "ray", None) is not None:
+        from ..cluster.cli import ray_target
+        from ..cluster.soak import run_soak_parallel
+
+        doc = run_soak_parallel(
+            cfg, ray=ray_target(args), workers=args.workers, first=args.first,
+            progress=False if args.no_progress else True, partial=args.json,
+        )  # fmt: skip
+    else:
+        doc = run_soak(
+            cfg,
+            progress=False if args.no_progress else True,
+            first=args.first,
+            partial=args.json,
+        )
     text = json.dumps(doc, indent=2, default=str) + "\n"
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -76,6 +88,8 @@ def soak_main(args: argparse.Namespace) -> int:
     summary = {k: v for k, v in doc.items() if k != "details"}
     summary["wall_time_s"] = round(doc["details"]["wall_time_s"], 1)
     print(json.dumps(summary), file=sys.stdout)
+    if doc["details"].get("backend", {}).get("interrupted"):
+        return 130  # the finished scenarios are in the JSON
     return 1 if any(doc[k] for k in MUST_BE_ZERO) else 0
 
 
