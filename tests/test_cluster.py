@@ -129,7 +129,7 @@ def _sweep(**over) -> Sweep:
 
 
 def test_sweep_files_with_unknown_settings_are_refused_with_the_valid_names(tmp_path):
-    with pytest.raises(hrica.ConfigurationError, match="valid: .*human_speed"):
+    with pytest.raises(hrica.ConfigurationError, match=r"valid: .*human_speed"):
         Sweep.from_dict({"sweep": {"scenarios": 2}, "grid": {"sefety": ["ssm"]}})
     with pytest.raises(hrica.ConfigurationError, match="scenarios"):
         Sweep.from_dict({"sweep": {}, "grid": {"safety": ["ssm"]}})

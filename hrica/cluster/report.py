@@ -74,7 +74,10 @@ def _rate(rows: Sequence[Mapping[str, Any]]) -> RateBound:
 
 
 def class_rates(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, RateBound]]:
-    """Contact rates of ``rows`` per scenario class: ``{"speed": {...}, "fault": ..., "sensing": ...}``."""
+    """Contact rates of ``rows`` per scenario class.
+
+    Returns ``{"speed": {bin: bound}, "fault": {kind: bound}, "sensing": {kind: bound}}``.
+    """
     out: dict[str, dict[str, list[Mapping[str, Any]]]] = {"speed": {}, "fault": {}, "sensing": {}}
     for r in rows:
         lo = math.floor(float(r["human_speed_m_s"]) / SPEED_BIN_M_S) * SPEED_BIN_M_S

@@ -2,9 +2,9 @@
 
 ``run_soak_parallel(cfg, ray=True)`` returns the same JSON document as the serial
 :func:`~hrica.safety.soak.run_soak` for the same ``cfg`` (scenario ``i`` is seeded by
-``(cfg.seed, i)`` alone), plus ``details.scenario_results`` (every scenario's counts, in index order) and
-``details.backend``: which engine ran it, the workers, the retried and failed scenarios, and
-whether it was interrupted.
+``(cfg.seed, i)`` alone), plus ``details.scenario_results`` (every scenario's counts, in
+index order) and ``details.backend``: which engine ran it, the workers, the retried and
+failed scenarios, and whether it was interrupted.
 """
 
 from __future__ import annotations
