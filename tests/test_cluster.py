@@ -239,3 +239,12 @@ def test_the_command_line_runs_a_sweep_its_report_and_a_soak_on_ray(local_ray, t
     doc = json.loads(out.read_text())
     assert doc["scenarios"] == 2 and doc["details"]["backend"]["engine"] == "ray"
     assert code == (1 if any(doc[k] for k in ("collisions", "nonfinite_commands")) else 0)
+
+
+def test_a_sweep_sets_the_ssm_terms_from_a_table_and_refuses_unknown_ones():
+    sweep = Sweep.from_dict(
+        {"sweep": {"scenarios": 1}, "base": {"ssm": {"human_speed": 2.0}}, "grid": {}}
+    )
+    assert sweep.config(sweep.rows[0]).ssm.human_speed == 2.0
+    with pytest.raises(hrica.ConfigurationError, match="valid: human_speed"):
+        Sweep.from_dict({"sweep": {"scenarios": 1}, "base": {"ssm": {"speed": 2.0}}})

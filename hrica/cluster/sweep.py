@@ -14,6 +14,9 @@ A sweep file (TOML)::
     safety = ["ssm", "off"]
     human_speed = [[0.5, 1.0], [1.0, 1.6]]
 
+    [base.ssm]               # the SSM's terms (SSMParameters)
+    human_speed = 1.6
+
     # or explicit rows, instead of or beside [grid]:
     # [[rows]]
     # safety = "ssm"
@@ -42,6 +45,7 @@ from typing import Any
 
 from ..exceptions import ConfigurationError, InvalidParameterError
 from ..safety.soak import ScenarioResult, SoakConfig
+from ..safety.ssm import SSMParameters
 from .engine import Batch, run_tasks
 from .soak import soak_scenario
 
@@ -146,6 +150,14 @@ class Sweep:
     def config(self, row: Mapping[str, Any]) -> SoakConfig:
         """The SoakConfig of a settings row."""
         kw = {k: tuple(v) if isinstance(v, list) else v for k, v in row.items()}
+        if isinstance(kw.get("ssm"), Mapping):  # [base.ssm] / ssm = {human_speed = 2.0}
+            try:
+                kw["ssm"] = SSMParameters(**kw["ssm"])
+            except TypeError as exc:
+                valid = ", ".join(f.name for f in dataclasses.fields(SSMParameters))
+                raise ConfigurationError(
+                    f"invalid ssm settings {kw['ssm']}; valid: {valid}"
+                ) from exc
         try:
             return SoakConfig(scenarios=self.scenarios, seed=self.seed, **kw)
         except TypeError as exc:
