@@ -10,13 +10,11 @@ from .human import (
     standing_placement,
 )
 from .kinect import KinectNoise, SyntheticFrame, SyntheticKinect
-from .labels import ENVIRONMENT, HUMAN, LABEL_NAMES, NONE, ROBOT
+from .labels import ENVIRONMENT, HUMAN, LABEL_NAMES, NONE, ROBOT, PixelLabel
 from .motions import (
-    ApproachRetreat,
     HumanMotion,
     Keyframe,
     KeyframedWalk,
-    RandomApproach,
     ReachArm,
     SegmentVelocities,
     WalkToward,
@@ -34,7 +32,6 @@ __all__ = [
     "NONE",
     "PELVIS_HEIGHT",
     "ROBOT",
-    "ApproachRetreat",
     "Box",
     "HumanModel",
     "HumanMotion",
@@ -43,9 +40,9 @@ __all__ = [
     "Keyframe",
     "KeyframedWalk",
     "KinectNoise",
+    "PixelLabel",
     "Plane",
     "Primitive",
-    "RandomApproach",
     "RayCast",
     "ReachArm",
     "Scene",
