@@ -31,6 +31,8 @@ from hrica.safety.soak import SoakConfig, run_scenario
 
 ray = pytest.importorskip("ray", reason="the Ray tests need the `cluster` extra")
 
+#: Measured (machine-dependent) fields, left out of the equality checks.
+MEASURED = ("compute_time_ms_median", "compute_time_ms_p99")
 #: Short scenarios with the person close to the arm (fast, and contacts are possible).
 SMALL = dict(duration_s=0.5, kinect_every=0, fault_probability=0.5)
 
@@ -114,7 +116,10 @@ def test_ray_with_two_workers_returns_the_serial_results_scenario_by_scenario(lo
     rows = doc["details"]["scenario_results"]
     assert [r["index"] for r in rows] == [0, 1, 2, 3]
     for r, s in zip(rows, serial, strict=True):
-        assert r == s._asdict()  # every field, bit for bit (deterministic clock)
+        ref = s._asdict()
+        for k in MEASURED:  # measured compute times: machine-dependent, reported beside
+            r.pop(k), ref.pop(k)
+        assert r == ref  # every other field, bit for bit (deterministic clock)
 
 
 # ------------------------------------------------------------------ sweeps
@@ -168,12 +173,11 @@ def test_a_resumed_sweep_skips_the_rows_it_has_and_gives_the_same_table(tmp_path
     again = run_sweep(sweep, table)
     assert again.ran == 0 and again.rows == 6
 
-    def key(r):
-        return (r["settings_id"], r["index"])
+    def rows(path):
+        out = sorted(read_table(path), key=lambda r: (r["settings_id"], r["index"]))
+        return [{k: v for k, v in r.items() if k not in MEASURED} for r in out]
 
-    a = sorted(read_table(table), key=key)
-    b = sorted(read_table(whole.table), key=key)
-    assert a == b
+    assert rows(table) == rows(whole.table)
 
 
 def test_the_envelope_is_the_highest_speed_below_the_slowest_contact():

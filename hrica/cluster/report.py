@@ -7,7 +7,8 @@ it) for a risk assessment:
 * per settings row: scenarios n, scenarios with contact k, the contact rate k/n with its
   **95 % Clopper–Pearson upper bound** (:func:`~hrica.cluster.clopper_pearson`, the upper end
   of the two-sided exact interval), the must-be-zero counts, min distance (minimum, 5 %,
-  median), contact time;
+  median), contact time, time closer than 10 cm, and the task error (max ‖e_p‖ per
+  scenario: its median and maximum over the row — the price of the avoidance);
 * per scenario class within each row — human-speed bin (0.25 m/s wide), fault kind, sensing
   (ground-truth capsules or the synthetic Kinect) — the same rate and bound;
 * the **human-speed envelope** of each safety profile: the highest walking speed v such that
@@ -209,16 +210,21 @@ def write_report(table: str | Path, out: str | Path) -> Path:
     parts.append(
         "<h2>Per settings row</h2><table><tr><th>settings</th><th>contact rate</th>"
         "<th>min distance: min / 5 % / median [m]</th><th>contact time [s]</th>"
+        "<th>time below 10 cm: mean / max [s]</th><th>task error max: median / max [mm]</th>"
         + "".join(f"<th>{e(k)}</th>" for k in MUST_BE_ZERO)
         + "</tr>"
     )
     for label, g in groups.items():
         d = np.array([float(r["min_distance_m"]) for r in g])
+        below = np.array([float(r["time_below_10cm_s"]) for r in g])
+        err = np.array([float(r["position_error_max_m"]) for r in g])
         zero = [sum(int(r[k]) for r in g) for k in MUST_BE_ZERO]
         parts.append(
             f"<tr><td class='l'>{e(label)}</td><td>{_fmt_bound(_rate(g))}</td>"
             f"<td>{d.min():.3f} / {np.percentile(d, 5):.3f} / {np.median(d):.3f}</td>"
             f"<td>{sum(float(r['contact_time_s']) for r in g):.3f}</td>"
+            f"<td>{below.mean():.3f} / {below.max():.3f}</td>"
+            f"<td>{1e3 * np.median(err):.1f} / {1e3 * err.max():.1f}</td>"
             + "".join(f"<td class='{'bad' if z else ''}'>{z}</td>" for z in zero)
             + "</tr>"
         )

@@ -65,7 +65,10 @@ RESULT_COLUMNS = (
     "collisions",
     "contact",
     "contact_time_s",
+    "time_below_10cm_s",
     "min_distance_m",
+    "position_error_rms_m",
+    "position_error_max_m",
     "nonfinite_commands",
     "velocity_limit_violations",
     "joint_limit_violations",
@@ -73,6 +76,7 @@ RESULT_COLUMNS = (
     "overruns",
     "incidents",
     "min_ssm_scale",
+    "compute_time_ms_median",
 )
 #: Settings written in every row, swept or not (the report groups by them).
 _ALWAYS = ("safety", "human_speed", "fault_probability", "kinect_every", "duration_s")
@@ -188,7 +192,10 @@ def _result_row(r: ScenarioResult, cfg: SoakConfig) -> dict[str, Any]:
         "collisions": int(r.collisions),
         "contact": bool(r.collisions > 0),
         "contact_time_s": int(r.collisions) / cfg.control_rate_hz,
+        "time_below_10cm_s": float(r.time_below_10cm_s),
         "min_distance_m": float(r.min_distance_m),
+        "position_error_rms_m": float(r.position_error_rms_m),
+        "position_error_max_m": float(r.position_error_max_m),
         "nonfinite_commands": int(r.nonfinite_commands),
         "velocity_limit_violations": int(r.velocity_limit_violations),
         "joint_limit_violations": int(r.joint_limit_violations),
@@ -196,6 +203,7 @@ def _result_row(r: ScenarioResult, cfg: SoakConfig) -> dict[str, Any]:
         "overruns": int(r.overruns),
         "incidents": int(r.incidents),
         "min_ssm_scale": float(r.min_ssm_scale),
+        "compute_time_ms_median": float(r.compute_time_ms_median),  # measured, machine-dependent
     }
 
 

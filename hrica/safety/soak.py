@@ -137,6 +137,11 @@ class ScenarioResult(NamedTuple):
     min_ssm_scale: float
     compute_time_ms_median: float = float("nan")
     compute_time_ms_p99: float = float("nan")
+    #: Time the ground-truth distance was below 10 cm [s] (cycles × dt).
+    time_below_10cm_s: float = 0.0
+    #: Task-space position error ‖e_p‖ over the scenario: rms and max [m].
+    position_error_rms_m: float = float("nan")
+    position_error_max_m: float = float("nan")
 
 
 def safety_layer(robot: Robot, cfg: SoakConfig) -> SafetyLayer:
@@ -176,7 +181,8 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
         float(np.min(hd)), int((~finite).sum()), int((finite & too_fast).sum()),
         int(log.joint_limit_violation.sum()), layer.stops, layer.overruns, log_obs.log.count,
         len(layer.incidents), res.ssm_scale_min, m["compute_time_ms_median"],
-        m["compute_time_ms_p99"],
+        m["compute_time_ms_p99"], float(np.sum(hd < 0.1) / cfg.control_rate_hz),
+        m["position_error_rms_m"], m["position_error_max_m"],
     )  # fmt: skip
 
 
