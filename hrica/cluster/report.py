@@ -137,7 +137,7 @@ def _figures(groups: dict[str, list[Mapping[str, Any]]], by_profile: dict[str, l
 
     fig, ax = plt.subplots(figsize=(7, 4))
     data = [[float(r["min_distance_m"]) for r in rows] for rows in groups.values()]
-    ax.boxplot(data, vert=False)
+    ax.boxplot(data, orientation="horizontal")
     ax.set_yticks(range(1, len(groups) + 1), list(groups), fontsize=7)
     ax.axvline(0.0, color="red", lw=1)
     ax.axvline(0.10, color="orange", lw=1, ls="--")
