@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .._validation import at_least_one_period
 from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
 from ..robots.registry import load_robot
@@ -88,7 +89,6 @@ class ExperimentConfig:
     seed: int = 0
     safety: str = "off"
     watchdog_max_age_s: float = 0.1
-    extra: dict[str, Any] = field(default_factory=dict)
 
     def resolved_duration(self) -> float:
         """The duration [s], with the per-experiment default filled in."""
@@ -140,6 +140,7 @@ def validate_config(config: ExperimentConfig) -> None:
         raise InvalidParameterError(f"duration_s must be > 0, got {config.duration_s!r}")
     if not config.control_rate_hz > 0:
         raise InvalidParameterError(f"control_rate_hz must be > 0, got {config.control_rate_hz!r}")
+    at_least_one_period(config.resolved_duration(), config.control_rate_hz, "duration_s")
     if config.filter not in FILTERS:
         raise InvalidParameterError(f"filter must be one of {FILTERS}, got {config.filter!r}")
     if config.distance not in DISTANCES:
@@ -246,7 +247,3 @@ def run_experiment(
     path = reference.path() if hasattr(reference, "path") else None
     return ExperimentResult(config, res.metrics, res.log, path)
 
-
-def config_dict(config: ExperimentConfig) -> dict[str, Any]:
-    """The configuration as a plain dict (for logs)."""
-    return asdict(config)

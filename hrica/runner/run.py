@@ -153,7 +153,8 @@ class _Loop:
                     intrusion = False
             verdict = self.watchdog.observe(
                 frame.stamp, digest=frame.digest, n_pixels=frame.n_pixels,
-                n_invalid=frame.n_invalid, n_blank=frame.n_blank, intrusion=intrusion,
+                n_invalid=frame.n_invalid, n_blank=frame.n_blank,
+                n_out_of_range=frame.n_out_of_range, intrusion=intrusion,
             )  # fmt: skip
             if not verdict.accepted:
                 return

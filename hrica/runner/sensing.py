@@ -48,7 +48,7 @@ class Frame(NamedTuple):
         stamp: Capture time [s].
         obstacles: The obstacles it yields.
         digest: Fingerprint of the raw data (the watchdog's frozen-frame check), or None.
-        n_pixels, n_invalid, n_blank: Pixel counts (0 when not an image).
+        n_pixels, n_invalid, n_blank, n_out_of_range: Pixel counts (0 when not an image).
         result: The perception result (:class:`~hrica.perception.PerceptionResult`) or None.
     """
 
@@ -59,6 +59,7 @@ class Frame(NamedTuple):
     n_invalid: int = 0
     n_blank: int = 0
     result: Any = None
+    n_out_of_range: int = 0
 
 
 @runtime_checkable
@@ -208,7 +209,7 @@ class KinectSensing(_Clocked):
         self.process_s.append(time.perf_counter() - t0)
         return Frame(
             frame.stamp, list(res.obstacles), digest, depth.size, res.n_invalid,
-            res.n_no_measurement, res,
+            res.n_no_measurement, res, res.n_out_of_range,
         )  # fmt: skip
 
     def metrics(self) -> dict[str, float | int]:
