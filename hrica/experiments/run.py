@@ -246,4 +246,3 @@ def run_experiment(
     reference = scenario.reference
     path = reference.path() if hasattr(reference, "path") else None
     return ExperimentResult(config, res.metrics, res.log, path)
-
