@@ -22,7 +22,9 @@ workspace test in the same pass over the pixels (so its time is in ``back_projec
 
 from __future__ import annotations
 
+import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -35,11 +37,13 @@ from .._validation import as_vector, positive
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
-from . import _kernels
+from . import _kernels, _shadow_kernels
 from .body_filter import BodyElements, BodyFilter
 from .camera import DepthCamera
 from .clustering import euclidean_clusters
+from .fusion import seen_free
 from .joint_history import JointHistory
+from .shadow import cell_centres, shadow_cells
 from .tracking import CentroidTracker
 from .workspace import Workspace
 
@@ -49,6 +53,7 @@ __all__ = [
     "OUTSIDE_INFLUENCE",
     "OUTSIDE_WORKSPACE",
     "ROBOT_REMOVED",
+    "SHADOW_STAGE",
     "STAGES",
     "Perception",
     "PerceptionResult",
@@ -60,6 +65,9 @@ KEPT, ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE, NOISE = 0, 1, 2, 3, 4
 
 #: Timed stages, in order.
 STAGES = ("back_project", "workspace_crop", "self_filter", "influence_crop", "clustering", "octree")
+
+#: The stage of the occlusion shadows (in the timings only when ``occlusion`` is on).
+SHADOW_STAGE = "shadow"
 
 
 #: Largest dense occupancy grid [cells] the compiled cell deduplication allocates.
@@ -110,6 +118,9 @@ class PerceptionResult(NamedTuple):
         n_invalid: Pixels dropped as NaN / inf / negative.
         n_no_measurement: Zero pixels.
         n_out_of_range: Pixels outside the depth range.
+        view: Camera (index into :attr:`Perception.cameras`) of each point, shape (N,).
+        shadow: Centres of the shadow cells in the obstacles (occlusion on), shape (M, 3)
+            [m], for the viewer.
     """
 
     obstacles: list[Obstacle]
@@ -124,6 +135,8 @@ class PerceptionResult(NamedTuple):
     n_invalid: int
     n_no_measurement: int
     n_out_of_range: int
+    view: NDArray[np.int64] | None = None
+    shadow: NDArray[np.float64] | None = None
 
     @property
     def kept(self) -> NDArray[np.bool_]:
@@ -148,11 +161,29 @@ class PerceptionResult(NamedTuple):
 
 @dataclass
 class Perception:
-    """The perception pipeline of one robot and one depth camera.
+    """The perception pipeline of one robot and one or several depth cameras.
+
+    With several cameras, :meth:`process_views` takes one frame per camera (each with its own
+    capture time; the self-filter of each frame uses θ at that time) and fuses them into one
+    obstacle set: the clouds of all cameras are cropped, filtered and clustered together (an
+    object seen by two cameras is one cluster, one obstacle).
+
+    Occlusion (``occlusion=True``; off by default, the paper's perception): every kept point
+    also occupies its shadow, the segment of its camera ray behind it, ``shadow_depth_m`` deep
+    (or to the workspace limit), as octree cells of the cluster's obstacle
+    (:mod:`~hrica.perception.shadow`); the robot's own pixels cast no shadow, and shadow cells
+    in the robot's padded body are dropped. Points up to η_lim + ``shadow_depth_m`` (+ two
+    cell half-diagonals) from the robot are clustered, since their shadows can reach into the
+    range of influence; cells count when their centre is within η_lim + ``resolution·√3/2``.
+    With several cameras, a shadow cell of camera a is cleared when another camera b saw
+    through it (:func:`~hrica.perception.fusion.seen_free`): every pixel ray of b through the
+    cell grown by ρ = v_h·|t_a − t_b| + ``clear_noise_m`` measured a valid depth beyond it,
+    and |t_a − t_b| ≤ ``clear_max_age_s``. Measured points are never cleared; a pixel without a
+    measurement never clears.
 
     Attributes:
         robot: The robot whose body is filtered out.
-        camera: The depth camera (intrinsics, pose T_rd, range).
+        camera: The depth camera (intrinsics, pose T_rd, range), or a sequence of cameras.
         method: Body filter, one of :data:`~hrica.perception.body_filter.FILTER_METHODS`.
         margin: Padding of the body elements [m].
         lam: λ for the sphere method.
@@ -167,10 +198,16 @@ class Perception:
             :meth:`BodyFilter.classify`; same result, less work); default 4 px per 320
             columns; 0 evaluates every point.
         tracker: Velocity estimation from frame to frame.
+        occlusion: Treat the shadow behind every kept point as occupied.
+        shadow_depth_m: Depth of the shadows [m] (> 0; ``math.inf``: to the workspace limit).
+        clear_speed: v_h, the speed of hidden objects in the clearing rule [m/s] (1.6, the
+            walking speed of ISO 13855).
+        clear_noise_m: Depth error allowed for in the clearing rule [m].
+        clear_max_age_s: Frames farther apart in time never clear each other's shadows [s].
     """
 
     robot: Robot
-    camera: DepthCamera
+    camera: DepthCamera | Sequence[DepthCamera]
     method: str = "spheres"
     margin: float = 0.03
     lam: int = 4
@@ -183,8 +220,21 @@ class Perception:
     depth_scale: float | None = None
     tile: int | None = None
     tracker: CentroidTracker = field(default_factory=CentroidTracker)
+    occlusion: bool = False
+    shadow_depth_m: float = 0.3
+    clear_speed: float = 1.6
+    clear_noise_m: float = 0.02
+    clear_max_age_s: float = 0.1
 
     def __post_init__(self) -> None:
+        cams = (self.camera,) if isinstance(self.camera, DepthCamera) else tuple(self.camera)
+        if not cams or not all(isinstance(c, DepthCamera) for c in cams):
+            raise InvalidParameterError(
+                "camera must be a DepthCamera or a non-empty sequence of DepthCameras, got "
+                f"{self.camera!r}"
+            )
+        self.cameras: tuple[DepthCamera, ...] = cams
+        self.camera = cams[0]
         self.eta_lim = positive(self.eta_lim, "eta_lim")
         self.octree_resolution = positive(self.octree_resolution, "octree_resolution")
         self.body = BodyFilter(self.robot, self.method, self.margin, self.lam)
@@ -199,8 +249,37 @@ class Perception:
         self.tile = int(self.tile)
         if self.workspace is None:
             self.workspace = Workspace.of_robot(self.robot)
+        if not isinstance(self.occlusion, (bool, np.bool_)):
+            raise InvalidParameterError(f"occlusion must be True or False, got {self.occlusion!r}")
+        self.occlusion = bool(self.occlusion)
+        depth = float(self.shadow_depth_m)
+        if not depth > 0:
+            raise InvalidParameterError(
+                f"shadow_depth_m must be > 0 [m] (math.inf: to the workspace limit), got "
+                f"{self.shadow_depth_m!r}"
+            )
+        self.shadow_depth_m = depth
+        self.clear_speed = positive(self.clear_speed, "clear_speed", allow_zero=True)
+        self.clear_noise_m = positive(self.clear_noise_m, "clear_noise_m", allow_zero=True)
+        self.clear_max_age_s = positive(self.clear_max_age_s, "clear_max_age_s", allow_zero=True)
         # validate clustering parameters now rather than at the first frame
         euclidean_clusters(np.zeros((0, 3)), self.cluster_cell, self.min_cluster_points)
+
+    @property
+    def half_diagonal(self) -> float:
+        """Half the octree cell's diagonal, resolution·√3/2 [m]."""
+        return 0.5 * math.sqrt(3.0) * self.octree_resolution
+
+    @property
+    def candidate_limit(self) -> float:
+        """Clearance [m] up to which points are clustered: η_lim, or with occlusion
+        η_lim + shadow depth + two cell half-diagonals (capped by the workspace diameter)."""
+        if not self.occlusion:
+            return self.eta_lim
+        ws = self.workspace
+        assert ws is not None
+        reach = min(self.shadow_depth_m, 2.0 * ws.radius)
+        return self.eta_lim + reach + 2.0 * self.half_diagonal
 
     def configuration_at(self, stamp: float, joints: JointHistory | ArrayLike) -> NDArray:
         """θ the self-filter uses for a frame captured at ``stamp``."""
@@ -211,7 +290,7 @@ class Perception:
     def process(
         self, depth: ArrayLike, stamp: float, joints: JointHistory | ArrayLike
     ) -> PerceptionResult:
-        """Run every stage on one frame.
+        """Run every stage on one frame (of a single-camera pipeline).
 
         Args:
             depth: Depth frame (H, W): ``uint16`` scaled or float metres.
@@ -221,46 +300,64 @@ class Perception:
         Raises:
             DepthFrameError: wrong frame shape or dtype.
             ConfigurationError: empty history or a θ of the wrong size.
+            InvalidParameterError: the pipeline has several cameras (use
+                :meth:`process_views`).
         """
-        timings: dict[str, float] = {}
+        if len(self.cameras) != 1:
+            raise InvalidParameterError(
+                f"this pipeline has {len(self.cameras)} cameras: give one frame per camera to "
+                "process_views([(depth, stamp), ...], joints)"
+            )
+        return self.process_views([(depth, stamp)], joints)
+
+    def process_views(
+        self,
+        frames: Sequence[tuple[ArrayLike, float]],
+        joints: JointHistory | ArrayLike,
+    ) -> PerceptionResult:
+        """Run every stage on one frame per camera and fuse them into one obstacle set.
+
+        Args:
+            frames: ``(depth, stamp)`` per camera, in the order of :attr:`cameras`.
+            joints: The joint history (θ is interpolated at each stamp), or θ itself (n,).
+
+        Raises:
+            InvalidParameterError: not one frame per camera.
+            DepthFrameError: wrong frame shape or dtype.
+            ConfigurationError: empty history or a θ of the wrong size.
+        """
+        if len(frames) != len(self.cameras):
+            raise InvalidParameterError(
+                f"give one (depth, stamp) per camera: {len(self.cameras)} cameras, "
+                f"{len(frames)} frames"
+            )
+        timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
+        if self.occlusion:
+            timings[SHADOW_STAGE] = 0.0
         t_start = t0 = time.perf_counter()
 
         def lap(name: str) -> None:
             nonlocal t0
             t1 = time.perf_counter()
-            timings[name] = (t1 - t0) * 1e3
+            timings[name] += (t1 - t0) * 1e3
             t0 = t1
 
-        q = self.configuration_at(stamp, joints)
-        ws = self.workspace
-        assert ws is not None
-        if _kernels.compiled_kernels():
-            # one pass: back-projection and the workspace test (the crop lap is the rest)
-            bp, inside, p_in = self.camera.back_project_in_ball(
-                depth, ws.centre, ws.radius, ws.floor_z, self.depth_scale
-            )
-            pts = bp.points
-            lap("back_project")
+        views = [
+            self._view(k, depth, float(stamp), joints, lap)
+            for k, (depth, stamp) in enumerate(frames)
+        ]
+        if len(views) == 1:
+            v0 = views[0]
+            pts, pixels, fate, idx = v0.points, v0.pixels, v0.fate, v0.near
+            view = np.zeros(len(pts), dtype=np.int64)
         else:
-            bp = self.camera.back_project(depth, self.depth_scale)
-            pts = bp.points
-            lap("back_project")
-            inside = ws.indices(pts)
-            p_in = np.take(pts, inside, axis=0)
-        fate = np.full(len(pts), OUTSIDE_WORKSPACE, dtype=np.int8)
-        lap("workspace_crop")
-
-        groups = None
-        if self.tile > 0 and not self.body.compiled:  # the compiled filter needs no tiles
-            pix = bp.pixels[inside]
-            v, u = np.divmod(pix, self.camera.width)
-            groups = (v // self.tile) * (self.camera.width // self.tile + 1) + u // self.tile
-        robot, near = self.body.classify(p_in, q, self.eta_lim, groups)
-        fate[inside[robot]] = ROBOT_REMOVED
-        lap("self_filter")
-
-        fate[inside[~robot & ~near]] = OUTSIDE_INFLUENCE
-        idx = inside[near]
+            offsets = np.cumsum([0] + [len(v.points) for v in views])
+            pts = np.concatenate([v.points for v in views])
+            pixels = np.concatenate([v.pixels for v in views])
+            fate = np.concatenate([v.fate for v in views])
+            idx = np.concatenate([v.near + o for v, o in zip(views, offsets, strict=False)])
+            view = np.repeat(np.arange(len(views)), [len(v.points) for v in views])
+        stamp = min(v.stamp for v in views)
         lap("influence_crop")
 
         cl = euclidean_clusters(
@@ -272,18 +369,25 @@ class Perception:
         members = [idx[cl.labels == k] for k in range(cl.count)]
         lap("clustering")
 
+        shadows: list[NDArray[np.float64]] = []
+        if self.occlusion:
+            members, shadows = self._shadows(members, pts, view, views, fate, cluster, idx, lap)
+
         obstacles = []
         clouds = [np.take(pts, m, axis=0) for m in members]
         centroids = np.array([[c[:, j].mean() for j in range(3)] for c in clouds]).reshape(-1, 3)
         velocities, ids = self.tracker.update(centroids, stamp)
         for k in range(len(members)):
+            cloud = clouds[k]
+            if self.occlusion:
+                cloud = np.concatenate([cloud[fate[members[k]] == KEPT], shadows[k]])
             obstacles.append(
                 Obstacle(
-                    octree_of(clouds[k], self.octree_resolution),
+                    octree_of(cloud, self.octree_resolution),
                     pin.SE3.Identity(),
                     centroids[k].copy(),
                     velocities[k].copy(),
-                    clouds[k],
+                    cloud,
                     self.octree_resolution,
                     f"cluster {ids[k]}",
                     float(stamp),
@@ -291,7 +395,162 @@ class Perception:
             )
         lap("octree")
         timings["total"] = (time.perf_counter() - t_start) * 1e3
+        shadow_points = np.concatenate(shadows) if shadows else np.zeros((0, 3))
+        v0 = views[0]
         return PerceptionResult(
-            obstacles, pts, bp.pixels, fate, cluster, q, self.body.elements(q), float(stamp),
-            timings, bp.n_invalid, bp.n_no_measurement, bp.n_out_of_range,
+            obstacles, pts, pixels, fate, cluster, v0.q, self.body.elements(v0.q), float(stamp),
+            timings, sum(v.n_invalid for v in views), sum(v.n_no_measurement for v in views),
+            sum(v.n_out_of_range for v in views), view, shadow_points,
         )  # fmt: skip
+
+    def _view(self, k: int, depth, stamp: float, joints, lap) -> _View:
+        """Stages 1–4 of camera k's frame: points, fates and the candidates for clustering."""
+        camera = self.cameras[k]
+        q = self.configuration_at(stamp, joints)
+        ws = self.workspace
+        assert ws is not None
+        if _kernels.compiled_kernels():
+            # one pass: back-projection and the workspace test (the crop lap is the rest)
+            bp, inside, p_in = camera.back_project_in_ball(
+                depth, ws.centre, ws.radius, ws.floor_z, self.depth_scale
+            )
+            pts = bp.points
+            lap("back_project")
+        else:
+            bp = camera.back_project(depth, self.depth_scale)
+            pts = bp.points
+            lap("back_project")
+            inside = ws.indices(pts)
+            p_in = np.take(pts, inside, axis=0)
+        fate = np.full(len(pts), OUTSIDE_WORKSPACE, dtype=np.int8)
+        lap("workspace_crop")
+
+        groups = None
+        if self.tile > 0 and not self.body.compiled:  # the compiled filter needs no tiles
+            pix = bp.pixels[inside]
+            v, u = np.divmod(pix, camera.width)
+            groups = (v // self.tile) * (camera.width // self.tile + 1) + u // self.tile
+        robot, near = self.body.classify(p_in, q, self.eta_lim, groups)
+        fate[inside[robot]] = ROBOT_REMOVED
+        lap("self_filter")
+
+        fate[inside[~robot & ~near]] = OUTSIDE_INFLUENCE
+        cand = inside[near]
+        z = inner = start = None
+        if self.occlusion:
+            # beyond η_lim, the points whose shadows can reach it cast shadows too
+            if len(self.cameras) > 1:
+                z = camera.depth_in_metres(depth, self.depth_scale)
+            far = np.flatnonzero(~robot & ~near)
+            c = self._clearance_bound(np.take(p_in, far, axis=0), q, self.candidate_limit)
+            caster = c <= self.candidate_limit
+            far_idx = inside[far[caster]]
+            order = np.argsort(np.concatenate([cand, far_idx]), kind="stable")
+            cand = np.concatenate([cand, far_idx])[order]
+            inner = np.concatenate([np.ones(int(near.sum()), bool), np.zeros(len(far_idx), bool)])
+            inner = inner[order]
+            near_cell = self.eta_lim + 2.0 * self.half_diagonal
+            start = np.concatenate([np.zeros(int(near.sum())), c[caster] - near_cell])
+            start = np.maximum(start[order], 0.0)
+        return _View(
+            pts, bp.pixels, fate, cand, q, stamp, z, inner, start, bp.n_invalid,
+            bp.n_no_measurement, bp.n_out_of_range,
+        )  # fmt: skip
+
+    def _clearance_bound(
+        self, points: NDArray[np.float64], q: NDArray[np.float64], cap: float
+    ) -> NDArray[np.float64]:
+        """A lower bound c_lb ≤ c of the clearance where it is ≤ ``cap`` (else > cap), (N,).
+
+        Compiled: the distance to the capsules of the elements' outer radii; numpy: c.
+        The shadow of a point p starts to matter at t₀ = max(0, c_lb(p) − T₀) along its ray
+        (T₀ = η_lim + two cell half-diagonals): c is 1-Lipschitz, so p + t û has
+        c ≥ c(p) − t, and for t < t₀ the cells there (centre within η_lim + a half-diagonal
+        kept) are cropped anyway.
+        """
+        if not len(points):
+            return np.zeros(0)
+        if self.body.compiled:
+            la, lu, linv, _, lrs, *_ = self.body._kernel_units(q)
+            return _shadow_kernels.clearance_lower_bound(
+                np.ascontiguousarray(points), la, lu, linv, np.ascontiguousarray(lrs), cap
+            )
+        return self.body.clearance(points, q)
+
+    def _shadows(self, members, pts, view, views, fate, cluster, idx, lap):
+        """Shadow cells of each cluster (kept, not cleared, in influence); fates of the
+        points beyond η_lim. Returns the clusters that still make an obstacle and their
+        shadow cell centres."""
+        ws = self.workspace
+        assert ws is not None
+        res = self.octree_resolution
+        hd = self.half_diagonal
+        inner_all = np.zeros(len(pts), dtype=bool)
+        start_all = np.zeros(len(pts))
+        offset = 0
+        for vw in views:
+            inner_all[vw.near + offset] = vw.inner
+            start_all[vw.near + offset] = vw.start
+            offset += len(vw.points)
+        kept_members, cells_out = [], []
+        for m in members:
+            cand = np.take(pts, m, axis=0)
+            vm = view[m]
+            parts = []
+            for k, vw in enumerate(views):
+                mine = m if len(views) == 1 else m[vm == k]
+                if not len(mine):
+                    continue
+                sc = shadow_cells(
+                    cand if len(views) == 1 else cand[vm == k],
+                    self.cameras[k].pose.translation, self.shadow_depth_m, res,
+                    centre=ws.centre, radius=ws.radius, floor_z=ws.floor_z,
+                    start=start_all[mine],
+                )  # fmt: skip
+                centres = cell_centres(sc, res)
+                for j, other in enumerate(views):
+                    if j == k or other.depth is None or not len(centres):
+                        continue
+                    dt = abs(other.stamp - vw.stamp)
+                    if dt > self.clear_max_age_s:
+                        continue
+                    rho = self.clear_speed * dt + self.clear_noise_m
+                    free = seen_free(centres, 0.5 * res + rho, self.cameras[j], other.depth)
+                    centres = centres[~free]
+                if len(centres):
+                    near = self.body.classify(centres, vw.q, self.eta_lim + hd)[1]
+                    centres = centres[near]
+                parts.append(centres)
+            cells = np.concatenate(parts) if parts else np.zeros((0, 3))
+            if len(parts) > 1 and len(cells):
+                cells = np.unique(cells, axis=0)
+            inner = inner_all[m]
+            fate[m[~inner]] = OUTSIDE_INFLUENCE  # only a shadow's origin
+            if inner.any() or len(cells):
+                kept_members.append(m)
+                cells_out.append(cells)
+            else:
+                cluster[m] = -1
+        fate[idx[~inner_all[idx] & (fate[idx] == NOISE)]] = OUTSIDE_INFLUENCE
+        # renumber the clusters that remain; points beyond η_lim belong to none
+        for new, m in enumerate(kept_members):
+            cluster[m] = np.where(fate[m] == KEPT, new, -1)
+        lap(SHADOW_STAGE)
+        return kept_members, cells_out
+
+
+class _View(NamedTuple):
+    """Stages 1–4 of one camera's frame."""
+
+    points: NDArray[np.float64]
+    pixels: NDArray[np.int64]
+    fate: NDArray[np.int8]
+    near: NDArray[np.int64]
+    q: NDArray[np.float64]
+    stamp: float
+    depth: NDArray[np.float64] | None
+    inner: NDArray[np.bool_] | None
+    start: NDArray[np.float64] | None
+    n_invalid: int
+    n_no_measurement: int
+    n_out_of_range: int

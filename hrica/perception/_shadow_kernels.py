@@ -1,0 +1,234 @@
+"""Compiled kernels (Numba) of the occlusion shadows (:mod:`hrica.perception.shadow`).
+
+Switched with the perception's kernels (:func:`~hrica.perception.compiled_kernels`); the numpy
+paths of :mod:`~hrica.perception.shadow` and :mod:`~hrica.perception.fusion` compute the same
+cells and the tests check that both agree.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._kernels import HAVE_NUMBA
+
+__all__ = ["clearance_lower_bound", "depth_free_kernel", "traverse_kernel"]
+
+if HAVE_NUMBA:
+    import numba
+
+    @numba.njit(cache=True)
+    def traverse_kernel(
+        points, origin, depth, centre, radius, floor_z, start, inv, max_cells
+    ):  # pragma: no cover - compiled
+        """Distinct grid cells k = ⌊x · inv⌋ of the shadow segments p + t û, t ∈ [t₀, L].
+
+        û = (p − origin)/‖p − origin‖ and L = min(depth, exit from the ball, floor) as in
+        :func:`hrica.perception.shadow.shadow_lengths`. A 3-D DDA (Amanatides & Woo 1987)
+        visits every cell a segment passes through, its first cell included. Returns
+        ``(cells, ok)``: the cells (M, 3) and ``ok`` False (cells empty) when the dense
+        occupancy grid of the segments' box would exceed ``max_cells`` cells.
+        """
+        n0 = points.shape[0]
+        pts = np.empty((n0, 3))
+        dirs = np.empty((n0, 3))
+        lengths = np.empty(n0)
+        n = 0
+        for i in range(n0):
+            dx = points[i, 0] - origin[0]
+            dy = points[i, 1] - origin[1]
+            dz = points[i, 2] - origin[2]
+            nrm = np.sqrt(dx * dx + dy * dy + dz * dz)
+            ux, uy, uz = dx / nrm, dy / nrm, dz / nrm
+            wx = points[i, 0] - centre[0]
+            wy = points[i, 1] - centre[1]
+            wz = points[i, 2] - centre[2]
+            b = wx * ux + wy * uy + wz * uz
+            c = wx * wx + wy * wy + wz * wz - radius * radius
+            length = 0.0
+            if c <= 0.0 and points[i, 2] >= floor_z:
+                length = min(-b + np.sqrt(max(b * b - c, 0.0)), depth)
+                if uz < 0.0:
+                    length = min(length, (floor_z - points[i, 2]) / uz)
+            t0 = start[i]
+            if not t0 < length:
+                continue
+            pts[n, 0] = points[i, 0] + t0 * ux
+            pts[n, 1] = points[i, 1] + t0 * uy
+            pts[n, 2] = points[i, 2] + t0 * uz
+            dirs[n, 0], dirs[n, 1], dirs[n, 2] = ux, uy, uz
+            lengths[n] = length - t0
+            n += 1
+        points = pts
+        lo = np.empty(3, dtype=np.int64)
+        hi = np.empty(3, dtype=np.int64)
+        for j in range(3):
+            lo[j] = np.iinfo(np.int64).max
+            hi[j] = np.iinfo(np.int64).min
+        for i in range(n):
+            for j in range(3):
+                a = np.int64(np.floor(points[i, j] * inv))
+                b = np.int64(np.floor((points[i, j] + lengths[i] * dirs[i, j]) * inv))
+                lo[j] = min(lo[j], min(a, b) - 1)  # one spare cell against round-off
+                hi[j] = max(hi[j], max(a, b) + 1)
+        span = hi - lo + 1
+        if n == 0 or span[0] * span[1] * span[2] > max_cells:
+            return np.empty((0, 3), dtype=np.int64), False
+        grid = np.zeros(span[0] * span[1] * span[2], dtype=np.bool_)
+        s1, s2 = span[1], span[2]
+        cap = 1024
+        shadow = np.empty((cap, 3), dtype=np.int64)
+        n_shadow = 0
+        res = 1.0 / inv
+        cell = np.empty(3, dtype=np.int64)
+        step = np.empty(3, dtype=np.int64)
+        t_max = np.empty(3)
+        t_delta = np.empty(3)
+        for i in range(n):
+            length = lengths[i]
+            for j in range(3):
+                p = points[i, j]
+                u = dirs[i, j]
+                c = np.int64(np.floor(p * inv))
+                cell[j] = c
+                if u > 0.0:
+                    step[j] = 1
+                    t_max[j] = ((c + 1) * res - p) / u
+                    t_delta[j] = res / u
+                elif u < 0.0:
+                    step[j] = -1
+                    t_max[j] = (c * res - p) / u
+                    t_delta[j] = -res / u
+                else:
+                    step[j] = 0
+                    t_max[j] = np.inf
+                    t_delta[j] = np.inf
+            key = ((cell[0] - lo[0]) * s1 + (cell[1] - lo[1])) * s2 + (cell[2] - lo[2])
+            if not grid[key]:
+                grid[key] = True
+                if n_shadow == cap:
+                    grown = np.empty((2 * cap, 3), dtype=np.int64)
+                    grown[:cap] = shadow
+                    shadow = grown
+                    cap *= 2
+                shadow[n_shadow, 0] = cell[0]
+                shadow[n_shadow, 1] = cell[1]
+                shadow[n_shadow, 2] = cell[2]
+                n_shadow += 1
+            while True:
+                j = 0
+                if t_max[1] < t_max[j]:
+                    j = 1
+                if t_max[2] < t_max[j]:
+                    j = 2
+                if not t_max[j] < length:
+                    break
+                cell[j] += step[j]
+                t_max[j] += t_delta[j]
+                if cell[j] < lo[j] or cell[j] > hi[j]:
+                    break
+                key = ((cell[0] - lo[0]) * s1 + (cell[1] - lo[1])) * s2 + (cell[2] - lo[2])
+                if not grid[key]:
+                    grid[key] = True
+                    if n_shadow == cap:
+                        grown = np.empty((2 * cap, 3), dtype=np.int64)
+                        grown[:cap] = shadow
+                        shadow = grown
+                        cap *= 2
+                    shadow[n_shadow, 0] = cell[0]
+                    shadow[n_shadow, 1] = cell[1]
+                    shadow[n_shadow, 2] = cell[2]
+                    n_shadow += 1
+        return shadow[:n_shadow].copy(), True
+
+    @numba.njit(cache=True)
+    def clearance_lower_bound(pts, la, lu, linv, lrs, cap):  # pragma: no cover - compiled
+        """min_k (‖p − segment_k‖ − r_s,k) per point where it is ≤ ``cap`` (else a value
+        > cap): a lower bound of the body filter's clearance (its elements lie within the
+        capsules of the outer radii r_s,k). Each unit's value is 1-Lipschitz; its last value
+        minus the step to the next point bounds it there, and units bounded above ``cap`` are
+        not measured (consecutive points are mostly image neighbours)."""
+        n = pts.shape[0]
+        m = la.shape[0]
+        out = np.empty(n)
+        bound = np.full(m, -np.inf)
+        qx = qy = qz = 0.0
+        for i in range(n):
+            px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
+            dx, dy, dz = px - qx, py - qy, pz - qz
+            step = np.sqrt(dx * dx + dy * dy + dz * dz) + 1e-9
+            qx, qy, qz = px, py, pz
+            best = np.inf
+            for k in range(m):
+                bound[k] -= step
+                if bound[k] > cap:
+                    best = min(best, bound[k])
+                    continue
+                wx, wy, wz = px - la[k, 0], py - la[k, 1], pz - la[k, 2]
+                s = (wx * lu[k, 0] + wy * lu[k, 1] + wz * lu[k, 2]) * linv[k]
+                if s < 0.0:
+                    s = 0.0
+                elif s > 1.0:
+                    s = 1.0
+                ex = wx - s * lu[k, 0]
+                ey = wy - s * lu[k, 1]
+                ez = wz - s * lu[k, 2]
+                v = np.sqrt(ex * ex + ey * ey + ez * ez) - lrs[k]
+                bound[k] = v
+                best = min(best, v)
+            out[i] = best
+        return out
+
+    @numba.njit(cache=True)
+    def depth_free_kernel(
+        centres, half, rot, trans, fx, fy, cx, cy, near, depth, width, height
+    ):  # pragma: no cover - compiled
+        """Whether a camera saw each cube (centre, half side ``half``) free; see
+        :func:`hrica.perception.fusion.seen_free` (the same test, pixel by pixel)."""
+        n = centres.shape[0]
+        out = np.zeros(n, dtype=np.bool_)
+        for i in range(n):
+            zmin = np.inf
+            zmax = -np.inf
+            umin = np.inf
+            umax = -np.inf
+            vmin = np.inf
+            vmax = -np.inf
+            for sx in (-1.0, 1.0):
+                for sy in (-1.0, 1.0):
+                    for sz in (-1.0, 1.0):
+                        wx = centres[i, 0] + sx * half - trans[0]
+                        wy = centres[i, 1] + sy * half - trans[1]
+                        wz = centres[i, 2] + sz * half - trans[2]
+                        x = rot[0, 0] * wx + rot[1, 0] * wy + rot[2, 0] * wz
+                        y = rot[0, 1] * wx + rot[1, 1] * wy + rot[2, 1] * wz
+                        z = rot[0, 2] * wx + rot[1, 2] * wy + rot[2, 2] * wz
+                        zmin = min(zmin, z)
+                        zmax = max(zmax, z)
+                        if z > 0.0:
+                            u = fx * x / z + cx
+                            v = fy * y / z + cy
+                            umin = min(umin, u)
+                            umax = max(umax, u)
+                            vmin = min(vmin, v)
+                            vmax = max(vmax, v)
+            if not zmin > near:
+                continue
+            u0 = np.int64(np.floor(umin))
+            u1 = np.int64(np.ceil(umax))
+            v0 = np.int64(np.floor(vmin))
+            v1 = np.int64(np.ceil(vmax))
+            if u0 < 0 or v0 < 0 or u1 >= width or v1 >= height:
+                continue
+            free = True
+            for v in range(v0, v1 + 1):
+                for u in range(u0, u1 + 1):
+                    if not depth[v, u] > zmax:
+                        free = False
+                        break
+                if not free:
+                    break
+            out[i] = free
+        return out
+
+else:  # pragma: no cover - exercised where numba is absent
+    traverse_kernel = depth_free_kernel = clearance_lower_bound = None

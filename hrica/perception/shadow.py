@@ -1,0 +1,176 @@
+r"""Occlusion shadows: what a depth camera cannot see behind a point is not free.
+
+A depth pixel tells that its ray is free from the camera to the measured point p and that
+something is at p; behind p the camera knows nothing. Following the depth-space approach
+(Flacco et al., ICRA 2012, "A depth space approach to human-robot collision avoidance"),
+the *shadow* of p is treated as occupied: the segment
+
+    S(p) = { p + t û : 0 ≤ t ≤ L(p) },   û = (p − o) / ‖p − o‖,
+
+with o the camera centre (p_rd of eq 24) and L(p) = min(``depth``, distance to the
+workspace boundary along û, distance to the floor cut along û) [m]. A person seen from the
+front is thus extended by ``depth`` (default 0.3 m, a person's thickness) behind the
+surface the camera sees; ``depth = inf`` extends every shadow to the workspace limit.
+
+Representation: octree cells. Every grid cell of side ``resolution`` (the obstacle octree's
+own grid, cells [k·res, (k+1)·res) per axis) that a segment passes through is occupied; the
+cells are found exactly by a 3-D DDA walk along each ray (Amanatides & Woo 1987; numpy
+reference: the cells of the midpoints between consecutive cell-boundary crossings). The
+cells are added to the cluster's octree, so every consumer of the obstacles (link distances,
+end-effector repulsion, dampers, SSM, the remote sensing worker that rebuilds octrees from
+``Obstacle.points``) sees the shadow without a change, and the octree's distances stay
+conservative (a cell contains its part of the segment, so the distance to the cells is never
+larger than to the shadow; the shadow cells' centres, which go into ``Obstacle.points``, are
+within ``resolution·√3/2`` of it).
+
+Why cells: a shadow volume per cluster (an extruded hull) fills the concave space between a
+person's arm and body and is as costly to query; distances in depth space would change every
+consumer. Cells cost one walk of ≈ 3·L/res steps per pixel (compiled) and reuse the octree
+query every consumer already makes.
+
+The robot's own shadow: only points that the self-filter keeps cast shadows. The robot's
+pixels (removed as the robot) cast none, so the space the arm hides is not blocked by a
+phantom glued to the arm; shadow cells inside the robot's padded body (clearance ≤ the
+filter's margin) are dropped like the points there, since that space holds the robot.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validation import positive
+from ..exceptions import InvalidParameterError
+from . import _kernels, _shadow_kernels
+
+__all__ = ["cell_centres", "shadow_cells", "shadow_lengths"]
+
+#: Largest dense occupancy grid [cells] the compiled walk allocates (else the numpy path).
+_DENSE_SHADOW_CELLS = 16_000_000
+
+
+def cell_centres(cells: NDArray[np.int64], resolution: float) -> NDArray[np.float64]:
+    """Centres (k + ½)·res of integer cells (N, 3), shape (N, 3) [m]."""
+    return (np.asarray(cells, dtype=np.float64) + 0.5) * resolution
+
+
+def shadow_lengths(
+    points: NDArray[np.float64],
+    dirs: NDArray[np.float64],
+    depth: float,
+    centre: NDArray[np.float64],
+    radius: float,
+    floor_z: float,
+) -> NDArray[np.float64]:
+    """L(p) = min(depth, exit from the ball ‖x − centre‖ ≤ radius, floor z = floor_z) [m], (N,).
+
+    Points outside the ball or below the floor get 0 (no shadow).
+    """
+    w = points - centre
+    b = np.einsum("ij,ij->i", w, dirs)
+    c = np.einsum("ij,ij->i", w, w) - radius * radius
+    disc = b * b - c
+    inside = (c <= 0.0) & (points[:, 2] >= floor_z)
+    t_ball = np.where(inside, -b + np.sqrt(np.maximum(disc, 0.0)), 0.0)
+    length = np.minimum(t_ball, depth)
+    down = dirs[:, 2] < 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_floor = np.where(down, (floor_z - points[:, 2]) / np.where(down, dirs[:, 2], 1.0), np.inf)
+    return np.maximum(np.minimum(length, t_floor), 0.0)
+
+
+def shadow_cells(
+    points: ArrayLike,
+    origin: ArrayLike,
+    depth: float,
+    resolution: float,
+    *,
+    centre: ArrayLike = (0.0, 0.0, 0.0),
+    radius: float = np.inf,
+    floor_z: float = -np.inf,
+    start: ArrayLike | None = None,
+) -> NDArray[np.int64]:
+    """The grid cells k (k = ⌊x / res⌋, integers, shape (M, 3), distinct) of the shadows S(p).
+
+    Every cell that a segment S(p) passes through, the cell of p itself included; centres by
+    :func:`cell_centres`.
+
+    Args:
+        points: Measured points p, shape (N, 3) [m].
+        origin: The camera centre o, shape (3,) [m].
+        depth: Shadow depth [m] behind each point (> 0, ``inf`` = to the workspace limit).
+        resolution: Cell side [m] (the octree's).
+        centre, radius, floor_z: The workspace ball and floor cut that clip the shadows.
+        start: Offsets t₀ ≥ 0 [m] per point (N,): only the part t ≥ t₀ of each segment is
+            wanted (a caller that knows the part t < t₀ is of no interest skips it; a
+            segment with t₀ ≥ L(p) gives no cell). Default 0: the whole segment.
+
+    Raises:
+        InvalidParameterError: bad shapes, non-finite points, depth or resolution ≤ 0, an
+            infinite depth without a finite workspace radius, a point at the camera centre.
+    """
+    p = np.ascontiguousarray(np.asarray(points, dtype=np.float64))
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise InvalidParameterError(f"points must have shape (N, 3), got {p.shape}")
+    if not np.isfinite(p).all():
+        raise InvalidParameterError("points contain NaN or inf")
+    o = np.asarray(origin, dtype=np.float64)
+    if o.shape != (3,) or not np.isfinite(o).all():
+        raise InvalidParameterError(f"origin must be a finite (3,) point, got {np.shape(origin)}")
+    res = positive(resolution, "resolution")
+    depth = float(depth)
+    if not depth > 0:
+        raise InvalidParameterError(f"shadow depth must be > 0 [m] (or inf), got {depth!r}")
+    if np.isinf(depth) and not np.isfinite(radius):
+        raise InvalidParameterError("an infinite shadow depth needs a finite workspace radius")
+    c = np.ascontiguousarray(np.asarray(centre, dtype=np.float64).reshape(3))
+    t0 = np.zeros(len(p)) if start is None else np.asarray(start, dtype=np.float64).reshape(-1)
+    if t0.shape != (len(p),) or not (t0 >= 0).all():
+        raise InvalidParameterError(f"start must be (N,) offsets ≥ 0, got {np.shape(start)}")
+    if len(p) == 0:
+        return np.zeros((0, 3), dtype=np.int64)
+    d = p - o
+    nrm = np.sqrt(np.einsum("ij,ij->i", d, d))
+    if not (nrm > 0).all():
+        raise InvalidParameterError("a point coincides with its camera centre")
+    inv = 1.0 / res
+    if _kernels.compiled_kernels():
+        cells, ok = _shadow_kernels.traverse_kernel(
+            p, o, depth, c, float(radius), float(floor_z), np.ascontiguousarray(t0), inv,
+            _DENSE_SHADOW_CELLS,
+        )  # fmt: skip
+        if ok:
+            return cells
+    u = d / nrm[:, None]
+    length = shadow_lengths(p, u, depth, c, float(radius), float(floor_z))
+    keep = t0 < length
+    if not keep.any():
+        return np.zeros((0, 3), dtype=np.int64)
+    p, u, length = p[keep] + t0[keep, None] * u[keep], u[keep], length[keep] - t0[keep]
+    return _shadow_cells_numpy(p, u, length, res)
+
+
+def _shadow_cells_numpy(
+    p: NDArray[np.float64], u: NDArray[np.float64], length: NDArray[np.float64], res: float
+) -> NDArray[np.int64]:
+    """Reference: the cells of the points and of the midpoints between consecutive
+    cell-boundary crossings of each segment."""
+    inv = 1.0 / res
+    m = int(np.ceil(float(length.max(initial=0.0)) * inv)) + 1
+    ts = [np.zeros((len(p), 1)), length[:, None]]
+    steps = np.arange(m)
+    for j in range(3):
+        uj = u[:, j]
+        sgn = np.sign(uj)
+        first = np.floor(p[:, j] * inv) + (sgn > 0)  # first boundary in the travel direction
+        bounds = (first[:, None] + sgn[:, None] * steps[None, :]) * res
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (bounds - p[:, j, None]) / uj[:, None]
+        ts.append(np.where((sgn[:, None] != 0) & (t > 0) & (t < length[:, None]), t, np.inf))
+    t_all = np.sort(np.concatenate(ts, axis=1), axis=1)
+    mid = 0.5 * (t_all[:, 1:] + t_all[:, :-1])
+    ok = (t_all[:, 1:] <= length[:, None]) & (t_all[:, 1:] > t_all[:, :-1])
+    rows, cols = np.nonzero(ok)
+    q = p[rows] + mid[rows, cols, None] * u[rows]
+    cells = np.concatenate([np.floor(p * inv), np.floor(q * inv)]).astype(np.int64)
+    return np.unique(cells, axis=0)
