@@ -12,6 +12,7 @@ from .depth_io import (
     load_depth,
     save_depth,
 )
+from .fusion import seen_free
 from .joint_history import JointHistory
 from .pipeline import (
     KEPT,
@@ -19,10 +20,12 @@ from .pipeline import (
     OUTSIDE_INFLUENCE,
     OUTSIDE_WORKSPACE,
     ROBOT_REMOVED,
+    SHADOW_STAGE,
     STAGES,
     Perception,
     PerceptionResult,
 )
+from .shadow import cell_centres, shadow_cells
 from .spheres import LinkSpheres, link_spheres
 from .tracking import CentroidTracker
 from .workspace import Workspace
@@ -36,6 +39,7 @@ __all__ = [
     "OUTSIDE_INFLUENCE",
     "OUTSIDE_WORKSPACE",
     "ROBOT_REMOVED",
+    "SHADOW_STAGE",
     "STAGES",
     "TUM_DEPTH_SCALE",
     "BackProjection",
@@ -52,10 +56,13 @@ __all__ = [
     "PerceptionResult",
     "Projection",
     "Workspace",
+    "cell_centres",
     "compiled_kernels",
     "euclidean_clusters",
     "link_spheres",
     "load_depth",
     "look_at",
     "save_depth",
+    "seen_free",
+    "shadow_cells",
 ]

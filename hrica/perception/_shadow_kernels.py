@@ -17,13 +17,56 @@ if HAVE_NUMBA:
     import numba
 
     @numba.njit(cache=True)
+    def _axis(p, u, c, res):  # pragma: no cover - compiled
+        """DDA set-up of one axis: step, t of the first boundary, t between boundaries."""
+        if u > 0.0:
+            return 1, ((c + 1) * res - p) / u, res / u
+        if u < 0.0:
+            return -1, (c * res - p) / u, -res / u
+        return 0, np.inf, np.inf
+
+    @numba.njit(cache=True)
+    def _capsules_distance(px, py, pz, la, lu, linv, lrs):  # pragma: no cover - compiled
+        """min_k (‖p − segment_k‖ − r_k)."""
+        best = np.inf
+        for k in range(la.shape[0]):
+            wx, wy, wz = px - la[k, 0], py - la[k, 1], pz - la[k, 2]
+            s = (wx * lu[k, 0] + wy * lu[k, 1] + wz * lu[k, 2]) * linv[k]
+            if s < 0.0:
+                s = 0.0
+            elif s > 1.0:
+                s = 1.0
+            ex = wx - s * lu[k, 0]
+            ey = wy - s * lu[k, 1]
+            ez = wz - s * lu[k, 2]
+            best = min(best, np.sqrt(ex * ex + ey * ey + ez * ez) - lrs[k])
+        return best
+
+    @numba.njit(cache=True)
     def traverse_kernel(
-        points, origin, depth, centre, radius, floor_z, start, inv, max_cells
+        points,
+        origin,
+        depth,
+        centre,
+        radius,
+        floor_z,
+        start,
+        stop,
+        inv,
+        max_cells,
+        la,
+        lu,
+        linv,
+        lrs,
+        reach,
     ):  # pragma: no cover - compiled
-        """Distinct grid cells k = ⌊x · inv⌋ of the shadow segments p + t û, t ∈ [t₀, L].
+        """Distinct grid cells k = ⌊x · inv⌋ of the shadow segments p + t û, t ∈ [t₀, t₁].
 
         û = (p − origin)/‖p − origin‖ and L = min(depth, exit from the ball, floor) as in
-        :func:`hrica.perception.shadow.shadow_lengths`. A 3-D DDA (Amanatides & Woo 1987)
+        :func:`hrica.perception.shadow.shadow_lengths`, t₁ = min(L, stop, L + reach − c(e))
+        with c(e) the distance of the end e = p + L û to the capsules (la, lu, linv, lrs;
+        none: no such bound) — the segment cannot come within ``reach`` of them after t₁
+        (1-Lipschitz). A 3-D DDA
         visits every cell a segment passes through, its first cell included. Returns
         ``(cells, ok)``: the cells (M, 3) and ``ok`` False (cells empty) when the dense
         occupancy grid of the segments' box would exceed ``max_cells`` cells.
@@ -49,6 +92,13 @@ if HAVE_NUMBA:
                 length = min(-b + np.sqrt(max(b * b - c, 0.0)), depth)
                 if uz < 0.0:
                     length = min(length, (floor_z - points[i, 2]) / uz)
+            if la.shape[0] > 0 and length > 0.0:
+                c_end = _capsules_distance(
+                    points[i, 0] + length * ux, points[i, 1] + length * uy,
+                    points[i, 2] + length * uz, la, lu, linv, lrs,
+                )  # fmt: skip
+                length = min(length, length + reach - c_end)
+            length = min(length, stop[i])
             t0 = start[i]
             if not t0 < length:
                 continue
@@ -79,54 +129,18 @@ if HAVE_NUMBA:
         shadow = np.empty((cap, 3), dtype=np.int64)
         n_shadow = 0
         res = 1.0 / inv
-        cell = np.empty(3, dtype=np.int64)
-        step = np.empty(3, dtype=np.int64)
-        t_max = np.empty(3)
-        t_delta = np.empty(3)
+        st0, st1, st2 = s1 * s2, s2, 1
         for i in range(n):
             length = lengths[i]
-            for j in range(3):
-                p = points[i, j]
-                u = dirs[i, j]
-                c = np.int64(np.floor(p * inv))
-                cell[j] = c
-                if u > 0.0:
-                    step[j] = 1
-                    t_max[j] = ((c + 1) * res - p) / u
-                    t_delta[j] = res / u
-                elif u < 0.0:
-                    step[j] = -1
-                    t_max[j] = (c * res - p) / u
-                    t_delta[j] = -res / u
-                else:
-                    step[j] = 0
-                    t_max[j] = np.inf
-                    t_delta[j] = np.inf
-            key = ((cell[0] - lo[0]) * s1 + (cell[1] - lo[1])) * s2 + (cell[2] - lo[2])
-            if not grid[key]:
-                grid[key] = True
-                if n_shadow == cap:
-                    grown = np.empty((2 * cap, 3), dtype=np.int64)
-                    grown[:cap] = shadow
-                    shadow = grown
-                    cap *= 2
-                shadow[n_shadow, 0] = cell[0]
-                shadow[n_shadow, 1] = cell[1]
-                shadow[n_shadow, 2] = cell[2]
-                n_shadow += 1
+            # scalars, not small arrays: the grid stores could alias them and force reloads
+            c0 = np.int64(np.floor(points[i, 0] * inv))
+            c1 = np.int64(np.floor(points[i, 1] * inv))
+            c2 = np.int64(np.floor(points[i, 2] * inv))
+            d0, tm0, td0 = _axis(points[i, 0], dirs[i, 0], c0, res)
+            d1, tm1, td1 = _axis(points[i, 1], dirs[i, 1], c1, res)
+            d2, tm2, td2 = _axis(points[i, 2], dirs[i, 2], c2, res)
+            key = ((c0 - lo[0]) * s1 + (c1 - lo[1])) * s2 + (c2 - lo[2])
             while True:
-                j = 0
-                if t_max[1] < t_max[j]:
-                    j = 1
-                if t_max[2] < t_max[j]:
-                    j = 2
-                if not t_max[j] < length:
-                    break
-                cell[j] += step[j]
-                t_max[j] += t_delta[j]
-                if cell[j] < lo[j] or cell[j] > hi[j]:
-                    break
-                key = ((cell[0] - lo[0]) * s1 + (cell[1] - lo[1])) * s2 + (cell[2] - lo[2])
                 if not grid[key]:
                     grid[key] = True
                     if n_shadow == cap:
@@ -134,10 +148,34 @@ if HAVE_NUMBA:
                         grown[:cap] = shadow
                         shadow = grown
                         cap *= 2
-                    shadow[n_shadow, 0] = cell[0]
-                    shadow[n_shadow, 1] = cell[1]
-                    shadow[n_shadow, 2] = cell[2]
+                    shadow[n_shadow, 0] = c0
+                    shadow[n_shadow, 1] = c1
+                    shadow[n_shadow, 2] = c2
                     n_shadow += 1
+                if tm0 <= tm1 and tm0 <= tm2:
+                    if not tm0 < length:
+                        break
+                    c0 += d0
+                    if c0 < lo[0] or c0 > hi[0]:
+                        break
+                    tm0 += td0
+                    key += d0 * st0
+                elif tm1 <= tm2:
+                    if not tm1 < length:
+                        break
+                    c1 += d1
+                    if c1 < lo[1] or c1 > hi[1]:
+                        break
+                    tm1 += td1
+                    key += d1 * st1
+                else:
+                    if not tm2 < length:
+                        break
+                    c2 += d2
+                    if c2 < lo[2] or c2 > hi[2]:
+                        break
+                    tm2 += td2
+                    key += d2 * st2
         return shadow[:n_shadow].copy(), True
 
     @numba.njit(cache=True)

@@ -188,7 +188,9 @@ class Perception:
         margin: Padding of the body elements [m].
         lam: λ for the sphere method.
         eta_lim: Range of influence η_lim [m] (the paper uses 0.6 m).
-        workspace: Workspace crop (default :meth:`Workspace.of_robot`).
+        workspace: Workspace crop (default :meth:`Workspace.of_robot`: the reach ball padded
+            by 5 cm; with ``occlusion`` padded by η_lim, since a point up to η_lim beyond the
+            reach can be within η_lim of the arm and the 5 cm ball would crop it).
         cluster_cell: Voxel side of the Euclidean clustering [m].
         min_cluster_points: Smaller clusters are noise.
         octree_resolution: Octree cell size [m].
@@ -247,11 +249,14 @@ class Perception:
         if int(self.tile) != self.tile or self.tile < 0:
             raise InvalidParameterError(f"tile must be an integer ≥ 0, got {self.tile!r}")
         self.tile = int(self.tile)
-        if self.workspace is None:
-            self.workspace = Workspace.of_robot(self.robot)
         if not isinstance(self.occlusion, (bool, np.bool_)):
             raise InvalidParameterError(f"occlusion must be True or False, got {self.occlusion!r}")
         self.occlusion = bool(self.occlusion)
+        if self.workspace is None:
+            # the paper's crop: the reach ball padded by 5 cm; with occlusion the ball padded
+            # by η_lim, so that no point within the range of influence is cropped
+            pad = max(0.05, self.eta_lim) if self.occlusion else 0.05
+            self.workspace = Workspace.of_robot(self.robot, padding=pad)
         depth = float(self.shadow_depth_m)
         if not depth > 0:
             raise InvalidParameterError(
@@ -447,15 +452,41 @@ class Perception:
             far_idx = inside[far[caster]]
             order = np.argsort(np.concatenate([cand, far_idx]), kind="stable")
             cand = np.concatenate([cand, far_idx])[order]
-            inner = np.concatenate([np.ones(int(near.sum()), bool), np.zeros(len(far_idx), bool)])
-            inner = inner[order]
-            near_cell = self.eta_lim + 2.0 * self.half_diagonal
-            start = np.concatenate([np.zeros(int(near.sum())), c[caster] - near_cell])
-            start = np.maximum(start[order], 0.0)
+            n_near = int(near.sum())
+            inner = np.concatenate([np.ones(n_near, bool), np.zeros(len(far_idx), bool)])[order]
+            c_start = np.concatenate([np.zeros(n_near), c[caster]])[order]
+            start = np.maximum(c_start - self._near_cell - 1e-9, 0.0)
         return _View(
             pts, bp.pixels, fate, cand, q, stamp, z, inner, start, bp.n_invalid,
             bp.n_no_measurement, bp.n_out_of_range,
         )  # fmt: skip
+
+    @property
+    def _near_cell(self) -> float:
+        """T₀ = η_lim + two cell half-diagonals: a point farther from the robot is in no
+        kept cell (cells are kept when their centre is within η_lim + a half-diagonal)."""
+        return self.eta_lim + 2.0 * self.half_diagonal
+
+    def _capsules(self, q: NDArray[np.float64]) -> tuple:
+        """The body elements' outer capsules at q and T₀ for :func:`shadow_cells`: the part
+        of a shadow that cannot come within T₀ of them is skipped (its cells are cropped)."""
+        units = self._units_at(q)
+        if units is None:
+            el = self.body.elements(q)
+            a, b = el.a, el.b
+            radius = el.radius if el.method != "exact" else np.zeros(len(el.a))
+            u = b - a
+            uu = np.einsum("ij,ij->i", u, u)
+            inv = np.where(uu > 1e-16, 1.0 / np.where(uu > 1e-16, uu, 1.0), 0.0)
+            if el.method == "exact":  # shapes other than capsules: no bound from them
+                return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), 0.0
+            return a, u, inv, radius, self._near_cell
+        la, lu, linv, _, lrs, *_ = units
+        return la, lu, linv, lrs, self._near_cell
+
+    def _units_at(self, q):
+        """The compiled filter's units at q (segments, outer radii), or None."""
+        return self.body._kernel_units(q) if self.body.compiled else None
 
     def _clearance_bound(
         self, points: NDArray[np.float64], q: NDArray[np.float64], cap: float
@@ -470,8 +501,9 @@ class Perception:
         """
         if not len(points):
             return np.zeros(0)
-        if self.body.compiled:
-            la, lu, linv, _, lrs, *_ = self.body._kernel_units(q)
+        units = self._units_at(q)
+        if units is not None:
+            la, lu, linv, _, lrs, *_ = units
             return _shadow_kernels.clearance_lower_bound(
                 np.ascontiguousarray(points), la, lu, linv, np.ascontiguousarray(lrs), cap
             )
@@ -505,9 +537,12 @@ class Perception:
                     cand if len(views) == 1 else cand[vm == k],
                     self.cameras[k].pose.translation, self.shadow_depth_m, res,
                     centre=ws.centre, radius=ws.radius, floor_z=ws.floor_z,
-                    start=start_all[mine],
+                    start=start_all[mine], capsules=self._capsules(vw.q),
                 )  # fmt: skip
                 centres = cell_centres(sc, res)
+                if len(centres):  # the influence crop first: clearing costs more per cell
+                    near = self.body.classify(centres, vw.q, self.eta_lim + hd)[1]
+                    centres = centres[near]
                 for j, other in enumerate(views):
                     if j == k or other.depth is None or not len(centres):
                         continue
@@ -517,9 +552,6 @@ class Perception:
                     rho = self.clear_speed * dt + self.clear_noise_m
                     free = seen_free(centres, 0.5 * res + rho, self.cameras[j], other.depth)
                     centres = centres[~free]
-                if len(centres):
-                    near = self.body.classify(centres, vw.q, self.eta_lim + hd)[1]
-                    centres = centres[near]
                 parts.append(centres)
             cells = np.concatenate(parts) if parts else np.zeros((0, 3))
             if len(parts) > 1 and len(cells):

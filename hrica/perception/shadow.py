@@ -89,6 +89,8 @@ def shadow_cells(
     radius: float = np.inf,
     floor_z: float = -np.inf,
     start: ArrayLike | None = None,
+    stop: ArrayLike | None = None,
+    capsules: tuple | None = None,
 ) -> NDArray[np.int64]:
     """The grid cells k (k = ⌊x / res⌋, integers, shape (M, 3), distinct) of the shadows S(p).
 
@@ -104,6 +106,12 @@ def shadow_cells(
         start: Offsets t₀ ≥ 0 [m] per point (N,): only the part t ≥ t₀ of each segment is
             wanted (a caller that knows the part t < t₀ is of no interest skips it; a
             segment with t₀ ≥ L(p) gives no cell). Default 0: the whole segment.
+        stop: Largest t [m] wanted per point (N,) (default L(p)); as ``start``.
+        capsules: ``(a, u, inv_uu, radius, reach)``: segments a_k + s u_k (s ∈ [0, 1],
+            ``inv_uu`` = 1/‖u_k‖², 0 for points) of radius r_k, shapes (m, 3), (m, 3), (m,),
+            (m,), and a distance [m]: only the part of each shadow that can come within
+            ``reach`` of these capsules is wanted. With e the shadow's end and c(e) its
+            distance to them (1-Lipschitz along the ray), t ≤ L + reach − c(e).
 
     Raises:
         InvalidParameterError: bad shapes, non-finite points, depth or resolution ≤ 0, an
@@ -127,6 +135,9 @@ def shadow_cells(
     t0 = np.zeros(len(p)) if start is None else np.asarray(start, dtype=np.float64).reshape(-1)
     if t0.shape != (len(p),) or not (t0 >= 0).all():
         raise InvalidParameterError(f"start must be (N,) offsets ≥ 0, got {np.shape(start)}")
+    t1 = np.full(len(p), np.inf) if stop is None else np.asarray(stop, np.float64).reshape(-1)
+    if t1.shape != (len(p),) or np.isnan(t1).any():
+        raise InvalidParameterError(f"stop must be (N,) offsets, got {np.shape(stop)}")
     if len(p) == 0:
         return np.zeros((0, 3), dtype=np.int64)
     d = p - o
@@ -134,15 +145,31 @@ def shadow_cells(
     if not (nrm > 0).all():
         raise InvalidParameterError("a point coincides with its camera centre")
     inv = 1.0 / res
+    if capsules is None:
+        la, lu, linv, lr, reach = np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), 0.0
+    else:
+        la, lu, linv, lr, reach = capsules
+        la, lu = (np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 3) for x in (la, lu))
+        linv, lr = (np.ascontiguousarray(x, dtype=np.float64).reshape(-1) for x in (linv, lr))
+        reach = float(reach)
     if _kernels.compiled_kernels():
         cells, ok = _shadow_kernels.traverse_kernel(
-            p, o, depth, c, float(radius), float(floor_z), np.ascontiguousarray(t0), inv,
-            _DENSE_SHADOW_CELLS,
+            p, o, depth, c, float(radius), float(floor_z), np.ascontiguousarray(t0),
+            np.ascontiguousarray(t1), inv, _DENSE_SHADOW_CELLS, la, lu, linv, lr, reach,
         )  # fmt: skip
         if ok:
             return cells
     u = d / nrm[:, None]
     length = shadow_lengths(p, u, depth, c, float(radius), float(floor_z))
+    if len(la):
+        e = p + length[:, None] * u
+        c_end = np.full(len(p), np.inf)
+        for k in range(len(la)):
+            s_k = np.clip(((e - la[k]) @ lu[k]) * linv[k], 0.0, 1.0)
+            dist = np.linalg.norm(e - la[k] - s_k[:, None] * lu[k], axis=1) - lr[k]
+            c_end = np.minimum(c_end, dist)
+        length = np.minimum(length, length + reach - c_end)
+    length = np.minimum(length, t1)
     keep = t0 < length
     if not keep.any():
         return np.zeros((0, 3), dtype=np.int64)

@@ -1,5 +1,6 @@
 """A synthetic workplace seen by a synthetic Kinect: primitives, articulated people, motions."""
 
+from .cameras import CAMERA_PRESETS, camera_preset, camera_presets
 from .human import (
     HUMAN_SEGMENTS,
     PELVIS_HEIGHT,
@@ -9,7 +10,7 @@ from .human import (
     human_model,
     standing_placement,
 )
-from .kinect import KinectNoise, SyntheticFrame, SyntheticKinect
+from .kinect import KinectNoise, SyntheticCameras, SyntheticFrame, SyntheticKinect
 from .labels import ENVIRONMENT, HUMAN, LABEL_NAMES, NONE, ROBOT
 from .motions import (
     ApproachRetreat,
@@ -27,6 +28,7 @@ from .scene import Scene, paper_environment
 from .walk_and_reach import WalkAndReach
 
 __all__ = [
+    "CAMERA_PRESETS",
     "ENVIRONMENT",
     "HUMAN",
     "HUMAN_SEGMENTS",
@@ -51,10 +53,13 @@ __all__ = [
     "Scene",
     "SceneCapsule",
     "SegmentVelocities",
+    "SyntheticCameras",
     "SyntheticFrame",
     "SyntheticKinect",
     "WalkAndReach",
     "WalkToward",
+    "camera_preset",
+    "camera_presets",
     "human_model",
     "paper_environment",
     "pixel_window",

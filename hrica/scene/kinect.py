@@ -20,6 +20,7 @@ frames.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -31,7 +32,7 @@ from ..perception.camera import DepthCamera
 from .raycast import raycast
 from .scene import Scene
 
-__all__ = ["KinectNoise", "SyntheticFrame", "SyntheticKinect"]
+__all__ = ["KinectNoise", "SyntheticCameras", "SyntheticFrame", "SyntheticKinect"]
 
 
 @dataclass(frozen=True)
@@ -146,3 +147,49 @@ class SyntheticKinect:
         cam = self.camera
         z[(z < cam.near) | (z > cam.far)] = 0.0
         return SyntheticFrame(z, rc.depth, rc.labels, float(t), qq)
+
+
+class SyntheticCameras:
+    """Several synthetic Kinects looking at one scene (each with its own noise stream).
+
+    Args:
+        cameras: The depth cameras (e.g. :func:`~hrica.scene.camera_presets`).
+        noise: Noise model of all of them (``KinectNoise.off()`` for exact depth).
+        seed: Seed of the first camera's noise; camera k uses ``seed + k``.
+        offsets: Capture time of camera k relative to the rig's time [s], shape (N,)
+            (default all 0: synchronised cameras).
+
+    Raises:
+        InvalidParameterError: no camera, or not one offset per camera.
+    """
+
+    def __init__(
+        self,
+        cameras: Sequence[DepthCamera],
+        noise: KinectNoise | None = None,
+        seed: int | None = 0,
+        offsets: Sequence[float] | None = None,
+    ) -> None:
+        cams = list(cameras)
+        if not cams or not all(isinstance(c, DepthCamera) for c in cams):
+            raise InvalidParameterError("cameras must be a non-empty sequence of DepthCameras")
+        self.kinects = [
+            SyntheticKinect(c, noise, None if seed is None else seed + k)
+            for k, c in enumerate(cams)
+        ]
+        off = [0.0] * len(cams) if offsets is None else [float(o) for o in offsets]
+        if len(off) != len(cams) or not all(np.isfinite(off)):
+            raise InvalidParameterError(
+                f"give one finite capture-time offset per camera ({len(cams)}), got {offsets!r}"
+            )
+        self.offsets = off
+
+    @property
+    def cameras(self) -> list[DepthCamera]:
+        """The cameras, in order."""
+        return [k.camera for k in self.kinects]
+
+    def render(self, scene: Scene, t: float, q: ArrayLike | None = None) -> list[SyntheticFrame]:
+        """One frame per camera, camera k captured at ``t + offsets[k]`` with the robot at
+        ``q`` (default its q_home)."""
+        return [k.render(scene, t + o, q) for k, o in zip(self.kinects, self.offsets, strict=True)]
