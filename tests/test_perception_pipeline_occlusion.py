@@ -1,0 +1,285 @@
+"""Occlusion-aware obstacles and several depth cameras (issue 13)."""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from hrica.avoidance.link_distances import LinkDistanceCalculator
+from hrica.exceptions import InvalidParameterError
+from hrica.perception import (
+    KEPT,
+    DepthCamera,
+    Perception,
+    Workspace,
+    cell_centres,
+    compiled_kernels,
+    look_at,
+    seen_free,
+    shadow_cells,
+)
+from hrica.scene import (
+    Box,
+    KinectNoise,
+    Plane,
+    Scene,
+    SceneCapsule,
+    SyntheticCameras,
+    SyntheticKinect,
+    camera_presets,
+)
+from hrica.state import RobotState
+
+RES = 0.02
+DIAG = RES * np.sqrt(3.0)
+
+
+@pytest.fixture()
+def kernels():
+    """Restore the kernel switch after a test that flips it."""
+    before = compiled_kernels()
+    yield
+    compiled_kernels(before)
+
+
+def _segment_samples(points, origin, depth, step=1e-3):
+    """Dense samples of the shadow segments p + t û, t ∈ [0, depth] (brute force)."""
+    u = points - origin
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    t = np.arange(0.0, depth + step / 2, step)
+    return (points[:, None, :] + t[None, :, None] * u[:, None, :]).reshape(-1, 3)
+
+
+def test_shadow_cells_hold_every_point_of_every_segment_and_no_more(rng):
+    pts = rng.uniform(-0.3, 0.3, (60, 3)) + np.array([1.0, 0.2, 1.0])
+    origin = np.array([2.5, 0.1, 1.2])
+    cells = shadow_cells(pts, origin, 0.3, RES)
+    have = {tuple(c) for c in cells}
+    samples = _segment_samples(pts, origin, 0.3)
+    assert {tuple(c) for c in np.floor(samples / RES).astype(int)} <= have
+    # every cell is crossed by a segment: its centre is within a half-diagonal of one
+    centres = cell_centres(cells, RES)
+    u = (pts - origin) / np.linalg.norm(pts - origin, axis=1)[:, None]
+    w = centres[:, None, :] - pts[None]
+    t = np.clip(np.einsum("cnk,nk->cn", w, u), 0.0, 0.3)
+    d = np.linalg.norm(w - t[..., None] * u[None], axis=2).min(axis=1)
+    assert d.max() <= DIAG / 2 + 1e-12
+
+
+def test_compiled_shadow_cells_equal_the_numpy_cells(rng, kernels):
+    pts = rng.uniform(-0.4, 0.4, (300, 3)) + np.array([1.0, 0.0, 1.0])
+    origin = np.array([2.3, -0.4, 1.5])
+    start = rng.uniform(0.0, 0.2, 300)
+    stop = rng.uniform(0.05, 0.5, 300)
+    caps = (np.array([[0.2, 0.0, 1.0]]), np.array([[0.0, 0.3, 0.2]]), np.array([1 / 0.13]),
+            np.array([0.1]), 0.5)  # fmt: skip
+    # floor_z not on a cell boundary: a shadow ending exactly on one is a tie either way
+    kw = dict(centre=(0.0, 0.0, 1.0), radius=1.4, floor_z=0.613, start=start, stop=stop)
+    got = []
+    for flag in (True, False):
+        compiled_kernels(flag)
+        got.append(shadow_cells(pts, origin, 0.35, RES, capsules=caps, **kw))
+    a, b = (np.unique(g, axis=0) for g in got)
+    np.testing.assert_array_equal(a, b)
+    assert len(a) > 300
+
+
+def test_shadows_stop_at_the_floor_and_the_workspace_ball():
+    pts = np.array([[1.0, 0.0, 0.3], [1.2, 0.0, 1.0]])
+    origin = np.array([2.0, 0.0, 1.5])  # looking down: the first shadow reaches the floor
+    cells = cell_centres(shadow_cells(pts, origin, np.inf, RES, radius=1.3, floor_z=0.2), RES)
+    assert cells[:, 2].min() >= 0.2 - RES
+    assert np.linalg.norm(cells, axis=1).max() <= 1.3 + DIAG
+
+
+def test_bad_shadow_arguments_raise():
+    with pytest.raises(InvalidParameterError, match="depth"):
+        shadow_cells(np.zeros((1, 3)), (1.0, 0, 0), 0.0, RES)
+    with pytest.raises(InvalidParameterError, match="finite workspace radius"):
+        shadow_cells(np.zeros((1, 3)), (1.0, 0, 0), np.inf, RES)
+    with pytest.raises(InvalidParameterError, match="camera centre"):
+        shadow_cells(np.ones((1, 3)), (1.0, 1.0, 1.0), 0.3, RES)
+
+
+def _forearm_camera() -> DepthCamera:
+    """A Kinect 1.5 m in front of the DIA10's forearm tip (at q_home), looking along −x."""
+    return DepthCamera.kinect_v1(pose=look_at((2.4, 0.66, 1.34), (0.7, 0.66, 1.34)))
+
+
+def _link_distance(robot, q, obstacles, link="left_link_b_0"):
+    st = RobotState(robot, q)
+    d = LinkDistanceCalculator(robot, 0.6).compute(st, obstacles)
+    k = [li.name for li in d.links].index(link)
+    return float(d.distances[k].min()), st
+
+
+def test_a_sphere_behind_a_wall_is_no_closer_than_the_shadow_that_covers_it(robot):
+    """A wall 0.42 m in front of the forearm tip hides a sphere between them: with shadows,
+    the tip's distance is the distance to the wall's 0.3 m shadow (brute force over the
+    segments, within an octree cell), never more than the true distance to the sphere."""
+    q = robot.q_home
+    cam = _forearm_camera()
+    wall = Box.from_bounds((1.30, 0.46, 1.17), (1.32, 0.86, 1.52), "wall")
+    sphere = SceneCapsule.human((1.12, 0.66, 1.34), (1.12, 0.66, 1.34), 0.06, "hidden")
+    frame = SyntheticKinect(cam, KinectNoise.off()).render(Scene(robot, [wall, sphere]), 0.0, q)
+    assert not (frame.labels == sphere.label).any(), "the sphere must be hidden"
+    # the paper's workspace (reach + 5 cm) would crop the wall: use the occlusion one
+    ws = Workspace.of_robot(robot, padding=0.6)
+    off = Perception(robot, cam, method="exact", workspace=ws).process(frame.depth, 0.0, q)
+    on = Perception(robot, cam, method="exact", occlusion=True).process(frame.depth, 0.0, q)
+    d_off, st = _link_distance(robot, q, off.obstacles)
+    d_on, _ = _link_distance(robot, q, on.obstacles)
+    cap = next(c for c in st.capsules() if c.name == "left_link_b_0")
+    true = coal.distance(
+        coal.Sphere(0.06), pin.SE3(np.eye(3), np.array([1.12, 0.66, 1.34])),
+        coal.Capsule(cap.radius, cap.length), _capsule_pose(cap),
+        coal.DistanceRequest(), coal.DistanceResult(),
+    )  # fmt: skip
+    wall_pts = off.points[off.kept]
+    samples = _segment_samples(wall_pts[::7], cam.pose.translation, 0.3, step=2e-3)
+    brute = _capsule_point_distance(cap, samples).min()
+    assert d_off > 0.35  # without shadows the tip sees only the wall
+    assert brute - DIAG - 1e-3 <= d_on <= brute + 2e-3
+    assert d_on <= true
+
+
+def _capsule_pose(cap) -> pin.SE3:
+    z = (cap.b - cap.a) / np.linalg.norm(cap.b - cap.a)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    return pin.SE3(np.column_stack([x, np.cross(z, x), z]), 0.5 * (cap.a + cap.b))
+
+
+def _capsule_point_distance(cap, p):
+    ab = cap.b - cap.a
+    s = np.clip((p - cap.a) @ ab / (ab @ ab), 0.0, 1.0)
+    return np.linalg.norm(p - cap.a - s[:, None] * ab, axis=1) - cap.radius
+
+
+@pytest.mark.parametrize("noise", [False, True])
+def test_the_arms_own_shadow_creates_no_obstacle(robot, noise):
+    """The arm hides part of a wall 0.3 m behind it: the robot's pixels cast no shadow, so
+    the arm's distance to the obstacles is that of the wall, with or without shadows."""
+    q = robot.q_home
+    cam = _forearm_camera()
+    wall = Plane(np.array([1.0, 0.0, 0.0]), -0.35, "wall behind the arm")  # x = 0.35 m
+    kin = SyntheticKinect(cam, KinectNoise() if noise else KinectNoise.off(), seed=4)
+    frame = kin.render(Scene(robot, [wall]), 0.0, q)
+    off = Perception(robot, cam, method="exact").process(frame.depth, 0.0, q)
+    on = Perception(robot, cam, method="exact", occlusion=True).process(frame.depth, 0.0, q)
+    st = RobotState(robot, q)
+    calc = LinkDistanceCalculator(robot, 0.6)
+    d_off = calc.compute(st, off.obstacles).link_min_distances()
+    d_on = LinkDistanceCalculator(robot, 0.6).compute(st, on.obstacles).link_min_distances()
+    assert d_off.min() < 0.6  # the wall is in range
+    np.testing.assert_array_less(d_off - DIAG - 1e-9, d_on)
+    # and nothing at all when the arm is alone in front of empty space
+    empty = kin.render(Scene(robot, []), 0.0, q)
+    alone = Perception(robot, cam, method="exact", occlusion=True).process(empty.depth, 0.0, q)
+    assert alone.obstacles == [] and len(alone.shadow) == 0
+
+
+def _box_room(lo, hi):
+    """A floating box in a room (floor and two walls, so that every pixel measures)."""
+    return [
+        Box.from_bounds(lo, hi, "box"),
+        Plane(np.array([0.0, 0.0, 1.0]), 0.0, "floor"),
+        Plane(np.array([1.0, 0.0, 0.0]), -1.0, "wall x"),
+        Plane(np.array([0.0, 1.0, 0.0]), -1.6, "wall y"),
+    ]
+
+
+def test_two_orthogonal_views_of_a_box_fuse_to_the_box(robot):
+    """A front view (along −x) and a side view (along −y) of a box: each camera alone blocks
+    its shadow behind the box; fused, the obstacle is the box within a cell (and covers it)."""
+    lo, hi = np.array([0.95, 0.20, 1.00]), np.array([1.15, 0.40, 1.20])
+    front = DepthCamera.kinect_v1(pose=look_at((2.6, 0.30, 1.10), (1.05, 0.30, 1.10)))
+    side = DepthCamera.kinect_v1(pose=look_at((1.05, 1.90, 1.10), (1.05, 0.30, 1.10)))
+    rig = SyntheticCameras([front, side], KinectNoise.off())
+    scene = Scene(None, _box_room(lo, hi))
+    frames = [(f.depth, f.stamp) for f in rig.render(scene, 0.0)]
+    q = robot.q_home
+    kw = dict(method="exact", occlusion=True, eta_lim=1.0, clear_noise_m=0.0)
+    fused = Perception(robot, [front, side], **kw).process_views(frames, q)
+    alone = Perception(robot, front, **kw).process(*frames[0], q)
+
+    def box_cells(res):
+        pts = np.concatenate([o.points for o in res.obstacles])
+        near = np.all((pts > lo - 0.3) & (pts < hi + 0.3), axis=1)  # the box, not the room
+        return np.unique(np.floor(pts[near] / RES).astype(int), axis=0)
+
+    cells = box_cells(fused)
+    c = cell_centres(cells, RES)
+    outside = np.maximum(np.maximum(lo - c, c - hi), 0.0)
+    assert np.linalg.norm(outside, axis=1).max() <= DIAG / 2 + RES  # within a cell
+    axes = [np.arange(a + RES, b - RES / 2, RES) for a, b in zip(lo, hi, strict=True)]
+    inner = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    have = {tuple(k) for k in cells}
+    assert all(tuple(k) in have for k in np.floor(inner / RES).astype(int))  # covers the box
+    grown = np.prod(hi - lo + 2 * RES) / RES**3  # cells of the box grown by one cell
+    assert len(cells) <= grown
+    assert len(box_cells(alone)) > 1.3 * len(cells)  # one camera's shadow blocks more
+
+
+def test_a_free_view_far_in_time_clears_nothing(robot):
+    lo, hi = np.array([0.95, 0.20, 1.00]), np.array([1.15, 0.40, 1.20])
+    front = DepthCamera.kinect_v1(pose=look_at((2.6, 0.30, 1.10), (1.05, 0.30, 1.10)))
+    side = DepthCamera.kinect_v1(pose=look_at((1.05, 1.90, 1.10), (1.05, 0.30, 1.10)))
+    rig = SyntheticCameras([front, side], KinectNoise.off())
+    f = rig.render(Scene(None, _box_room(lo, hi)), 0.0)
+    q = robot.q_home
+    kw = dict(method="exact", occlusion=True, eta_lim=1.0, clear_noise_m=0.0)
+    sync = Perception(robot, [front, side], **kw).process_views([(g.depth, 0.0) for g in f], q)
+    late = Perception(robot, [front, side], **kw).process_views(
+        [(f[0].depth, 0.0), (f[1].depth, 0.5)], q
+    )
+    assert len(late.shadow) > len(sync.shadow)
+    assert late.stamp == 0.0  # the oldest capture
+
+
+def test_seen_free_compiled_equals_numpy_and_zero_pixels_never_clear(rng, kernels):
+    cam = DepthCamera.kinect_v1(pose=look_at((2.5, 0.0, 1.0), (0.0, 0.0, 1.0)))
+    depth = np.full(cam.shape, 3.0)
+    depth[100:140, 150:170] = 0.0  # no measurement
+    centres = rng.uniform([-0.5, -0.8, 0.4], [1.5, 0.8, 1.6], (400, 3))
+    got = []
+    for flag in (True, False):
+        compiled_kernels(flag)
+        got.append(seen_free(centres, 0.03, cam, depth))
+    np.testing.assert_array_equal(got[0], got[1])
+    assert got[0].any() and not got[0].all()
+    # a cube at the blank pixels' direction is not free
+    ray = cam.pose.rotation @ np.array([(160 - cam.cx) / cam.fx, (120 - cam.cy) / cam.fy, 1.0])
+    assert not seen_free(cam.pose.translation + 1.5 * ray, 0.03, cam, depth)[0]
+
+
+def test_occlusion_is_off_by_default_and_the_paper_obstacles_are_the_kept_points(robot):
+    """The paper profile: no shadow, obstacles made of exactly the kept points."""
+    cam = camera_presets("front")[0]
+    from hrica.scene import WalkToward
+
+    w = WalkToward()
+    f = SyntheticKinect(cam, KinectNoise(), seed=2).render(Scene.paper(robot, [w]),
+                                                          w.keyframes[1].t)  # fmt: skip
+    per = Perception(robot, cam)
+    assert per.occlusion is False and per.cameras == (cam,)
+    out = per.process(f.depth, f.stamp, f.q)
+    assert len(out.shadow) == 0 and "shadow" not in out.timings_ms
+    assert sum(len(o.points) for o in out.obstacles) == int((out.fate == KEPT).sum())
+    on = Perception(robot, cam, occlusion=True).process(f.depth, f.stamp, f.q)
+    assert sum(len(o.points) for o in on.obstacles) > sum(len(o.points) for o in out.obstacles)
+
+
+def test_several_cameras_need_one_frame_each(robot):
+    cams = camera_presets("front,side")
+    per = Perception(robot, cams)
+    with pytest.raises(InvalidParameterError, match="process_views"):
+        per.process(np.zeros(cams[0].shape), 0.0, robot.q_home)
+    with pytest.raises(InvalidParameterError, match="one"):
+        per.process_views([(np.zeros(cams[0].shape), 0.0)], robot.q_home)
+    with pytest.raises(InvalidParameterError, match="shadow_depth_m"):
+        Perception(robot, cams, shadow_depth_m=-1.0)
+    with pytest.raises(InvalidParameterError, match="unknown camera preset"):
+        camera_presets("front,back")
