@@ -7,6 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from hrica import fast
 from hrica.avoidance.link_distances import LinkDistanceCalculator
 from hrica.exceptions import InvalidParameterError
 from hrica.perception import (
@@ -15,7 +16,6 @@ from hrica.perception import (
     Perception,
     Workspace,
     cell_centres,
-    compiled_kernels,
     look_at,
     seen_free,
     shadow_cells,
@@ -38,10 +38,10 @@ DIAG = RES * np.sqrt(3.0)
 
 @pytest.fixture()
 def kernels():
-    """Restore the kernel switch after a test that flips it."""
-    before = compiled_kernels()
+    """Restore the compiled-paths switch after a test that flips it."""
+    before = fast.enabled()
     yield
-    compiled_kernels(before)
+    fast.set_enabled(before)
 
 
 def _segment_samples(points, origin, depth, step=1e-3):
@@ -79,7 +79,7 @@ def test_compiled_shadow_cells_equal_the_numpy_cells(rng, kernels):
     kw = dict(centre=(0.0, 0.0, 1.0), radius=1.4, floor_z=0.613, start=start, stop=stop)
     got = []
     for flag in (True, False):
-        compiled_kernels(flag)
+        fast.set_enabled(flag)
         got.append(shadow_cells(pts, origin, 0.35, RES, capsules=caps, **kw))
     a, b = (np.unique(g, axis=0) for g in got)
     np.testing.assert_array_equal(a, b)
@@ -246,7 +246,7 @@ def test_seen_free_compiled_equals_numpy_and_zero_pixels_never_clear(rng, kernel
     centres = rng.uniform([-0.5, -0.8, 0.4], [1.5, 0.8, 1.6], (400, 3))
     got = []
     for flag in (True, False):
-        compiled_kernels(flag)
+        fast.set_enabled(flag)
         got.append(seen_free(centres, 0.03, cam, depth))
     np.testing.assert_array_equal(got[0], got[1])
     assert got[0].any() and not got[0].all()

@@ -12,6 +12,7 @@ from .depth_io import (
     load_depth,
     save_depth,
 )
+from .fate import PointFate
 from .fusion import seen_free
 from .joint_history import JointHistory
 from .pipeline import (
@@ -54,6 +55,7 @@ __all__ = [
     "LinkSpheres",
     "Perception",
     "PerceptionResult",
+    "PointFate",
     "Projection",
     "Workspace",
     "cell_centres",

@@ -31,7 +31,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _kernels, _shadow_kernels
+from .. import fast
+from . import _shadow_kernels
 from .camera import DepthCamera
 
 __all__ = ["seen_free"]
@@ -56,7 +57,7 @@ def seen_free(
     c = np.ascontiguousarray(np.asarray(centres, dtype=np.float64).reshape(-1, 3))
     z_img = np.ascontiguousarray(depth, dtype=np.float64)
     R, t = camera.pose.rotation, camera.pose.translation
-    if _kernels.compiled_kernels() and len(c):
+    if fast.enabled() and len(c):
         return _shadow_kernels.depth_free_kernel(
             c, float(half), np.ascontiguousarray(R), np.ascontiguousarray(t), camera.fx,
             camera.fy, camera.cx, camera.cy, camera.near, z_img, camera.width, camera.height,

@@ -39,9 +39,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import fast
 from .._validation import positive
 from ..exceptions import InvalidParameterError
-from . import _kernels, _shadow_kernels
+from . import _shadow_kernels
 
 __all__ = ["cell_centres", "shadow_cells", "shadow_lengths"]
 
@@ -152,7 +153,7 @@ def shadow_cells(
         la, lu = (np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 3) for x in (la, lu))
         linv, lr = (np.ascontiguousarray(x, dtype=np.float64).reshape(-1) for x in (linv, lr))
         reach = float(reach)
-    if _kernels.compiled_kernels():
+    if fast.enabled():
         cells, ok = _shadow_kernels.traverse_kernel(
             p, o, depth, c, float(radius), float(floor_z), np.ascontiguousarray(t0),
             np.ascontiguousarray(t1), inv, _DENSE_SHADOW_CELLS, la, lu, linv, lr, reach,

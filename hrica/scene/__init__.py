@@ -11,7 +11,7 @@ from .human import (
     standing_placement,
 )
 from .kinect import KinectNoise, SyntheticCameras, SyntheticFrame, SyntheticKinect
-from .labels import ENVIRONMENT, HUMAN, LABEL_NAMES, NONE, ROBOT
+from .labels import ENVIRONMENT, HUMAN, LABEL_NAMES, NONE, ROBOT, PixelLabel
 from .motions import (
     ApproachRetreat,
     HumanMotion,
@@ -45,6 +45,7 @@ __all__ = [
     "Keyframe",
     "KeyframedWalk",
     "KinectNoise",
+    "PixelLabel",
     "Plane",
     "Primitive",
     "RandomApproach",
