@@ -118,7 +118,7 @@ def _bench(args: argparse.Namespace) -> int:
             bench.format_avoidance_table,
         ),
         "perception": lambda: (
-            bench.run_perception_bench(),
+            bench.run_perception_bench(occlusion=True),
             bench.format_perception_table,
         ),
         "viewer": lambda: (

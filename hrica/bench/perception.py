@@ -209,8 +209,13 @@ def run_perception_bench(
     repeats: int = 30,
     seed: int = 0,
     accuracy_frames: int = 5,
+    occlusion: bool = False,
 ) -> dict:
     """Run the perception benchmark; return ``{"perception": {resolution: {...}}}``.
+
+    With ``occlusion`` also ``{"occlusion": ...}``: the shadows and several cameras in the
+    walk-across (:func:`~hrica.bench.occlusion.run_occlusion_bench`; ``hrica bench
+    perception`` runs it).
 
     Args:
         resolutions: Kinect v1 modes (``"320x240"``, ``"640x480"``).
@@ -229,12 +234,17 @@ def run_perception_bench(
                 f"unknown resolution {r!r}; valid: {', '.join(PERCEPTION_TARGETS_MS)}"
             )
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    return {
+    out: dict = {
         "perception": {
             r: _bench_resolution(r, int(repeats), int(seed), int(accuracy_frames))
             for r in resolutions
         }
     }
+    if occlusion:
+        from .occlusion import run_occlusion_bench
+
+        out["occlusion"] = run_occlusion_bench(cost_frames=int(repeats))
+    return out
 
 
 def format_perception_table(result: dict) -> str:
@@ -274,4 +284,8 @@ def format_perception_table(result: dict) -> str:
                 f"{f['moving_1rad_s_latest']['robot_points_leaked_fraction']:23.5f} "
                 f"{f['reach']['human_points_removed_fraction']:16.5f}"
             )
+    if "occlusion" in result:
+        from .occlusion import format_occlusion_table
+
+        lines.append(format_occlusion_table(result["occlusion"]))
     return "\n".join(lines)

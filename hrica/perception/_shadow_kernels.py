@@ -121,7 +121,9 @@ if HAVE_NUMBA:
                 lo[j] = min(lo[j], min(a, b) - 1)  # one spare cell against round-off
                 hi[j] = max(hi[j], max(a, b) + 1)
         span = hi - lo + 1
-        if n == 0 or span[0] * span[1] * span[2] > max_cells:
+        if n == 0:
+            return np.empty((0, 3), dtype=np.int64), True
+        if span[0] * span[1] * span[2] > max_cells:
             return np.empty((0, 3), dtype=np.int64), False
         grid = np.zeros(span[0] * span[1] * span[2], dtype=np.bool_)
         s1, s2 = span[1], span[2]

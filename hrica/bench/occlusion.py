@@ -1,0 +1,200 @@
+r"""The occlusion part of ``hrica bench perception``: shadows and several cameras (issue 13).
+
+Scenario: the issue's walk-across — a person walking past the front of the DIA10 at
+x = 1.15 m (:class:`~hrica.scene.KeyframedWalk` ``[(0, 1.15, −1.2), (6.4, 1.15, 2.0),
+(7.4, 1.15, 2.0)]``), the arm still at the start of Experiment 1, the synthetic Kinect v1 at
+320×240 (exact depth for the error, the noise model on for the cost) with the camera presets
+of :mod:`hrica.scene.cameras`.
+
+* **Error** — per frame (30 Hz over the walk), the perceived closest link–obstacle distance
+  (Coal, η_lim = 0.6 m cutoff; η_lim when nothing is in range) minus the true closest
+  distance between the robot's and the person's capsules, over the frames where the true
+  distance is below η_lim: ``perceived_distance_error_max_m``, ``_p99_m`` and the fraction
+  of frames optimistic by more than one octree cell (2 cm). Positive = optimistic.
+* **Volume** — the occupied volume of the obstacles [m³] (distinct 2 cm cells × cell
+  volume), mean over those frames.
+* **Cost** — total pipeline time per frame, medians over the frames of the second around
+  the closest approach, for the paper's perception (one camera, no shadows: the baseline),
+  shadows with one camera, and shadows with two; all in the same run, interleaved frame by
+  frame so that the machine's load hits each alike; ratios to the baseline.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..avoidance.link_distances import LinkDistanceCalculator
+from ..experiments.tasks import experiment_start
+from ..geometry import capsule_distances
+from ..perception.pipeline import Perception
+from ..robots.registry import load_robot
+from ..scene.cameras import camera_presets
+from ..scene.kinect import KinectNoise, SyntheticCameras
+from ..scene.motions import KeyframedWalk
+from ..scene.scene import Scene
+from ..state import RobotState
+
+__all__ = ["OCCLUSION_TARGETS_MS", "WALK_ACROSS", "distance_errors", "run_occlusion_bench"]
+
+#: The issue's walk-across keyframes (t [s], x [m], y [m]).
+WALK_ACROSS = [(0.0, 1.15, -1.2), (6.4, 1.15, 2.0), (7.4, 1.15, 2.0)]
+
+#: Cost targets [ms] (the issue's): one camera with shadows, two cameras with shadows.
+OCCLUSION_TARGETS_MS = {"one_camera": 6.0, "two_cameras": 10.0}
+
+_ETA = 0.6
+_RES = 0.02
+
+
+def distance_errors(perceived, true, eta_lim: float = _ETA, cell: float = _RES) -> dict:
+    """The perceived-minus-true closest distance statistics (positive = optimistic).
+
+    Args:
+        perceived: Perceived closest distance per cycle [m] (η_lim when nothing in range).
+        true: True closest distance per cycle [m].
+        eta_lim: Only cycles with the true distance below it count [m].
+        cell: Octree cell size [m] for the optimistic fraction.
+
+    Returns:
+        ``perceived_distance_error_max_m``, ``..._p99_m``,
+        ``perceived_distance_optimistic_fraction`` (error > cell) and
+        ``perceived_distance_cycles`` (the cycles that count); NaN errors without any.
+    """
+    p = np.asarray(perceived, dtype=np.float64)
+    t = np.asarray(true, dtype=np.float64)
+    sel = t < eta_lim
+    e = np.minimum(p[sel], eta_lim) - t[sel]
+    if not len(e):
+        nan = float("nan")
+        return {
+            "perceived_distance_error_max_m": nan,
+            "perceived_distance_error_p99_m": nan,
+            "perceived_distance_optimistic_fraction": nan,
+            "perceived_distance_cycles": 0,
+        }
+    return {
+        "perceived_distance_error_max_m": float(e.max()),
+        "perceived_distance_error_p99_m": float(np.percentile(e, 99)),
+        "perceived_distance_optimistic_fraction": float(np.mean(e > cell)),
+        "perceived_distance_cycles": len(e),
+    }
+
+
+def _volume(obstacles) -> float:
+    if not obstacles:
+        return 0.0
+    pts = np.concatenate([o.points for o in obstacles])
+    return len(np.unique(np.floor(pts / _RES).astype(np.int64), axis=0)) * _RES**3
+
+
+def run_occlusion_bench(
+    camera_sets: Sequence[str] = ("front", "front,side", "front,top"),
+    *,
+    rate_hz: float = 30.0,
+    cost_frames: int = 30,
+) -> dict:
+    """Error, volume and cost of the occlusion-aware perception in the walk-across.
+
+    Args:
+        camera_sets: Camera preset lists (``"front,side"``); the first must be one camera.
+        rate_hz: Frame rate of the error sweep [Hz].
+        cost_frames: Frames timed per configuration (around the closest approach).
+
+    Returns:
+        ``{"error": {cameras: {"off" | "on": {...}}}, "cost": {...}}``.
+    """
+    robot = load_robot("dia10_left")
+    walk = KeyframedWalk(WALK_ACROSS)
+    scene = Scene.paper(robot, [walk])
+    q = experiment_start(1, robot)
+    state = RobotState(robot, q)
+    caps = state.capsules()
+    ra = np.array([c.a for c in caps])[:, None]
+    rb = np.array([c.b for c in caps])[:, None]
+    rr = np.array([c.radius for c in caps])[:, None]
+    times = np.arange(0.0, WALK_ACROSS[-1][0], 1.0 / rate_hz)
+    true = []
+    for t in times:
+        ha, hb = walk.model.segments(walk.pose(float(t)))
+        d = capsule_distances(ra, rb, rr, ha[None], hb[None], walk.model.radii[None])
+        true.append(float(d.min()))
+    true_a = np.array(true)
+    near = true_a < _ETA
+
+    error: dict[str, dict] = {}
+    for names in camera_sets:
+        rig = SyntheticCameras(camera_presets(names), KinectNoise.off())
+        frames = [rig.render(scene, float(t), q) for t in times]
+        error[names] = {}
+        for occ in (False, True):
+            per = Perception(robot, rig.cameras, method="exact", occlusion=occ)
+            calc = LinkDistanceCalculator(robot, _ETA)
+            perceived, volume = [], []
+            for fr, close in zip(frames, near, strict=True):
+                res = per.process_views([(f.depth, f.stamp) for f in fr], q)
+                perceived.append(calc.compute(state, res.obstacles).min_distance)
+                if close:
+                    volume.append(_volume(res.obstacles))
+            entry = distance_errors(perceived, true_a)
+            entry["occupied_volume_mean_m3"] = float(np.mean(volume)) if volume else 0.0
+            error[names]["on" if occ else "off"] = entry
+
+    # cost: noisy frames around the closest approach, configurations interleaved per frame
+    t_close = float(times[int(np.argmin(true_a))])
+    cost_times = np.linspace(t_close - 0.5, t_close + 0.5, cost_frames)
+    two = next((c for c in camera_sets if "," in c), "front,side")
+    rig1 = SyntheticCameras(camera_presets(camera_sets[0]), KinectNoise(), seed=1)
+    rig2 = SyntheticCameras(camera_presets(two), KinectNoise(), seed=1)
+    configs = {
+        "baseline_no_shadows": (Perception(robot, rig1.cameras, method="exact"), rig1),
+        "one_camera": (Perception(robot, rig1.cameras, method="exact", occlusion=True), rig1),
+        "two_cameras": (Perception(robot, rig2.cameras, method="exact", occlusion=True), rig2),
+        "two_cameras_no_shadows": (Perception(robot, rig2.cameras, method="exact"), rig2),
+    }
+    rendered = {id(r): [r.render(scene, float(t), q) for t in cost_times] for r in (rig1, rig2)}
+    ms: dict[str, list[float]] = {k: [] for k in configs}
+    for per, rig in configs.values():  # warm up (compiled kernels loaded)
+        for fr in rendered[id(rig)][:3]:
+            per.process_views([(f.depth, f.stamp) for f in fr], q)
+    for i in range(cost_frames):
+        for k, (per, rig) in configs.items():
+            fr = rendered[id(rig)][i]
+            t0 = time.perf_counter()
+            per.process_views([(f.depth, f.stamp) for f in fr], q)
+            ms[k].append((time.perf_counter() - t0) * 1e3)
+    med = {k: float(np.median(v)) for k, v in ms.items()}
+    base = med["baseline_no_shadows"]
+    cost = {
+        "resolution": "320x240",
+        "frames": cost_frames,
+        "total_median_ms": med,
+        "ratio_to_baseline": {k: v / base for k, v in med.items()},
+        "targets_ms": OCCLUSION_TARGETS_MS,
+        "meets_target": {k: med[k] <= v for k, v in OCCLUSION_TARGETS_MS.items()},
+        "two_cameras": two,
+    }
+    return {"error": error, "cost": cost}
+
+
+def format_occlusion_table(result: dict) -> str:
+    """Plain-text lines of :func:`run_occlusion_bench`'s result."""
+    lines = ["occlusion (walk-across, exact depth): error = perceived − true, true < η_lim"]
+    lines.append("  cameras      shadows  err max m  err p99 m  optimistic>cell  volume m³")
+    for cams, d in result["error"].items():
+        for k, e in d.items():
+            lines.append(
+                f"  {cams:<12} {k:<7} {e['perceived_distance_error_max_m']:10.3f} "
+                f"{e['perceived_distance_error_p99_m']:10.3f} "
+                f"{e['perceived_distance_optimistic_fraction']:16.3f} "
+                f"{e['occupied_volume_mean_m3']:10.4f}"
+            )
+    c = result["cost"]
+    lines.append(f"  cost {c['resolution']} (noise on, {c['frames']} frames, medians):")
+    for k, v in c["total_median_ms"].items():
+        tgt = c["targets_ms"].get(k)
+        ok = "" if tgt is None else f"  target ≤ {tgt:.0f} ms: {'met' if v <= tgt else 'NOT met'}"
+        lines.append(f"    {k:<24} {v:7.2f} ms  ×{c['ratio_to_baseline'][k]:.2f}{ok}")
+    return "\n".join(lines)
