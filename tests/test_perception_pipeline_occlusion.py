@@ -283,3 +283,19 @@ def test_several_cameras_need_one_frame_each(robot):
         Perception(robot, cams, shadow_depth_m=-1.0)
     with pytest.raises(InvalidParameterError, match="unknown camera preset"):
         camera_presets("front,back")
+
+
+def test_perceived_distance_error_counts_only_cycles_within_eta_lim():
+    from hrica.perception import perceived_distance_error
+
+    true = np.array([0.05, 0.10, 0.30, 0.70, 0.55])
+    seen = np.array([0.04, 0.19, np.inf, 0.10, 0.60])  # inf: nothing in range (η_lim)
+    e = perceived_distance_error(seen, true, eta_lim=0.6, cell=0.02)
+    # counted: 0.05 → −0.01, 0.10 → +0.09, 0.30 → +0.30 (capped at η_lim), 0.55 → +0.05
+    assert e["perceived_distance_cycles"] == 4
+    assert e["perceived_distance_error_max_m"] == pytest.approx(0.30)
+    assert e["perceived_distance_optimistic_fraction"] == pytest.approx(0.75)
+    assert e["perceived_distance_error_p99_m"] == pytest.approx(
+        np.percentile([-0.01, 0.09, 0.3, 0.05], 99)
+    )
+    assert np.isnan(perceived_distance_error([0.1], [0.9])["perceived_distance_error_max_m"])

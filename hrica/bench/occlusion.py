@@ -29,6 +29,7 @@ import numpy as np
 from ..avoidance.link_distances import LinkDistanceCalculator
 from ..experiments.tasks import experiment_start
 from ..geometry import capsule_distances
+from ..perception.accuracy import perceived_distance_error
 from ..perception.pipeline import Perception
 from ..robots.registry import load_robot
 from ..scene.cameras import camera_presets
@@ -37,7 +38,7 @@ from ..scene.motions import KeyframedWalk
 from ..scene.scene import Scene
 from ..state import RobotState
 
-__all__ = ["OCCLUSION_TARGETS_MS", "WALK_ACROSS", "distance_errors", "run_occlusion_bench"]
+__all__ = ["OCCLUSION_TARGETS_MS", "WALK_ACROSS", "format_occlusion_table", "run_occlusion_bench"]
 
 #: The issue's walk-across keyframes (t [s], x [m], y [m]).
 WALK_ACROSS = [(0.0, 1.15, -1.2), (6.4, 1.15, 2.0), (7.4, 1.15, 2.0)]
@@ -47,40 +48,6 @@ OCCLUSION_TARGETS_MS = {"one_camera": 6.0, "two_cameras": 10.0}
 
 _ETA = 0.6
 _RES = 0.02
-
-
-def distance_errors(perceived, true, eta_lim: float = _ETA, cell: float = _RES) -> dict:
-    """The perceived-minus-true closest distance statistics (positive = optimistic).
-
-    Args:
-        perceived: Perceived closest distance per cycle [m] (η_lim when nothing in range).
-        true: True closest distance per cycle [m].
-        eta_lim: Only cycles with the true distance below it count [m].
-        cell: Octree cell size [m] for the optimistic fraction.
-
-    Returns:
-        ``perceived_distance_error_max_m``, ``..._p99_m``,
-        ``perceived_distance_optimistic_fraction`` (error > cell) and
-        ``perceived_distance_cycles`` (the cycles that count); NaN errors without any.
-    """
-    p = np.asarray(perceived, dtype=np.float64)
-    t = np.asarray(true, dtype=np.float64)
-    sel = t < eta_lim
-    e = np.minimum(p[sel], eta_lim) - t[sel]
-    if not len(e):
-        nan = float("nan")
-        return {
-            "perceived_distance_error_max_m": nan,
-            "perceived_distance_error_p99_m": nan,
-            "perceived_distance_optimistic_fraction": nan,
-            "perceived_distance_cycles": 0,
-        }
-    return {
-        "perceived_distance_error_max_m": float(e.max()),
-        "perceived_distance_error_p99_m": float(np.percentile(e, 99)),
-        "perceived_distance_optimistic_fraction": float(np.mean(e > cell)),
-        "perceived_distance_cycles": len(e),
-    }
 
 
 def _volume(obstacles) -> float:
@@ -138,7 +105,7 @@ def run_occlusion_bench(
                 perceived.append(calc.compute(state, res.obstacles).min_distance)
                 if close:
                     volume.append(_volume(res.obstacles))
-            entry = distance_errors(perceived, true_a)
+            entry = perceived_distance_error(perceived, true_a, _ETA, _RES)
             entry["occupied_volume_mean_m3"] = float(np.mean(volume)) if volume else 0.0
             error[names]["on" if occ else "off"] = entry
 

@@ -1,6 +1,7 @@
 """Perception (paper §V): depth camera, point-cloud filtering, obstacles."""
 
 from ._kernels import HAVE_NUMBA, compiled_kernels
+from .accuracy import perceived_distance_error
 from .body_filter import FILTER_METHODS, BodyElements, BodyFilter
 from .camera import BackProjection, DepthCamera, Projection, look_at
 from .clustering import Clusters, euclidean_clusters
@@ -64,6 +65,7 @@ __all__ = [
     "link_spheres",
     "load_depth",
     "look_at",
+    "perceived_distance_error",
     "save_depth",
     "seen_free",
     "shadow_cells",

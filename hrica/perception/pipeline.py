@@ -487,8 +487,14 @@ class Perception:
         return la, lu, linv, lrs, self._near_cell
 
     def _units_at(self, q):
-        """The compiled filter's units at q (segments, outer radii), or None."""
-        return self.body._kernel_units(q) if self.body.compiled else None
+        """The compiled filter's units at q (segments, outer radii), or None (cached per q)."""
+        if not self.body.compiled:
+            return None
+        cache = getattr(self, "_units_cache", None)
+        if cache is None or not np.array_equal(cache[0], q):
+            cache = (np.array(q, dtype=np.float64), self.body._kernel_units(q))
+            self._units_cache = cache
+        return cache[1]
 
     def _clearance_bound(
         self, points: NDArray[np.float64], q: NDArray[np.float64], cap: float
@@ -543,8 +549,8 @@ class Perception:
                 )  # fmt: skip
                 centres = cell_centres(sc, res)
                 if len(centres):  # the influence crop first: clearing costs more per cell
-                    near = self.body.classify(centres, vw.q, self.eta_lim + hd)[1]
-                    centres = centres[near]
+                    keep = self.body.classify(centres, vw.q, self.eta_lim + hd)[1]
+                    sc, centres = sc[keep], centres[keep]
                 for j, other in enumerate(views):
                     if j == k or other.depth is None or not len(centres):
                         continue
@@ -553,11 +559,17 @@ class Perception:
                         continue
                     rho = self.clear_speed * dt + self.clear_noise_m
                     free = seen_free(centres, 0.5 * res + rho, self.cameras[j], other.depth)
-                    centres = centres[~free]
-                parts.append(centres)
-            cells = np.concatenate(parts) if parts else np.zeros((0, 3))
-            if len(parts) > 1 and len(cells):
-                cells = np.unique(cells, axis=0)
+                    sc, centres = sc[~free], centres[~free]
+                parts.append(sc)
+            cells = np.concatenate(parts) if parts else np.zeros((0, 3), dtype=np.int64)
+            if len(parts) > 1 and len(cells):  # the union of the views' cells
+                lo = cells.min(axis=0)
+                span = cells.max(axis=0) - lo + 1
+                key = ((cells[:, 0] - lo[0]) * span[1] + (cells[:, 1] - lo[1])) * span[2] + (
+                    cells[:, 2] - lo[2]
+                )
+                cells = cells[np.unique(key, return_index=True)[1]]
+            cells = cell_centres(cells, res)
             inner = inner_all[m]
             fate[m[~inner]] = OUTSIDE_INFLUENCE  # only a shadow's origin
             if inner.any() or len(cells):
