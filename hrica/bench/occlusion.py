@@ -15,8 +15,10 @@ of :mod:`hrica.scene.cameras`.
   volume), mean over those frames.
 * **Cost** — total pipeline time per frame, medians over the frames of the second around
   the closest approach, for the paper's perception (one camera, no shadows: the baseline),
-  shadows with one camera, and shadows with two; all in the same run, interleaved frame by
-  frame so that the machine's load hits each alike; ratios to the baseline.
+  shadows with one camera, and shadows with two; also without shadows but with the
+  occlusion profile's workspace (reach + η_lim: the paper's crops this person), which isolates
+  the shadows' own cost; all in the same run, interleaved frame by frame so that the
+  machine's load hits each alike; ratios to the baseline.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from ..experiments.tasks import experiment_start
 from ..geometry import capsule_distances
 from ..perception.accuracy import perceived_distance_error
 from ..perception.pipeline import Perception
+from ..perception.workspace import Workspace
 from ..robots.registry import load_robot
 from ..scene.cameras import camera_presets
 from ..scene.kinect import KinectNoise, SyntheticCameras
@@ -115,11 +118,17 @@ def run_occlusion_bench(
     two = next((c for c in camera_sets if "," in c), "front,side")
     rig1 = SyntheticCameras(camera_presets(camera_sets[0]), KinectNoise(), seed=1)
     rig2 = SyntheticCameras(camera_presets(two), KinectNoise(), seed=1)
+    padded = Workspace.of_robot(robot, padding=_ETA)
     configs = {
         "baseline_no_shadows": (Perception(robot, rig1.cameras, method="exact"), rig1),
         "one_camera": (Perception(robot, rig1.cameras, method="exact", occlusion=True), rig1),
         "two_cameras": (Perception(robot, rig2.cameras, method="exact", occlusion=True), rig2),
         "two_cameras_no_shadows": (Perception(robot, rig2.cameras, method="exact"), rig2),
+        # the shadows' own cost: the same workspace (reach + η_lim), no shadows
+        "one_camera_no_shadows_same_workspace": (
+            Perception(robot, rig1.cameras, method="exact", workspace=padded),
+            rig1,
+        ),
     }
     rendered = {id(r): [r.render(scene, float(t), q) for t in cost_times] for r in (rig1, rig2)}
     ms: dict[str, list[float]] = {k: [] for k in configs}
