@@ -34,7 +34,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .. import fast
-from .._validation import as_vector, positive
+from .._validation import as_vector, check_perception_arguments, positive
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
@@ -45,6 +45,7 @@ from .clustering import euclidean_clusters
 from .fate import PointFate
 from .fusion import seen_free
 from .joint_history import JointHistory
+from .plausibility import warn_if_implausible
 from .shadow import cell_centres, shadow_cells
 from .tracking import CentroidTracker
 from .workspace import Workspace
@@ -231,12 +232,12 @@ class Perception:
     clear_max_age_s: float = 0.1
 
     def __post_init__(self) -> None:
-        cams = (self.camera,) if isinstance(self.camera, DepthCamera) else tuple(self.camera)
-        if not cams or not all(isinstance(c, DepthCamera) for c in cams):
-            raise InvalidParameterError(
-                "camera must be a DepthCamera or a non-empty sequence of DepthCameras, got "
-                f"{self.camera!r}"
-            )
+        several = isinstance(self.camera, (list, tuple))
+        cams = tuple(self.camera) if several else (self.camera,)
+        if not cams:
+            raise InvalidParameterError("camera: give a DepthCamera or a non-empty list of them")
+        for c in cams:
+            check_perception_arguments(self.robot, c)
         self.cameras: tuple[DepthCamera, ...] = cams
         self.camera = cams[0]
         self.eta_lim = positive(self.eta_lim, "eta_lim")
@@ -350,9 +351,9 @@ class Perception:
             t0 = t1
 
         views = [
-            self._view(k, depth, float(stamp), joints, lap)
-            for k, (depth, stamp) in enumerate(frames)
+            self._view(k, depth, stamp, joints, lap) for k, (depth, stamp) in enumerate(frames)
         ]
+        self.plausibility = views[0].plausibility
         if len(views) == 1:
             v0 = views[0]
             pts, pixels, fate, idx = v0.points, v0.pixels, v0.fate, v0.near
@@ -410,9 +411,11 @@ class Perception:
             sum(v.n_out_of_range for v in views), view, shadow_points,
         )  # fmt: skip
 
-    def _view(self, k: int, depth, stamp: float, joints, lap) -> _View:
+    def _view(self, k: int, depth, stamp, joints, lap) -> _View:
         """Stages 1–4 of camera k's frame: points, fates and the candidates for clustering."""
         camera = self.cameras[k]
+        plausibility = warn_if_implausible(depth, stamp, camera, self.depth_scale, stacklevel=5)
+        stamp = float(stamp)  # a finite time: checked by warn_if_implausible
         q = self.configuration_at(stamp, joints)
         ws = self.workspace
         assert ws is not None
@@ -460,7 +463,7 @@ class Perception:
             start = np.maximum(c_start - self._near_cell - 1e-9, 0.0)
         return _View(
             pts, bp.pixels, fate, cand, q, stamp, z, inner, start, bp.n_invalid,
-            bp.n_no_measurement, bp.n_out_of_range,
+            bp.n_no_measurement, bp.n_out_of_range, plausibility,
         )  # fmt: skip
 
     @property
@@ -600,3 +603,4 @@ class _View(NamedTuple):
     n_invalid: int
     n_no_measurement: int
     n_out_of_range: int
+    plausibility: object

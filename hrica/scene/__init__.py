@@ -13,11 +13,9 @@ from .human import (
 from .kinect import KinectNoise, SyntheticCameras, SyntheticFrame, SyntheticKinect
 from .labels import ENVIRONMENT, HUMAN, LABEL_NAMES, NONE, ROBOT, PixelLabel
 from .motions import (
-    ApproachRetreat,
     HumanMotion,
     Keyframe,
     KeyframedWalk,
-    RandomApproach,
     ReachArm,
     SegmentVelocities,
     WalkToward,
@@ -36,7 +34,6 @@ __all__ = [
     "NONE",
     "PELVIS_HEIGHT",
     "ROBOT",
-    "ApproachRetreat",
     "Box",
     "HumanModel",
     "HumanMotion",
@@ -48,7 +45,6 @@ __all__ = [
     "PixelLabel",
     "Plane",
     "Primitive",
-    "RandomApproach",
     "RayCast",
     "ReachArm",
     "Scene",
