@@ -30,6 +30,8 @@ def _config(args: argparse.Namespace, number: int, **over: Any) -> Any:
         seed=args.seed,
         velocity_aware=args.velocity_aware,
         safety=args.safety,
+        occlusion=getattr(args, "occlusion", "off") == "on",
+        cameras=getattr(args, "cameras", "front"),
     )
     kw.update(over)
     return ExperimentConfig(**kw)
@@ -227,6 +229,11 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--safety", default="off", choices=("off", "ssm"),
                    help="off: the paper's controller; ssm: watchdog + ISO/TS 15066 speed and "
                    "separation monitoring")  # fmt: skip
+    p.add_argument("--occlusion", default="off", choices=("off", "on"),
+                   help="on: the shadow behind every depth point is occupied (off: the "
+                   "paper's perception)")  # fmt: skip
+    p.add_argument("--cameras", default="front",
+                   help="depth cameras: front (the paper's), front,side or front,top")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="seed of every random draw")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 

@@ -68,6 +68,11 @@ class ExperimentConfig:
             :class:`~hrica.safety.SafetyLayer` with the perception watchdog, the ISO/TS 15066
             speed-and-separation monitor and the stop ramp).
         watchdog_max_age_s: Max age of obstacle data in the safe profile [s].
+        occlusion: The shadow behind every depth point is occupied (issue 13; off: the
+            paper's perception).
+        cameras: Comma-separated camera presets (:func:`~hrica.scene.camera_presets`):
+            ``"front"`` (the paper's Kinect, the default), ``"front,side"``, ``"front,top"``;
+            ``front`` is the experiment's own camera (aimed at the robot's working area).
     """
 
     number: int = 1
@@ -89,6 +94,8 @@ class ExperimentConfig:
     seed: int = 0
     safety: str = "off"
     watchdog_max_age_s: float = 0.1
+    occlusion: bool = False
+    cameras: str = "front"
     extra: dict[str, Any] = field(default_factory=dict)
 
     def resolved_duration(self) -> float:
@@ -122,6 +129,8 @@ class ExperimentResult:
         }
         if c.human:
             doc.update(filter=c.filter, distance=c.distance, sensor_rate_hz=c.sensor_rate_hz)
+            if c.occlusion or c.cameras != "front":  # the paper's document is unchanged
+                doc.update(occlusion=c.occlusion, cameras=c.cameras)
         doc["metrics"] = {k: json_number(v) for k, v in self.metrics.items()}
         return doc
 
@@ -152,11 +161,28 @@ def validate_config(config: ExperimentConfig) -> None:
         )
     if not config.sensor_rate_hz > 0 or config.perception_latency_s < 0:
         raise InvalidParameterError("sensor_rate_hz must be > 0 and perception_latency_s ≥ 0")
+    if not isinstance(config.occlusion, bool):
+        raise InvalidParameterError(f"occlusion must be True or False, got {config.occlusion!r}")
+    from ..scene.cameras import camera_presets
+
+    camera_presets(config.cameras, config.resolution)  # raises for unknown names
 
 
 def experiment_scenario(config: ExperimentConfig, robot: Any = None) -> Scenario:
     """The :class:`~hrica.scenarios.Scenario` of ``config`` (Experiment 1 or 2 on its robot)."""
     robot = load_robot(config.robot) if robot is None else robot
+    scenario = _experiment_scenario(config, robot)
+    if config.cameras == "front" or not config.human:
+        return scenario
+    from ..scene.cameras import camera_preset
+
+    own = scenario.camera()  # "front": the experiment's Kinect
+    names = [n.strip() for n in config.cameras.split(",")]
+    cams = tuple(own if n == "front" else camera_preset(n, config.resolution) for n in names)
+    return scenario.with_(cameras=cams)
+
+
+def _experiment_scenario(config: ExperimentConfig, robot: Any) -> Scenario:
     return experiment(
         config.number,
         robot,
@@ -172,12 +198,16 @@ def experiment_scenario(config: ExperimentConfig, robot: Any = None) -> Scenario
 
 def experiment_sensing(config: ExperimentConfig, scenario: Scenario) -> KinectSensing | None:
     """The synthetic Kinect + perception of ``config`` (None without the operator)."""
-    return KinectSensing(scenario, config.filter, config.noise) if config.human else None
+    if not config.human:
+        return None
+    return KinectSensing(scenario, config.filter, config.noise, config.occlusion)
 
 
 def _Sensing(config: ExperimentConfig, robot: Any) -> KinectSensing:
     """The operator's Kinect and perception (used by the sensing worker process)."""
-    return KinectSensing(experiment_scenario(config, robot), config.filter, config.noise)
+    return KinectSensing(
+        experiment_scenario(config, robot), config.filter, config.noise, config.occlusion
+    )
 
 
 def safety_layer(config: ExperimentConfig, controller: AvoidanceController) -> Any:

@@ -107,6 +107,8 @@ def run_metrics(
     realtime: bool = False,
     extra: dict[str, float | int] | None = None,
     sensing: dict[str, float | int] | None = None,
+    eta_lim: float = 0.6,
+    cell: float = 0.02,
 ) -> dict[str, float | int]:
     """The ``metrics`` block of a run.
 
@@ -116,7 +118,12 @@ def run_metrics(
     or the real cycle durations of a real-time run), ``min_link_obstacle_distance_m`` (the
     controller's distances to the obstacles it used; inf → null in JSON: never in range),
     ``position_error_after_human_leaves_m`` (max ‖e_p‖ from 2 s after ``leave_time``) and
-    the sensing strategy's keys.
+    the sensing strategy's keys; and how optimistic the obstacles were:
+    ``perceived_distance_error_max_m``, ``_p99_m``, ``perceived_distance_optimistic_fraction``
+    (cycles optimistic by more than an octree ``cell``) and ``perceived_distance_cycles``, the
+    controller's closest link–obstacle distance (η_lim when none in range) minus the true one,
+    over the cycles with the true distance below ``eta_lim``
+    (:func:`~hrica.perception.perceived_distance_error`).
     """
     m = compute_metrics(log, robot.lower, robot.upper, robot.velocity_limit)
     m["cycle_time_median_us"] = float(np.median(log.cycle_time) * 1e6)
@@ -137,6 +144,11 @@ def run_metrics(
             float(e[after].max()) if after.any() else float("nan")
         )
         m["human_leaves_at_s"] = leave_time
+        from ..perception.accuracy import perceived_distance_error
+
+        ld = log.link_distance
+        seen = ld.min(axis=1) if ld.size else np.full(len(hd), eta_lim)
+        m.update(perceived_distance_error(seen, hd, eta_lim, cell))
         m.update(sensing or {})
     return m
 

@@ -318,6 +318,7 @@ def run(
         realtime=driver.realtime,
         extra=extra,
         sensing=sensed() if sensed is not None else None,
+        eta_lim=controller.field.eta_lim,
     )
     wd = loop.watchdog
     if safety is not None:

@@ -167,49 +167,63 @@ class CapsuleSensing(_Clocked):
 class KinectSensing(_Clocked):
     """The synthetic Kinect v1 and the perception pipeline (the paper's §III–IV).
 
+    Every camera of the scenario renders its frame (camera k's noise seeded with
+    ``scenario.seed + k``, all captured at the sensor clock's time) and the pipeline fuses them
+    (:meth:`~hrica.perception.Perception.process_views`); faults hit every camera's frame.
+
     Args:
-        scenario: People, fixtures and the (first) camera; ``scenario.seed`` seeds the noise.
+        scenario: People, fixtures and the cameras; ``scenario.seed`` seeds the noise.
         filter: Robot-body filter (``spheres``, ``capsules``, ``cylinders``, ``exact``).
         noise: Kinect v1 depth noise on or off.
+        occlusion: The shadow behind every point is occupied (off: the paper's perception).
     """
 
-    def __init__(self, scenario: Scenario, filter: str = "exact", noise: bool = True) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        filter: str = "exact",
+        noise: bool = True,
+        occlusion: bool = False,
+    ) -> None:
         super().__init__(scenario)
         from ..perception.joint_history import JointHistory
         from ..perception.pipeline import Perception
-        from ..scene import KinectNoise, Scene, SyntheticKinect
+        from ..scene import KinectNoise, Scene, SyntheticCameras
 
         robot = scenario.robot
-        camera = scenario.camera()
+        cameras = list(scenario.cameras) or [scenario.camera()]
         self.scene = Scene(robot, scenario.fixtures, scenario.people)
-        self.kinect = SyntheticKinect(
-            camera, KinectNoise() if noise else KinectNoise.off(), seed=scenario.seed
+        self.rig = SyntheticCameras(
+            cameras, KinectNoise() if noise else KinectNoise.off(), seed=scenario.seed
         )
-        self.perception = Perception(robot, camera, method=filter)
+        self.kinect = self.rig.kinects[0]
+        self.perception = Perception(robot, cameras, method=filter, occlusion=occlusion)
         self.history = JointHistory(robot.nq, capacity=512)
         self.rng = np.random.default_rng(scenario.seed + 1)
-        self._last: np.ndarray | None = None
+        self._last: list[np.ndarray] | None = None
 
     def poll(self, t: float, q: NDArray[np.float64]) -> list[Frame]:
         self.history.append(t, q)
         return super().poll(t, q)
 
     def capture(self, t: float, q: NDArray[np.float64]) -> Frame:
-        frame = self.kinect.render(self.scene, t, q)
-        depth = frame.depth
+        frames = self.rig.render(self.scene, t, q)
+        depths = [f.depth for f in frames]
         if self.faults.active("frozen", t) and self._last is not None:
-            depth = self._last
+            depths = self._last
         elif self.faults.active("invalid", t):
-            depth = depth.copy()
-            depth[self.rng.uniform(size=depth.shape) < INVALID_FRACTION] = np.nan
-        self._last = depth
-        digest = _fingerprint(depth)
+            depths = [d.copy() for d in depths]
+            for d in depths:
+                d[self.rng.uniform(size=d.shape) < INVALID_FRACTION] = np.nan
+        self._last = depths
+        digest = _fingerprint(depths[0] if len(depths) == 1 else np.concatenate(depths))
         t0 = time.perf_counter()
-        res = self.perception.process(depth, frame.stamp, self.history)
+        views = [(d, f.stamp) for d, f in zip(depths, frames, strict=True)]
+        res = self.perception.process_views(views, self.history)
         self.process_s.append(time.perf_counter() - t0)
         return Frame(
-            frame.stamp, list(res.obstacles), digest, depth.size, res.n_invalid,
-            res.n_no_measurement, res, res.n_out_of_range,
+            frames[0].stamp, list(res.obstacles), digest, sum(d.size for d in depths),
+            res.n_invalid, res.n_no_measurement, res, res.n_out_of_range,
         )  # fmt: skip
 
     def metrics(self) -> dict[str, float | int]:

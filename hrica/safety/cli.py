@@ -40,6 +40,12 @@ def add_soak_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--path-clearance", type=float, default=0.0, help="walking paths keep this from p0 [m]"
     )
+    parser.add_argument("--occlusion", choices=("off", "on"), default="off",
+                        help="Kinect scenarios: the shadow behind every depth point is "
+                        "occupied")  # fmt: skip
+    parser.add_argument("--cameras", default="",
+                        help="Kinect scenarios' cameras as presets, e.g. front,side (default: "
+                        "the scenario's Kinect)")  # fmt: skip
     parser.add_argument("--log-dir", type=Path, default=None, help="save every safety log here")
     parser.add_argument("--first", type=int, default=0, help="index of the first scenario")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -60,6 +66,8 @@ def soak_main(args: argparse.Namespace) -> int:
         stop_distance=tuple(args.stop_distance),
         fault_probability=args.fault_probability,
         path_clearance=args.path_clearance,
+        occlusion=args.occlusion == "on",
+        cameras=args.cameras,
         ssm=SSMParameters(human_speed=args.ssm_human_speed),
         log_dir=None if args.log_dir is None else str(args.log_dir),
     )

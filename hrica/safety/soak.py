@@ -81,6 +81,10 @@ class SoakConfig:
         log_dir: Write each scenario's safety log there (``None``: keep only the counts).
         path_clearance: Smallest horizontal distance [m] of the person's straight walking
             paths from the task point p0 (0: any path, the person may walk through the arm).
+        occlusion: The Kinect scenarios' perception treats the shadow behind every depth point
+            as occupied (issue 13; off: the paper's perception).
+        cameras: The Kinect scenarios' cameras as presets (``"front,side"``,
+            :func:`~hrica.scene.camera_presets`); empty: the scenario's own Kinect.
     """
 
     scenarios: int = 200
@@ -99,6 +103,8 @@ class SoakConfig:
     watchdog_max_age_s: float = 0.1
     log_dir: str | None = None
     path_clearance: float = 0.0
+    occlusion: bool = False
+    cameras: str = ""
 
     def __post_init__(self) -> None:
         if int(self.scenarios) < 1:
@@ -137,6 +143,7 @@ class ScenarioResult(NamedTuple):
     min_ssm_scale: float
     compute_time_ms_median: float = float("nan")
     compute_time_ms_p99: float = float("nan")
+    perceived_distance_error_max_m: float = float("nan")
 
 
 def safety_layer(robot: Robot, cfg: SoakConfig) -> SafetyLayer:
@@ -160,7 +167,11 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
     layer = safety_layer(robot, cfg)
     controller = layer.controller
     if kinect:
-        sensing: Any = KinectSensing(scenario)
+        if cfg.cameras:
+            from ..scene.cameras import camera_presets
+
+            scenario = scenario.with_(cameras=tuple(camera_presets(cfg.cameras)))
+        sensing: Any = KinectSensing(scenario, occlusion=cfg.occlusion)
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
     links = [li.name for li in controller.field.calculator(RobotState(robot)).links]
@@ -177,6 +188,7 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
         int(log.joint_limit_violation.sum()), layer.stops, layer.overruns, log_obs.log.count,
         len(layer.incidents), res.ssm_scale_min, m["compute_time_ms_median"],
         m["compute_time_ms_p99"],
+        m.get("perceived_distance_error_max_m", float("nan")) if kinect else float("nan"),
     )  # fmt: skip
 
 
@@ -214,6 +226,12 @@ def run_soak(
     return summarise(results, cfg, time.perf_counter() - t_start)
 
 
+def _nanmax(values: list[float]) -> float | None:
+    """max over the finite values (None without any: JSON null)."""
+    finite = [v for v in values if np.isfinite(v)]
+    return float(max(finite)) if finite else None
+
+
 def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> dict[str, Any]:
     """The soak JSON document of ``results`` (see :func:`run_soak`)."""
     faults: dict[str, int] = {}
@@ -244,5 +262,9 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
             "incidents": int(sum(r.incidents for r in results)),
             "min_ssm_scale": float(min(r.min_ssm_scale for r in results)),
             "max_human_speed_m_s": float(max(r.human_speed for r in results)),
+            # perceived − true closest distance while within η_lim, Kinect scenarios only
+            "perceived_distance_error_max_m": _nanmax(
+                [r.perceived_distance_error_max_m for r in results]
+            ),
         },
     }
