@@ -299,3 +299,24 @@ def test_perceived_distance_error_counts_only_cycles_within_eta_lim():
         np.percentile([-0.01, 0.09, 0.3, 0.05], 99)
     )
     assert np.isnan(perceived_distance_error([0.1], [0.9])["perceived_distance_error_max_m"])
+
+
+def test_experiments_take_cameras_and_occlusion_and_report_the_error(robot):
+    from hrica.experiments.run import (
+        ExperimentConfig,
+        experiment_scenario,
+        experiment_sensing,
+        validate_config,
+    )
+
+    with pytest.raises(InvalidParameterError, match="unknown camera preset"):
+        validate_config(ExperimentConfig(cameras="front,back"))
+    paper = experiment_scenario(ExperimentConfig(), robot)
+    two = experiment_scenario(ExperimentConfig(cameras="front,side"), robot)
+    assert len(paper.cameras) == 1 and len(two.cameras) == 2
+    assert two.cameras[0] == paper.cameras[0]  # "front" is the experiment's own Kinect
+    sensing = experiment_sensing(ExperimentConfig(occlusion=True, cameras="front,side"), two)
+    assert sensing.perception.occlusion and len(sensing.perception.cameras) == 2
+    sensing.history.append(3.0, robot.q_home)
+    frame = sensing.capture(3.0, robot.q_home)
+    assert frame.n_pixels == 2 * 320 * 240 and frame.result.view.max() == 1
