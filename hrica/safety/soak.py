@@ -148,7 +148,9 @@ class ScenarioResult(NamedTuple):
     #: Task-space position error ‖e_p‖ over the scenario: rms and max [m].
     position_error_rms_m: float = float("nan")
     position_error_max_m: float = float("nan")
-    perceived_distance_error_max_m: float = float("nan")
+    #: Perceived − true closest distance, max over the cycles within η_lim [m] (Kinect
+    #: scenarios; −inf: a max over no cycle — a capsule scenario, or never within η_lim).
+    perceived_distance_error_max_m: float = -np.inf
 
 
 def safety_layer(robot: Robot, cfg: SoakConfig) -> SafetyLayer:
@@ -194,7 +196,7 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
         len(layer.incidents), res.ssm_scale_min, m["compute_time_ms_median"],
         m["compute_time_ms_p99"], float(np.sum(hd < 0.1) / cfg.control_rate_hz),
         m["position_error_rms_m"], m["position_error_max_m"],
-        m.get("perceived_distance_error_max_m", float("nan")) if kinect else float("nan"),
+        _max_or_minus_inf(m.get("perceived_distance_error_max_m")) if kinect else -np.inf,
     )  # fmt: skip
 
 
@@ -230,6 +232,11 @@ def run_soak(
                 doc = summarise(results, cfg, time.perf_counter() - t_start)
                 Path(partial).write_text(json.dumps(doc, indent=2, default=str) + "\n")
     return summarise(results, cfg, time.perf_counter() - t_start)
+
+
+def _max_or_minus_inf(value: float | None) -> float:
+    """The run's max error, −inf for "no cycle counted" (NaN never equals itself)."""
+    return float(value) if value is not None and np.isfinite(value) else -np.inf
 
 
 def _nanmax(values: list[float]) -> float | None:
