@@ -177,7 +177,7 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                    help="link distances: exact (Coal) or the paper's spheres")  # fmt: skip
     p.add_argument("--velocity-aware", action="store_true",
                    help="velocity-aware end-effector escape (Flacco et al. 2012)")  # fmt: skip
-    p.add_argument("--safety", default="off", choices=("off", "ssm"),
+    p.add_argument("--safety", default="off", choices=("off", "ssm", "evade"),
                    help="off: the paper's controller; ssm: watchdog + ISO/TS 15066 speed and "
                    "separation monitoring")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="seed of every random draw")

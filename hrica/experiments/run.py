@@ -45,7 +45,7 @@ __all__ = [
 
 FILTERS = ("spheres", "capsules", "cylinders", "exact")
 DISTANCES = ("exact", "spheres")
-SAFETY_PROFILES = ("off", "ssm")
+SAFETY_PROFILES = ("off", "ssm", "evade")
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,9 @@ class ExperimentConfig:
         seed: Seed of every random draw (sensor noise).
         safety: ``"off"`` (the paper's controller, default) or ``"ssm"`` (the safe profile:
             :class:`~hrica.safety.SafetyLayer` with the perception watchdog, the ISO/TS 15066
-            speed-and-separation monitor and the stop ramp).
+            speed-and-separation monitor and the stop ramp) or ``"evade"`` (the safe profile
+            plus the velocity dampers of :class:`~hrica.safety.EvasionLayer`, the table as a
+            fixture).
         watchdog_max_age_s: Max age of obstacle data in the safe profile [s].
     """
 
@@ -363,14 +365,21 @@ class _SafeRun:
         from ..safety.log import SafetyLog
 
         self.layer = None
-        if config.safety == "ssm":
+        if config.safety in ("ssm", "evade"):
             watchdog = (
                 PerceptionWatchdog(config.watchdog_max_age_s, detect_frozen=config.noise)
                 if config.human
                 else None
             )
             ssm = SpeedSeparationMonitor(controller.robot)
-            self.layer = SafetyLayer(controller, ssm=ssm, watchdog=watchdog)
+            evasion = None
+            if config.safety == "evade":
+                from ..safety.evasion import EvasionLayer, scene_fixtures
+                from ..scene import paper_environment
+
+                fix = scene_fixtures(paper_environment())
+                evasion = EvasionLayer(controller.robot, fixtures=fix, dt=controller.kinematic.dt)
+            self.layer = SafetyLayer(controller, ssm=ssm, watchdog=watchdog, evasion=evasion)
         self.avoidance = config.avoidance
         self.path = path
         self.log = SafetyLog(controller.robot.nq, links) if path is not None else None

@@ -17,6 +17,12 @@ Per cycle:
    controller gives it W⁻¹ = 0 and would leave it there; it never pushes it outward).
 3. The watchdog (:class:`~hrica.safety.PerceptionWatchdog`) may demand a stop.
 4. Otherwise the SSM (:class:`~hrica.safety.SpeedSeparationMonitor`) scales the command.
+4b. With an :class:`~hrica.safety.EvasionLayer` (the ``evade`` profile), unless stopping, the
+   command (after the resume ramp) is projected onto the velocity dampers, with the SSM's
+   approach speed of every pair within the cutoff as a cap (evasion never makes a pair
+   approach faster than the monitor allowed; retreat is always allowed). The dampers add what
+   the SSM cannot: a link is driven away from a person who walks at it, and no pair in
+   contact or inside d_s gets closer by the robot's motion.
 5. While stopping, and resuming after a stop, the command passes the stop ramp
    (:class:`~hrica.safety.CommandRamp`, |Δu| ≤ a Δt); in normal operation it does not (a
    rate limit inside the position loop makes it oscillate). Then,
@@ -41,6 +47,7 @@ from ..obstacles import Obstacle
 from ..references.sample import ReferenceSample
 from ..state import RobotState
 from .deceleration import CommandRamp, deceleration_limits
+from .evasion import EvasionLayer, EvasionResult
 from .ssm import SpeedSeparationMonitor, SSMResult
 from .watchdog import PerceptionWatchdog, WatchdogStatus
 
@@ -80,6 +87,8 @@ class SafeStep(NamedTuple):
         watchdog: The watchdog state (None without a watchdog).
         mode: :class:`CycleMode` of the cycle.
         recovering: Joints outside their limits driven inward, shape (n,) bool.
+        evasion: The velocity dampers' result (None without an evasion layer or when
+            stopping).
     """
 
     u: NDArray[np.float64]
@@ -89,6 +98,7 @@ class SafeStep(NamedTuple):
     watchdog: WatchdogStatus | None
     mode: CycleMode
     recovering: NDArray[np.bool_]
+    evasion: EvasionResult | None = None
 
     @property
     def scale(self) -> float:
@@ -133,6 +143,7 @@ class SafetyLayer:
             limits (0 < · ≤ 1).
         recovery_gain: Gain of that recovery [1/s].
         overrun_budget: A cycle longer than this [s] is an overrun (default: the period).
+        evasion: The velocity dampers (None: the ``ssm`` profile, no dampers).
     """
 
     def __init__(
@@ -146,8 +157,10 @@ class SafetyLayer:
         recovery_speed: float = 0.2,
         recovery_gain: float = 5.0,
         overrun_budget: float | None = None,
+        evasion: EvasionLayer | None = None,
     ) -> None:
         self.controller = controller
+        self.evasion = evasion
         self.robot = controller.robot
         kin = controller.kinematic
         self.dt = kin.dt
@@ -276,11 +289,19 @@ class SafetyLayer:
             self._resuming = not np.array_equal(u, target)
         else:
             u = target
+        ev = None
+        if self.evasion is not None and not stop and step is not None:
+            distances = step.field.distances if step.field is not None else None
+            cap = None
+            if ssm is not None and distances is not None and distances.distances.size:
+                cap = np.where(distances.within, np.maximum(ssm.directed_speed, 0.0), np.inf)
+            ev = self.evasion.compute(state, u, obstacles, distances, approach_cap=cap)
+            u = ev.u
         final = limit_command(u, state.q, self._lo, self._hi, self._vmax, self.dt, self._margin).u
         self.ramp.reset(final)
         self._held = self._last
         self._last = final
-        return SafeStep(final.copy(), nominal, step, ssm, wd, mode, recovering)
+        return SafeStep(final.copy(), nominal, step, ssm, wd, mode, recovering, ev)
 
     def finish_cycle(self, elapsed: float) -> NDArray[np.float64]:
         """The command to apply after a cycle that took ``elapsed`` [s] of compute.

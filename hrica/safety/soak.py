@@ -60,7 +60,7 @@ __all__ = [
     "summarise",
 ]
 
-SAFETY_MODES = ("ssm", "watchdog", "off")
+SAFETY_MODES = ("ssm", "evade", "watchdog", "off")
 #: The JSON counts that must be zero.
 MUST_BE_ZERO = (
     "collisions",
@@ -301,7 +301,7 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
     plan = FaultPlan.random(rng, cfg.duration_s, cfg.fault_probability)
     kinect = cfg.kinect_every > 0 and index % cfg.kinect_every == cfg.kinect_every - 1
     controller = AvoidanceController(robot, dt=dt)
-    ssm = SpeedSeparationMonitor(robot, cfg.ssm) if cfg.safety == "ssm" else None
+    ssm = SpeedSeparationMonitor(robot, cfg.ssm) if cfg.safety in ("ssm", "evade") else None
     watchdog = (
         PerceptionWatchdog(cfg.watchdog_max_age_s, detect_frozen=True)
         if cfg.safety != "off"
@@ -309,7 +309,14 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
     )
     # "off": the paper's controller alone (no watchdog, SSM or ramp); fallbacks still catch
     ramp = CommandRamp(np.full(robot.nv, np.inf), dt) if cfg.safety == "off" else None
-    layer = SafetyLayer(controller, ssm=ssm, watchdog=watchdog, ramp=ramp)
+    evasion = None
+    if cfg.safety == "evade":
+        from ..scene import paper_environment
+        from .evasion import EvasionLayer, scene_fixtures
+
+        fix = scene_fixtures(paper_environment())
+        evasion = EvasionLayer(robot, fixtures=fix, dt=dt, limit_margin=controller.kinematic.limit_margin)
+    layer = SafetyLayer(controller, ssm=ssm, watchdog=watchdog, ramp=ramp, evasion=evasion)
     calc = LinkDistanceCalculator(robot, controller.field.eta_lim)
     links = [li.name for li in calc.links]
     log = SafetyLog(robot.nq, links)

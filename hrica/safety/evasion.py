@@ -1,0 +1,507 @@
+r"""Velocity dampers: the whole arm, tool included, gets out of a person's way (issue #12).
+
+A constraint layer over any joint command ū (the paper's eqs 7, 14, 22, or the SSM's output):
+
+.. math::
+    u = \arg\min_u \tfrac12 (u - \bar u)^\top W (u - \bar u)
+
+subject to, for every pair with distance d < d_i,
+
+* **velocity damper** (Faverjon & Tournassoud 1987; Kanoun et al. 2011): the rate of the
+  distance keeps up with the damper,
+
+  .. math::
+      n^\top \bigl(J_p(p_L)\, u - v_O\bigr) \;\ge\; -\xi\, \frac{d - d_s}{d_i - d_s}
+      \quad\Longleftrightarrow\quad
+      -\nabla\eta^\top u \;\le\; \xi \frac{d - d_s}{d_i - d_s} - n^\top v_O,
+
+  with n the unit normal from the obstacle to the link, ∇η = J_p(p_L)ᵀ n (shape (n,)
+  [m/rad], :class:`~hrica.avoidance.LinkDistances`) and v_O the obstacle's velocity [m/s]
+  (``Obstacle.velocity``: a cluster's tracked velocity, a known shape's declared one). Only the
+  approaching part counts, nᵀv_O ← max(nᵀv_O, 0): a noisy "receding" estimate never licenses
+  the arm to approach. Above d_s the link may approach at most at ξ (d − d_s)/(d_i − d_s); a
+  person walking at it at ‖v_O‖ makes the bound negative: the link is **driven away** as fast
+  as the person approaches, not only slowed down. Below d_s the bound is negative: the link
+  must separate.
+* **separation** below d_s (contact included, d ≤ 0): ∇ηᵀu ≥ v_sep > 0 (soft, merged with the
+  damper row: the tighter of both), and the **hard** row ∇ηᵀu ≥ 0 — no command may ever reduce
+  the distance of a pair in contact or inside d_s by the robot's own motion.
+
+The same rows (with their own ξ, d_i, d_s, and v_O = 0) apply to
+
+* **self-collision**: every pair of ``robot.collision_pairs`` (the SRDF-filtered pairs) of
+  capsules on different joints that is at least d_s apart at q_home (the UR models' capsules
+  overlap at the joints in every pose: those pairs are left out), with ∇η = (J_p(p_a) − J_p(p_b))ᵀ n, n from b to a;
+* **fixtures**: known shapes (a table: ``Obstacle.from_shape``), measured by Coal;
+
+and per joint,
+
+* **joint position dampers**: u_i ≤ max(0, ξ_q (θ_max − θ_i − ρ_s)/(ρ_i − ρ_s)) near the
+  upper bound and u_i ≥ −max(0, ξ_q (θ_i − θ_min − ρ_s)/(ρ_i − ρ_s)) near the lower one;
+* **velocity and position limits**: ℓ ≤ u ≤ h with ℓ_i = max(−θ̇_max,i, min(0,
+  (θ_min,i + m − θ_i)/Δt)), h_i likewise (exactly :func:`~hrica.control.limit_command`'s set, so
+  the final limiter leaves the command unchanged).
+
+Optionally (:meth:`EvasionLayer.compute`, ``approach_cap``) every pair within the distance
+cutoff also gets −∇ηᵀu ≤ cap (the SSM's verified approach speed, see
+:class:`~hrica.safety.SafetyLayer`): evasion then never makes a pair approach faster than the
+monitor allowed.
+
+**Infeasibility**: the joint dampers and the box contain u = 0, and the hard rows (b = 0) too,
+so the hard problem is never empty. The damper and separation rows are soft: if the whole
+set is empty (two people squeezing the arm, a person pushing the tool into the table), the
+command is the **least-violating** one, slack s ≥ 0 per soft row with weight ρ = 10⁶ ≫ w
+(:func:`~hrica.safety.qp.project_weighted`). Not a ramped stop: a stop keeps every link where
+it is, so it violates every damper row whose bound is negative by the full required speed,
+and the least-violating command still retreats every pair it can while never approaching a
+pair in contact (the hard rows hold in both solves).
+
+Defaults (:class:`EvasionParameters`): d_i = 0.4 m, d_s = 0.08 m and ξ = 0.8 m/s for
+obstacles (the issue's prototype: +10 / +17 / +20 cm at 0.5 / 1.0 / 1.6 m/s in the walk-across);
+ξ d_s/(d_i − d_s) = 0.2 m/s is the retreat demanded at contact from a still person.
+v_sep = 0.05 m/s. Self-collision: d_i = 0.06 m, d_s = 0.01 m, ξ = 0.3 m/s; fixtures:
+d_i = 0.15 m, d_s = 0.03 m, ξ = 0.5 m/s; joints: ρ_i = 0.15 rad, ρ_s = 1° (the controller's
+limit margin), ξ_q = 1 rad/s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from .._validation import as_vector, positive
+from ..avoidance.link_distances import LinkDistanceCalculator, LinkDistances
+from ..exceptions import InvalidParameterError
+from ..geometry import segment_distances
+from ..obstacles import Obstacle
+from ..robots.capsules import segment_of
+from ..robots.robot import Robot
+from ..state import RobotState
+from .qp import QPSolution, project_weighted
+
+__all__ = ["EvasionLayer", "EvasionParameters", "EvasionResult", "EvasionRows", "scene_fixtures"]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+#: Row kinds of :class:`EvasionRows`.
+KINDS = ("obstacle", "self", "fixture", "joint", "contact")
+
+
+@dataclass(frozen=True)
+class EvasionParameters:
+    """Damper parameters (module docstring for the defaults).
+
+    Attributes:
+        xi: ξ of obstacle pairs [m/s]. influence: d_i [m]. safety: d_s [m] (< d_i).
+        separation_speed: v_sep, the least separation speed below d_s [m/s] (> 0).
+        self_xi, self_influence, self_safety: The same for self-collision pairs.
+        fixture_xi, fixture_influence, fixture_safety: The same for fixtures.
+        joint_xi: ξ_q [rad/s]. joint_influence: ρ_i [rad]. joint_safety: ρ_s [rad].
+        slack_weight: ρ of the least-violating command.
+    """
+
+    xi: float = 0.8
+    influence: float = 0.4
+    safety: float = 0.08
+    separation_speed: float = 0.05
+    self_xi: float = 0.3
+    self_influence: float = 0.06
+    self_safety: float = 0.01
+    fixture_xi: float = 0.5
+    fixture_influence: float = 0.15
+    fixture_safety: float = 0.03
+    joint_xi: float = 1.0
+    joint_influence: float = 0.15
+    joint_safety: float = math.radians(1.0)
+    slack_weight: float = 1e6
+
+    def __post_init__(self) -> None:
+        for name in (
+            "xi", "separation_speed", "self_xi", "fixture_xi", "joint_xi", "slack_weight",
+            "influence", "self_influence", "fixture_influence", "joint_influence",
+        ):  # fmt: skip
+            positive(getattr(self, name), name)
+        for s, i in (
+            ("safety", "influence"),
+            ("self_safety", "self_influence"),
+            ("fixture_safety", "fixture_influence"),
+            ("joint_safety", "joint_influence"),
+        ):
+            positive(getattr(self, s), s, allow_zero=True)
+            if not getattr(self, s) < getattr(self, i):
+                raise InvalidParameterError(
+                    f"{s} must be < {i}, got {getattr(self, s)!r} >= {getattr(self, i)!r}"
+                )
+
+    def damper_bound(self, d: float, kind: str) -> float:
+        """ξ (d − d_s)/(d_i − d_s) of a pair at distance d [m] [m/s] (kind: obstacle, self,
+        fixture)."""
+        if kind == "obstacle":
+            xi, di, ds = self.xi, self.influence, self.safety
+        elif kind == "self":
+            xi, di, ds = self.self_xi, self.self_influence, self.self_safety
+        else:
+            xi, di, ds = self.fixture_xi, self.fixture_influence, self.fixture_safety
+        return xi * (d - ds) / (di - ds)
+
+
+class EvasionRows(NamedTuple):
+    """The constraint rows of one cycle, −∇ηᵀu ≤ b for pairs and ±u_i ≤ b for joints.
+
+    Attributes:
+        kind: Per row, one of ``obstacle``, ``self``, ``fixture``, ``joint`` (a damper or a
+            cap) or ``contact`` (the hard "never closer" row of a pair below d_s).
+        label: Per row, ``"link|obstacle"``, ``"a|b"`` or the joint name.
+        distance: Per row, d [m] (a joint row: the distance to its bound [rad]).
+        A: Rows, shape (m, n). b: Bounds, shape (m,).
+        soft: May be relaxed, shape (m,).
+        pair: Per row, the (link, obstacle) index into the obstacle ``LinkDistances`` or
+            (−1, −1).
+    """
+
+    kind: tuple[str, ...]
+    label: tuple[str, ...]
+    distance: NDArray[np.float64]
+    A: NDArray[np.float64]
+    b: NDArray[np.float64]
+    soft: NDArray[np.bool_]
+    pair: tuple[tuple[int, int], ...]
+
+
+class EvasionResult(NamedTuple):
+    """One :meth:`EvasionLayer.compute`.
+
+    Attributes:
+        u: The command, shape (n,) [rad/s] (finite, within the velocity and position limits).
+        nominal: ū, shape (n,) [rad/s].
+        rows: The constraints of the cycle.
+        solution: The QP's result (status ``optimal``, ``relaxed`` or ``failed``).
+        rate: Value of each row at u, −∇ηᵀu (the robot-induced approach speed [m/s]) or ±u_i,
+            shape (m,).
+        distances: The obstacle distances used (None without obstacles).
+    """
+
+    u: NDArray[np.float64]
+    nominal: NDArray[np.float64]
+    rows: EvasionRows
+    solution: QPSolution
+    rate: NDArray[np.float64]
+    distances: LinkDistances | None
+
+    @property
+    def constraints(self) -> int:
+        """Number of rows (pairs and joints) besides the box."""
+        return len(self.rows.b)
+
+    @property
+    def active(self) -> NDArray[np.bool_]:
+        """Rows at their bound, shape (m,)."""
+        return self.solution.active
+
+    @property
+    def deviation(self) -> float:
+        """‖u − ū‖ [rad/s]: how far the task yielded."""
+        d = self.u - self.nominal
+        return math.sqrt(float(d @ d))
+
+
+def scene_fixtures(primitives: Sequence[object]) -> list[Obstacle]:
+    """The boxes of a scene's environment (:func:`~hrica.scene.paper_environment`: the table
+    and the box on it) as fixtures (known shapes, ``human=False``); planes (floor, wall) are
+    left out (the arm's base stands on the floor)."""
+    import coal
+
+    from ..scene.primitives import Box
+
+    out = []
+    for prim in primitives:
+        if isinstance(prim, Box):
+            shape = coal.Box(*(2.0 * np.asarray(prim.half_extents, dtype=np.float64)))
+            obs = Obstacle.from_shape(shape, prim.placement, label=prim.name, human=False)
+            h = np.asarray(prim.half_extents, dtype=np.float64)
+            obs.bounds = np.array([-h, h])  # lets the distance calculator skip far links
+            out.append(obs)
+    return out
+
+
+class _SelfPairs:
+    """The self-collision capsule pairs of a robot: different joints, both capsules, and
+    apart by at least d_s at q_home (a pair that overlaps in the robot's own rest pose is a
+    modelling overlap, e.g. the UR capsules at the joints, not a collision to avoid)."""
+
+    def __init__(self, robot: Robot, safety: float) -> None:
+        gm = robot.collision_model
+        state = RobotState(robot, robot.q_home)
+        oMg = state.collision_data.oMg
+        pairs = []
+        for i, j in robot.collision_pairs:
+            gi, gj = gm.geometryObjects[i], gm.geometryObjects[j]
+            if int(gi.parentJoint) == int(gj.parentJoint):
+                continue  # rigidly attached: the distance cannot change
+            if segment_of(gi.geometry, gi.placement) is None:
+                continue
+            if segment_of(gj.geometry, gj.placement) is None:
+                continue
+            a1, b1, r1 = segment_of(gi.geometry, oMg[i])
+            a2, b2, r2 = segment_of(gj.geometry, oMg[j])
+            if float(segment_distances(a1, b1, a2, b2).distance) - r1 - r2 < safety:
+                continue
+            pairs.append((i, j))
+        self.pairs = pairs
+        self.i = np.array([p[0] for p in pairs], dtype=np.intp)
+        self.j = np.array([p[1] for p in pairs], dtype=np.intp)
+        self.joints = [
+            (int(gm.geometryObjects[i].parentJoint), int(gm.geometryObjects[j].parentJoint))
+            for i, j in pairs
+        ]
+        self.names = [f"{gm.geometryObjects[i].name}|{gm.geometryObjects[j].name}" for i, j in pairs]
+        self.geoms = sorted({g for pair in pairs for g in pair})
+        slot = {g: k for k, g in enumerate(self.geoms)}
+        self.si = np.array([slot[i] for i, _ in pairs], dtype=np.intp)
+        self.sj = np.array([slot[j] for _, j in pairs], dtype=np.intp)
+        half, radius = [], []
+        for g in self.geoms:
+            a, b, r = segment_of(gm.geometryObjects[g].geometry, pin.SE3.Identity())
+            half.append(0.5 * float(np.linalg.norm(b - a)))
+            radius.append(r)
+        self.half = np.array(half)
+        self.radius = np.array(radius)
+        self.reach = (self.half + self.radius)[self.si] + (self.half + self.radius)[self.sj]
+
+
+class EvasionLayer:
+    """Project a joint command onto the velocity dampers (see the module docstring).
+
+    Usable alone over :class:`~hrica.controller.AvoidanceController` for any robot::
+
+        layer = EvasionLayer(robot, fixtures=[table])
+        step = controller.step(state, reference.sample(t), obstacles)
+        u = layer.compute(state, step.u, obstacles, step.field.distances).u
+
+    Args:
+        robot: The robot.
+        params: The damper parameters (default :class:`EvasionParameters`).
+        fixtures: Known shapes that the arm must not be driven into (the table).
+        weights: w, the diagonal of W, shape (n,) (default ones: the Euclidean joint-space
+            distance, as the SSM's QP).
+        dt: Control period [s] (the position limits of the box).
+        limit_margin: m, distance kept from the joint position limits [rad] (the controller's).
+        self_collision: Include the self-collision pairs.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        params: EvasionParameters | None = None,
+        *,
+        fixtures: Sequence[Obstacle] = (),
+        weights: ArrayLike | None = None,
+        dt: float = 1.0 / 500.0,
+        limit_margin: float = math.radians(1.0),
+        self_collision: bool = True,
+    ) -> None:
+        self.robot = robot
+        self.params = params or EvasionParameters()
+        n = robot.nv
+        self.weights = (
+            np.ones(n)
+            if weights is None
+            else as_vector(weights, n, "weights", InvalidParameterError)
+        )
+        if np.any(self.weights <= 0):
+            raise InvalidParameterError(f"weights must be > 0, got {self.weights.tolist()}")
+        self.dt = positive(dt, "dt")
+        self.limit_margin = positive(limit_margin, "limit_margin", allow_zero=True)
+        for k, f in enumerate(fixtures):
+            if not isinstance(f, Obstacle):
+                raise InvalidParameterError(
+                    f"fixtures[{k}] must be a hrica.obstacles.Obstacle, got {type(f).__name__}"
+                )
+        self.fixtures = list(fixtures)
+        p = self.params
+        self._obstacle_calc = LinkDistanceCalculator(robot, p.influence)
+        self._fixture_calc = LinkDistanceCalculator(robot, p.fixture_influence)
+        self._self = _SelfPairs(robot, p.self_safety) if self_collision else None
+        self._lo = np.asarray(robot.lower, dtype=np.float64)
+        self._hi = np.asarray(robot.upper, dtype=np.float64)
+        self._vmax = np.asarray(robot.velocity_limit, dtype=np.float64)
+        self._names = robot.joint_names
+
+    # ----------------------------------------------------------------- rows
+    def _pair_rows(self, out, dist: LinkDistances, obstacles, kind, cap=None) -> None:
+        p = self.params
+        if kind == "obstacle":
+            di, ds = p.influence, p.safety
+        else:
+            di, ds = p.fixture_influence, p.fixture_safety
+        v_sep = p.separation_speed
+        use = dist.within if cap is not None else dist.within & (dist.distances < di)
+        for i, k in zip(*np.nonzero(use), strict=True):
+            d = float(dist.distances[i, k])
+            g = dist.gradients[i, k]
+            bound = math.inf if cap is None else float(cap[i, k])
+            if d < di:
+                v_o = obstacles[k].velocity if k < len(obstacles) else np.zeros(3)
+                approach = max(float(dist.normals[i, k] @ v_o), 0.0)
+                bound = min(bound, p.damper_bound(d, kind) - approach)
+            if d < ds:
+                bound = min(bound, -v_sep)
+            label = f"{dist.links[i].name}|{dist.labels[k]}"
+            out.append((kind, label, d, -g, bound, True, (int(i), int(k))))
+            if d < ds:
+                out.append(("contact", label, d, -g, 0.0, False, (int(i), int(k))))
+
+    def _self_rows(self, out, state: RobotState) -> None:
+        sp = self._self
+        if sp is None or not sp.pairs:
+            return
+        p = self.params
+        oMg = state.collision_data.oMg
+        # capsule axes of the geometries in the pairs: centre c, half axis h z, radius r
+        c = np.array([oMg[g].translation for g in sp.geoms])
+        z = np.array([oMg[g].rotation[:, 2] for g in sp.geoms]) * sp.half[:, None]
+        i, j = sp.si, sp.sj
+        # ‖c_i − c_j‖ − h_i − h_j − r_i − r_j ≤ d: only pairs whose bound is within d_i
+        gap = np.sqrt(((c[i] - c[j]) ** 2).sum(axis=1)) - sp.reach
+        near = np.flatnonzero(gap < p.self_influence)
+        if not near.size:
+            return
+        i, j = i[near], j[near]
+        a1, b1, a2, b2 = c[i] - z[i], c[i] + z[i], c[j] - z[j], c[j] + z[j]
+        r1, r2 = sp.radius[i], sp.radius[j]
+        sd = segment_distances(a1, b1, a2, b2)
+        d = sd.distance - r1 - r2
+        for kk in np.flatnonzero(d < p.self_influence):
+            k = int(near[kk])
+            axis = sd.c1[kk] - sd.c2[kk]
+            norm = float(np.linalg.norm(axis))
+            if norm < 1e-9:  # crossing axes: separate along the line between the centres
+                axis = c[i[kk]] - c[j[kk]]
+                norm = float(np.linalg.norm(axis))
+                if norm < 1e-9:
+                    continue
+            n_ab = axis / norm
+            ja, jb = sp.joints[k]
+            pa = sd.c1[kk] - r1[kk] * n_ab
+            pb = sd.c2[kk] + r2[kk] * n_ab
+            g = n_ab @ (self._point_jacobian(state, ja, pa) - self._point_jacobian(state, jb, pb))
+            dk = float(d[kk])
+            bound = p.damper_bound(dk, "self")
+            if dk < p.self_safety:
+                bound = min(bound, -p.separation_speed)
+            out.append(("self", sp.names[k], dk, -g, bound, True, (-1, -1)))
+            if dk < p.self_safety:
+                out.append(("contact", sp.names[k], dk, -g, 0.0, False, (-1, -1)))
+
+    @staticmethod
+    def _point_jacobian(state: RobotState, joint: int, point) -> NDArray[np.float64]:
+        if joint == 0:
+            return np.zeros((3, state.n))
+        return state.point_jacobian(joint, point)
+
+    def _joint_rows(self, out, q: NDArray[np.float64]) -> None:
+        p = self.params
+        n = q.size
+        span = p.joint_influence - p.joint_safety
+        for i in range(n):
+            up = self._hi[i] - q[i]
+            lo = q[i] - self._lo[i]
+            if up < p.joint_influence:
+                row = np.zeros(n)
+                row[i] = 1.0
+                b = max(0.0, p.joint_xi * (up - p.joint_safety) / span)
+                out.append(("joint", f"{self._names[i]}+", up, row, b, False, (-1, -1)))
+            if lo < p.joint_influence:
+                row = np.zeros(n)
+                row[i] = -1.0
+                b = max(0.0, p.joint_xi * (lo - p.joint_safety) / span)
+                out.append(("joint", f"{self._names[i]}-", lo, row, b, False, (-1, -1)))
+
+    def box(self, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """ℓ, h of the module docstring at θ = q, shape (n,) each [rad/s] (ℓ ≤ 0 ≤ h)."""
+        m, dt = self.limit_margin, self.dt
+        lo = np.maximum(-self._vmax, np.minimum(0.0, (self._lo + m - q) / dt))
+        hi = np.minimum(self._vmax, np.maximum(0.0, (self._hi - m - q) / dt))
+        return lo, hi
+
+    def rows(
+        self,
+        state: RobotState,
+        obstacles: Sequence[Obstacle] = (),
+        distances: LinkDistances | None = None,
+        approach_cap: NDArray[np.float64] | None = None,
+    ) -> tuple[EvasionRows, LinkDistances | None]:
+        """The constraint rows at the state's configuration (see :meth:`compute`)."""
+        out: list = []
+        if obstacles and distances is None:
+            distances = self._obstacle_calc.compute(state, obstacles)
+        if distances is not None and distances.distances.size:
+            self._pair_rows(out, distances, obstacles, "obstacle", approach_cap)
+        if self.fixtures:
+            fd = self._fixture_calc.compute(state, self.fixtures)
+            self._pair_rows(out, fd, self.fixtures, "fixture")
+        self._self_rows(out, state)
+        self._joint_rows(out, state.q)
+        n = state.n
+        if out:
+            kind, label, dist, A, b, soft, pair = zip(*out, strict=True)
+            rows = EvasionRows(
+                kind, label, np.array(dist, dtype=np.float64), np.array(A, dtype=np.float64),
+                np.array(b, dtype=np.float64), np.array(soft, dtype=bool), pair,
+            )  # fmt: skip
+        else:
+            e = np.zeros(0)
+            rows = EvasionRows((), (), e, np.zeros((0, n)), e, np.zeros(0, bool), ())
+        return rows, distances
+
+    # ----------------------------------------------------------------- public
+    def compute(
+        self,
+        state: RobotState,
+        u: ArrayLike,
+        obstacles: Sequence[Obstacle] = (),
+        distances: LinkDistances | None = None,
+        *,
+        approach_cap: ArrayLike | None = None,
+    ) -> EvasionResult:
+        """The command closest to ``u`` (in W) that satisfies every damper.
+
+        Args:
+            state: Robot state (updated at θ).
+            u: ū, shape (n,) [rad/s].
+            obstacles: The obstacles (their ``velocity`` is v_O).
+            distances: Their link distances at θ (e.g. ``step.field.distances``, any η_lim ≥
+                d_i); measured here when None.
+            approach_cap: Per pair of ``distances``, shape (n_l, n_o) [m/s], a cap on
+                −∇ηᵀu for every pair within the cutoff (None: dampers only).
+
+        Raises:
+            InvalidParameterError: a state of another robot, bad shapes or non-finite input.
+        """
+        if state.robot is not self.robot and state.robot.name != self.robot.name:
+            raise InvalidParameterError(
+                f"state is of robot {state.robot.name!r}, evasion layer of {self.robot.name!r}"
+            )
+        u_bar = as_vector(u, state.n, "u", InvalidParameterError)
+        cap = None
+        if approach_cap is not None:
+            if distances is None:
+                raise InvalidParameterError("approach_cap needs the distances it refers to")
+            cap = np.asarray(approach_cap, dtype=np.float64)
+            if cap.shape != distances.distances.shape or np.isnan(cap).any():
+                raise InvalidParameterError(
+                    f"approach_cap must have shape {distances.distances.shape} without NaN, "
+                    f"got {cap.shape}"
+                )
+        rows, distances = self.rows(state, obstacles, distances, cap)
+        lo, hi = self.box(state.q)
+        sol = project_weighted(
+            u_bar, self.weights, rows.A, rows.b, lo, hi, rows.soft, self.params.slack_weight
+        )
+        rate = rows.A @ sol.u if len(rows.b) else np.zeros(0)
+        return EvasionResult(sol.u, u_bar, rows, sol, rate, distances)
