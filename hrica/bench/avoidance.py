@@ -332,6 +332,10 @@ def run_avoidance_bench(
         "faster_than_ckdtree": bool(out["ratio_ckdtree_over_exact"] > 1.0),
     }
 
+    from .evasion import run_evasion_bench  # the evade rows: safe cycles and their QP
+
+    out["evade"] = run_evasion_bench(qs, [cloud], resolution, n_rounds)
+
     scaling_p = []
     for n_pts in scaling_points:
         pts = human_cloud(int(n_pts), _person_positions(1)[0], rng)
@@ -402,6 +406,10 @@ def format_avoidance_table(result: dict) -> str:
         upd = ", ".join(f"{x:.1f}" for x in ru["round_medians_us"])
         lines.append(f"exact median per round [us]: {rounds}")
         lines.append(f"machine reference, RobotState.update alone per round [us]: {upd}")
+    if "evade" in r:
+        from .evasion import format_evasion_rows
+
+        lines += format_evasion_rows(r["evade"])
     b = r["build_ms"]
     lines.append(f"per-frame build: octree {b['octree']:.1f} ms, cKDTree {b['ckdtree']:.1f} ms")
     lines.append("exact cycle vs points:     " + ", ".join(

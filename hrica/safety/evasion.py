@@ -83,7 +83,7 @@ from ..obstacles import Obstacle
 from ..robots.capsules import segment_of
 from ..robots.robot import Robot
 from ..state import RobotState
-from .qp import QPSolution, project_weighted
+from .qp import QPSolution, WeightedProjection
 
 __all__ = ["EvasionLayer", "EvasionParameters", "EvasionResult", "EvasionRows", "scene_fixtures"]
 
@@ -229,6 +229,16 @@ def scene_fixtures(primitives: Sequence[object]) -> list[Obstacle]:
     return out
 
 
+def _world_box(obs: Obstacle) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """Corners (lo, hi) of a base-frame box containing a fixture with ``bounds``, or None."""
+    if obs.bounds is None:
+        return None
+    c = 0.5 * (obs.bounds[0] + obs.bounds[1])
+    e = 0.5 * (obs.bounds[1] - obs.bounds[0])
+    c, e = obs.placement.act(c), np.abs(obs.placement.rotation) @ e
+    return c - e, c + e
+
+
 class _SelfPairs:
     """The self-collision capsule pairs of a robot: different joints, both capsules, and
     apart by at least d_s at q_home (a pair that overlaps in the robot's own rest pose is a
@@ -315,6 +325,7 @@ class EvasionLayer:
         )
         if np.any(self.weights <= 0):
             raise InvalidParameterError(f"weights must be > 0, got {self.weights.tolist()}")
+        self._qp = WeightedProjection(self.weights, self.params.slack_weight)
         self.dt = positive(dt, "dt")
         self.limit_margin = positive(limit_margin, "limit_margin", allow_zero=True)
         for k, f in enumerate(fixtures):
@@ -326,6 +337,20 @@ class EvasionLayer:
         p = self.params
         self._obstacle_calc = LinkDistanceCalculator(robot, p.influence)
         self._fixture_calc = LinkDistanceCalculator(robot, p.fixture_influence)
+        # world boxes (lo, hi) of the fixtures for a cheap "nothing within d_i" test
+        self._fixture_boxes = [_world_box(f) for f in self.fixtures]
+        self._fixture_lists = [
+            (b[0].tolist(), b[1].tolist()) for b in self._fixture_boxes if b is not None
+        ]
+        # the movable capsules: geometry index, half length, radius (the fixture test)
+        gm = robot.collision_model
+        caps = []
+        for li in self._fixture_calc.links:
+            seg = segment_of(gm.geometryObjects[li.geometry].geometry, pin.SE3.Identity())
+            if seg is not None:
+                caps.append((li.geometry, 0.5 * float(np.linalg.norm(seg[1] - seg[0])), seg[2]))
+        self._moving_caps = caps
+        self._all_capsules = len(caps) == len(self._fixture_calc.links)
         self._self = _SelfPairs(robot, p.self_safety) if self_collision else None
         self._lo = np.asarray(robot.lower, dtype=np.float64)
         self._hi = np.asarray(robot.upper, dtype=np.float64)
@@ -363,8 +388,9 @@ class EvasionLayer:
         p = self.params
         oMg = state.collision_data.oMg
         # capsule axes of the geometries in the pairs: centre c, half axis h z, radius r
-        c = np.array([oMg[g].translation for g in sp.geoms])
-        z = np.array([oMg[g].rotation[:, 2] for g in sp.geoms]) * sp.half[:, None]
+        H = np.array([oMg[g].homogeneous for g in sp.geoms])
+        c = H[:, :3, 3]
+        z = H[:, :3, 2] * sp.half[:, None]
         i, j = sp.si, sp.sj
         # ‖c_i − c_j‖ − h_i − h_j − r_i − r_j ≤ d: only pairs whose bound is within d_i
         gap = np.sqrt(((c[i] - c[j]) ** 2).sum(axis=1)) - sp.reach
@@ -397,6 +423,30 @@ class EvasionLayer:
             out.append(("self", sp.names[k], dk, -g, bound, True, (-1, -1)))
             if dk < p.self_safety:
                 out.append(("contact", sp.names[k], dk, -g, 0.0, False, (-1, -1)))
+
+    def _fixtures_near(self, state: RobotState) -> bool:
+        """False if every movable capsule's box is ≥ d_i (fixtures) from every fixture's box
+        (a lower bound of the distance: Coal would find nothing in range)."""
+        if not self._all_capsules or any(b is None for b in self._fixture_boxes):
+            return True
+        oMg = state.collision_data.oMg
+        di2 = self.params.fixture_influence**2
+        boxes = self._fixture_lists
+        for g, h, r in self._moving_caps:  # scalar floats: 6–8 capsules, 1–3 boxes
+            M = oMg[g].homogeneous.tolist()
+            lo, hi = [], []
+            for row in M[:3]:
+                e = h * abs(row[2]) + r
+                lo.append(row[3] - e)
+                hi.append(row[3] + e)
+            for lo_f, hi_f in boxes:
+                gap2 = 0.0
+                for k in range(3):
+                    g_k = max(lo_f[k] - hi[k], lo[k] - hi_f[k], 0.0)
+                    gap2 += g_k * g_k
+                if gap2 < di2:
+                    return True
+        return False
 
     @staticmethod
     def _point_jacobian(state: RobotState, joint: int, point) -> NDArray[np.float64]:
@@ -442,7 +492,7 @@ class EvasionLayer:
             distances = self._obstacle_calc.compute(state, obstacles)
         if distances is not None and distances.distances.size:
             self._pair_rows(out, distances, obstacles, "obstacle", approach_cap)
-        if self.fixtures:
+        if self.fixtures and self._fixtures_near(state):
             fd = self._fixture_calc.compute(state, self.fixtures)
             self._pair_rows(out, fd, self.fixtures, "fixture")
         self._self_rows(out, state)
@@ -500,8 +550,6 @@ class EvasionLayer:
                 )
         rows, distances = self.rows(state, obstacles, distances, cap)
         lo, hi = self.box(state.q)
-        sol = project_weighted(
-            u_bar, self.weights, rows.A, rows.b, lo, hi, rows.soft, self.params.slack_weight
-        )
+        sol = self._qp.solve(u_bar, rows.A, rows.b, lo, hi, rows.soft)
         rate = rows.A @ sol.u if len(rows.b) else np.zeros(0)
         return EvasionResult(sol.u, u_bar, rows, sol, rate, distances)

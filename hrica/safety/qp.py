@@ -32,7 +32,7 @@ import daqp
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["QPSolution", "project_weighted"]
+__all__ = ["QPSolution", "WeightedProjection", "project_weighted"]
 
 _INF = 1e30  # DAQP's "no bound" (its own default is ±1e30)
 #: DAQP exit flags: 1 optimal, 2 optimal with a soft row violated, -1 infeasible,
@@ -60,9 +60,87 @@ class QPSolution(NamedTuple):
     iterations: int
 
 
-def _solve(H, f, A, bu, bl):
-    x, _, flag, info = daqp.solve(H, f, A, bu, bl, np.zeros(bu.size, dtype=np.int32))
-    return x, int(flag), int(info["iterations"])
+class WeightedProjection:
+    """The projection of the module docstring for a fixed W = diag(w) (cached H and flags:
+    one instance per control loop).
+
+    Args:
+        weights: w, shape (n,), > 0.
+        slack_weight: ρ of the slack problem.
+    """
+
+    def __init__(self, weights: NDArray[np.float64], slack_weight: float = 1e6) -> None:
+        self.weights = np.asarray(weights, dtype=np.float64)
+        self.slack_weight = float(slack_weight)
+        self._H = np.diag(self.weights)
+        self._sense: dict[int, NDArray[np.int32]] = {}
+        self._no_bound: dict[int, NDArray[np.float64]] = {}
+
+    def _flags(self, size: int) -> NDArray[np.int32]:
+        s = self._sense.get(size)
+        if s is None:
+            s = self._sense[size] = np.zeros(size, dtype=np.int32)
+        return s
+
+    def _minus_inf(self, size: int) -> NDArray[np.float64]:
+        s = self._no_bound.get(size)
+        if s is None:
+            s = self._no_bound[size] = np.full(size, -_INF)
+        return s
+
+    def solve(
+        self,
+        u_bar: NDArray[np.float64],
+        A: NDArray[np.float64],
+        b: NDArray[np.float64],
+        lower: NDArray[np.float64],
+        upper: NDArray[np.float64],
+        soft: NDArray[np.bool_] | None = None,
+    ) -> QPSolution:
+        """u* for ū, rows A u ≤ b (``soft`` may be relaxed) and the box ℓ ≤ u ≤ h (ℓ ≤ 0 ≤ h).
+
+        Inputs are trusted (finite, consistent shapes): the caller builds them.
+        """
+        n = u_bar.size
+        m = len(b)
+        H = self._H
+        f = -self.weights * u_bar
+        b = np.minimum(b, _INF)
+        bu = np.concatenate((upper, b))
+        bl = np.concatenate((lower, self._minus_inf(m)))
+        x, _, flag, info = daqp.solve(H, f, A, bu, bl, self._flags(n + m))
+        it = int(info["iterations"])
+        status = "optimal"
+        if flag not in _OPTIMAL and m and soft is not None and soft.any():
+            x, flag, it2 = self._relaxed(f, A, b, lower, upper, soft)
+            it += it2
+            status = "relaxed"
+        if flag not in _OPTIMAL or not np.isfinite(x).all():
+            x = np.zeros(n)
+            status = "failed"
+        x = np.minimum(np.maximum(x, lower), upper)  # DAQP's round-off on the box
+        if m:
+            r = A @ x - b
+            return QPSolution(x, status, np.maximum(r, 0.0), np.abs(r) <= 1e-9, it)
+        e = np.zeros(0)
+        return QPSolution(x, status, e, np.zeros(0, dtype=bool), it)
+
+    def _relaxed(self, f, A, b, lower, upper, soft):
+        """The slack problem: variables (u, s), s ≥ 0 one per soft row."""
+        n, m = f.size, len(b)
+        idx = np.flatnonzero(soft)
+        k = idx.size
+        Hs = np.zeros((n + k, n + k))
+        Hs[:n, :n] = self._H
+        Hs[n:, n:] = self.slack_weight * np.eye(k)
+        As = np.zeros((m, n + k))
+        As[:, :n] = A
+        As[idx, n + np.arange(k)] = -1.0
+        fs = np.concatenate((f, np.zeros(k)))
+        bus = np.concatenate((upper, np.full(k, _INF), b))
+        bls = np.concatenate((lower, np.zeros(k), np.full(m, -_INF)))
+        xs, _, flag, info = daqp.solve(Hs, fs, As, bus, bls, np.zeros(bus.size, dtype=np.int32))
+        return xs[:n], int(flag), int(info["iterations"])
 
 
 def project_weighted(
@@ -75,7 +153,8 @@ def project_weighted(
     soft: NDArray[np.bool_] | None = None,
     slack_weight: float = 1e6,
 ) -> QPSolution:
-    """The command of the module docstring (inputs are trusted: finite, consistent shapes).
+    """The command of the module docstring (:meth:`WeightedProjection.solve` of a one-off
+    instance; inputs are trusted: finite, consistent shapes).
 
     Args:
         u_bar: ū, shape (n,).
@@ -86,34 +165,4 @@ def project_weighted(
         soft: Rows that may be violated, shape (m,) bool (default: none).
         slack_weight: ρ of the slack problem.
     """
-    n = u_bar.size
-    m = len(b)
-    H = np.diag(weights)
-    f = -weights * u_bar
-    b = np.minimum(b, _INF)
-    bu = np.concatenate((upper, b))
-    bl = np.concatenate((lower, np.full(m, -_INF)))
-    x, flag, it = _solve(H, f, A if m else np.zeros((0, n)), bu, bl)
-    status = "optimal"
-    if flag not in _OPTIMAL and m and soft is not None and soft.any():
-        idx = np.flatnonzero(soft)
-        k = idx.size
-        Hs = np.zeros((n + k, n + k))
-        Hs[:n, :n] = H
-        Hs[n:, n:] = slack_weight * np.eye(k)
-        As = np.zeros((m, n + k))
-        As[:, :n] = A
-        As[idx, n + np.arange(k)] = -1.0
-        fs = np.concatenate((f, np.zeros(k)))
-        bus = np.concatenate((upper, np.full(k, _INF), b))
-        bls = np.concatenate((lower, np.zeros(k), np.full(m, -_INF)))
-        xs, flag, it2 = _solve(Hs, fs, As, bus, bls)
-        it += it2
-        x = xs[:n]
-        status = "relaxed"
-    if flag not in _OPTIMAL or not np.isfinite(x).all():
-        x = np.zeros(n)
-        status = "failed"
-    x = np.minimum(np.maximum(x, lower), upper)  # DAQP's round-off on the box
-    r = A @ x - b if m else np.zeros(0)
-    return QPSolution(x, status, np.maximum(r, 0.0), np.abs(r) <= 1e-9, it)
+    return WeightedProjection(weights, slack_weight).solve(u_bar, A, b, lower, upper, soft)
