@@ -8,7 +8,7 @@ velocities and nominal commands, for several robots of ``hrica.available_robots(
   when it relaxes, an independent LP (HiGHS) confirms that the damper set is empty;
 * a pair in contact or inside d_s never gets closer: Coal's distance after one step
   u Δt on the manifold (``pin.integrate``) is not smaller, to second order;
-* the command is the QP optimum (KKT, and ProxQP agrees); the slack problem is the
+* the command is the QP optimum (KKT, and an independent active-set solver agrees); the slack problem is the
   least-violating command;
 * the command equals ū when no constraint binds (the task yields only as far as required);
 * self-collision and fixture pairs are dampers too.
@@ -77,6 +77,8 @@ def _damper_rows(layer: EvasionLayer, state, obstacles):
     d = LinkDistanceCalculator(layer.robot, p.influence).compute(state, obstacles)
     out = []
     for i, k in zip(*np.nonzero(d.within & (d.distances < p.influence)), strict=True):
+        if np.linalg.norm(d.gradients[i, k]) < 1e-6:
+            continue  # no joint can change this distance (the layer leaves it out)
         dist = float(d.distances[i, k])
         approach = max(float(d.normals[i, k] @ obstacles[k].velocity), 0.0)
         need = -p.xi * (dist - p.safety) / (p.influence - p.safety) + approach
@@ -119,12 +121,20 @@ def test_every_returned_command_satisfies_the_dampers(layers, name, seed, n_obs)
             assert rate >= need - _TOL
         # the layer's own rows hold as well (self-collision, joints)
         assert np.all(res.rate <= res.rows.b + _TOL)
+    elif res.solution.status == "failed":  # DAQP failed even at λ = 1 (≈ 1 in 1000 here)
+        assert np.array_equal(u, np.zeros(robot.nv))  # inside every row at λ = 1
     else:
         assert res.solution.status == "relaxed"
-        # an independent LP confirms that the soft rows and the box have no common point
-        A, b = res.rows.A, res.rows.b
-        feas = linprog(np.zeros(robot.nv), A_ub=A, b_ub=b, bounds=list(zip(lo, hi, strict=True)))
-        assert feas.status == 2  # infeasible
+        # an independent LP (HiGHS) confirms that the rows and the box have no common point,
+        # and that the relaxation is the least (to the bisection's 1e-3)
+        A, b, bounds = res.rows.A, res.rows.b, list(zip(lo, hi, strict=True))
+        assert linprog(np.zeros(robot.nv), A_ub=A, b_ub=b, bounds=bounds).status == 2
+        need = np.where(res.rows.soft & (b < 0), -b, 0.0)
+        lam = res.solution.relaxation
+        assert np.all(res.rate <= b + lam * need + _TOL)
+        if lam > 2e-3:
+            less = b + (lam - 2e-3) * need
+            assert linprog(np.zeros(robot.nv), A_ub=A, b_ub=less, bounds=bounds).status == 2
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -144,9 +154,11 @@ def test_a_pair_in_contact_never_gets_closer(layers, name, seed):
 
 
 def test_command_is_the_qp_optimum_kkt_and_cross_checked(layers):
-    """KKT of the projection at DAQP's point, and the same point from ProxQP (proxsuite, an
-    augmented-Lagrangian method: an independent algorithm) to its tolerance."""
-    proxsuite = pytest.importorskip("proxsuite")
+    """KKT of the projection at DAQP's point, and the same point from an independent solver:
+    the SSM's former NNLS + primal active set, frozen in ``test_safety_ssm_frozen.py``
+    (W = I here)."""
+    from test_safety_ssm_frozen import _ref_least_distance
+
     robot, layer = layers["dia10_left"]
     checked = 0
     for seed in range(150):
@@ -169,30 +181,36 @@ def test_command_is_the_qp_optimum_kkt_and_cross_checked(layers):
             assert np.allclose(G.T @ mult, r, atol=1e-6)
         else:
             assert np.allclose(u, u_bar)
-        H = np.diag(layer.weights)
-        other = proxsuite.proxqp.dense.solve(
-            H=H, g=-layer.weights * u_bar, C=A, l=np.full(len(b), -1e20), u=b,
-            l_box=lo, u_box=hi, eps_abs=1e-10, eps_rel=0.0,
-        )  # fmt: skip
-        assert np.allclose(other.x, u, atol=1e-6)
+        other = _ref_least_distance(u_bar, A, b, lo, hi)
+        assert other is not None
+        np.testing.assert_allclose(other, u, rtol=0, atol=1e-9)
         checked += 1
     assert checked >= 10
 
 
-def test_the_slack_problem_is_the_least_violating_command():
-    """Two opposite dampers on one joint (u ≥ 1 and u ≤ −1): no command meets both; the
-    relaxed command splits the violation, keeps the hard row, and stays in the box."""
+def test_an_empty_damper_set_gives_the_least_relaxed_command():
+    """Two dampers on one joint that cannot both hold (u0 ≥ 1 and u0 ≤ −1: two people on both
+    sides of a link): both demanded speeds relax by the same fraction, to u0 = 0 (λ* = 1 to
+    1e-3) while a hard row (u1 ≥ 0) holds; and a demanded retreat u0 ≥ 1 against a hard
+    u0 ≤ 0.5 relaxes to exactly the boundary, λ* = 0.5."""
     n = 2
+    box = (-2 * np.ones(n), 2 * np.ones(n))
     A = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0]])
     b = np.array([-1.0, -1.0, 0.0])  # u0 ≥ 1, u0 ≤ −1 (soft), u1 ≥ 0 (hard)
     soft = np.array([True, True, False])
-    sol = project_weighted(
-        np.array([0.3, -0.5]), np.ones(n), A, b, -2 * np.ones(n), 2 * np.ones(n), soft
-    )
+    sol = project_weighted(np.array([0.3, -0.5]), np.ones(n), A, b, *box, soft)
     assert sol.status == "relaxed"
-    assert abs(sol.u[0]) < 1e-5  # symmetric violation
+    assert sol.relaxation == pytest.approx(1.0, abs=1e-3)
+    assert abs(sol.u[0]) < 2e-3
     assert sol.u[1] >= -1e-12  # the hard row holds
-    assert np.allclose(sol.slack[:2], 1.0, atol=1e-5)
+    # u0 ≥ 1 (soft) against u0 ≤ 0.5 (hard): feasible once 1 (1 − λ) ≤ 0.5, λ* = 0.5
+    A = np.array([[-1.0, 0.0], [1.0, 0.0]])
+    b = np.array([-1.0, 0.5])
+    sol = project_weighted(np.zeros(n), np.ones(n), A, b, *box, np.array([True, False]))
+    assert sol.status == "relaxed"
+    assert sol.relaxation == pytest.approx(0.5, abs=1e-3)
+    assert sol.u[0] == pytest.approx(0.5, abs=1e-3)
+    assert sol.u[0] <= 0.5 + 1e-12
 
 
 def test_command_is_nominal_when_nothing_binds(layers):

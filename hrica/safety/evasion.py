@@ -23,9 +23,10 @@ subject to, for every pair with distance d < d_i,
   person walking at it at ‖v_O‖ makes the bound negative: the link is **driven away** as fast
   as the person approaches, not only slowed down. Below d_s the bound is negative: the link
   must separate.
-* **separation** below d_s (contact included, d ≤ 0): ∇ηᵀu ≥ v_sep > 0 (soft, merged with the
-  damper row: the tighter of both), and the **hard** row ∇ηᵀu ≥ 0 — no command may ever reduce
-  the distance of a pair in contact or inside d_s by the robot's own motion.
+* **separation** below d_s (contact included, d ≤ 0): ∇ηᵀu ≥ v_sep > 0 (merged with the
+  damper row: the tighter of both). Its bound is negative, and a relaxation (below) only
+  scales it toward 0, never past it: ∇ηᵀu ≥ 0 holds for every command returned — no command
+  ever reduces the distance of a pair in contact or inside d_s by the robot's own motion.
 
 The same rows (with their own ξ, d_i, d_s, and v_O = 0) apply to
 
@@ -47,14 +48,19 @@ cutoff also gets −∇ηᵀu ≤ cap (the SSM's verified approach speed, see
 :class:`~hrica.safety.SafetyLayer`): evasion then never makes a pair approach faster than the
 monitor allowed.
 
-**Infeasibility**: the joint dampers and the box contain u = 0, and the hard rows (b = 0) too,
-so the hard problem is never empty. The damper and separation rows are soft: if the whole
-set is empty (two people squeezing the arm, a person pushing the tool into the table), the
-command is the **least-violating** one, slack s ≥ 0 per soft row with weight ρ = 10⁶ ≫ w
-(:func:`~hrica.safety.qp.project_weighted`). Not a ramped stop: a stop keeps every link where
-it is, so it violates every damper row whose bound is negative by the full required speed,
-and the least-violating command still retreats every pair it can while never approaching a
-pair in contact (the hard rows hold in both solves).
+A pair whose gradient is (numerically) zero, ‖∇η‖ < 10⁻⁶ m/rad, is left out: no joint can
+change its distance.
+
+**Infeasibility**: the joint dampers and the box contain u = 0, so only damper rows that
+demand a retreat (b < 0) can empty the set (two people squeezing the arm, a person pushing the
+tool into the table). The command is then the **least-relaxed** one (:mod:`hrica.safety.qp`):
+every demanded retreat speed is scaled by the same factor 1 − λ*, λ* the smallest that makes
+the set non-empty — each pair still separates in its own direction at (1 − λ*) of its demand,
+and none below d_s approaches. Not a ramped stop: a stop gives up every demanded retreat
+(λ = 1); not slacks with a large weight: DAQP reported such slack problems infeasible on
+degenerate instances (many nearly parallel rows), which a safety layer cannot afford. If DAQP
+fails even at λ = 1 (a degenerate cone of rows through u = 0), the command is u = 0 (status
+``failed``), which satisfies every row at λ = 1.
 
 Defaults (:class:`EvasionParameters`): d_i = 0.4 m, d_s = 0.08 m and ξ = 0.8 m/s for
 obstacles (the issue's prototype: +10 / +17 / +20 cm at 0.5 / 1.0 / 1.6 m/s in the walk-across);
@@ -88,8 +94,9 @@ from .qp import QPSolution, WeightedProjection
 __all__ = ["EvasionLayer", "EvasionParameters", "EvasionResult", "EvasionRows", "scene_fixtures"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_MIN_GRADIENT2 = 1e-12  # (1e-6 m/rad)²: rows with a smaller ‖∇η‖² are left out
 #: Row kinds of :class:`EvasionRows`.
-KINDS = ("obstacle", "self", "fixture", "joint", "contact")
+KINDS = ("obstacle", "self", "fixture", "joint")
 
 
 @dataclass(frozen=True)
@@ -102,7 +109,6 @@ class EvasionParameters:
         self_xi, self_influence, self_safety: The same for self-collision pairs.
         fixture_xi, fixture_influence, fixture_safety: The same for fixtures.
         joint_xi: ξ_q [rad/s]. joint_influence: ρ_i [rad]. joint_safety: ρ_s [rad].
-        slack_weight: ρ of the least-violating command.
     """
 
     xi: float = 0.8
@@ -118,11 +124,10 @@ class EvasionParameters:
     joint_xi: float = 1.0
     joint_influence: float = 0.15
     joint_safety: float = math.radians(1.0)
-    slack_weight: float = 1e6
 
     def __post_init__(self) -> None:
         for name in (
-            "xi", "separation_speed", "self_xi", "fixture_xi", "joint_xi", "slack_weight",
+            "xi", "separation_speed", "self_xi", "fixture_xi", "joint_xi",
             "influence", "self_influence", "fixture_influence", "joint_influence",
         ):  # fmt: skip
             positive(getattr(self, name), name)
@@ -154,8 +159,8 @@ class EvasionRows(NamedTuple):
     """The constraint rows of one cycle, −∇ηᵀu ≤ b for pairs and ±u_i ≤ b for joints.
 
     Attributes:
-        kind: Per row, one of ``obstacle``, ``self``, ``fixture``, ``joint`` (a damper or a
-            cap) or ``contact`` (the hard "never closer" row of a pair below d_s).
+        kind: Per row, one of ``obstacle``, ``self``, ``fixture`` (a damper or a cap) or
+            ``joint``.
         label: Per row, ``"link|obstacle"``, ``"a|b"`` or the joint name.
         distance: Per row, d [m] (a joint row: the distance to its bound [rad]).
         A: Rows, shape (m, n). b: Bounds, shape (m,).
@@ -325,7 +330,7 @@ class EvasionLayer:
         )
         if np.any(self.weights <= 0):
             raise InvalidParameterError(f"weights must be > 0, got {self.weights.tolist()}")
-        self._qp = WeightedProjection(self.weights, self.params.slack_weight)
+        self._qp = WeightedProjection(self.weights)
         self.dt = positive(dt, "dt")
         self.limit_margin = positive(limit_margin, "limit_margin", allow_zero=True)
         for k, f in enumerate(fixtures):
@@ -378,8 +383,6 @@ class EvasionLayer:
                 bound = min(bound, -v_sep)
             label = f"{dist.links[i].name}|{dist.labels[k]}"
             out.append((kind, label, d, -g, bound, True, (int(i), int(k))))
-            if d < ds:
-                out.append(("contact", label, d, -g, 0.0, False, (int(i), int(k))))
 
     def _self_rows(self, out, state: RobotState) -> None:
         sp = self._self
@@ -421,8 +424,6 @@ class EvasionLayer:
             if dk < p.self_safety:
                 bound = min(bound, -p.separation_speed)
             out.append(("self", sp.names[k], dk, -g, bound, True, (-1, -1)))
-            if dk < p.self_safety:
-                out.append(("contact", sp.names[k], dk, -g, 0.0, False, (-1, -1)))
 
     def _fixtures_near(self, state: RobotState) -> bool:
         """False if every movable capsule's box is ≥ d_i (fixtures) from every fixture's box
@@ -498,6 +499,10 @@ class EvasionLayer:
         self._self_rows(out, state)
         self._joint_rows(out, state.q)
         n = state.n
+        # a pair whose distance no joint can change (‖∇η‖ < 1e-6 m/rad: a witness on the
+        # axis of the only joint that moves it) is left out: no command helps, and such
+        # rows make the QP degenerate
+        out = [r for r in out if r[0] == "joint" or float(r[3] @ r[3]) >= _MIN_GRADIENT2]
         if out:
             kind, label, dist, A, b, soft, pair = zip(*out, strict=True)
             rows = EvasionRows(

@@ -4,24 +4,36 @@ r"""Weighted projection of a joint command onto a polytope, solved by DAQP (a pr
     u^\star = \arg\min_u \tfrac12 (u - \bar u)^\top W (u - \bar u)
     \quad\text{s.t.}\quad A u \le b,\quad \ell \le u \le h
 
-with W = diag(w) ≻ 0, shape (n,), A shape (m, n). The rows are split into **hard** rows (always
-kept) and **soft** rows (kept if possible). When the hard and soft rows together are empty, the
-least-violating command is returned: slacks s ≥ 0, one per soft row,
+with W = diag(w) ≻ 0, shape (n,), A shape (m, n), and ℓ ≤ 0 ≤ h. The rows are split into
+**hard** rows (always kept, b ≥ 0) and **soft** rows (relaxed if need be). Every row with
+b ≥ 0 contains u = 0, so only soft rows with b < 0 (a required retreat) can make the set
+empty.
+Then the command is the **least-relaxed** one: every negative soft bound is moved toward 0 by
+the same fraction λ,
 
 .. math::
-    \min_{u, s} \tfrac12 (u - \bar u)^\top W (u - \bar u) + \tfrac{\rho}{2} \lVert s \rVert^2
-    \quad\text{s.t.}\quad A_{hard} u \le b_{hard},\ A_{soft} u - s \le b_{soft},\ \ell \le u \le h,
+    b_j(\lambda) = b_j + \lambda \max(-b_j, 0), \qquad
+    \lambda^\star = \min\{\lambda \in [0, 1] : \text{the set is non-empty}\},
 
-which is feasible whenever the hard rows and the box are (the caller makes them so: they contain
-u = 0). ρ (``slack_weight``) ≫ max w makes the violation as small as the hard rows allow.
+found by bisection (10 steps: λ* to 10⁻³; λ = 1 always feasible, it contains u = 0). Each
+pair still separates at (1 − λ*) of its required speed, in its own direction; a relaxed
+bound never passes 0 (so "never approach" rows hold), and the hard rows hold. If DAQP fails
+even at λ = 1 (a degenerate cone of more than n rows through u = 0 at its 10⁻⁹ tolerance), the
+command is u = 0 (``"failed"``), which is inside every row at λ = 1. Why not slacks with a large weight: on degenerate instances (tens of nearly
+parallel rows of several obstacles around one link) DAQP reported the slack problem
+infeasible although it is feasible by construction (measured, ``tests/test_safety_evasion.py``
+instances); every problem solved here contains a known feasible point. Why not a ramped stop:
+a stop keeps every link where it is, so it gives up every required retreat entirely (λ = 1),
+while λ* < 1 keeps what the geometry allows.
 
 Solver: DAQP (Arnström, Bemporad & Axehill, "A dual active-set solver for embedded quadratic
 programming using recursive LDLᵀ updates", IEEE TAC 67(8), 2022), a dual active-set method
-that ends at an exact KKT point (no tolerance-limited iterate as an ADMM or interior-point
-method gives). Chosen over ProxQP (proxsuite) after the benchmark of ``hrica bench
-avoidance`` (QP rows) on problems of this shape (n = 8, up to ≈ 60 rows, 500 Hz): DAQP is
-several times faster per solve *without* warm start than ProxQP warm-started, and its optimum
-is exact where ProxQP's is within its ε_abs.
+that ends at a KKT point (no tolerance-limited iterate as an ADMM or interior-point method
+gives). Chosen over ProxQP (proxsuite) after the benchmark of ``hrica bench avoidance`` (QP
+rows) on problems of this shape (n = 8, up to ≈ 60 rows, 500 Hz): DAQP is faster per solve
+*without* warm start than ProxQP warm-started, and its optimum is exact where ProxQP's
+"solved" point was up to 3·10⁻⁴ rad/s off at ε_abs = 10⁻⁹ (and once called a feasible
+problem infeasible) on the SSM's QPs (``tests/test_safety_ssm_frozen.py``).
 """
 
 from __future__ import annotations
@@ -35,22 +47,26 @@ from numpy.typing import NDArray
 __all__ = ["QPSolution", "WeightedProjection", "project_weighted"]
 
 _INF = 1e30  # DAQP's "no bound" (its own default is ±1e30)
+#: DAQP's feasibility tolerance on the rows (its default 1e-6 let an approach of 7e-7 m/s
+#: through on a contact row): rows hold to 1e-9 [m/s or rad/s].
+_PRIMAL_TOL = 1e-9
 #: DAQP exit flags: 1 optimal, 2 optimal with a soft row violated, -1 infeasible,
 #: -2 cycling, -3 unbounded, -4 iteration limit, -5 non-convex, -6 initial point infeasible.
 _OPTIMAL = (1, 2)
 
 
 class QPSolution(NamedTuple):
-    """The result of :func:`project_weighted`.
+    """The result of :meth:`WeightedProjection.solve`.
 
     Attributes:
         u: The command u*, shape (n,) [rad/s].
-        status: ``"optimal"`` (every row kept), ``"relaxed"`` (soft rows violated by the
-            least amount: the slack problem) or ``"failed"`` (the solver gave no optimum; u is
-            then 0, the caller's safe command).
-        slack: Violation of each row at u*, max(A u − b, 0), shape (m,) [rad/s or m/s].
+        status: ``"optimal"`` (every row kept), ``"relaxed"`` (the negative soft bounds
+            relaxed by the fraction ``relaxation``) or ``"failed"`` (the solver gave no
+            optimum even at λ = 1; u is then 0, inside every row with b ≥ 0).
+        slack: Violation of each row at u*, max(A u − b, 0), shape (m,).
         active: Rows at their bound at u* (|A u − b| ≤ 1e-9), shape (m,) bool.
-        iterations: DAQP's active-set iterations (both solves when relaxed).
+        iterations: DAQP's active-set iterations (all solves).
+        relaxation: λ* (0 when optimal).
     """
 
     u: NDArray[np.float64]
@@ -58,6 +74,7 @@ class QPSolution(NamedTuple):
     slack: NDArray[np.float64]
     active: NDArray[np.bool_]
     iterations: int
+    relaxation: float = 0.0
 
 
 class WeightedProjection:
@@ -66,12 +83,10 @@ class WeightedProjection:
 
     Args:
         weights: w, shape (n,), > 0.
-        slack_weight: ρ of the slack problem.
     """
 
-    def __init__(self, weights: NDArray[np.float64], slack_weight: float = 1e6) -> None:
+    def __init__(self, weights: NDArray[np.float64]) -> None:
         self.weights = np.asarray(weights, dtype=np.float64)
-        self.slack_weight = float(slack_weight)
         self._H = np.diag(self.weights)
         self._sense: dict[int, NDArray[np.int32]] = {}
         self._no_bound: dict[int, NDArray[np.float64]] = {}
@@ -103,44 +118,46 @@ class WeightedProjection:
         """
         n = u_bar.size
         m = len(b)
-        H = self._H
         f = -self.weights * u_bar
-        b = np.minimum(b, _INF)
-        bu = np.concatenate((upper, b))
         bl = np.concatenate((lower, self._minus_inf(m)))
-        x, _, flag, info = daqp.solve(H, f, A, bu, bl, self._flags(n + m))
-        it = int(info["iterations"])
-        status = "optimal"
-        if flag not in _OPTIMAL and m and soft is not None and soft.any():
-            x, flag, it2 = self._relaxed(f, A, b, lower, upper, soft)
-            it += it2
-            status = "relaxed"
+        x, flag, it = self._solve(f, A, b, lower, upper, bl)
+        status, lam = "optimal", 0.0
+        if flag not in _OPTIMAL and m and soft is not None:
+            need = np.where(soft & (b < 0.0), -b, 0.0)
+            if need.any():
+                x, flag, it2, lam = self._relaxed(f, A, b, need, lower, upper, bl)
+                it += it2
+                status = "relaxed"
         if flag not in _OPTIMAL or not np.isfinite(x).all():
             x = np.zeros(n)
             status = "failed"
         x = np.minimum(np.maximum(x, lower), upper)  # DAQP's round-off on the box
         if m:
             r = A @ x - b
-            return QPSolution(x, status, np.maximum(r, 0.0), np.abs(r) <= 1e-9, it)
+            return QPSolution(x, status, np.maximum(r, 0.0), np.abs(r) <= 1e-9, it, lam)
         e = np.zeros(0)
-        return QPSolution(x, status, e, np.zeros(0, dtype=bool), it)
+        return QPSolution(x, status, e, np.zeros(0, dtype=bool), it, lam)
 
-    def _relaxed(self, f, A, b, lower, upper, soft):
-        """The slack problem: variables (u, s), s ≥ 0 one per soft row."""
-        n, m = f.size, len(b)
-        idx = np.flatnonzero(soft)
-        k = idx.size
-        Hs = np.zeros((n + k, n + k))
-        Hs[:n, :n] = self._H
-        Hs[n:, n:] = self.slack_weight * np.eye(k)
-        As = np.zeros((m, n + k))
-        As[:, :n] = A
-        As[idx, n + np.arange(k)] = -1.0
-        fs = np.concatenate((f, np.zeros(k)))
-        bus = np.concatenate((upper, np.full(k, _INF), b))
-        bls = np.concatenate((lower, np.zeros(k), np.full(m, -_INF)))
-        xs, _, flag, info = daqp.solve(Hs, fs, As, bus, bls, np.zeros(bus.size, dtype=np.int32))
-        return xs[:n], int(flag), int(info["iterations"])
+    def _solve(self, f, A, b, lower, upper, bl):
+        bu = np.concatenate((upper, b))
+        x, _, flag, info = daqp.solve(
+            self._H, f, A, bu, bl, self._flags(bu.size), primal_tol=_PRIMAL_TOL
+        )
+        return x, int(flag), int(info["iterations"])
+
+    def _relaxed(self, f, A, b, need, lower, upper, bl, steps: int = 10):
+        """Bisection on λ (module docstring): the solution at the smallest feasible λ found."""
+        x, flag, it = self._solve(f, A, b + need, lower, upper, bl)
+        lo_l, hi_l = 0.0, 1.0
+        for _ in range(steps):
+            mid = 0.5 * (lo_l + hi_l)
+            xm, fm, im = self._solve(f, A, b + mid * need, lower, upper, bl)
+            it += im
+            if fm in _OPTIMAL:
+                x, flag, hi_l = xm, fm, mid
+            else:
+                lo_l = mid
+        return x, flag, it, hi_l
 
 
 def project_weighted(
@@ -151,7 +168,6 @@ def project_weighted(
     lower: NDArray[np.float64],
     upper: NDArray[np.float64],
     soft: NDArray[np.bool_] | None = None,
-    slack_weight: float = 1e6,
 ) -> QPSolution:
     """The command of the module docstring (:meth:`WeightedProjection.solve` of a one-off
     instance; inputs are trusted: finite, consistent shapes).
@@ -162,7 +178,6 @@ def project_weighted(
         A: Rows, shape (m, n).
         b: Bounds, shape (m,).
         lower, upper: ℓ, h, shape (n,), ℓ ≤ 0 ≤ h.
-        soft: Rows that may be violated, shape (m,) bool (default: none).
-        slack_weight: ρ of the slack problem.
+        soft: Rows that may be relaxed, shape (m,) bool (default: none).
     """
-    return WeightedProjection(weights, slack_weight).solve(u_bar, A, b, lower, upper, soft)
+    return WeightedProjection(weights).solve(u_bar, A, b, lower, upper, soft)

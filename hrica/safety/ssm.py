@@ -60,9 +60,8 @@ the small QP (n = 8 unknowns, one row per pair within η_lim)
     -\nabla\eta_{L,O}^\top u \le v_{a,L,O}(T)\ \ \forall (L, O)\ \text{within}, \qquad
     |u_i| \le \min(\dot\theta_{i,max},\ a_i T),
 
-solved by :func:`project_command`: Lawson & Hanson's NNLS form of the least-distance
-programme, then a primal active-set method warm-started on NNLS's active rows, which ends at
-a KKT point (NNLS alone stops at its tolerance, ≈ 10⁻⁵ m/s off on degenerate rows). It is
+solved by :func:`project_command` (DAQP, a dual active-set solver that ends at a KKT point:
+:mod:`hrica.safety.qp`). It is
 solved for T = τ̄ and τ̄/4 (:data:`STOP_TIME_FRACTIONS`): at T = τ̄ (a joint at full speed:
 T = 0.25 s) v_h T = 0.4 m makes every pair closer than ≈ 0.73 m to a person retreat-only; a
 smaller T admits approach but slows every joint (in Experiment 1, T = τ̄/4 gave the closest
@@ -118,13 +117,6 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg.lapack import dgesv as _dgesv
-from scipy.optimize import nnls
-
-try:  # the compiled routine behind scipy.optimize.nnls (same result, no re-validation)
-    from scipy.optimize._nnls import _nnls as _NNLS_RAW
-except ImportError:  # another SciPy layout: the public function
-    _NNLS_RAW = None
 
 from .._validation import as_vector, positive
 from ..avoidance.link_distances import LinkDistances
@@ -134,6 +126,7 @@ from ..robots.capsules import segment_of
 from ..robots.robot import Robot
 from ..state import RobotState
 from .deceleration import DEFAULT_STOP_TIME_S, deceleration_limits
+from .qp import WeightedProjection
 
 _LOCAL = pin.ReferenceFrame.LOCAL
 #: Approach speeds up to this count as a retreat in the verification [m/s]: the round-off of
@@ -282,13 +275,10 @@ def project_command(
 ) -> NDArray[np.float64]:
     r"""The point of {u : A u ≤ b, lower ≤ u ≤ upper} closest to ū (Euclidean).
 
-    With x = u − ū the problem min ½‖x‖² s.t. G x ≥ h, G = −[A; I; −I],
-    h = −[b − Aū; upper − ū; ū − lower], is a least-distance programme. Lawson & Hanson
-    (*Solving Least Squares Problems*, 1974, ch. 23) solve it exactly through one NNLS
-    problem, y = argmin_{y ≥ 0} ‖E y − f‖ with E = [Gᵀ; hᵀ], f = (0, …, 0, 1): the residual
-    r = E y − f gives x = −r_{1..n} / r_{n+1} (r = 0: infeasible). NNLS
-    (``scipy.optimize.nnls``) stops at a tolerance, so its solution warm-starts a primal
-    active-set method (Nocedal & Wright Alg. 16.3) that ends at a KKT point: the optimum.
+    min ½‖u − ū‖² s.t. A u ≤ b, lower ≤ u ≤ upper, solved by DAQP
+    (:class:`~hrica.safety.qp.WeightedProjection` with W = I), a dual active-set solver that
+    ends at a KKT point. Rows of zero norm say only 0 ≤ b and are dropped (the set is empty if
+    one of them has b < 0).
 
     Args:
         u_bar: ū, shape (n,).
@@ -315,28 +305,28 @@ def project_command(
     hi = as_vector(upper, n, "upper", InvalidParameterError)
     if np.any(lo > hi):
         raise InvalidParameterError(f"lower must be <= upper, got {lo.tolist()} > {hi.tolist()}")
-    u = _least_distance(u_bar, A, b, lo, hi)
+    u = _least_distance_solve(_least_distance_setup(u_bar, A), b, lo, hi)
     if u is None:
         raise InvalidParameterError("the constraints A u <= b, lower <= u <= upper are empty")
     return u
 
 
 class _LeastDistance(NamedTuple):
-    """The ū- and A-dependent part of :func:`_least_distance`, shared by every right-hand
-    side (internal: the monitor solves one A for several stop-time bounds)."""
+    """The ū- and A-dependent part of the QP, shared by every right-hand side (internal: the
+    monitor solves one A for several stop-time bounds)."""
 
     u_bar: NDArray[np.float64]  # (n,)
     keep: NDArray[np.bool_] | None  # rows of A with a non-zero norm (None: all)
     scale: NDArray[np.float64]  # (m,) norms of the kept rows
-    C: NDArray[np.float64]  # (m + 2n, n): [A / scale; I; −I], rows of unit norm
-    minus_ct: NDArray[np.float64]  # (n, m + 2n): −Cᵀ (Gᵀ of the LDP)
-    cu: NDArray[np.float64]  # (m + 2n,): C ū
-    f: NDArray[np.float64]  # (n + 1,): (0, …, 0, 1), NNLS's target
+    C: NDArray[np.float64]  # (m, n): A / scale, rows of unit norm
+
+
+_PROJECTION: dict[int, WeightedProjection] = {}  # one W = I projection per n (cached H)
 
 
 def _least_distance_setup(u_bar, A) -> _LeastDistance:
-    """Normalise the rows of A and build C, −Cᵀ and C ū once (see :func:`_least_distance`)."""
-    n = u_bar.size
+    """Normalise the rows of A once (unit rows: the solver's tolerances are in m/s per unit
+    gradient) and drop the zero rows."""
     m = len(A)
     scale = np.sqrt((A * A).sum(axis=1)) if m else np.zeros(0)
     keep = scale > 0
@@ -344,157 +334,24 @@ def _least_distance_setup(u_bar, A) -> _LeastDistance:
         keep = None
     else:  # a zero row: 0 ≤ b is all it says
         A, scale = A[keep], scale[keep]
-        m = len(A)
-    C = np.empty((m + 2 * n, n))  # C u ≤ e, rows of unit norm
-    C[:m] = A / scale[:, None]
-    C[m : m + n] = np.eye(n)
-    C[m + n :] = -np.eye(n)
-    f = np.zeros(n + 1)
-    f[n] = 1.0
-    return _LeastDistance(u_bar, keep, scale, C, -C.T, C @ u_bar, f)
-
-
-def _least_distance(u_bar, A, b, lo, hi) -> NDArray[np.float64] | None:
-    """:func:`project_command` without the input checks (None: empty set)."""
-    return _least_distance_solve(_least_distance_setup(u_bar, A), b, lo, hi)
+    return _LeastDistance(u_bar, keep, scale, A / scale[:, None] if len(A) else A)
 
 
 def _least_distance_solve(ld: _LeastDistance, b, lo, hi) -> NDArray[np.float64] | None:
-    """:func:`project_command` for the rows of ``ld`` and the right-hand side b, lo, hi.
-
-    NNLS (Lawson–Hanson's LDP) gives x to its working tolerance only (≈ 10⁻⁵ on degenerate
-    rows here), so it only warm-starts :func:`_primal_active_set`, which ends at a KKT point:
-    on NNLS's active rows when its u is feasible to round-off, else from the point of the
-    segment from u = 0 (feasible in the monitor) to its u that is feasible.
-    """
+    """The QP's solution for the rows of ``ld`` and the right-hand side b, lo, hi, or None if
+    the set is empty (or DAQP gave no optimum)."""
     if ld.keep is not None:
         if np.any(b[~ld.keep] < 0):
             return None
         b = b[ld.keep]
-    u_bar, C = ld.u_bar, ld.C
-    n = u_bar.size
-    e = np.concatenate((b / ld.scale, hi, -lo))
-    E = np.empty((n + 1, len(e)))  # [Gᵀ; hᵀ] with G = −C, h = −(e − C ū) for x = u − ū
-    E[:n] = ld.minus_ct
-    E[n] = ld.cu - e
-    y = _nnls(E, ld.f, 50 * E.shape[1])
-    if y is None:  # did not converge
+    n = ld.u_bar.size
+    proj = _PROJECTION.get(n)
+    if proj is None:
+        proj = _PROJECTION[n] = WeightedProjection(np.ones(n))
+    sol = proj.solve(ld.u_bar, ld.C, b / ld.scale, lo, hi)
+    if sol.status != "optimal":
         return None
-    r = E @ y
-    r[n] -= 1.0
-    if not r[n] < -1e-12:  # r_{n+1} = hᵀy − 1 < 0 when feasible
-        return None
-    u = u_bar - r[:n] / r[n]
-    work: list[int] = []
-    if float(np.max(C @ u - e)) <= 1e-9:  # feasible to round-off: start on NNLS's active rows
-        rows = np.flatnonzero(y > 0)
-        if rows.size:
-            cr = C[rows]
-            step = _min_norm(cr, e[rows] - cr @ u)  # exactly on them
-            if step is not None:
-                u = u + step
-                work = rows.tolist()
-    else:
-        if not np.all(e >= 0):
-            return u  # no feasible point at hand: the caller verifies
-        cs = C @ u  # along t u from u = 0 (feasible): C (t u) ≤ e
-        grow = cs > 0
-        t = float(np.min(e[grow] / cs[grow])) if grow.any() else 1.0
-        u = min(max(t, 0.0), 1.0) * u
-    return _primal_active_set(C, e, u_bar, u, 3 * len(C) + 10, work)
-
-
-def _nnls(E, f, maxiter: int) -> NDArray[np.float64] | None:
-    """argmin_{y ≥ 0} ‖E y − f‖ (``scipy.optimize.nnls``), None if it did not converge.
-
-    E (C-contiguous, finite: built by the caller) goes straight to SciPy's compiled routine
-    when it is importable (the public wrapper re-validates both arrays, ≈ 5 µs a call).
-    """
-    if _NNLS_RAW is not None:
-        y, _, info = _NNLS_RAW(E, f, maxiter)
-        return None if info == 3 else y
-    try:
-        return nnls(E, f, maxiter=maxiter)[0]
-    except RuntimeError:
-        return None
-
-
-def _gram_solve(cw, rhs, gram=None) -> NDArray[np.float64] | None:
-    """(C_W C_Wᵀ)⁻¹ rhs, or None if the rows are (numerically) dependent (``gram``: C_W C_Wᵀ
-    if at hand).
-
-    LAPACK's dgesv directly (LU with partial pivoting, what ``np.linalg.solve`` calls, without
-    its ≈ 6 µs of wrapping); info > 0 is an exactly singular pivot (LinAlgError there).
-    """
-    _, _, out, info = _dgesv(cw @ cw.T if gram is None else gram, rhs)
-    return out if info == 0 else None
-
-
-def _min_norm(cw, rhs, gram=None) -> NDArray[np.float64] | None:
-    """The minimum-norm x with C_W x = rhs (independent rows), or None if they are not."""
-    z = _gram_solve(cw, rhs, gram)
-    return None if z is None else cw.T @ z
-
-
-def _primal_active_set(
-    C, e, u_bar, u, max_iter: int, work: list[int] | None = None
-) -> NDArray[np.float64]:
-    """min ½‖u − ū‖² s.t. C u ≤ e from a feasible u (Nocedal & Wright, *Numerical
-    Optimization*, Alg. 16.3, with H = I): step toward the minimum on the working set W, stop
-    at the first blocking row (added to W); at the minimum on W drop the row of the most
-    negative multiplier, or stop when all are ≥ 0 (a KKT point: the optimum). Every iterate
-    is feasible. ``work``: an initial working set (independent rows active at u).
-    """
-    work = [] if work is None else list(work)
-    at_min = False  # u is the minimum on the working set (a full step was taken)
-    cw = gram = None  # C_W and C_W C_Wᵀ of the current W (None: W changed)
-    for _ in range(max_iter):
-        if not at_min:
-            target = u_bar
-            if work:  # the closest point to ū with C_W y = C_W u
-                if cw is None:
-                    cw = C[work]
-                    gram = cw @ cw.T
-                step = _min_norm(cw, cw @ (u - u_bar), gram)
-                target = u_bar + (
-                    np.linalg.lstsq(cw, cw @ (u - u_bar), rcond=None)[0] if step is None else step
-                )
-            p = target - u
-            p_norm = math.sqrt(float(p @ p))
-            at_min = p_norm <= 1e-14 * (1.0 + math.sqrt(float(u @ u)))
-        if at_min:
-            if not work:
-                return u
-            if cw is None:
-                cw = C[work]  # ū − u = C_Wᵀ μ
-                gram = cw @ cw.T
-            mu = _gram_solve(cw, cw @ (u_bar - u), gram)
-            if mu is None:
-                mu = np.linalg.lstsq(cw.T, u_bar - u, rcond=None)[0]
-            j = int(np.argmin(mu))
-            if mu[j] >= -1e-12:
-                return u
-            work.pop(j)
-            cw = gram = None
-            at_min = False
-            continue
-        cp = C @ p
-        cp[work] = 0.0
-        grow = cp > 1e-9 * p_norm  # rows (unit norm) not parallel to W's
-        alpha, block = 1.0, -1
-        if grow.any():
-            idx = np.flatnonzero(grow)
-            ratios = np.maximum(e[idx] - C[idx] @ u, 0.0) / cp[idx]
-            k = int(np.argmin(ratios))
-            if ratios[k] < 1.0:
-                alpha, block = float(ratios[k]), int(idx[k])
-        u = u + alpha * p
-        if block >= 0:
-            work.append(block)
-            cw = gram = None
-        else:
-            at_min = True
-    return u  # iteration limit: feasible, not certified optimal (the caller verifies)
+    return sol.u
 
 
 # Per-pair arithmetic on Python float lists (row-major over the n_l × n_o pairs): a few to a
