@@ -8,8 +8,8 @@ velocities and nominal commands, for several robots of ``hrica.available_robots(
   when it relaxes, an independent LP (HiGHS) confirms that the damper set is empty;
 * a pair in contact or inside d_s never gets closer: Coal's distance after one step
   u Δt on the manifold (``pin.integrate``) is not smaller, to second order;
-* the command is the QP optimum (KKT, and an independent active-set solver agrees); the slack problem is the
-  least-violating command;
+* the command is the QP optimum (KKT, and an independent active-set solver agrees); an empty
+  damper set gives the least-relaxed command;
 * the command equals ū when no constraint binds (the task yields only as far as required);
 * self-collision and fixture pairs are dampers too.
 """
@@ -54,9 +54,12 @@ def _scene(robot, seed: int, n_obs: int):
         v = rng.normal(size=3) * rng.uniform(0.0, 1.6)
         obstacles.append(
             Obstacle.from_shape(
-                coal.Sphere(radius), pin.SE3(np.eye(3), centre), velocity=v, label=f"o{k}",
+                coal.Sphere(radius),
+                pin.SE3(np.eye(3), centre),
+                velocity=v,
+                label=f"o{k}",
                 human=True,
-            )  # fmt: skip
+            )
         )
     u_bar = rng.uniform(-1.0, 1.0, robot.nv) * robot.velocity_limit
     return state, obstacles, u_bar
@@ -126,14 +129,14 @@ def test_every_returned_command_satisfies_the_dampers(layers, name, seed, n_obs)
     else:
         assert res.solution.status == "relaxed"
         # an independent LP (HiGHS) confirms that the rows and the box have no common point,
-        # and that the relaxation is the least (to the bisection's 1e-3)
+        # and that the relaxation is the least (to the bisection's 1/64)
         A, b, bounds = res.rows.A, res.rows.b, list(zip(lo, hi, strict=True))
         assert linprog(np.zeros(robot.nv), A_ub=A, b_ub=b, bounds=bounds).status == 2
         need = np.where(res.rows.soft & (b < 0), -b, 0.0)
         lam = res.solution.relaxation
         assert np.all(res.rate <= b + lam * need + _TOL)
-        if lam > 2e-3:
-            less = b + (lam - 2e-3) * need
+        if lam > 0.02:  # the bisection's resolution: 1/64
+            less = b + (lam - 0.02) * need
             assert linprog(np.zeros(robot.nv), A_ub=A, b_ub=less, bounds=bounds).status == 2
 
 
@@ -191,7 +194,7 @@ def test_command_is_the_qp_optimum_kkt_and_cross_checked(layers):
 def test_an_empty_damper_set_gives_the_least_relaxed_command():
     """Two dampers on one joint that cannot both hold (u0 ≥ 1 and u0 ≤ −1: two people on both
     sides of a link): both demanded speeds relax by the same fraction, to u0 = 0 (λ* = 1 to
-    1e-3) while a hard row (u1 ≥ 0) holds; and a demanded retreat u0 ≥ 1 against a hard
+    1/64) while a hard row (u1 ≥ 0) holds; and a demanded retreat u0 ≥ 1 against a hard
     u0 ≤ 0.5 relaxes to exactly the boundary, λ* = 0.5."""
     n = 2
     box = (-2 * np.ones(n), 2 * np.ones(n))
@@ -200,16 +203,16 @@ def test_an_empty_damper_set_gives_the_least_relaxed_command():
     soft = np.array([True, True, False])
     sol = project_weighted(np.array([0.3, -0.5]), np.ones(n), A, b, *box, soft)
     assert sol.status == "relaxed"
-    assert sol.relaxation == pytest.approx(1.0, abs=1e-3)
-    assert abs(sol.u[0]) < 2e-3
+    assert sol.relaxation == pytest.approx(1.0, abs=1 / 64)
+    assert abs(sol.u[0]) < 1 / 64
     assert sol.u[1] >= -1e-12  # the hard row holds
     # u0 ≥ 1 (soft) against u0 ≤ 0.5 (hard): feasible once 1 (1 − λ) ≤ 0.5, λ* = 0.5
     A = np.array([[-1.0, 0.0], [1.0, 0.0]])
     b = np.array([-1.0, 0.5])
     sol = project_weighted(np.zeros(n), np.ones(n), A, b, *box, np.array([True, False]))
     assert sol.status == "relaxed"
-    assert sol.relaxation == pytest.approx(0.5, abs=1e-3)
-    assert sol.u[0] == pytest.approx(0.5, abs=1e-3)
+    assert sol.relaxation == pytest.approx(0.5, abs=1 / 64)
+    assert sol.u[0] == pytest.approx(0.5, abs=1 / 64)
     assert sol.u[0] <= 0.5 + 1e-12
 
 
@@ -229,7 +232,7 @@ def test_a_person_walking_at_a_still_link_drives_it_away(layers):
     makes the damper bound negative: ∇ηᵀu ≥ 1 m/s − ξ (d − d_s)/(d_i − d_s) > 0."""
     robot, layer = layers["dia10_left"]
     state = RobotState(robot, robot.q_home)
-    cap = [c for c in state.capsules() if c.name == "left_link_b_0"][0]
+    cap = next(c for c in state.capsules() if c.name == "left_link_b_0")
     p = 0.5 * (cap.a + cap.b)
     n = np.array([1.0, 0.0, 0.0])
     centre = p + n * (cap.radius + 0.1 + 0.25)
@@ -295,7 +298,7 @@ def test_a_fixture_is_a_damper(layers):
     fixture damper allows."""
     robot = layers["dia10_left"][0]
     state = RobotState(robot, robot.q_home)
-    cap = [c for c in state.capsules() if c.name == "left_link_b_0"][0]
+    cap = next(c for c in state.capsules() if c.name == "left_link_b_0")
     low = min(cap.a[2], cap.b[2]) - cap.radius
     top = low - 0.05  # 5 cm below the tool
     table = Obstacle.from_shape(
@@ -334,3 +337,66 @@ def test_bad_input_is_refused(layers):
     other = hrica.load_robot("panda")
     with pytest.raises(InvalidParameterError):
         layer.compute(RobotState(other, other.q_home), np.zeros(other.nv))
+
+
+def test_while_stopping_a_link_in_contact_is_never_moved_further_in(layers):
+    """A watchdog stop: the stop ramp's command still moves the arm (it decelerates); with
+    the evasion layer the links in contact do not approach the person by it, and nothing
+    else is demanded (no damper retreat, no joint dampers)."""
+    robot, layer = layers["dia10_left"]
+    checked = 0
+    for seed in range(60):
+        state, obstacles, u_bar = _scene(robot, 5000 + seed, 2)
+        close = [r for r in _damper_rows(layer, state, obstacles) if r[2] < layer.params.safety]
+        if not close:
+            continue
+        res = layer.compute(state, u_bar, obstacles, stopping=True)
+        assert res.solution.status in ("optimal", "failed")
+        for g, *_ in close:
+            assert float(g @ res.u) >= -_TOL
+        assert set(res.rows.kind) <= {"obstacle", "self"}
+        assert np.all(res.rows.b == 0.0)
+        if not (res.rows.A @ u_bar > 0).any():  # ū approaches none of them: kept as it is
+            np.testing.assert_allclose(res.u, np.clip(u_bar, *layer.box(state.q)), atol=1e-9)
+        checked += 1
+    assert checked >= 10
+
+
+def test_the_safety_layer_keeps_the_never_closer_rows_during_a_watchdog_stop(layers):
+    """The arm moves the wrist up (no person sensed); then a person is in contact above the
+    wrist and the watchdog stops the arm (no frame arrives). The stop ramp alone keeps moving
+    the wrist up into the person while it decelerates; with the evasion layer it does not."""
+    from hrica.controller import AvoidanceController
+    from hrica.references.sample import ReferenceSample
+    from hrica.safety import PerceptionWatchdog, SafetyLayer
+
+    robot, _ = layers["dia10_left"]
+    rates = {}
+    for name in ("ramp only", "evade"):
+        state = RobotState(robot, robot.q_home)
+        ctrl = AvoidanceController(robot)
+        ev = EvasionLayer(robot, dt=ctrl.kinematic.dt) if name == "evade" else None
+        layer = SafetyLayer(ctrl, evasion=ev)
+        up = ReferenceSample(
+            state.ee_position + [0.0, 0.0, 0.2], np.zeros(3), state.ee_quaternion, np.zeros(3)
+        )
+        for k in range(10):  # moving up
+            u = layer.step(state, up, [], 0.002 * k).u
+            state.update(pin.integrate(robot.model, state.q, u * 0.002))
+        cap = next(c for c in state.capsules() if c.name == "left_link_b_0")
+        centre = 0.5 * (cap.a + cap.b) + np.array([0.0, 0.0, cap.radius + 0.05])
+        person = Obstacle.from_shape(coal.Sphere(0.1), pin.SE3(np.eye(3), centre), human=True)
+        layer.watchdog = PerceptionWatchdog(0.1)  # no frame has arrived: stop
+        calc = LinkDistanceCalculator(robot, 0.6)
+        worst = np.inf
+        for k in range(10, 20):
+            safe = layer.step(state, up, [person], 0.002 * k)
+            assert safe.scale == 0.0  # stopping
+            d = calc.compute(state, [person])
+            i = [li.name for li in d.links].index("left_link_b_0")
+            assert d.distances[i, 0] < 0  # in contact
+            worst = min(worst, float(d.gradients[i, 0] @ safe.u))
+            state.update(pin.integrate(robot.model, state.q, safe.u * 0.002))
+        rates[name] = worst
+    assert rates["ramp only"] < -0.05  # the ramp alone pushes the wrist into the person
+    assert rates["evade"] >= -_TOL

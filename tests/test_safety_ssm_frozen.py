@@ -351,9 +351,9 @@ def test_the_fast_monitor_returns_what_the_frozen_slow_monitor_returned(robot):
 
 def test_the_qp_is_the_frozen_active_set_optimum_and_a_kkt_point(robot):
     """The monitor's QPs on the instances above: DAQP (product) = frozen NNLS + primal
-    active set to 1e-9, = ProxQP to 1e-4 (an augmented-Lagrangian method: its "solved" point
-    at ε_abs = 1e-9 is up to 2e-5 rad/s off, and it once calls a feasible problem infeasible), and DAQP's point is a KKT point (feasible to 1e-9, and ū − u a
-    non-negative combination of the active rows' normals to 1e-9)."""
+    active set (an independent implementation) to 1e-9, and DAQP's point is a KKT point
+    (feasible to 1e-9, and ū − u a non-negative combination of the active rows' normals to
+    1e-9)."""
     frozen = _FrozenMonitor(SpeedSeparationMonitor(robot))
     for state, u_bar, d, obstacles in _instances(robot, 150, seed=7):
         frozen.compute(state, u_bar, d, obstacles)

@@ -11,14 +11,19 @@ disturbance of the shared machine falls on all of them):
 The people walk toward the arm at 1 m/s (their ``velocity``), so the dampers bind.
 
 QP alone: every projection the ``evade`` cycles solved (rows, box, ū) is solved again, timed
-per call, by
+per call in interleaved rounds, on two sets — the cloud's (few rows: one obstacle) and that of
+the 15 ground-truth body capsules of a person against the arm (tens of rows) — by
 
-- ``daqp``: :func:`hrica.safety.qp.project_weighted` (the product's solver, DAQP);
+- ``daqp_as_solved``: the product's call (:class:`hrica.safety.qp.WeightedProjection`) on
+  the problem as the layer posed it (with the bisection when the damper set is empty);
+- ``daqp``: the same solver on the feasible version b ← max(b, 0) that every solver below
+  solves (one problem for all);
 - ``proxqp_warm``: ProxQP (proxsuite, dense) with its workspace kept across the 500 Hz
   sequence and warm-started with the previous solution (``update`` + ``solve``);
-- ``proxqp_cold``: ``proxsuite.proxqp.dense.solve`` per problem;
-- ``ssm_active_set``: the SSM's own NNLS + primal active set (``project_command``, W = I),
-  on the hard version of each problem.
+- ``proxqp_cold``: ``proxsuite.proxqp.dense.solve`` per problem (both only when proxsuite
+  is installed: it is the comparison, not a dependency);
+- ``ssm_project_command``: the SSM's ``project_command`` (DAQP since issue #12, with its row
+  normalisation and input checks).
 
 reported with the constraint count (rows besides the box) and the largest difference of each
 solver's point from DAQP's.
@@ -105,21 +110,39 @@ def _cycles(robot, obstacles: list[Obstacle], problems: list):
 
 
 def _qp_solvers(weights: NDArray[np.float64]):
-    import proxsuite
-
-    from ..safety.qp import project_weighted
+    """Solvers of the *same* QP (the rows with b ← max(b, 0): every instance contains u = 0,
+    so it is feasible and all solvers solve one problem), and DAQP on the problem as the
+    layer solved it (``daqp_as_solved``: with the bisection of an empty damper set)."""
+    from ..safety.qp import WeightedProjection
     from ..safety.ssm import project_command
 
-    def daqp_(p):
+    proj = WeightedProjection(weights)
+
+    def as_solved(p):
         u_bar, A, b, soft, lo, hi = p
-        return project_weighted(u_bar, weights, A, b, lo, hi, soft).u
+        return proj.solve(u_bar, A, b, lo, hi, soft).u
+
+    def daqp_(p):
+        u_bar, A, b, _, lo, hi = p
+        return proj.solve(u_bar, A, np.maximum(b, 0.0), lo, hi).u
+
+    def active_set(p):
+        u_bar, A, b, _, lo, hi = p
+        return project_command(u_bar, A, np.maximum(b, 0.0), lo, hi)
+
+    out = {"daqp_as_solved": as_solved, "daqp": daqp_, "ssm_project_command": active_set}
+    try:
+        import proxsuite
+    except ImportError:  # the comparison, not a dependency
+        return out
 
     def cold(p):
         u_bar, A, b, _, lo, hi = p
         H = np.diag(weights)
         return proxsuite.proxqp.dense.solve(
-            H=H, g=-weights * u_bar, C=A, l=np.full(len(b), -1e20), u=b, l_box=lo, u_box=hi
-        ).x
+            H=H, g=-weights * u_bar, C=A, l=np.full(len(b), -1e20), u=np.maximum(b, 0.0),
+            l_box=lo, u_box=hi,
+        ).x  # fmt: skip
 
     class Warm:
         def __init__(self):
@@ -130,30 +153,65 @@ def _qp_solvers(weights: NDArray[np.float64]):
             u_bar, A, b, _, lo, hi = p
             n, m = u_bar.size, len(b)
             H = np.diag(weights)
-            lb = np.full(m, -1e20)
+            lb, ub = np.full(m, -1e20), np.maximum(b, 0.0)
             if self.qp is None or m != self.m:  # new dimensions: a new workspace
                 self.qp = proxsuite.proxqp.dense.QP(n, 0, m, True)
                 self.qp.settings.initial_guess = (
                     proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
                 )
-                self.qp.init(H, -weights * u_bar, None, None, A, lb, b, lo, hi)
+                self.qp.init(H, -weights * u_bar, None, None, A, lb, ub, lo, hi)
                 self.m = m
             else:
-                self.qp.update(H, -weights * u_bar, None, None, A, lb, b, lo, hi, False)
+                self.qp.update(H, -weights * u_bar, None, None, A, lb, ub, lo, hi, False)
             self.qp.solve()
             return self.qp.results.x.copy()
 
-    def active_set(p):
-        u_bar, A, b, soft, lo, hi = p
-        # the SSM's solver has no slack: the hard problem with the soft rows' b ≥ A·0 = 0
-        return project_command(u_bar, A, np.maximum(b, 0.0), lo, hi)
+    out.update(proxqp_warm=Warm(), proxqp_cold=cold)
+    return out
 
-    return {
-        "daqp": daqp_,
-        "proxqp_warm": Warm(),
-        "proxqp_cold": cold,
-        "ssm_active_set": active_set,
+
+def _body_capsules(robot) -> list[Obstacle]:
+    """The 15 body capsules of the scene's person standing 0.25 m in front of the left arm's
+    elbow, declared walking at the robot at 1 m/s."""
+    from ..safety.soak import capsule_obstacle
+    from ..scene import KeyframedWalk
+
+    motion = KeyframedWalk([(0.0, 0.95, 0.6)])
+    ha, hb = motion.model.segments(motion.pose(0.0))
+    v = np.array([-1.0, 0.0, 0.0])
+    radii = motion.model.radii
+    return [capsule_obstacle(ha[k], hb[k], float(radii[k]), v) for k in range(len(ha))]
+
+
+def _qp_rows(problems: list, n: int) -> dict:
+    """Every solver of :func:`_qp_solvers` on ``problems``: times, the share of problems
+    the layer had to relax, and the largest difference of each point from DAQP's on the same
+    (feasible) problem."""
+    rows = np.array([len(p[2]) for p in problems])
+    out: dict = {
+        "constraints": {
+            "median": float(np.median(rows)) if rows.size else 0.0,
+            "max": int(rows.max()) if rows.size else 0,
+            "box": int(n),
+            "problems": len(problems),
+        }
     }
+    if not problems:
+        return out
+    solvers = _qp_solvers(np.ones(n))
+    ref = [solvers["daqp"](p) for p in problems]
+    out["constraints"]["relaxed"] = int(sum(np.any(p[2] < 0) for p in problems))
+    times: dict[str, list[int]] = {name: [] for name in solvers}
+    for block in np.array_split(np.arange(len(problems)), 5):  # interleaved rounds
+        for name, fn in solvers.items():
+            times[name] += _timed(fn, [problems[i] for i in block])
+    for name, fn in solvers.items():
+        xs = [fn(p) for p in problems]
+        out[name] = _stats(times[name])
+        if name != "daqp_as_solved":
+            diffs = [float(np.max(np.abs(x - r))) for x, r in zip(xs, ref, strict=True)]
+            out[name]["max_diff_vs_daqp"] = max(diffs)
+    return out
 
 
 def run_evasion_bench(
@@ -185,41 +243,30 @@ def run_evasion_bench(
     paper = out["paper"]["median_us"]
     out["ratio_ssm_over_paper"] = out["ssm"]["median_us"] / paper
     out["ratio_evade_over_paper"] = out["evade"]["median_us"] / paper
-    rows = np.array([len(p[2]) for p in problems])
-    out["constraints"] = {
-        "median": float(np.median(rows)) if rows.size else 0.0,
-        "max": int(rows.max()) if rows.size else 0,
-        "box": int(robot.nv),
-        "problems": len(problems),
+    # a second set of QPs with many rows: the 15 ground-truth body capsules of a person
+    # standing against the arm (the soak's sensing), walking at it at 1 m/s
+    many: list = []
+    capsules = _body_capsules(robot)
+    evade_many = _cycles(robot, capsules, many)["evade"]
+    for q in qs:
+        evade_many(q)
+    out["qp"] = {
+        "cloud": _qp_rows(problems, robot.nv),
+        "capsules": _qp_rows(many, robot.nv),
     }
-    qp = {}
-    solvers = _qp_solvers(np.ones(robot.nv))
-    ref = [solvers["daqp"](p) for p in problems]
-    for name, fn in solvers.items():
-        try:
-            t = _timed(fn, problems)
-            xs = [fn(p) for p in problems]
-        except ImportError:  # proxsuite missing: only DAQP and the active set
-            continue
-        qp[name] = _stats(t) if t else {"median_us": float("nan"), "p99_us": float("nan")}
-        hard = [i for i, p in enumerate(problems) if np.all(p[2] >= 0)]
-        diffs = [float(np.max(np.abs(xs[i] - ref[i]))) for i in hard]
-        qp[name]["max_diff_vs_daqp"] = max(diffs) if diffs else 0.0
-    out["qp"] = qp
     ev = out["evade"]
     t = EVASION_TARGETS_US
     out["targets"] = dict(t)
     out["meets_targets"] = {
         "evade_median": bool(ev["median_us"] <= t["evade_median_us"]),
         "evade_p99": bool(ev["p99_us"] <= t["evade_p99_us"]),
-        "qp_median": bool(qp["daqp"]["median_us"] <= t["qp_median_us"]),
+        "qp_median": bool(out["qp"]["cloud"]["daqp"]["median_us"] <= t["qp_median_us"]),
     }
     return out
 
 
 def format_evasion_rows(r: dict) -> list[str]:
     """Table lines of :func:`run_evasion_bench`'s result."""
-    c = r["constraints"]
     lines = [
         f"safe cycles (people walking at the arm at 1 m/s){'':<4}{'median [us]':>13}"
         f"{'p99 [us]':>11}{'/ paper':>10}",
@@ -230,15 +277,26 @@ def format_evasion_rows(r: dict) -> list[str]:
             f"  {v:<50}{r[v]['median_us']:>13.1f}{r[v]['p99_us']:>11.1f}"
             f"{r[v]['median_us'] / paper:>10.2f}"
         )
-    lines.append(
-        f"evade QP alone: {c['problems']} problems, {c['median']:.0f} rows median "
-        f"({c['max']} max) + {c['box']} box bounds, n = {c['box']}"
-    )
-    for name, s in r["qp"].items():
+    for which, title in (("cloud", "the cloud"), ("capsules", "15 body capsules")):
+        q = r["qp"][which]
+        c = q["constraints"]
         lines.append(
-            f"  {name:<16}{s['median_us']:>10.1f} us median {s['p99_us']:>10.1f} us p99"
-            f"   max |u - u_daqp| {s['max_diff_vs_daqp']:.1e}"
+            f"evade QP alone, {title}: {c['problems']} problems, {c['median']:.0f} rows median "
+            f"({c['max']} max) + {c['box']} box bounds, n = {c['box']}"
         )
+        lines.append(
+            f"  ({c.get('relaxed', 0)} with a demanded retreat; below, the same feasible QP "
+            f"b <- max(b, 0) for every solver)"
+        )
+        for name in ("daqp_as_solved", "daqp", "proxqp_warm", "proxqp_cold", "ssm_project_command"):
+            if name not in q:
+                continue
+            s = q[name]
+            diff = s.get("max_diff_vs_daqp")
+            tail = "" if diff is None else f"   max |u - u_daqp| {diff:.1e}"
+            lines.append(
+                f"  {name:<16}{s['median_us']:>10.1f} us median {s['p99_us']:>10.1f} us p99" + tail
+            )
     t, m = r["targets"], r["meets_targets"]
 
     def ok(flag: bool) -> str:

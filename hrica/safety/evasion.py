@@ -32,7 +32,8 @@ The same rows (with their own ξ, d_i, d_s, and v_O = 0) apply to
 
 * **self-collision**: every pair of ``robot.collision_pairs`` (the SRDF-filtered pairs) of
   capsules on different joints that is at least d_s apart at q_home (the UR models' capsules
-  overlap at the joints in every pose: those pairs are left out), with ∇η = (J_p(p_a) − J_p(p_b))ᵀ n, n from b to a;
+  overlap at the joints in every pose: those pairs are left out), with
+  ∇η = (J_p(p_a) − J_p(p_b))ᵀ n, n from b to a;
 * **fixtures**: known shapes (a table: ``Obstacle.from_shape``), measured by Coal;
 
 and per joint,
@@ -274,7 +275,9 @@ class _SelfPairs:
             (int(gm.geometryObjects[i].parentJoint), int(gm.geometryObjects[j].parentJoint))
             for i, j in pairs
         ]
-        self.names = [f"{gm.geometryObjects[i].name}|{gm.geometryObjects[j].name}" for i, j in pairs]
+        self.names = [
+            f"{gm.geometryObjects[i].name}|{gm.geometryObjects[j].name}" for i, j in pairs
+        ]
         self.geoms = sorted({g for pair in pairs for g in pair})
         slot = {g: k for k, g in enumerate(self.geoms)}
         self.si = np.array([slot[i] for i, _ in pairs], dtype=np.intp)
@@ -363,17 +366,26 @@ class EvasionLayer:
         self._names = robot.joint_names
 
     # ----------------------------------------------------------------- rows
-    def _pair_rows(self, out, dist: LinkDistances, obstacles, kind, cap=None) -> None:
+    def _pair_rows(self, out, dist, obstacles, kind, cap=None, stopping=False) -> None:
         p = self.params
         if kind == "obstacle":
             di, ds = p.influence, p.safety
         else:
             di, ds = p.fixture_influence, p.fixture_safety
         v_sep = p.separation_speed
-        use = dist.within if cap is not None else dist.within & (dist.distances < di)
+        if stopping:  # only "never closer" for the pairs below d_s
+            use = dist.within & (dist.distances < ds)
+        elif cap is not None:
+            use = dist.within
+        else:
+            use = dist.within & (dist.distances < di)
         for i, k in zip(*np.nonzero(use), strict=True):
             d = float(dist.distances[i, k])
             g = dist.gradients[i, k]
+            if stopping:
+                label = f"{dist.links[i].name}|{dist.labels[k]}"
+                out.append((kind, label, d, -g, 0.0, False, (int(i), int(k))))
+                continue
             bound = math.inf if cap is None else float(cap[i, k])
             if d < di:
                 v_o = obstacles[k].velocity if k < len(obstacles) else np.zeros(3)
@@ -384,7 +396,7 @@ class EvasionLayer:
             label = f"{dist.links[i].name}|{dist.labels[k]}"
             out.append((kind, label, d, -g, bound, True, (int(i), int(k))))
 
-    def _self_rows(self, out, state: RobotState) -> None:
+    def _self_rows(self, out, state: RobotState, stopping: bool = False) -> None:
         sp = self._self
         if sp is None or not sp.pairs:
             return
@@ -420,6 +432,10 @@ class EvasionLayer:
             pb = sd.c2[kk] + r2[kk] * n_ab
             g = n_ab @ (self._point_jacobian(state, ja, pa) - self._point_jacobian(state, jb, pb))
             dk = float(d[kk])
+            if stopping:
+                if dk < p.self_safety:
+                    out.append(("self", sp.names[k], dk, -g, 0.0, False, (-1, -1)))
+                continue
             bound = p.damper_bound(dk, "self")
             if dk < p.self_safety:
                 bound = min(bound, -p.separation_speed)
@@ -486,18 +502,20 @@ class EvasionLayer:
         obstacles: Sequence[Obstacle] = (),
         distances: LinkDistances | None = None,
         approach_cap: NDArray[np.float64] | None = None,
+        stopping: bool = False,
     ) -> tuple[EvasionRows, LinkDistances | None]:
         """The constraint rows at the state's configuration (see :meth:`compute`)."""
         out: list = []
         if obstacles and distances is None:
             distances = self._obstacle_calc.compute(state, obstacles)
         if distances is not None and distances.distances.size:
-            self._pair_rows(out, distances, obstacles, "obstacle", approach_cap)
+            self._pair_rows(out, distances, obstacles, "obstacle", approach_cap, stopping)
         if self.fixtures and self._fixtures_near(state):
             fd = self._fixture_calc.compute(state, self.fixtures)
-            self._pair_rows(out, fd, self.fixtures, "fixture")
-        self._self_rows(out, state)
-        self._joint_rows(out, state.q)
+            self._pair_rows(out, fd, self.fixtures, "fixture", None, stopping)
+        self._self_rows(out, state, stopping)
+        if not stopping:
+            self._joint_rows(out, state.q)
         n = state.n
         # a pair whose distance no joint can change (‖∇η‖ < 1e-6 m/rad: a witness on the
         # axis of the only joint that moves it) is left out: no command helps, and such
@@ -523,6 +541,7 @@ class EvasionLayer:
         distances: LinkDistances | None = None,
         *,
         approach_cap: ArrayLike | None = None,
+        stopping: bool = False,
     ) -> EvasionResult:
         """The command closest to ``u`` (in W) that satisfies every damper.
 
@@ -534,6 +553,10 @@ class EvasionLayer:
                 d_i); measured here when None.
             approach_cap: Per pair of ``distances``, shape (n_l, n_o) [m/s], a cap on
                 −∇ηᵀu for every pair within the cutoff (None: dampers only).
+            stopping: The arm is being stopped (a watchdog stop: ``u`` is the stop ramp's
+                command): only the "never closer" rows ∇ηᵀu ≥ 0 of the pairs below d_s
+                (hard), no damper demands, no joint dampers — the ramp may slow a link that
+                touches a person, never move it further in.
 
         Raises:
             InvalidParameterError: a state of another robot, bad shapes or non-finite input.
@@ -553,7 +576,7 @@ class EvasionLayer:
                     f"approach_cap must have shape {distances.distances.shape} without NaN, "
                     f"got {cap.shape}"
                 )
-        rows, distances = self.rows(state, obstacles, distances, cap)
+        rows, distances = self.rows(state, obstacles, distances, cap, stopping)
         lo, hi = self.box(state.q)
         sol = self._qp.solve(u_bar, rows.A, rows.b, lo, hi, rows.soft)
         rate = rows.A @ sol.u if len(rows.b) else np.zeros(0)

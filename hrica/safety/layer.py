@@ -17,12 +17,14 @@ Per cycle:
    controller gives it W⁻¹ = 0 and would leave it there; it never pushes it outward).
 3. The watchdog (:class:`~hrica.safety.PerceptionWatchdog`) may demand a stop.
 4. Otherwise the SSM (:class:`~hrica.safety.SpeedSeparationMonitor`) scales the command.
-4b. With an :class:`~hrica.safety.EvasionLayer` (the ``evade`` profile), unless stopping, the
-   command (after the resume ramp) is projected onto the velocity dampers, with the SSM's
-   approach speed of every pair within the cutoff as a cap (evasion never makes a pair
-   approach faster than the monitor allowed; retreat is always allowed). The dampers add what
-   the SSM cannot: a link is driven away from a person who walks at it, and no pair in
-   contact or inside d_s gets closer by the robot's motion.
+4b. With an :class:`~hrica.safety.EvasionLayer` (the ``evade`` profile) the command (after
+   the ramp) is projected onto the velocity dampers, with the SSM's approach speed of every
+   pair within the cutoff as a cap (evasion never makes a pair approach faster than the
+   monitor allowed; retreat is always allowed). The dampers add what the SSM cannot: a link
+   is driven away from a person who walks at it, and no pair in contact or inside d_s gets
+   closer by the robot's motion. While stopping (a watchdog stop: the obstacle data is not
+   trusted), only that last rule is kept, on the last obstacles: the stop ramp may slow a
+   link that touches a person, never move it further in.
 5. While stopping, and resuming after a stop, the command passes the stop ramp
    (:class:`~hrica.safety.CommandRamp`, |Δu| ≤ a Δt); in normal operation it does not (a
    rate limit inside the position loop makes it oscillate). Then,
@@ -290,12 +292,14 @@ class SafetyLayer:
         else:
             u = target
         ev = None
-        if self.evasion is not None and not stop and step is not None:
+        if self.evasion is not None and step is not None:
             distances = step.field.distances if step.field is not None else None
             cap = None
             if ssm is not None and distances is not None and distances.distances.size:
                 cap = np.where(distances.within, np.maximum(ssm.directed_speed, 0.0), np.inf)
-            ev = self.evasion.compute(state, u, obstacles, distances, approach_cap=cap)
+            ev = self.evasion.compute(
+                state, u, obstacles, distances, approach_cap=cap, stopping=stop
+            )
             u = ev.u
         final = limit_command(u, state.q, self._lo, self._hi, self._vmax, self.dt, self._margin).u
         self.ramp.reset(final)

@@ -15,16 +15,18 @@ the same fraction λ,
     b_j(\lambda) = b_j + \lambda \max(-b_j, 0), \qquad
     \lambda^\star = \min\{\lambda \in [0, 1] : \text{the set is non-empty}\},
 
-found by bisection (10 steps: λ* to 10⁻³; λ = 1 always feasible, it contains u = 0). Each
+found by bisection (6 steps: λ* to 1/64; λ = 1 always feasible, it contains u = 0). Each
 pair still separates at (1 − λ*) of its required speed, in its own direction; a relaxed
 bound never passes 0 (so "never approach" rows hold), and the hard rows hold. If DAQP fails
 even at λ = 1 (a degenerate cone of more than n rows through u = 0 at its 10⁻⁹ tolerance), the
-command is u = 0 (``"failed"``), which is inside every row at λ = 1. Why not slacks with a large weight: on degenerate instances (tens of nearly
-parallel rows of several obstacles around one link) DAQP reported the slack problem
-infeasible although it is feasible by construction (measured, ``tests/test_safety_evasion.py``
-instances); every problem solved here contains a known feasible point. Why not a ramped stop:
-a stop keeps every link where it is, so it gives up every required retreat entirely (λ = 1),
-while λ* < 1 keeps what the geometry allows.
+command is u = 0 (``"failed"``), which is inside every row at λ = 1.
+
+Why not slacks with a large weight: on degenerate instances (tens of nearly parallel rows of
+several obstacles around one link) DAQP reported the slack problem infeasible although it is
+feasible by construction (measured on ``tests/test_safety_evasion.py`` instances); every
+problem solved here contains a known feasible point. Why not a ramped stop: a stop keeps every
+link where it is, so it gives up every required retreat entirely (λ = 1), while λ* < 1 keeps
+what the geometry allows.
 
 Solver: DAQP (Arnström, Bemporad & Axehill, "A dual active-set solver for embedded quadratic
 programming using recursive LDLᵀ updates", IEEE TAC 67(8), 2022), a dual active-set method
@@ -145,7 +147,7 @@ class WeightedProjection:
         )
         return x, int(flag), int(info["iterations"])
 
-    def _relaxed(self, f, A, b, need, lower, upper, bl, steps: int = 10):
+    def _relaxed(self, f, A, b, need, lower, upper, bl, steps: int = 6):
         """Bisection on λ (module docstring): the solution at the smallest feasible λ found."""
         x, flag, it = self._solve(f, A, b + need, lower, upper, bl)
         lo_l, hi_l = 0.0, 1.0

@@ -315,7 +315,8 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
         from .evasion import EvasionLayer, scene_fixtures
 
         fix = scene_fixtures(paper_environment())
-        evasion = EvasionLayer(robot, fixtures=fix, dt=dt, limit_margin=controller.kinematic.limit_margin)
+        margin = controller.kinematic.limit_margin
+        evasion = EvasionLayer(robot, fixtures=fix, dt=dt, limit_margin=margin)
     layer = SafetyLayer(controller, ssm=ssm, watchdog=watchdog, ramp=ramp, evasion=evasion)
     calc = LinkDistanceCalculator(robot, controller.field.eta_lim)
     links = [li.name for li in calc.links]
