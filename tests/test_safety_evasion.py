@@ -378,7 +378,10 @@ def test_the_safety_layer_keeps_the_never_closer_rows_during_a_watchdog_stop(lay
         ev = EvasionLayer(robot, dt=ctrl.kinematic.dt) if name == "evade" else None
         layer = SafetyLayer(ctrl, evasion=ev)
         up = ReferenceSample(
-            state.ee_position + [0.0, 0.0, 0.2], np.zeros(3), state.ee_quaternion, np.zeros(3)
+            state.ee_position + np.array([0.0, 0.0, 0.2]),
+            np.zeros(3),
+            state.ee_quaternion,
+            np.zeros(3),
         )
         for k in range(10):  # moving up
             u = layer.step(state, up, [], 0.002 * k).u
