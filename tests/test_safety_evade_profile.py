@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import hrica
-from hrica.controller import AvoidanceController
+from hrica import AvoidanceController
 from hrica.exceptions import InvalidParameterError
 from hrica.experiments.run import ExperimentConfig, run_experiment, validate_config
 from hrica.experiments.tasks import experiment_reference, experiment_start

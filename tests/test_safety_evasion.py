@@ -366,7 +366,7 @@ def test_the_safety_layer_keeps_the_never_closer_rows_during_a_watchdog_stop(lay
     """The arm moves the wrist up (no person sensed); then a person is in contact above the
     wrist and the watchdog stops the arm (no frame arrives). The stop ramp alone keeps moving
     the wrist up into the person while it decelerates; with the evasion layer it does not."""
-    from hrica.controller import AvoidanceController
+    from hrica import AvoidanceController
     from hrica.references.sample import ReferenceSample
     from hrica.safety import PerceptionWatchdog, SafetyLayer
 

@@ -73,7 +73,7 @@ def _timed(fn: Callable[[NDArray], object], items) -> list[int]:
 
 
 def _cycles(robot, obstacles: list[Obstacle], problems: list):
-    from ..controller import AvoidanceController
+    from ..control.avoidance import AvoidanceController
     from ..references.sample import ReferenceSample
     from ..safety import EvasionLayer, SafetyLayer, SpeedSeparationMonitor
     from ..safety.evasion import scene_fixtures
