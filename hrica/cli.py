@@ -179,7 +179,7 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                    help="velocity-aware end-effector escape (Flacco et al. 2012)")  # fmt: skip
     p.add_argument("--safety", default="off", choices=("off", "ssm", "evade"),
                    help="off: the paper's controller; ssm: watchdog + ISO/TS 15066 speed and "
-                   "separation monitoring")  # fmt: skip
+                   "separation monitoring; evade: ssm + velocity dampers")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="seed of every random draw")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
