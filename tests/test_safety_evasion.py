@@ -403,3 +403,33 @@ def test_the_safety_layer_keeps_the_never_closer_rows_during_a_watchdog_stop(lay
         rates[name] = worst
     assert rates["ramp only"] < -0.05  # the ramp alone pushes the wrist into the person
     assert rates["evade"] >= -_TOL
+
+
+@pytest.mark.parametrize("name", hrica.available_robots())
+def test_usable_on_its_own_over_the_paper_controller_for_every_robot(name):
+    """``EvasionLayer`` over ``AvoidanceController`` on each registered robot: a person
+    walking at the tool at 1 m/s, 10 cm away; the command is finite, within the limits,
+    and the tool's pair separates as the damper demands."""
+    from hrica import AvoidanceController
+    from hrica.references.sample import ReferenceSample
+
+    robot = hrica.load_robot(name)
+    state = RobotState(robot, robot.q_home)
+    ctrl = AvoidanceController(robot)
+    layer = EvasionLayer(robot, dt=ctrl.kinematic.dt)
+    tool = state.ee_position
+    outward = np.append(tool[:2] / np.linalg.norm(tool[:2]), 0.0)
+    centre = tool + outward * 0.3
+    person = Obstacle.from_shape(
+        coal.Sphere(0.12), pin.SE3(np.eye(3), centre), velocity=-outward, human=True
+    )
+    ref = ReferenceSample(tool, np.zeros(3), state.ee_quaternion, np.zeros(3))
+    step = ctrl.step(state, ref, [person])
+    res = layer.compute(state, step.u, [person], step.field.distances)
+    assert np.isfinite(res.u).all()
+    assert np.all(np.abs(res.u) <= robot.velocity_limit + 1e-12)
+    assert res.solution.status in ("optimal", "relaxed")
+    for g, need, *_ in _damper_rows(layer, state, [person]):
+        if res.solution.status == "optimal":
+            assert float(g @ res.u) >= need - _TOL
+    assert any(k == "obstacle" for k in res.rows.kind)
