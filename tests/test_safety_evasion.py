@@ -433,3 +433,27 @@ def test_usable_on_its_own_over_the_paper_controller_for_every_robot(name):
         if res.solution.status == "optimal":
             assert float(g @ res.u) >= need - _TOL
     assert any(k == "obstacle" for k in res.rows.kind)
+
+
+def test_the_bench_rows_report_cycles_qp_and_constraint_counts():
+    import json
+
+    from hrica.bench.avoidance import _person_positions, _trajectory, human_cloud
+    from hrica.bench.evasion import format_evasion_rows, run_evasion_bench
+
+    robot = hrica.load_robot("dia10_left")
+    cloud = human_cloud(3000, _person_positions(1)[0], np.random.default_rng(0))
+    r = run_evasion_bench(_trajectory(robot, 4), [cloud], rounds=2)
+    for v in ("paper", "ssm", "evade"):
+        assert r[v]["median_us"] > 0 and r[v]["n"] == 4
+    assert r["ratio_evade_over_paper"] == pytest.approx(
+        r["evade"]["median_us"] / r["paper"]["median_us"]
+    )
+    for which in ("cloud", "capsules"):
+        q = r["qp"][which]
+        assert q["constraints"]["problems"] == 4 and q["constraints"]["box"] == robot.nv
+        assert q["daqp"]["max_diff_vs_daqp"] == 0.0
+        assert q["ssm_project_command"]["max_diff_vs_daqp"] < 1e-6
+    assert r["qp"]["capsules"]["constraints"]["median"] > r["qp"]["cloud"]["constraints"]["median"]
+    json.dumps(r)
+    assert any("targets:" in line for line in format_evasion_rows(r))
