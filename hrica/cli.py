@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from . import _cli_checks as checks
 from .exceptions import HricaError
 
 __all__ = ["build_parser", "main"]
@@ -37,6 +38,8 @@ def _config(args: argparse.Namespace, number: int, **over: Any) -> Any:
 def _experiment(args: argparse.Namespace) -> int:
     from .experiments import run_experiment
 
+    checks.check_output_paths(args)
+    post = checks.PostProcessing()
     config = _config(args, args.number)
     if args.robot_url:
         from .experiments.remote import run_remote_experiment
@@ -59,29 +62,33 @@ def _experiment(args: argparse.Namespace) -> int:
             )
         finally:
             if observer is not None:
-                info = observer.close()
-                if info is not None:
-                    print(f"recording: {info.path} ({info.size / 1e6:.1f} MB)", file=sys.stderr)
+                with post.step("recording"):
+                    info = observer.close()
+                    if info is not None:
+                        print(f"recording: {info.path} ({info.size / 1e6:.1f} MB)", file=sys.stderr)
+    print(json.dumps(result.to_json_dict(), indent=2), flush=True)
     if args.json:
         result.write_json(args.json)
     if args.plot:
         from .experiments.plots import write_plots
 
-        for p in write_plots(result, args.plot):
-            print(f"figure: {p}", file=sys.stderr)
-    print(json.dumps(result.to_json_dict(), indent=2))
-    return 0
+        with post.step("figures"):
+            for p in write_plots(result, args.plot):
+                print(f"figure: {p}", file=sys.stderr)
+    return post.exit_code()
 
 
 def _demo(args: argparse.Namespace) -> int:
     from .experiments import run_experiment
     from .experiments.plots import write_plots
 
-    out = Path(args.out)
+    out = checks.check_output_folder(args.out, "--out")
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     for number in (1, 2):
         for avoidance in (False, True):
+            what = f"experiment {number} {'with' if avoidance else 'without'} avoidance"
+            print(f"run {len(rows) + 1} of 4: {what}", file=sys.stderr, flush=True)
             config = _config(args, number, avoidance=avoidance)
             result = run_experiment(config, progress=not args.quiet)
             name = f"experiment{number}_{'with' if avoidance else 'without'}_avoidance"
@@ -159,6 +166,52 @@ def _soak(args: argparse.Namespace) -> int:
     return int(soak_main(args))
 
 
+def _run(args: argparse.Namespace) -> int:
+    from .control.avoidance import AvoidanceController
+    from .runner import CapsuleSensing, KinectSensing, ProgressObserver, run
+    from .scenarios import Scenario
+
+    scenario = Scenario.from_toml(args.scenario)
+    if args.seed is not None:
+        scenario = scenario.with_(seed=args.seed)
+    robot = scenario.robot
+    controller = AvoidanceController(
+        robot, avoidance=not args.no_avoidance, distance=args.distance, dt=scenario.dt
+    )
+    if not scenario.people:
+        sensing = None
+    elif args.sensing == "kinect":
+        sensing = KinectSensing(scenario, args.filter)
+    else:
+        sensing = CapsuleSensing(scenario, controller.field.eta_lim)
+    safety = None
+    if args.safety in ("ssm", "evade"):
+        from .safety import EvasionLayer, PerceptionWatchdog, SafetyLayer, SpeedSeparationMonitor
+        from .safety.evasion import scene_fixtures
+
+        watchdog = PerceptionWatchdog() if sensing is not None else None
+        evasion = None
+        if args.safety == "evade":
+            evasion = EvasionLayer(
+                robot, fixtures=scene_fixtures(scenario.fixtures), dt=scenario.dt
+            )
+        safety = SafetyLayer(controller, ssm=SpeedSeparationMonitor(robot), watchdog=watchdog,
+                             evasion=evasion)  # fmt: skip
+    bar = ProgressObserver(scenario.cycles, scenario.name or "run", enabled=not args.quiet)
+    result = run(scenario, controller=controller, sensing=sensing, safety=safety,
+                 observers=[bar], avoidance=not args.no_avoidance)  # fmt: skip
+    doc = result.to_json_dict(
+        avoidance=not args.no_avoidance, sensing=args.sensing if sensing else None,
+        filter=args.filter, distance=args.distance, safety=args.safety,
+    )  # fmt: skip
+    text = json.dumps(doc, indent=2)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(text + "\n")
+    print(text)
+    return 0
+
+
 def _serve_sim(args: argparse.Namespace) -> int:
     from .rr.cli import serve_sim_main
 
@@ -167,7 +220,8 @@ def _serve_sim(args: argparse.Namespace) -> int:
 
 def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robot", default="dia10_left", help="robot name (default dia10_left)")
-    p.add_argument("--duration", type=float, default=None, help="simulated time [s]")
+    p.add_argument("--duration", type=checks.duration, default=None,
+                   help="simulated time [s] (default 20 for experiment 1, 24 for 2)")  # fmt: skip
     p.add_argument("--no-human", action="store_true", help="no operator in the scene")
     p.add_argument("--no-avoidance", action="store_true", help="disable collision avoidance")
     p.add_argument("--filter", default="exact",
@@ -212,6 +266,24 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="out/demo", help="folder for JSON and figures (out/demo)")
     d.set_defaults(func=_demo)
 
+    r = sub.add_parser("run", help="run a scenario file (TOML; see hrica.scenarios.toml)")
+    r.add_argument("scenario", type=Path, help="the scenario file")
+    r.add_argument("--sensing", default="kinect", choices=("kinect", "capsules"),
+                   help="synthetic Kinect + perception, or the people's true capsules")  # fmt: skip
+    r.add_argument("--no-avoidance", action="store_true", help="disable collision avoidance")
+    r.add_argument("--filter", default="exact",
+                   choices=("spheres", "capsules", "cylinders", "exact"),
+                   help="robot-body filter of the point cloud (default exact)")  # fmt: skip
+    r.add_argument("--distance", default="exact", choices=("exact", "spheres"),
+                   help="link distances: exact (Coal) or the paper's spheres")  # fmt: skip
+    r.add_argument("--safety", default="off", choices=("off", "ssm", "evade"),
+                   help="off: the paper's controller; ssm: the safe profile; evade: ssm + "
+                   "velocity dampers")  # fmt: skip
+    r.add_argument("--seed", type=int, default=None, help="override the file's seed")
+    r.add_argument("--json", type=Path, default=None, help="write the result JSON here")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_run)
+
     b = sub.add_parser("bench", help="benchmarks (medians, p99, ratios)")
     b.add_argument(
         "which",
@@ -237,7 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
     except HricaError:  # Robot Raconteur not installed: the command says how to get it
         pass
     s.set_defaults(func=_serve_sim)
-    return p
+    return checks.finish_parser(p)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
