@@ -139,3 +139,20 @@ def test_walk_across_keeps_a_positive_distance_at_half_a_metre_per_second():
     assert err < 1e-3  # back on the task within 2 s of the person leaving
     d_ssm, *_ = _walk_across("ssm", 0.5)
     assert d_ssm < 0.0  # the SSM stops the arm and the person walks into it
+
+
+def test_the_soak_tells_who_moved():
+    """The soak's keys of issue #12: contact time equals the collision cycles × Δt (two
+    independent ground-truth computations), contact cycles split into robot approaches and
+    the rest, and the evade profile runs through the soak."""
+    from hrica.safety.soak import MUST_BE_ZERO, SoakConfig, run_soak
+
+    cfg = SoakConfig(scenarios=2, seed=3, duration_s=1.5, kinect_every=0, fault_probability=0.0,
+                     start_distance=(1.0, 1.1), stop_distance=(0.4, 0.5), safety="evade")  # fmt: skip
+    doc = run_soak(cfg, progress=False)
+    for key in ("robot_approach_contacts", "contacts_robot_still_or_retreating", "contact_time_s"):
+        assert key in doc
+    assert "robot_approach_contacts" in MUST_BE_ZERO
+    assert doc["contact_time_s"] == pytest.approx(doc["collisions"] * 0.002)
+    assert doc["contacts_robot_still_or_retreating"] <= doc["collisions"]
+    assert doc["nonfinite_commands"] == doc["velocity_limit_violations"] == 0

@@ -6,6 +6,7 @@ camera later), :class:`RobotDriver` (:class:`SimulatedDriver`; Robot Raconteur i
 (:class:`ProgressObserver`, :class:`SafetyLogObserver`, the MeshCat viewer).
 """
 
+from .contact import ContactRates, contact_keys, contact_rates
 from .ground_truth import human_distances
 from .metrics import RunLog, compute_metrics, run_metrics
 from .observers import CycleInfo, Observer, ProgressObserver, SafetyLogObserver
@@ -15,6 +16,7 @@ from .sensing import CapsuleSensing, Frame, KinectSensing, Sensing, capsule_obst
 
 __all__ = [
     "CapsuleSensing",
+    "ContactRates",
     "CycleInfo",
     "Frame",
     "KinectSensing",
@@ -29,6 +31,8 @@ __all__ = [
     "SimulatedDriver",
     "capsule_obstacle",
     "compute_metrics",
+    "contact_keys",
+    "contact_rates",
     "human_distances",
     "run",
     "run_metrics",

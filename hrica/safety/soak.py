@@ -14,6 +14,11 @@ Each scenario (seeded by ``(seed, index)``) is drawn by :func:`hrica.scenarios.s
 * **Checks per cycle** — the command is finite and within the velocity limits, θ stays within
   its limits (the simulated robot's hard stops are counted as violations), and the ground-truth
   capsule distance between robot and person (``≤ 0``: a collision).
+* **Who moved** (:mod:`hrica.runner.contact`) — per cycle in contact or within 1 cm, the rate of
+  the true distance caused by the robot's own motion: ``robot_approach_contacts`` (cycles where
+  the robot reduced it by more than 1 mm/s: must be 0), ``contacts_robot_still_or_retreating``,
+  ``contact_time_s``. A collision is the person's doing or the robot's; only the second is a
+  controller's fault.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from ..exceptions import InvalidParameterError
 from ..robots.registry import load_robot
 from ..robots.robot import Robot
 from ..runner import CapsuleSensing, KinectSensing, SafetyLogObserver, capsule_obstacle, run
+from ..runner.contact import contact_keys, contact_rates
 from ..scenarios.random import draw_walk as _walk  # noqa: F401 (old name)
 from ..scenarios.random import segment_clearance as _segment_clearance  # noqa: F401
 from ..scenarios.random import soak_scenario
@@ -55,6 +61,7 @@ SAFETY_MODES = ("ssm", "evade", "watchdog", "off")
 #: The JSON counts that must be zero.
 MUST_BE_ZERO = (
     "collisions",
+    "robot_approach_contacts",
     "nonfinite_commands",
     "velocity_limit_violations",
     "joint_limit_violations",
@@ -74,7 +81,8 @@ class SoakConfig:
         start_distance, stop_distance: Ranges of the start and stop distance from the base [m].
         kinect_every: Every k-th scenario uses the synthetic Kinect + perception (0: none).
         fault_probability: Chance of each of up to two faults per scenario.
-        safety: ``"ssm"`` (watchdog + SSM + ramp), ``"watchdog"`` (no SSM) or ``"off"``
+        safety: ``"ssm"`` (watchdog + SSM + ramp), ``"evade"`` (``ssm`` + the velocity
+            dampers of :class:`~hrica.safety.EvasionLayer`), ``"watchdog"`` (no SSM) or ``"off"``
             (the paper's controller alone; faults still injected).
         ssm: The SSM terms.
         watchdog_max_age_s: Watchdog max age [s].
@@ -137,6 +145,9 @@ class ScenarioResult(NamedTuple):
     min_ssm_scale: float
     compute_time_ms_median: float = float("nan")
     compute_time_ms_p99: float = float("nan")
+    robot_approach_contacts: int = 0
+    contacts_robot_still_or_retreating: int = 0
+    contact_time_s: float = 0.0
 
 
 def safety_layer(robot: Robot, cfg: SoakConfig) -> SafetyLayer:
@@ -179,12 +190,15 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
     finite = np.isfinite(log.u).all(axis=1)
     too_fast = np.any(np.abs(log.u) > robot.velocity_limit * (1 + 1e-9), axis=1)
     hd = log.human_distance
+    # who moved: the robot-induced rate of the true distance in contact (issue #12)
+    who = contact_keys(contact_rates(robot, scenario.people, log.t, log.q))
     return ScenarioResult(
         index, kinect, scenario.faults.kinds, speed, len(log.t), int(np.sum(hd <= 0.0)),
         float(np.min(hd)), int((~finite).sum()), int((finite & too_fast).sum()),
         int(log.joint_limit_violation.sum()), layer.stops, layer.overruns, log_obs.log.count,
         len(layer.incidents), res.ssm_scale_min, m["compute_time_ms_median"],
-        m["compute_time_ms_p99"],
+        m["compute_time_ms_p99"], who["robot_approach_contacts"],
+        who["contacts_robot_still_or_retreating"], who["contact_time_s"],
     )  # fmt: skip
 
 
@@ -233,6 +247,11 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
     return {
         "scenarios": len(results),
         "collisions": int(sum(r.collisions for r in results)),
+        "robot_approach_contacts": int(sum(r.robot_approach_contacts for r in results)),
+        "contacts_robot_still_or_retreating": int(
+            sum(r.contacts_robot_still_or_retreating for r in results)
+        ),
+        "contact_time_s": float(sum(r.contact_time_s for r in results)),
         "min_distance_m": float(min(r.min_distance_m for r in results)),
         "nonfinite_commands": int(sum(r.nonfinite_commands for r in results)),
         "velocity_limit_violations": int(sum(r.velocity_limit_violations for r in results)),
@@ -248,6 +267,9 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
             "parameters": params,
             "kinect_scenarios": int(sum(r.kinect for r in results)),
             "scenarios_with_collision": collided,
+            "scenarios_with_robot_approach": [
+                r.index for r in results if r.robot_approach_contacts
+            ],
             "faults_injected": faults,
             "incidents": int(sum(r.incidents for r in results)),
             "min_ssm_scale": float(min(r.min_ssm_scale for r in results)),
