@@ -147,8 +147,10 @@ def test_the_soak_tells_who_moved():
     the rest, and the evade profile runs through the soak."""
     from hrica.safety.soak import MUST_BE_ZERO, SoakConfig, run_soak
 
-    cfg = SoakConfig(scenarios=2, seed=3, duration_s=1.5, kinect_every=0, fault_probability=0.0,
-                     start_distance=(1.0, 1.1), stop_distance=(0.4, 0.5), safety="evade")  # fmt: skip
+    cfg = SoakConfig(
+        scenarios=2, seed=3, duration_s=1.5, kinect_every=0, fault_probability=0.0,
+        start_distance=(1.0, 1.1), stop_distance=(0.4, 0.5), safety="evade",
+    )  # fmt: skip
     doc = run_soak(cfg, progress=False)
     for key in ("robot_approach_contacts", "contacts_robot_still_or_retreating", "contact_time_s"):
         assert key in doc
