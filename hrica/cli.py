@@ -31,6 +31,9 @@ def _config(args: argparse.Namespace, number: int, **over: Any) -> Any:
         velocity_aware=args.velocity_aware,
         safety=args.safety,
     )
+    if number == 3:  # a person coming to the tool (issue #12)
+        kw.update(approach=args.approach, human_speed=args.human_speed,
+                  crossing_distance=args.crossing_distance)  # fmt: skip
     kw.update(over)
     return ExperimentConfig(**kw)
 
@@ -247,7 +250,20 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     e = sub.add_parser("experiment", help="run one of the paper's experiments in simulation")
-    e.add_argument("number", type=int, choices=(1, 2), help="1: regulation at p0; 2: rectangle")
+    e.add_argument(
+        "number",
+        type=int,
+        choices=(1, 2, 3),
+        help="1: regulation at p0; 2: rectangle; 3: a person comes to the tool",
+    )
+    e.add_argument("--approach", default="walk_across",
+                   choices=("walk_across", "walk_at", "reach"),
+                   help="experiment 3's operator (default walk_across)")  # fmt: skip
+    e.add_argument("--human-speed", type=float, default=0.5,
+                   help="experiment 3's walking speed [m/s] (default 0.5)")  # fmt: skip
+    e.add_argument("--crossing-distance", type=float, default=None,
+                   help="experiment 3: the walk-across line x = X, or where the person stops, "
+                   "from the base [m]")  # fmt: skip
     _add_run_options(e)
     e.add_argument("--json", type=Path, default=None, help="write the result JSON here")
     e.add_argument("--plot", type=Path, default=None, help="write the paper's figures here")

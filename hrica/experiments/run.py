@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import at_least_one_period
+from .._validation import at_least_one_period, positive
 from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
 from ..robots.registry import load_robot
@@ -47,8 +47,10 @@ class ExperimentConfig:
     """Settings of one run; the defaults are the paper's (§VI).
 
     Attributes:
-        number: 1 (regulation at p0 while the operator walks toward the robot and away) or
-            2 (rectangle of four waypoints while the operator approaches repeatedly).
+        number: 1 (regulation at p0 while the operator walks toward the robot and away),
+            2 (rectangle of four waypoints while the operator approaches repeatedly) or
+            3 (Experiment 1's task while a person comes to the tool:
+            :func:`~hrica.scenarios.tool_approach`, ``approach`` at ``human_speed``).
         robot: Robot name for :func:`hrica.load_robot`.
         duration_s: Simulated time [s] (default 20 s for 1, 24 s for 2: two loops).
         control_rate_hz: Controller rate [Hz] (500).
@@ -70,6 +72,9 @@ class ExperimentConfig:
             plus the velocity dampers of :class:`~hrica.safety.EvasionLayer`, the table as a
             fixture).
         watchdog_max_age_s: Max age of obstacle data in the safe profile [s].
+        approach: Experiment 3's operator: ``walk_across``, ``walk_at`` or ``reach``.
+        human_speed: Experiment 3's walking speed V [m/s].
+        crossing_distance: Experiment 3's X [m] (None: the approach's default).
     """
 
     number: int = 1
@@ -91,12 +96,19 @@ class ExperimentConfig:
     seed: int = 0
     safety: str = "off"
     watchdog_max_age_s: float = 0.1
+    approach: str = "walk_across"
+    human_speed: float = 0.5
+    crossing_distance: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     def resolved_duration(self) -> float:
         """The duration [s], with the per-experiment default filled in."""
         if self.duration_s is not None:
             return float(self.duration_s)
+        if self.number == 3:
+            from ..scenarios.tool import tool_approach_duration
+
+            return tool_approach_duration(self.approach, self.human_speed)
         return 20.0 if self.number == 1 else 24.0
 
 
@@ -124,6 +136,9 @@ class ExperimentResult:
         }
         if c.human:
             doc.update(filter=c.filter, distance=c.distance, sensor_rate_hz=c.sensor_rate_hz)
+        if c.number == 3:
+            doc.update(approach=c.approach, human_speed=c.human_speed,
+                       crossing_distance=c.crossing_distance)  # fmt: skip
         doc["metrics"] = {k: json_number(v) for k, v in self.metrics.items()}
         return doc
 
@@ -137,8 +152,8 @@ class ExperimentResult:
 
 def validate_config(config: ExperimentConfig) -> None:
     """Raise :class:`~hrica.InvalidParameterError` for a configuration no run can use."""
-    if config.number not in (1, 2):
-        raise InvalidParameterError(f"experiment number must be 1 or 2, got {config.number!r}")
+    if config.number not in (1, 2, 3):
+        raise InvalidParameterError(f"experiment number must be 1, 2 or 3, got {config.number!r}")
     if not config.resolved_duration() > 0:
         raise InvalidParameterError(f"duration_s must be > 0, got {config.duration_s!r}")
     if not config.control_rate_hz > 0:
@@ -152,13 +167,36 @@ def validate_config(config: ExperimentConfig) -> None:
         raise InvalidParameterError(
             f"safety must be one of {SAFETY_PROFILES}, got {config.safety!r}"
         )
+    if config.number == 3:
+        from ..scenarios.tool import tool_approach_duration
+
+        tool_approach_duration(config.approach, config.human_speed)  # raises if invalid
+        if config.crossing_distance is not None:
+            positive(config.crossing_distance, "crossing_distance")
     if not config.sensor_rate_hz > 0 or config.perception_latency_s < 0:
         raise InvalidParameterError("sensor_rate_hz must be > 0 and perception_latency_s ≥ 0")
 
 
 def experiment_scenario(config: ExperimentConfig, robot: Any = None) -> Scenario:
-    """The :class:`~hrica.scenarios.Scenario` of ``config`` (Experiment 1 or 2 on its robot)."""
+    """The :class:`~hrica.scenarios.Scenario` of ``config`` (Experiment 1, 2 or 3 on its
+    robot)."""
     robot = load_robot(config.robot) if robot is None else robot
+    if config.number == 3:
+        from ..scenarios.tool import tool_approach
+
+        scenario = tool_approach(
+            robot,
+            config.approach,
+            human_speed=config.human_speed,
+            crossing_distance=config.crossing_distance,
+            duration_s=config.resolved_duration(),
+            seed=config.seed,
+            resolution=config.resolution,
+            control_rate_hz=config.control_rate_hz,
+            sensor_rate_hz=config.sensor_rate_hz,
+            perception_latency_s=config.perception_latency_s,
+        )
+        return scenario if config.human else scenario.with_(people=())
     return experiment(
         config.number,
         robot,

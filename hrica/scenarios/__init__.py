@@ -13,9 +13,11 @@ from .paper import experiment, workspace_placement
 from .random import SoakDraw, soak_scenario
 from .scenario import Scenario
 from .toml import load_scenario, scenario_from_dict
+from .tool import TOOL_APPROACHES, tool_approach, tool_approach_duration, tool_point
 
 __all__ = [
     "SCENARIOS",
+    "TOOL_APPROACHES",
     "Scenario",
     "SoakDraw",
     "experiment",
@@ -23,6 +25,9 @@ __all__ = [
     "register",
     "scenario_from_dict",
     "soak_scenario",
+    "tool_approach",
+    "tool_approach_duration",
+    "tool_point",
     "workspace_placement",
 ]
 
@@ -30,6 +35,9 @@ __all__ = [
 SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "experiment1": lambda robot, **kw: experiment(1, robot, **kw),
     "experiment2": lambda robot, **kw: experiment(2, robot, **kw),
+    "tool_walk_across": lambda robot, **kw: tool_approach(robot, "walk_across", **kw),
+    "tool_walk_at": lambda robot, **kw: tool_approach(robot, "walk_at", **kw),
+    "tool_reach": lambda robot, **kw: tool_approach(robot, "reach", **kw),
 }
 
 
