@@ -346,6 +346,13 @@ def build_parser() -> argparse.ArgumentParser:
     except HricaError:  # Robot Raconteur not installed: the command says how to get it
         pass
     s.set_defaults(func=_serve_sim)
+
+    from .robots.cli import register as register_robot  # hrica robot (branch yourrobot)
+
+    register_robot(sub)
+    from .replay.cli import register as register_replay  # record-sim, replay, calibrate-camera
+
+    register_replay(sub)
     return checks.finish_parser(p)
 
 
