@@ -33,6 +33,9 @@ def _config(args: argparse.Namespace, number: int, **over: Any) -> Any:
         occlusion=getattr(args, "occlusion", "off") == "on",
         cameras=getattr(args, "cameras", "front"),
     )
+    if number == 3:  # a person coming to the tool (issue #12)
+        kw.update(approach=args.approach, human_speed=args.human_speed,
+                  crossing_distance=args.crossing_distance)  # fmt: skip
     kw.update(over)
     return ExperimentConfig(**kw)
 
@@ -199,11 +202,18 @@ def _run(args: argparse.Namespace) -> int:
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
     safety = None
-    if args.safety == "ssm":
-        from .safety import PerceptionWatchdog, SafetyLayer, SpeedSeparationMonitor
+    if args.safety in ("ssm", "evade"):
+        from .safety import EvasionLayer, PerceptionWatchdog, SafetyLayer, SpeedSeparationMonitor
+        from .safety.evasion import scene_fixtures
 
         watchdog = PerceptionWatchdog() if sensing is not None else None
-        safety = SafetyLayer(controller, ssm=SpeedSeparationMonitor(robot), watchdog=watchdog)
+        evasion = None
+        if args.safety == "evade":
+            evasion = EvasionLayer(
+                robot, fixtures=scene_fixtures(scenario.fixtures), dt=scenario.dt
+            )
+        safety = SafetyLayer(controller, ssm=SpeedSeparationMonitor(robot), watchdog=watchdog,
+                             evasion=evasion)  # fmt: skip
     bar = ProgressObserver(scenario.cycles, scenario.name or "run", enabled=not args.quiet)
     result = run(scenario, controller=controller, sensing=sensing, safety=safety,
                  observers=[bar], avoidance=not args.no_avoidance)  # fmt: skip
@@ -238,9 +248,9 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                    help="link distances: exact (Coal) or the paper's spheres")  # fmt: skip
     p.add_argument("--velocity-aware", action="store_true",
                    help="velocity-aware end-effector escape (Flacco et al. 2012)")  # fmt: skip
-    p.add_argument("--safety", default="off", choices=("off", "ssm"),
+    p.add_argument("--safety", default="off", choices=("off", "ssm", "evade"),
                    help="off: the paper's controller; ssm: watchdog + ISO/TS 15066 speed and "
-                   "separation monitoring")  # fmt: skip
+                   "separation monitoring; evade: ssm + velocity dampers")  # fmt: skip
     p.add_argument("--occlusion", default="off", choices=("off", "on"),
                    help="on: the shadow behind every depth point is occupied (off: the "
                    "paper's perception)")  # fmt: skip
@@ -259,7 +269,20 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     e = sub.add_parser("experiment", help="run one of the paper's experiments in simulation")
-    e.add_argument("number", type=int, choices=(1, 2), help="1: regulation at p0; 2: rectangle")
+    e.add_argument(
+        "number",
+        type=int,
+        choices=(1, 2, 3),
+        help="1: regulation at p0; 2: rectangle; 3: a person comes to the tool",
+    )
+    e.add_argument("--approach", default="walk_across",
+                   choices=("walk_across", "walk_at", "reach"),
+                   help="experiment 3's operator (default walk_across)")  # fmt: skip
+    e.add_argument("--human-speed", type=float, default=0.5,
+                   help="experiment 3's walking speed [m/s] (default 0.5)")  # fmt: skip
+    e.add_argument("--crossing-distance", type=float, default=None,
+                   help="experiment 3: the walk-across line x = X, or where the person stops, "
+                   "from the base [m]")  # fmt: skip
     _add_run_options(e)
     e.add_argument("--json", type=Path, default=None, help="write the result JSON here")
     e.add_argument("--plot", type=Path, default=None, help="write the paper's figures here")
@@ -288,8 +311,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="robot-body filter of the point cloud (default exact)")  # fmt: skip
     r.add_argument("--distance", default="exact", choices=("exact", "spheres"),
                    help="link distances: exact (Coal) or the paper's spheres")  # fmt: skip
-    r.add_argument("--safety", default="off", choices=("off", "ssm"),
-                   help="off: the paper's controller; ssm: the safe profile")  # fmt: skip
+    r.add_argument("--safety", default="off", choices=("off", "ssm", "evade"),
+                   help="off: the paper's controller; ssm: the safe profile; evade: ssm + "
+                   "velocity dampers")  # fmt: skip
     r.add_argument("--seed", type=int, default=None, help="override the file's seed")
     r.add_argument("--json", type=Path, default=None, help="write the result JSON here")
     r.add_argument("--quiet", action="store_true", help="no progress bar")

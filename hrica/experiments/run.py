@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import at_least_one_period
+from .._validation import at_least_one_period, positive
 from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
 from ..robots.registry import load_robot
@@ -39,7 +39,7 @@ __all__ = [
 
 FILTERS = ("spheres", "capsules", "cylinders", "exact")
 DISTANCES = ("exact", "spheres")
-SAFETY_PROFILES = ("off", "ssm")
+SAFETY_PROFILES = ("off", "ssm", "evade")
 
 
 @dataclass(frozen=True)
@@ -47,8 +47,10 @@ class ExperimentConfig:
     """Settings of one run; the defaults are the paper's (§VI).
 
     Attributes:
-        number: 1 (regulation at p0 while the operator walks toward the robot and away) or
-            2 (rectangle of four waypoints while the operator approaches repeatedly).
+        number: 1 (regulation at p0 while the operator walks toward the robot and away),
+            2 (rectangle of four waypoints while the operator approaches repeatedly) or
+            3 (Experiment 1's task while a person comes to the tool:
+            :func:`~hrica.scenarios.tool_approach`, ``approach`` at ``human_speed``).
         robot: Robot name for :func:`hrica.load_robot`.
         duration_s: Simulated time [s] (default 20 s for 1, 24 s for 2: two loops).
         control_rate_hz: Controller rate [Hz] (500).
@@ -66,13 +68,18 @@ class ExperimentConfig:
         seed: Seed of every random draw (sensor noise).
         safety: ``"off"`` (the paper's controller, default) or ``"ssm"`` (the safe profile:
             :class:`~hrica.safety.SafetyLayer` with the perception watchdog, the ISO/TS 15066
-            speed-and-separation monitor and the stop ramp).
+            speed-and-separation monitor and the stop ramp) or ``"evade"`` (the safe profile
+            plus the velocity dampers of :class:`~hrica.safety.EvasionLayer`, the table as a
+            fixture).
         watchdog_max_age_s: Max age of obstacle data in the safe profile [s].
         occlusion: The shadow behind every depth point is occupied (issue 13; off: the
             paper's perception).
         cameras: Comma-separated camera presets (:func:`~hrica.scene.camera_presets`):
             ``"front"`` (the paper's Kinect, the default), ``"front,side"``, ``"front,top"``;
             ``front`` is the experiment's own camera (aimed at the robot's working area).
+        approach: Experiment 3's operator: ``walk_across``, ``walk_at`` or ``reach``.
+        human_speed: Experiment 3's walking speed V [m/s].
+        crossing_distance: Experiment 3's X [m] (None: the approach's default).
     """
 
     number: int = 1
@@ -96,11 +103,18 @@ class ExperimentConfig:
     watchdog_max_age_s: float = 0.1
     occlusion: bool = False
     cameras: str = "front"
+    approach: str = "walk_across"
+    human_speed: float = 0.5
+    crossing_distance: float | None = None
 
     def resolved_duration(self) -> float:
         """The duration [s], with the per-experiment default filled in."""
         if self.duration_s is not None:
             return float(self.duration_s)
+        if self.number == 3:
+            from ..scenarios.tool import tool_approach_duration
+
+            return tool_approach_duration(self.approach, self.human_speed)
         return 20.0 if self.number == 1 else 24.0
 
 
@@ -130,6 +144,9 @@ class ExperimentResult:
             doc.update(filter=c.filter, distance=c.distance, sensor_rate_hz=c.sensor_rate_hz)
             if c.occlusion or c.cameras != "front":  # the paper's document is unchanged
                 doc.update(occlusion=c.occlusion, cameras=c.cameras)
+        if c.number == 3:
+            doc.update(approach=c.approach, human_speed=c.human_speed,
+                       crossing_distance=c.crossing_distance)  # fmt: skip
         doc["metrics"] = {k: json_number(v) for k, v in self.metrics.items()}
         return doc
 
@@ -143,8 +160,8 @@ class ExperimentResult:
 
 def validate_config(config: ExperimentConfig) -> None:
     """Raise :class:`~hrica.InvalidParameterError` for a configuration no run can use."""
-    if config.number not in (1, 2):
-        raise InvalidParameterError(f"experiment number must be 1 or 2, got {config.number!r}")
+    if config.number not in (1, 2, 3):
+        raise InvalidParameterError(f"experiment number must be 1, 2 or 3, got {config.number!r}")
     if not config.resolved_duration() > 0:
         raise InvalidParameterError(f"duration_s must be > 0, got {config.duration_s!r}")
     if not config.control_rate_hz > 0:
@@ -158,6 +175,12 @@ def validate_config(config: ExperimentConfig) -> None:
         raise InvalidParameterError(
             f"safety must be one of {SAFETY_PROFILES}, got {config.safety!r}"
         )
+    if config.number == 3:
+        from ..scenarios.tool import tool_approach_duration
+
+        tool_approach_duration(config.approach, config.human_speed)  # raises if invalid
+        if config.crossing_distance is not None:
+            positive(config.crossing_distance, "crossing_distance")
     if not config.sensor_rate_hz > 0 or config.perception_latency_s < 0:
         raise InvalidParameterError("sensor_rate_hz must be > 0 and perception_latency_s ≥ 0")
     if not isinstance(config.occlusion, bool):
@@ -168,7 +191,8 @@ def validate_config(config: ExperimentConfig) -> None:
 
 
 def experiment_scenario(config: ExperimentConfig, robot: Any = None) -> Scenario:
-    """The :class:`~hrica.scenarios.Scenario` of ``config`` (Experiment 1 or 2 on its robot)."""
+    """The :class:`~hrica.scenarios.Scenario` of ``config`` (Experiment 1, 2 or 3 on its
+    robot)."""
     robot = load_robot(config.robot) if robot is None else robot
     scenario = _experiment_scenario(config, robot)
     if config.cameras == "front" or not config.human:
@@ -182,6 +206,22 @@ def experiment_scenario(config: ExperimentConfig, robot: Any = None) -> Scenario
 
 
 def _experiment_scenario(config: ExperimentConfig, robot: Any) -> Scenario:
+    if config.number == 3:
+        from ..scenarios.tool import tool_approach
+
+        scenario = tool_approach(
+            robot,
+            config.approach,
+            human_speed=config.human_speed,
+            crossing_distance=config.crossing_distance,
+            duration_s=config.resolved_duration(),
+            seed=config.seed,
+            resolution=config.resolution,
+            control_rate_hz=config.control_rate_hz,
+            sensor_rate_hz=config.sensor_rate_hz,
+            perception_latency_s=config.perception_latency_s,
+        )
+        return scenario if config.human else scenario.with_(people=())
     return experiment(
         config.number,
         robot,
@@ -210,17 +250,25 @@ def _Sensing(config: ExperimentConfig, robot: Any) -> KinectSensing:
 
 
 def safety_layer(config: ExperimentConfig, controller: AvoidanceController) -> Any:
-    """The safe profile's :class:`~hrica.safety.SafetyLayer` (None for ``safety="off"``)."""
-    if config.safety != "ssm":
+    """The safe profile's :class:`~hrica.safety.SafetyLayer` (None for ``safety="off"``;
+    ``"evade"`` adds the velocity dampers with the paper's table as a fixture)."""
+    if config.safety not in ("ssm", "evade"):
         return None
-    from ..safety import PerceptionWatchdog, SafetyLayer, SpeedSeparationMonitor
+    from ..safety import EvasionLayer, PerceptionWatchdog, SafetyLayer, SpeedSeparationMonitor
+    from ..safety.evasion import scene_fixtures
+    from ..scene import paper_environment
 
     watchdog = (
         PerceptionWatchdog(config.watchdog_max_age_s, detect_frozen=config.noise)
         if config.human
         else None
     )
-    return SafetyLayer(controller, ssm=SpeedSeparationMonitor(controller.robot), watchdog=watchdog)
+    robot, dt = controller.robot, controller.kinematic.dt
+    evasion = None
+    if config.safety == "evade":
+        evasion = EvasionLayer(robot, fixtures=scene_fixtures(paper_environment()), dt=dt)
+    ssm = SpeedSeparationMonitor(robot)
+    return SafetyLayer(controller, ssm=ssm, watchdog=watchdog, evasion=evasion)
 
 
 def build_controller(config: ExperimentConfig, robot: Any) -> AvoidanceController:
