@@ -125,7 +125,7 @@ def _bench(args: argparse.Namespace) -> int:
             {"viewer": _viewer_overhead()},
             lambda r: json.dumps(r["viewer"], indent=2),
         ),
-        "rr": lambda: _rr_bench(),
+        "rr": lambda: _rr_bench(args),
     }
     which = (
         ["control", "perception", "avoidance", "viewer"] if args.which == "all" else [args.which]
@@ -147,10 +147,10 @@ def _viewer_overhead() -> dict[str, Any]:
     return measure_viewer_overhead()
 
 
-def _rr_bench() -> tuple[dict[str, Any], Callable[[dict[str, Any]], str]]:
+def _rr_bench(args: argparse.Namespace) -> tuple[dict[str, Any], Callable[[dict[str, Any]], str]]:
     from .bench.rr import format_rr_table, run_rr_bench
 
-    return run_rr_bench(), format_rr_table
+    return run_rr_bench(load=args.load, with_operator=args.with_operator), format_rr_table
 
 
 def _soak(args: argparse.Namespace) -> int:
@@ -221,6 +221,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     b.add_argument("--json", type=Path, default=None, help="write the results JSON here")
     b.add_argument("--repeats", type=int, default=5000, help="timed calls per case")
+    b.add_argument("--load", type=int, default=0,
+                   help="rr: N CPU-bound processes beside the loop (a busy PC)")  # fmt: skip
+    b.add_argument("--with-operator", action="store_true",
+                   help="rr: also the remote experiment's perception process")  # fmt: skip
     b.set_defaults(func=_bench)
 
     k = sub.add_parser("soak", help="randomised human-approach scenarios with injected faults")

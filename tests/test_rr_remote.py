@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pinocchio as pin
@@ -21,6 +24,7 @@ import hrica
 from hrica.control import KinematicController
 from hrica.references import ConstantPose
 from hrica.rr import (
+    GapHistogram,
     RemoteRobot,
     RobotAuthenticationError,
     RobotConnectionError,
@@ -98,27 +102,37 @@ def test_model_velocity_limit_above_the_robot_limit_raises_robot_mismatch_error(
         RemoteRobot(service.url, faster)
 
 
-def test_command_timeout_stops_the_simulated_robot(robot, service):
-    dt, timeout = 1.0 / 500.0, 0.020
+def test_command_timeout_stops_the_simulated_robot_after_at_most_its_state_lag_in_ticks(
+    robot, service
+):
+    # Bounds from the robot's own tick count (seqno), not from the wall clock: the robot
+    # applies a command only while it is sent for a state at most ceil(20 ms / Δt) = 10 ticks
+    # old, so one command, never refreshed, moves every joint by u·Δt for 0 to 11 ticks
+    # (0 when this client, starved on a busy machine, read a state already > 10 ticks old:
+    # then it is sent again, for a newer state).
+    dt, lag = 1.0 / 500.0, 10
     with RemoteRobot(service.url, robot) as remote:
-        start = remote.read_state()
-        u = 0.2 * robot.velocity_limit * np.where(start.q < robot.q_home, 1.0, -1.0)
-        remote.send_velocity(u)  # one command, never refreshed
-        applied, states = [], []
-        t_end = time.perf_counter() + 0.15
-        while time.perf_counter() < t_end:
-            states.append(remote.read_state())
-            applied.append(remote.applied_command.copy())
-            time.sleep(0.001)
-    assert any(np.array_equal(a, u) for a in applied)  # the command did reach the robot
-    tail = states[-10:]
-    assert all(np.all(s.qdot == 0.0) for s in tail)
-    assert np.all(applied[-1] == 0.0)
-    assert all(np.array_equal(s.q, tail[0].q) for s in tail)
-    moved = tail[-1].q - start.q
-    assert np.all(np.sign(moved) == np.sign(u))
-    # At most timeout/Δt ticks (+ the tick the command lands in, + catch-up) applied it.
-    assert np.all(np.abs(moved) <= np.abs(u) * (timeout + 3 * dt) + 1e-12)
+        first = remote.read_state()
+        u = 0.2 * robot.velocity_limit * np.where(first.q < robot.q_home, 1.0, -1.0)
+        guard = time.perf_counter() + 60.0  # only against a hang: the bounds are in ticks
+        attempt = 0
+        while attempt < 50:
+            attempt += 1
+            start = remote.read_state()
+            remote.send_velocity(u)  # sent for state start.seqno; the robot is at rest
+            s = start
+            while s.seqno < start.seqno + lag + 20 and time.perf_counter() < guard:
+                time.sleep(0.002)
+                s = remote.read_state()
+            assert s.seqno >= start.seqno + lag + 20
+            ticks = (s.q - start.q) / (u * dt)  # ticks the command was applied, per joint
+            assert np.allclose(ticks, np.round(ticks[0]), atol=1e-6)  # one whole number for all
+            assert 0 <= round(ticks[0]) <= lag + 1
+            if round(ticks[0]) >= 1:
+                break
+        applied = remote.applied_command.copy()
+    assert round(ticks[0]) >= 1, f"the robot never applied the command in {attempt} attempts"
+    assert np.all(s.qdot == 0.0) and np.all(applied == 0.0)  # stopped, applying u = 0
 
 
 def test_command_outside_the_velocity_limits_is_refused_and_halts(robot, service):
@@ -162,23 +176,151 @@ def test_ctrl_c_in_the_loop_halts_the_robot(robot, service):
         assert np.all(s.qdot == 0.0)
 
 
-def test_killed_service_stops_the_client_which_reconnects_only_on_request(robot):
+def _children() -> set[int]:
+    """Pids of the live (not zombie) child processes of this process."""
+    me, out = os.getpid(), set()
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == me and fields[0] != "Z":
+                out.add(int(d.name))
+    return out
+
+
+class _Recorder:
+    """Pairs each read_state of the loop with the command sent after it (one each per cycle)."""
+
+    def __init__(self, remote: RemoteRobot) -> None:
+        self.reads: list = []
+        self.sends: list = []
+        read, send = remote.read_state, remote.send_velocity
+
+        def read_state():
+            s = read()
+            self.reads.append((s, remote.applied_command.copy()))
+            return s
+
+        def send_velocity(u):
+            self.sends.append(np.array(u, dtype=float))
+            send(u)
+
+        remote.read_state, remote.send_velocity = read_state, send_velocity
+
+
+def _silence(proc: SimServiceProcess, seconds: float) -> threading.Timer:
+    """SIGSTOP the service now (its clock and its sockets fall silent), SIGCONT after."""
+    os.kill(proc.pid, signal.SIGSTOP)
+    timer = threading.Timer(seconds, os.kill, (proc.pid, signal.SIGCONT))
+    timer.daemon = True
+    timer.start()
+    return timer
+
+
+def test_service_silent_for_0_2_s_is_ridden_through_with_zero_velocity_and_the_run_completes(
+    robot,
+):
+    before = _children()
+    with SimServiceProcess("dia10_left") as proc:
+        timer = None
+        try:
+            with RemoteRobot(proc.url, robot) as remote:  # loss_timeout 0.5 s (default)
+                reference = _target(robot, remote.read_state().q)
+                rec = _Recorder(remote)
+                log = SimpleNamespace(incidents=[])
+
+                def on_cycle(cycle):
+                    nonlocal timer
+                    if cycle.k == 100:
+                        timer = _silence(proc, 0.2)
+
+                stats = run_remote_loop(
+                    remote,
+                    KinematicController(robot),
+                    reference,
+                    1.5,
+                    on_cycle=on_cycle,
+                    safety_log=log,
+                )
+        finally:
+            if timer is not None:
+                timer.join()
+            os.kill(proc.pid, signal.SIGCONT)
+    assert _children() <= before  # the service was reaped
+    # held: every cycle whose state was late commanded u = 0 (one read, one send per cycle)
+    assert len(rec.reads) == len(rec.sends)
+    late = [s.age_s > 0.010 for s, _ in rec.reads]
+    assert sum(late) == stats.hold_cycles > 0
+    assert all(np.all(u == 0.0) for u, is_late in zip(rec.sends, late, strict=True) if is_late)
+    # the robot applied u = 0 in its first tick after the silence (its own command timeout)
+    first_after = next(i for i in range(late.index(True), len(late)) if not late[i])
+    assert np.all(rec.reads[first_after][1] == 0.0)
+    # resumed and completed: the controller ran again and regulated to the target
+    assert not all(late[first_after:])
+    assert stats.holds >= 1 and 0.2 <= stats.longest_gap_s < 0.5
+    assert stats.last.position_error_norm < 1e-3
+    gaps = [i for i in stats.incidents if i.kind == "state_gap"]
+    assert gaps and list(log.incidents) == list(stats.incidents)
+    assert any("no new robot_state for" in i.message and "resumed" in i.message for i in gaps)
+
+
+def test_service_silent_for_1_s_halts_cleanly_with_service_lost_naming_the_gap(robot):
+    before = _children()
+    with SimServiceProcess("dia10_left") as proc:
+        timer = None
+        try:
+            remote = RemoteRobot(proc.url, robot)
+            reference = _target(robot, remote.read_state().q)
+            log = SimpleNamespace(incidents=[])
+
+            def on_cycle(cycle):
+                nonlocal timer
+                if cycle.k == 50:
+                    timer = _silence(proc, 1.0)
+
+            with pytest.raises(ServiceLostError, match=r"longest gap \d+ ms") as err:
+                run_remote_loop(
+                    remote,
+                    KinematicController(robot),
+                    reference,
+                    10.0,
+                    on_cycle=on_cycle,
+                    safety_log=log,
+                )
+            assert "loss_timeout 500 ms" in str(err.value)
+            assert 0.5 <= err.value.longest_gap_s < 1.0  # halted before the service came back
+            assert log.incidents[-1].kind == "service_lost"
+            timer.join()
+            assert remote.command_mode == "halt"  # the halt reached the robot once it woke up
+            remote.close()
+        finally:
+            if timer is not None:
+                timer.join()
+            os.kill(proc.pid, signal.SIGCONT)
+    assert _children() <= before
+
+
+def test_killed_service_halts_the_client_within_one_loss_timeout_and_reconnect_is_explicit(
+    robot,
+):
+    before = _children()
     proc = SimServiceProcess("dia10_left")
     try:
-        remote = RemoteRobot(proc.url, robot, stale_timeout=0.1)
+        remote = RemoteRobot(proc.url, robot)
         reference = _target(robot, remote.read_state().q)
-        after_kill = []
+        killed_at = []
 
         def on_cycle(cycle):
             if cycle.k == 50:
                 proc.kill()
-            if not proc.alive():
-                after_kill.append(cycle.k)
+                killed_at.append(time.perf_counter())
 
         with pytest.raises(ServiceLostError):
             run_remote_loop(remote, KinematicController(robot), reference, 5.0, on_cycle=on_cycle)
-        assert after_kill and after_kill[0] == 50
-        assert len(after_kill) < 100  # noticed within a few cycles (0.2 s at 500 Hz)
+        assert killed_at and time.perf_counter() - killed_at[0] <= remote.loss_timeout
+        assert not proc.alive()
         with pytest.raises(ServiceLostError):
             remote.read_state()
         with pytest.raises(RobotConnectionError):
@@ -195,30 +337,54 @@ def test_killed_service_stops_the_client_which_reconnects_only_on_request(robot)
         remote.close()
     finally:
         proc.close()
+    assert _children() <= before
 
 
-def test_stalled_service_without_a_closed_connection_is_detected_by_its_seqno(robot):
-    # SIGSTOP: the socket stays open and silent, as in a network cut.
+def test_robot_info_kinematic_chain_gives_the_models_end_effector_pose_through_robot_util(
+    robot, service
+):
+    rox = pytest.importorskip("general_robotics_toolbox")
+    from RobotRaconteurCompanion.Util.RobotUtil import RobotUtil
+
+    with RemoteRobot(service.url, robot) as remote:
+        info = remote._client.robot_info  # as any client of the standard interface gets it
+        chain = RobotUtil(remote._node, remote._client).robot_info_to_rox_robot(info, 0)
+    assert list(chain.joint_names) == robot.joint_names
+    data = robot.model.createData()
+    ee = robot.frame_id(robot.ee_frame)
+    rng = np.random.default_rng(16)
+    for _ in range(25):
+        q = rng.uniform(robot.lower, robot.upper)
+        pin.framesForwardKinematics(robot.model, data, q)
+        T = rox.fwdkin(chain, q)
+        np.testing.assert_allclose(T.p, data.oMf[ee].translation, atol=1e-12)
+        np.testing.assert_allclose(T.R, data.oMf[ee].rotation, atol=1e-12)
+
+
+def test_service_reports_its_tick_count_and_tick_gaps_on_a_clean_exit(robot):
     with SimServiceProcess("dia10_left") as proc:
-        remote = RemoteRobot(proc.url, robot, stale_timeout=0.1)
-        reference = _target(robot, remote.read_state().q)
-        after_stop = []
+        with RemoteRobot(proc.url, robot) as remote:
+            s0 = remote.read_state().seqno
+            while remote.read_state().seqno < s0 + 50:
+                time.sleep(0.002)
+    stats = proc.stats
+    assert stats is not None and stats["ticks"] >= s0 + 50
+    gaps = GapHistogram.from_dict(stats["tick_gaps"])
+    assert gaps.count == stats["ticks"] - 1  # one gap between each pair of ticks
+    assert stats["late_ticks"] <= gaps.at_least(3.0)  # a late tick is > 1 period behind
+    assert gaps.longest_s > 0 and stats["scheduling"]
 
-        def on_cycle(cycle):
-            if cycle.k == 50:
-                os.kill(proc.pid, signal.SIGSTOP)
-            if cycle.k >= 50:
-                after_stop.append(cycle.k)
 
-        try:
-            with pytest.raises(ServiceLostError, match="no new robot_state"):
-                run_remote_loop(
-                    remote, KinematicController(robot), reference, 5.0, on_cycle=on_cycle
-                )
-            assert 0 < len(after_stop) < 150  # 0.1 s stale timeout ≈ 50 cycles at 500 Hz
-        finally:
-            os.kill(proc.pid, signal.SIGCONT)
-        remote.close()
+def test_gap_histogram_counts_each_gap_in_its_bin_and_keeps_the_longest():
+    h = GapHistogram()
+    for gap in (0.0, 0.002, 0.0029, 0.003, 0.012, 0.75):
+        h.add(gap)
+    assert h.counts == [3, 1, 0, 1, 0, 0, 0, 0, 1]
+    assert h.longest_s == 0.75 and h.count == 6
+    assert h.at_least(10.0) == 2
+    back = GapHistogram.from_dict(json.loads(json.dumps(h.as_dict())))
+    assert back.counts == h.counts and back.longest_s == pytest.approx(0.75)
+    assert "longest 750.0 ms" in h.format()
 
 
 def test_unauthenticated_connection_to_an_authenticated_service_is_refused(robot, tmp_path):

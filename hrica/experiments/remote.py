@@ -19,8 +19,9 @@ integrates eq 1 on its own 500 Hz clock; this process is the controller PC of th
    the logged (t, θ) — the same quantities as :func:`~hrica.experiments.run_experiment`,
    kept out of the real-time loop.
 
-Faults: a lost service (killed, network cut) raises :class:`~hrica.rr.ServiceLostError`
-within ``stale_timeout``; the robot is halted (best effort), the worker process is stopped
+Faults: late robot states are ridden through (u = 0 until fresh states flow, counted in
+``loop_holds``); a lost service (killed, network cut) raises :class:`~hrica.rr.ServiceLostError`
+within ``loss_timeout``; the robot is halted (best effort), the worker process is stopped
 and reaped, and the error propagates (the CLI prints it and exits non-zero).
 """
 
@@ -137,7 +138,7 @@ def move_to(
         err[0] = float(np.max(np.abs(target - cycle.state.q)))
         return err[0] > tolerance
 
-    run_remote_loop(remote, move, _Hold(), timeout_s, rate_hz, on_cycle=reached)
+    run_remote_loop(remote, move, _Hold(), timeout_s, rate_hz, on_cycle=reached, realtime=True)
     if err[0] > tolerance:
         raise StartMoveError(
             f"the robot at {remote.url} is still {err[0]:.3g} rad from the start configuration "
@@ -227,7 +228,7 @@ def run_remote_experiment(
     *,
     username: str | None = None,
     password: str | None = None,
-    stale_timeout: float = 0.25,
+    loss_timeout: float = 0.5,
     connect_timeout: float = 5.0,
     worker_nice: int = 0,
 ) -> RemoteExperimentResult:
@@ -241,7 +242,7 @@ def run_remote_experiment(
         progress: Draw a progress bar (default: when stderr is a terminal).
         username, password: Credentials of an authenticated service (default: the
             environment variables ``HRICA_RR_USERNAME`` / ``HRICA_RR_PASSWORD``).
-        stale_timeout: No new robot state for this long [s] counts as a lost service.
+        loss_timeout: No new robot state for this long [s] counts as a lost service.
         connect_timeout: Longest wait to connect [s].
         worker_nice: Priority decrement of the perception process (measured under load:
             10 starved it to 2–3 frames/s with no gain in loop rate, so 0).
@@ -279,7 +280,7 @@ def run_remote_experiment(
                 robot,
                 username=username,
                 password=password,
-                stale_timeout=stale_timeout,
+                loss_timeout=loss_timeout,
                 connect_timeout=connect_timeout,
             ) as remote,
             Progress(capacity, f"experiment {config.number} @ {url}", progress) as bar,
@@ -327,6 +328,7 @@ def run_remote_experiment(
                 rate,
                 on_cycle=after_send,
                 step_kwargs=before_step,
+                realtime=True,
             )
     finally:
         if worker is not None:
@@ -342,6 +344,8 @@ def run_remote_experiment(
     metrics["loop_overruns"] = int(stats.overruns)
     metrics["loop_work_median_us"] = float(stats.work_median_us)
     metrics["loop_work_p99_us"] = float(stats.work_p99_us)
+    metrics["loop_holds"] = int(stats.holds)
+    metrics["longest_state_gap_ms"] = 1e3 * float(stats.longest_gap_s)
     latency = np.zeros(0)
     if feed is not None:
         _ground_truth(robot, config, controller, log, feed.sets, set_index[:k])

@@ -16,6 +16,13 @@ timeout). The split:
   it waits), so the loop only ever picks up complete frames (:meth:`SensingWorker.latest`).
   The loop builds the :class:`~hrica.obstacles.Obstacle` octrees itself.
 
+**Priority.** The worker must not take the control loop's core: it starts as a normal
+process (``SCHED_OTHER``, even when spawned from a real-time thread), ``nice`` steps lower if
+asked, and on the CPUs of :func:`hrica._realtime.perception_cpus` (all but the control loop's)
+by default; what was applied is in :attr:`SensingWorker.scheduling`. On a 2-core PC with the
+simulated robot too, the perception (≈ 38 ms of work per 33 ms frame) then gets what the
+real-time loop and robot leave: fewer frames, never a late control cycle.
+
 The worker exits when asked (:meth:`SensingWorker.close`), when its parent dies, or on an
 error, which it reports as text; it ignores SIGINT (Ctrl-C is handled by the control process,
 which then closes the worker).
@@ -38,6 +45,9 @@ from .._closing import ClosesOnExit
 from ..exceptions import HricaError
 
 __all__ = ["FrameClusters", "JointRing", "SensingWorker", "SensingWorkerError"]
+
+
+_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
 
 
 class SensingWorkerError(HricaError, RuntimeError):
@@ -128,15 +138,13 @@ class JointRing:
 
 
 def _worker_main(
-    config: Any, raw: Any, n: int, capacity: int, conn: Any, stop: Any, nice: int
+    config: Any, raw: Any, n: int, capacity: int, conn: Any, stop: Any, nice: int, cpus: Any
 ) -> None:
     """Body of the worker process (module level so that ``spawn`` can import it)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        if nice:
-            os.nice(nice)
-    except OSError:
-        pass
+    from .._realtime import reset_to_normal
+
+    scheduling = reset_to_normal(cpus, nice)
     parent = mp.parent_process()
     try:
         from ..robots.registry import load_robot
@@ -146,7 +154,7 @@ def _worker_main(
         sensing = _Sensing(config, robot)
         ring = JointRing(raw, n, capacity)
         resolution = float(sensing.perception.octree_resolution)
-        conn.send(("ready", os.getpid()))
+        conn.send(("ready", scheduling))
         last = 0
         next_capture = 0.0
         history = sensing.history
@@ -206,7 +214,9 @@ class SensingWorker(ClosesOnExit):
         n: Number of joints of the robot.
         capacity: Rows of the joint ring (≥ 2 s at 500 Hz by default).
         start_timeout: Longest wait for the worker to be ready [s].
-        nice: Priority decrement of the worker (os.nice; 0: same priority as the loop).
+        nice: Priority decrement of the worker (os.nice; 0: the default priority).
+        cpus: CPUs the worker may run on: ``"auto"`` (all but the control loop's,
+            :func:`hrica._realtime.perception_cpus`), a set, or None (no pinning).
 
     Raises:
         SensingWorkerError: the worker failed or did not start within ``start_timeout``.
@@ -220,7 +230,12 @@ class SensingWorker(ClosesOnExit):
         capacity: int = 1024,
         start_timeout: float = 120.0,
         nice: int = 0,
+        cpus: str | set[int] | None = "auto",
     ) -> None:
+        if cpus == "auto":
+            from .._realtime import perception_cpus
+
+            cpus = perception_cpus()
         ctx = mp.get_context("spawn")
         self.ring = JointRing.create(ctx, n, capacity)
         self._conn, send = ctx.Pipe(duplex=False)
@@ -230,13 +245,24 @@ class SensingWorker(ClosesOnExit):
         self._closing = False
         self.frames_received = 0
         """Frames received from the worker so far."""
+        self.scheduling = ""
+        """How the worker runs, e.g. ``"SCHED_OTHER nice 0 on CPUs [0]"``."""
         self._proc = ctx.Process(
             target=_worker_main,
-            args=(config, self.ring.raw, n, capacity, send, self._stop, nice),
+            args=(config, self.ring.raw, n, capacity, send, self._stop, nice, cpus),
             name="hrica-sensing",
             daemon=True,
         )
-        self._proc.start()
+        # One BLAS thread in the child: OpenBLAS's spinning helper threads, pinned to the same
+        # CPU, starved the perception to 0 frames/s in a measurement (they are created when
+        # numpy is imported, before the worker can be told anything).
+        added = {k: "1" for k in _THREAD_ENV if k not in os.environ}
+        os.environ.update(added)
+        try:
+            self._proc.start()
+        finally:
+            for k in added:
+                os.environ.pop(k, None)
         self._pid = self._proc.pid
         self._closed = False
         send.close()  # the worker holds the only send end: its exit gives EOF here
@@ -257,6 +283,7 @@ class SensingWorker(ClosesOnExit):
                 except EOFError:
                     break
                 if kind == "ready":
+                    self.scheduling = str(payload)
                     return
                 raise SensingWorkerError(f"the sensing worker failed to start: {payload}")
             if not self._proc.is_alive():

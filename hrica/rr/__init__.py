@@ -9,7 +9,12 @@ interface ``com.robotraconteur.robotics.robot.Robot`` of the companion definitio
   refusal of commands outside the limits.
 - :class:`RemoteRobot`: the controller as a client of *any* robot implementing that interface
   (the simulated one or a real Robot Raconteur driver), and :func:`run_remote_loop`, the
-  fixed-rate read θ → compute u → write u loop.
+  fixed-rate read θ → compute u → write u loop, which rides through late states (u = 0,
+  hold, resume) and halts only after ``loss_timeout`` (0.5 s) without one.
+
+Real time on a busy PC: both ends freeze the garbage collector after set-up and run their
+threads in the real-time class where the OS permits it (``serve-sim`` always, the loop with
+``realtime=True``); why, with the measurements, in :mod:`hrica._realtime`.
 
 Needs ``pip install 'robotraconteur>=1.2' 'robotraconteurcompanion>=0.4'``; importing
 ``hrica.rr`` without them raises :class:`MissingDependencyError` saying so.
@@ -58,6 +63,7 @@ from .errors import (
 require_robotraconteur()
 
 from .auth import password_file_line, read_password_file  # noqa: E402
+from .gaps import GapHistogram  # noqa: E402
 from .loop import RemoteCycle, RemoteLoopStats, run_remote_loop  # noqa: E402
 from .remote_robot import RemoteRobot, RemoteState  # noqa: E402
 from .server import DEFAULT_PORT, SERVICE_NAME, SimRobotServer  # noqa: E402
@@ -67,6 +73,7 @@ from .sim_service import SimulatedRobotService  # noqa: E402
 __all__ = [
     "DEFAULT_PORT",
     "SERVICE_NAME",
+    "GapHistogram",
     "MissingDependencyError",
     "RemoteCycle",
     "RemoteLoopStats",

@@ -3,15 +3,24 @@
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import sys
 import threading
 
+from .._realtime import freeze_gc, promote
 from ..exceptions import HricaError
 from ..robots.registry import load_robot
 from .server import DEFAULT_PORT, SimRobotServer
 
-__all__ = ["add_serve_sim_arguments", "serve_sim_main"]
+__all__ = ["STATS_PREFIX", "add_serve_sim_arguments", "serve_sim_main"]
+
+STATS_PREFIX = "hrica serve-sim stats: "
+"""Start of the last stdout line of ``serve-sim``: its clock's figures as JSON."""
+
+#: Real-time priority of the simulated robot's threads (above the client's 40: the robot's
+#: clock comes first, as on a real robot controller).
+SERVICE_PRIORITY = 45
 
 
 def add_serve_sim_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,6 +47,12 @@ def add_serve_sim_arguments(parser: argparse.ArgumentParser) -> None:
         help="the robot stops when the last velocity command is older than this [s]",
     )
     parser.add_argument("--rate", type=float, default=500.0, help="simulation rate [Hz]")
+    parser.add_argument(
+        "--no-realtime",
+        action="store_true",
+        help="do not run the robot's threads in the real-time class (SCHED_FIFO, where the "
+        "OS permits it)",
+    )
 
 
 def serve_sim_main(args: argparse.Namespace) -> int:
@@ -53,10 +68,14 @@ def serve_sim_main(args: argparse.Namespace) -> int:
             password_file=args.password_file,
             dt=1.0 / args.rate,
             command_timeout=args.command_timeout,
+            start=False,
         )
     except HricaError as exc:
         print(f"hrica serve-sim: {exc}", file=sys.stderr)
         return 2
+    freeze_gc()  # no full collection walks the set-up's objects mid-run (40-150 ms each)
+    promotion = None if args.no_realtime else promote(SERVICE_PRIORITY, reset_on_fork=False)
+    server.service.start()  # the clock thread inherits the real-time class
     stop = threading.Event()
 
     def _stop(signum: int, frame: object) -> None:
@@ -65,7 +84,9 @@ def serve_sim_main(args: argparse.Namespace) -> int:
     previous = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
     auth = " (authentication required)" if server.authenticated else ""
     where = "loopback only" if server.loopback else "all interfaces"
+    policy = "normal (--no-realtime)" if promotion is None else promotion.policy
     print(f"hrica serve-sim: {robot.name} at {server.url} [{where}]{auth}", flush=True)
+    print(f"hrica serve-sim: scheduling {policy}", file=sys.stderr, flush=True)
     try:
         while not stop.wait(0.2):
             pass
@@ -73,4 +94,6 @@ def serve_sim_main(args: argparse.Namespace) -> int:
         server.close()
         for s, h in previous.items():
             signal.signal(s, h)
+        stats = dict(server.service.stats(), scheduling=policy)
+        print(STATS_PREFIX + json.dumps(stats), flush=True)
     return 0

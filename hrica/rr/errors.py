@@ -41,7 +41,13 @@ class ServiceLostError(RobotConnectionError):
     """A connected robot service stopped answering: killed, network cut, or its clock stalled.
 
     The client does not reconnect by itself; call :meth:`hrica.rr.RemoteRobot.reconnect`.
+
+    Attributes:
+        longest_gap_s: The longest time without a new robot state before the loss [s]
+            (NaN when raised without one).
     """
+
+    longest_gap_s: float = float("nan")
 
 
 class RobotMismatchError(RemoteRobotError, ValueError):

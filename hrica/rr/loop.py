@@ -2,19 +2,26 @@ r"""The fixed-rate control loop against a remote robot (the paper's 500 Hz PC lo
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Callable
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
+from .._realtime import control_cpu, freeze_gc, promote
 from .._validation import positive
 from ..references.sample import ReferenceSample
+from ..safety import Incident
 from ..state import RobotState
-from .errors import RemoteRobotError
+from .errors import RemoteRobotError, ServiceLostError
 from .remote_robot import RemoteRobot, RemoteState
 
-__all__ = ["RemoteCycle", "RemoteLoopStats", "run_remote_loop"]
+__all__ = ["CLIENT_PRIORITY", "RemoteCycle", "RemoteLoopStats", "run_remote_loop"]
+
+CLIENT_PRIORITY = 40
+"""Real-time priority of the control loop's threads with ``realtime=True`` (the simulated
+robot's are above, at 45)."""
 
 
 class _Controller(Protocol):
@@ -47,7 +54,7 @@ class RemoteLoopStats(NamedTuple):
     """Timing and outcome of :func:`run_remote_loop`.
 
     Attributes:
-        cycles: Cycles run.
+        cycles: Cycles run (hold cycles included).
         elapsed_s: Wall time of the loop [s].
         loop_rate_hz: cycles / elapsed_s [Hz].
         overruns: Cycles whose work ended after the cycle's deadline.
@@ -56,6 +63,15 @@ class RemoteLoopStats(NamedTuple):
         work_p99_us: 99th percentile of that time [µs].
         last: The controller's result of the last cycle (None if no cycle ran).
         stopped_by_callback: ``on_cycle`` returned False.
+        holds: Times the states were late and the loop held the robot (u = 0).
+        hold_cycles: Cycles spent holding.
+        longest_gap_s: Longest time without a new robot state [s].
+        state_gaps: Histogram of the time between new states (:class:`~hrica.rr.GapHistogram`
+            as a dict).
+        incidents: One :class:`hrica.safety.Incident` per hold (kind ``"state_gap"``).
+        gc_full_collections: Generation-2 garbage collections during the loop.
+        gc_longest_pause_ms: Longest garbage collection during the loop [ms].
+        scheduling: The scheduling the loop ran with (``"SCHED_FIFO 40 on CPU 1"``, ``"normal"``).
     """
 
     cycles: int
@@ -67,6 +83,72 @@ class RemoteLoopStats(NamedTuple):
     work_p99_us: float
     last: Any
     stopped_by_callback: bool
+    holds: int = 0
+    hold_cycles: int = 0
+    longest_gap_s: float = 0.0
+    state_gaps: dict | None = None
+    incidents: tuple[Incident, ...] = ()
+    gc_full_collections: int = 0
+    gc_longest_pause_ms: float = 0.0
+    scheduling: str = "normal"
+
+
+class _GcWatch:
+    """Counts full collections and the longest pause while installed (``gc.callbacks``)."""
+
+    def __init__(self) -> None:
+        self.full = 0
+        self.longest_s = 0.0
+        self._t = 0.0
+
+    def __call__(self, phase: str, info: dict[str, Any]) -> None:
+        if phase == "start":
+            self._t = time.perf_counter()
+            return
+        pause = time.perf_counter() - self._t
+        if pause > self.longest_s:
+            self.longest_s = pause
+        if info.get("generation") == 2:
+            self.full += 1
+
+
+class _Holds:
+    """Late states → zero velocity, held until a fresh state; each hold is an incident."""
+
+    def __init__(self, remote: RemoteRobot, safety_log: Any) -> None:
+        self.remote = remote
+        self.incidents: list[Incident] = []
+        self._log = getattr(safety_log, "incidents", None)
+        self.since: float | None = None
+        self.count = 0
+        self.cycles = 0
+        self._cycles_now = 0
+
+    def add(self, incident: Incident) -> None:
+        self.incidents.append(incident)
+        if self._log is not None:
+            self._log.append(incident)
+
+    def hold(self, t: float, state: RemoteState) -> None:
+        if self.since is None:
+            self.since = t - state.age_s
+            self.count += 1
+            self._cycles_now = 0
+        self.remote.send_velocity(np.zeros(self.remote.n))
+        self.cycles += 1
+        self._cycles_now += 1
+
+    def resume(self, t: float) -> None:
+        gap = self.remote.last_gap_s
+        self.add(
+            Incident(
+                float(self.since),
+                "state_gap",
+                f"no new robot_state for {1e3 * gap:.1f} ms: commanded zero velocity and held "
+                f"for {self._cycles_now} cycles, resumed at t = {t:.3f} s",
+            )
+        )
+        self.since = None
 
 
 def run_remote_loop(
@@ -77,6 +159,11 @@ def run_remote_loop(
     rate_hz: float = 500.0,
     on_cycle: Callable[[RemoteCycle], bool | None] | None = None,
     step_kwargs: Callable[[float, RobotState], dict[str, Any]] | None = None,
+    *,
+    state_timeout: float = 0.010,
+    safety_log: Any = None,
+    realtime: bool = False,
+    gc_freeze: bool = True,
 ) -> RemoteLoopStats:
     r"""Each cycle: θ ← ``read_state``, ``state.update(θ)``, u ← ``controller.step``, send u.
 
@@ -86,6 +173,18 @@ def run_remote_loop(
     is sent (the robot stays in velocity mode); on any exception, including
     ``KeyboardInterrupt`` and :class:`~hrica.rr.ServiceLostError`, the robot is halted (best
     effort) and the exception propagates.
+
+    **Late states: ride through.** When the newest state is older than ``state_timeout``
+    (the robot is no longer where the controller thinks), the cycle sends u = 0 instead of
+    stepping the controller, and keeps doing so until a new state arrives; then the loop
+    resumes (the reference at the current t). Each such hold is an incident
+    (``kind="state_gap"``, with the length of the gap) in :attr:`RemoteLoopStats.incidents`
+    and, when given, in ``safety_log.incidents``. Only a gap longer than the robot's
+    ``loss_timeout`` (:class:`~hrica.rr.RemoteRobot`, default 0.5 s) or a closed connection
+    halts the run, with :class:`~hrica.rr.ServiceLostError` naming the longest gap (an
+    incident of kind ``"service_lost"``). The robot keeps its own command timeout (20 ms for
+    ``serve-sim``): it stops by itself if even the zero commands stop arriving.
+    ``on_cycle`` and ``step_kwargs`` are called on controller cycles only, not while holding.
 
     Args:
         remote: The connected robot.
@@ -97,15 +196,38 @@ def run_remote_loop(
         on_cycle: Called after each cycle's command is sent; returning False stops the loop.
         step_kwargs: ``(t, state) -> dict`` of extra keyword arguments of ``controller.step``
             (e.g. ``sigma`` and ``f_r`` from the obstacles).
+        state_timeout: A state older than this [s] is late: hold (u = 0). Default 10 ms, five
+            periods of a 500 Hz robot.
+        safety_log: Anything with an ``incidents`` list (:class:`hrica.safety.SafetyLog`).
+        realtime: Run this process's threads in the real-time class on the control CPU while
+            the loop runs, where the OS permits it (:func:`hrica._realtime.promote`; the
+            outcome is in :attr:`RemoteLoopStats.scheduling`).
+        gc_freeze: Exclude the objects alive at the start from garbage collection during the
+            loop (``gc.freeze``; a full collection otherwise stalls the loop 40–150 ms).
     """
     duration_s = positive(duration_s, "duration_s", allow_zero=True)
     period = 1.0 / positive(rate_hz, "rate_hz")
+    state_timeout = positive(state_timeout, "state_timeout")
     state = RobotState(remote.robot)
     work: list[float] = []
     overruns = 0
     last = None
     stopped = False
     k = 0
+    holds = _Holds(remote, safety_log)
+    watch = _GcWatch()
+    promotion = None
+    scheduling = "normal"
+    if gc_freeze:
+        freeze_gc()
+    if realtime:
+        promotion = promote(CLIENT_PRIORITY, control_cpu())
+        scheduling = promotion.policy
+        if promotion.cpu is not None:
+            scheduling += f" on CPU {promotion.cpu}"
+    gc.callbacks.append(watch)
+    remote.reset_gaps()
+    t = 0.0
     t0 = time.perf_counter()
     deadline = t0
     try:
@@ -115,14 +237,19 @@ def run_remote_loop(
             if t >= duration_s:
                 break
             s = remote.read_state()
-            state.update(s.q)
-            kwargs = step_kwargs(t, state) if step_kwargs is not None else {}
-            last = controller.step(state, reference.sample(t), **kwargs)
-            remote.send_velocity(last.u)
-            if on_cycle is not None and on_cycle(RemoteCycle(k, t, s, state, last)) is False:
-                stopped = True
-                k += 1
-                break
+            if s.age_s > state_timeout:
+                holds.hold(t, s)
+            else:
+                if holds.since is not None:
+                    holds.resume(t)
+                state.update(s.q)
+                kwargs = step_kwargs(t, state) if step_kwargs is not None else {}
+                last = controller.step(state, reference.sample(t), **kwargs)
+                remote.send_velocity(last.u)
+                if on_cycle is not None and on_cycle(RemoteCycle(k, t, s, state, last)) is False:
+                    stopped = True
+                    k += 1
+                    break
             end = time.perf_counter()
             work.append(end - start)
             k += 1
@@ -138,12 +265,20 @@ def run_remote_loop(
         if k:
             remote.read_state()
             remote.send_velocity(np.zeros(remote.n))
-    except BaseException:
+    except BaseException as exc:
+        if isinstance(exc, ServiceLostError):
+            holds.add(Incident(float(t), "service_lost", str(exc)))
         try:
             remote.halt()
         except RemoteRobotError:
             pass
         raise
+    finally:
+        gc.callbacks.remove(watch)
+        if promotion is not None:
+            promotion.restore()
+        if gc_freeze:
+            gc.unfreeze()
     w = np.asarray(work) * 1e6
     return RemoteLoopStats(
         cycles=k,
@@ -155,4 +290,12 @@ def run_remote_loop(
         work_p99_us=float(np.percentile(w, 99)) if w.size else float("nan"),
         last=last,
         stopped_by_callback=stopped,
+        holds=holds.count,
+        hold_cycles=holds.cycles,
+        longest_gap_s=float(remote.state_gaps.longest_s),
+        state_gaps=remote.state_gaps.as_dict(),
+        incidents=tuple(holds.incidents),
+        gc_full_collections=watch.full,
+        gc_longest_pause_ms=1e3 * watch.longest_s,
+        scheduling=scheduling,
     )

@@ -26,6 +26,7 @@ from .errors import (
     RobotMismatchError,
     ServiceLostError,
 )
+from .gaps import GapHistogram
 
 __all__ = ["RemoteRobot", "RemoteState"]
 
@@ -38,12 +39,15 @@ class RemoteState(NamedTuple):
         qdot: Measured joint velocities θ̇, shape (n,) [rad/s].
         seqno: The robot's state sequence number (increases by one per robot tick).
         stamp: The robot's clock at this state [s] (``ts`` of the state).
+        age_s: Time since this client first read this ``seqno`` [s]: 0 for a new state, and
+            growing while the robot's states are late (see :func:`hrica.rr.run_remote_loop`).
     """
 
     q: NDArray[np.float64]
     qdot: NDArray[np.float64]
     seqno: int
     stamp: float
+    age_s: float = 0.0
 
 
 class RemoteRobot(ClosesOnExit):
@@ -55,16 +59,20 @@ class RemoteRobot(ClosesOnExit):
     on Ctrl-C (``KeyboardInterrupt``) — halts the robot and disconnects.
 
     A dead service is detected by :meth:`read_state`: the connection closing, or the state
-    ``seqno`` not advancing for ``stale_timeout`` [s] (a network cut, a stalled robot clock),
-    raise :class:`~hrica.rr.ServiceLostError`. The client never reconnects by itself: call
-    :meth:`reconnect` once the service is back.
+    ``seqno`` not advancing for ``loss_timeout`` [s] (a network cut, a stalled robot clock),
+    raise :class:`~hrica.rr.ServiceLostError` naming the longest gap. Shorter gaps are only
+    reported (:attr:`RemoteState.age_s`, :attr:`state_gaps`): riding through them is the
+    loop's job (:func:`~hrica.rr.run_remote_loop` commands zero velocity while states are
+    late). The client never reconnects by itself: call :meth:`reconnect` once the service
+    is back.
 
     Args:
         url: Robot Raconteur URL, e.g. ``rr+tcp://127.0.0.1:58660/?service=robot``.
         robot: The loaded model the controller uses.
         username: User name, for services that require authentication.
         password: Password of ``username``.
-        stale_timeout: Longest time [s] without a new state before the service counts as lost.
+        loss_timeout: Longest time [s] without a new state before the service counts as lost.
+        stale_timeout: Former name of ``loss_timeout`` (used when given).
         connect_timeout: Longest time [s] to connect and receive the first state.
         limit_tolerance: Tolerance of the limit check [rad, rad/s].
         enable: Call the robot's ``enable()`` if it is not enabled (default: refuse instead).
@@ -83,7 +91,8 @@ class RemoteRobot(ClosesOnExit):
         *,
         username: str | None = None,
         password: str | None = None,
-        stale_timeout: float = 0.05,
+        loss_timeout: float = 0.5,
+        stale_timeout: float | None = None,
         connect_timeout: float = 5.0,
         limit_tolerance: float = 1e-6,
         enable: bool = False,
@@ -94,7 +103,9 @@ class RemoteRobot(ClosesOnExit):
         self.n = robot.nv
         self._username = username
         self._password = password
-        self.stale_timeout = positive(stale_timeout, "stale_timeout")
+        if stale_timeout is not None:
+            loss_timeout = stale_timeout
+        self.loss_timeout = positive(loss_timeout, "loss_timeout")
         self.connect_timeout = positive(connect_timeout, "connect_timeout")
         self.limit_tolerance = positive(limit_tolerance, "limit_tolerance", allow_zero=True)
         self._enable = enable
@@ -110,8 +121,14 @@ class RemoteRobot(ClosesOnExit):
         self._closed_by_peer = False
         self._lost_reason: str | None = None
         self._state_seqno = 0
+        self._last_change = time.perf_counter()
+        self._skip_gap = True
         self.applied_command = np.zeros(self.n)
         """The velocity the robot applied in the last state read, shape (n,) [rad/s]."""
+        self.state_gaps = GapHistogram()
+        """Time between consecutive new states read (replace it to start counting afresh)."""
+        self.last_gap_s = 0.0
+        """The gap [s] closed by the latest new state read (time since the one before)."""
         try:
             self._connect()
         except BaseException:
@@ -147,6 +164,7 @@ class RemoteRobot(ClosesOnExit):
             self._state_wire.WireConnectionClosedCallback = self._on_closed
             self._last_seqno = -1
             self._last_change = time.perf_counter()
+            self._skip_gap = True
             state = self._wait_first_state()
             if self._enable and not state.robot_state_flags & self._flags["enabled"]:
                 self._client.enable()
@@ -287,17 +305,35 @@ class RemoteRobot(ClosesOnExit):
             self._lost_reason = why
         err = ServiceLostError(f"lost the robot service at {self.url}: {why}")
         err.__cause__ = cause
+        err.longest_gap_s = self.longest_gap_s
         return err
+
+    @property
+    def longest_gap_s(self) -> float:
+        """The longest time without a new state since :attr:`state_gaps` was reset [s],
+        including the gap still open now."""
+        return max(self.state_gaps.longest_s, self.state_age_s)
+
+    @property
+    def state_age_s(self) -> float:
+        """Time since the last new state was read [s]."""
+        return time.perf_counter() - self._last_change
+
+    def reset_gaps(self) -> None:
+        """Start :attr:`state_gaps` afresh; the gap open now is not counted."""
+        self.state_gaps = GapHistogram()
+        self._skip_gap = True
 
     def read_state(self) -> RemoteState:
         """The latest ``robot_state``: ``(q, qdot, seqno, stamp)``.
 
         The velocity the robot applied in that tick (its ``joint_velocity_command``) is kept
-        in :attr:`applied_command`.
+        in :attr:`applied_command`; a state already read comes back with its ``age_s``, and
+        the time between new states is counted in :attr:`state_gaps`.
 
         Raises:
             ServiceLostError: not connected, connection closed, or no new state for
-                ``stale_timeout``.
+                ``loss_timeout`` (the message names the longest gap).
             RobotFaultError: the robot left velocity mode or reports an error (while this
                 client commands it).
         """
@@ -312,14 +348,23 @@ class RemoteRobot(ClosesOnExit):
         except self._RR.RobotRaconteurException as exc:
             raise self._lost(str(exc), exc) from exc
         now = time.perf_counter()
+        age = 0.0
         if ok and int(s.seqno) != self._last_seqno:
+            self.last_gap_s = now - self._last_change
+            if self._skip_gap:
+                self._skip_gap = False
+            else:
+                self.state_gaps.add(self.last_gap_s)
             self._last_seqno = int(s.seqno)
             self._last_change = now
-        elif now - self._last_change > self.stale_timeout:
-            raise self._lost(
-                f"no new robot_state for {1e3 * (now - self._last_change):.0f} ms "
-                f"(stale_timeout {1e3 * self.stale_timeout:.0f} ms)"
-            )
+        else:
+            age = now - self._last_change
+            if age > self.loss_timeout:
+                raise self._lost(
+                    f"no new robot_state for {1e3 * age:.0f} ms "
+                    f"(loss_timeout {1e3 * self.loss_timeout:.0f} ms; longest gap "
+                    f"{1e3 * max(age, self.state_gaps.longest_s):.0f} ms)"
+                )
         q = np.asarray(s.joint_position, dtype=float)
         qdot = np.asarray(s.joint_velocity, dtype=float)
         if q.shape != (self.n,) or not np.all(np.isfinite(q)):
@@ -340,7 +385,7 @@ class RemoteRobot(ClosesOnExit):
         self._state_seqno = int(s.seqno)
         self.applied_command = np.asarray(s.joint_velocity_command, dtype=float)
         stamp = float(s.ts[0]["microseconds"]) * 1e-6 if s.ts is not None else float("nan")
-        return RemoteState(q, qdot, int(s.seqno), stamp)
+        return RemoteState(q, qdot, int(s.seqno), stamp, age)
 
     def _errors_text(self) -> str:
         try:

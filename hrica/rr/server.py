@@ -52,6 +52,8 @@ class SimRobotServer(ClosesOnExit):
         q0: Initial configuration, shape (n,) [rad] (default ``robot.q_home``).
         dt: Tick period [s].
         command_timeout: Velocity-command timeout [s].
+        start: Start the robot's clock now (False: call ``service.start()`` later, e.g. after
+            freezing the garbage collector and raising the priority, as ``serve-sim`` does).
 
     Raises:
         InvalidParameterError: a non-loopback host without a password file, a host that is
@@ -69,6 +71,7 @@ class SimRobotServer(ClosesOnExit):
         q0: ArrayLike | None = None,
         dt: float = 1.0 / 500.0,
         command_timeout: float = 0.020,
+        start: bool = True,
     ) -> None:
         RR = require_robotraconteur()
         if not isinstance(port, int) or not 0 <= port <= 65535:
@@ -115,7 +118,8 @@ class SimRobotServer(ClosesOnExit):
             self._node.Shutdown()
             raise
         self.port = int(self._tcp.GetListenPort())
-        self.service.start()
+        if start:
+            self.service.start()
 
     @property
     def url(self) -> str:

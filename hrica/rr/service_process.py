@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -10,6 +11,8 @@ from pathlib import Path
 
 from .._closing import ClosesOnExit
 from .errors import RobotConnectionError
+
+_STATS_PREFIX = "hrica serve-sim stats: "  # hrica.rr.cli.STATS_PREFIX (not imported: no RR)
 
 __all__ = ["SimServiceProcess"]
 
@@ -26,7 +29,8 @@ class SimServiceProcess(ClosesOnExit):
     """``hrica serve-sim`` in a child Python process; a context manager.
 
     Waits until the child prints its URL (:attr:`url`). :meth:`kill` sends SIGKILL (a crash as
-    far as clients can tell), :meth:`close` SIGTERM (a clean shutdown).
+    far as clients can tell), :meth:`close` SIGTERM (a clean shutdown), after which
+    :attr:`stats` holds the service clock's figures (ticks, late ticks, tick-gap histogram).
 
     Args:
         robot: Robot name to simulate.
@@ -34,6 +38,8 @@ class SimServiceProcess(ClosesOnExit):
         password_file: Password file (authentication required).
         command_timeout: Velocity-command timeout [s].
         start_timeout: Longest wait for the child to serve [s].
+        realtime: Run the robot's threads in the real-time class where the OS permits it
+            (``serve-sim`` without ``--no-realtime``; see :mod:`hrica._realtime`).
 
     Raises:
         RobotConnectionError: the child exited or did not serve within ``start_timeout``.
@@ -47,8 +53,11 @@ class SimServiceProcess(ClosesOnExit):
         password_file: str | Path | None = None,
         command_timeout: float = 0.020,
         start_timeout: float = 30.0,
+        realtime: bool = True,
     ) -> None:
         args = ["--robot", robot, "--port", str(port), "--command-timeout", str(command_timeout)]
+        if not realtime:
+            args.append("--no-realtime")
         if password_file is not None:
             args += ["--password-file", str(password_file)]
         env = dict(os.environ)
@@ -76,6 +85,8 @@ class SimServiceProcess(ClosesOnExit):
         self.url = line[0].split(" at ", 1)[1].split()[0]
         """The service URL, ``rr+tcp://127.0.0.1:PORT/?service=robot``."""
         self.port = int(self.url.split(":")[2].split("/")[0])
+        self.stats: dict | None = None
+        """The service clock's figures, read when the child exits cleanly (:meth:`close`)."""
 
     @property
     def pid(self) -> int:
@@ -90,15 +101,23 @@ class SimServiceProcess(ClosesOnExit):
         """SIGKILL the child and reap it."""
         if self.alive():
             self._proc.kill()
-        self._proc.communicate(timeout=10)
+        self._reap()
 
     def close(self) -> None:
         """SIGTERM the child (a clean shutdown) and reap it; SIGKILL if it hangs."""
         if self.alive():
             self._proc.terminate()
             try:
-                self._proc.communicate(timeout=10)
+                self._reap()
             except subprocess.TimeoutExpired:
                 self.kill()
         else:
-            self._proc.communicate(timeout=10)
+            self._reap()
+
+    def _reap(self) -> None:
+        if self._proc.returncode is not None and self._proc.stdout.closed:
+            return
+        out, _ = self._proc.communicate(timeout=10)
+        for line in (out or "").splitlines():
+            if line.startswith(_STATS_PREFIX):
+                self.stats = json.loads(line[len(_STATS_PREFIX) :])

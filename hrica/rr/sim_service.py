@@ -7,7 +7,11 @@ Robot Raconteur robot drivers unchanged.
 
 Implemented members of the standard interface:
 
-- ``robot_info`` / ``device_info``: joint names, types, limits θ_min, θ_max, u_max, home θ.
+- ``robot_info`` / ``device_info``: joint names, types, limits θ_min, θ_max, u_max, home θ,
+  and the kinematic chain (``chains[0]``: joint axes ``H`` and offsets ``P`` at θ = 0 in the
+  base frame, product-of-exponentials form, and the flange pose), so the companion's
+  ``RobotUtil.robot_info_to_rox_robot`` turns it into a ``general_robotics_toolbox`` robot whose
+  forward kinematics is the model's end-effector frame.
 - ``command_mode`` (read/write): ``halt`` (u = 0) or ``velocity_command``. Entering
   ``velocity_command`` requires the robot enabled and no active error.
 - ``robot_state`` wire, published once per tick: ``seqno`` (tick count), ``ts`` (simulated
@@ -45,6 +49,7 @@ from .._validation import positive
 from ..robots.robot import Robot
 from ..sim.simulated_robot import SimulatedRobot
 from .backend import ROBOT_SERVICE, require_robotraconteur
+from .gaps import GapHistogram
 
 __all__ = ["SimulatedRobotService"]
 
@@ -116,6 +121,10 @@ class SimulatedRobotService:
         """Commands refused for being outside the limits."""
         self.late_ticks = 0
         """Ticks that started more than one period late (the clock re-anchors after them)."""
+        self.tick_gaps = GapHistogram()
+        """Time between the starts of consecutive ticks of the clock thread."""
+        self.tick_work_max_s = 0.0
+        """Longest time one tick took (integrate, build and publish the state) [s]."""
         self.robot_info = self._make_robot_info()
         self.device_info = self.robot_info.device_info
         self.robot_state: Any = None  # set by Robot Raconteur when the service is registered
@@ -253,8 +262,16 @@ class SimulatedRobotService:
 
     def _run(self) -> None:
         next_tick = time.perf_counter()
+        last = None
         while not self._stop.is_set():
+            start = time.perf_counter()
+            if last is not None:
+                self.tick_gaps.add(start - last)
+            last = start
             self.tick()
+            work = time.perf_counter() - start
+            if work > self.tick_work_max_s:
+                self.tick_work_max_s = work
             next_tick += self.dt
             delay = next_tick - time.perf_counter()
             if delay > 0:
@@ -262,6 +279,17 @@ class SimulatedRobotService:
             elif delay < -self.dt:  # more than a period behind: do not burst to catch up
                 self.late_ticks += 1
                 next_tick = time.perf_counter()
+
+    def stats(self) -> dict[str, Any]:
+        """The clock's figures so far (JSON-ready): ticks, late ticks, tick gaps, timeouts."""
+        return {
+            "ticks": int(self._seqno),
+            "late_ticks": int(self.late_ticks),
+            "command_timeouts": int(self.command_timeouts),
+            "refused_commands": int(self.refused_commands),
+            "tick_work_max_ms": 1e3 * self.tick_work_max_s,
+            "tick_gaps": self.tick_gaps.as_dict(),
+        }
 
     def _check(self, cmd: Any) -> str | None:
         """Why ``cmd`` is outside the limits, or None if it is valid."""
@@ -394,5 +422,52 @@ class SimulatedRobotService:
         info.robot_capabilities = (
             caps["velocity_command"] | caps["software_reset_errors"] | caps["software_enable"]
         )
+        info.chains = [self._make_chain()]
         info.config_seqno = 1
         return info
+
+    def _make_chain(self) -> Any:
+        r"""``RobotKinChainInfo`` of the serial chain, product-of-exponentials form at θ = 0.
+
+        With the joint frames of the model at θ = 0 (``oMi``): ``H[i]`` = the axis of joint i
+        in the base frame (the rotation axis, or the direction of a prismatic joint);
+        ``P[0]`` = base → joint 1, ``P[i]`` = joint i → joint i+1, ``P[n]`` = joint n → the
+        end-effector frame, all in the base frame [m]; ``flange_pose`` = the end-effector
+        orientation at θ = 0 (position 0, the offset is ``P[n]``). Then
+        T(θ) = (Π_i [exp(ĥ_i θ_i) | p_i]) · flange_pose is the model's ``oMf[ee]``.
+        """
+        node, robot = self._node, self.robot
+        model = robot.model
+        data = model.createData()
+        q0 = pin.neutral(model)
+        pin.forwardKinematics(model, data, q0)
+        pin.updateFramePlacements(model, data)
+        # the joints from the base to the end effector (all of them for a serial arm)
+        path = [int(j) for j in model.supports[model.frames[self._ee].parentJoint]][1:]
+        n = len(path)
+        vec3 = node.GetNamedArrayDType("com.robotraconteur.geometry.Vector3")
+        H = np.zeros((n,), vec3)
+        P = np.zeros((n + 1,), vec3)
+        origin = np.zeros(3)
+        for k, j in enumerate(path):
+            oMi = data.oMi[j]
+            S = np.asarray(data.joints[j].S).reshape(6)
+            axis = S[:3] if self._prismatic[model.joints[j].idx_v] else S[3:]
+            H[k] = tuple(oMi.rotation @ axis)
+            P[k] = tuple(oMi.translation - origin)
+            origin = oMi.translation
+        oMf = data.oMf[self._ee]
+        P[n] = tuple(oMf.translation - origin)
+        flange = np.zeros((1,), self._pose_dtype)
+        x, y, z, w = pin.Quaternion(oMf.rotation).coeffs()
+        flange[0]["orientation"] = (w, x, y, z)
+        flange[0]["position"] = (0.0, 0.0, 0.0)
+        chain = node.NewStructure(f"{ROBOT_SERVICE}.RobotKinChainInfo")
+        chain.kin_chain_identifier = self._identifier(f"{robot.name}_chain")
+        chain.H = H
+        chain.P = P
+        chain.joint_numbers = np.array([model.joints[j].idx_v for j in path], dtype=np.uint32)
+        chain.flange_identifier = self._identifier(robot.ee_frame)
+        chain.flange_pose = flange
+        chain.description = f"{robot.name}: base → {robot.ee_frame}"
+        return chain

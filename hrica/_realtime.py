@@ -1,0 +1,234 @@
+r"""Real-time scheduling of a control process on a shared PC: priority, CPU affinity, GC, GIL.
+
+Measured on the project's 2-core machine (``hrica bench rr``, issue #16), a Python control
+loop and the simulated robot beside it lose 40–150 ms at a time to four causes, worst first:
+
+1. **Full (generation-2) garbage collections**: every few seconds CPython walks every object
+   of the process (Pinocchio, Coal, Robot Raconteur and numpy bindings: hundreds of
+   thousands), 40–150 ms with the GIL held. :func:`freeze_gc` moves everything allocated
+   during set-up out of the collector's reach (``gc.freeze``), so a later full collection
+   only walks what the loop allocated since: ≈ 1 ms.
+2. **CPU starvation**: CPU-bound processes beside the loop (tests, the perception process, a
+   compiler) get the same time slices; a woken loop thread may wait 10–20 ms for a core.
+   :func:`promote` puts every thread of the process in ``SCHED_FIFO`` (Linux real-time
+   class: it preempts every normal process at once), optionally pinned to one CPU.
+3. **The GIL**: a thread waiting for the GIL waits up to ``sys.getswitchinterval()`` (5 ms)
+   for a busy Python thread (Robot Raconteur callbacks, the frame receiver) to hand it over;
+   :func:`promote` lowers the interval to :data:`SWITCH_INTERVAL_S` while promoted.
+4. **BLAS threads**: OpenBLAS starts a helper thread per core when numpy is imported; they
+   spin after each call, and pinned to the loop's CPU they cost 3–4 % overruns (perception
+   pinned to one CPU with them: 0 frames/s). :func:`limit_blas_threads` sets numpy's OpenBLAS
+   to one thread at run time (``OPENBLAS_NUM_THREADS=1`` only works before numpy is imported);
+   :func:`promote` calls it.
+
+``SCHED_FIFO`` needs root or an ``rtprio`` limit (Linux: ``ulimit -r``; e.g.
+``@realtime - rtprio 50`` in ``/etc/security/limits.conf`` and the user in group
+``realtime``). Without it :func:`promote` changes nothing and says so in its
+:class:`Promotion` (``policy`` starts with ``"normal"``); the loop then runs as a normal process.
+Linux keeps 5 % of every second for normal processes (``sched_rt_runtime_us``), so a
+real-time loop that never sleeps cannot lock the machine up. Other systems: no promotion.
+
+CPU convention on a multi-core machine: the control loop is pinned to :func:`control_cpu`
+(the last CPU it may use) and the perception process to :func:`perception_cpus` (all the
+others), so the perception never runs on the control loop's core.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import gc
+import os
+import sys
+from typing import NamedTuple
+
+__all__ = [
+    "SWITCH_INTERVAL_S",
+    "Promotion",
+    "control_cpu",
+    "freeze_gc",
+    "limit_blas_threads",
+    "perception_cpus",
+    "promote",
+    "reset_to_normal",
+]
+
+SWITCH_INTERVAL_S = 2e-4
+"""GIL switch interval while promoted [s] (CPython's default is 5 ms)."""
+
+
+def _allowed_cpus() -> set[int]:
+    try:
+        return set(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return set()
+
+
+def control_cpu() -> int | None:
+    """The CPU reserved for the control loop: the last one allowed, None on a 1-CPU machine."""
+    cpus = _allowed_cpus()
+    return max(cpus) if len(cpus) >= 2 else None
+
+
+def perception_cpus() -> set[int] | None:
+    """The CPUs of the perception process: all allowed but :func:`control_cpu` (None: no pin)."""
+    cpu = control_cpu()
+    return None if cpu is None else _allowed_cpus() - {cpu}
+
+
+_BLAS_SETTERS = (
+    "scipy_openblas_set_num_threads64_",
+    "scipy_openblas_set_num_threads",
+    "openblas_set_num_threads64_",
+    "openblas_set_num_threads",
+)
+
+
+def limit_blas_threads(n: int = 1) -> str:
+    """Set every OpenBLAS loaded in this process to ``n`` threads; say what was done.
+
+    Returns:
+        ``"OpenBLAS: 1 thread"`` or ``"OpenBLAS: not found"``.
+    """
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as f:
+            paths = {line.split()[-1] for line in f if "openblas" in line.lower()}
+    except OSError:
+        return "OpenBLAS: not found"
+    done = 0
+    for path in sorted(paths):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in _BLAS_SETTERS:
+            setter = getattr(lib, name, None)
+            if setter is not None:
+                setter(ctypes.c_int(n))
+                done += 1
+                break
+    return f"OpenBLAS: {n} thread{'s' if n != 1 else ''}" if done else "OpenBLAS: not found"
+
+
+def freeze_gc() -> None:
+    """Collect once, then exclude every object alive now from later collections (gc.freeze)."""
+    gc.collect()
+    gc.freeze()
+
+
+class Promotion(NamedTuple):
+    """What :func:`promote` did; :meth:`restore` undoes it.
+
+    Attributes:
+        policy: ``"SCHED_FIFO 40"`` or ``"normal (<why not>)"``.
+        threads: Threads promoted.
+        cpu: The CPU the threads were pinned to (None: not pinned).
+        saved: ``(tid, policy, priority, affinity)`` of each thread before.
+        switch_interval_s: The GIL switch interval before [s].
+    """
+
+    policy: str
+    threads: int
+    cpu: int | None
+    saved: tuple[tuple[int, int, int, frozenset[int]], ...]
+    switch_interval_s: float
+
+    @property
+    def realtime(self) -> bool:
+        """The threads run in the real-time class."""
+        return self.policy.startswith("SCHED_FIFO")
+
+    def restore(self) -> None:
+        """Put every still-running thread back to its policy, priority and affinity."""
+        for tid, policy, priority, cpus in self.saved:
+            try:
+                os.sched_setscheduler(tid, policy, os.sched_param(priority))
+                if self.cpu is not None:
+                    os.sched_setaffinity(tid, cpus)
+            except OSError:  # the thread ended meanwhile
+                pass
+        sys.setswitchinterval(self.switch_interval_s)
+
+
+def _threads() -> list[int]:
+    try:
+        return [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]
+
+
+def promote(priority: int = 40, cpu: int | None = None, reset_on_fork: bool = True) -> Promotion:
+    """Every thread of this process into ``SCHED_FIFO`` at ``priority``, optionally on ``cpu``.
+
+    Args:
+        priority: Real-time priority, 1–99 (the robot's clock should be above the client's).
+        cpu: Pin the threads to this CPU (None: leave the affinity alone).
+        reset_on_fork: Children forked later (processes *and* threads) start as normal
+            processes (``SCHED_RESET_ON_FORK``), so a perception process spawned from a
+            promoted thread does not compete at real-time priority.
+
+    Returns:
+        The :class:`Promotion` (``policy`` says ``"normal (...)"`` when the OS refused).
+    """
+    switch = sys.getswitchinterval()
+    if not hasattr(os, "SCHED_FIFO"):
+        return Promotion("normal (no SCHED_FIFO on this OS)", 0, None, (), switch)
+    flags = os.SCHED_FIFO | (os.SCHED_RESET_ON_FORK if reset_on_fork else 0)
+    saved = []
+    for tid in _threads():
+        try:
+            before = (
+                tid,
+                os.sched_getscheduler(tid) & ~os.SCHED_RESET_ON_FORK,
+                os.sched_getparam(tid).sched_priority,
+                frozenset(os.sched_getaffinity(tid)),
+            )
+            os.sched_setscheduler(tid, flags, os.sched_param(priority))
+        except PermissionError as exc:
+            Promotion("", 0, cpu, tuple(saved), switch).restore()
+            return Promotion(
+                f"normal (SCHED_FIFO not permitted: {exc.strerror}; needs root or an rtprio "
+                "limit, see hrica._realtime)",
+                0,
+                None,
+                (),
+                switch,
+            )
+        except OSError:  # the thread ended meanwhile
+            continue
+        saved.append(before)
+        if cpu is not None:
+            try:
+                os.sched_setaffinity(tid, {cpu})
+            except OSError:
+                pass
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    limit_blas_threads(1)
+    return Promotion(f"SCHED_FIFO {priority}", len(saved), cpu, tuple(saved), switch)
+
+
+def reset_to_normal(cpus: set[int] | None = None, nice: int = 0) -> str:
+    """Make this process a normal one (``SCHED_OTHER``), on ``cpus``, ``nice`` steps lower.
+
+    For a helper process (the perception) started from a real-time one. Returns what was
+    applied, e.g. ``"SCHED_OTHER nice 0 on CPUs [0]"``.
+    """
+    out = []
+    if hasattr(os, "SCHED_OTHER"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+            out.append("SCHED_OTHER")
+        except OSError:
+            pass
+    if nice:
+        try:
+            os.nice(nice)
+        except OSError:
+            pass
+    out.append(f"nice {os.getpriority(os.PRIO_PROCESS, 0)}" if hasattr(os, "getpriority") else "")
+    if cpus:
+        try:
+            os.sched_setaffinity(0, cpus)
+            out.append(f"on CPUs {sorted(cpus)}")
+        except OSError:
+            pass
+    return " ".join(x for x in out if x)

@@ -1,0 +1,63 @@
+"""Real-time scheduling helpers: what they change is undone, and they say what they did."""
+
+from __future__ import annotations
+
+import gc
+import os
+import sys
+
+import pytest
+
+from hrica._realtime import (
+    control_cpu,
+    freeze_gc,
+    limit_blas_threads,
+    perception_cpus,
+    promote,
+)
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux only")
+
+
+def test_control_and_perception_cpus_partition_the_allowed_cpus():
+    allowed = os.sched_getaffinity(0)
+    cpu, others = control_cpu(), perception_cpus()
+    if len(allowed) < 2:
+        assert cpu is None and others is None
+    else:
+        assert cpu in allowed and others == allowed - {cpu} and others
+
+
+def test_promotion_is_undone_by_restore_or_reported_as_not_permitted():
+    policy, switch = os.sched_getscheduler(0), sys.getswitchinterval()
+    affinity = os.sched_getaffinity(0)
+    p = promote(priority=10, cpu=control_cpu())
+    try:
+        if p.realtime:
+            assert p.policy == "SCHED_FIFO 10" and p.threads >= 1
+            assert os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO
+            assert sys.getswitchinterval() < switch
+            if p.cpu is not None:
+                assert os.sched_getaffinity(0) == {p.cpu}
+        else:
+            assert p.policy.startswith("normal (") and p.threads == 0
+    finally:
+        p.restore()
+    assert os.sched_getscheduler(0) == policy
+    assert os.sched_getaffinity(0) == affinity
+    assert sys.getswitchinterval() == switch
+
+
+def test_frozen_objects_are_left_out_of_collections_until_unfrozen():
+    try:
+        freeze_gc()
+        assert gc.get_freeze_count() > 0
+    finally:
+        gc.unfreeze()
+    assert gc.get_freeze_count() == 0
+
+
+def test_blas_thread_limit_reports_what_it_did():
+    import numpy  # noqa: F401  (loads OpenBLAS)
+
+    assert limit_blas_threads(1) in ("OpenBLAS: 1 thread", "OpenBLAS: not found")
