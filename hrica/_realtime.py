@@ -29,8 +29,10 @@ Linux keeps 5 % of every second for normal processes (``sched_rt_runtime_us``), 
 real-time loop that never sleeps cannot lock the machine up. Other systems: no promotion.
 
 CPU convention on a multi-core machine: the control loop is pinned to :func:`control_cpu`
-(the last CPU it may use) and the perception process to :func:`perception_cpus` (all the
-others), so the perception never runs on the control loop's core.
+(the last CPU it may use); the perception process and a simulated robot on the same machine
+(``serve-sim``) to :func:`perception_cpus` (all the others), so neither runs on the control
+loop's core. (Unpinned, the robot's clock thread, at a higher real-time priority than the
+loop, preempted it on its own core: 1–4 % overruns under load.)
 """
 
 from __future__ import annotations
@@ -121,14 +123,14 @@ class Promotion(NamedTuple):
     Attributes:
         policy: ``"SCHED_FIFO 40"`` or ``"normal (<why not>)"``.
         threads: Threads promoted.
-        cpu: The CPU the threads were pinned to (None: not pinned).
+        cpus: The CPUs the threads were pinned to (None: not pinned).
         saved: ``(tid, policy, priority, affinity)`` of each thread before.
         switch_interval_s: The GIL switch interval before [s].
     """
 
     policy: str
     threads: int
-    cpu: int | None
+    cpus: frozenset[int] | None
     saved: tuple[tuple[int, int, int, frozenset[int]], ...]
     switch_interval_s: float
 
@@ -142,7 +144,7 @@ class Promotion(NamedTuple):
         for tid, policy, priority, cpus in self.saved:
             try:
                 os.sched_setscheduler(tid, policy, os.sched_param(priority))
-                if self.cpu is not None:
+                if self.cpus is not None:
                     os.sched_setaffinity(tid, cpus)
             except OSError:  # the thread ended meanwhile
                 pass
@@ -156,12 +158,14 @@ def _threads() -> list[int]:
         return [0]
 
 
-def promote(priority: int = 40, cpu: int | None = None, reset_on_fork: bool = True) -> Promotion:
-    """Every thread of this process into ``SCHED_FIFO`` at ``priority``, optionally on ``cpu``.
+def promote(
+    priority: int = 40, cpus: int | set[int] | None = None, reset_on_fork: bool = True
+) -> Promotion:
+    """Every thread of this process into ``SCHED_FIFO`` at ``priority``, optionally on ``cpus``.
 
     Args:
         priority: Real-time priority, 1–99 (the robot's clock should be above the client's).
-        cpu: Pin the threads to this CPU (None: leave the affinity alone).
+        cpus: Pin the threads to this CPU or these CPUs (None: leave the affinity alone).
         reset_on_fork: Children forked later (processes *and* threads) start as normal
             processes (``SCHED_RESET_ON_FORK``), so a perception process spawned from a
             promoted thread does not compete at real-time priority.
@@ -170,6 +174,7 @@ def promote(priority: int = 40, cpu: int | None = None, reset_on_fork: bool = Tr
         The :class:`Promotion` (``policy`` says ``"normal (...)"`` when the OS refused).
     """
     switch = sys.getswitchinterval()
+    pin = None if cpus is None else frozenset({cpus} if isinstance(cpus, int) else cpus)
     if not hasattr(os, "SCHED_FIFO"):
         return Promotion("normal (no SCHED_FIFO on this OS)", 0, None, (), switch)
     flags = os.SCHED_FIFO | (os.SCHED_RESET_ON_FORK if reset_on_fork else 0)
@@ -184,7 +189,7 @@ def promote(priority: int = 40, cpu: int | None = None, reset_on_fork: bool = Tr
             )
             os.sched_setscheduler(tid, flags, os.sched_param(priority))
         except PermissionError as exc:
-            Promotion("", 0, cpu, tuple(saved), switch).restore()
+            Promotion("", 0, pin, tuple(saved), switch).restore()
             return Promotion(
                 f"normal (SCHED_FIFO not permitted: {exc.strerror}; needs root or an rtprio "
                 "limit, see hrica._realtime)",
@@ -196,14 +201,14 @@ def promote(priority: int = 40, cpu: int | None = None, reset_on_fork: bool = Tr
         except OSError:  # the thread ended meanwhile
             continue
         saved.append(before)
-        if cpu is not None:
+        if pin is not None:
             try:
-                os.sched_setaffinity(tid, {cpu})
+                os.sched_setaffinity(tid, pin)
             except OSError:
                 pass
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     limit_blas_threads(1)
-    return Promotion(f"SCHED_FIFO {priority}", len(saved), cpu, tuple(saved), switch)
+    return Promotion(f"SCHED_FIFO {priority}", len(saved), pin, tuple(saved), switch)
 
 
 def reset_to_normal(cpus: set[int] | None = None, nice: int = 0) -> str:

@@ -31,14 +31,14 @@ def test_control_and_perception_cpus_partition_the_allowed_cpus():
 def test_promotion_is_undone_by_restore_or_reported_as_not_permitted():
     policy, switch = os.sched_getscheduler(0), sys.getswitchinterval()
     affinity = os.sched_getaffinity(0)
-    p = promote(priority=10, cpu=control_cpu())
+    p = promote(priority=10, cpus=control_cpu())
     try:
         if p.realtime:
             assert p.policy == "SCHED_FIFO 10" and p.threads >= 1
             assert os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO
             assert sys.getswitchinterval() < switch
-            if p.cpu is not None:
-                assert os.sched_getaffinity(0) == {p.cpu}
+            if p.cpus is not None:
+                assert os.sched_getaffinity(0) == set(p.cpus)
         else:
             assert p.policy.startswith("normal (") and p.threads == 0
     finally:

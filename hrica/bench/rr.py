@@ -175,7 +175,7 @@ def run_rr_bench(
                 target = RobotState(robot, q0).ee_position + np.array([0.05, -0.04, 0.03])
                 reference = ConstantPose(target)
                 local_us = _local_step_us(robot, controller, reference, 500)
-                promotion = promote(cpu=control_cpu()) if realtime else None
+                promotion = promote(cpus=control_cpu()) if realtime else None
                 try:
                     rtt, lost = _roundtrips(remote, roundtrip_samples, 1.0 / 500.0, seed)
                 finally:

@@ -8,7 +8,7 @@ import signal
 import sys
 import threading
 
-from .._realtime import freeze_gc, promote
+from .._realtime import freeze_gc, perception_cpus, promote
 from ..exceptions import HricaError
 from ..robots.registry import load_robot
 from .server import DEFAULT_PORT, SimRobotServer
@@ -74,7 +74,9 @@ def serve_sim_main(args: argparse.Namespace) -> int:
         print(f"hrica serve-sim: {exc}", file=sys.stderr)
         return 2
     freeze_gc()  # no full collection walks the set-up's objects mid-run (40-150 ms each)
-    promotion = None if args.no_realtime else promote(SERVICE_PRIORITY, reset_on_fork=False)
+    promotion = None
+    if not args.no_realtime:  # off the control loop's CPU, in case the loop runs here too
+        promotion = promote(SERVICE_PRIORITY, perception_cpus(), reset_on_fork=False)
     server.service.start()  # the clock thread inherits the real-time class
     stop = threading.Event()
 
@@ -85,6 +87,8 @@ def serve_sim_main(args: argparse.Namespace) -> int:
     auth = " (authentication required)" if server.authenticated else ""
     where = "loopback only" if server.loopback else "all interfaces"
     policy = "normal (--no-realtime)" if promotion is None else promotion.policy
+    if promotion is not None and promotion.cpus is not None:
+        policy += f" on CPUs {sorted(promotion.cpus)}"
     print(f"hrica serve-sim: {robot.name} at {server.url} [{where}]{auth}", flush=True)
     print(f"hrica serve-sim: scheduling {policy}", file=sys.stderr, flush=True)
     try:

@@ -223,8 +223,8 @@ def run_remote_loop(
     if realtime:
         promotion = promote(CLIENT_PRIORITY, control_cpu())
         scheduling = promotion.policy
-        if promotion.cpu is not None:
-            scheduling += f" on CPU {promotion.cpu}"
+        if promotion.cpus is not None:
+            scheduling += f" on CPUs {sorted(promotion.cpus)}"
     gc.callbacks.append(watch)
     remote.reset_gaps()
     t = 0.0
