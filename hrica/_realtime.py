@@ -29,10 +29,14 @@ Linux keeps 5 % of every second for normal processes (``sched_rt_runtime_us``), 
 real-time loop that never sleeps cannot lock the machine up. Other systems: no promotion.
 
 CPU convention on a multi-core machine: the control loop is pinned to :func:`control_cpu`
-(the last CPU it may use); the perception process and a simulated robot on the same machine
-(``serve-sim``) to :func:`perception_cpus` (all the others), so neither runs on the control
-loop's core. (Unpinned, the robot's clock thread, at a higher real-time priority than the
-loop, preempted it on its own core: 1–4 % overruns under load.)
+(the last CPU it may use) and a simulated robot on the same machine (``serve-sim``) to
+:func:`perception_cpus` (all the others). (Unpinned, the robot's clock thread, at a higher
+real-time priority than the loop, preempted it on its own core: 1–4 % overruns under load.)
+The perception process is a normal process: when the loop can be real-time
+(:func:`realtime_permitted`) it cannot take the loop's CPU time wherever it runs, so it is left
+free to use the idle time of every core (pinned to the other cores it got 0 frames in a 4 s
+run beside a CPU hog on this 2-core machine); otherwise it is pinned to
+:func:`perception_cpus`, off the loop's core.
 """
 
 from __future__ import annotations
@@ -51,6 +55,7 @@ __all__ = [
     "limit_blas_threads",
     "perception_cpus",
     "promote",
+    "realtime_permitted",
     "reset_to_normal",
 ]
 
@@ -63,6 +68,20 @@ def _allowed_cpus() -> set[int]:
         return set(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         return set()
+
+
+def realtime_permitted() -> bool:
+    """This process may enter ``SCHED_FIFO`` (root, or an ``rtprio`` limit above 0; Linux)."""
+    if not hasattr(os, "SCHED_FIFO"):
+        return False
+    try:
+        import resource
+
+        if resource.getrlimit(resource.RLIMIT_RTPRIO)[0] > 0:
+            return True
+    except (ImportError, AttributeError, OSError, ValueError):
+        pass
+    return os.geteuid() == 0
 
 
 def control_cpu() -> int | None:

@@ -52,7 +52,7 @@ def test_loaded_rr_bench_with_the_operator_reports_both_sides_gaps_and_leaves_no
     assert r["perception_scheduling"].startswith("SCHED_OTHER")  # never real-time
     client = GapHistogram.from_dict(r["state_gaps"])
     service = GapHistogram.from_dict(r["service_tick_gaps"])
-    assert 0 < client.count < r["cycles"]  # gaps between new states seen by the loop
+    assert 0 < client.count <= r["cycles"]  # gaps between new states (+ the final read)
     assert service.count == r["service_ticks"] - 1  # one gap between each pair of ticks
     assert client.count <= r["service_ticks"]  # the loop cannot see more states than ticked
     assert r["service_late_ticks"] <= service.at_least(3.0)

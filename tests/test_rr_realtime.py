@@ -14,6 +14,7 @@ from hrica._realtime import (
     limit_blas_threads,
     perception_cpus,
     promote,
+    realtime_permitted,
 )
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux only")
@@ -33,6 +34,7 @@ def test_promotion_is_undone_by_restore_or_reported_as_not_permitted():
     affinity = os.sched_getaffinity(0)
     p = promote(priority=10, cpus=control_cpu())
     try:
+        assert p.realtime == realtime_permitted()
         if p.realtime:
             assert p.policy == "SCHED_FIFO 10" and p.threads >= 1
             assert os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO

@@ -18,7 +18,7 @@ The simulated DIA10 (``serve-sim``) runs in a child process; this process is the
 - **A busy PC**: ``load=N`` runs N CPU-bound processes (``while True: pass``, normal
   priority) beside the loop for the whole run; ``with_operator=True`` also runs the remote
   experiment's perception process (operator, synthetic Kinect, perception at 30 Hz, fed
-  with the loop's (t, θ)), on the CPUs other than the control loop's.
+  with the loop's (t, θ)), as a normal process (see :mod:`hrica.experiments.sensing_worker`).
 
 The targets (issue #16): loop ≥ 495 Hz, overruns ≤ 1 %, round trip p99 ≤ 5 ms, no abort
 (``targets_met``). Run with ``OPENBLAS_NUM_THREADS=1``; the figures depend on the machine's
@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from .._realtime import control_cpu, perception_cpus, promote
+from .._realtime import control_cpu, promote
 from ..control import KinematicController
 from ..references import ConstantPose
 from ..robots.registry import load_robot
@@ -114,7 +114,7 @@ class _Operator:
         from ..experiments.sensing_worker import SensingWorker
 
         config = ExperimentConfig(1, robot=robot.name, duration_s=max(duration_s, 1.0))
-        self.worker = SensingWorker(config, robot.nq, cpus=perception_cpus())
+        self.worker = SensingWorker(config, robot.nq)
         self.frames = 0
 
     def push(self, t: float, state: RobotState) -> dict[str, Any]:

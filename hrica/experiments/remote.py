@@ -314,7 +314,8 @@ def run_remote_experiment(
                     log.f_r_norm[k] = float(np.linalg.norm(step.repulsion.f_r))
                 if feed is not None:
                     set_index[k] = len(feed.sets) - 1
-                    feed.work(c.t)
+                    if c.deadline - time.perf_counter() > 1e-3:  # an octree costs ≈ 1 ms
+                        feed.work(c.t)
                 count[0] = k + 1
                 if k % 250 == 0:
                     bar.update(k)

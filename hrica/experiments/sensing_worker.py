@@ -18,10 +18,12 @@ timeout). The split:
 
 **Priority.** The worker must not take the control loop's core: it starts as a normal
 process (``SCHED_OTHER``, even when spawned from a real-time thread), ``nice`` steps lower if
-asked, and on the CPUs of :func:`hrica._realtime.perception_cpus` (all but the control loop's)
-by default; what was applied is in :attr:`SensingWorker.scheduling`. On a 2-core PC with the
-simulated robot too, the perception (≈ 38 ms of work per 33 ms frame) then gets what the
-real-time loop and robot leave: fewer frames, never a late control cycle.
+asked. When the loop can run in the real-time class it preempts the worker at once on any
+core, so the worker may use every core's idle time; otherwise the worker is pinned to the
+CPUs of :func:`hrica._realtime.perception_cpus` (all but the control loop's). What was applied
+is in :attr:`SensingWorker.scheduling`. On a busy 2-core PC the perception (≈ 38 ms of work
+per 33 ms frame) gets what the real-time loop and robot leave: fewer frames, never a late
+control cycle.
 
 The worker exits when asked (:meth:`SensingWorker.close`), when its parent dies, or on an
 error, which it reports as text; it ignores SIGINT (Ctrl-C is handled by the control process,
@@ -215,7 +217,8 @@ class SensingWorker(ClosesOnExit):
         capacity: Rows of the joint ring (≥ 2 s at 500 Hz by default).
         start_timeout: Longest wait for the worker to be ready [s].
         nice: Priority decrement of the worker (os.nice; 0: the default priority).
-        cpus: CPUs the worker may run on: ``"auto"`` (all but the control loop's,
+        cpus: CPUs the worker may run on: ``"auto"`` (no pinning when real-time scheduling
+            is permitted, else all CPUs but the control loop's,
             :func:`hrica._realtime.perception_cpus`), a set, or None (no pinning).
 
     Raises:
@@ -233,9 +236,9 @@ class SensingWorker(ClosesOnExit):
         cpus: str | set[int] | None = "auto",
     ) -> None:
         if cpus == "auto":
-            from .._realtime import perception_cpus
+            from .._realtime import perception_cpus, realtime_permitted
 
-            cpus = perception_cpus()
+            cpus = None if realtime_permitted() else perception_cpus()
         ctx = mp.get_context("spawn")
         self.ring = JointRing.create(ctx, n, capacity)
         self._conn, send = ctx.Pipe(duplex=False)

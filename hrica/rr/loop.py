@@ -41,6 +41,8 @@ class RemoteCycle(NamedTuple):
         state: The robot state read, ``(q, qdot, seqno, stamp)``.
         robot_state: The :class:`hrica.RobotState`, updated at ``state.q``.
         result: The controller's result (``result.u`` was sent).
+        deadline: ``time.perf_counter()`` at which this cycle's period ends [s] (work done in
+            ``on_cycle`` after it is an overrun).
     """
 
     k: int
@@ -48,6 +50,7 @@ class RemoteCycle(NamedTuple):
     state: RemoteState
     robot_state: RobotState
     result: Any
+    deadline: float = float("nan")
 
 
 class RemoteLoopStats(NamedTuple):
@@ -246,7 +249,8 @@ def run_remote_loop(
                 kwargs = step_kwargs(t, state) if step_kwargs is not None else {}
                 last = controller.step(state, reference.sample(t), **kwargs)
                 remote.send_velocity(last.u)
-                if on_cycle is not None and on_cycle(RemoteCycle(k, t, s, state, last)) is False:
+                cycle = RemoteCycle(k, t, s, state, last, deadline + period)
+                if on_cycle is not None and on_cycle(cycle) is False:
                     stopped = True
                     k += 1
                     break
