@@ -254,9 +254,13 @@ def test_service_silent_for_0_2_s_is_ridden_through_with_zero_velocity_and_the_r
     late = [s.age_s > 0.010 for s, _ in rec.reads]
     assert sum(late) == stats.hold_cycles > 0
     assert all(np.all(u == 0.0) for u, is_late in zip(rec.sends, late, strict=True) if is_late)
-    # the robot applied u = 0 in its first tick after the silence (its own command timeout)
-    first_after = next(i for i in range(late.index(True), len(late)) if not late[i])
-    assert np.all(rec.reads[first_after][1] == 0.0)
+    # nothing new reached the robot: its first tick after the silence applied u = 0 or one of
+    # the last commands sent before it (still in the socket when the service froze, they
+    # arrive on SIGCONT for a state it has not left: fresh by its own seqno check)
+    first_hold = late.index(True)
+    first_after = next(i for i in range(first_hold, len(late)) if not late[i])
+    before = [np.zeros(robot.nv), *rec.sends[max(first_hold - 10, 0) : first_hold]]
+    assert any(np.array_equal(rec.reads[first_after][1], u) for u in before)
     # resumed and completed: the controller ran again and regulated to the target
     assert not all(late[first_after:])
     assert stats.holds >= 1 and 0.2 <= stats.longest_gap_s < 0.5

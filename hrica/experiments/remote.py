@@ -273,6 +273,7 @@ def run_remote_experiment(
     worker = SensingWorker(config, robot.nq, nice=worker_nice) if config.human else None
     feed = _ObstacleFeed(worker) if worker is not None else None
     count = [0]
+    built = [0]  # the last cycle that worked on the obstacles
     try:
         with (
             RemoteRobot(
@@ -314,7 +315,9 @@ def run_remote_experiment(
                     log.f_r_norm[k] = float(np.linalg.norm(step.repulsion.f_r))
                 if feed is not None:
                     set_index[k] = len(feed.sets) - 1
-                    if c.deadline - time.perf_counter() > 1e-3:  # an octree costs ≈ 1 ms
+                    # an octree costs ≈ 1 ms: build in the slack, but at least every 5th cycle
+                    if c.deadline - time.perf_counter() > 1e-3 or k - built[0] >= 5:
+                        built[0] = k
                         feed.work(c.t)
                 count[0] = k + 1
                 if k % 250 == 0:

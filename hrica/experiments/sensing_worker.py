@@ -139,6 +139,19 @@ class JointRing:
         return rows[:, 0], rows[:, 1:], c
 
 
+def _warm_up(sensing: Any, q: NDArray[np.float64]) -> None:
+    """One frame through a throwaway copy of the sensing, before the worker reports ready.
+
+    The first frame of a fresh process costs ≈ 1.8 s (lazy initialisation, compiled kernels
+    loaded) on the loaded 2-core machine: without this, a short run against a remote robot saw
+    its first obstacles after 2.3 s. The copy has its own noise generator, history and
+    tracker, so the run's frames are unchanged.
+    """
+    sensing.history.append(0.0, q)
+    frame = sensing.kinect.render(sensing.scene, 0.0, q)
+    sensing.perception.process(frame.depth, 0.0, sensing.history)
+
+
 def _worker_main(
     config: Any, raw: Any, n: int, capacity: int, conn: Any, stop: Any, nice: int, cpus: Any
 ) -> None:
@@ -154,6 +167,7 @@ def _worker_main(
 
         robot = load_robot(config.robot)
         sensing = _Sensing(config, robot)
+        _warm_up(_Sensing(config, robot), robot.q_home)
         ring = JointRing(raw, n, capacity)
         resolution = float(sensing.perception.octree_resolution)
         conn.send(("ready", scheduling))
