@@ -249,10 +249,11 @@ def test_service_silent_for_0_2_s_is_ridden_through_with_zero_velocity_and_the_r
                 timer.join()
             os.kill(proc.pid, signal.SIGCONT)
     assert _children() <= before  # the service was reaped
-    # held: every cycle whose state was late commanded u = 0 (one read, one send per cycle)
-    assert len(rec.reads) == len(rec.sends)
+    # held: every cycle whose state was late commanded u = 0 (one read, one send per cycle,
+    # and one more pair after the loop, the final u = 0)
+    assert len(rec.reads) == len(rec.sends) == stats.cycles + 1
     late = [s.age_s > 0.010 for s, _ in rec.reads]
-    assert sum(late) == stats.hold_cycles > 0
+    assert sum(late[:-1]) == stats.hold_cycles > 0
     assert all(np.all(u == 0.0) for u, is_late in zip(rec.sends, late, strict=True) if is_late)
     # nothing new reached the robot: its first tick after the silence applied u = 0 or one of
     # the last commands sent before it (still in the socket when the service froze, they
