@@ -79,16 +79,19 @@ def test_sensing_worker_reports_a_bad_configuration_as_our_error_and_is_reaped()
 
 
 def test_remote_experiment_1_with_the_operator_avoids_with_finite_commands(service):
-    config = ExperimentConfig(1, duration_s=4.0)  # the operator arrives after ≈ 2.4 s
+    # the operator arrives after ≈ 2.4 s; 6 s leaves a loaded machine (perception at a few
+    # frames/s, see hrica._realtime) time to see it near the arm
+    config = ExperimentConfig(1, duration_s=6.0)
     before = _children()
     result = run_remote_experiment(config, service.url, progress=False)
     assert _children() <= before  # the worker process is gone
     m, log = result.metrics, result.log
     assert m["nonfinite_commands"] == 0
     assert m["joint_speed_ratio_max"] <= 1.0 + 1e-9  # the service refuses anything above
-    assert m["loop_cycles"] == m["cycles"] == len(log.t) > 0
+    assert m["loop_cycles"] == m["cycles"] + m["loop_hold_cycles"]  # holds are not logged
+    assert m["cycles"] == len(log.t) > 0
     assert np.all(np.diff(log.t) > 0)
-    assert log.t[-1] < 4.0
+    assert log.t[-1] < 6.0
     # the operator was seen, and the obstacles were used causally (captured before use)
     assert m["perception_frames_used"] >= 1
     assert np.all(result.perception_latency_s > 0)

@@ -349,6 +349,7 @@ def run_remote_experiment(
     metrics["loop_work_median_us"] = float(stats.work_median_us)
     metrics["loop_work_p99_us"] = float(stats.work_p99_us)
     metrics["loop_holds"] = int(stats.holds)
+    metrics["loop_hold_cycles"] = int(stats.hold_cycles)
     metrics["longest_state_gap_ms"] = 1e3 * float(stats.longest_gap_s)
     latency = np.zeros(0)
     if feed is not None:

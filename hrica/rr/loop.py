@@ -36,7 +36,8 @@ class RemoteCycle(NamedTuple):
     """What one cycle of :func:`run_remote_loop` did, passed to ``on_cycle``.
 
     Attributes:
-        k: Cycle index (0, 1, ...).
+        k: Index of this controller cycle (0, 1, ...; hold cycles are not counted, so it
+            indexes a log written from ``on_cycle`` without gaps).
         t: Loop time at the start of the cycle [s] (the reference is sampled at t).
         state: The robot state read, ``(q, qdot, seqno, stamp)``.
         robot_state: The :class:`hrica.RobotState`, updated at ``state.q``.
@@ -249,7 +250,7 @@ def run_remote_loop(
                 kwargs = step_kwargs(t, state) if step_kwargs is not None else {}
                 last = controller.step(state, reference.sample(t), **kwargs)
                 remote.send_velocity(last.u)
-                cycle = RemoteCycle(k, t, s, state, last, deadline + period)
+                cycle = RemoteCycle(k - holds.cycles, t, s, state, last, deadline + period)
                 if on_cycle is not None and on_cycle(cycle) is False:
                     stopped = True
                     k += 1
