@@ -54,7 +54,7 @@ def _target(robot: hrica.Robot, q: np.ndarray) -> ConstantPose:
 
 
 def test_regulation_over_rr_converges_like_the_local_simulation(robot, service):
-    with RemoteRobot(service.url, robot, stale_timeout=0.25) as remote:
+    with RemoteRobot(service.url, robot, loss_timeout=0.25) as remote:
         q0 = remote.read_state().q
         reference = _target(robot, q0)
         controller = KinematicController(robot)

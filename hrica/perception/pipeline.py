@@ -15,7 +15,7 @@ Stages (paper §V, in this order), each timed:
    ``OcTree`` (default 2 cm), its centroid and a velocity from the previous frame.
 
 With Numba installed the per-point loops of stages 1–3, 5 and 6 run as compiled kernels
-(:func:`~hrica.perception.compiled_kernels` switches them); the numpy paths compute the same
+(the switch :mod:`hrica.fast` chooses them); the numpy paths compute the same
 fates, clusters and octrees and remain the reference. The compiled stage 1 also makes the
 workspace test in the same pass over the pixels (so its time is in ``back_project``).
 """
@@ -31,7 +31,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from .._validation import as_vector, positive
+from .. import fast
+from .._validation import as_vector, check_perception_arguments, positive
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
@@ -39,7 +40,9 @@ from . import _kernels
 from .body_filter import BodyElements, BodyFilter
 from .camera import DepthCamera
 from .clustering import euclidean_clusters
+from .fate import PointFate
 from .joint_history import JointHistory
+from .plausibility import warn_if_implausible
 from .tracking import CentroidTracker
 from .workspace import Workspace
 
@@ -55,8 +58,8 @@ __all__ = [
     "octree_of",
 ]
 
-#: Point fate codes of :attr:`PerceptionResult.fate`.
-KEPT, ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE, NOISE = 0, 1, 2, 3, 4
+#: Point fate codes of :attr:`PerceptionResult.fate`: the members of :class:`PointFate`.
+KEPT, ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE, NOISE = PointFate  # 0, 1, 2, 3, 4
 
 #: Timed stages, in order.
 STAGES = ("back_project", "workspace_crop", "self_filter", "influence_crop", "clustering", "octree")
@@ -76,7 +79,7 @@ def octree_of(points: NDArray[np.float64], resolution: float) -> coal.OcTree:
     inv = 1.0 / resolution
     pts = np.ascontiguousarray(points, dtype=np.float64)
     ok = False
-    if _kernels.compiled_kernels() and len(pts):
+    if fast.enabled() and len(pts):
         u, lo_a, span_a, ok = _kernels.cell_keys(pts, inv, _DENSE_OCTREE_CELLS)
         lo, span = [int(x) for x in lo_a], [int(x) for x in span_a]
     if not ok:
@@ -100,8 +103,8 @@ class PerceptionResult(NamedTuple):
         obstacles: The obstacles O_k (one octree per cluster), largest first.
         points: All back-projected points, shape (N, 3) [m], base frame.
         pixels: Flat pixel index of each point, shape (N,).
-        fate: What became of each point, shape (N,): :data:`KEPT`, :data:`ROBOT_REMOVED`,
-            :data:`OUTSIDE_WORKSPACE`, :data:`OUTSIDE_INFLUENCE` or :data:`NOISE`.
+        fate: What became of each point, shape (N,): a :class:`PointFate` value (KEPT,
+            ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE or NOISE).
         cluster: Cluster (obstacle) index of each kept point, −1 otherwise, shape (N,).
         q: The configuration θ(t_capture) the self-filter used, shape (n,) [rad].
         elements: The body elements at that configuration (step 6 offsets included).
@@ -185,6 +188,7 @@ class Perception:
     tracker: CentroidTracker = field(default_factory=CentroidTracker)
 
     def __post_init__(self) -> None:
+        check_perception_arguments(self.robot, self.camera)
         self.eta_lim = positive(self.eta_lim, "eta_lim")
         self.octree_resolution = positive(self.octree_resolution, "octree_resolution")
         self.body = BodyFilter(self.robot, self.method, self.margin, self.lam)
@@ -231,10 +235,11 @@ class Perception:
             timings[name] = (t1 - t0) * 1e3
             t0 = t1
 
+        self.plausibility = warn_if_implausible(depth, stamp, self.camera, self.depth_scale)
         q = self.configuration_at(stamp, joints)
         ws = self.workspace
         assert ws is not None
-        if _kernels.compiled_kernels():
+        if fast.enabled():
             # one pass: back-projection and the workspace test (the crop lap is the rest)
             bp, inside, p_in = self.camera.back_project_in_ball(
                 depth, ws.centre, ws.radius, ws.floor_z, self.depth_scale
