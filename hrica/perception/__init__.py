@@ -1,6 +1,7 @@
 """Perception (paper §V): depth camera, point-cloud filtering, obstacles."""
 
 from ._kernels import HAVE_NUMBA, compiled_kernels
+from .accuracy import perceived_distance_error
 from .body_filter import FILTER_METHODS, BodyElements, BodyFilter
 from .camera import BackProjection, DepthCamera, Projection, look_at
 from .clustering import Clusters, euclidean_clusters
@@ -13,6 +14,7 @@ from .depth_io import (
     save_depth,
 )
 from .fate import PointFate
+from .fusion import seen_free
 from .joint_history import JointHistory
 from .pipeline import (
     KEPT,
@@ -20,10 +22,12 @@ from .pipeline import (
     OUTSIDE_INFLUENCE,
     OUTSIDE_WORKSPACE,
     ROBOT_REMOVED,
+    SHADOW_STAGE,
     STAGES,
     Perception,
     PerceptionResult,
 )
+from .shadow import cell_centres, shadow_cells
 from .spheres import LinkSpheres, link_spheres
 from .tracking import CentroidTracker
 from .workspace import Workspace
@@ -37,6 +41,7 @@ __all__ = [
     "OUTSIDE_INFLUENCE",
     "OUTSIDE_WORKSPACE",
     "ROBOT_REMOVED",
+    "SHADOW_STAGE",
     "STAGES",
     "TUM_DEPTH_SCALE",
     "BackProjection",
@@ -54,10 +59,14 @@ __all__ = [
     "PointFate",
     "Projection",
     "Workspace",
+    "cell_centres",
     "compiled_kernels",
     "euclidean_clusters",
     "link_spheres",
     "load_depth",
     "look_at",
+    "perceived_distance_error",
     "save_depth",
+    "seen_free",
+    "shadow_cells",
 ]
