@@ -24,8 +24,9 @@ only the Robot Raconteur parts: :class:`RemoteDriver` (the robot strategy: conne
 θ(0), :func:`~hrica.rr.run_remote_loop` on the wall clock) and :class:`WorkerSensing` (the
 sensing strategy: frames from the worker process, octrees built in the cycles' slack).
 
-Faults: a lost service (killed, network cut) raises :class:`~hrica.rr.ServiceLostError`
-within ``stale_timeout``; the robot is halted (best effort), the worker process is stopped
+Faults: late robot states are ridden through (u = 0 until fresh states flow, counted in
+``loop_holds``); a lost service (killed, network cut) raises :class:`~hrica.rr.ServiceLostError`
+within ``loss_timeout``; the robot is halted (best effort), the worker process is stopped
 and reaped, and the error propagates (the CLI prints it and exits non-zero).
 """
 
@@ -147,7 +148,7 @@ def move_to(
         err[0] = float(np.max(np.abs(target - cycle.state.q)))
         return err[0] > tolerance
 
-    run_remote_loop(remote, move, _Hold(), timeout_s, rate_hz, on_cycle=reached)
+    run_remote_loop(remote, move, _Hold(), timeout_s, rate_hz, on_cycle=reached, realtime=True)
     if err[0] > tolerance:
         raise StartMoveError(
             f"the robot at {remote.url} is still {err[0]:.3g} rad from the start configuration "
@@ -299,7 +300,7 @@ class RemoteDriver:
             move_to(remote, scenario.q0, rate_hz=rate)
             stats = run_remote_loop(
                 remote, _LoopStep(loop), _Clock(), scenario.duration_s, rate,
-                on_cycle=lambda c: loop.sent(c.k, c.t),
+                on_cycle=lambda c: loop.sent(c.k, c.t), realtime=True,
             )  # fmt: skip
         self.stats = stats
         return {
@@ -307,6 +308,9 @@ class RemoteDriver:
             "loop_overruns": int(stats.overruns),
             "loop_work_median_us": float(stats.work_median_us),
             "loop_work_p99_us": float(stats.work_p99_us),
+            "loop_holds": int(stats.holds),
+            "loop_hold_cycles": int(stats.hold_cycles),
+            "longest_state_gap_ms": 1e3 * float(stats.longest_gap_s),
         }
 
 
@@ -317,7 +321,7 @@ def run_remote_experiment(
     *,
     username: str | None = None,
     password: str | None = None,
-    stale_timeout: float = 0.25,
+    loss_timeout: float = 0.5,
     connect_timeout: float = 5.0,
     worker_nice: int = 0,
 ) -> RemoteExperimentResult:
@@ -331,7 +335,7 @@ def run_remote_experiment(
         progress: Draw a progress bar (default: when stderr is a terminal).
         username, password: Credentials of an authenticated service (default: the
             environment variables ``HRICA_RR_USERNAME`` / ``HRICA_RR_PASSWORD``).
-        stale_timeout: No new robot state for this long [s] counts as a lost service.
+        loss_timeout: No new robot state for this long [s] counts as a lost service.
         connect_timeout: Longest wait to connect [s].
         worker_nice: Priority decrement of the perception process (measured under load:
             10 starved it to 2–3 frames/s with no gain in loop rate, so 0).
@@ -352,7 +356,7 @@ def run_remote_experiment(
         robot,
         username=username if username is not None else os.environ.get(USERNAME_ENV),
         password=password if password is not None else os.environ.get(PASSWORD_ENV),
-        stale_timeout=stale_timeout,
+        loss_timeout=loss_timeout,
         connect_timeout=connect_timeout,
     )
     sensing = WorkerSensing(config, robot.nq, nice=worker_nice) if config.human else None
