@@ -126,6 +126,7 @@ def _bench(args: argparse.Namespace) -> int:
             lambda r: json.dumps(r["viewer"], indent=2),
         ),
         "rr": lambda: _rr_bench(),
+        "peers": lambda: (bench.run_peers_bench(), bench.format_peers_table),
     }
     which = (
         ["control", "perception", "avoidance", "viewer"] if args.which == "all" else [args.which]
@@ -217,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
         "which",
         nargs="?",
         default="all",
-        choices=("control", "perception", "avoidance", "viewer", "rr", "all"),
+        choices=("control", "perception", "avoidance", "viewer", "rr", "peers", "all"),
     )
     b.add_argument("--json", type=Path, default=None, help="write the results JSON here")
     b.add_argument("--repeats", type=int, default=5000, help="timed calls per case")

@@ -1,0 +1,372 @@
+r"""The reactive controllers' common benchmark scene beside mink (``hrica bench peers``).
+
+Scene (issue #15): the Panda (``load_robot("panda")``, 12 movable capsules) at its home pose,
+two known spheres ``Obstacle.from_shape(coal.Sphere(0.05), ...)`` at p₀ + (0, ±0.36, −0.15) m
+(p₀ the TCP at the start), and the TCP following a circle of radius 0.15 m in the y–z plane,
+
+    p_d(t) = p₀ + 0.15 (0, cos ωt − 1, sin ωt) [m],   ω = 2π / 2 s,   orientation held,
+
+at 500 Hz: 100 untimed warm-up steps, then 1,000 timed steps of ``state.update(θ)`` +
+:meth:`~hrica.controller.AvoidanceController.step` (the robot follows the command exactly:
+θ ← θ + u Δt). Measured for the detection distances η_lim = ρ = 0.1, 0.3 and 0.6 m (the
+paper's), with the tracking error ‖p_d − p‖ and the smallest capsule–sphere distance over
+the run (closed form, the same function for both controllers).
+
+With the optional extra ``peers`` (mink, mujoco, daqp) the same run also drives the same Panda
+in MuJoCo with mink: the MJCF is generated from the Pinocchio model that hrica builds from
+example-robot-data's ``panda_collision.urdf`` (the same joint placements and axes, the
+capsules merged from cylinder + end spheres, the fingers fixed), and each step is
+``Configuration.update(θ)`` + ``solve_ik`` (a ``FrameTask`` on the TCP, ``ConfigurationLimit``
+and ``CollisionAvoidanceLimit`` between every movable capsule and the two spheres with
+``collision_detection_distance`` = η_lim, solver daqp) on the same trajectory. All variants run
+in interleaved rounds (each round runs the next block of steps of every variant in turn), so a
+disturbance of the shared machine falls on all of them; the ratio hrica/mink per detection
+distance is the number to read (< 1: hrica is faster).
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import os
+import time
+from collections.abc import Sequence
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from ..exceptions import InvalidParameterError
+from ..obstacles import Obstacle
+from ..robots import load_robot
+from ..state import RobotState
+
+__all__ = ["PEERS_TARGETS_US", "format_peers_table", "run_peers_bench"]
+
+_RADIUS, _PERIOD, _DT = 0.15, 2.0, 1.0 / 500.0  # [m], [s], [s]
+_SPHERE_R = 0.05  # [m]
+_OFFSETS = ((0.0, 0.36, -0.15), (0.0, -0.36, -0.15))  # [m] from the start TCP
+_ETAS = (0.1, 0.3, 0.6)  # [m]
+
+#: The issue's median targets per detection distance [µs].
+PEERS_TARGETS_US = {"0.1": 50.0, "0.3": 60.0, "0.6": 80.0}
+
+
+class _Scene:
+    """The robot, its start, the sphere centres and the circle p_d(t)."""
+
+    def __init__(self) -> None:
+        self.robot = load_robot("panda")
+        state = RobotState(self.robot)
+        self.q0 = self.robot.q_home.copy()
+        self.p0 = state.ee_position
+        self.quat0 = state.ee_quaternion
+        self.centres = [self.p0 + np.array(o) for o in _OFFSETS]
+
+    def obstacles(self) -> list[Obstacle]:
+        return [
+            Obstacle.from_shape(coal.Sphere(_SPHERE_R), pin.SE3(np.eye(3), c), label=f"sphere {i}")
+            for i, c in enumerate(self.centres)
+        ]
+
+    def target(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+        """p_d and ṗ_d at step ``step`` (t = step Δt)."""
+        w = 2.0 * math.pi / _PERIOD
+        t = step * _DT
+        p = self.p0 + _RADIUS * np.array([0.0, math.cos(w * t) - 1.0, math.sin(w * t)])
+        v = _RADIUS * w * np.array([0.0, -math.sin(w * t), math.cos(w * t)])
+        return p, v
+
+    def min_distance(self, state: RobotState) -> float:
+        """Smallest movable capsule–sphere distance [m] (closed form)."""
+        from ..geometry import capsule_distances
+
+        caps = [c for c in state.capsules() if c.joint > 0]
+        a = np.array([c.a for c in caps])
+        b = np.array([c.b for c in caps])
+        r = np.array([c.radius for c in caps])
+        best = math.inf
+        for c in self.centres:
+            d = capsule_distances(a, b, r, c[None, :], c[None, :], _SPHERE_R)
+            best = min(best, float(d.min()))
+        return best
+
+
+class _Run:
+    """One controller on the scene: ``step()`` advances one cycle, timed inside."""
+
+    name: str
+    times: list[int]
+
+    def __init__(self, scene: _Scene) -> None:
+        self.scene = scene
+        self.k = 0
+        self.times = []
+        self.track: list[float] = []
+        self.min_d = math.inf
+        self.check_state = RobotState(scene.robot)
+
+    def record(self, q: np.ndarray, p_d: np.ndarray) -> None:
+        self.check_state.update(q)
+        self.track.append(float(np.linalg.norm(p_d - self.check_state.ee_position)))
+        self.min_d = min(self.min_d, self.scene.min_distance(self.check_state))
+
+
+class _HricaRun(_Run):
+    def __init__(self, scene: _Scene, eta: float) -> None:
+        from ..controller import AvoidanceController
+
+        super().__init__(scene)
+        self.name = f"hrica {eta:g}"
+        self.state = RobotState(scene.robot)
+        self.ctrl = AvoidanceController(scene.robot, eta_lim=eta, rho=eta)
+        self.obstacles = scene.obstacles()
+        self.q = scene.q0.copy()
+        self.zero = np.zeros(3)
+
+    def step(self, timed: bool) -> None:
+        from ..references.sample import ReferenceSample
+
+        p_d, v_d = self.scene.target(self.k)
+        ref = ReferenceSample(p_d, v_d, self.scene.quat0, self.zero)
+        q = self.q
+        t0 = time.perf_counter_ns()
+        self.state.update(q)
+        u = self.ctrl.step(self.state, ref, self.obstacles).u
+        t1 = time.perf_counter_ns()
+        if timed:
+            self.times.append(t1 - t0)
+            self.record(q, p_d)
+        self.q = q + u * _DT
+        self.k += 1
+
+
+def _mjcf(robot, centres: Sequence[np.ndarray]) -> tuple[str, list[str]]:
+    """MJCF of the Pinocchio model (bodies per joint, hinge axes, capsules, a TCP site) and the
+    two spheres; returns the XML and the names of the movable capsules."""
+
+    def pose(M: pin.SE3) -> str:
+        x, y, z, w = pin.Quaternion(M.rotation).coeffs()
+        t = M.translation
+        return (
+            f'pos="{t[0]:.17g} {t[1]:.17g} {t[2]:.17g}" quat="{w:.17g} {x:.17g} {y:.17g} {z:.17g}"'
+        )
+
+    model = robot.model
+    children: dict[int, list[int]] = {}
+    for j in range(1, model.njoints):
+        children.setdefault(int(model.parents[j]), []).append(j)
+    geoms: dict[int, list[str]] = {}
+    movable = []
+    for go in robot.collision_model.geometryObjects:
+        g = go.geometry
+        if not isinstance(g, coal.Capsule):
+            raise InvalidParameterError(f"the peers bench needs capsules, {go.name} is not one")
+        j = int(go.parentJoint)
+        geoms.setdefault(j, []).append(
+            f'<geom name="{go.name}" type="capsule" size="{g.radius:.17g} {g.halfLength:.17g}" '
+            f"{pose(go.placement)}/>"
+        )
+        if j > 0:
+            movable.append(go.name)
+    tcp = model.frames[model.getFrameId(robot.ee_frame)]
+    tcp_site = f'<site name="tcp" {pose(tcp.placement)}/>'
+
+    def body(j: int) -> str:
+        jm = model.joints[j]
+        axis = {"JointModelRX": "1 0 0", "JointModelRY": "0 1 0", "JointModelRZ": "0 0 1"}
+        if jm.shortname() not in axis:
+            raise InvalidParameterError(f"unsupported joint type {jm.shortname()}")
+        lo, hi = model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]
+        inner = [
+            f'<joint name="{model.names[j]}" type="hinge" axis="{axis[jm.shortname()]}" '
+            f'range="{lo:.17g} {hi:.17g}" limited="true"/>',
+            '<inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>',
+            *geoms.get(j, []),
+        ]
+        if int(tcp.parentJoint) == j:
+            inner.append(tcp_site)
+        inner += [body(c) for c in children.get(j, [])]
+        return f'<body name="b{j}" {pose(model.jointPlacements[j])}>' + "".join(inner) + "</body>"
+
+    spheres = "".join(
+        f'<geom name="obstacle{i}" type="sphere" size="{_SPHERE_R}" '
+        f'pos="{c[0]:.17g} {c[1]:.17g} {c[2]:.17g}" contype="0" conaffinity="0"/>'
+        for i, c in enumerate(centres)
+    )
+    world = "".join(geoms.get(0, [])) + spheres + "".join(body(c) for c in children.get(0, []))
+    xml = (
+        '<mujoco model="panda"><compiler angle="radian"/><option timestep="0.002"/>'
+        f"<worldbody>{world}</worldbody></mujoco>"
+    )
+    return xml, movable
+
+
+class _MinkRun(_Run):
+    def __init__(self, scene: _Scene, eta: float) -> None:
+        import mink
+        import mujoco
+
+        super().__init__(scene)
+        self.name = f"mink {eta:g}"
+        self.mink = mink
+        xml, movable = _mjcf(scene.robot, scene.centres)
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.conf = mink.Configuration(self.model)
+        self.task = mink.FrameTask("tcp", "site", position_cost=1.0, orientation_cost=1.0)
+        obstacles = [f"obstacle{i}" for i in range(len(scene.centres))]
+        self.limits = [
+            mink.ConfigurationLimit(self.model),
+            mink.CollisionAvoidanceLimit(
+                self.model, [(movable, obstacles)], collision_detection_distance=eta
+            ),
+        ]
+        self.q = scene.q0.copy()
+        self.rot = mink.SO3.from_matrix(pin.Quaternion(*scene.quat0).matrix())  # (w, x, y, z)
+
+    def step(self, timed: bool) -> None:
+        mink = self.mink
+        p_d, _ = self.scene.target(self.k)
+        self.task.set_target(mink.SE3.from_rotation_and_translation(self.rot, p_d))
+        q = self.q
+        t0 = time.perf_counter_ns()
+        self.conf.update(q)
+        v = mink.solve_ik(self.conf, [self.task], _DT, "daqp", limits=self.limits)
+        t1 = time.perf_counter_ns()
+        if timed:
+            self.times.append(t1 - t0)
+            self.record(q, p_d)
+        self.q = q + v * _DT
+        self.k += 1
+
+
+def _have_peers() -> bool:
+    try:
+        import daqp  # noqa: F401
+        import mink  # noqa: F401
+        import mujoco  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _stats(ns: list[int]) -> dict[str, float]:
+    us = np.asarray(ns, dtype=float) / 1e3
+    return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)), "n": len(us)}
+
+
+def run_peers_bench(
+    steps: int = 1000,
+    warmup: int = 100,
+    rounds: int = 5,
+    *,
+    etas: Sequence[float] = _ETAS,
+    mink: bool | None = None,
+) -> dict:
+    """Run the scene for every detection distance; returns ``{"peers": {...}}``.
+
+    Args:
+        steps: Timed steps per variant (> 0).
+        warmup: Untimed steps before them (≥ 0).
+        rounds: Interleaved rounds the timed steps are split into.
+        etas: Detection distances η_lim = ρ [m].
+        mink: Run mink too (``None``: when the ``peers`` extra is installed).
+
+    Returns:
+        ``{"peers": {"0.1": {"median_us", "p99_us", "tracking_error_m": {...},
+        "min_distance_m", "mink": {...}, "ratio_hrica_over_mink"}, ..., "setup": {...}}}``.
+    """
+    for name, v, low in (("steps", steps, 1), ("warmup", warmup, 0), ("rounds", rounds, 1)):
+        if isinstance(v, bool) or int(v) != v or v < low:
+            raise InvalidParameterError(f"{name} must be an integer >= {low}, got {v!r}")
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    use_mink = _have_peers() if mink is None else bool(mink)
+    scene = _Scene()
+    runs: list[tuple[str, str, _Run]] = []
+    for eta in etas:
+        key = f"{float(eta):g}"
+        runs.append((key, "hrica", _HricaRun(scene, float(eta))))
+        if use_mink:
+            runs.append((key, "mink", _MinkRun(scene, float(eta))))
+    for _, _, run in runs:
+        for _ in range(int(warmup)):
+            run.step(False)
+    blocks = np.array_split(np.arange(int(steps)), max(1, min(int(rounds), int(steps))))
+    ref_state = RobotState(scene.robot)
+    ref_ns: list[int] = []
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for block in blocks:
+            for _, _, run in runs:
+                for _ in block:
+                    run.step(True)
+            for _ in block:
+                t0 = time.perf_counter_ns()
+                ref_state.update(scene.q0)
+                ref_ns.append(time.perf_counter_ns() - t0)
+    finally:
+        if enabled:
+            gc.enable()
+    out: dict = {}
+    for key, kind, run in runs:
+        tr = np.asarray(run.track)
+        row = _stats(run.times)
+        row["round_medians_us"] = [
+            float(np.median(run.times[b[0] : b[-1] + 1])) / 1e3 for b in blocks if len(b)
+        ]
+        row["tracking_error_m"] = {"median": float(np.median(tr)), "max": float(tr.max())}
+        row["min_distance_m"] = run.min_d
+        if kind == "hrica":
+            out[key] = {**row, "target_median_us": PEERS_TARGETS_US.get(key)}
+        else:
+            out[key]["mink"] = row
+            out[key]["ratio_hrica_over_mink"] = out[key]["median_us"] / row["median_us"]
+    out["reference_update"] = _stats(ref_ns)
+    out["setup"] = {
+        "robot": scene.robot.name,
+        "steps": int(steps),
+        "warmup": int(warmup),
+        "rounds": len(blocks),
+        "circle_radius_m": _RADIUS,
+        "period_s": _PERIOD,
+        "rate_hz": 1.0 / _DT,
+        "sphere_radius_m": _SPHERE_R,
+        "mink": use_mink,
+        "load_average": list(os.getloadavg()),
+    }
+    return {"peers": out}
+
+
+def format_peers_table(result: dict) -> str:
+    """A plain-text table of :func:`run_peers_bench`'s result."""
+    r = result["peers"] if "peers" in result else result
+    s = r["setup"]
+    lines = [
+        f"peers scene: {s['robot']}, two spheres, {s['circle_radius_m']} m circle in y-z, "
+        f"{s['period_s']:g} s, {s['rate_hz']:.0f} Hz, {s['steps']} timed steps after "
+        f"{s['warmup']} (load average {s['load_average'][0]:.2f})",
+        f"{'eta_lim':>8}{'hrica med':>11}{'p99':>8}{'target':>8}{'mink med':>10}{'p99':>8}"
+        f"{'h/m':>7}{'track max [mm]':>16}{'min dist [mm]':>15}",
+    ]
+    keys = [k for k in r if k not in ("setup", "reference_update")]
+    for k in keys:
+        row = r[k]
+        mk = row.get("mink")
+        m_med = f"{mk['median_us']:>10.1f}{mk['p99_us']:>8.0f}" if mk else f"{'-':>10}{'-':>8}"
+        ratio = f"{row['ratio_hrica_over_mink']:>7.2f}" if mk else f"{'-':>7}"
+        track = f"{row['tracking_error_m']['max'] * 1e3:.2f}"
+        dist = f"{row['min_distance_m'] * 1e3:.1f}"
+        if mk:
+            track += f" / {mk['tracking_error_m']['max'] * 1e3:.2f}"
+            dist += f" / {mk['min_distance_m'] * 1e3:.1f}"
+        tgt = row.get("target_median_us")
+        lines.append(
+            f"{k:>8}{row['median_us']:>11.1f}{row['p99_us']:>8.0f}"
+            f"{(f'{tgt:.0f}' if tgt else '-'):>8}{m_med}{ratio}{track:>16}{dist:>15}"
+        )
+    lines.append(
+        f"machine reference, RobotState.update alone: {r['reference_update']['median_us']:.1f} us"
+        " (tracking / distance: hrica / mink)"
+    )
+    return "\n".join(lines)
