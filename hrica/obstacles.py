@@ -48,8 +48,9 @@ class Obstacle:
         bounds: Corners ``[min, max]`` of a box in the geometry's frame (the base frame for
             the identity placement of :meth:`from_points`) that contains every octree cell,
             shape (2, 3) [m] (the points' box grown by one ``resolution``), or ``None`` when
-            unknown. Set by :meth:`from_points`; the avoidance skips the Coal query of a link
-            whose bounding box is farther than the cutoff from it.
+            unknown. Set by :meth:`from_points`, and by :meth:`from_shape` / :meth:`from_mesh`
+            (the shape's own box, Coal's local AABB; ``None`` for planes and half-spaces); the
+            avoidance skips a link whose bounding box is farther than the cutoff from it.
         human: True: a person (or possibly one), False: not a person (a fixture, a part),
             None: unknown — see :attr:`is_human`.
     """
@@ -193,4 +194,26 @@ class Obstacle:
             )
         M = pin.SE3.Identity() if placement is None else pin.SE3(placement)
         vel = np.zeros(3) if velocity is None else as_vector(velocity, 3, "velocity")
-        return cls(shape, M, M.translation.copy(), vel, None, None, label, stamp, None, human)
+        return cls(
+            shape, M, M.translation.copy(), vel, None, None, label, stamp, _shape_bounds(shape),
+            human,
+        )  # fmt: skip
+
+
+_BOUNDS_MAX = 1e6  # [m] a shape with a larger box (a plane, a half-space) gets no bounds
+
+
+def _shape_bounds(shape: coal.CollisionGeometry) -> NDArray[np.float64] | None:
+    """Corners of the shape's own box in its frame (Coal's local AABB), shape (2, 3) [m], or
+    ``None`` for unbounded shapes. Placed by ``Obstacle.placement`` each cycle, so the box
+    follows the shape when it moves."""
+    try:
+        shape.computeLocalAABB()
+        box = np.array([shape.aabb_local.min_, shape.aabb_local.max_], dtype=np.float64)
+    except Exception:  # a geometry without a local box
+        return None
+    if not (
+        np.isfinite(box).all() and np.abs(box).max() < _BOUNDS_MAX and (box[0] <= box[1]).all()
+    ):
+        return None
+    return box

@@ -167,16 +167,30 @@ def test_axis_queries_equal_coal_full_capsule_distances(name):
             geom = robot.collision_model.geometryObjects[link.geometry].geometry
             for k, obs in enumerate(obstacles):
                 res = coal.DistanceResult()
+                req = coal.DistanceRequest()
+                if not obs.is_sensed:  # the closed form is exact: Coal's GJK to 1e-12
+                    req.gjk_tolerance = 1e-12
                 d = coal.distance(
                     obs.geometry, obs.placement, geom,
-                    state.geometry_placement(link.geometry), coal.DistanceRequest(), res,
+                    state.geometry_placement(link.geometry), req, res,
                 )  # fmt: skip
                 if not 0.0 < d < 0.6:
                     assert out.within[i, k] == (d < 0.6)
                     continue
                 assert out.within[i, k]
                 assert out.distances[i, k] == pytest.approx(d, abs=1e-9)
-                np.testing.assert_allclose(out.points_link[i, k], res.getNearestPoint2(), atol=1e-7)
+                pl, po = out.points_link[i, k], out.points_obstacle[i, k]
+                if np.allclose(pl, res.getNearestPoint2(), atol=1e-7):
+                    checked += 1
+                    continue
+                # a capsule parallel to a box face has a segment of closest points: ours is
+                # another one of them (on both surfaces, d apart)
+                assert isinstance(obs.geometry, coal.Box)
+                a, b, r = segment_of(geom, state.geometry_placement(link.geometry))
+                assert float(point_segment_distances(pl[None], a, b)[0]) == pytest.approx(r)
+                local = obs.placement.actInv(po)
+                assert np.all(np.abs(local) <= obs.geometry.halfSide + 1e-12)
+                assert np.linalg.norm(pl - po) == pytest.approx(d, abs=1e-9)
                 checked += 1
     assert checked >= 10
 

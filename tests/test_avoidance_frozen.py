@@ -7,9 +7,12 @@ through Coal) on the scenes below, at recorded configurations θ_t (the scene's 
 loop, so the warm starts see the same sequence). The test replays the same θ_t and compares
 every field.
 
-Tolerances: 1e-12 for octree and sphere-method scenes (the method is unchanged), 1e-9 [m]
-where known primitive shapes are now measured in closed form instead of by Coal's GJK/EPA
-(the kernels are tested against Coal to the same 1e-9 in ``test_avoidance_primitives.py``).
+Tolerances: 1e-12 for octree and sphere-method scenes (the method is unchanged; measured: bit
+identical), 1e-9 (absolute and relative; σ, which carries 1/η³, 1e-8 relative) where known
+primitive shapes are now measured in closed form instead of by Coal's GJK (Coal's default GJK
+tolerance leaves ≈ 1e-11 m in the recorded box distances; the closed forms are tested against
+Coal at a tight GJK tolerance to 1e-9 m in ``test_avoidance_primitives.py``). The scenes run
+with the switch :mod:`hrica.fast` as it is; ``test_..._fast_off`` runs them with it off.
 Regenerate (only on purpose, with the old code): ``python tests/test_avoidance_frozen.py``.
 """
 
@@ -25,6 +28,7 @@ import pinocchio as pin
 import pytest
 
 import hrica
+import hrica.fast
 from hrica.bench.avoidance import human_cloud
 from hrica.controller import AvoidanceController
 from hrica.obstacles import Obstacle
@@ -171,6 +175,16 @@ _TOL = {"peers": 1e-9, "shapes": 1e-9, "shapes_eta03": 1e-9, "mixed": 1e-9}
 
 @pytest.mark.parametrize("name", list(_scenes()))
 def test_avoidance_cycle_equals_frozen_outputs(name):
+    _check(name)
+
+
+@pytest.mark.parametrize("name", ["peers", "mixed"])
+def test_avoidance_cycle_equals_frozen_outputs_fast_off(name):
+    with hrica.fast.disabled():
+        _check(name)
+
+
+def _check(name):
     frozen = np.load(DATA)
     robot, kw, obstacles, mode = _scenes()[name]
     out, _ = _run(name, robot, kw, obstacles, mode, qs=frozen[f"{name}/q"])
@@ -181,8 +195,9 @@ def test_avoidance_cycle_equals_frozen_outputs(name):
         if ref.dtype == bool:
             np.testing.assert_array_equal(out[f], ref, err_msg=f"{name}: {f}")
         else:
-            # σ and u carry 1/η³: a relative tolerance as well where η is measured anew
-            rtol = 0.0 if tol < 1e-10 else tol
+            # σ carries 1/η³ (up to 1e6 near η_min): a relative tolerance as well where η is
+            # measured anew (Coal's GJK answers in the file are accurate to ≈ 1e-11 m)
+            rtol = 0.0 if tol < 1e-10 else (1e-8 if f == "sigma" else tol)
             np.testing.assert_allclose(out[f], ref, rtol=rtol, atol=tol, err_msg=f"{name}: {f}")
 
 

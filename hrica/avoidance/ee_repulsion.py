@@ -54,6 +54,7 @@ from .._validation import positive
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..state import RobotState
+from . import primitive_pairs
 from .errors import DistanceComputationError
 from .link_distances import _SKIP_MARGIN, LinkDistances, _filled, _world_box
 
@@ -139,6 +140,12 @@ class EndEffectorRepulsion:
         self._tf = coal.Transform3s()
         self._request = coal.DistanceRequest()
         self._result = coal.DistanceResult()
+        # the compiled pass's inputs for one point link (identity rotation, t = p_e)
+        self._shapes = primitive_pairs.ObstacleRows()
+        self._G = np.array([[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
+        self._link_i = np.zeros((1, 2), dtype=np.int64)
+        self._link_f = np.array([[0.0, self.ee_radius, 0.0, 1.0]])  # a point, box padding 0
+        self._no_J = np.zeros((6, 0))
         self._warm: dict[int, tuple[object, NDArray[np.float64]]] = {}
         self._axis_key: object = None
         self._axis_robot: object = None
@@ -220,6 +227,21 @@ class EndEffectorRepulsion:
         po = res.getNearestPoint1().tolist()
         return d, po, math.isfinite(d) and all(map(math.isfinite, po))
 
+    def _pass(self, p_e: NDArray[np.float64], obstacles: Sequence[Obstacle], skip_at: float):
+        """The compiled pass of the end-effector sphere against all obstacles (a point of
+        radius r_E, no gradient): (status, η_k, p_O as lists), or ``None`` when
+        :mod:`hrica.fast` is off."""
+        kernel = primitive_pairs.compiled()
+        if kernel is None:
+            return None
+        G = self._G
+        G[0, 9:] = p_e
+        status, dist, _, p_obs, _, _, _ = kernel(
+            G, self._link_i, self._link_f, self._shapes.build(obstacles), skip_at * skip_at,
+            self.rho_bar, self._no_J, self._no_J, 0,
+        )  # fmt: skip
+        return status[0].tolist(), dist[0].tolist(), p_obs[0].tolist()
+
     def _axis_end_link(self, state: RobotState, distances: LinkDistances):
         """(index in ``distances.links``, radius r_L) of a capsule link with an axis end at the
         end-effector point, or ``None`` (looked up once per robot and link set; each use checks
@@ -278,15 +300,25 @@ class EndEffectorRepulsion:
                 raise InvalidParameterError(
                     f"obstacles[{k}] must be a hrica.obstacles.Obstacle, got {type(obs).__name__}"
                 )
-            box = _world_box(obs)
-            if box is not None:  # distance of the centre to the box
-                m0, m1, m2, h0, h1, h2 = box
-                g0, g1, g2 = abs(pe0 - m0) - h0, abs(pe1 - m1) - h1, abs(pe2 - m2) - h2
-                g0, g1, g2 = max(g0, 0.0), max(g1, 0.0), max(g2, 0.0)
-                if g0 * g0 + g1 * g1 + g2 * g2 >= skip_at * skip_at:
-                    continue  # Coal would find nothing closer than ρ̄
+        passed = self._pass(p_e, obstacles, skip_at) if n_o else None
+        for k, obs in enumerate(obstacles):
             d = math.nan
-            if axis is not None:  # the link axis ending at the end-effector point
+            if passed is not None:  # the compiled pass measured it or proved it free
+                status, d_pass, po_pass = passed
+                s_k = status[k]
+                if s_k == primitive_pairs.FREE or s_k == primitive_pairs.PRUNED:
+                    continue
+                if s_k == primitive_pairs.HIT:
+                    d, po = d_pass[k], po_pass[k]
+            else:
+                box = _world_box(obs)
+                if box is not None:  # distance of the centre to the box
+                    m0, m1, m2, h0, h1, h2 = box
+                    g0, g1, g2 = abs(pe0 - m0) - h0, abs(pe1 - m1) - h1, abs(pe2 - m2) - h2
+                    g0, g1, g2 = max(g0, 0.0), max(g1, 0.0), max(g2, 0.0)
+                    if g0 * g0 + g1 * g1 + g2 * g2 >= skip_at * skip_at:
+                        continue  # Coal would find nothing closer than ρ̄
+            if axis is not None and d != d:  # the link axis ending at the end-effector point
                 d, po = self._from_axis(distances, axis, k, obs, pe)
             found = d == d
             if not found:

@@ -67,6 +67,7 @@ from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
 from ..state import RobotState
+from . import primitive_pairs
 from .errors import DistanceComputationError
 from .sphere_distance import SphereDistance
 
@@ -242,6 +243,16 @@ class LinkDistanceCalculator:
         self._placements: list[pin.SE3] = []
         self._placements_of: object = None
         self._methods = _filled((len(links), 1), distance, "<U7")  # copied per call
+        # the closed-form pass (primitive_pairs): per link its geometry row, half-length,
+        # radius, box padding, capsule flag and joint
+        self._link_i = np.array([[li.geometry, li.joint] for li in links], dtype=np.int64)
+        self._link_f = np.array(
+            [[0.0, 0.0, 0.0, 0.0] if k is None else [k[0], k[1], k[1], 1.0] for k in self._kinds]
+        ).reshape(len(links), 4)
+        self._is_cap = self._link_f[:, 3] != 0.0
+        self._view: NDArray[np.float64] | None = None
+        self._view_of: object = None
+        self._shapes = primitive_pairs.ObstacleRows()
 
     # ------------------------------------------------------------------ public
     def compute(self, state: RobotState, obstacles: Sequence[Obstacle]) -> LinkDistances:
@@ -268,6 +279,11 @@ class LinkDistanceCalculator:
                 )
         n_l, n_o, n = len(self.links), len(obstacles), state.n
         lim = self.eta_lim
+        kernel = primitive_pairs.compiled()
+        if kernel is not None and n_l:
+            view = self._placement_view(state)
+            if view is not None:
+                return self._compute_pass(kernel, view, state, obstacles)
         dist = _filled((n_l, n_o), lim)
         within = np.zeros((n_l, n_o), dtype=bool)
         p_link = np.zeros((n_l, n_o, 3))
@@ -356,6 +372,77 @@ class LinkDistanceCalculator:
         )
 
     # ----------------------------------------------------------------- private
+    def _placement_view(self, state: RobotState):
+        """The (n_g, 12) view of this state's geometry placements (or ``None``)."""
+        if self._view_of is not state.collision_data:
+            self._view = primitive_pairs.placement_view(state.collision_data.oMg)
+            self._view_of = state.collision_data
+            self._placements = [state.collision_data.oMg[li.geometry] for li in self.links]
+            self._placements_of = state.collision_data
+        return self._view
+
+    def _compute_pass(self, kernel, view, state: RobotState, obstacles: list[Obstacle]):
+        """The compiled pass over all pairs, then Coal for the pairs it leaves (``COAL``):
+        other shapes, links that are not capsules, contacts."""
+        self._spheres.begin(obstacles)
+        spheres_mode = self.distance == "spheres"
+        rows = self._shapes.build(obstacles, spheres_mode)
+        lim = self.eta_lim
+        skip_at = lim + _SKIP_MARGIN
+        status, dist, p_link, p_obs, normals, grads, n_coal = kernel(
+            view, self._link_i, self._link_f, rows, skip_at * skip_at, lim, state.data.J,
+            self._support, state.n,
+        )  # fmt: skip
+        within = status == primitive_pairs.HIT
+        n_l, n_o = dist.shape
+        methods = self._methods.copy() if n_o == 1 else _filled((n_l, n_o), self.distance, "<U7")
+        warm: dict[tuple[int, int], tuple[object, list[float]]] = {}
+        if spheres_mode:  # known shapes are measured exactly in sphere mode too
+            known = [k for k, o in enumerate(obstacles) if o.points is None]
+            for k in known:
+                methods[self._is_cap, k] = "exact"
+        if n_coal:
+            self._coal_pairs(
+                state, obstacles, status, dist, within, p_link, p_obs, normals, grads,
+                methods, warm,
+            )  # fmt: skip
+        self._warm = warm
+        return LinkDistances(
+            self.links, self.skipped, tuple([o.label for o in obstacles]), self.eta_lim, dist,
+            within, within & (dist <= 0.0), p_link, p_obs, normals, grads, methods,
+        )  # fmt: skip
+
+    def _coal_pairs(
+        self, state, obstacles, status, dist, within, p_link, p_obs, normals, grads, methods,
+        warm,
+    ) -> None:  # fmt: skip
+        """Coal (and its sphere fallback) for the pairs the compiled pass left."""
+        hits: list[tuple[int, int, int, list[float], list[float]]] = []
+        fell_back: set[int] = set()
+        placements = self._placements
+        ii, kk = np.nonzero(status == primitive_pairs.COAL)
+        for i, k in zip(ii.tolist(), kk.tolist(), strict=True):
+            link, oMg, obs = self.links[i], placements[i], obstacles[k]
+            seg = self._segment(i, oMg)
+            hit, method = self._pair(i, link, seg, oMg, obs, warm)
+            if method != self.distance:
+                methods[i, k] = method
+                fell_back.add(k)
+            if hit is not None:
+                self._store(i, k, link, hit, dist, within, p_obs, p_link, normals, hits)
+        if fell_back:  # as in the Coal path: spheres for the pruned pairs of such obstacles
+            ii, kk = np.nonzero(status == primitive_pairs.PRUNED)
+            for i, k in zip(ii.tolist(), kk.tolist(), strict=True):
+                if k in fell_back:
+                    methods[i, k] = "spheres"
+                    hit = self._spheres.pair(_seg_arrays(self._segment(i, placements[i])),
+                                             obstacles[k])  # fmt: skip
+                    if hit is not None:
+                        self._store(
+                            i, k, self.links[i], hit, dist, within, p_obs, p_link, normals, hits
+                        )
+        _gradients(state, hits, grads, self._support)
+
     def _segment(self, i: int, oMg: pin.SE3):
         """Capsule axis (a, b, r) of link ``i`` as Python floats, or ``None`` (not a capsule)."""
         kind = self._kinds[i]

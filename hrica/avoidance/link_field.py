@@ -24,11 +24,13 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import fast
 from .._validation import positive
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..state import RobotState
 from .link_distances import DistanceMethod, LinkDistanceCalculator, LinkDistances
+from .potential import potential, potential_gradient_scale
 
 __all__ = ["LinkFieldResult", "LinkPotentialField"]
 
@@ -129,41 +131,96 @@ class LinkPotentialField:
         return self.from_distances(dist)
 
     def from_distances(self, dist: LinkDistances) -> LinkFieldResult:
-        """The field terms from already computed :class:`LinkDistances`."""
+        """The field terms from already computed :class:`LinkDistances`.
+
+        Per pair in range, η ← max(η, η_min), U = :func:`potential` and
+        s = :func:`potential_gradient_scale` at that η (free pairs: η_lim, 0, 0); then
+        σ = Σ_{L,k} s ∇η (eq 16) as one product. With :mod:`hrica.fast` on, the per-pair part
+        runs as the compiled :func:`_field_terms` (tested equal to these functions).
+        """
         inside = dist.within
         d = dist.distances
         shape = d.shape
-        k, lim, eta_min = self.k, self.eta_lim, self.eta_min
         n = dist.gradients.shape[2]
-        # free pairs: η = η_lim, U = 0, s = 0; the pairs in range (few) in Python floats (lists
-        # beat numpy at this size), the formulas of potential() and potential_gradient_scale()
-        # at max(η, η_min)
-        size = d.size
-        es, us, ss, sat = [lim] * size, [0.0] * size, [0.0] * size, [False] * size
-        inv_lim = 1.0 / lim
-        any_in = False
-        for j, (v, w) in enumerate(zip(d.ravel().tolist(), inside.ravel().tolist(), strict=True)):
-            if not w:
-                continue
-            any_in = True
-            e = eta_min if v <= eta_min else v  # max(η, η_min); NaN stays NaN
-            if not math.isfinite(e):
-                raise InvalidParameterError(
-                    f"eta (η) must be finite and > 0 (saturate it at η_min first), got {e!r}"
-                )
-            es[j] = e
-            sat[j] = v < eta_min
-            if e <= lim:  # U = 0 beyond η_lim (eq 16 is defined inside the range only)
-                x = 1.0 / e - inv_lim
-                us[j] = 0.5 * k * (x * x)
-                ss[j] = -k / (e * e) * x
-        s_flat = np.array(ss)
+        k, lim, eta_min = self.k, self.eta_lim, self.eta_min
+        kernel = _compiled_field_terms()
+        if kernel is not None:
+            eta, pot, s, saturated, bad = kernel(d, inside, k, lim, eta_min)
+            if bad:
+                _finite_eta(eta[inside])
+            any_in = bool(inside.any())
+        else:
+            eta, pot, s, saturated, any_in = _field_terms_numpy(d, inside, k, lim, eta_min)
         if any_in:  # σ = Σ_k Σ_L s_{L,O} ∇η_{L,O} (eq 16), one product over the pairs
-            sigma = s_flat @ dist.gradients.reshape(-1, n)
+            sigma = s.reshape(-1) @ dist.gradients.reshape(-1, n)
         else:
             sigma = np.zeros(n)
-        eta = np.array(es).reshape(shape)
-        pot = np.array(us).reshape(shape)
-        s = s_flat.reshape(shape)
-        saturated = np.array(sat, dtype=bool).reshape(shape)
-        return LinkFieldResult(sigma, dist, eta, pot, s, saturated, dist.contact.copy())
+        return LinkFieldResult(
+            sigma, dist, eta, pot, s.reshape(shape), saturated, dist.contact.copy()
+        )
+
+
+def _finite_eta(e: NDArray[np.float64]) -> None:
+    if not np.isfinite(e).all():
+        bad = e[~np.isfinite(e)][0]
+        raise InvalidParameterError(
+            f"eta (η) must be finite and > 0 (saturate it at η_min first), got {bad!r}"
+        )
+
+
+def _field_terms_numpy(d, inside, k: float, lim: float, eta_min: float):
+    """(η, U, s, saturated, any in range) with the definitions :func:`potential` and
+    :func:`potential_gradient_scale` at max(η, η_min) on the pairs in range."""
+    eta = np.full(d.shape, lim)
+    pot = np.zeros(d.shape)
+    s = np.zeros(d.shape)
+    if not inside.any():
+        return eta, pot, s, np.zeros(d.shape, dtype=bool), False
+    e = np.maximum(d[inside], eta_min)  # NaN stays NaN
+    _finite_eta(e)
+    eta[inside] = e
+    pot[inside] = potential(e, k, lim)
+    s[inside] = potential_gradient_scale(e, k, lim)
+    return eta, pot, s, inside & (d < eta_min), True
+
+
+def _field_terms(d, inside, k, lim, eta_min):
+    """The per-pair terms of :func:`_field_terms_numpy` in one loop (compiled by Numba):
+    (η, U, s, saturated, a non-finite η in range)."""
+    n_l, n_o = d.shape
+    eta = np.empty((n_l, n_o))
+    pot = np.zeros((n_l, n_o))
+    s = np.zeros((n_l, n_o))
+    sat = np.zeros((n_l, n_o), dtype=np.bool_)
+    bad = False
+    for i in range(n_l):
+        for j in range(n_o):
+            if not inside[i, j]:
+                eta[i, j] = lim
+                continue
+            v = d[i, j]
+            e = eta_min if v <= eta_min else v  # max(η, η_min); NaN stays NaN
+            eta[i, j] = e
+            sat[i, j] = v < eta_min
+            if not math.isfinite(e):
+                bad = True
+                continue
+            if e <= lim:  # U = 0 beyond η_lim
+                x = 1.0 / e - 1.0 / lim
+                pot[i, j] = 0.5 * k * (x * x)
+                s[i, j] = -k / (e * e) * x
+    return eta, pot, s, sat, bad
+
+
+_kernel: list = []
+
+
+def _compiled_field_terms():
+    """:func:`_field_terms` compiled (on first use), or ``None`` when :mod:`hrica.fast` is off."""
+    if not fast.enabled():
+        return None
+    if not _kernel:
+        import numba
+
+        _kernel.append(numba.njit(cache=True)(_field_terms))
+    return _kernel[0]
