@@ -69,7 +69,9 @@ def _scenes():
     st = hrica.RobotState(panda)
     p0 = st.ee_position
     spheres = [
-        Obstacle.from_shape(coal.Sphere(0.05), pin.SE3(np.eye(3), p0 + np.array([0, s * 0.36, -0.15])))
+        Obstacle.from_shape(
+            coal.Sphere(0.05), pin.SE3(np.eye(3), p0 + np.array([0, s * 0.36, -0.15]))
+        )
         for s in (1, -1)
     ]
     out["peers"] = (panda, {}, spheres, "circle")
