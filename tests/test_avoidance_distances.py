@@ -10,6 +10,7 @@ import pinocchio as pin
 import pytest
 
 import hrica
+import hrica.fast
 from hrica.avoidance import (
     DistanceComputationError,
     LinkDistanceCalculator,
@@ -183,13 +184,17 @@ def test_axis_queries_equal_coal_full_capsule_distances(name):
                 if np.allclose(pl, res.getNearestPoint2(), atol=1e-7):
                     checked += 1
                     continue
-                # a capsule parallel to a box face has a segment of closest points: ours is
-                # another one of them (on both surfaces, d apart)
-                assert isinstance(obs.geometry, coal.Box)
+                # several closest pairs (a capsule parallel to a box face or to a row of
+                # octree cells): ours is another one of them (on both surfaces, d apart)
                 a, b, r = segment_of(geom, state.geometry_placement(link.geometry))
                 assert float(point_segment_distances(pl[None], a, b)[0]) == pytest.approx(r)
-                local = obs.placement.actInv(po)
-                assert np.all(np.abs(local) <= obs.geometry.halfSide + 1e-12)
+                if isinstance(obs.geometry, coal.Box):
+                    local = obs.placement.actInv(po)
+                    assert np.all(np.abs(local) <= obs.geometry.halfSide + 1e-12)
+                else:  # on an occupied cell: the one inside the obstacle's side of p_O
+                    res_m = obs.resolution
+                    key = np.floor((po - 0.5 * res_m * out.normals[i, k]) / res_m)
+                    assert (np.floor(obs.points / res_m) == key).all(axis=1).any()
                 assert np.linalg.norm(pl - po) == pytest.approx(d, abs=1e-9)
                 checked += 1
     assert checked >= 10
@@ -278,6 +283,13 @@ def test_empty_obstacle_list_gives_empty_arrays(dia10):
 
 
 def test_coal_failure_falls_back_to_spheres_with_a_warning(dia10, monkeypatch):
+    """On the Coal path (hrica.fast off; with it on, octrees and primitives never reach Coal
+    away from contact)."""
+    with hrica.fast.disabled():
+        _coal_failure_falls_back(dia10, monkeypatch)
+
+
+def _coal_failure_falls_back(dia10, monkeypatch):
     state = hrica.RobotState(dia10)
     rng = np.random.default_rng(8)
     obs = Obstacle.from_points(blob(rng, near_link(state, 3, rng, 0.2)), 0.02)

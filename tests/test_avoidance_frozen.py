@@ -7,12 +7,13 @@ through Coal) on the scenes below, at recorded configurations θ_t (the scene's 
 loop, so the warm starts see the same sequence). The test replays the same θ_t and compares
 every field.
 
-Tolerances: 1e-12 for octree and sphere-method scenes (the method is unchanged; measured: bit
-identical), 1e-9 (absolute and relative; σ, which carries 1/η³, 1e-8 relative) where known
-primitive shapes are now measured in closed form instead of by Coal's GJK (Coal's default GJK
-tolerance leaves ≈ 1e-11 m in the recorded box distances; the closed forms are tested against
-Coal at a tight GJK tolerance to 1e-9 m in ``test_avoidance_primitives.py``). The scenes run
-with the switch :mod:`hrica.fast` as it is; ``test_..._fast_off`` runs them with it off.
+Tolerances: 1e-12 where the method is unchanged (the paper's sphere method; every scene with
+:mod:`hrica.fast` off, which is the Coal path of e7fdd3c), 1e-9 (absolute and relative; σ,
+which carries 1/η³ and reaches 1e6, 1e-8 relative) where the compiled path measures in closed
+form what Coal measured by GJK: known primitive shapes, and the octree's cells (Coal's default
+GJK tolerance leaves ≈ 1e-11 m in the recorded distances; measured here: ≤ 2e-11 m). The
+closed forms are tested against Coal in ``test_avoidance_primitives.py`` and
+``test_avoidance_cell_grid.py``.
 Regenerate (only on purpose, with the old code): ``python tests/test_avoidance_frozen.py``.
 """
 
@@ -172,7 +173,7 @@ def _record() -> None:  # pragma: no cover - run by hand with the old code
     np.savez_compressed(DATA, **arrays)
 
 
-_TOL = {"peers": 1e-9, "shapes": 1e-9, "shapes_eta03": 1e-9, "mixed": 1e-9}
+_TOL = {"peers": 1e-9, "shapes": 1e-9, "shapes_eta03": 1e-9, "mixed": 1e-9, "octree": 1e-9}
 
 
 @pytest.mark.parametrize("name", list(_scenes()))
@@ -180,17 +181,18 @@ def test_avoidance_cycle_equals_frozen_outputs(name):
     _check(name)
 
 
-@pytest.mark.parametrize("name", ["peers", "mixed"])
+@pytest.mark.parametrize("name", ["peers", "octree", "mixed"])
 def test_avoidance_cycle_equals_frozen_outputs_fast_off(name):
+    """With the switch off every pair goes through Coal as at e7fdd3c: 1e-12."""
     with hrica.fast.disabled():
-        _check(name)
+        _check(name, 1e-12)
 
 
-def _check(name):
+def _check(name, tol=None):
     frozen = np.load(DATA)
     robot, kw, obstacles, mode = _scenes()[name]
     out, _ = _run(name, robot, kw, obstacles, mode, qs=frozen[f"{name}/q"])
-    tol = _TOL.get(name, 1e-12)
+    tol = _TOL.get(name, 1e-12) if tol is None else tol
     for f in _FIELDS:
         ref = frozen[f"{name}/{f}"]
         assert out[f].shape == ref.shape, f

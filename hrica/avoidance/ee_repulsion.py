@@ -54,7 +54,7 @@ from .._validation import positive
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..state import RobotState
-from . import primitive_pairs
+from . import cell_grid, primitive_pairs
 from .errors import DistanceComputationError
 from .link_distances import _SKIP_MARGIN, LinkDistances, _filled, _world_box
 
@@ -146,6 +146,7 @@ class EndEffectorRepulsion:
         self._link_i = np.zeros((1, 2), dtype=np.int64)
         self._link_f = np.array([[0.0, self.ee_radius, 0.0, 1.0]])  # a point, box padding 0
         self._no_J = np.zeros((6, 0))
+        self._no_prev = np.full((1, 3), np.nan)
         self._warm: dict[int, tuple[object, NDArray[np.float64]]] = {}
         self._axis_key: object = None
         self._axis_robot: object = None
@@ -236,10 +237,25 @@ class EndEffectorRepulsion:
             return None
         G = self._G
         G[0, 9:] = p_e
-        status, dist, _, p_obs, _, _, _ = kernel(
+        status, dist, p_l, p_obs, nrm, grads, n_coal = kernel(
             G, self._link_i, self._link_f, self._shapes.build(obstacles), skip_at * skip_at,
             self.rho_bar, self._no_J, self._no_J, 0,
         )  # fmt: skip
+        if n_coal:  # sensed octrees of their own points: the compiled cell search
+            grid_kernel = cell_grid.compiled_grid_pairs()
+            for k, obs in enumerate(obstacles):
+                grid = cell_grid.cell_grid(obs) if status[0, k] == primitive_pairs.COAL else None
+                if grid is None:
+                    continue
+                prev = self._warm.get(id(obs.geometry))
+                bound = self._no_prev.copy()
+                if prev is not None and prev[0] is obs.geometry:
+                    bound[0] = prev[1]
+                grid_kernel(
+                    G, self._link_i, self._link_f, k, grid.occ, grid.k0, grid.res,
+                    grid.bricks, grid.boxes, self.rho_bar, bound, status, dist, p_l, p_obs, nrm,
+                    grads, self._no_J, self._no_J, 0,
+                )  # fmt: skip
         return status[0].tolist(), dist[0].tolist(), p_obs[0].tolist()
 
     def _axis_end_link(self, state: RobotState, distances: LinkDistances):

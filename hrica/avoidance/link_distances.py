@@ -67,7 +67,7 @@ from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
 from ..state import RobotState
-from . import primitive_pairs
+from . import cell_grid, primitive_pairs
 from .errors import DistanceComputationError
 from .sphere_distance import SphereDistance
 
@@ -253,6 +253,9 @@ class LinkDistanceCalculator:
         self._view: NDArray[np.float64] | None = None
         self._view_of: object = None
         self._shapes = primitive_pairs.ObstacleRows()
+        self._grid_prev: dict[int, tuple[object, NDArray[np.float64]]] = {}
+        self._no_prev = np.full((len(links), 3), np.nan)
+        self._n = robot.nq
 
     # ------------------------------------------------------------------ public
     def compute(self, state: RobotState, obstacles: Sequence[Obstacle]) -> LinkDistances:
@@ -391,8 +394,11 @@ class LinkDistanceCalculator:
         skip_at = lim + _SKIP_MARGIN
         status, dist, p_link, p_obs, normals, grads, n_coal = kernel(
             view, self._link_i, self._link_f, rows, skip_at * skip_at, lim, state.data.J,
-            self._support, state.n,
+            self._support, self._n,
         )  # fmt: skip
+        if n_coal:  # sensed octrees of their own points: the compiled cell search
+            n_coal = self._grid_pass(view, state, obstacles, status, dist, p_link, p_obs,
+                                     normals, grads, n_coal)  # fmt: skip
         within = status == primitive_pairs.HIT
         n_l, n_o = dist.shape
         methods = self._methods.copy() if n_o == 1 else _filled((n_l, n_o), self.distance, "<U7")
@@ -411,6 +417,33 @@ class LinkDistanceCalculator:
             self.links, self.skipped, tuple([o.label for o in obstacles]), self.eta_lim, dist,
             within, within & (dist <= 0.0), p_link, p_obs, normals, grads, methods,
         )  # fmt: skip
+
+    def _grid_pass(self, view, state, obstacles, status, dist, p_link, p_obs, normals, grads,
+                   n_coal) -> int:  # fmt: skip
+        """The cell search of :mod:`~hrica.avoidance.cell_grid` for each octree obstacle
+        with pairs left by the primitive pass (warm: last cycle's witnesses bound it);
+        returns the number of pairs still left for Coal."""
+        kernel = cell_grid.compiled_grid_pairs()
+        prev_of = {}
+        for k, obs in enumerate(obstacles):
+            if self.distance == "spheres" and obs.points is not None:
+                continue
+            grid = cell_grid.cell_grid(obs)
+            if grid is None:
+                continue
+            entry = self._grid_prev.get(id(obs.geometry))
+            if entry is None or entry[0] is not obs.geometry:
+                entry = (obs.geometry, self._no_prev.copy())  # witnesses, kept per octree
+            prev_of[id(obs.geometry)] = entry
+            n_coal -= kernel(
+                view, self._link_i, self._link_f, k, grid.occ, grid.k0, grid.res, grid.bricks,
+                grid.boxes, self.eta_lim, entry[1], status, dist, p_link, p_obs, normals,
+                grads, state.data.J, self._support, self._n,
+            )  # fmt: skip
+            if not n_coal:
+                break
+        self._grid_prev = prev_of
+        return n_coal
 
     def _coal_pairs(
         self, state, obstacles, status, dist, within, p_link, p_obs, normals, grads, methods,

@@ -100,6 +100,28 @@ def placement_view(placements) -> NDArray[np.float64] | None:
     return view
 
 
+def _write_hit(status, dist, p_link, p_obs, normals, grads, J, support, nv, i, k, j,
+               x0, x1, x2, y0, y1, y2, delta, r_o, r_l):  # fmt: skip
+    """Pair (i, k) in range from its closest pair x (link axis), y (obstacle core) at δ:
+    η = δ − R_O − r_L, n = (x − y)/δ, p_O = y + R_O n, p_L = x − r_L n and
+    ∇η = [J_v; J_ω]ᵀ [n; p_L × n] on the columns of the joints moving joint j."""
+    n0, n1, n2 = (x0 - y0) / delta, (x1 - y1) / delta, (x2 - y2) / delta
+    status[i, k] = HIT
+    dist[i, k] = delta - r_o - r_l
+    normals[i, k, 0], normals[i, k, 1], normals[i, k, 2] = n0, n1, n2
+    p_obs[i, k, 0], p_obs[i, k, 1], p_obs[i, k, 2] = y0 + r_o * n0, y1 + r_o * n1, y2 + r_o * n2
+    q0, q1, q2 = x0 - r_l * n0, x1 - r_l * n1, x2 - r_l * n2
+    p_link[i, k, 0], p_link[i, k, 1], p_link[i, k, 2] = q0, q1, q2
+    if nv:
+        w3, w4, w5 = q1 * n2 - q2 * n1, q2 * n0 - q0 * n2, q0 * n1 - q1 * n0
+        for col in range(nv):
+            s = (
+                J[0, col] * n0 + J[1, col] * n1 + J[2, col] * n2
+                + J[3, col] * w3 + J[4, col] * w4 + J[5, col] * w5
+            )  # fmt: skip
+            grads[i, k, col] = s * support[j, col]
+
+
 def _pairs(G, Li, Lf, Ob, skip2, cutoff, J, support, nv):
     """The pass over all pairs (see the module docstring).
 
@@ -197,27 +219,8 @@ def _pairs(G, Li, Lf, Ob, skip2, cutoff, J, support, nv):
                 status[i, k] = COAL
                 n_coal += 1
                 continue
-            n0, n1, n2 = v0 / delta, v1 / delta, v2 / delta
-            status[i, k] = HIT
-            dist[i, k] = d
-            normals[i, k, 0], normals[i, k, 1], normals[i, k, 2] = n0, n1, n2
-            p_obs[i, k, 0], p_obs[i, k, 1], p_obs[i, k, 2] = (
-                y0 + r_o * n0,
-                y1 + r_o * n1,
-                y2 + r_o * n2,
-            )
-            q0, q1, q2 = x0 - r_l * n0, x1 - r_l * n1, x2 - r_l * n2
-            p_link[i, k, 0], p_link[i, k, 1], p_link[i, k, 2] = q0, q1, q2
-            if nv:
-                # ∇η = [J_v; J_ω]ᵀ [n; p × n] on the supporting joints' columns
-                w3, w4, w5 = q1 * n2 - q2 * n1, q2 * n0 - q0 * n2, q0 * n1 - q1 * n0
-                j = Li[i, 1]
-                for col in range(nv):
-                    s = (
-                        J[0, col] * n0 + J[1, col] * n1 + J[2, col] * n2
-                        + J[3, col] * w3 + J[4, col] * w4 + J[5, col] * w5
-                    )  # fmt: skip
-                    grads[i, k, col] = s * support[j, col]
+            _write_hit(status, dist, p_link, p_obs, normals, grads, J, support, nv, i, k,
+                       Li[i, 1], x0, x1, x2, y0, y1, y2, delta, r_o, r_l)  # fmt: skip
     return status, dist, p_link, p_obs, normals, grads, n_coal
 
 
@@ -272,19 +275,23 @@ def compiled():
     return _compiled
 
 
+def _jit_closest(numba, cl) -> dict:
+    """The closest-point functions and :func:`_write_hit` compiled, by name (for the
+    globals of a kernel compiled from its Python source)."""
+    jit = numba.njit(cache=True)
+    cl_g = dict(vars(cl))
+    cl_g["_clamp01"], cl_g["_slope"] = jit(cl._clamp01), jit(cl._slope)
+    funcs = {"_write_hit": jit(_write_hit)}
+    for name in ("closest_segment_point", "closest_segment_segment", "closest_segment_box"):
+        f = getattr(cl, name)
+        funcs[name] = jit(type(f)(f.__code__, cl_g, name))
+    return funcs
+
+
 def _build_compiled(numba):
     """Compile :func:`_pairs` with its closest-point functions compiled too."""
     from ..geometry import closest as cl
 
-    jit = numba.njit(cache=True)
     g = dict(globals())
-    cl_g = dict(vars(cl))
-    clamp = jit(cl._clamp01)
-    gap2 = jit(cl._box_gap2)
-    cl_g["_clamp01"], cl_g["_box_gap2"] = clamp, gap2
-    funcs = {}
-    for name in ("closest_segment_point", "closest_segment_segment", "closest_segment_box"):
-        f = getattr(cl, name)
-        funcs[name] = jit(type(f)(f.__code__, cl_g, name))
-    g.update(funcs)
-    return jit(type(_pairs)(_pairs.__code__, g, "primitive_pairs"))
+    g.update(_jit_closest(numba, cl))
+    return numba.njit(cache=True)(type(_pairs)(_pairs.__code__, g, "primitive_pairs"))

@@ -13,8 +13,9 @@ against.
   §5.1.9 (degenerate segments included);
 - box (pose H = [R | c], half extents h): in the box frame the squared distance
   f(t) = Σ_i dist(a′_i + t d′_i, [−h_i, h_i])² is a convex piecewise quadratic in t, with
-  breakpoints where a coordinate crosses a face; on each piece it is minimised in closed form
-  and the smallest value is the distance (0 when the segment meets the box: then x = y).
+  breakpoints where a coordinate crosses a face; the piece holding the minimiser is found from
+  the sign of f′ at the breakpoints (no sorting) and minimised in closed form (0 when the
+  segment meets the box: then x = y).
 """
 
 from __future__ import annotations
@@ -78,18 +79,28 @@ def closest_segment_segment(a, b, c, d):
     )  # fmt: skip
 
 
-def _box_gap2(p0, p1, p2, h0, h1, h2):
-    """Squared distance of a box-frame point to the box [−h, h]."""
-    g0 = p0 - h0 if p0 > h0 else (-h0 - p0 if p0 < -h0 else 0.0)
-    g1 = p1 - h1 if p1 > h1 else (-h1 - p1 if p1 < -h1 else 0.0)
-    g2 = p2 - h2 if p2 > h2 else (-h2 - p2 if p2 < -h2 else 0.0)
-    return g0 * g0 + g1 * g1 + g2 * g2
+def _slope(t, A0, A1, A2, D0, D1, D2, h0, h1, h2):
+    """½ f′(t) of f(t) = Σ_i dist(A_i + t D_i, [−h_i, h_i])² (continuous, non-decreasing)."""
+    s = 0.0
+    for Ai, Di, hi in ((A0, D0, h0), (A1, D1, h1), (A2, D2, h2)):
+        x = Ai + t * Di
+        if x > hi:
+            s += Di * (x - hi)
+        elif x < -hi:
+            s += Di * (x + hi)
+    return s
 
 
 def closest_segment_box(a, b, H, h):
     """Closest points of the segment a–b and the box of pose ``H`` ((3, 4) numpy array:
     rotation R and centre c) and half extents ``h``: (x on a–b, y in the box) as six floats;
-    x = y when the segment meets the box."""
+    x = y when the segment meets the box.
+
+    f is convex with a continuous, non-decreasing slope f′; between two consecutive breakpoints
+    (where a coordinate crosses a face) it is one quadratic. The minimiser t* is 0 if
+    f′(0) ≥ 0, 1 if f′(1) ≤ 0, else it lies on the piece right of the last breakpoint
+    t_l with f′(t_l) < 0, where f′(t) = Σ_active D_i (A_i + t D_i ∓ h_i) = 0 is solved for t.
+    """
     # the segment in the box frame: a′ = Rᵀ(a − c), d′ = Rᵀ(b − a)
     q0, q1, q2 = a[0] - H[0, 3], a[1] - H[1, 3], a[2] - H[2, 3]
     w0, w1, w2 = b[0] - a[0], b[1] - a[1], b[2] - a[2]
@@ -100,23 +111,24 @@ def closest_segment_box(a, b, H, h):
     D1 = H[0, 1] * w0 + H[1, 1] * w1 + H[2, 1] * w2
     D2 = H[0, 2] * w0 + H[1, 2] * w1 + H[2, 2] * w2
     h0, h1, h2 = h[0], h[1], h[2]
-    # breakpoints in (0, 1), sorted (at most 6), between 0 and 1
-    knots = [0.0, 1.0]
-    for Ai, Di, hi in ((A0, D0, h0), (A1, D1, h1), (A2, D2, h2)):
-        if Di != 0.0:
-            for bound in (-hi, hi):
-                t = (bound - Ai) / Di
-                if 0.0 < t < 1.0:
-                    knots.append(t)
-    knots.sort()
-    best_t = 0.0
-    best = _box_gap2(A0, A1, A2, h0, h1, h2)
-    for j in range(len(knots) - 1):
-        t0, t1 = knots[j], knots[j + 1]
-        if not t1 > t0:
-            continue
-        tm = 0.5 * (t0 + t1)
-        # on this piece each coordinate is above, below or inside its slab: a quadratic
+    if _slope(0.0, A0, A1, A2, D0, D1, D2, h0, h1, h2) >= 0.0:
+        t = 0.0
+    elif _slope(1.0, A0, A1, A2, D0, D1, D2, h0, h1, h2) <= 0.0:
+        t = 1.0
+    else:
+        # t_l: the last breakpoint (or 0) with f′ < 0; t_r: the next breakpoint (or 1)
+        t_l, t_r = 0.0, 1.0
+        for Ai, Di, hi in ((A0, D0, h0), (A1, D1, h1), (A2, D2, h2)):
+            if Di != 0.0:
+                for bound in (-hi, hi):
+                    tk = (bound - Ai) / Di
+                    if t_l < tk < t_r:
+                        if _slope(tk, A0, A1, A2, D0, D1, D2, h0, h1, h2) < 0.0:
+                            t_l = tk
+                        else:
+                            t_r = tk
+        # on (t_l, t_r) the active faces are fixed: f′ = qa t + qb
+        tm = 0.5 * (t_l + t_r)
         qa = 0.0
         qb = 0.0
         for Ai, Di, hi in ((A0, D0, h0), (A1, D1, h1), (A2, D2, h2)):
@@ -127,24 +139,16 @@ def closest_segment_box(a, b, H, h):
             elif x < -hi:
                 qa += Di * Di
                 qb += (Ai + hi) * Di
-        t = t0 if qa <= 0.0 else min(max(-qb / qa, t0), t1)
-        g = _box_gap2(A0 + t * D0, A1 + t * D1, A2 + t * D2, h0, h1, h2)
-        if g < best:
-            best, best_t = g, t
-    g = _box_gap2(A0 + D0, A1 + D1, A2 + D2, h0, h1, h2)
-    if g < best:
-        best, best_t = g, 1.0
-    t = best_t
+        t = t_r if qa <= 0.0 else min(max(-qb / qa, t_l), t_r)
     x0, x1, x2 = a[0] + t * w0, a[1] + t * w1, a[2] + t * w2
     # the closest box point: the box-frame point clamped to [−h, h], back to the base frame
-    p0 = min(max(A0 + t * D0, -h0), h0)
-    p1 = min(max(A1 + t * D1, -h1), h1)
-    p2 = min(max(A2 + t * D2, -h2), h2)
+    u0, u1, u2 = A0 + t * D0, A1 + t * D1, A2 + t * D2
+    p0, p1, p2 = min(max(u0, -h0), h0), min(max(u1, -h1), h1), min(max(u2, -h2), h2)
+    if p0 == u0 and p1 == u1 and p2 == u2:  # the segment meets the box
+        return x0, x1, x2, x0, x1, x2
     y0 = H[0, 0] * p0 + H[0, 1] * p1 + H[0, 2] * p2 + H[0, 3]
     y1 = H[1, 0] * p0 + H[1, 1] * p1 + H[1, 2] * p2 + H[1, 3]
     y2 = H[2, 0] * p0 + H[2, 1] * p1 + H[2, 2] * p2 + H[2, 3]
-    if best <= 0.0:  # the segment meets the box
-        return x0, x1, x2, x0, x1, x2
     return x0, x1, x2, y0, y1, y2
 
 
