@@ -93,6 +93,8 @@ class Obstacle:
                     f"{self.human!r} of type {type(self.human).__name__}"
                 )
             self.human = bool(self.human)
+        if self.points is not None and isinstance(self.geometry, coal.OcTree):
+            _sensed_index(self)
 
     @property
     def is_sensed(self) -> bool:
@@ -198,6 +200,25 @@ class Obstacle:
             shape, M, M.translation.copy(), vel, None, None, label, stamp, _shape_bounds(shape),
             human,
         )  # fmt: skip
+
+
+def _sensed_index(obs: Obstacle) -> None:
+    """Bounds of a sensed octree from its points (when not given), and its cell grid for the
+    compiled distances (:mod:`hrica.avoidance.cell_grid`, when :mod:`hrica.fast` is on): built
+    here, with the octree, rather than in the control loop's first cycle after a new frame."""
+    pts = np.asarray(obs.points)
+    res = obs.resolution
+    if res is None or pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0:
+        return
+    if obs.bounds is None and np.isfinite(pts).all():
+        # a point lies in its cell, and a cell is within one resolution of it along each axis
+        obs.bounds = np.array([pts.min(axis=0) - res, pts.max(axis=0) + res])
+    from . import fast
+
+    if fast.enabled():
+        from .avoidance.cell_grid import cell_grid
+
+        cell_grid(obs)
 
 
 _BOUNDS_MAX = 1e6  # [m] a shape with a larger box (a plane, a half-space) gets no bounds

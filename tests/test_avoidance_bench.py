@@ -25,7 +25,7 @@ def test_bench_returns_the_issue_json_contract():
         repeats=3, points=3000, scaling_points=(3000, 6000), scaling_obstacles=(1, 2)
     )
     a = r["avoidance"]
-    for v in ("exact", "spheres", "ckdtree", "coal_unseeded"):
+    for v in ("exact", "spheres", "ckdtree", "coal_unseeded", "exact_coal"):
         assert a[v]["median_us"] > 0 and a[v]["p99_us"] >= a[v]["median_us"]
     assert a["ratio_ckdtree_over_exact"] == pytest.approx(
         a["ckdtree"]["median_us"] / a["exact"]["median_us"]
@@ -36,8 +36,14 @@ def test_bench_returns_the_issue_json_contract():
     # interleaved rounds: every variant timed in each round, with the machine reference
     for v in ("exact", "spheres", "ckdtree", "coal_unseeded", "reference_update"):
         assert len(a[v]["round_medians_us"]) == 3 and min(a[v]["round_medians_us"]) > 0
-    assert a["meets_targets"]["exact_median"] == (a["exact"]["median_us"] <= 250.0)
+    assert a["meets_targets"]["exact_median"] == (a["exact"]["median_us"] <= 150.0)
+    assert a["meets_targets"]["exact_p99"] == (a["exact"]["p99_us"] <= 600.0)
     assert a["meets_targets"]["faster_than_ckdtree"] == (a["ratio_ckdtree_over_exact"] > 1)
+    assert a["meets_targets"]["ckdtree_over_exact"] == (a["ratio_ckdtree_over_exact"] >= 15)
+    assert a["meets_targets"]["obstacles_5_over_1"] is None  # counts 1 and 2 only
+    assert a["ratio_coal_over_exact"] == pytest.approx(
+        a["exact_coal"]["median_us"] / a["exact"]["median_us"]
+    )
     json.dumps(r)  # serialisable
     table = format_avoidance_table(r)
     assert "ckdtree" in table and "targets:" in table and "per round" in table

@@ -20,7 +20,9 @@ Variants measured in the same run on the same cloud and trajectory:
 - ``ckdtree``: exact capsule distances over the raw points with a scipy ``cKDTree``
   (nearest points of samples along the capsule axis give an upper bound u; the points within
   u + δ/2 of the samples are the candidates; then exact point–segment distances);
-- ``coal_unseeded``: Coal octree distances without the cutoff seed.
+- ``coal_unseeded``: Coal octree distances without the cutoff seed;
+- ``exact_coal``: the ``exact`` cycle with :mod:`hrica.fast` off — every pair through Coal,
+  as before the compiled cell search (the baseline of the speed-up, same run).
 
 Timing: the four variants run in interleaved rounds (each round times a block of cycles of
 every variant in turn, after an untimed warm-up of each), so that a disturbance of this shared
@@ -54,6 +56,7 @@ from ..state import RobotState
 
 __all__ = [
     "AVOIDANCE_TARGETS_US",
+    "AVOIDANCE_TARGET_RATIOS",
     "format_avoidance_table",
     "human_cloud",
     "run_avoidance_bench",
@@ -70,8 +73,10 @@ _BODY = (
 )
 _ETA_LIM, _K, _ALPHA, _KP = 0.6, 5.0, -1e-2, 70.0
 
-#: The issue's targets for the exact cycle on this 2-core machine [µs].
-AVOIDANCE_TARGETS_US = {"exact_median_us": 250.0, "exact_p99_us": 1000.0}
+#: The targets of issue #15 for the exact cycle on this 2-core machine [µs], the speed-up over
+#: the cKDTree baseline and the growth from 1 to 5 octree obstacles.
+AVOIDANCE_TARGETS_US = {"exact_median_us": 150.0, "exact_p99_us": 600.0}
+AVOIDANCE_TARGET_RATIOS = {"ckdtree_over_exact_min": 15.0, "obstacles_5_over_1_max": 2.5}
 
 
 def human_cloud(n_points: int, position: Sequence[float], rng: np.random.Generator) -> NDArray:
@@ -169,6 +174,15 @@ def _make_cycle(robot, variant: str, obstacles: list[Obstacle]) -> Callable[[NDA
     if variant == "coal_unseeded":
         ctrl.field = LinkPotentialField(_K, _ETA_LIM, seed_cutoff=False)
     ref = ReferenceSample(state.ee_position, np.zeros(3), state.ee_quaternion, np.zeros(3))
+    if variant == "exact_coal":  # the same cycle with hrica.fast off: every pair by Coal
+        from .. import fast
+
+        def cycle_coal(q: NDArray) -> NDArray:
+            with fast.disabled():
+                state.update(q)
+                return ctrl.step(state, ref, obstacles).u
+
+        return cycle_coal
     if variant != "ckdtree":
 
         def cycle(q: NDArray) -> NDArray:
@@ -312,7 +326,7 @@ def run_avoidance_bench(
     kdtree_ms = (time.perf_counter() - t0) * 1e3
 
     out: dict = {}
-    variants = ("exact", "spheres", "ckdtree", "coal_unseeded")
+    variants = ("exact", "spheres", "ckdtree", "coal_unseeded", "exact_coal")
     cycles = {v: _make_cycle(robot, v, [human]) for v in variants}
     n_rounds = max(1, min(int(rounds), len(qs)))
     times, ref = _time_interleaved(cycles, qs, n_rounds, min(len(qs), 50), RobotState(robot))
@@ -325,12 +339,7 @@ def run_avoidance_bench(
     out["ratio_ckdtree_over_exact"] = out["ckdtree"]["median_us"] / ex
     out["ratio_spheres_over_exact"] = out["spheres"]["median_us"] / ex
     out["ratio_unseeded_over_exact"] = out["coal_unseeded"]["median_us"] / ex
-    out["targets"] = dict(AVOIDANCE_TARGETS_US)
-    out["meets_targets"] = {
-        "exact_median": bool(ex <= AVOIDANCE_TARGETS_US["exact_median_us"]),
-        "exact_p99": bool(out["exact"]["p99_us"] <= AVOIDANCE_TARGETS_US["exact_p99_us"]),
-        "faster_than_ckdtree": bool(out["ratio_ckdtree_over_exact"] > 1.0),
-    }
+    out["ratio_coal_over_exact"] = out["exact_coal"]["median_us"] / ex
 
     scaling_p = []
     for n_pts in scaling_points:
@@ -344,17 +353,40 @@ def run_avoidance_bench(
     out["scaling_points"] = scaling_p
 
     scaling_o = []
-    for count in scaling_obstacles:
-        if not 1 <= int(count) <= 5:
+    counts = [int(c) for c in scaling_obstacles]
+    for count in counts:
+        if not 1 <= count <= 5:
             raise InvalidParameterError(f"obstacle counts must be in 1..5, got {count!r}")
-        obstacles = [
-            Obstacle.from_points(human_cloud(points // int(count), p, rng), resolution)
-            for p in _person_positions(int(count))
-        ]
-        row = {"obstacles": int(count), "points": int(points // int(count) * int(count))}
-        row.update(_stats(_time_cycles(_make_cycle(robot, "exact", obstacles), qs)))
+    # interleaved like the variants, so the growth is a same-load ratio
+    by_count = {
+        str(count): _make_cycle(robot, "exact", [
+            Obstacle.from_points(human_cloud(points // count, p, rng), resolution)
+            for p in _person_positions(count)
+        ])
+        for count in counts
+    }  # fmt: skip
+    t_o, _ = _time_interleaved(by_count, qs, n_rounds, min(len(qs), 50), RobotState(robot))
+    for count in counts:
+        row = {"obstacles": count, "points": int(points // count * count)}
+        row.update(_stats([t for block in t_o[str(count)] for t in block]))
         scaling_o.append(row)
     out["scaling_obstacles"] = scaling_o
+    med = {row["obstacles"]: row["median_us"] for row in scaling_o}
+    growth = med[5] / med[1] if 1 in med and 5 in med else None
+    out["ratio_obstacles_5_over_1"] = growth
+    out["targets"] = {**AVOIDANCE_TARGETS_US, **AVOIDANCE_TARGET_RATIOS}
+    out["meets_targets"] = {
+        "exact_median": bool(ex <= AVOIDANCE_TARGETS_US["exact_median_us"]),
+        "exact_p99": bool(out["exact"]["p99_us"] <= AVOIDANCE_TARGETS_US["exact_p99_us"]),
+        "faster_than_ckdtree": bool(out["ratio_ckdtree_over_exact"] > 1.0),
+        "ckdtree_over_exact": bool(
+            out["ratio_ckdtree_over_exact"] >= AVOIDANCE_TARGET_RATIOS["ckdtree_over_exact_min"]
+        ),
+        "obstacles_5_over_1": None if growth is None else bool(
+            growth <= AVOIDANCE_TARGET_RATIOS["obstacles_5_over_1_max"]
+        ),
+    }  # fmt: skip
+    out["setup_load_average"] = list(os.getloadavg())
 
     state = RobotState(robot)
     d = LinkDistanceCalculator(robot, _ETA_LIM).compute(state, [human])
@@ -382,20 +414,27 @@ def format_avoidance_table(result: dict) -> str:
         f"(closest link {s['min_link_distance_m']:.3f} m, {s['links_within_eta_lim']} in range)",
         f"{'variant':<16}{'median [us]':>13}{'p99 [us]':>11}{'/ exact':>10}",
     ]
-    for v in ("exact", "spheres", "ckdtree", "coal_unseeded"):
+    for v in ("exact", "spheres", "ckdtree", "coal_unseeded", "exact_coal"):
+        if v not in r:
+            continue
         ratio = r[v]["median_us"] / r["exact"]["median_us"]
         lines.append(f"{v:<16}{r[v]['median_us']:>13.1f}{r[v]['p99_us']:>11.1f}{ratio:>10.2f}")
     if "meets_targets" in r:
         t, m = r["targets"], r["meets_targets"]
 
-        def ok(flag: bool) -> str:
-            return "met" if flag else "NOT met"
+        def ok(flag: bool | None) -> str:
+            return "n/a" if flag is None else ("met" if flag else "NOT met")
 
+        growth = r.get("ratio_obstacles_5_over_1")
         lines.append(
             f"targets: exact median <= {t['exact_median_us']:.0f} us {ok(m['exact_median'])}, "
-            f"p99 <= {t['exact_p99_us']:.0f} us {ok(m['exact_p99'])}, "
-            f"faster than ckdtree {ok(m['faster_than_ckdtree'])}"
+            f"p99 <= {t['exact_p99_us']:.0f} us {ok(m['exact_p99'])}, ckdtree/exact >= "
+            f"{t['ckdtree_over_exact_min']:g} {ok(m['ckdtree_over_exact'])}, 5/1 obstacles <= "
+            f"{t['obstacles_5_over_1_max']:g} ({growth if growth is None else f'{growth:.2f}'}) "
+            f"{ok(m['obstacles_5_over_1'])}"
         )
+    if "setup_load_average" in r:
+        lines.append(f"load average during the run: {r['setup_load_average'][0]:.2f}")
     if "reference_update" in r:
         ru = r["reference_update"]
         rounds = ", ".join(f"{x:.0f}" for x in r["exact"]["round_medians_us"])

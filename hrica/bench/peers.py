@@ -36,6 +36,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from .. import fast
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots import load_robot
@@ -113,11 +114,12 @@ class _Run:
 
 
 class _HricaRun(_Run):
-    def __init__(self, scene: _Scene, eta: float) -> None:
+    def __init__(self, scene: _Scene, eta: float, compiled: bool = True) -> None:
         from ..controller import AvoidanceController
 
         super().__init__(scene)
         self.name = f"hrica {eta:g}"
+        self.compiled = compiled
         self.state = RobotState(scene.robot)
         self.ctrl = AvoidanceController(scene.robot, eta_lim=eta, rho=eta)
         self.obstacles = scene.obstacles()
@@ -130,10 +132,17 @@ class _HricaRun(_Run):
         p_d, v_d = self.scene.target(self.k)
         ref = ReferenceSample(p_d, v_d, self.scene.quat0, self.zero)
         q = self.q
-        t0 = time.perf_counter_ns()
-        self.state.update(q)
-        u = self.ctrl.step(self.state, ref, self.obstacles).u
-        t1 = time.perf_counter_ns()
+        if self.compiled:
+            t0 = time.perf_counter_ns()
+            self.state.update(q)
+            u = self.ctrl.step(self.state, ref, self.obstacles).u
+            t1 = time.perf_counter_ns()
+        else:
+            with fast.disabled():
+                t0 = time.perf_counter_ns()
+                self.state.update(q)
+                u = self.ctrl.step(self.state, ref, self.obstacles).u
+                t1 = time.perf_counter_ns()
         if timed:
             self.times.append(t1 - t0)
             self.record(q, p_d)
@@ -274,7 +283,9 @@ def run_peers_bench(
 
     Returns:
         ``{"peers": {"0.1": {"median_us", "p99_us", "tracking_error_m": {...},
-        "min_distance_m", "mink": {...}, "ratio_hrica_over_mink"}, ..., "setup": {...}}}``.
+        "min_distance_m", "mink": {...}, "ratio_hrica_over_mink", "fast_off": {...},
+        "ratio_fast_off_over_hrica"}, ..., "setup": {...}}}`` (``fast_off``: the same
+        controller with :mod:`hrica.fast` off, every pair through Coal).
     """
     for name, v, low in (("steps", steps, 1), ("warmup", warmup, 0), ("rounds", rounds, 1)):
         if isinstance(v, bool) or int(v) != v or v < low:
@@ -286,6 +297,8 @@ def run_peers_bench(
     for eta in etas:
         key = f"{float(eta):g}"
         runs.append((key, "hrica", _HricaRun(scene, float(eta))))
+        if fast.enabled():  # the same controller with every pair through Coal (the baseline)
+            runs.append((key, "coal", _HricaRun(scene, float(eta), compiled=False)))
         if use_mink:
             runs.append((key, "mink", _MinkRun(scene, float(eta))))
     for _, _, run in runs:
@@ -319,6 +332,9 @@ def run_peers_bench(
         row["min_distance_m"] = run.min_d
         if kind == "hrica":
             out[key] = {**row, "target_median_us": PEERS_TARGETS_US.get(key)}
+        elif kind == "coal":
+            out[key]["fast_off"] = row
+            out[key]["ratio_fast_off_over_hrica"] = row["median_us"] / out[key]["median_us"]
         else:
             out[key]["mink"] = row
             out[key]["ratio_hrica_over_mink"] = out[key]["median_us"] / row["median_us"]
@@ -347,7 +363,7 @@ def format_peers_table(result: dict) -> str:
         f"{s['period_s']:g} s, {s['rate_hz']:.0f} Hz, {s['steps']} timed steps after "
         f"{s['warmup']} (load average {s['load_average'][0]:.2f})",
         f"{'eta_lim':>8}{'hrica med':>11}{'p99':>8}{'target':>8}{'mink med':>10}{'p99':>8}"
-        f"{'h/m':>7}{'track max [mm]':>16}{'min dist [mm]':>15}",
+        f"{'h/m':>7}{'track max [mm]':>16}{'min dist [mm]':>15}{'fast off':>10}",
     ]
     keys = [k for k in r if k not in ("setup", "reference_update")]
     for k in keys:
@@ -361,12 +377,14 @@ def format_peers_table(result: dict) -> str:
             track += f" / {mk['tracking_error_m']['max'] * 1e3:.2f}"
             dist += f" / {mk['min_distance_m'] * 1e3:.1f}"
         tgt = row.get("target_median_us")
+        off = row.get("fast_off")
+        off_s = f"{off['median_us']:>10.1f}" if off else f"{'-':>10}"
         lines.append(
             f"{k:>8}{row['median_us']:>11.1f}{row['p99_us']:>8.0f}"
-            f"{(f'{tgt:.0f}' if tgt else '-'):>8}{m_med}{ratio}{track:>16}{dist:>15}"
+            f"{(f'{tgt:.0f}' if tgt else '-'):>8}{m_med}{ratio}{track:>16}{dist:>15}{off_s}"
         )
     lines.append(
         f"machine reference, RobotState.update alone: {r['reference_update']['median_us']:.1f} us"
-        " (tracking / distance: hrica / mink)"
+        " (tracking / distance: hrica / mink; fast off: hrica with every pair through Coal)"
     )
     return "\n".join(lines)
