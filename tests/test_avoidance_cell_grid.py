@@ -69,13 +69,15 @@ def test_cell_search_equals_coal_on_random_axes(person, kernel_kind):
         M, h, r, G = _link(rng, person.points[rng.integers(len(person.points))] +
                            rng.uniform(-0.9, 0.9, 3))  # fmt: skip
         status = np.full((1, 1), 2, dtype=np.int8)
-        out = [np.full((1, 1), 0.6)] + [np.zeros((1, 1, 3)) for _ in range(3)]
+        buf = np.zeros((1, 1, 10))
+        buf[0, 0, 0] = 0.6
         prev = np.full((1, 3), np.nan)
         if trial % 2:  # a warm bound: any point of the cloud
             prev[0] = person.points[rng.integers(len(person.points))]
         kernel(G, np.zeros((1, 2), dtype=np.int64), np.array([[h, r, r, 1.0]]), 0, grid.occ,
-               grid.k0, grid.res, grid.bricks, grid.boxes, 0.6, prev, status, *out,
-               np.zeros((1, 1, 0)), np.zeros((6, 0)), np.zeros((1, 0)), 0)  # fmt: skip
+               grid.k0, grid.res, grid.bricks, grid.boxes, 0.6, prev, status, buf,
+               np.zeros((6, 0)), np.zeros((1, 0)))  # fmt: skip
+        out = [buf[:, :, 0], buf[:, :, 1:4], buf[:, :, 4:7], buf[:, :, 7:10]]
         req, res = coal.DistanceRequest(), coal.DistanceResult()
         req.gjk_tolerance = 1e-12  # the default (1e-6) leaves up to ≈ 3e-7 m per cell
         res.min_distance = 0.6 + r

@@ -378,9 +378,21 @@ def test_obstacle_bounds_contain_every_octree_cell():
         assert (lo >= obs.bounds[0] - 1e-12).all() and (hi <= obs.bounds[1] + 1e-12).all()
 
 
-def test_skipping_pairs_by_bounding_box_changes_no_result(dia10, monkeypatch):
-    """The box test only skips queries Coal would answer with "nothing closer than η_lim"."""
-    import dataclasses
+@pytest.mark.parametrize("compiled", [False, True])
+def test_skipping_pairs_by_bounding_box_changes_no_result(dia10, monkeypatch, compiled):
+    """The box test only skips queries Coal (or the compiled cell search) would answer with
+    "nothing closer than η_lim"."""
+    if compiled and not hrica.fast.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    if compiled:
+        _skipping_changes_nothing(dia10, monkeypatch, compiled)
+    else:
+        with hrica.fast.disabled():
+            _skipping_changes_nothing(dia10, monkeypatch, compiled)
+
+
+def _skipping_changes_nothing(dia10, monkeypatch, compiled):
+    import copy
 
     rng = np.random.default_rng(12)
     state = hrica.RobotState(dia10)
@@ -392,7 +404,9 @@ def test_skipping_pairs_by_bounding_box_changes_no_result(dia10, monkeypatch):
     moved = Obstacle.from_points(obstacles[1].points - np.array([0.3, 0.0, 0.0]), 0.02)
     moved.placement = pin.SE3(pin.exp3(np.array([0.0, 0.0, 0.3])), np.array([0.3, 0.0, 0.0]))
     obstacles += [far, moved]
-    unbounded = [dataclasses.replace(o, bounds=None) for o in obstacles]
+    unbounded = [copy.copy(o) for o in obstacles]
+    for o in unbounded:
+        o.bounds = None
     with_box, without = LinkDistanceCalculator(dia10), LinkDistanceCalculator(dia10)
     ee_box, ee_without = (
         hrica.avoidance.EndEffectorRepulsion(),
@@ -408,6 +422,8 @@ def test_skipping_pairs_by_bounding_box_changes_no_result(dia10, monkeypatch):
         for name, x, y in zip(ra._fields, ra, rb, strict=True):
             np.testing.assert_array_equal(x, y, err_msg=name)
     assert a.within.any() and not a.within.all()
+    if compiled:
+        return
     # and it does skip: fewer Coal queries with the boxes than without
     calls = []
     real = link_distances_mod.coal.distance

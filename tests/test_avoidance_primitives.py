@@ -133,13 +133,16 @@ def test_compiled_pass_equals_interpreted_pass(panda):
         view = calc._placement_view(state)
         rows = primitive_pairs.ObstacleRows().build(obstacles)
         args = (view, calc._link_i, calc._link_f, rows, 0.5**2, 0.5, state.data.J,
-                calc._support, state.n)  # fmt: skip
-        compiled = primitive_pairs.compiled()(*args)
-        plain = primitive_pairs.primitive_pairs(*args)
-        np.testing.assert_array_equal(compiled[0], plain[0])
-        assert compiled[6] == plain[6]
-        for c, p in zip(compiled[1:6], plain[1:6], strict=True):
-            np.testing.assert_allclose(c, p, atol=1e-15, rtol=0)
+                calc._support)  # fmt: skip
+        shape = (len(calc.links), len(obstacles))
+        outs = [(np.empty(shape, dtype=np.int8), np.empty((*shape, 10 + state.n)))
+                for _ in range(2)]  # fmt: skip
+        n_compiled = primitive_pairs.compiled()(*args, *outs[0])
+        n_plain = primitive_pairs.primitive_pairs(*args, *outs[1])
+        assert n_compiled == n_plain
+        np.testing.assert_array_equal(outs[0][0], outs[1][0])
+        np.testing.assert_allclose(outs[0][1], outs[1][1], atol=1e-15, rtol=0)
+        plain = outs[1]
         assert (plain[0] == primitive_pairs.COAL)[:, -1].any()  # the octree goes to Coal
 
 

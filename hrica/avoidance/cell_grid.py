@@ -144,8 +144,8 @@ def cell_grid(obs) -> CellGrid | None:
     return grid
 
 
-def grid_pairs(G, Li, Lf, k, occ, k0, res, bricks, boxes, cutoff, prev, status, dist, p_link,
-               p_obs, normals, grads, J, support, nv):  # fmt: skip
+def grid_pairs(G, Li, Lf, k, occ, k0, res, bricks, boxes, cutoff, prev, status, out, J,
+               support):  # fmt: skip
     """Measure the ``COAL`` pairs (i, k) of capsule links against the cells (see the module
     docstring), writing ``HIT`` / ``FREE`` and the results in place like
     :func:`~hrica.avoidance.primitive_pairs.primitive_pairs`; contacts stay ``COAL``.
@@ -229,8 +229,8 @@ def grid_pairs(G, Li, Lf, k, occ, k0, res, bricks, boxes, cutoff, prev, status, 
             continue
         if not best - r_l > 0.0:  # contact: Coal's contact handling
             continue
-        _write_hit(status, dist, p_link, p_obs, normals, grads, J, support, nv, i, k, Li[i, 1],
-                   bx0, bx1, bx2, by0, by1, by2, best, 0.0, r_l)  # fmt: skip
+        _write_hit(status, out, J, support, i, k, Li[i, 1], bx0, bx1, bx2, by0, by1, by2, best,
+                   0.0, r_l)  # fmt: skip
         prev[i, 0], prev[i, 1], prev[i, 2] = by0, by1, by2
         done += 1
     return done

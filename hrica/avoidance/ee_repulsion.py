@@ -228,7 +228,7 @@ class EndEffectorRepulsion:
         po = res.getNearestPoint1().tolist()
         return d, po, math.isfinite(d) and all(map(math.isfinite, po))
 
-    def _pass(self, p_e: NDArray[np.float64], obstacles: Sequence[Obstacle], skip_at: float):
+    def _pass(self, p_e, obstacles: Sequence[Obstacle], skip_at: float, distances):
         """The compiled pass of the end-effector sphere against all obstacles (a point of
         radius r_E, no gradient): (status, η_k, p_O as lists), or ``None`` when
         :mod:`hrica.fast` is off."""
@@ -237,9 +237,14 @@ class EndEffectorRepulsion:
             return None
         G = self._G
         G[0, 9:] = p_e
-        status, dist, p_l, p_obs, nrm, grads, n_coal = kernel(
-            G, self._link_i, self._link_f, self._shapes.build(obstacles), skip_at * skip_at,
-            self.rho_bar, self._no_J, self._no_J, 0,
+        rows = None if distances is None else primitive_pairs.rows_of(distances.distances)
+        if rows is None or len(rows) != len(obstacles):
+            rows = self._shapes.build(obstacles)
+        status = np.empty((1, len(obstacles)), dtype=np.int8)
+        out = np.empty((1, len(obstacles), 10))
+        n_coal = kernel(
+            G, self._link_i, self._link_f, rows, skip_at * skip_at, self.rho_bar, self._no_J,
+            self._no_J, status, out,
         )  # fmt: skip
         if n_coal:  # sensed octrees of their own points: the compiled cell search
             grid_kernel = cell_grid.compiled_grid_pairs()
@@ -253,10 +258,10 @@ class EndEffectorRepulsion:
                     bound[0] = prev[1]
                 grid_kernel(
                     G, self._link_i, self._link_f, k, grid.occ, grid.k0, grid.res,
-                    grid.bricks, grid.boxes, self.rho_bar, bound, status, dist, p_l, p_obs, nrm,
-                    grads, self._no_J, self._no_J, 0,
+                    grid.bricks, grid.boxes, self.rho_bar, bound, status, out, self._no_J,
+                    self._no_J,
                 )  # fmt: skip
-        return status[0].tolist(), dist[0].tolist(), p_obs[0].tolist()
+        return status[0].tolist(), out[0, :, 0].tolist(), out[0, :, 4:7].tolist()
 
     def _axis_end_link(self, state: RobotState, distances: LinkDistances):
         """(index in ``distances.links``, radius r_L) of a capsule link with an axis end at the
@@ -316,7 +321,7 @@ class EndEffectorRepulsion:
                 raise InvalidParameterError(
                     f"obstacles[{k}] must be a hrica.obstacles.Obstacle, got {type(obs).__name__}"
                 )
-        passed = self._pass(p_e, obstacles, skip_at) if n_o else None
+        passed = self._pass(p_e, obstacles, skip_at, distances) if n_o else None
         for k, obs in enumerate(obstacles):
             d = math.nan
             if passed is not None:  # the compiled pass measured it or proved it free

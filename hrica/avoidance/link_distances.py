@@ -392,15 +392,20 @@ class LinkDistanceCalculator:
         rows = self._shapes.build(obstacles, spheres_mode)
         lim = self.eta_lim
         skip_at = lim + _SKIP_MARGIN
-        status, dist, p_link, p_obs, normals, grads, n_coal = kernel(
+        n_l, n_o = len(self.links), len(obstacles)
+        status = np.empty((n_l, n_o), dtype=np.int8)
+        out = np.empty((n_l, n_o, 10 + self._n))
+        n_coal = kernel(
             view, self._link_i, self._link_f, rows, skip_at * skip_at, lim, state.data.J,
-            self._support, self._n,
+            self._support, status, out,
         )  # fmt: skip
+        if not spheres_mode:  # the end-effector repulsion of this cycle reads the same rows
+            primitive_pairs.remember(out, rows)
+        dist, p_link, p_obs = out[:, :, 0], out[:, :, 1:4], out[:, :, 4:7]
+        normals, grads = out[:, :, 7:10], out[:, :, 10:]
         if n_coal:  # sensed octrees of their own points: the compiled cell search
-            n_coal = self._grid_pass(view, state, obstacles, status, dist, p_link, p_obs,
-                                     normals, grads, n_coal)  # fmt: skip
+            n_coal = self._grid_pass(view, state, obstacles, status, out, n_coal)
         within = status == primitive_pairs.HIT
-        n_l, n_o = dist.shape
         methods = self._methods.copy() if n_o == 1 else _filled((n_l, n_o), self.distance, "<U7")
         warm: dict[tuple[int, int], tuple[object, list[float]]] = {}
         if spheres_mode:  # known shapes are measured exactly in sphere mode too
@@ -418,8 +423,7 @@ class LinkDistanceCalculator:
             within, within & (dist <= 0.0), p_link, p_obs, normals, grads, methods,
         )  # fmt: skip
 
-    def _grid_pass(self, view, state, obstacles, status, dist, p_link, p_obs, normals, grads,
-                   n_coal) -> int:  # fmt: skip
+    def _grid_pass(self, view, state, obstacles, status, out, n_coal) -> int:
         """The cell search of :mod:`~hrica.avoidance.cell_grid` for each octree obstacle
         with pairs left by the primitive pass (warm: last cycle's witnesses bound it);
         returns the number of pairs still left for Coal."""
@@ -437,8 +441,7 @@ class LinkDistanceCalculator:
             prev_of[id(obs.geometry)] = entry
             n_coal -= kernel(
                 view, self._link_i, self._link_f, k, grid.occ, grid.k0, grid.res, grid.bricks,
-                grid.boxes, self.eta_lim, entry[1], status, dist, p_link, p_obs, normals,
-                grads, state.data.J, self._support, self._n,
+                grid.boxes, self.eta_lim, entry[1], status, out, state.data.J, self._support,
             )  # fmt: skip
             if not n_coal:
                 break

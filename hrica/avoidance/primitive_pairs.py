@@ -100,29 +100,29 @@ def placement_view(placements) -> NDArray[np.float64] | None:
     return view
 
 
-def _write_hit(status, dist, p_link, p_obs, normals, grads, J, support, nv, i, k, j,
-               x0, x1, x2, y0, y1, y2, delta, r_o, r_l):  # fmt: skip
+def _write_hit(status, out, J, support, i, k, j, x0, x1, x2, y0, y1, y2, delta, r_o, r_l):
     """Pair (i, k) in range from its closest pair x (link axis), y (obstacle core) at δ:
     η = δ − R_O − r_L, n = (x − y)/δ, p_O = y + R_O n, p_L = x − r_L n and
-    ∇η = [J_v; J_ω]ᵀ [n; p_L × n] on the columns of the joints moving joint j."""
+    ∇η = [J_v; J_ω]ᵀ [n; p_L × n] on the columns of the joints moving joint j, written into
+    ``out[i, k]`` = (η, p_L, p_O, n, ∇η)."""
     n0, n1, n2 = (x0 - y0) / delta, (x1 - y1) / delta, (x2 - y2) / delta
-    status[i, k] = HIT
-    dist[i, k] = delta - r_o - r_l
-    normals[i, k, 0], normals[i, k, 1], normals[i, k, 2] = n0, n1, n2
-    p_obs[i, k, 0], p_obs[i, k, 1], p_obs[i, k, 2] = y0 + r_o * n0, y1 + r_o * n1, y2 + r_o * n2
     q0, q1, q2 = x0 - r_l * n0, x1 - r_l * n1, x2 - r_l * n2
-    p_link[i, k, 0], p_link[i, k, 1], p_link[i, k, 2] = q0, q1, q2
-    if nv:
-        w3, w4, w5 = q1 * n2 - q2 * n1, q2 * n0 - q0 * n2, q0 * n1 - q1 * n0
-        for col in range(nv):
-            s = (
-                J[0, col] * n0 + J[1, col] * n1 + J[2, col] * n2
-                + J[3, col] * w3 + J[4, col] * w4 + J[5, col] * w5
-            )  # fmt: skip
-            grads[i, k, col] = s * support[j, col]
+    o = out[i, k]
+    status[i, k] = HIT
+    o[0] = delta - r_o - r_l
+    o[1], o[2], o[3] = q0, q1, q2
+    o[4], o[5], o[6] = y0 + r_o * n0, y1 + r_o * n1, y2 + r_o * n2
+    o[7], o[8], o[9] = n0, n1, n2
+    w3, w4, w5 = q1 * n2 - q2 * n1, q2 * n0 - q0 * n2, q0 * n1 - q1 * n0
+    for col in range(out.shape[2] - 10):
+        s = (
+            J[0, col] * n0 + J[1, col] * n1 + J[2, col] * n2
+            + J[3, col] * w3 + J[4, col] * w4 + J[5, col] * w5
+        )  # fmt: skip
+        o[10 + col] = s * support[j, col]
 
 
-def _pairs(G, Li, Lf, Ob, skip2, cutoff, J, support, nv):
+def _pairs(G, Li, Lf, Ob, skip2, cutoff, J, support, status, out):
     """The pass over all pairs (see the module docstring).
 
     Args:
@@ -136,20 +136,16 @@ def _pairs(G, Li, Lf, Ob, skip2, cutoff, J, support, nv):
         cutoff: η_lim: ``FREE`` at or beyond it.
         J: World-frame joint Jacobian [J_v; J_ω] (6, nv) (``data.J``).
         support: (njoints, nv) 1.0 on the columns of the joints moving joint j.
-        nv: Columns of ∇η (0: no gradients).
+        status: Output, (n_l, n_o) int8.
+        out: Output, (n_l, n_o, 10 + nv): η (cutoff where not ``HIT``), p_L, p_O, n, ∇η
+            (nv = 0: no gradients); zeros where not ``HIT``.
 
     Returns:
-        (status (n_l, n_o) int8, η (cutoff where not ``HIT``), p_L, p_O, n (n_l, n_o, 3),
-        ∇η (n_l, n_o, nv), number of ``COAL`` pairs).
+        The number of ``COAL`` pairs.
     """
     n_l = Li.shape[0]
     n_o = Ob.shape[0]
-    status = np.empty((n_l, n_o), dtype=np.int8)
-    dist = np.empty((n_l, n_o))
-    p_link = np.zeros((n_l, n_o, 3))
-    p_obs = np.zeros((n_l, n_o, 3))
-    normals = np.zeros((n_l, n_o, 3))
-    grads = np.zeros((n_l, n_o, nv))
+    out[:] = 0.0
     n_coal = 0
     a = np.empty(3)
     b = np.empty(3)
@@ -178,7 +174,7 @@ def _pairs(G, Li, Lf, Ob, skip2, cutoff, J, support, nv):
         a[0], a[1], a[2] = c0 - z0, c1 - z1, c2_ - z2
         b[0], b[1], b[2] = c0 + z0, c1 + z1, c2_ + z2
         for k in range(n_o):
-            dist[i, k] = cutoff
+            out[i, k, 0] = cutoff
             if is_cap and Ob[k, 1] != 0.0:
                 g0 = abs(c0 - boxes[k, 0]) - f0 - boxes[k, 3]
                 g1 = abs(c1 - boxes[k, 1]) - f1 - boxes[k, 4]
@@ -219,9 +215,9 @@ def _pairs(G, Li, Lf, Ob, skip2, cutoff, J, support, nv):
                 status[i, k] = COAL
                 n_coal += 1
                 continue
-            _write_hit(status, dist, p_link, p_obs, normals, grads, J, support, nv, i, k,
-                       Li[i, 1], x0, x1, x2, y0, y1, y2, delta, r_o, r_l)  # fmt: skip
-    return status, dist, p_link, p_obs, normals, grads, n_coal
+            _write_hit(status, out, J, support, i, k, Li[i, 1], x0, x1, x2, y0, y1, y2, delta,
+                       r_o, r_l)  # fmt: skip
+    return n_coal
 
 
 class ObstacleRows:
@@ -256,6 +252,21 @@ class ObstacleRows:
 
 
 _NO_BOX = [0.0] * 6
+# the rows of the last pass, with its output buffer: the end-effector repulsion of the same
+# cycle (given that cycle's LinkDistances, whose arrays are views of that buffer) reuses them
+_last: tuple = (None, None)
+
+
+def remember(out: NDArray[np.float64], rows: NDArray[np.float64]) -> None:
+    """Keep ``rows`` as those of the pass that wrote ``out``."""
+    global _last
+    _last = (out, rows)
+
+
+def rows_of(array: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """The rows of the pass whose output buffer ``array`` is a view of, or ``None``."""
+    last = _last  # one read: the pair stays consistent
+    return last[1] if last[0] is not None and array.base is last[0] else None
 
 
 primitive_pairs = _pairs  # the readable definition (interpreted)
