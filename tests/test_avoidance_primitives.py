@@ -190,18 +190,19 @@ def test_compiled_field_terms_equal_the_potential_definitions():
     d = rng.uniform(-0.05, 0.7, (12, 5))
     inside = rng.random((12, 5)) < 0.6
     ref = _field_terms_numpy(d, inside, 5.0, 0.6, 0.02)
-    got = _field_terms(d, inside, 5.0, 0.6, 0.02)
     from hrica.avoidance.link_field import _compiled_field_terms
 
-    comp = _compiled_field_terms()(d, inside, 5.0, 0.6, 0.02)
-    for a, b, c in zip(ref[:4], got[:4], comp[:4], strict=True):
-        np.testing.assert_array_equal(a, b)
-        np.testing.assert_array_equal(a, c)
-    assert not comp[4]
+    for fn in (_field_terms, _compiled_field_terms()):
+        terms, sat = np.empty((3, 12, 5)), np.empty((12, 5), dtype=bool)
+        assert not fn(d, inside, 5.0, 0.6, 0.02, terms, sat)
+        for a, b in zip(ref[:3], terms, strict=True):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(ref[3], sat)
     d[inside.nonzero()[0][0], inside.nonzero()[1][0]] = np.nan
     with pytest.raises(InvalidParameterError, match="finite"):
         _field_terms_numpy(d, inside, 5.0, 0.6, 0.02)
-    assert _compiled_field_terms()(d, inside, 5.0, 0.6, 0.02)[4]  # from_distances raises
+    terms, sat = np.empty((3, 12, 5)), np.empty((12, 5), dtype=bool)
+    assert _compiled_field_terms()(d, inside, 5.0, 0.6, 0.02, terms, sat)  # then it raises
 
 
 def test_fast_switch_api():

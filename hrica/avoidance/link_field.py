@@ -145,7 +145,10 @@ class LinkPotentialField:
         k, lim, eta_min = self.k, self.eta_lim, self.eta_min
         kernel = _compiled_field_terms()
         if kernel is not None:
-            eta, pot, s, saturated, bad = kernel(d, inside, k, lim, eta_min)
+            terms = np.empty((3, *shape))
+            saturated = np.empty(shape, dtype=bool)
+            bad = kernel(d, inside, k, lim, eta_min, terms, saturated)
+            eta, pot, s = terms[0], terms[1], terms[2]
             if bad:
                 _finite_eta(eta[inside])
             any_in = bool(inside.any())
@@ -184,32 +187,32 @@ def _field_terms_numpy(d, inside, k: float, lim: float, eta_min: float):
     return eta, pot, s, inside & (d < eta_min), True
 
 
-def _field_terms(d, inside, k, lim, eta_min):
-    """The per-pair terms of :func:`_field_terms_numpy` in one loop (compiled by Numba):
-    (η, U, s, saturated, a non-finite η in range)."""
+def _field_terms(d, inside, k, lim, eta_min, terms, sat):
+    """The per-pair terms of :func:`_field_terms_numpy` in one loop (compiled by Numba),
+    written into ``terms`` (3, n_l, n_o) = (η, U, s) and ``sat``; returns True if an η in
+    range is not finite."""
     n_l, n_o = d.shape
-    eta = np.empty((n_l, n_o))
-    pot = np.zeros((n_l, n_o))
-    s = np.zeros((n_l, n_o))
-    sat = np.zeros((n_l, n_o), dtype=np.bool_)
     bad = False
     for i in range(n_l):
         for j in range(n_o):
+            terms[1, i, j] = 0.0
+            terms[2, i, j] = 0.0
+            sat[i, j] = False
             if not inside[i, j]:
-                eta[i, j] = lim
+                terms[0, i, j] = lim
                 continue
             v = d[i, j]
             e = eta_min if v <= eta_min else v  # max(η, η_min); NaN stays NaN
-            eta[i, j] = e
+            terms[0, i, j] = e
             sat[i, j] = v < eta_min
             if not math.isfinite(e):
                 bad = True
                 continue
             if e <= lim:  # U = 0 beyond η_lim
                 x = 1.0 / e - 1.0 / lim
-                pot[i, j] = 0.5 * k * (x * x)
-                s[i, j] = -k / (e * e) * x
-    return eta, pot, s, sat, bad
+                terms[1, i, j] = 0.5 * k * (x * x)
+                terms[2, i, j] = -k / (e * e) * x
+    return bad
 
 
 _kernel: list = []
