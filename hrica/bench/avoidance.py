@@ -318,8 +318,9 @@ def run_avoidance_bench(
     rng = np.random.default_rng(seed)
     qs = _trajectory(robot, int(repeats))
     cloud = human_cloud(points, _person_positions(1)[0], rng)
+    Obstacle.from_points(cloud[:1000], resolution)  # loads the compiled cell-grid builder
     t0 = time.perf_counter()
-    human = Obstacle.from_points(cloud, resolution, label="person")
+    human = Obstacle.from_points(cloud, resolution, label="person")  # octree + cell grid
     octree_ms = (time.perf_counter() - t0) * 1e3
     t0 = time.perf_counter()
     cKDTree(cloud)
