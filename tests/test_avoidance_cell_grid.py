@@ -15,7 +15,7 @@ from hrica.avoidance import LinkDistanceCalculator, cell_grid
 from hrica.bench.avoidance import human_cloud
 from hrica.obstacles import Obstacle
 
-pytestmark = pytest.mark.skipif(not hrica.fast.HAVE_NUMBA, reason="numba not installed")
+pytestmark = pytest.mark.skipif(not hrica.fast.available(), reason="numba not installed")
 
 
 @pytest.fixture(scope="module")

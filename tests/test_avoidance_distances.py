@@ -382,7 +382,7 @@ def test_obstacle_bounds_contain_every_octree_cell():
 def test_skipping_pairs_by_bounding_box_changes_no_result(dia10, monkeypatch, compiled):
     """The box test only skips queries Coal (or the compiled cell search) would answer with
     "nothing closer than η_lim"."""
-    if compiled and not hrica.fast.HAVE_NUMBA:
+    if compiled and not hrica.fast.available():
         pytest.skip("numba not installed")
     if compiled:
         _skipping_changes_nothing(dia10, monkeypatch, compiled)

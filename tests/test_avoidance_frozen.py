@@ -31,7 +31,7 @@ import pytest
 import hrica
 import hrica.fast
 from hrica.bench.avoidance import human_cloud
-from hrica.controller import AvoidanceController
+from hrica.control import AvoidanceController
 from hrica.obstacles import Obstacle
 from hrica.references.sample import ReferenceSample
 
@@ -183,12 +183,15 @@ def test_avoidance_cycle_equals_frozen_outputs(name):
 
 @pytest.mark.parametrize("name", ["peers", "octree", "mixed"])
 def test_avoidance_cycle_equals_frozen_outputs_fast_off(name):
-    """With the switch off every pair goes through Coal as at e7fdd3c: 1e-12."""
+    """With the switch off every pair goes through Coal as at e7fdd3c: 1e-12 for every
+    distance term and σ; u to 1e-9, because with the switch off the kinematic step is its
+    numpy definition (``step_reference``, branch names), which the recording computed with the
+    compiled kernel (equal to rounding, amplified by the damped pseudo-inverse)."""
     with hrica.fast.disabled():
-        _check(name, 1e-12)
+        _check(name, 1e-12, u_tol=1e-9)
 
 
-def _check(name, tol=None):
+def _check(name, tol=None, u_tol=None):
     frozen = np.load(DATA)
     robot, kw, obstacles, mode = _scenes()[name]
     out, _ = _run(name, robot, kw, obstacles, mode, qs=frozen[f"{name}/q"])
@@ -198,6 +201,8 @@ def _check(name, tol=None):
         assert out[f].shape == ref.shape, f
         if ref.dtype == bool:
             np.testing.assert_array_equal(out[f], ref, err_msg=f"{name}: {f}")
+        elif f == "u" and u_tol is not None:
+            np.testing.assert_allclose(out[f], ref, rtol=0, atol=u_tol, err_msg=f"{name}: u")
         else:
             # σ carries 1/η³ (up to 1e6 near η_min): a relative tolerance as well where η is
             # measured anew (Coal's GJK answers in the file are accurate to ≈ 1e-11 m)

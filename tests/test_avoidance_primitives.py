@@ -12,7 +12,7 @@ import pytest
 
 import hrica
 import hrica.fast
-from hrica.avoidance import LinkDistanceCalculator, primitive_pairs
+from hrica.avoidance import LinkDistanceCalculator, cell_grid, primitive_pairs
 from hrica.avoidance.link_field import _field_terms, _field_terms_numpy
 from hrica.exceptions import InvalidParameterError
 from hrica.geometry.closest import (
@@ -23,7 +23,7 @@ from hrica.geometry.closest import (
 )
 from hrica.obstacles import Obstacle
 
-needs_numba = pytest.mark.skipif(not hrica.fast.HAVE_NUMBA, reason="numba not installed")
+needs_numba = pytest.mark.skipif(not hrica.fast.available(), reason="numba not installed")
 
 
 def _coal(g1, M1, g2, M2):
@@ -164,7 +164,7 @@ def test_shape_bounds_follow_a_moving_shape(panda):
     np.testing.assert_array_equal(ball.bounds, [[-0.05] * 3, [0.05] * 3])
     assert Obstacle.from_shape(coal.Plane(np.array([0.0, 0.0, 1.0]), 0.0)).bounds is None
     calc = LinkDistanceCalculator(panda, eta_lim=0.3)
-    for ctx in ([hrica.fast.disabled()] if not hrica.fast.HAVE_NUMBA else
+    for ctx in ([hrica.fast.disabled()] if not hrica.fast.available() else
                 [hrica.fast.disabled(), _nothing()]):  # fmt: skip
         with ctx:
             near = calc.compute(state, [ball]).within.sum()
@@ -205,16 +205,10 @@ def test_compiled_field_terms_equal_the_potential_definitions():
     assert _compiled_field_terms()(d, inside, 5.0, 0.6, 0.02, terms, sat)  # then it raises
 
 
-def test_fast_switch_api():
-    before = hrica.fast.enabled()
+def test_the_one_switch_chooses_the_path():
+    """hrica.fast off: no compiled pass (every pair through Coal); on again: compiled."""
     with hrica.fast.disabled():
-        assert not hrica.fast.enabled()
         assert primitive_pairs.compiled() is None
-    assert hrica.fast.enabled() == before
-    with pytest.raises(InvalidParameterError):
-        hrica.fast.set_enabled("yes")
-    hrica.fast.set_enabled(False)
-    try:
-        assert not hrica.fast.enabled()
-    finally:
-        hrica.fast.set_enabled(before)
+        assert cell_grid.compiled_grid_pairs() is None
+    if hrica.fast.available() and hrica.fast.enabled():
+        assert primitive_pairs.compiled() is not None

@@ -7,7 +7,7 @@ two known spheres ``Obstacle.from_shape(coal.Sphere(0.05), ...)`` at p₀ + (0, 
     p_d(t) = p₀ + 0.15 (0, cos ωt − 1, sin ωt) [m],   ω = 2π / 2 s,   orientation held,
 
 at 500 Hz: 100 untimed warm-up steps, then 1,000 timed steps of ``state.update(θ)`` +
-:meth:`~hrica.controller.AvoidanceController.step` (the robot follows the command exactly:
+:meth:`~hrica.control.AvoidanceController.step` (the robot follows the command exactly:
 θ ← θ + u Δt). Measured for the detection distances η_lim = ρ = 0.1, 0.3 and 0.6 m (the
 paper's), with the tracking error ‖p_d − p‖ and the smallest capsule–sphere distance over
 the run (closed form, the same function for both controllers).
@@ -115,7 +115,7 @@ class _Run:
 
 class _HricaRun(_Run):
     def __init__(self, scene: _Scene, eta: float, compiled: bool = True) -> None:
-        from ..controller import AvoidanceController
+        from ..control import AvoidanceController
 
         super().__init__(scene)
         self.name = f"hrica {eta:g}"
