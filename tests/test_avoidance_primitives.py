@@ -212,3 +212,21 @@ def test_the_one_switch_chooses_the_path():
         assert cell_grid.compiled_grid_pairs() is None
     if hrica.fast.available() and hrica.fast.enabled():
         assert primitive_pairs.compiled() is not None
+
+
+@needs_numba
+def test_sphere_method_with_a_known_shape_in_contact_equals_coal_path(panda):
+    """Sphere mode: a known shape touching one link (Coal's contact handling) and skipped by
+    its box for the others is measured exactly, as with the switch off (no sphere fallback)."""
+    state = hrica.RobotState(panda)
+    cap = [c for c in state.capsules() if c.joint > 0][-1]
+    ball = Obstacle.from_shape(coal.Sphere(0.1), pin.SE3(np.eye(3), 0.5 * (cap.a + cap.b)))
+    cloud = Obstacle.from_points(state.ee_position + np.random.default_rng(0).normal(
+        scale=0.05, size=(500, 3)) + 0.3, 0.02)  # fmt: skip
+    on = LinkDistanceCalculator(panda, 0.05, distance="spheres").compute(state, [ball, cloud])
+    with hrica.fast.disabled():
+        off = LinkDistanceCalculator(panda, 0.05, distance="spheres").compute(state, [ball, cloud])
+    assert on.contact[:, 0].any() and not on.within[:, 0].all()
+    np.testing.assert_array_equal(on.methods, off.methods)
+    np.testing.assert_array_equal(on.within, off.within)
+    np.testing.assert_allclose(on.distances, off.distances, atol=1e-9, rtol=0)

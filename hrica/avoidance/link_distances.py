@@ -39,6 +39,16 @@ Exact distances
     distance to the cell underestimates the distance to the points by up to
     ``resolution · √3`` — the safe side.
 
+Compiled path (:mod:`hrica.fast` on)
+    One compiled pass over all pairs (:mod:`~hrica.avoidance.primitive_pairs`) does the box
+    test for every obstacle (known shapes have bounds too) and measures capsule and sphere
+    links against sphere, capsule and box obstacles in closed form; sensed octrees of their own
+    points are measured on their cells by :mod:`~hrica.avoidance.cell_grid`. Both give Coal's
+    distance and witnesses (tested to 1e-9 m; exact where Coal's GJK stops at its tolerance,
+    ≈ 3e-7 m at worst per cell). What they leave — other shapes (cylinders, convex hulls,
+    moved octrees), links that are not capsules and contacts — goes through Coal as described
+    above. With the switch off every pair goes through Coal (the results of hrica ≤ 0.1).
+
 Contact
     η ≤ 0 is reported as contact (``contact`` True), never as a penetration depth: against an
     octree Coal stops at the first penetrating cell and its normal is meaningless. The normal of
@@ -246,8 +256,14 @@ class LinkDistanceCalculator:
         # the closed-form pass (primitive_pairs): per link its geometry row, half-length,
         # radius, box padding, capsule flag and joint
         self._link_i = np.array([[li.geometry, li.joint] for li in links], dtype=np.int64)
+        # the closed forms are those of capsules and spheres (a cylinder goes to Coal)
         self._link_f = np.array(
-            [[0.0, 0.0, 0.0, 0.0] if k is None else [k[0], k[1], k[1], 1.0] for k in self._kinds]
+            [
+                [k[0], k[1], k[1], 1.0 if isinstance(g, (coal.Capsule, coal.Sphere)) else 0.0]
+                if k is not None
+                else [0.0, 0.0, 0.0, 0.0]
+                for k, g in zip(self._kinds, geoms, strict=True)
+            ]
         ).reshape(len(links), 4)
         self._is_cap = self._link_f[:, 3] != 0.0
         self._view: NDArray[np.float64] | None = None
@@ -463,7 +479,8 @@ class LinkDistanceCalculator:
             hit, method = self._pair(i, link, seg, oMg, obs, warm)
             if method != self.distance:
                 methods[i, k] = method
-                fell_back.add(k)
+                if method == "spheres":  # Coal failed: the sphere fallback took over
+                    fell_back.add(k)
             if hit is not None:
                 self._store(i, k, link, hit, dist, within, p_obs, p_link, normals, hits)
         if fell_back:  # as in the Coal path: spheres for the pruned pairs of such obstacles
