@@ -20,7 +20,7 @@ Variants measured in the same run on the same cloud and trajectory:
 - ``ckdtree``: exact capsule distances over the raw points with a scipy ``cKDTree``
   (nearest points of samples along the capsule axis give an upper bound u; the points within
   u + δ/2 of the samples are the candidates; then exact point–segment distances);
-- ``coal_unseeded``: Coal octree distances without the cutoff seed;
+- ``coal_unseeded``: Coal octree distances without the cutoff seed (:mod:`hrica.fast` off);
 - ``exact_coal``: the ``exact`` cycle with :mod:`hrica.fast` off — every pair through Coal,
   as before the compiled cell search (the baseline of the speed-up, same run).
 
@@ -174,7 +174,7 @@ def _make_cycle(robot, variant: str, obstacles: list[Obstacle]) -> Callable[[NDA
     if variant == "coal_unseeded":
         ctrl.field = LinkPotentialField(_K, _ETA_LIM, seed_cutoff=False)
     ref = ReferenceSample(state.ee_position, np.zeros(3), state.ee_quaternion, np.zeros(3))
-    if variant == "exact_coal":  # the same cycle with hrica.fast off: every pair by Coal
+    if variant in ("exact_coal", "coal_unseeded"):  # hrica.fast off: every pair by Coal
         from .. import fast
 
         def cycle_coal(q: NDArray) -> NDArray:
