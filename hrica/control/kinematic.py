@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import fast
-from .._validation import as_vector, positive
+from .._validation import as_vector, check_step_arguments, positive
 from ..exceptions import InvalidParameterError, InvalidReferenceError
 from ..references.sample import ReferenceSample
 from ..robots.robot import Robot
@@ -166,6 +166,7 @@ class KinematicController:
         Raises:
             InvalidReferenceError: a non-finite reference, or ‖q_d‖ ≠ 1 (beyond 10⁻⁶).
         """
+        check_step_arguments(self.robot, state, reference)
         q = state.q
         n = q.shape[0]
         if not (
