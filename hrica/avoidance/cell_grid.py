@@ -113,8 +113,13 @@ def _build(points, res, brick, max_cells):
 
 def build_grid(points: NDArray[np.float64], res: float) -> CellGrid | None:
     """The :class:`CellGrid` of ``points`` (N, 3) [m] at ``res`` [m] (compiled when
-    :mod:`hrica.fast` is on), or ``None`` when the grid would exceed 8 million cells."""
+    :mod:`hrica.fast` is on), or ``None`` when the grid would exceed 8 million cells or the
+    points are not finite (Coal then measures the obstacle)."""
     pts = np.ascontiguousarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3 or not len(pts) or not np.isfinite(pts).all():
+        return None
+    if not res > 0.0 or float(np.abs(pts).max()) / res > 2.0**40:  # keys must fit int64
+        return None
     fn = _compiled()[0] if fast.enabled() else _build
     occ, k0, bricks, boxes = fn(pts, float(res), BRICK, MAX_CELLS)
     if occ.size == 0:
