@@ -49,8 +49,9 @@ class Obstacle:
         bounds: Corners ``[min, max]`` of a box in the geometry's frame (the base frame for
             the identity placement of :meth:`from_points`) that contains every octree cell,
             shape (2, 3) [m] (the points' box grown by one ``resolution``), or ``None`` when
-            unknown. Set by :meth:`from_points`; the avoidance skips the Coal query of a link
-            whose bounding box is farther than the cutoff from it.
+            unknown. Set by :meth:`from_points`, and by :meth:`from_shape` / :meth:`from_mesh`
+            (the shape's own box, Coal's local AABB; ``None`` for planes and half-spaces); the
+            avoidance skips a link whose bounding box is farther than the cutoff from it.
         human: True: a person (or possibly one), False: not a person (a fixture, a part),
             None: unknown — see :attr:`is_human`.
     """
@@ -94,6 +95,8 @@ class Obstacle:
                 )
             self.human = bool(self.human)
         self._checked = validate_obstacle(self)  # sizes, placement, cells (obstacle_checks)
+        if self.points is not None and isinstance(self.geometry, coal.OcTree):
+            _sensed_index(self)
 
     @property
     def is_sensed(self) -> bool:
@@ -195,4 +198,45 @@ class Obstacle:
             )
         M = checked_placement(placement)
         vel = np.zeros(3) if velocity is None else as_vector(velocity, 3, "velocity")
-        return cls(shape, M, M.translation.copy(), vel, None, None, label, stamp, None, human)
+        return cls(
+            shape, M, M.translation.copy(), vel, None, None, label, stamp, _shape_bounds(shape),
+            human,
+        )  # fmt: skip
+
+
+def _sensed_index(obs: Obstacle) -> None:
+    """Bounds of a sensed octree from its points (when not given), and its cell grid for the
+    compiled distances (:mod:`hrica.avoidance.cell_grid`, when :mod:`hrica.fast` is on): built
+    here, with the octree, rather than in the control loop's first cycle after a new frame."""
+    pts = np.asarray(obs.points)
+    res = obs.resolution
+    if res is None or pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0:
+        return
+    if obs.bounds is None and np.isfinite(pts).all():
+        # a point lies in its cell, and a cell is within one resolution of it along each axis
+        obs.bounds = np.array([pts.min(axis=0) - res, pts.max(axis=0) + res])
+    from . import fast
+
+    if fast.enabled():
+        from .avoidance.cell_grid import cell_grid
+
+        cell_grid(obs)
+
+
+_BOUNDS_MAX = 1e6  # [m] a shape with a larger box (a plane, a half-space) gets no bounds
+
+
+def _shape_bounds(shape: coal.CollisionGeometry) -> NDArray[np.float64] | None:
+    """Corners of the shape's own box in its frame (Coal's local AABB), shape (2, 3) [m], or
+    ``None`` for unbounded shapes. Placed by ``Obstacle.placement`` each cycle, so the box
+    follows the shape when it moves."""
+    try:
+        shape.computeLocalAABB()
+        box = np.array([shape.aabb_local.min_, shape.aabb_local.max_], dtype=np.float64)
+    except Exception:  # a geometry without a local box
+        return None
+    if not (
+        np.isfinite(box).all() and np.abs(box).max() < _BOUNDS_MAX and (box[0] <= box[1]).all()
+    ):
+        return None
+    return box

@@ -10,6 +10,7 @@ import pinocchio as pin
 import pytest
 
 import hrica
+import hrica.fast
 from hrica.avoidance import (
     DistanceComputationError,
     LinkDistanceCalculator,
@@ -167,16 +168,34 @@ def test_axis_queries_equal_coal_full_capsule_distances(name):
             geom = robot.collision_model.geometryObjects[link.geometry].geometry
             for k, obs in enumerate(obstacles):
                 res = coal.DistanceResult()
+                req = coal.DistanceRequest()
+                if not obs.is_sensed:  # the closed form is exact: Coal's GJK to 1e-12
+                    req.gjk_tolerance = 1e-12
                 d = coal.distance(
                     obs.geometry, obs.placement, geom,
-                    state.geometry_placement(link.geometry), coal.DistanceRequest(), res,
+                    state.geometry_placement(link.geometry), req, res,
                 )  # fmt: skip
                 if not 0.0 < d < 0.6:
                     assert out.within[i, k] == (d < 0.6)
                     continue
                 assert out.within[i, k]
                 assert out.distances[i, k] == pytest.approx(d, abs=1e-9)
-                np.testing.assert_allclose(out.points_link[i, k], res.getNearestPoint2(), atol=1e-7)
+                pl, po = out.points_link[i, k], out.points_obstacle[i, k]
+                if np.allclose(pl, res.getNearestPoint2(), atol=1e-7):
+                    checked += 1
+                    continue
+                # several closest pairs (a capsule parallel to a box face or to a row of
+                # octree cells): ours is another one of them (on both surfaces, d apart)
+                a, b, r = segment_of(geom, state.geometry_placement(link.geometry))
+                assert float(point_segment_distances(pl[None], a, b)[0]) == pytest.approx(r)
+                if isinstance(obs.geometry, coal.Box):
+                    local = obs.placement.actInv(po)
+                    assert np.all(np.abs(local) <= obs.geometry.halfSide + 1e-12)
+                else:  # on an occupied cell: the one inside the obstacle's side of p_O
+                    res_m = obs.resolution
+                    key = np.floor((po - 0.5 * res_m * out.normals[i, k]) / res_m)
+                    assert (np.floor(obs.points / res_m) == key).all(axis=1).any()
+                assert np.linalg.norm(pl - po) == pytest.approx(d, abs=1e-9)
                 checked += 1
     assert checked >= 10
 
@@ -264,6 +283,13 @@ def test_empty_obstacle_list_gives_empty_arrays(dia10):
 
 
 def test_coal_failure_falls_back_to_spheres_with_a_warning(dia10, monkeypatch):
+    """On the Coal path (hrica.fast off; with it on, octrees and primitives never reach Coal
+    away from contact)."""
+    with hrica.fast.disabled():
+        _coal_failure_falls_back(dia10, monkeypatch)
+
+
+def _coal_failure_falls_back(dia10, monkeypatch):
     state = hrica.RobotState(dia10)
     rng = np.random.default_rng(8)
     obs = Obstacle.from_points(blob(rng, near_link(state, 3, rng, 0.2)), 0.02)
@@ -352,9 +378,21 @@ def test_obstacle_bounds_contain_every_octree_cell():
         assert (lo >= obs.bounds[0] - 1e-12).all() and (hi <= obs.bounds[1] + 1e-12).all()
 
 
-def test_skipping_pairs_by_bounding_box_changes_no_result(dia10, monkeypatch):
-    """The box test only skips queries Coal would answer with "nothing closer than η_lim"."""
-    import dataclasses
+@pytest.mark.parametrize("compiled", [False, True])
+def test_skipping_pairs_by_bounding_box_changes_no_result(dia10, monkeypatch, compiled):
+    """The box test only skips queries Coal (or the compiled cell search) would answer with
+    "nothing closer than η_lim"."""
+    if compiled and not hrica.fast.available():
+        pytest.skip("numba not installed")
+    if compiled:
+        _skipping_changes_nothing(dia10, monkeypatch, compiled)
+    else:
+        with hrica.fast.disabled():
+            _skipping_changes_nothing(dia10, monkeypatch, compiled)
+
+
+def _skipping_changes_nothing(dia10, monkeypatch, compiled):
+    import copy
 
     rng = np.random.default_rng(12)
     state = hrica.RobotState(dia10)
@@ -366,7 +404,9 @@ def test_skipping_pairs_by_bounding_box_changes_no_result(dia10, monkeypatch):
     moved = Obstacle.from_points(obstacles[1].points - np.array([0.3, 0.0, 0.0]), 0.02)
     moved.placement = pin.SE3(pin.exp3(np.array([0.0, 0.0, 0.3])), np.array([0.3, 0.0, 0.0]))
     obstacles += [far, moved]
-    unbounded = [dataclasses.replace(o, bounds=None) for o in obstacles]
+    unbounded = [copy.copy(o) for o in obstacles]
+    for o in unbounded:
+        o.bounds = None
     with_box, without = LinkDistanceCalculator(dia10), LinkDistanceCalculator(dia10)
     ee_box, ee_without = (
         hrica.avoidance.EndEffectorRepulsion(),
@@ -382,6 +422,8 @@ def test_skipping_pairs_by_bounding_box_changes_no_result(dia10, monkeypatch):
         for name, x, y in zip(ra._fields, ra, rb, strict=True):
             np.testing.assert_array_equal(x, y, err_msg=name)
     assert a.within.any() and not a.within.all()
+    if compiled:
+        return
     # and it does skip: fewer Coal queries with the boxes than without
     calls = []
     real = link_distances_mod.coal.distance
