@@ -5,9 +5,15 @@ without avoidance, for the seeds 0 and 4242 (and a run without the operator), re
 the loop of ``hrica/experiments/run.py`` *before* it was replaced by :func:`hrica.runner.run`
 (hrica commit e7fdd3c). The durations are short (6 s) but cover the operator's approach and
 reach (Experiment 1: near the arm from 2.5 s, full reach 3.7–5.1 s; Experiment 2: the first
-approach, reach and retreat by 5.5 s). Every deterministic number must agree to 1e-9 (the final
-θ and u of runs with avoidance to 1e-8, see below); only the measured compute times
-(``MEASURED``) may differ.
+approach, reach and retreat by 5.5 s). Every deterministic number must agree to 1e-9; only the
+measured compute times (``MEASURED``) may differ.
+
+The runs use the formulas' definitions (``hrica.fast.disabled()``: the numpy kinematic step and
+Coal for every pair), which is what the old loop was recorded with up to round-off. The
+compiled paths are tested equal to these definitions elsewhere (``test_control_frozen``,
+``test_avoidance_frozen``, ``test_avoidance_primitives``); their ≈ 1e-12 differences (closed
+forms instead of GJK) grow to ≈ 1e-8 over 3,000 closed-loop cycles of contact-rich avoidance,
+so they are not compared here to 1e-9.
 
 Re-record (only when a change of the numbers is intended and explained)::
 
@@ -24,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hrica import fast
 from hrica.experiments import ExperimentConfig, run_experiment
 
 DATA = Path(__file__).parent / "data" / "frozen_experiments.json"
@@ -73,16 +80,13 @@ def frozen() -> dict:
 @pytest.mark.parametrize("case", CASES, ids=_name)
 def test_experiment_metrics_equal_the_frozen_copy_of_the_old_loop(frozen, case):
     want = frozen[_name(case)]
-    got = _record(case)
+    with fast.disabled():
+        got = _record(case)
     for key, value in want.items():
         if key == "metrics":
             continue
         if isinstance(value, list):
-            # The final θ and u of runs with avoidance: 1e-8. The compiled closed-form distances
-            # (issue #15) differ from Coal's GJK by ≈ 1e-12 m per cycle, which 3,000 closed-loop
-            # cycles grow to ≈ 2e-9 rad; every metric still agrees to 1e-9.
-            tol = 1e-8 if case["avoidance"] and case.get("human", True) else 1e-9
-            np.testing.assert_allclose(got[key], value, rtol=tol, atol=tol, err_msg=key)
+            np.testing.assert_allclose(got[key], value, rtol=1e-9, atol=1e-9, err_msg=key)
         else:
             assert got[key] == value, key
     # every frozen metric is still there (keys are added, never renamed) and equal
