@@ -41,7 +41,12 @@ from .sweep import RESULT_COLUMNS, read_table
 __all__ = ["Envelope", "class_rates", "speed_envelope", "write_report"]
 
 SPEED_BIN_M_S = 0.25
-MUST_BE_ZERO = ("nonfinite_commands", "velocity_limit_violations", "joint_limit_violations")
+MUST_BE_ZERO = (
+    "robot_approach_contacts",
+    "nonfinite_commands",
+    "velocity_limit_violations",
+    "joint_limit_violations",
+)
 
 
 class Envelope(NamedTuple):
@@ -218,14 +223,15 @@ def write_report(table: str | Path, out: str | Path) -> Path:
         d = np.array([float(r["min_distance_m"]) for r in g])
         below = np.array([float(r["time_below_10cm_s"]) for r in g])
         err = np.array([float(r["position_error_max_m"]) for r in g])
-        zero = [sum(int(r[k]) for r in g) for k in MUST_BE_ZERO]
+        # a column an older table lacks is shown as "–", never as a zero
+        zero = [sum(int(r[k]) for r in g) if k in g[0] else "–" for k in MUST_BE_ZERO]
         parts.append(
             f"<tr><td class='l'>{e(label)}</td><td>{_fmt_bound(_rate(g))}</td>"
             f"<td>{d.min():.3f} / {np.percentile(d, 5):.3f} / {np.median(d):.3f}</td>"
             f"<td>{sum(float(r['contact_time_s']) for r in g):.3f}</td>"
             f"<td>{below.mean():.3f} / {below.max():.3f}</td>"
             f"<td>{1e3 * np.median(err):.1f} / {1e3 * err.max():.1f}</td>"
-            + "".join(f"<td class='{'bad' if z else ''}'>{z}</td>" for z in zero)
+            + "".join(f"<td class='{'bad' if z not in (0, '–') else ''}'>{z}</td>" for z in zero)
             + "</tr>"
         )
     parts.append("</table><h2>Per scenario class</h2>")
