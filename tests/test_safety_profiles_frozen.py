@@ -129,9 +129,7 @@ def frozen() -> dict[str, np.ndarray]:
 
 @pytest.mark.parametrize("index", SCENARIOS)
 @pytest.mark.parametrize("profile", PROFILES)
-def test_soak_scenario_commands_and_counts_equal_the_frozen_copy(
-    frozen, profile, index, tmp_path
-):
+def test_soak_scenario_commands_and_counts_equal_the_frozen_copy(frozen, profile, index, tmp_path):
     got = _soak_case(profile, index, tmp_path)
     key = f"soak_{profile}_{index}_"
     # counts exactly (as floats), distances and errors to 1e-9, -inf ("no cycle") as -inf

@@ -82,6 +82,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from .. import fast
 from .._validation import as_vector, positive
 from ..avoidance.link_distances import LinkDistanceCalculator, LinkDistances
 from ..exceptions import InvalidParameterError
@@ -90,6 +91,7 @@ from ..obstacles import Obstacle
 from ..robots.capsules import segment_of
 from ..robots.robot import Robot
 from ..state import RobotState
+from ._kernels import KERNELS as _KERNELS
 from .qp import QPSolution, WeightedProjection
 
 __all__ = ["EvasionLayer", "EvasionParameters", "EvasionResult", "EvasionRows", "scene_fixtures"]
@@ -144,9 +146,9 @@ class EvasionParameters:
                     f"{s} must be < {i}, got {getattr(self, s)!r} >= {getattr(self, i)!r}"
                 )
 
-    def damper_bound(self, d: float, kind: str) -> float:
+    def damper_bound(self, d, kind: str):
         """ξ (d − d_s)/(d_i − d_s) of a pair at distance d [m] [m/s] (kind: obstacle, self,
-        fixture)."""
+        fixture; d a float or an array of distances)."""
         if kind == "obstacle":
             xi, di, ds = self.xi, self.influence, self.safety
         elif kind == "self":
@@ -292,6 +294,53 @@ class _SelfPairs:
         self.reach = (self.half + self.radius)[self.si] + (self.half + self.radius)[self.sj]
 
 
+def damper_rows(D, within, normals, gradients, v_o, cap, mode: int, di, ds, xi, v_sep):
+    r"""The pair rows −∇ηᵀu ≤ b of one distance set, vectorised over the pairs (row-major).
+
+    Which pairs: ``mode`` 0 those within d_i, 1 every pair within the cutoff (each capped by
+    ``cap``, (n_l, n_o) [m/s]), 2 (stopping) those below d_s, with b = 0 ("never closer").
+    Otherwise b = min(cap, ξ (d − d_s)/(d_i − d_s) − max(nᵀv_O, 0)) within d_i and
+    min(b, −v_sep) below d_s. ``D``, ``within`` (n_l, n_o); ``normals`` (n_l, n_o, 3);
+    ``gradients`` (n_l, n_o, n); ``v_o`` (n_o, 3). Returns the link and obstacle index, d [m],
+    A = −∇ηᵀ (r, n) and b (r,) of the r rows (:mod:`hrica.safety._kernels` compiles it).
+    """
+    if mode == 2:
+        use = within & (D < ds)
+    elif mode == 1:
+        use = within.copy()
+    else:
+        use = within & (D < di)
+    ii, kk = np.nonzero(use)
+    d = D[ii, kk]
+    A = -gradients[ii, kk]
+    if mode == 2:
+        return ii, kk, d, A, np.zeros(ii.size)
+    b = cap[ii, kk].astype(np.float64) if mode == 1 else np.full(ii.size, np.inf)
+    near = d < di
+    # only the approaching part of the obstacle's velocity: max(nᵀv_O, 0)
+    approach = np.maximum((normals[ii, kk] * v_o[kk]).sum(axis=1), 0.0)
+    b = np.where(near, np.minimum(b, xi * (d - ds) / (di - ds) - approach), b)
+    b = np.where(d < ds, np.minimum(b, -v_sep), b)
+    return ii, kk, d, A, b
+
+
+def _damper_rows():
+    """The compiled :func:`damper_rows` when :mod:`hrica.fast` is on, else the definition."""
+    return _KERNELS["damper_rows"] if fast.enabled() and _KERNELS else damper_rows
+
+
+def _block(out: list) -> tuple | None:
+    """A block of rows (:meth:`EvasionLayer.rows`) from per-row tuples (kind, label, d, −∇ηᵀ,
+    b, soft, pair), or None."""
+    if not out:
+        return None
+    kind, label, d, A, b, soft, pair = zip(*out, strict=True)
+    return (
+        kind, list(label), np.array(d, dtype=np.float64), np.array(A, dtype=np.float64),
+        np.array(b, dtype=np.float64), np.array(soft, dtype=bool), pair,
+    )  # fmt: skip
+
+
 class EvasionLayer:
     """Project a joint command onto the velocity dampers (see the module docstring).
 
@@ -347,9 +396,6 @@ class EvasionLayer:
         self._fixture_calc = LinkDistanceCalculator(robot, p.fixture_influence)
         # world boxes (lo, hi) of the fixtures for a cheap "nothing within d_i" test
         self._fixture_boxes = [_world_box(f) for f in self.fixtures]
-        self._fixture_lists = [
-            (b[0].tolist(), b[1].tolist()) for b in self._fixture_boxes if b is not None
-        ]
         # the movable capsules: geometry index, half length, radius (the fixture test)
         gm = robot.collision_model
         caps = []
@@ -359,51 +405,58 @@ class EvasionLayer:
                 caps.append((li.geometry, 0.5 * float(np.linalg.norm(seg[1] - seg[0])), seg[2]))
         self._moving_caps = caps
         self._all_capsules = len(caps) == len(self._fixture_calc.links)
+        self._cap_half = np.array([c[1] for c in caps], dtype=np.float64)
+        self._cap_radius = np.array([c[2] for c in caps], dtype=np.float64)
+        boxes = [b for b in self._fixture_boxes if b is not None]
+        self._box_lo = np.array([b[0] for b in boxes], dtype=np.float64).reshape(-1, 3)
+        self._box_hi = np.array([b[1] for b in boxes], dtype=np.float64).reshape(-1, 3)
         self._self = _SelfPairs(robot, p.self_safety) if self_collision else None
+        # the geometries whose placements a cycle reads (self pairs, movable capsules), once
+        self_geoms = self._self.geoms if self._self is not None else []
+        self._geoms = sorted({*self_geoms, *(c[0] for c in caps)})
+        slot = {g: k for k, g in enumerate(self._geoms)}
+        self._self_slots = np.array([slot[g] for g in self_geoms], dtype=np.intp)
+        self._cap_slots = np.array([slot[c[0]] for c in caps], dtype=np.intp)
         self._lo = np.asarray(robot.lower, dtype=np.float64)
         self._hi = np.asarray(robot.upper, dtype=np.float64)
         self._vmax = np.asarray(robot.velocity_limit, dtype=np.float64)
         self._names = robot.joint_names
+        self._joint_labels = [(f"{name}+", f"{name}-") for name in robot.joint_names]
 
     # ----------------------------------------------------------------- rows
-    def _pair_rows(self, out, dist, obstacles, kind, cap=None, stopping=False) -> None:
+    # Each builder returns a block of rows (kinds, labels, d, A, b, soft, pairs) or None, in
+    # the order of the pairs (row-major over links × obstacles), vectorised over the pairs.
+    def _pair_rows(self, dist, obstacles, kind, cap=None, stopping=False):
         p = self.params
         if kind == "obstacle":
-            di, ds = p.influence, p.safety
+            xi, di, ds = p.xi, p.influence, p.safety
         else:
-            di, ds = p.fixture_influence, p.fixture_safety
-        v_sep = p.separation_speed
-        if stopping:  # only "never closer" for the pairs below d_s
-            use = dist.within & (dist.distances < ds)
-        elif cap is not None:
-            use = dist.within
-        else:
-            use = dist.within & (dist.distances < di)
-        for i, k in zip(*np.nonzero(use), strict=True):
-            d = float(dist.distances[i, k])
-            g = dist.gradients[i, k]
-            if stopping:
-                label = f"{dist.links[i].name}|{dist.labels[k]}"
-                out.append((kind, label, d, -g, 0.0, False, (int(i), int(k))))
-                continue
-            bound = math.inf if cap is None else float(cap[i, k])
-            if d < di:
-                v_o = obstacles[k].velocity if k < len(obstacles) else np.zeros(3)
-                approach = max(float(dist.normals[i, k] @ v_o), 0.0)
-                bound = min(bound, p.damper_bound(d, kind) - approach)
-            if d < ds:
-                bound = min(bound, -v_sep)
-            label = f"{dist.links[i].name}|{dist.labels[k]}"
-            out.append((kind, label, d, -g, bound, True, (int(i), int(k))))
+            xi, di, ds = p.fixture_xi, p.fixture_influence, p.fixture_safety
+        v_o = np.zeros((dist.distances.shape[1], 3))
+        if not stopping:
+            for k in range(min(len(obstacles), len(v_o))):
+                v_o[k] = obstacles[k].velocity
+        mode = 2 if stopping else (1 if cap is not None else 0)
+        ii, kk, d, A, b = _damper_rows()(
+            dist.distances, dist.within, dist.normals, dist.gradients, v_o,
+            cap if cap is not None else dist.distances, mode, di, ds, xi, p.separation_speed,
+        )  # fmt: skip
+        r = ii.size
+        if not r:
+            return None
+        soft = np.full(r, not stopping)
+        links, labels = dist.links, dist.labels
+        il, kl = ii.tolist(), kk.tolist()
+        names = [f"{links[i].name}|{labels[k]}" for i, k in zip(il, kl, strict=True)]
+        return (kind,) * r, names, d, A, b, soft, tuple(zip(il, kl, strict=True))
 
-    def _self_rows(self, out, state: RobotState, stopping: bool = False) -> None:
+    def _self_rows(self, state: RobotState, H, stopping: bool = False):
         sp = self._self
         if sp is None or not sp.pairs:
-            return
+            return None
         p = self.params
-        oMg = state.collision_data.oMg
         # capsule axes of the geometries in the pairs: centre c, half axis h z, radius r
-        H = np.array([oMg[g].homogeneous for g in sp.geoms])
+        H = H[self._self_slots]
         c = H[:, :3, 3]
         z = H[:, :3, 2] * sp.half[:, None]
         i, j = sp.si, sp.sj
@@ -411,13 +464,14 @@ class EvasionLayer:
         gap = np.sqrt(((c[i] - c[j]) ** 2).sum(axis=1)) - sp.reach
         near = np.flatnonzero(gap < p.self_influence)
         if not near.size:
-            return
+            return None
         i, j = i[near], j[near]
         a1, b1, a2, b2 = c[i] - z[i], c[i] + z[i], c[j] - z[j], c[j] + z[j]
         r1, r2 = sp.radius[i], sp.radius[j]
         sd = segment_distances(a1, b1, a2, b2)
         d = sd.distance - r1 - r2
-        for kk in np.flatnonzero(d < p.self_influence):
+        out = []
+        for kk in np.flatnonzero(d < p.self_influence):  # the few pairs in range
             k = int(near[kk])
             axis = sd.c1[kk] - sd.c2[kk]
             norm = float(np.linalg.norm(axis))
@@ -440,30 +494,22 @@ class EvasionLayer:
             if dk < p.self_safety:
                 bound = min(bound, -p.separation_speed)
             out.append(("self", sp.names[k], dk, -g, bound, True, (-1, -1)))
+        return _block(out)
 
-    def _fixtures_near(self, state: RobotState) -> bool:
+    def _fixtures_near(self, H) -> bool:
         """False if every movable capsule's box is ≥ d_i (fixtures) from every fixture's box
         (a lower bound of the distance: Coal would find nothing in range)."""
         if not self._all_capsules or any(b is None for b in self._fixture_boxes):
             return True
-        oMg = state.collision_data.oMg
-        di2 = self.params.fixture_influence**2
-        boxes = self._fixture_lists
-        for g, h, r in self._moving_caps:  # scalar floats: 6–8 capsules, 1–3 boxes
-            M = oMg[g].homogeneous.tolist()
-            lo, hi = [], []
-            for row in M[:3]:
-                e = h * abs(row[2]) + r
-                lo.append(row[3] - e)
-                hi.append(row[3] + e)
-            for lo_f, hi_f in boxes:
-                gap2 = 0.0
-                for k in range(3):
-                    g_k = max(lo_f[k] - hi[k], lo[k] - hi_f[k], 0.0)
-                    gap2 += g_k * g_k
-                if gap2 < di2:
-                    return True
-        return False
+        if not self._moving_caps:
+            return False
+        H = H[self._cap_slots]
+        # world box of each capsule: centre ± (h |R e_z| + r) per axis
+        e = self._cap_half[:, None] * np.abs(H[:, :3, 2]) + self._cap_radius[:, None]
+        t = H[:, :3, 3]
+        lo, hi = t - e, t + e
+        gap = np.maximum(np.maximum(self._box_lo[:, None] - hi, lo - self._box_hi[:, None]), 0.0)
+        return bool(((gap * gap).sum(axis=2) < self.params.fixture_influence**2).any())
 
     @staticmethod
     def _point_jacobian(state: RobotState, joint: int, point) -> NDArray[np.float64]:
@@ -471,23 +517,20 @@ class EvasionLayer:
             return np.zeros((3, state.n))
         return state.point_jacobian(joint, point)
 
-    def _joint_rows(self, out, q: NDArray[np.float64]) -> None:
+    def _joint_rows(self, q: NDArray[np.float64]):
         p = self.params
-        n = q.size
         span = p.joint_influence - p.joint_safety
-        for i in range(n):
-            up = self._hi[i] - q[i]
-            lo = q[i] - self._lo[i]
-            if up < p.joint_influence:
-                row = np.zeros(n)
-                row[i] = 1.0
-                b = max(0.0, p.joint_xi * (up - p.joint_safety) / span)
-                out.append(("joint", f"{self._names[i]}+", up, row, b, False, (-1, -1)))
-            if lo < p.joint_influence:
-                row = np.zeros(n)
-                row[i] = -1.0
-                b = max(0.0, p.joint_xi * (lo - p.joint_safety) / span)
-                out.append(("joint", f"{self._names[i]}-", lo, row, b, False, (-1, -1)))
+        room = np.stack((self._hi - q, q - self._lo), axis=1)  # (n, 2): to the upper, lower
+        ji, side = np.nonzero(room < p.joint_influence)  # joint by joint, + before −
+        r = ji.size
+        if not r:
+            return None
+        x = room[ji, side]
+        A = np.zeros((r, q.size))
+        A[np.arange(r), ji] = np.where(side == 0, 1.0, -1.0)
+        b = np.maximum(0.0, p.joint_xi * (x - p.joint_safety) / span)
+        names = [self._joint_labels[i][s] for i, s in zip(ji.tolist(), side.tolist(), strict=True)]
+        return ("joint",) * r, names, x, A, b, np.zeros(r, dtype=bool), ((-1, -1),) * r
 
     def box(self, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """ℓ, h of the module docstring at θ = q, shape (n,) each [rad/s] (ℓ ≤ 0 ≤ h)."""
@@ -505,31 +548,44 @@ class EvasionLayer:
         stopping: bool = False,
     ) -> tuple[EvasionRows, LinkDistances | None]:
         """The constraint rows at the state's configuration (see :meth:`compute`)."""
-        out: list = []
+        blocks: list = []
         if obstacles and distances is None:
             distances = self._obstacle_calc.compute(state, obstacles)
         if distances is not None and distances.distances.size:
-            self._pair_rows(out, distances, obstacles, "obstacle", approach_cap, stopping)
-        if self.fixtures and self._fixtures_near(state):
+            blocks.append(self._pair_rows(distances, obstacles, "obstacle", approach_cap, stopping))
+        oMg = state.collision_data.oMg
+        H = np.array([oMg[g].homogeneous for g in self._geoms]) if self._geoms else None
+        if self.fixtures and self._fixtures_near(H):
             fd = self._fixture_calc.compute(state, self.fixtures)
-            self._pair_rows(out, fd, self.fixtures, "fixture", None, stopping)
-        self._self_rows(out, state, stopping)
+            blocks.append(self._pair_rows(fd, self.fixtures, "fixture", None, stopping))
+        blocks.append(self._self_rows(state, H, stopping))
         if not stopping:
-            self._joint_rows(out, state.q)
+            blocks.append(self._joint_rows(state.q))
+        blocks = [blk for blk in blocks if blk is not None]
         n = state.n
+        if not blocks:
+            e = np.zeros(0)
+            rows = EvasionRows((), (), e, np.zeros((0, n)), e, np.zeros(0, bool), ())
+            return rows, distances
+        kind = sum((blk[0] for blk in blocks), ())
+        A = np.concatenate([blk[3] for blk in blocks])
         # a pair whose distance no joint can change (‖∇η‖ < 1e-6 m/rad: a witness on the
         # axis of the only joint that moves it) is left out: no command helps, and such
         # rows make the QP degenerate
-        out = [r for r in out if r[0] == "joint" or float(r[3] @ r[3]) >= _MIN_GRADIENT2]
-        if out:
-            kind, label, dist, A, b, soft, pair = zip(*out, strict=True)
-            rows = EvasionRows(
-                kind, label, np.array(dist, dtype=np.float64), np.array(A, dtype=np.float64),
-                np.array(b, dtype=np.float64), np.array(soft, dtype=bool), pair,
-            )  # fmt: skip
-        else:
-            e = np.zeros(0)
-            rows = EvasionRows((), (), e, np.zeros((0, n)), e, np.zeros(0, bool), ())
+        keep = (A * A).sum(axis=1) >= _MIN_GRADIENT2
+        keep |= np.array([k == "joint" for k in kind], dtype=bool)
+        label = [x for blk in blocks for x in blk[1]]
+        pair = sum((blk[6] for blk in blocks), ())
+        dist = np.concatenate([blk[2] for blk in blocks])
+        b = np.concatenate([blk[4] for blk in blocks])
+        soft = np.concatenate([blk[5] for blk in blocks])
+        if not keep.all():
+            idx = np.flatnonzero(keep).tolist()
+            kind = tuple(kind[i] for i in idx)
+            label = [label[i] for i in idx]
+            pair = tuple(pair[i] for i in idx)
+            dist, A, b, soft = dist[keep], A[keep], b[keep], soft[keep]
+        rows = EvasionRows(kind, tuple(label), dist, A, b, soft, pair)
         return rows, distances
 
     # ----------------------------------------------------------------- public

@@ -140,6 +140,22 @@ class WeightedProjection:
         e = np.zeros(0)
         return QPSolution(x, status, e, np.zeros(0, dtype=bool), it, lam)
 
+    def solve_point(
+        self,
+        u_bar: NDArray[np.float64],
+        A: NDArray[np.float64],
+        b: NDArray[np.float64],
+        lower: NDArray[np.float64],
+        upper: NDArray[np.float64],
+    ) -> NDArray[np.float64] | None:
+        """u* of :meth:`solve` without soft rows, or None where :meth:`solve` says
+        ``"failed"`` (no report: the SSM's candidates need the point only)."""
+        bl = np.concatenate((lower, self._minus_inf(len(b))))
+        x, flag, _ = self._solve(-self.weights * u_bar, A, b, lower, upper, bl)
+        if flag not in _OPTIMAL or not np.isfinite(x).all():
+            return None
+        return np.minimum(np.maximum(x, lower), upper)  # DAQP's round-off on the box
+
     def _solve(self, f, A, b, lower, upper, bl):
         bu = np.concatenate((upper, b))
         x, _, flag, info = daqp.solve(

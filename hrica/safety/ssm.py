@@ -118,6 +118,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from .. import fast
 from .._validation import as_vector, positive
 from ..avoidance.link_distances import LinkDistances
 from ..exceptions import InvalidParameterError
@@ -125,6 +126,7 @@ from ..obstacles import Obstacle
 from ..robots.capsules import segment_of
 from ..robots.robot import Robot
 from ..state import RobotState
+from ._kernels import KERNELS as _COMPILED
 from .deceleration import DEFAULT_STOP_TIME_S, deceleration_limits
 from .qp import WeightedProjection
 
@@ -348,75 +350,129 @@ def _least_distance_solve(ld: _LeastDistance, b, lo, hi) -> NDArray[np.float64] 
     proj = _PROJECTION.get(n)
     if proj is None:
         proj = _PROJECTION[n] = WeightedProjection(np.ones(n))
-    sol = proj.solve(ld.u_bar, ld.C, b / ld.scale, lo, hi)
-    if sol.status != "optimal":
-        return None
-    return sol.u
+    return proj.solve_point(ld.u_bar, ld.C, b / ld.scale, lo, hi)
 
 
-# Per-pair arithmetic on Python float lists (row-major over the n_l × n_o pairs): a few to a
-# few tens of pairs, where one numpy call costs more than the whole loop. Same IEEE operations
-# in the same order as the array form of the module docstring; ``0.0 if x < 0.0 else x`` is
-# max(x, 0.0) (as np.maximum for NaN) without a call.
-def _allowed_scales(a0, v_h, v_bar, tau: float, t_r: float) -> list[float]:
+# Per-pair formulas, vectorised over the n_l × n_o pairs (row-major). These numpy functions are
+# the definitions; :mod:`hrica.safety._kernels` evaluates each in one compiled loop (the same
+# IEEE operations per pair in the same order, so the same numbers) when :mod:`hrica.fast` is
+# on — a few to a few tens of pairs, where a dozen numpy calls cost more than the arithmetic.
+# ``np.maximum(x, 0.0)`` is max(x, 0); no NaN reaches them (the distances are checked).
+def pair_speeds(w, n_pairs: int, free_bound, radii) -> NDArray[np.float64]:
+    """v_r of every pair, (n_pairs,) [m/s], from w = stack u (:class:`_Pairs`): −∇ηᵀu of a pair
+    within η_lim, the link speed bound of a free pair (its link's ``free_bound`` slot).
+
+    Over a segment the norm of the affine point velocity is largest at an end; a capsule's
+    surface adds at most ‖ω‖ r: bound = max(‖v_end0‖, ‖v_end1‖) + ‖ω‖ r, from the 9
+    velocities (two ends, ω) of each free link in w[n_pairs:].
+    """
+    v = -w[:n_pairs]
+    if radii.size:
+        x = w[n_pairs:].reshape(-1, 9)
+        n0 = np.sqrt(x[:, 0] * x[:, 0] + x[:, 1] * x[:, 1] + x[:, 2] * x[:, 2])
+        n1 = np.sqrt(x[:, 3] * x[:, 3] + x[:, 4] * x[:, 4] + x[:, 5] * x[:, 5])
+        n2 = np.sqrt(x[:, 6] * x[:, 6] + x[:, 7] * x[:, 7] + x[:, 8] * x[:, 8])
+        bound = np.maximum(n0, n1) + n2 * radii
+        free = free_bound >= 0
+        v[free] = bound[free_bound[free]]
+    return v
+
+
+def allowed_scales(a0, v_h, v, tau: float, t_r: float) -> NDArray[np.float64]:
     """s* of pairs with speeds s v̄_r and stop time s τ̄ (the quadratic; inf: no constraint).
 
-    ``a0`` = v_h T_r + C + Z_d + Z_r − S, the constant coefficient (command-independent).
+    ``a0`` = v_h T_r + C + Z_d + Z_r − S, the constant coefficient (command-independent): a
+    pair that retreats (v̄_r ≤ 0) has s* = inf, one with S ≤ S_p at rest (a0 ≥ 0) s* = 0.
     """
-    out = []
-    for a, vh, v in zip(a0, v_h, v_bar, strict=True):
-        if not v > 0:  # retreats (or still): no constraint
-            out.append(math.inf)
-        elif a >= 0:  # S ≤ S_p at rest
-            out.append(0.0)
-        else:
-            a2 = 0.5 * v * tau
-            a1 = vh * tau + v * t_r
-            disc = a1 * a1 - 4.0 * a2 * a
-            den = a1 + math.sqrt(0.0 if disc < 0.0 else disc)
-            out.append(-2.0 * a / den if den > 0 else math.inf)
-    return out
+    a2 = 0.5 * v * tau
+    a1 = v_h * tau + v * t_r
+    disc = a1 * a1 - 4.0 * a2 * a0
+    den = a1 + np.sqrt(np.maximum(disc, 0.0))
+    s = np.full(a0.shape, np.inf)
+    np.divide(-2.0 * a0, den, out=s, where=den > 0)
+    s[a0 >= 0] = 0.0
+    s[~(v > 0)] = np.inf
+    return s
 
 
-def _allowed_speed(sep, v_h, margin, t_stop: float, t_r: float) -> list[float]:
+def allowed_speed(sep, v_h, margin, t_stop: float, t_r: float) -> NDArray[np.float64]:
     """v_a(T): the largest v_r ≥ 0 with S ≥ S_p at T_s = T [m/s] (0: retreat only)."""
     t = t_r + t_stop
     den = t_r + 0.5 * t_stop
+    x = sep - v_h * t - margin
     if den <= 0:
-        return [
-            math.inf if s - vh * t - m >= 0 else 0.0
-            for s, vh, m in zip(sep, v_h, margin, strict=True)
-        ]
-    out = [(s - vh * t - m) / den for s, vh, m in zip(sep, v_h, margin, strict=True)]
-    return [0.0 if x < 0.0 else x for x in out]
+        return np.where(x >= 0, np.inf, 0.0)
+    return np.maximum(x / den, 0.0)
 
 
-def _protective(v_h, margin, v_r, t_s: float, t_r: float) -> list[float]:
+def protective_distances(v_h, margin, v, t_s: float, t_r: float) -> NDArray[np.float64]:
     """S_p for speeds v_r [m/s] toward the obstacle and a stop time T_s [s] [m]."""
     t, k = t_r + t_s, t_r + 0.5 * t_s
-    return [
-        vh * t + (0.0 if v < 0.0 else v) * k + m for vh, m, v in zip(v_h, margin, v_r, strict=True)
-    ]
+    return v_h * t + np.maximum(v, 0.0) * k + margin
+
+
+def pair_terms(D, within, eta_lim: float, vh_o, margin_o, t_r: float) -> tuple:
+    """The command-independent terms of every pair (row-major, pair i n_o + k: link i,
+    obstacle k): S (η_lim for a free pair) [m], v_h [m/s], the margin [m],
+    a0 = v_h T_r + margin − S [m], the slot of a free pair's link among the links with a free
+    pair (−1: within η_lim), each (P,); and which links have a free pair, (n_l,).
+
+    ``D``, ``within``: the distances and their mask, (n_l, n_o); ``vh_o``, ``margin_o``: v_h and
+    the margin of each obstacle, (n_o,).
+    """
+    n_l, n_o = D.shape
+    flat = within.ravel()
+    v_h = np.tile(vh_o, n_l)
+    margin = np.tile(margin_o, n_l)
+    sep = np.where(flat, D.ravel(), eta_lim)
+    a0 = v_h * t_r + margin - sep
+    has_free = ~within.all(axis=1)
+    slot = np.cumsum(has_free) - 1
+    free_bound = np.where(flat, -1, np.repeat(slot, n_o)).astype(np.intp)
+    return sep, v_h, margin, a0, free_bound, has_free
+
+
+def admissible(v_h, margin, v, t_s: float, t_r: float, sep, tol: float) -> bool:
+    """True if every pair retreats (v_r ≤ ``tol``) or keeps S ≥ S_p(v_r, T_s)."""
+    return bool(((v <= tol) | (protective_distances(v_h, margin, v, t_s, t_r) <= sep)).all())
+
+
+_DEFINITIONS = {
+    "pair_terms": pair_terms,
+    "admissible": admissible,
+    "pair_speeds": pair_speeds,
+    "allowed_scales": allowed_scales,
+    "allowed_speed": allowed_speed,
+    "protective_distances": protective_distances,
+}
+
+
+def _formulas() -> dict:
+    """The compiled kernels when :mod:`hrica.fast` is on (and Numba there), else the numpy
+    definitions above."""
+    return _COMPILED if fast.enabled() and _COMPILED else _DEFINITIONS
 
 
 class _Pairs(NamedTuple):
-    """The command-independent terms of one call (internal). Lists are row-major over the
+    """The command-independent terms of one call (internal). Arrays are row-major over the
     n_l × n_o pairs; everything here is computed once per call and shared by the uniform
     scale, both stop-time candidates, their verification and the report."""
 
     shape: tuple[int, int]  # (n_l, n_o)
-    sep: list[float]  # S [m] (η_lim for free pairs)
-    v_h: list[float]  # [m/s]
-    margin: list[float]  # [m]
-    a0: list[float]  # v_h T_r + margin − S [m]
-    within_idx: list[int]  # the m pairs within η_lim
+    sep: NDArray[np.float64]  # (P,) S [m] (η_lim for free pairs)
+    v_h: NDArray[np.float64]  # (P,) [m/s]
+    margin: NDArray[np.float64]  # (P,) [m]
+    a0: NDArray[np.float64]  # (P,) v_h T_r + margin − S [m]
+    within_idx: NDArray[np.intp]  # the m pairs within η_lim
     rows: NDArray[np.float64]  # (m, n): −∇ηᵀ of the pairs within η_lim
-    free_idx: list[int]  # the free pairs
-    free_bound: list[int]  # per pair: index of its link in the free links, or −1
-    radii: list[float]  # (f,) [m] of the free links
-    stack: NDArray[np.float64]  # (n_l n_o + 9 f, n): [∇η of every pair; J of the segment
+    free_idx: NDArray[np.intp]  # the free pairs
+    free_bound: NDArray[np.intp]  # (P,) per pair: index of its link in the free links, or −1
+    radii: NDArray[np.float64]  # (f,) [m] of the free links
+    stack: NDArray[np.float64]  # (P + 9 f, n): [∇η of every pair; J of the segment
     #   ends and ω of the f free links] — one product gives every speed of a command
     sep_min: float  # smallest S [m]
+    within_terms: tuple  # (S, v_h, margin) of the pairs within η_lim, each (m,)
+    free_terms: tuple  # (a0, v_h) of the free pairs, each (f_p,)
 
 
 class SpeedSeparationMonitor:
@@ -451,7 +507,6 @@ class SpeedSeparationMonitor:
         self.method = method
         self._vmax = np.asarray(robot.velocity_limit, dtype=np.float64)
         self._inv_a = 1.0 / self.deceleration
-        self._inv_a_l = self._inv_a.tolist()
 
     # ----------------------------------------------------------------- public
     def compute(
@@ -476,11 +531,12 @@ class SpeedSeparationMonitor:
         n_l, n_o = distances.distances.shape
         if n_o == 0:
             return self._empty(u_bar, n_l)
+        f = _formulas()
         pairs = self._pairs(state, distances, obstacles)
         tau = self._tau(u_bar)
-        allowed, s_star, v_bar = self._uniform(pairs, u_bar, tau)
+        allowed, s_star, v_bar = self._uniform(pairs, u_bar, tau, f)
         if s_star >= 1.0:
-            return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal", v_bar)
+            return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal", f, v_bar)
         uniform = s_star * u_bar
         d = uniform - u_bar  # ‖·‖ as np.linalg.norm: √(dᵀd)
         best, best_dist = None, math.sqrt(float(d @ d)) * (1.0 - 1e-9)
@@ -491,9 +547,17 @@ class SpeedSeparationMonitor:
             if not t_bound > 0:
                 continue
             tried = True
+            if best is not None:
+                # every candidate lies in its box |u_i| ≤ a_i T: no closer than ū's distance
+                # to the box; skip the QP if that already loses (the margin covers the
+                # round-off of both norms, so the choice is the one the QP would give)
+                cap = self._cap(t_bound)
+                e = u_bar - np.minimum(np.maximum(u_bar, -cap), cap)
+                if math.sqrt(float(e @ e)) > best_dist * (1.0 + 1e-9):
+                    continue
             if qp is None:
                 qp = _least_distance_setup(u_bar, pairs.rows)
-            cand = self._directional(pairs, qp, t_bound)
+            cand = self._directional(pairs, qp, t_bound, f)
             if cand is None:
                 continue
             verified = True
@@ -503,8 +567,8 @@ class SpeedSeparationMonitor:
                 best, best_dist = cand, dist
         if best is None:
             method = "fallback" if tried and not verified else "uniform"
-            return self._result(pairs, u_bar, uniform, s_star, allowed, method)
-        return self._result(pairs, u_bar, best[0], None, allowed, "directional", best[1])
+            return self._result(pairs, u_bar, uniform, s_star, allowed, method, f)
+        return self._result(pairs, u_bar, best[0], None, allowed, "directional", f, best[1])
 
     def compute_uniform(
         self,
@@ -521,11 +585,12 @@ class SpeedSeparationMonitor:
         n_l, n_o = distances.distances.shape
         if n_o == 0:
             return self._empty(u_bar, n_l)
+        f = _formulas()
         pairs = self._pairs(state, distances, obstacles)
-        allowed, s, v_bar = self._uniform(pairs, u_bar, self._tau(u_bar))
+        allowed, s, v_bar = self._uniform(pairs, u_bar, self._tau(u_bar), f)
         if s >= 1.0:
-            return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal", v_bar)
-        return self._result(pairs, u_bar, s * u_bar, s, allowed, "uniform")
+            return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal", f, v_bar)
+        return self._result(pairs, u_bar, s * u_bar, s, allowed, "uniform", f)
 
     # ---------------------------------------------------------------- private
     def _empty(self, u_bar: NDArray[np.float64], n_l: int) -> SSMResult:
@@ -539,7 +604,7 @@ class SpeedSeparationMonitor:
         """T_s = max_i |u_i| / a_i [s]."""
         if not u.size:
             return 0.0
-        return max([abs(x) * ia for x, ia in zip(u.tolist(), self._inv_a_l, strict=True)])
+        return float((np.abs(u) * self._inv_a).max())
 
     def _pairs(
         self, state: RobotState, distances: LinkDistances, obstacles: Sequence[Obstacle]
@@ -548,100 +613,94 @@ class SpeedSeparationMonitor:
         p = self.params
         t_r = p.reaction_time
         terms = [p.obstacle_terms(obstacles[k] if k < len(obstacles) else None) for k in range(n_o)]
-        v_h = [t[0] for t in terms] * n_l
-        margin = [t[1] for t in terms] * n_l
-        flat = distances.within.ravel().tolist()
-        eta_lim = distances.eta_lim
-        sep = [
-            d if w else eta_lim
-            for d, w in zip(distances.distances.ravel().tolist(), flat, strict=True)
-        ]
-        a0 = [vh * t_r + m - s for vh, m, s in zip(v_h, margin, sep, strict=True)]
+        per_obstacle = np.array(terms, dtype=np.float64).reshape(n_o, 2)
+        within = distances.within
+        sep, v_h, margin, a0, free_bound, has_free = _formulas()["pair_terms"](
+            distances.distances, within, distances.eta_lim,
+            per_obstacle[:, 0].copy(), per_obstacle[:, 1].copy(), t_r,
+        )  # fmt: skip
+        flat = within.ravel()
         gradients = distances.gradients
         n = gradients.shape[-1]
         grads = gradients.reshape(n_l * n_o, n)
-        within_idx = [i for i, w in enumerate(flat) if w]
-        free_idx = [i for i, w in enumerate(flat) if not w]
+        within_idx = np.flatnonzero(flat)
         rows = -grads[within_idx]
-        if not free_idx:
-            free_bound, radii, stack = [-1] * len(flat), [], grads
+        if within_idx.size == flat.size:
+            free_idx = within_idx[:0]
+            radii, stack = np.zeros(0), grads
         else:
-            free_links = sorted({i // n_o for i in free_idx})
-            slot = {link: j for j, link in enumerate(free_links)}
-            free_bound = [-1 if w else slot[i // n_o] for i, w in enumerate(flat)]
-            jac, r = self._link_speed_jacobians(state, distances, np.array(free_links, np.intp))
-            radii = r.tolist()
+            free_idx = np.flatnonzero(~flat)
+            jac, radii = self._link_speed_jacobians(state, distances, np.flatnonzero(has_free))
             stack = np.concatenate((grads, jac.reshape(-1, n)))
         return _Pairs(
             (n_l, n_o), sep, v_h, margin, a0, within_idx, rows, free_idx, free_bound, radii,
-            stack, min(sep),
+            stack, float(sep.min()),
+            (sep[within_idx], v_h[within_idx], margin[within_idx]),
+            (a0[free_idx], v_h[free_idx]),
         )  # fmt: skip
 
-    def _speeds(self, pairs: _Pairs, u: NDArray[np.float64]) -> list[float]:
+    @staticmethod
+    def _speeds(pairs: _Pairs, u: NDArray[np.float64], f: dict) -> NDArray[np.float64]:
         """v_r of every pair at u, row-major (n_l n_o,) [m/s] (free pairs: the link speed
-        bound, :meth:`_link_speed_bounds`)."""
-        w = (pairs.stack @ u).tolist()
-        if not pairs.free_idx:
-            return [-x for x in w]  # −dη/dt, the speed toward the obstacle
-        bounds = self._link_speed_bounds(w[len(pairs.sep) :], pairs.radii)
-        return [-x if j < 0 else bounds[j] for x, j in zip(w, pairs.free_bound, strict=False)]
+        bound, :func:`pair_speeds`)."""
+        return f["pair_speeds"](pairs.stack @ u, pairs.sep.size, pairs.free_bound, pairs.radii)
 
     def _uniform(
-        self, pairs: _Pairs, u_bar: NDArray[np.float64], tau: float
-    ) -> tuple[list[float], float, list[float]]:
+        self, pairs: _Pairs, u_bar: NDArray[np.float64], tau: float, f: dict
+    ) -> tuple[NDArray[np.float64], float, NDArray[np.float64]]:
         """s* of every pair, the uniform scale min(1, min s*) ≥ 0 and v̄_r (the speeds at ū)."""
-        v_bar = self._speeds(pairs, u_bar)
-        allowed = _allowed_scales(pairs.a0, pairs.v_h, v_bar, tau, self.params.reaction_time)
-        return allowed, max(min(1.0, min(allowed)), 0.0), v_bar
+        v_bar = self._speeds(pairs, u_bar, f)
+        allowed = f["allowed_scales"](pairs.a0, pairs.v_h, v_bar, tau, self.params.reaction_time)
+        return allowed, max(min(1.0, float(allowed.min())), 0.0), v_bar
+
+    def _cap(self, t_bound: float) -> NDArray[np.float64]:
+        """|u_i| ≤ min(θ̇_max,i, a_i T), shape (n,) [rad/s]."""
+        return np.minimum(self._vmax, self.deceleration * t_bound)
 
     def _directional(
-        self, pairs: _Pairs, qp: _LeastDistance, t_bound: float
-    ) -> tuple[NDArray[np.float64], list[float]] | None:
+        self, pairs: _Pairs, qp: _LeastDistance, t_bound: float, f: dict
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
         """The QP command for the stop-time bound T = ``t_bound`` [s] and its v_r, verified,
         or None (``qp``: the QP's rows and ū, shared by the bounds)."""
         t_r = self.params.reaction_time
-        wi = pairs.within_idx
-        sep, v_h, margin = pairs.sep, pairs.v_h, pairs.margin
-        w = _allowed_speed(
-            [sep[i] for i in wi], [v_h[i] for i in wi], [margin[i] for i in wi], t_bound, t_r
-        )
-        cap = np.minimum(self._vmax, self.deceleration * t_bound)
+        w = f["allowed_speed"](*pairs.within_terms, t_bound, t_r)
+        cap = self._cap(t_bound)
         # rows 1 nm/s (RETREAT_TOLERANCE) inside v_a, and still ≥ 0 so that u = 0 is feasible
-        b = [x - RETREAT_TOLERANCE for x in w]
-        b = np.array([0.0 if x < 0.0 else x for x in b], dtype=np.float64)
+        b = np.maximum(w - RETREAT_TOLERANCE, 0.0)
         lo = -cap
         u = _least_distance_solve(qp, b, lo, cap)
         if u is None:  # cannot happen (u = 0 is feasible): the safe side anyway
             return None
         u = np.minimum(np.maximum(u, lo), cap)  # = np.clip, without its overhead
         v_r = None
-        if pairs.free_idx:  # free pairs: uniform scale σ of the QP command
-            v_r = self._speeds(pairs, u)
-            fi = pairs.free_idx
-            s = _allowed_scales(
-                [pairs.a0[i] for i in fi], [v_h[i] for i in fi], [v_r[i] for i in fi],
-                self._tau(u), t_r,
-            )  # fmt: skip
-            sigma = min(s)
+        if pairs.free_idx.size:  # free pairs: uniform scale σ of the QP command
+            v_r = self._speeds(pairs, u, f)
+            a0_f, vh_f = pairs.free_terms
+            s = f["allowed_scales"](a0_f, vh_f, v_r[pairs.free_idx], self._tau(u), t_r)
+            sigma = float(s.min())
             if sigma < 1.0:
                 u = max(sigma, 0.0) * (1.0 - 1e-9) * u
                 v_r = None
-        v_r = self._verify(pairs, u, v_r)
+        v_r = self._verify(pairs, u, f, v_r)
         return None if v_r is None else (u, v_r)
 
     def _verify(
-        self, pairs: _Pairs, u: NDArray[np.float64], v_r: list[float] | None = None
-    ) -> list[float] | None:
+        self,
+        pairs: _Pairs,
+        u: NDArray[np.float64],
+        f: dict,
+        v_r: NDArray[np.float64] | None = None,
+    ) -> NDArray[np.float64] | None:
         """v_r at u if |u| ≤ θ̇_max and every pair has S ≥ S_p at the actual u (v_r, T_s
         recomputed) or retreats; None otherwise (``v_r``: the speeds at u if known)."""
         if not (np.abs(u) <= self._vmax).all():  # also False for NaN
             return None
         if v_r is None:
-            v_r = self._speeds(pairs, u)
-        s_p = _protective(pairs.v_h, pairs.margin, v_r, self._tau(u), self.params.reaction_time)
-        ok = all(
-            v <= RETREAT_TOLERANCE or p <= s for v, p, s in zip(v_r, s_p, pairs.sep, strict=True)
-        )
+            v_r = self._speeds(pairs, u, f)
+        ok = f["admissible"](
+            pairs.v_h, pairs.margin, v_r, self._tau(u), self.params.reaction_time, pairs.sep,
+            RETREAT_TOLERANCE,
+        )  # fmt: skip
         return v_r if ok else None
 
     def _result(
@@ -650,27 +709,27 @@ class SpeedSeparationMonitor:
         u_bar: NDArray[np.float64],
         u: NDArray[np.float64],
         scale: float | None,
-        allowed: list[float],
+        allowed: NDArray[np.float64],
         method: str,
-        v_r: list[float] | None = None,
+        f: dict,
+        v_r: NDArray[np.float64] | None = None,
     ) -> SSMResult:
         """The full (n_l, n_o) report of the command ``u`` (``v_r``: its speeds if known)."""
         t_r = self.params.reaction_time
         if v_r is None:
-            v_r = self._speeds(pairs, u)
+            v_r = self._speeds(pairs, u, f)
         t_s = self._tau(u)
-        protective = _protective(pairs.v_h, pairs.margin, v_r, t_s, t_r)
-        slack = [s - p for s, p in zip(pairs.sep, protective, strict=True)]
-        j = min(range(len(slack)), key=slack.__getitem__)  # the first least, as np.argmin
+        protective = f["protective_distances"](pairs.v_h, pairs.margin, v_r, t_s, t_r)
+        j = int(np.argmin(pairs.sep - protective))  # the first least slack
         if scale is None:
             nn = float(u_bar @ u_bar)
             scale = 1.0 if nn == 0.0 else min(max(float(u_bar @ u) / nn, 0.0), 1.0)
         shape = pairs.shape
-        a_s = _allowed_speed(pairs.sep, pairs.v_h, pairs.margin, t_s, t_r)
+        a_s = f["allowed_speed"](pairs.sep, pairs.v_h, pairs.margin, t_s, t_r)
         return SSMResult(
-            scale, u, pairs.sep_min, protective[j], divmod(j, shape[1]),
-            np.array(v_r).reshape(shape), np.array(protective).reshape(shape),
-            np.array(allowed).reshape(shape), t_s, method, np.array(a_s).reshape(shape),
+            scale, u, pairs.sep_min, float(protective[j]), divmod(j, shape[1]),
+            v_r.reshape(shape), protective.reshape(shape), allowed.reshape(shape), t_s, method,
+            a_s.reshape(shape),
         )  # fmt: skip
 
     def _link_maps(self, distances: LinkDistances) -> tuple[NDArray, NDArray]:
@@ -713,20 +772,3 @@ class SpeedSeparationMonitor:
         joints = [distances.links[i].joint for i in links]
         J = np.array([pin.getJointJacobian(model, data, j, _LOCAL) for j in joints])
         return maps[links] @ J, radii[links]
-
-    @staticmethod
-    def _link_speed_bounds(v: list[float], radii: list[float]) -> list[float]:
-        """Largest speed of any point of each link's collision object, (f,) [m/s], from the
-        velocities ``v`` = J u of its segment ends and ω (9 per link).
-
-        Over a segment the norm of the affine point velocity is largest at an end; a capsule's
-        surface adds at most ‖ω‖ r.
-        """
-        out = []
-        for j, r in enumerate(radii):
-            x = v[9 * j : 9 * j + 9]
-            n0 = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])  # ‖v_end0‖
-            n1 = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])  # ‖v_end1‖
-            n2 = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8])  # ‖ω‖
-            out.append((n1 if n1 > n0 else n0) + n2 * r)
-        return out

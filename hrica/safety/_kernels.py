@@ -1,0 +1,175 @@
+r"""Compiled paths (Numba) of the SSM's per-pair formulas (:mod:`hrica.safety.ssm`).
+
+Each kernel evaluates, in one compiled loop over the pairs, the numpy definition of the same
+name in :mod:`hrica.safety.ssm` (``pair_speeds``, ``allowed_scales``, ``allowed_speed``,
+``protective_distances``): the same IEEE operations in the same order per pair, so the same
+numbers bit for bit (tested). :mod:`hrica.fast` switches between both; without Numba the
+numpy definitions run. A few to a few tens of pairs per call: one compiled call costs less
+than the dozen small numpy calls of the definition.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:  # the import probe: numba is optional
+    import numba
+except ImportError:  # pragma: no cover - exercised where numba is absent
+    numba = None
+
+__all__ = ["KERNELS"]
+
+#: name → compiled kernel (empty without Numba).
+KERNELS: dict = {}
+
+if numba is not None:
+
+    @numba.njit(cache=True)
+    def pair_speeds(w, n_pairs, free_bound, radii):  # pragma: no cover - compiled
+        """v_r of every pair from w = stack u (see ``ssm.pair_speeds``)."""
+        v = np.empty(n_pairs)
+        f = radii.shape[0]
+        bound = np.empty(f)
+        for j in range(f):
+            o = n_pairs + 9 * j
+            n0 = math.sqrt(w[o] * w[o] + w[o + 1] * w[o + 1] + w[o + 2] * w[o + 2])
+            n1 = math.sqrt(w[o + 3] * w[o + 3] + w[o + 4] * w[o + 4] + w[o + 5] * w[o + 5])
+            n2 = math.sqrt(w[o + 6] * w[o + 6] + w[o + 7] * w[o + 7] + w[o + 8] * w[o + 8])
+            bound[j] = (n1 if n1 > n0 else n0) + n2 * radii[j]
+        for i in range(n_pairs):
+            j = free_bound[i]
+            v[i] = -w[i] if j < 0 else bound[j]
+        return v
+
+    @numba.njit(cache=True)
+    def allowed_scales(a0, v_h, v, tau, t_r):  # pragma: no cover - compiled
+        """s* of every pair (see ``ssm.allowed_scales``)."""
+        out = np.empty(a0.shape[0])
+        for i in range(a0.shape[0]):
+            a, vh, x = a0[i], v_h[i], v[i]
+            if not x > 0:
+                out[i] = math.inf
+            elif a >= 0:
+                out[i] = 0.0
+            else:
+                a2 = 0.5 * x * tau
+                a1 = vh * tau + x * t_r
+                disc = a1 * a1 - 4.0 * a2 * a
+                den = a1 + math.sqrt(0.0 if disc < 0.0 else disc)
+                out[i] = -2.0 * a / den if den > 0 else math.inf
+        return out
+
+    @numba.njit(cache=True)
+    def allowed_speed(sep, v_h, margin, t_stop, t_r):  # pragma: no cover - compiled
+        """v_a(T) of every pair (see ``ssm.allowed_speed``)."""
+        t = t_r + t_stop
+        den = t_r + 0.5 * t_stop
+        out = np.empty(sep.shape[0])
+        for i in range(sep.shape[0]):
+            x = sep[i] - v_h[i] * t - margin[i]
+            if den <= 0:
+                out[i] = math.inf if x >= 0 else 0.0
+            else:
+                x = x / den
+                out[i] = 0.0 if x < 0.0 else x
+        return out
+
+    @numba.njit(cache=True)
+    def protective_distances(v_h, margin, v, t_s, t_r):  # pragma: no cover - compiled
+        """S_p of every pair (see ``ssm.protective_distances``)."""
+        t, k = t_r + t_s, t_r + 0.5 * t_s
+        out = np.empty(v.shape[0])
+        for i in range(v.shape[0]):
+            x = v[i]
+            out[i] = v_h[i] * t + (0.0 if x < 0.0 else x) * k + margin[i]
+        return out
+
+    KERNELS.update(
+        pair_speeds=pair_speeds,
+        allowed_scales=allowed_scales,
+        allowed_speed=allowed_speed,
+        protective_distances=protective_distances,
+    )
+
+    @numba.njit(cache=True)
+    def pair_terms(D, within, eta_lim, vh_o, margin_o, t_r):  # pragma: no cover - compiled
+        """S, v_h, margin, a0 and the free-link slot of every pair (see ``ssm.pair_terms``)."""
+        n_l, n_o = D.shape
+        P = n_l * n_o
+        sep, v_h, margin, a0 = np.empty(P), np.empty(P), np.empty(P), np.empty(P)
+        free_bound = np.full(P, -1, dtype=np.intp)
+        has_free = np.zeros(n_l, dtype=np.bool_)
+        slot = -1
+        for i in range(n_l):
+            for k in range(n_o):
+                if not within[i, k]:
+                    has_free[i] = True
+            if has_free[i]:
+                slot += 1
+            for k in range(n_o):
+                p = i * n_o + k
+                sep[p] = D[i, k] if within[i, k] else eta_lim
+                v_h[p] = vh_o[k]
+                margin[p] = margin_o[k]
+                a0[p] = vh_o[k] * t_r + margin_o[k] - sep[p]
+                if not within[i, k]:
+                    free_bound[p] = slot
+        return sep, v_h, margin, a0, free_bound, has_free
+
+    @numba.njit(cache=True)
+    def admissible(v_h, margin, v, t_s, t_r, sep, tol):  # pragma: no cover - compiled
+        """Every pair retreats (v_r ≤ tol) or has S ≥ S_p (see ``ssm.admissible``)."""
+        t, k = t_r + t_s, t_r + 0.5 * t_s
+        for i in range(v.shape[0]):
+            x = v[i]
+            if x <= tol:
+                continue
+            if not v_h[i] * t + (0.0 if x < 0.0 else x) * k + margin[i] <= sep[i]:
+                return False
+        return True
+
+    @numba.njit(cache=True)
+    def damper_rows(D, within, normals, gradients, v_o, cap, mode, di, ds, xi, v_sep):
+        """The rows of the pairs (see ``evasion.damper_rows``)."""  # pragma: no cover
+        n_l, n_o = D.shape
+        n = gradients.shape[2]
+        count = 0
+        for i in range(n_l):
+            for k in range(n_o):
+                if within[i, k] and (mode == 1 or D[i, k] < (ds if mode == 2 else di)):
+                    count += 1
+        ii = np.empty(count, dtype=np.intp)
+        kk = np.empty(count, dtype=np.intp)
+        d = np.empty(count)
+        A = np.empty((count, n))
+        b = np.empty(count)
+        r = 0
+        for i in range(n_l):
+            for k in range(n_o):
+                x = D[i, k]
+                if not (within[i, k] and (mode == 1 or x < (ds if mode == 2 else di))):
+                    continue
+                ii[r], kk[r], d[r] = i, k, x
+                for j in range(n):
+                    A[r, j] = -gradients[i, k, j]
+                if mode == 2:
+                    b[r] = 0.0
+                else:
+                    bound = cap[i, k] if mode == 1 else math.inf
+                    if x < di:
+                        a = (
+                            normals[i, k, 0] * v_o[k, 0]
+                            + normals[i, k, 1] * v_o[k, 1]
+                            + normals[i, k, 2] * v_o[k, 2]
+                        )
+                        damper = xi * (x - ds) / (di - ds) - (a if a > 0.0 else 0.0)
+                        bound = min(bound, damper)
+                    if x < ds:
+                        bound = min(bound, -v_sep)
+                    b[r] = bound
+                r += 1
+        return ii, kk, d, A, b
+
+    KERNELS.update(pair_terms=pair_terms, admissible=admissible, damper_rows=damper_rows)

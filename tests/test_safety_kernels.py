@@ -1,0 +1,66 @@
+"""The compiled per-pair kernels of the SSM and the evasion rows (:mod:`hrica.safety._kernels`)
+equal their numpy definitions bit for bit, on random pairs (free and within, retreating and
+approaching, contacts), so :mod:`hrica.fast` changes no safety decision."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hrica.safety import evasion, ssm
+from hrica.safety._kernels import KERNELS
+
+pytestmark = pytest.mark.skipif(not KERNELS, reason="numba is not installed")
+
+
+def _pairs(rng, n_l, n_o, n=8):
+    D = rng.uniform(-0.05, 0.6, (n_l, n_o))
+    within = rng.random((n_l, n_o)) < 0.6
+    normals = rng.normal(size=(n_l, n_o, 3))
+    normals /= np.linalg.norm(normals, axis=2, keepdims=True)
+    grads = rng.normal(size=(n_l, n_o, n))
+    return D, within, normals, grads
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_ssm_kernels_equal_their_numpy_definitions(seed):
+    rng = np.random.default_rng(seed)
+    n_l, n_o = rng.integers(1, 9), rng.integers(1, 17)
+    D, within, *_ = _pairs(rng, n_l, n_o)
+    vh_o, m_o = rng.uniform(0, 2, n_o), rng.uniform(0, 0.2, n_o)
+    want = ssm.pair_terms(D, within, 0.6, vh_o, m_o, 0.104)
+    got = KERNELS["pair_terms"](D, within, 0.6, vh_o, m_o, 0.104)
+    for w, g in zip(want, got, strict=True):
+        np.testing.assert_array_equal(g, w)
+    sep, v_h, margin, a0, free_bound, has_free = want
+    P, f = sep.size, int(has_free.sum())
+    w_vec = rng.normal(0, 0.5, P + 9 * f)
+    radii = rng.uniform(0.02, 0.1, f)
+    v = ssm.pair_speeds(w_vec, P, free_bound, radii)
+    np.testing.assert_array_equal(KERNELS["pair_speeds"](w_vec, P, free_bound, radii), v)
+    for tau in (0.0, 0.05, 0.25):
+        args = (a0, v_h, v, tau, 0.104)
+        np.testing.assert_array_equal(KERNELS["allowed_scales"](*args), ssm.allowed_scales(*args))
+        for t_r in (0.104, 0.0):
+            args = (sep, v_h, margin, tau, t_r)
+            np.testing.assert_array_equal(KERNELS["allowed_speed"](*args), ssm.allowed_speed(*args))
+        args = (v_h, margin, v, tau, 0.104)
+        np.testing.assert_array_equal(
+            KERNELS["protective_distances"](*args), ssm.protective_distances(*args)
+        )
+        for scale in (0.1, 1.0, 10.0):  # mostly admissible … mostly not
+            args = (v_h, margin, v * scale, tau, 0.104, sep + 0.5, 1e-9)
+            assert KERNELS["admissible"](*args) == ssm.admissible(*args)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_damper_row_kernel_equals_its_numpy_definition(seed):
+    rng = np.random.default_rng(100 + seed)
+    n_l, n_o = rng.integers(1, 9), rng.integers(1, 17)
+    D, within, normals, grads = _pairs(rng, n_l, n_o)
+    v_o = rng.normal(0, 1, (n_o, 3))
+    cap = np.where(rng.random((n_l, n_o)) < 0.3, np.inf, rng.uniform(0, 1, (n_l, n_o)))
+    for mode in (0, 1, 2):
+        args = (D, within, normals, grads, v_o, cap, mode, 0.4, 0.08, 0.8, 0.05)
+        for w, g in zip(evasion.damper_rows(*args), KERNELS["damper_rows"](*args), strict=True):
+            np.testing.assert_array_equal(g, w)
