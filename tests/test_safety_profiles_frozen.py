@@ -5,10 +5,12 @@ session 2, before the per-pair Python loops of the SSM and of the evasion rows w
 so that the optimised layers are proven result-identical and the soak sweep measured with that
 code stays valid:
 
-* two soak scenarios of the acceptance sweep's settings (seed 424242, people at 1.0–1.6 m/s,
-  faults as drawn: scenario 1 with a phantom obstacle, scenario 11 without faults), each with
-  both profiles, closed loop: every 4th command, the final θ and every count of the
-  :class:`~hrica.safety.soak.ScenarioResult` but the measured compute times;
+* two soak scenarios of the acceptance sweep's settings (with the SSM's check of the evasion
+  command, :attr:`SafetyLayer.verify_evasion`, off: it came after the recording and changes
+  the cycles where it binds — see ``test_safety_evasion_ssm_check.py``): seed 424242, people
+  at 1.0–1.6 m/s, faults as drawn: scenario 1 with a phantom obstacle, scenario 11 without
+  faults; each with both profiles, closed loop: every 4th command, the final θ and every count
+  of the :class:`~hrica.safety.soak.ScenarioResult` but the measured compute times;
 * per cycle on one 320×240 frame's octree (the ``hrica bench avoidance`` cloud, a person
   walking at the arm at 1 m/s): the SSM's command and report, and the evasion layer's command,
   rows and active set, at 40 configurations and random nominal commands (no closed loop: every
@@ -47,13 +49,24 @@ MEASURED = ("compute_time_ms_median", "compute_time_ms_p99")
 N_CYCLES = 40
 
 
-def _soak_case(profile: str, index: int, tmp: Path) -> dict[str, np.ndarray]:
+def _soak_case(profile: str, index: int, tmp: Path, verify: bool = True) -> dict:
+    from hrica.safety import soak
     from hrica.safety.log import load_safety_log
-    from hrica.safety.soak import SoakConfig, run_scenario
 
     robot = load_robot("dia10_left")
-    cfg = SoakConfig(scenarios=1, safety=profile, log_dir=str(tmp), **SOAK)
-    res = run_scenario(robot, cfg, index)
+    cfg = soak.SoakConfig(scenarios=1, safety=profile, log_dir=str(tmp), **SOAK)
+    make = soak.safety_layer
+
+    def layer(robot, cfg):  # the frozen copy predates the SSM's check of the evasion command
+        out = make(robot, cfg)
+        out.verify_evasion = verify
+        return out
+
+    soak.safety_layer = layer
+    try:
+        res = soak.run_scenario(robot, cfg, index)
+    finally:
+        soak.safety_layer = make
     assert not res.kinect
     counts = np.array(
         [float(getattr(res, k)) for k in res._fields if k not in MEASURED and k != "faults"]
@@ -108,7 +121,7 @@ def _record(tmp: Path) -> dict[str, np.ndarray]:
     data: dict[str, np.ndarray] = {}
     for profile in PROFILES:
         for index in SCENARIOS:
-            for k, v in _soak_case(profile, index, tmp).items():
+            for k, v in _soak_case(profile, index, tmp, verify=False).items():
                 data[f"soak_{profile}_{index}_{k}"] = v
     for mode, ctx in (("fast", fast.enabled), ("definitions", fast.disabled)):
         if mode == "fast":
@@ -130,7 +143,7 @@ def frozen() -> dict[str, np.ndarray]:
 @pytest.mark.parametrize("index", SCENARIOS)
 @pytest.mark.parametrize("profile", PROFILES)
 def test_soak_scenario_commands_and_counts_equal_the_frozen_copy(frozen, profile, index, tmp_path):
-    got = _soak_case(profile, index, tmp_path)
+    got = _soak_case(profile, index, tmp_path, verify=False)
     key = f"soak_{profile}_{index}_"
     # counts exactly (as floats), distances and errors to 1e-9, -inf ("no cycle") as -inf
     np.testing.assert_allclose(got["counts"], frozen[key + "counts"], rtol=1e-9, atol=1e-9)

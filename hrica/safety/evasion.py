@@ -200,6 +200,11 @@ class EvasionResult(NamedTuple):
     solution: QPSolution
     rate: NDArray[np.float64]
     distances: LinkDistances | None
+    #: The SSM's verification of u (:class:`~hrica.safety.SafetyLayer`): ``"unchecked"`` (no
+    #: SSM, or stopping), ``"admissible"`` (u passed it), ``"stop-time capped"`` (u failed it
+    #: and was solved again within |u_i| ≤ a_i T_s of the SSM's command, and passed) or
+    #: ``"ssm command"`` (that failed too: u is the SSM's command).
+    ssm_check: str = "unchecked"
 
     @property
     def constraints(self) -> int:
@@ -597,6 +602,7 @@ class EvasionLayer:
         distances: LinkDistances | None = None,
         *,
         approach_cap: ArrayLike | None = None,
+        speed_cap: ArrayLike | None = None,
         stopping: bool = False,
     ) -> EvasionResult:
         """The command closest to ``u`` (in W) that satisfies every damper.
@@ -609,6 +615,9 @@ class EvasionLayer:
                 d_i); measured here when None.
             approach_cap: Per pair of ``distances``, shape (n_l, n_o) [m/s], a cap on
                 −∇ηᵀu for every pair within the cutoff (None: dampers only).
+            speed_cap: c, shape (n,) [rad/s], ≥ 0: the box also gets |u_i| ≤ c_i (the SSM's
+                stop-time bound a_i T_s, see :class:`~hrica.safety.SafetyLayer`; None: the
+                velocity and position limits only).
             stopping: The arm is being stopped (a watchdog stop: ``u`` is the stop ramp's
                 command): only the "never closer" rows ∇ηᵀu ≥ 0 of the pairs below d_s
                 (hard), no damper demands, no joint dampers — the ramp may slow a link that
@@ -634,6 +643,11 @@ class EvasionLayer:
                 )
         rows, distances = self.rows(state, obstacles, distances, cap, stopping)
         lo, hi = self.box(state.q)
+        if speed_cap is not None:
+            c = as_vector(speed_cap, state.n, "speed_cap", InvalidParameterError)
+            if np.any(c < 0):
+                raise InvalidParameterError(f"speed_cap must be >= 0, got {c.tolist()}")
+            lo, hi = np.maximum(lo, -c), np.minimum(hi, c)
         sol = self._qp.solve(u_bar, rows.A, rows.b, lo, hi, rows.soft)
         rate = rows.A @ sol.u if len(rows.b) else np.zeros(0)
         return EvasionResult(sol.u, u_bar, rows, sol, rate, distances)

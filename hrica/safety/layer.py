@@ -25,6 +25,14 @@ Per cycle:
    closer by the robot's motion. While stopping (a watchdog stop: the obstacle data is not
    trusted), only that last rule is kept, on the last obstacles: the stop ramp may slow a
    link that touches a person, never move it further in.
+4c. The evasion command is then verified by the SSM (:meth:`SpeedSeparationMonitor.admits`:
+   every pair, free pairs beyond the cutoff with their link speed bound, at the command's own
+   stop time T_s): the dampers' retreat may raise a joint speed above the SSM's command, and
+   T_s enters S_p of every approaching pair. A command that fails is solved again with the
+   SSM's stop-time box |u_i| ≤ a_i T_s(u_ssm) added (then within the cutoff v_r ≤ the SSM's
+   v_r and T_s ≤ the SSM's: admissible whenever no free pair binds); if that fails too, the
+   SSM's command is sent (an ``"evasion"`` incident). :attr:`EvasionResult.ssm_check` says
+   which.
 5. While stopping, and resuming after a stop, the command passes the stop ramp
    (:class:`~hrica.safety.CommandRamp`, |Δu| ≤ a Δt); in normal operation it does not (a
    rate limit inside the position loop makes it oscillate). Then,
@@ -69,7 +77,7 @@ class Incident(NamedTuple):
 
     Attributes:
         t: Time [s]. kind: ``"controller"``, ``"fallback"``, ``"state"``, ``"coal-pair"``,
-            ``"overrun"``, ``"obstacle"``. message: What was raised or warned.
+            ``"overrun"``, ``"obstacle"``, ``"evasion"``. message: What was raised or warned.
     """
 
     t: float
@@ -125,6 +133,8 @@ class SafetyLayer:
         recovery_gain: Gain of that recovery [1/s].
         overrun_budget: A cycle longer than this [s] is an overrun (default: the period).
         evasion: The velocity dampers (None: the ``ssm`` profile, no dampers).
+        verify_evasion: Verify the evasion command by the SSM (step 4c; False: the behaviour
+            before it, which the soak sweep of 2026-12-17 measured).
     """
 
     def __init__(
@@ -139,9 +149,11 @@ class SafetyLayer:
         recovery_gain: float = 5.0,
         overrun_budget: float | None = None,
         evasion: EvasionLayer | None = None,
+        verify_evasion: bool = True,
     ) -> None:
         self.controller = controller
         self.evasion = evasion
+        self.verify_evasion = bool(verify_evasion)
         self.robot = controller.robot
         kin = controller.kinematic
         self.dt = kin.dt
@@ -194,6 +206,27 @@ class SafetyLayer:
         u[below] = np.maximum(u[below], rec[below])
         u[above] = np.minimum(u[above], rec[above])
         return u, out
+
+    def _check_evasion(self, state, u, obstacles, distances, cap, ssm, ev) -> EvasionResult:
+        """The evasion command, verified by the SSM on the pairs within the cutoff (step 4c of
+        the module docstring)."""
+        if self.ssm.admits(state, ev.u, distances, obstacles, free_pairs=False):
+            return ev._replace(ssm_check="admissible")
+        # the dampers' retreat raised a joint speed, so T_s and S_p of an approaching pair:
+        # solve again with |u_i| ≤ a_i T1 (T1 = T_s of the first solution: its own speeds stay
+        # feasible) and every approach within v_a(T1) (then v_r ≤ v_a(T1) ≤ v_a(T_s))
+        t1 = float(np.max(np.abs(ev.u) / self.ssm.deceleration))
+        cap2 = np.minimum(cap, self.ssm.approach_caps(state, distances, obstacles, t1))
+        again = self.evasion.compute(
+            state, u, obstacles, distances, approach_cap=cap2,
+            speed_cap=self.ssm.deceleration * t1,
+        )  # fmt: skip
+        if self.ssm.admits(state, again.u, distances, obstacles, free_pairs=False):
+            return again._replace(ssm_check="stop-time capped")
+        self.incidents.append(
+            Incident(self._t, "evasion", "evasion command not admissible to the SSM: SSM's sent")
+        )
+        return again._replace(u=np.asarray(u, dtype=np.float64).copy(), ssm_check="ssm command")
 
     # ----------------------------------------------------------------- public
     def step(
@@ -279,6 +312,8 @@ class SafetyLayer:
             ev = self.evasion.compute(
                 state, u, obstacles, distances, approach_cap=cap, stopping=stop
             )
+            if self.verify_evasion and ssm is not None and distances is not None:
+                ev = self._check_evasion(state, u, obstacles, distances, cap, ssm, ev)
             u = ev.u
         final = limit_command(u, state.q, self._lo, self._hi, self._vmax, self.dt, self._margin).u
         self.ramp.reset(final)

@@ -592,6 +592,70 @@ class SpeedSeparationMonitor:
             return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal", f, v_bar)
         return self._result(pairs, u_bar, s * u_bar, s, allowed, "uniform", f)
 
+    def admits(
+        self,
+        state: RobotState,
+        u: ArrayLike,
+        distances: LinkDistances,
+        obstacles: Sequence[Obstacle] = (),
+        *,
+        free_pairs: bool = True,
+    ) -> bool:
+        """True if the command ``u`` passes the monitor's verification: |u| ≤ θ̇_max and every
+        pair retreats (v_r ≤ 10⁻⁹ m/s) or keeps S ≥ S_p at u's own v_r and T_s — the check
+        every command of :meth:`compute` passes. ``free_pairs=False`` checks only the pairs
+        within the distance cutoff (a free pair's v_r is its link's speed bound in any
+        direction, so every fast motion fails it).
+
+        Used on a command changed after the monitor (the evasion layer's, see
+        :class:`~hrica.safety.SafetyLayer`). Reuses the pairs of the last :meth:`compute` on the
+        same ``distances``, configuration and obstacles.
+        """
+        u = as_vector(u, state.n, "u")
+        if distances.distances.shape[1] == 0:
+            return bool((np.abs(u) <= self._vmax).all())
+        pairs = self._cached_pairs(state, distances, obstacles)
+        f = _formulas()
+        if free_pairs:
+            return self._verify(pairs, u, f) is not None
+        if not (np.abs(u) <= self._vmax).all():
+            return False
+        v_r = pairs.rows @ u  # −∇ηᵀu of the pairs within the cutoff
+        sep, v_h, margin = pairs.within_terms
+        return f["admissible"](
+            v_h, margin, v_r, self._tau(u), self.params.reaction_time, sep, RETREAT_TOLERANCE
+        )
+
+    def approach_caps(
+        self,
+        state: RobotState,
+        distances: LinkDistances,
+        obstacles: Sequence[Obstacle],
+        stop_time: float,
+    ) -> NDArray[np.float64]:
+        """max(v_a(T) − 10⁻⁹, 0) of every pair within the cutoff at the stop-time bound
+        T = ``stop_time`` [s], inf for a free pair, shape (n_l, n_o) [m/s]: a command with
+        −∇ηᵀu ≤ cap for every pair and T_s ≤ T passes :meth:`admits` (``free_pairs=False``)."""
+        pairs = self._cached_pairs(state, distances, obstacles)
+        out = np.full(pairs.sep.size, np.inf)
+        w = _formulas()["allowed_speed"](
+            *pairs.within_terms, float(stop_time), self.params.reaction_time
+        )
+        out[pairs.within_idx] = np.maximum(w - RETREAT_TOLERANCE, 0.0)
+        return out.reshape(pairs.shape)
+
+    def _cached_pairs(self, state, distances, obstacles) -> _Pairs:
+        last = getattr(self, "_last", None)
+        if (
+            last is not None
+            and last[0] is distances
+            and last[1] is state.q
+            and len(last[2]) == len(obstacles)
+            and all(a is b for a, b in zip(last[2], obstacles, strict=True))
+        ):
+            return last[3]
+        return self._make_pairs(state, distances, obstacles)
+
     # ---------------------------------------------------------------- private
     def _empty(self, u_bar: NDArray[np.float64], n_l: int) -> SSMResult:
         empty = np.zeros((n_l, 0))
@@ -607,6 +671,13 @@ class SpeedSeparationMonitor:
         return float((np.abs(u) * self._inv_a).max())
 
     def _pairs(
+        self, state: RobotState, distances: LinkDistances, obstacles: Sequence[Obstacle]
+    ) -> _Pairs:
+        pairs = self._make_pairs(state, distances, obstacles)
+        self._last = (distances, state.q, tuple(obstacles), pairs)  # for :meth:`admits`
+        return pairs
+
+    def _make_pairs(
         self, state: RobotState, distances: LinkDistances, obstacles: Sequence[Obstacle]
     ) -> _Pairs:
         n_l, n_o = distances.distances.shape
