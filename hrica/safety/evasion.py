@@ -170,6 +170,8 @@ class EvasionRows(NamedTuple):
         soft: May be relaxed, shape (m,).
         pair: Per row, the (link, obstacle) index into the obstacle ``LinkDistances`` or
             (−1, −1).
+        witness: Per row, the witness point on the link and on the other body (obstacle,
+            fixture or the other capsule), shape (m, 2, 3) [m] (NaN for a joint row).
     """
 
     kind: tuple[str, ...]
@@ -179,6 +181,7 @@ class EvasionRows(NamedTuple):
     b: NDArray[np.float64]
     soft: NDArray[np.bool_]
     pair: tuple[tuple[int, int], ...]
+    witness: NDArray[np.float64] | None = None
 
 
 class EvasionResult(NamedTuple):
@@ -336,13 +339,14 @@ def _damper_rows():
 
 def _block(out: list) -> tuple | None:
     """A block of rows (:meth:`EvasionLayer.rows`) from per-row tuples (kind, label, d, −∇ηᵀ,
-    b, soft, pair), or None."""
+    b, soft, pair, witness points), or None."""
     if not out:
         return None
-    kind, label, d, A, b, soft, pair = zip(*out, strict=True)
+    kind, label, d, A, b, soft, pair, witness = zip(*out, strict=True)
     return (
         kind, list(label), np.array(d, dtype=np.float64), np.array(A, dtype=np.float64),
         np.array(b, dtype=np.float64), np.array(soft, dtype=bool), pair,
+        np.array(witness, dtype=np.float64),
     )  # fmt: skip
 
 
@@ -453,7 +457,8 @@ class EvasionLayer:
         links, labels = dist.links, dist.labels
         il, kl = ii.tolist(), kk.tolist()
         names = [f"{links[i].name}|{labels[k]}" for i, k in zip(il, kl, strict=True)]
-        return (kind,) * r, names, d, A, b, soft, tuple(zip(il, kl, strict=True))
+        witness = np.stack((dist.points_link[ii, kk], dist.points_obstacle[ii, kk]), axis=1)
+        return (kind,) * r, names, d, A, b, soft, tuple(zip(il, kl, strict=True)), witness
 
     def _self_rows(self, state: RobotState, H, stopping: bool = False):
         sp = self._self
@@ -493,12 +498,12 @@ class EvasionLayer:
             dk = float(d[kk])
             if stopping:
                 if dk < p.self_safety:
-                    out.append(("self", sp.names[k], dk, -g, 0.0, False, (-1, -1)))
+                    out.append(("self", sp.names[k], dk, -g, 0.0, False, (-1, -1), (pa, pb)))
                 continue
             bound = p.damper_bound(dk, "self")
             if dk < p.self_safety:
                 bound = min(bound, -p.separation_speed)
-            out.append(("self", sp.names[k], dk, -g, bound, True, (-1, -1)))
+            out.append(("self", sp.names[k], dk, -g, bound, True, (-1, -1), (pa, pb)))
         return _block(out)
 
     def _fixtures_near(self, H) -> bool:
@@ -535,7 +540,8 @@ class EvasionLayer:
         A[np.arange(r), ji] = np.where(side == 0, 1.0, -1.0)
         b = np.maximum(0.0, p.joint_xi * (x - p.joint_safety) / span)
         names = [self._joint_labels[i][s] for i, s in zip(ji.tolist(), side.tolist(), strict=True)]
-        return ("joint",) * r, names, x, A, b, np.zeros(r, dtype=bool), ((-1, -1),) * r
+        soft, none = np.zeros(r, dtype=bool), np.full((r, 2, 3), np.nan)
+        return ("joint",) * r, names, x, A, b, soft, ((-1, -1),) * r, none
 
     def box(self, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """ℓ, h of the module docstring at θ = q, shape (n,) each [rad/s] (ℓ ≤ 0 ≤ h)."""
@@ -570,7 +576,9 @@ class EvasionLayer:
         n = state.n
         if not blocks:
             e = np.zeros(0)
-            rows = EvasionRows((), (), e, np.zeros((0, n)), e, np.zeros(0, bool), ())
+            rows = EvasionRows(
+                (), (), e, np.zeros((0, n)), e, np.zeros(0, bool), (), np.zeros((0, 2, 3))
+            )
             return rows, distances
         kind = sum((blk[0] for blk in blocks), ())
         A = np.concatenate([blk[3] for blk in blocks])
@@ -584,13 +592,14 @@ class EvasionLayer:
         dist = np.concatenate([blk[2] for blk in blocks])
         b = np.concatenate([blk[4] for blk in blocks])
         soft = np.concatenate([blk[5] for blk in blocks])
+        witness = np.concatenate([blk[7] for blk in blocks])
         if not keep.all():
             idx = np.flatnonzero(keep).tolist()
             kind = tuple(kind[i] for i in idx)
             label = [label[i] for i in idx]
             pair = tuple(pair[i] for i in idx)
-            dist, A, b, soft = dist[keep], A[keep], b[keep], soft[keep]
-        rows = EvasionRows(kind, tuple(label), dist, A, b, soft, pair)
+            dist, A, b, soft, witness = dist[keep], A[keep], b[keep], soft[keep], witness[keep]
+        rows = EvasionRows(kind, tuple(label), dist, A, b, soft, pair, witness)
         return rows, distances
 
     # ----------------------------------------------------------------- public

@@ -86,6 +86,7 @@ LAYERS: tuple[str, ...] = (
     "camera",
     "humans",
     "spheres",
+    "constraints",
 )
 
 HUMAN_COLOUR = (0.96, 0.76, 0.62)
@@ -539,6 +540,14 @@ class LiveView(ClosesOnExit):
         self._set_segments("repulsion/links/segments", seg, np.repeat(rgb[near], 2, axis=0))
 
     @_in_worker
+    def show_constraints(self, picture: Any) -> None:
+        """Draw the evasion layer's binding pairs and the tool's deviation (a
+        :class:`~hrica.viz.constraints.ConstraintPicture`, see :mod:`hrica.viz.constraints`)."""
+        from .constraints import draw_constraints
+
+        draw_constraints(self, picture)
+
+    @_in_worker
     def show_ee_repulsion(self, position: ArrayLike, f_r: ArrayLike) -> None:
         """Draw the end-effector repulsive velocity f_r (3,) [m/s] as an arrow at ``position``."""
         p = as_vector(position, 3, "position", InvalidParameterError)
@@ -698,6 +707,7 @@ class LiveView(ClosesOnExit):
         humans: Sequence[Any] | None = None,
         reference: tuple[ArrayLike, pin.SE3] | None = None,
         human_poses: Sequence[Any] | None = None,
+        constraints: Any = None,
         force: bool = False,
     ) -> bool:
         """Draw one frame unless the previous one is less than ``1/rate_hz`` old.
@@ -716,6 +726,7 @@ class LiveView(ClosesOnExit):
             reference: ``(path, target)`` for :meth:`show_reference` (re-sent only on change).
             human_poses: People for :meth:`show_human_meshes` (``HumanPose`` or
                 ``(placement, q)``); not recorded (recordings draw ``humans`` capsules).
+            constraints: A picture for :meth:`show_constraints` (not recorded).
             force: Draw even if the last frame is recent.
 
         Returns:
@@ -734,6 +745,7 @@ class LiveView(ClosesOnExit):
         frame = dict(
             q=q, cloud=cloud, link_repulsion=link_repulsion, ee_repulsion=ee_repulsion,
             humans=humans, reference=reference, human_poses=human_poses,
+            constraints=None if constraints is None else dict(constraints._asdict()),
         )  # fmt: skip
         if self._worker is not None:
             self._worker.submit(frame)
@@ -755,6 +767,7 @@ class LiveView(ClosesOnExit):
         humans: Sequence[Any] | None = None,
         reference: tuple[ArrayLike, pin.SE3] | None = None,
         human_poses: Sequence[Any] | None = None,
+        constraints: Any = None,
     ) -> None:
         """Draw the layers of one frame in this process (None: layer unchanged)."""
         self._frames_drawn += 1
@@ -775,3 +788,5 @@ class LiveView(ClosesOnExit):
             self.show_reference(*reference)
         if human_poses is not None:
             self.show_human_meshes(human_poses)
+        if constraints is not None:
+            self.show_constraints(constraints)
