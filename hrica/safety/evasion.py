@@ -337,6 +337,26 @@ def _damper_rows():
     return _KERNELS["damper_rows"] if fast.enabled() and _KERNELS else damper_rows
 
 
+def _drop_flat(block: tuple | None) -> tuple | None:
+    """``block`` without the pair rows whose distance no joint can change: ‖∇η‖ < 10⁻⁶ m/rad
+    (a witness on the axis of the only joint that moves it; no command helps, and such rows
+    make the QP degenerate), or None if none is left."""
+    if block is None:
+        return None
+    A = block[3]
+    keep = (A * A).sum(axis=1) >= _MIN_GRADIENT2
+    if keep.all():
+        return block
+    if not keep.any():
+        return None
+    idx = np.flatnonzero(keep).tolist()
+    kind, label, d, _, b, soft, pair, witness = block
+    return (
+        tuple(kind[i] for i in idx), [label[i] for i in idx], d[keep], A[keep], b[keep],
+        soft[keep], tuple(pair[i] for i in idx), witness[keep],
+    )  # fmt: skip
+
+
 def _block(out: list) -> tuple | None:
     """A block of rows (:meth:`EvasionLayer.rows`) from per-row tuples (kind, label, d, −∇ηᵀ,
     b, soft, pair, witness points), or None."""
@@ -530,7 +550,10 @@ class EvasionLayer:
     def _joint_rows(self, q: NDArray[np.float64]):
         p = self.params
         span = p.joint_influence - p.joint_safety
-        room = np.stack((self._hi - q, q - self._lo), axis=1)  # (n, 2): to the upper, lower
+        up, down = self._hi - q, q - self._lo
+        if min(up.min(), down.min()) >= p.joint_influence:
+            return None
+        room = np.stack((up, down), axis=1)  # (n, 2): to the upper, lower bound
         ji, side = np.nonzero(room < p.joint_influence)  # joint by joint, + before −
         r = ji.size
         if not r:
@@ -563,13 +586,14 @@ class EvasionLayer:
         if obstacles and distances is None:
             distances = self._obstacle_calc.compute(state, obstacles)
         if distances is not None and distances.distances.size:
-            blocks.append(self._pair_rows(distances, obstacles, "obstacle", approach_cap, stopping))
+            rows = self._pair_rows(distances, obstacles, "obstacle", approach_cap, stopping)
+            blocks.append(_drop_flat(rows))
         oMg = state.collision_data.oMg
         H = np.array([oMg[g].homogeneous for g in self._geoms]) if self._geoms else None
         if self.fixtures and self._fixtures_near(H):
             fd = self._fixture_calc.compute(state, self.fixtures)
-            blocks.append(self._pair_rows(fd, self.fixtures, "fixture", None, stopping))
-        blocks.append(self._self_rows(state, H, stopping))
+            blocks.append(_drop_flat(self._pair_rows(fd, self.fixtures, "fixture", None, stopping)))
+        blocks.append(_drop_flat(self._self_rows(state, H, stopping)))
         if not stopping:
             blocks.append(self._joint_rows(state.q))
         blocks = [blk for blk in blocks if blk is not None]
@@ -580,25 +604,15 @@ class EvasionLayer:
                 (), (), e, np.zeros((0, n)), e, np.zeros(0, bool), (), np.zeros((0, 2, 3))
             )
             return rows, distances
-        kind = sum((blk[0] for blk in blocks), ())
-        A = np.concatenate([blk[3] for blk in blocks])
-        # a pair whose distance no joint can change (‖∇η‖ < 1e-6 m/rad: a witness on the
-        # axis of the only joint that moves it) is left out: no command helps, and such
-        # rows make the QP degenerate
-        keep = (A * A).sum(axis=1) >= _MIN_GRADIENT2
-        keep |= np.array([k == "joint" for k in kind], dtype=bool)
-        label = [x for blk in blocks for x in blk[1]]
-        pair = sum((blk[6] for blk in blocks), ())
-        dist = np.concatenate([blk[2] for blk in blocks])
-        b = np.concatenate([blk[4] for blk in blocks])
-        soft = np.concatenate([blk[5] for blk in blocks])
-        witness = np.concatenate([blk[7] for blk in blocks])
-        if not keep.all():
-            idx = np.flatnonzero(keep).tolist()
-            kind = tuple(kind[i] for i in idx)
-            label = [label[i] for i in idx]
-            pair = tuple(pair[i] for i in idx)
-            dist, A, b, soft, witness = dist[keep], A[keep], b[keep], soft[keep], witness[keep]
+        if len(blocks) == 1:
+            kind, label, dist, A, b, soft, pair, witness = blocks[0]
+        else:
+            kind = sum((blk[0] for blk in blocks), ())
+            label = [x for blk in blocks for x in blk[1]]
+            pair = sum((blk[6] for blk in blocks), ())
+            dist, A, b, soft, witness = (
+                np.concatenate([blk[j] for blk in blocks]) for j in (2, 3, 4, 5, 7)
+            )
         rows = EvasionRows(kind, tuple(label), dist, A, b, soft, pair, witness)
         return rows, distances
 

@@ -611,7 +611,8 @@ class SpeedSeparationMonitor:
         :class:`~hrica.safety.SafetyLayer`). Reuses the pairs of the last :meth:`compute` on the
         same ``distances``, configuration and obstacles.
         """
-        u = as_vector(u, state.n, "u")
+        if not (type(u) is np.ndarray and u.shape == (state.n,) and u.dtype == np.float64):
+            u = as_vector(u, state.n, "u")
         if distances.distances.shape[1] == 0:
             return bool((np.abs(u) <= self._vmax).all())
         pairs = self._cached_pairs(state, distances, obstacles)
