@@ -446,6 +446,7 @@ def test_the_bench_rows_report_cycles_qp_and_constraint_counts():
     r = run_evasion_bench(_trajectory(robot, 4), [cloud], rounds=2)
     for v in ("paper", "ssm", "evade"):
         assert r[v]["median_us"] > 0 and r[v]["n"] == 4
+        assert 0 < r[v]["cpu_median_us"]
     assert r["ratio_evade_over_paper"] == pytest.approx(
         r["evade"]["median_us"] / r["paper"]["median_us"]
     )

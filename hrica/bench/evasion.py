@@ -26,7 +26,9 @@ the 15 ground-truth body capsules of a person against the arm (tens of rows) —
   normalisation and input checks).
 
 reported with the constraint count (rows besides the box) and the largest difference of each
-solver's point from DAQP's.
+solver's point from DAQP's. The cycles also report their median thread CPU time
+(``cpu_median_us``, ``time.thread_time_ns``): on a loaded machine the wall-clock time counts
+the time the process waited for a core, the CPU time does not.
 """
 
 from __future__ import annotations
@@ -57,15 +59,19 @@ def _stats(ns: list[int]) -> dict[str, float]:
     }
 
 
-def _timed(fn: Callable[[NDArray], object], items) -> list[int]:
+def _timed(fn: Callable[[NDArray], object], items, cpu: list[int] | None = None) -> list[int]:
+    """Wall-clock time of ``fn(x)`` per item [ns]; with ``cpu``, its thread CPU time too."""
     out = []
     enabled = gc.isenabled()
     gc.disable()
     try:
         for x in items:
+            c0 = time.thread_time_ns()
             t0 = time.perf_counter_ns()
             fn(x)
             out.append(time.perf_counter_ns() - t0)
+            if cpu is not None:
+                cpu.append(time.thread_time_ns() - c0)
     finally:
         if enabled:
             gc.enable()
@@ -236,10 +242,17 @@ def run_evasion_bench(
     problems.clear()
     blocks = np.array_split(np.arange(len(qs)), max(1, min(rounds, len(qs))))
     times: dict[str, list[int]] = {k: [] for k in cycles}
+    cpu: dict[str, list[int]] = {k: [] for k in cycles}
     for block in blocks:
         for name, cycle in cycles.items():
-            times[name] += _timed(cycle, qs[block])
+            times[name] += _timed(cycle, qs[block], cpu[name])
     out: dict = {k: _stats(v) for k, v in times.items()}
+    for k, v in cpu.items():  # the thread's CPU time: preemption by other load left out
+        out[k]["cpu_median_us"] = float(np.median(v)) / 1e3
+    out["cpu_ratio_ssm_over_paper"] = out["ssm"]["cpu_median_us"] / out["paper"]["cpu_median_us"]
+    out["cpu_ratio_evade_over_paper"] = (
+        out["evade"]["cpu_median_us"] / out["paper"]["cpu_median_us"]
+    )
     paper = out["paper"]["median_us"]
     out["ratio_ssm_over_paper"] = out["ssm"]["median_us"] / paper
     out["ratio_evade_over_paper"] = out["evade"]["median_us"] / paper
@@ -269,13 +282,15 @@ def format_evasion_rows(r: dict) -> list[str]:
     """Table lines of :func:`run_evasion_bench`'s result."""
     lines = [
         f"safe cycles (people walking at the arm at 1 m/s){'':<4}{'median [us]':>13}"
-        f"{'p99 [us]':>11}{'/ paper':>10}",
+        f"{'p99 [us]':>11}{'/ paper':>10}{'CPU median':>12}{'/ paper':>9}",
     ]
     paper = r["paper"]["median_us"]
     for v in ("paper", "ssm", "evade"):
+        cpu = r[v].get("cpu_median_us", float("nan"))
+        cpu_paper = r["paper"].get("cpu_median_us", float("nan"))
         lines.append(
             f"  {v:<50}{r[v]['median_us']:>13.1f}{r[v]['p99_us']:>11.1f}"
-            f"{r[v]['median_us'] / paper:>10.2f}"
+            f"{r[v]['median_us'] / paper:>10.2f}{cpu:>12.1f}{cpu / cpu_paper:>9.2f}"
         )
     for which, title in (("cloud", "the cloud"), ("capsules", "15 body capsules")):
         q = r["qp"][which]
