@@ -1,6 +1,8 @@
 """The compiled per-pair kernels of the SSM and the evasion rows (:mod:`hrica.safety._kernels`)
-equal their numpy definitions bit for bit, on random pairs (free and within, retreating and
-approaching, contacts), so :mod:`hrica.fast` changes no safety decision."""
+equal their numpy definitions, on random pairs (free and within, retreating and approaching,
+contacts): bit for bit where both do the same scalar operations; the candidate kernel's matrix
+product (Numba's ``np.dot``) may differ from numpy's ``@`` in the last bit (1 ulp seen), so
+there to 1e-12 relative, with the same verdict."""
 
 from __future__ import annotations
 
@@ -64,3 +66,30 @@ def test_damper_row_kernel_equals_its_numpy_definition(seed):
         args = (D, within, normals, grads, v_o, cap, mode, 0.4, 0.08, 0.8, 0.05)
         for w, g in zip(evasion.damper_rows(*args), KERNELS["damper_rows"](*args), strict=True):
             np.testing.assert_array_equal(g, w)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_the_candidate_kernel_equals_its_numpy_definition(seed):
+    """Clip, free-pair scale and verification of a QP point: the same point, speeds and
+    verdict (free pairs binding or not, admissible or not)."""
+    rng = np.random.default_rng(200 + seed)
+    n_l, n_o, n = rng.integers(1, 8), rng.integers(1, 6), 8
+    D, within, *_ = _pairs(rng, n_l, n_o)
+    vh_o, m_o = rng.uniform(0, 2, n_o), rng.uniform(0, 0.2, n_o)
+    sep, v_h, margin, a0, free_bound, has_free = ssm.pair_terms(D, within, 0.6, vh_o, m_o, 0.1)
+    P, f = sep.size, int(has_free.sum())
+    stack = rng.normal(0, 0.5, (P + 9 * f, n))
+    radii = rng.uniform(0.02, 0.1, f)
+    free_idx = np.flatnonzero(~within.ravel())
+    cap = rng.uniform(0.1, 2.0, n)
+    u = rng.normal(0, 1.5, n) * rng.choice([0.01, 1.0])
+    args = (
+        u, -cap, cap, stack, P, free_bound, radii, free_idx, a0[free_idx], v_h[free_idx],
+        1.0 / rng.uniform(4, 12, n), 0.1, v_h, margin, sep + rng.choice([0.0, 2.0]),
+        np.full(n, rng.choice([0.5, 3.0])), 1e-9,
+    )  # fmt: skip
+    want = ssm.verified_candidate(*args)
+    got = KERNELS["verified_candidate"](*args)
+    np.testing.assert_allclose(got[0], want[0], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(got[1], want[1], rtol=1e-12, atol=1e-15)
+    assert bool(got[2]) == bool(want[2])

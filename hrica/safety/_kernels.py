@@ -172,4 +172,60 @@ if numba is not None:
                 r += 1
         return ii, kk, d, A, b
 
-    KERNELS.update(pair_terms=pair_terms, admissible=admissible, damper_rows=damper_rows)
+    @numba.njit(cache=True)
+    def _tau(u, inv_a):  # pragma: no cover - compiled
+        t = 0.0
+        for i in range(u.shape[0]):
+            x = abs(u[i]) * inv_a[i]
+            if x > t:
+                t = x
+        return t
+
+    @numba.njit(cache=True)
+    def verified_candidate(
+        u,
+        lo,
+        cap,
+        stack,
+        n_pairs,
+        free_bound,
+        radii,
+        free_idx,
+        a0_f,
+        vh_f,
+        inv_a,
+        t_r,
+        v_h,
+        margin,
+        sep,
+        vmax,
+        tol,
+    ):  # pragma: no cover - compiled
+        """The SSM's QP point clipped, scaled for the free pairs and verified (see
+        ``ssm.verified_candidate``)."""
+        n = u.shape[0]
+        x = np.empty(n)
+        for i in range(n):
+            x[i] = min(max(u[i], lo[i]), cap[i])
+        v = pair_speeds(np.dot(stack, x), n_pairs, free_bound, radii)
+        if free_idx.shape[0]:
+            vf = np.empty(free_idx.shape[0])
+            for j in range(free_idx.shape[0]):
+                vf[j] = v[free_idx[j]]
+            s = allowed_scales(a0_f, vh_f, vf, _tau(x, inv_a), t_r)
+            sigma = s.min()
+            if sigma < 1.0:
+                k = max(sigma, 0.0) * (1.0 - 1e-9)
+                for i in range(n):
+                    x[i] = k * x[i]
+                v = pair_speeds(np.dot(stack, x), n_pairs, free_bound, radii)
+        for i in range(n):
+            if not abs(x[i]) <= vmax[i]:
+                return x, v, False
+        ok = admissible(v_h, margin, v, _tau(x, inv_a), t_r, sep, tol)
+        return x, v, ok
+
+    KERNELS.update(
+        pair_terms=pair_terms, admissible=admissible, damper_rows=damper_rows,
+        verified_candidate=verified_candidate,
+    )  # fmt: skip

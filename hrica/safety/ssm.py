@@ -437,7 +437,45 @@ def admissible(v_h, margin, v, t_s: float, t_r: float, sep, tol: float) -> bool:
     return bool(((v <= tol) | (protective_distances(v_h, margin, v, t_s, t_r) <= sep)).all())
 
 
+def verified_candidate(
+    u,
+    lo,
+    cap,
+    stack,
+    n_pairs: int,
+    free_bound,
+    radii,
+    free_idx,
+    a0_f,
+    vh_f,
+    inv_a,
+    t_r: float,
+    v_h,
+    margin,
+    sep,
+    vmax,
+    tol: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], bool]:
+    """A QP point u of :meth:`SpeedSeparationMonitor.compute` as a candidate: clipped into
+    its box [lo, cap]; scaled by the free pairs' σ = min s* (< 1: u ← max(σ, 0)(1 − 10⁻⁹) u, a
+    scale keeps every row of the QP); then verified — |u| ≤ θ̇_max and every pair retreats
+    (v_r ≤ ``tol``) or keeps S ≥ S_p at its own v_r and T_s. Returns (u, v_r, verified)."""
+    x = np.minimum(np.maximum(u, lo), cap)  # = np.clip, without its overhead
+    v = pair_speeds(stack @ x, n_pairs, free_bound, radii)
+    if free_idx.size:
+        s = allowed_scales(a0_f, vh_f, v[free_idx], float((np.abs(x) * inv_a).max()), t_r)
+        sigma = float(s.min())
+        if sigma < 1.0:
+            x = max(sigma, 0.0) * (1.0 - 1e-9) * x
+            v = pair_speeds(stack @ x, n_pairs, free_bound, radii)
+    if not (np.abs(x) <= vmax).all():  # also False for NaN
+        return x, v, False
+    ok = admissible(v_h, margin, v, float((np.abs(x) * inv_a).max()), t_r, sep, tol)
+    return x, v, ok
+
+
 _DEFINITIONS = {
+    "verified_candidate": verified_candidate,
     "pair_terms": pair_terms,
     "admissible": admissible,
     "pair_speeds": pair_speeds,
@@ -704,6 +742,7 @@ class SpeedSeparationMonitor:
             free_idx = np.flatnonzero(~flat)
             jac, radii = self._link_speed_jacobians(state, distances, np.flatnonzero(has_free))
             stack = np.concatenate((grads, jac.reshape(-1, n)))
+        stack = np.ascontiguousarray(stack)
         return _Pairs(
             (n_l, n_o), sep, v_h, margin, a0, within_idx, rows, free_idx, free_bound, radii,
             stack, float(sep.min()),
@@ -743,17 +782,14 @@ class SpeedSeparationMonitor:
         u = _least_distance_solve(qp, b, lo, cap)
         if u is None:  # cannot happen (u = 0 is feasible): the safe side anyway
             return None
-        u = np.minimum(np.maximum(u, lo), cap)  # = np.clip, without its overhead
-        v_r = None
-        if pairs.free_idx.size:  # free pairs: uniform scale σ of the QP command
-            v_r = self._speeds(pairs, u, f)
-            a0_f, vh_f = pairs.free_terms
-            s = f["allowed_scales"](a0_f, vh_f, v_r[pairs.free_idx], self._tau(u), t_r)
-            sigma = float(s.min())
-            if sigma < 1.0:
-                u = max(sigma, 0.0) * (1.0 - 1e-9) * u
-                v_r = None
-        v_r = self._verify(pairs, u, f, v_r)
+        a0_f, vh_f = pairs.free_terms
+        u, v_r, ok = f["verified_candidate"](
+            u, lo, cap, pairs.stack, pairs.sep.size, pairs.free_bound, pairs.radii,
+            pairs.free_idx, a0_f, vh_f, self._inv_a, t_r, pairs.v_h, pairs.margin, pairs.sep,
+            self._vmax, RETREAT_TOLERANCE,
+        )  # fmt: skip
+        if not ok:
+            v_r = None
         return None if v_r is None else (u, v_r)
 
     def _verify(
