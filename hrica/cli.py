@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import sys
@@ -18,10 +19,11 @@ __all__ = ["build_parser", "main"]
 
 def _config(args: argparse.Namespace, number: int, **over: Any) -> Any:
     from .experiments import ExperimentConfig
+    from .robots.cli import robot_spec_from_args
 
     kw: dict[str, Any] = dict(
         number=number,
-        robot=args.robot,
+        robot=robot_spec_from_args(args),
         duration_s=args.duration,
         human=not args.no_human,
         avoidance=not args.no_avoidance,
@@ -120,26 +122,27 @@ def _bench(args: argparse.Namespace) -> int:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from . import bench
 
+    def viewer() -> Any:
+        from .viz import measure_viewer_overhead
+
+        return {"viewer": measure_viewer_overhead()}, lambda r: json.dumps(r["viewer"], indent=2)
+
+    def rr() -> Any:
+        from .bench.rr import format_rr_table, run_rr_bench
+
+        return run_rr_bench(load=args.load, with_operator=args.with_operator), format_rr_table
+
     runners: dict[str, Callable[[], tuple[dict[str, Any], Callable[[dict[str, Any]], str]]]] = {
-        "control": lambda: (
-            bench.run_control_bench(repeats=args.repeats),
-            bench.format_control_table,
-        ),
-        "avoidance": lambda: (
-            bench.run_avoidance_bench(repeats=max(args.repeats // 10, 50)),
-            bench.format_avoidance_table,
-        ),
-        "perception": lambda: (
-            bench.run_perception_bench(occlusion=True),
-            bench.format_perception_table,
-        ),
-        "viewer": lambda: (
-            {"viewer": _viewer_overhead()},
-            lambda r: json.dumps(r["viewer"], indent=2),
-        ),
-        "rr": lambda: _rr_bench(args),
+        "control": lambda: (bench.run_control_bench(repeats=args.repeats),
+                            bench.format_control_table),
+        "avoidance": lambda: (bench.run_avoidance_bench(repeats=max(args.repeats // 10, 50)),
+                              bench.format_avoidance_table),
+        "perception": lambda: (bench.run_perception_bench(occlusion=True),
+                               bench.format_perception_table),
+        "viewer": viewer,
+        "rr": rr,
         "peers": lambda: (bench.run_peers_bench(), bench.format_peers_table),
-    }
+    }  # fmt: skip
     which = (
         ["control", "perception", "avoidance", "viewer"] if args.which == "all" else [args.which]
     )
@@ -154,47 +157,18 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _viewer_overhead() -> dict[str, Any]:
-    from .viz import measure_viewer_overhead
-
-    return measure_viewer_overhead()
-
-
-def _rr_bench(args: argparse.Namespace) -> tuple[dict[str, Any], Callable[[dict[str, Any]], str]]:
-    from .bench.rr import format_rr_table, run_rr_bench
-
-    return run_rr_bench(load=args.load, with_operator=args.with_operator), format_rr_table
-
-
-def _soak(args: argparse.Namespace) -> int:
-    from .safety.cli import soak_main
-
-    return int(soak_main(args))
-
-
-def _sweep(args: argparse.Namespace) -> int:
-    from .cluster.cli import sweep_main
-
-    return int(sweep_main(args))
-
-
-def _report(args: argparse.Namespace) -> int:
-    from .cluster.cli import report_main
-
-    return int(report_main(args))
-
-
 def _run(args: argparse.Namespace) -> int:
     from .control.avoidance import AvoidanceController
     from .runner import CapsuleSensing, KinectSensing, ProgressObserver, run
+    from .runner.profiles import safety_profile
     from .scenarios import Scenario
 
     scenario = Scenario.from_toml(args.scenario)
     if args.seed is not None:
         scenario = scenario.with_(seed=args.seed)
-    robot = scenario.robot
+    avoidance = not args.no_avoidance
     controller = AvoidanceController(
-        robot, avoidance=not args.no_avoidance, distance=args.distance, dt=scenario.dt
+        scenario.robot, avoidance=avoidance, distance=args.distance, dt=scenario.dt
     )
     if not scenario.people:
         sensing = None
@@ -202,24 +176,15 @@ def _run(args: argparse.Namespace) -> int:
         sensing = KinectSensing(scenario, args.filter)
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
-    safety = None
-    if args.safety in ("ssm", "evade"):
-        from .safety import EvasionLayer, PerceptionWatchdog, SafetyLayer, SpeedSeparationMonitor
-        from .safety.evasion import scene_fixtures
+    from .safety import PerceptionWatchdog
 
-        watchdog = PerceptionWatchdog() if sensing is not None else None
-        evasion = None
-        if args.safety == "evade":
-            evasion = EvasionLayer(
-                robot, fixtures=scene_fixtures(scenario.fixtures), dt=scenario.dt
-            )
-        safety = SafetyLayer(controller, ssm=SpeedSeparationMonitor(robot), watchdog=watchdog,
-                             evasion=evasion)  # fmt: skip
+    watchdog = PerceptionWatchdog() if sensing is not None else None
+    safety = safety_profile(args.safety, controller, fixtures=scenario.fixtures, watchdog=watchdog)
     bar = ProgressObserver(scenario.cycles, scenario.name or "run", enabled=not args.quiet)
     result = run(scenario, controller=controller, sensing=sensing, safety=safety,
-                 observers=[bar], avoidance=not args.no_avoidance)  # fmt: skip
+                 observers=[bar], avoidance=avoidance)  # fmt: skip
     doc = result.to_json_dict(
-        avoidance=not args.no_avoidance, sensing=args.sensing if sensing else None,
+        avoidance=avoidance, sensing=args.sensing if sensing else None,
         filter=args.filter, distance=args.distance, safety=args.safety,
     )  # fmt: skip
     text = json.dumps(doc, indent=2)
@@ -230,35 +195,45 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _serve_sim(args: argparse.Namespace) -> int:
-    from .rr.cli import serve_sim_main
+def _lazy(module: str, name: str) -> Callable[[argparse.Namespace], int]:
+    """A sub-command's entry ``module.name(args)``, imported when the command runs."""
 
-    return int(serve_sim_main(args))
+    def call(args: argparse.Namespace) -> int:
+        return int(getattr(importlib.import_module(module, __package__), name)(args))
+
+    return call
 
 
-def _add_run_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--robot", default="dia10_left", help="robot name (default dia10_left)")
-    p.add_argument("--duration", type=checks.duration, default=None,
-                   help="simulated time [s] (default 20 for experiment 1, 24 for 2)")  # fmt: skip
-    p.add_argument("--no-human", action="store_true", help="no operator in the scene")
+def _add_controller_options(p: argparse.ArgumentParser) -> None:
+    """The controller and safety options of ``experiment``, ``demo`` and ``run``."""
     p.add_argument("--no-avoidance", action="store_true", help="disable collision avoidance")
     p.add_argument("--filter", default="exact",
                    choices=("spheres", "capsules", "cylinders", "exact"),
                    help="robot-body filter of the point cloud (default exact)")  # fmt: skip
     p.add_argument("--distance", default="exact", choices=("exact", "spheres"),
                    help="link distances: exact (Coal) or the paper's spheres")  # fmt: skip
-    p.add_argument("--velocity-aware", action="store_true",
-                   help="velocity-aware end-effector escape (Flacco et al. 2012)")  # fmt: skip
     p.add_argument("--safety", default="off", choices=("off", "ssm", "evade"),
                    help="off: the paper's controller; ssm: watchdog + ISO/TS 15066 speed and "
                    "separation monitoring; evade: ssm + velocity dampers")  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    from .robots.cli import add_robot_options
+
+    add_robot_options(p)
+    p.add_argument("--duration", type=checks.duration, default=None,
+                   help="simulated time [s] (default 20 for experiment 1, 24 for 2)")  # fmt: skip
+    p.add_argument("--no-human", action="store_true", help="no operator in the scene")
+    _add_controller_options(p)
+    p.add_argument("--velocity-aware", action="store_true",
+                   help="velocity-aware end-effector escape (Flacco et al. 2012)")  # fmt: skip
     p.add_argument("--occlusion", default="off", choices=("off", "on"),
                    help="on: the shadow behind every depth point is occupied (off: the "
                    "paper's perception)")  # fmt: skip
     p.add_argument("--cameras", default="front",
                    help="depth cameras: front (the paper's), front,side or front,top")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="seed of every random draw")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -306,18 +281,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", type=Path, help="the scenario file")
     r.add_argument("--sensing", default="kinect", choices=("kinect", "capsules"),
                    help="synthetic Kinect + perception, or the people's true capsules")  # fmt: skip
-    r.add_argument("--no-avoidance", action="store_true", help="disable collision avoidance")
-    r.add_argument("--filter", default="exact",
-                   choices=("spheres", "capsules", "cylinders", "exact"),
-                   help="robot-body filter of the point cloud (default exact)")  # fmt: skip
-    r.add_argument("--distance", default="exact", choices=("exact", "spheres"),
-                   help="link distances: exact (Coal) or the paper's spheres")  # fmt: skip
-    r.add_argument("--safety", default="off", choices=("off", "ssm", "evade"),
-                   help="off: the paper's controller; ssm: the safe profile; evade: ssm + "
-                   "velocity dampers")  # fmt: skip
+    _add_controller_options(r)
     r.add_argument("--seed", type=int, default=None, help="override the file's seed")
     r.add_argument("--json", type=Path, default=None, help="write the result JSON here")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_run)
 
     b = sub.add_parser("bench", help="benchmarks (medians, p99, ratios)")
@@ -339,16 +305,16 @@ def build_parser() -> argparse.ArgumentParser:
     from .safety.cli import add_soak_arguments
 
     add_soak_arguments(k)
-    k.set_defaults(func=_soak)
+    k.set_defaults(func=_lazy(".safety.cli", "soak_main"))
 
     from .cluster.cli import add_report_arguments, add_sweep_arguments
 
     w = sub.add_parser("sweep", help="soak scenarios over a grid of settings (TOML), on Ray")
     add_sweep_arguments(w)
-    w.set_defaults(func=_sweep)
+    w.set_defaults(func=_lazy(".cluster.cli", "sweep_main"))
     r = sub.add_parser("report", help="HTML report of a sweep: contact rates and bounds")
     add_report_arguments(r)
-    r.set_defaults(func=_report)
+    r.set_defaults(func=_lazy(".cluster.cli", "report_main"))
 
     s = sub.add_parser("serve-sim", help="serve a simulated robot over Robot Raconteur")
     try:
@@ -357,7 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
         add_serve_sim_arguments(s)
     except HricaError:  # Robot Raconteur not installed: the command says how to get it
         pass
-    s.set_defaults(func=_serve_sim)
+    s.set_defaults(func=_lazy(".rr.cli", "serve_sim_main"))
 
     from .robots.cli import register as register_robot  # hrica robot (branch yourrobot)
 

@@ -16,10 +16,10 @@ __all__ = ["add_calibrate_arguments", "calibrate_main"]
 
 def add_calibrate_arguments(p: argparse.ArgumentParser) -> None:
     """Add the ``hrica calibrate-camera`` arguments."""
-    from ..replay.cli import _robot_option
+    from ..robots.cli import add_robot_options
 
     p.add_argument("bag", type=Path, help="a ROS bag or depth folder with the robot in view")
-    _robot_option(p)
+    add_robot_options(p)
     p.add_argument("--depth-topic", default="/camera/depth/image_raw")
     p.add_argument("--camera-info-topic", default=None)
     p.add_argument("--joint-topic", default="/joint_states")

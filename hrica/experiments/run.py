@@ -19,8 +19,9 @@ import numpy as np
 from .._validation import at_least_one_period, positive
 from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
-from ..robots.registry import load_robot
+from ..robots.registry import RobotSpec, load_robot
 from ..runner import CycleInfo, KinectSensing, ProgressObserver, RunLog, SafetyLogObserver, run
+from ..runner.profiles import SAFETY_PROFILES, safety_profile
 from ..runner.run import json_number
 from ..scenarios import Scenario, experiment
 from ..state import RobotState
@@ -39,7 +40,6 @@ __all__ = [
 
 FILTERS = ("spheres", "capsules", "cylinders", "exact")
 DISTANCES = ("exact", "spheres")
-SAFETY_PROFILES = ("off", "ssm", "evade")
 
 
 @dataclass(frozen=True)
@@ -51,7 +51,8 @@ class ExperimentConfig:
             2 (rectangle of four waypoints while the operator approaches repeatedly) or
             3 (Experiment 1's task while a person comes to the tool:
             :func:`~hrica.scenarios.tool_approach`, ``approach`` at ``human_speed``).
-        robot: Robot name for :func:`hrica.load_robot`.
+        robot: Robot name or path for :func:`hrica.load_robot`, or a
+            :class:`~hrica.robots.RobotSpec` (a URDF path with its SRDF, locks, …).
         duration_s: Simulated time [s] (default 20 s for 1, 24 s for 2: two loops).
         control_rate_hz: Controller rate [Hz] (500).
         human: Simulate the operator and the synthetic Kinect.
@@ -83,7 +84,7 @@ class ExperimentConfig:
     """
 
     number: int = 1
-    robot: str = "dia10_left"
+    robot: str | RobotSpec = "dia10_left"
     duration_s: float | None = None
     control_rate_hz: float = 500.0
     human: bool = True
@@ -133,13 +134,16 @@ class ExperimentResult:
         rate = c.control_rate_hz
         doc: dict[str, Any] = {
             "experiment": c.number,
-            "robot": c.robot,
+            "robot": str(c.robot),
             "avoidance": c.avoidance,
             "human": c.human,
             "duration_s": c.resolved_duration(),
             "control_rate_hz": int(rate) if float(rate).is_integer() else rate,
             "seed": c.seed,
         }
+        options = c.robot.options() if isinstance(c.robot, RobotSpec) else {}
+        if options:  # a URDF with --srdf / --lock ...: how it was loaded
+            doc["robot_options"] = options
         if c.human:
             doc.update(filter=c.filter, distance=c.distance, sensor_rate_hz=c.sensor_rate_hz)
             if c.occlusion or c.cameras != "front":  # the paper's document is unchanged
@@ -242,33 +246,22 @@ def experiment_sensing(config: ExperimentConfig, scenario: Scenario) -> KinectSe
     return KinectSensing(scenario, config.filter, config.noise, config.occlusion)
 
 
-def _Sensing(config: ExperimentConfig, robot: Any) -> KinectSensing:
+def _Sensing(config: ExperimentConfig, robot: Any) -> KinectSensing | None:
     """The operator's Kinect and perception (used by the sensing worker process)."""
-    return KinectSensing(
-        experiment_scenario(config, robot), config.filter, config.noise, config.occlusion
-    )
+    return experiment_sensing(config, experiment_scenario(config, robot))
 
 
 def safety_layer(config: ExperimentConfig, controller: AvoidanceController) -> Any:
-    """The safe profile's :class:`~hrica.safety.SafetyLayer` (None for ``safety="off"``;
-    ``"evade"`` adds the velocity dampers with the paper's table as a fixture)."""
-    if config.safety not in ("ssm", "evade"):
-        return None
-    from ..safety import EvasionLayer, PerceptionWatchdog, SafetyLayer, SpeedSeparationMonitor
-    from ..safety.evasion import scene_fixtures
+    """The :func:`~hrica.runner.safety_profile` of ``config.safety`` (None for ``"off"``),
+    the paper's table as the fixture of ``"evade"``."""
+    from ..safety import PerceptionWatchdog
     from ..scene import paper_environment
 
-    watchdog = (
-        PerceptionWatchdog(config.watchdog_max_age_s, detect_frozen=config.noise)
-        if config.human
-        else None
-    )
-    robot, dt = controller.robot, controller.kinematic.dt
-    evasion = None
-    if config.safety == "evade":
-        evasion = EvasionLayer(robot, fixtures=scene_fixtures(paper_environment()), dt=dt)
-    ssm = SpeedSeparationMonitor(robot)
-    return SafetyLayer(controller, ssm=ssm, watchdog=watchdog, evasion=evasion)
+    watchdog = None
+    if config.human:
+        watchdog = PerceptionWatchdog(config.watchdog_max_age_s, detect_frozen=config.noise)
+    return safety_profile(config.safety, controller, fixtures=paper_environment(),
+                          watchdog=watchdog)  # fmt: skip
 
 
 def build_controller(config: ExperimentConfig, robot: Any) -> AvoidanceController:

@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import InvalidParameterError
+from ..robots.cli import add_robot_options, robot_from_args
 
 __all__ = ["pose_from_args", "record_sim_main", "register", "replay_main"]
 
@@ -34,13 +35,6 @@ def pose_from_args(values: list[float] | None) -> pin.SE3 | None:
     return pin.SE3(q.matrix(), v[:3])
 
 
-def _robot_option(p: argparse.ArgumentParser) -> None:
-    from ..robots.cli import add_robot_options
-
-    p.add_argument("--robot", default="dia10_left", help="robot name or .urdf path")
-    add_robot_options(p)
-
-
 def _is_folder(path: Path) -> bool:
     return (
         path.is_dir() and (path / "depth.txt").is_file() and not (path / "metadata.yaml").exists()
@@ -50,7 +44,7 @@ def _is_folder(path: Path) -> bool:
 def add_record_sim_arguments(p: argparse.ArgumentParser) -> None:
     """Add the ``hrica record-sim`` arguments."""
     p.add_argument("bag", type=Path, help="output: a .bag (ROS 1), a folder (ROS 2 / depth)")
-    _robot_option(p)
+    add_robot_options(p)
     p.add_argument("--format", choices=("ros1", "ros2", "ros2-mcap", "folder"), default=None,
                    help="default: ros1 for .bag, else ros2")  # fmt: skip
     p.add_argument("--duration", type=float, default=2.0, help="length [s]")
@@ -64,7 +58,6 @@ def add_record_sim_arguments(p: argparse.ArgumentParser) -> None:
 
 def record_sim_main(args: argparse.Namespace) -> int:
     """Write a synthetic Kinect run."""
-    from ..robots.cli import robot_from_args
     from .bag import write_bag
     from .folder import write_folder
     from .synthetic import record_sim
@@ -94,7 +87,7 @@ def record_sim_main(args: argparse.Namespace) -> int:
 def add_replay_arguments(p: argparse.ArgumentParser) -> None:
     """Add the ``hrica replay`` arguments."""
     p.add_argument("bag", type=Path, help="a ROS 1 .bag, a ROS 2 bag folder or a depth folder")
-    _robot_option(p)
+    add_robot_options(p)
     p.add_argument("--depth-topic", default="/camera/depth/image_raw")
     p.add_argument("--camera-info-topic", default=None,
                    help="default: camera_info beside the depth topic")  # fmt: skip
@@ -134,7 +127,6 @@ def replay_main(args: argparse.Namespace) -> int:
     from .._cli_checks import check_output_paths
 
     check_output_paths(args)  # a bad --json / --plot / --record fails before the run
-    from ..robots.cli import robot_from_args
     from .shadow import camera_of, replay
 
     robot = robot_from_args(args.robot, args)

@@ -20,10 +20,18 @@ import numpy as np
 
 from ..exceptions import ConfigurationError
 from .capsules import segment_of
-from .registry import is_robot_path, load_robot
+from .registry import RobotSpec, load_robot
 from .robot import Robot
 
-__all__ = ["add_robot_arguments", "describe", "parse_locks", "robot_from_args", "robot_main"]
+__all__ = [
+    "add_robot_arguments",
+    "add_robot_options",
+    "describe",
+    "parse_locks",
+    "robot_from_args",
+    "robot_main",
+    "robot_spec_from_args",
+]
 
 
 def parse_locks(items: list[str] | None) -> dict[str, float]:
@@ -44,8 +52,15 @@ def parse_locks(items: list[str] | None) -> dict[str, float]:
     return out
 
 
-def add_robot_options(parser: argparse.ArgumentParser) -> None:
-    """The options that complete ``--robot PATH.urdf`` (SRDF, frames, locks, home)."""
+def add_robot_options(parser: argparse.ArgumentParser, *, positional: bool = False) -> None:
+    """The one definition of a command's robot: ``--robot NAME|PATH`` (the positional ``robot``
+    with ``positional``) and the options that complete a URDF path (SRDF, frames, locks, home).
+    Read them back with :func:`robot_spec_from_args` / :func:`robot_from_args`."""
+    what = "a robot name, or the path of a .urdf file or a .json robot description"
+    if positional:
+        parser.add_argument("robot", help=what)
+    else:
+        parser.add_argument("--robot", default="dia10_left", help=f"{what} (default dia10_left)")
     parser.add_argument("--srdf", type=Path, default=None, help="SRDF disabling collision pairs")
     parser.add_argument("--ee-frame", default=None, help="end-effector frame")
     parser.add_argument("--package-dir", action="append", default=[], type=Path,
@@ -55,24 +70,30 @@ def add_robot_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--home", type=float, nargs="+", default=None, help="q_home [rad]")
 
 
+def robot_spec_from_args(args: argparse.Namespace, spec: str | None = None) -> str | RobotSpec:
+    """``--robot`` (or ``spec``) with the options of :func:`add_robot_options`: the name or
+    path alone when no option is set (the result JSON is then unchanged), else a
+    :class:`~hrica.robots.RobotSpec` (``load_robot`` refuses options a name or a .json
+    description cannot take)."""
+    name = str(args.robot if spec is None else spec)
+    srdf, home = getattr(args, "srdf", None), getattr(args, "home", None)
+    out = RobotSpec(
+        name, getattr(args, "ee_frame", None), None if srdf is None else str(srdf),
+        tuple(str(p) for p in getattr(args, "package_dir", None) or ()),
+        tuple(parse_locks(getattr(args, "lock", None)).items()),
+        None if home is None else tuple(float(x) for x in home),
+    )  # fmt: skip
+    return out if out.options() else name
+
+
 def robot_from_args(spec: str, args: argparse.Namespace) -> Robot:
     """The one place the command line turns ``--robot NAME|PATH.urdf`` into a :class:`Robot`."""
-    if not is_robot_path(spec) or spec.lower().endswith(".json"):
-        return load_robot(spec, getattr(args, "ee_frame", None))
-    return load_robot(
-        spec,
-        getattr(args, "ee_frame", None),
-        srdf=getattr(args, "srdf", None),
-        package_dirs=getattr(args, "package_dir", []) or [],
-        locked_joints=parse_locks(getattr(args, "lock", [])),
-        home=getattr(args, "home", None),
-    )
+    return load_robot(robot_spec_from_args(args, spec))
 
 
 def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``hrica robot`` arguments to ``parser``."""
-    parser.add_argument("robot", help="a robot name (hrica.available_robots()) or a .urdf path")
-    add_robot_options(parser)
+    add_robot_options(parser, positional=True)
     parser.add_argument("--json", type=Path, default=None, help="write the description here")
     parser.add_argument("--view", action="store_true",
                         help="show meshes and capsules overlaid in MeshCat")  # fmt: skip

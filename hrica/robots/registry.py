@@ -16,7 +16,13 @@ from .example_robot_data import example_robot_data_share
 from .robot import Robot
 from .urdf import load_robot_file, load_urdf
 
-__all__ = ["DEFAULT_RIGHT_ARM_POSTURE", "available_robots", "is_robot_path", "load_robot"]
+__all__ = [
+    "DEFAULT_RIGHT_ARM_POSTURE",
+    "RobotSpec",
+    "available_robots",
+    "is_robot_path",
+    "load_robot",
+]
 
 #: Posture [rad] at which ``dia10_left`` locks the right arm (right_s ... right_t): folded down
 #: and forward, flange at (0.30, -0.42, 0.80) m pointing down, clear of torso and column.
@@ -63,13 +69,51 @@ _HOME: dict[str, tuple[float, ...]] = {
 }
 
 
+@dataclass(frozen=True)
+class RobotSpec:
+    """A robot name or path with the options of :func:`load_robot`, as a (picklable) value.
+
+    ``load_robot(spec)`` loads it; ``str(spec)`` is ``name``; :meth:`options` the options that
+    are set (the ``robot_options`` of a result JSON). ``hrica experiment`` / ``demo`` build
+    one from ``--robot PATH.urdf --srdf ... --lock JOINT=VALUE``.
+    """
+
+    name: str
+    ee_frame: str | None = None
+    srdf: str | None = None
+    package_dirs: tuple[str, ...] = ()
+    locked_joints: tuple[tuple[str, float], ...] = ()
+    home: tuple[float, ...] | None = None
+
+    def __str__(self) -> str:
+        return self.name
+
+    def options(self) -> dict[str, object]:
+        """The options that are set, JSON-ready (empty: the name alone)."""
+        out: dict[str, object] = {}
+        for key, value in (("ee_frame", self.ee_frame), ("srdf", self.srdf),
+                           ("package_dirs", list(self.package_dirs)),
+                           ("locked_joints", dict(self.locked_joints)),
+                           ("home", None if self.home is None else list(self.home))):  # fmt: skip
+            if value:
+                out[key] = value
+        return out
+
+    def load(self) -> Robot:
+        """:func:`load_robot` with these options."""
+        return load_robot(
+            self.name, self.ee_frame, srdf=self.srdf, package_dirs=self.package_dirs,
+            locked_joints=dict(self.locked_joints) or None, home=self.home,
+        )  # fmt: skip
+
+
 def available_robots() -> list[str]:
     """Names accepted by :func:`load_robot`."""
     return ["dia10", "dia10_left", *sorted(_ERD)]
 
 
 def load_robot(
-    name: str | os.PathLike[str],
+    name: str | os.PathLike[str] | RobotSpec,
     ee_frame: str | None = None,
     *,
     right_arm_posture: tuple[float, ...] | np.ndarray | None = None,
@@ -84,7 +128,8 @@ def load_robot(
         name: One of :func:`available_robots`: ``"dia10"`` (15 axes), ``"dia10_left"`` (the
             paper's n = 8: waist + left arm, right arm locked), or an example-robot-data arm;
             or the path of a ``.urdf`` file (see :func:`~hrica.robots.urdf.load_urdf`) or of
-            a ``.json`` robot description (:func:`~hrica.robots.urdf.load_robot_file`).
+            a ``.json`` robot description (:func:`~hrica.robots.urdf.load_robot_file`); or
+            a :class:`RobotSpec` (a name or path with these options).
         ee_frame: End-effector frame; defaults to ``left_ee`` for the DIA10, the tool frame
             for the others, the one leaf frame at the chain's tip for a URDF file.
         right_arm_posture: For ``dia10_left``: the 7 locked right-arm angles [rad]
@@ -98,6 +143,17 @@ def load_robot(
         InvalidFrameError: ``ee_frame`` is not a frame of the model.
         ModelLoadError: The URDF/SRDF cannot be read or describes no arm hrica can drive.
     """
+    if isinstance(name, RobotSpec):
+        if (
+            ee_frame
+            or srdf
+            or package_dirs
+            or locked_joints
+            or home is not None
+            or (right_arm_posture is not None)
+        ):
+            raise ConfigurationError(f"{name}: a RobotSpec carries its own options")
+        return name.load()
     if is_robot_path(name):
         if right_arm_posture is not None:
             raise ConfigurationError("right_arm_posture applies to 'dia10_left' only")

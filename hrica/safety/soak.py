@@ -38,13 +38,15 @@ from ..robots.registry import load_robot
 from ..robots.robot import Robot
 from ..runner import CapsuleSensing, KinectSensing, SafetyLogObserver, capsule_obstacle, run
 from ..runner.contact import contact_keys, contact_rates
+from ..runner.profiles import safety_profile
 from ..scenarios.random import draw_walk as _walk  # noqa: F401 (old name)
 from ..scenarios.random import segment_clearance as _segment_clearance  # noqa: F401
 from ..scenarios.random import soak_scenario
+from ..scene import paper_environment
 from ..state import RobotState
 from .deceleration import CommandRamp
 from .layer import SafetyLayer
-from .ssm import SpeedSeparationMonitor, SSMParameters
+from .ssm import SSMParameters
 from .watchdog import PerceptionWatchdog
 
 __all__ = [
@@ -167,26 +169,16 @@ class ScenarioResult(NamedTuple):
 
 
 def safety_layer(robot: Robot, cfg: SoakConfig) -> SafetyLayer:
-    """The soak's layer: ``ssm`` (watchdog + SSM + ramp), ``watchdog`` (no SSM) or ``off``
-    (the paper's controller alone, no watchdog, SSM or ramp; the fallbacks still catch)."""
+    """The soak's layer: :func:`~hrica.runner.safety_profile` ``cfg.safety`` with the
+    watchdog (``"watchdog"``: no SSM), or for ``off`` the paper's controller alone (no
+    watchdog, SSM or ramp; the fallbacks still catch)."""
     dt = 1.0 / cfg.control_rate_hz
     controller = AvoidanceController(robot, dt=dt)
-    ssm = SpeedSeparationMonitor(robot, cfg.ssm) if cfg.safety in ("ssm", "evade") else None
-    watchdog = (
-        PerceptionWatchdog(cfg.watchdog_max_age_s, detect_frozen=True)
-        if cfg.safety != "off"
-        else None
-    )
-    ramp = CommandRamp(np.full(robot.nv, np.inf), dt) if cfg.safety == "off" else None
-    evasion = None
-    if cfg.safety == "evade":
-        from ..scene import paper_environment
-        from .evasion import EvasionLayer, scene_fixtures
-
-        fix = scene_fixtures(paper_environment())
-        margin = controller.kinematic.limit_margin
-        evasion = EvasionLayer(robot, fixtures=fix, dt=dt, limit_margin=margin)
-    return SafetyLayer(controller, ssm=ssm, watchdog=watchdog, ramp=ramp, evasion=evasion)
+    if cfg.safety == "off":
+        return SafetyLayer(controller, ramp=CommandRamp(np.full(robot.nv, np.inf), dt))
+    watchdog = PerceptionWatchdog(cfg.watchdog_max_age_s, detect_frozen=True)
+    return safety_profile(cfg.safety, controller, fixtures=paper_environment(), watchdog=watchdog,
+                          ssm=cfg.ssm)  # fmt: skip
 
 
 def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
