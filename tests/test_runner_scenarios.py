@@ -121,12 +121,14 @@ def test_overruns_in_simulation_are_exactly_the_injected_ones(robot):
     assert faulty.layer.overruns == 50  # 0.1 s at 500 Hz, however fast the machine is
 
 
-MEASURED = {"wall_time_s", "compute_time_ms_median", "compute_time_ms_p99"}
+MEASURED = {"wall_time_s", "compute_time_ms_median", "compute_time_ms_p99", "scenarios_per_s"}
 
 
 def _strip(doc):
     if isinstance(doc, dict):
         return {k: _strip(v) for k, v in doc.items() if k not in MEASURED}
+    if isinstance(doc, list):
+        return [_strip(v) for v in doc]
     return doc
 
 

@@ -9,6 +9,7 @@ failed scenarios, and whether it was interrupted.
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 from typing import Any
@@ -19,15 +20,12 @@ from .engine import Batch, run_tasks
 
 __all__ = ["run_soak_parallel", "soak_scenario"]
 
-_ROBOTS: dict[str, Any] = {}
+_robot = functools.cache(lambda: load_robot("dia10_left"))  # once per worker process
 
 
 def soak_scenario(cfg: SoakConfig, index: int) -> ScenarioResult:
-    """Scenario ``index`` of ``cfg`` (the robot model is loaded once per worker process)."""
-    name = "dia10_left"
-    if name not in _ROBOTS:
-        _ROBOTS[name] = load_robot(name)
-    return run_scenario(_ROBOTS[name], cfg, index)
+    """Scenario ``index`` of ``cfg`` on the soak's robot (the paper's DIA10, n = 8)."""
+    return run_scenario(_robot(), cfg, index)
 
 
 def run_soak_parallel(

@@ -37,7 +37,6 @@ import dataclasses
 import hashlib
 import itertools
 import json
-import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,11 +47,6 @@ from ..safety.soak import ScenarioResult, SoakConfig
 from ..safety.ssm import SSMParameters
 from .engine import Batch, run_tasks
 from .soak import soak_scenario
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 __all__ = ["RESULT_COLUMNS", "Sweep", "SweepSummary", "read_table", "run_sweep"]
 
@@ -101,14 +95,9 @@ class Sweep:
     @classmethod
     def from_toml(cls, path: str | Path) -> Sweep:
         """Read a sweep file (see the module docstring)."""
-        path = Path(path)
-        try:
-            doc = tomllib.loads(path.read_text())
-        except OSError as exc:
-            raise ConfigurationError(f"cannot read the sweep file {path}: {exc}") from exc
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigurationError(f"{path} is not valid TOML: {exc}") from exc
-        return cls.from_dict(doc, source=str(path))
+        from ..scenarios.toml import read_toml
+
+        return cls.from_dict(read_toml(path, "sweep", ConfigurationError), source=str(path))
 
     @classmethod
     def from_dict(cls, doc: Mapping[str, Any], source: str = "sweep") -> Sweep:

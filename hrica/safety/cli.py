@@ -1,4 +1,4 @@
-"""``hrica soak``: the command-line entry of :func:`~hrica.safety.soak.run_soak`."""
+"""``hrica soak``: the command-line entry of :func:`~hrica.cluster.run_soak_parallel`."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from .. import _cli_checks as checks
-from .soak import MUST_BE_ZERO, SAFETY_MODES, SoakConfig, run_soak
+from .soak import MUST_BE_ZERO, SAFETY_MODES, SoakConfig
 from .ssm import SSMParameters
 
 __all__ = ["add_soak_arguments", "soak_main"]
@@ -74,21 +74,13 @@ def soak_main(args: argparse.Namespace) -> int:
         ssm=SSMParameters(human_speed=args.ssm_human_speed),
         log_dir=None if args.log_dir is None else str(args.log_dir),
     )
-    if args.ray is not None:
-        from ..cluster.cli import ray_target
-        from ..cluster.soak import run_soak_parallel
+    from ..cluster.cli import ray_target
+    from ..cluster.soak import run_soak_parallel
 
-        doc = run_soak_parallel(
-            cfg, ray=ray_target(args), workers=args.workers, first=args.first,
-            progress=False if args.no_progress else True, partial=args.json,
-        )  # fmt: skip
-    else:
-        doc = run_soak(
-            cfg,
-            progress=False if args.no_progress else True,
-            first=args.first,
-            partial=args.json,
-        )
+    doc = run_soak_parallel(
+        cfg, ray=ray_target(args), workers=args.workers, first=args.first,
+        progress=False if args.no_progress else True, partial=args.json,
+    )  # fmt: skip
     text = json.dumps(doc, indent=2, default=str) + "\n"
     summary = {k: v for k, v in doc.items() if k != "details"}
     summary["wall_time_s"] = round(doc["details"]["wall_time_s"], 1)

@@ -23,18 +23,14 @@ Each scenario (seeded by ``(seed, index)``) is drawn by :func:`hrica.scenarios.s
 
 from __future__ import annotations
 
-import json
-import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from .._progress import Progress
 from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
-from ..robots.registry import load_robot
 from ..robots.robot import Robot
 from ..runner import CapsuleSensing, KinectSensing, SafetyLogObserver, capsule_obstacle, run
 from ..runner.contact import contact_keys, contact_rates
@@ -224,12 +220,13 @@ def run_soak(
     first: int = 0,
     partial: str | Path | None = None,
 ) -> dict[str, Any]:
-    """Run every scenario of ``cfg``; return the soak JSON document.
+    """Run every scenario of ``cfg`` in this process; return the soak JSON document
+    (:func:`hrica.cluster.run_soak_parallel` with ``ray=False``: Ctrl-C returns what finished).
 
     Keys (the issue's, exactly): ``scenarios``, ``collisions``, ``min_distance_m``,
     ``nonfinite_commands``, ``velocity_limit_violations``, ``joint_limit_violations``,
     ``watchdog_stops``, ``overruns``, ``log_records``, ``cycles``; plus ``details``
-    (parameters, wall time, per-fault and per-path counts).
+    (parameters, wall time, per-fault and per-path counts, ``scenario_results``, ``backend``).
 
     Args:
         cfg: The soak parameters.
@@ -238,17 +235,9 @@ def run_soak(
             ``first … first + cfg.scenarios − 1`` are the same in any split).
         partial: Rewrite the JSON document there after every scenario.
     """
-    robot = load_robot("dia10_left")
-    results: list[ScenarioResult] = []
-    t_start = time.perf_counter()
-    with Progress(cfg.scenarios, "soak", enabled=progress) as bar:
-        for i in range(cfg.scenarios):
-            results.append(run_scenario(robot, cfg, first + i))
-            bar.update(i + 1)
-            if partial is not None:
-                doc = summarise(results, cfg, time.perf_counter() - t_start)
-                Path(partial).write_text(json.dumps(doc, indent=2, default=str) + "\n")
-    return summarise(results, cfg, time.perf_counter() - t_start)
+    from ..cluster.soak import run_soak_parallel
+
+    return run_soak_parallel(cfg, ray=False, first=first, progress=progress, partial=partial)
 
 
 def _max_or_minus_inf(value: float | None) -> float:

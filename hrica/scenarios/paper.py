@@ -76,13 +76,25 @@ def _is_dia10(robot: Robot) -> bool:
     return robot.name.startswith("dia10")
 
 
+def tool_pose(robot: Robot) -> pin.SE3:
+    """The end-effector pose at ``q_home`` (base frame)."""
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.q_home)
+    return data.oMf[robot.frame_id(robot.ee_frame)]
+
+
+def reach_elevation(z: float) -> float:
+    """Shoulder flexion [rad] of a full reach that points the hand at height ``z`` [m]:
+    arccos((1.35 m − z) / 0.75 m), clipped to [0.4, 1.45] rad."""
+    ratio = np.clip((_SHOULDER_Z - z) / _ARM_LENGTH, -1.0, 1.0)
+    return float(np.clip(np.arccos(ratio), 0.4, _ELEVATION))
+
+
 def workspace_placement(robot: Robot) -> Placement:
     """The experiments' placement for ``robot`` (the DIA10's literal numbers for the DIA10)."""
     if _is_dia10(robot):
         return Placement(P0, R0, _FAR, _NEAR, _ELEVATION, CAMERA_TARGET)
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, robot.q_home)
-    M = data.oMf[robot.frame_id(robot.ee_frame)]
+    M = tool_pose(robot)
     p0, R = M.translation.copy(), M.rotation.copy()
     beta = float(np.arctan2(p0[1], p0[0])) - float(np.arctan2(P0[1], P0[0]))
     c, s = np.cos(beta), np.sin(beta)
@@ -93,8 +105,7 @@ def workspace_placement(robot: Robot) -> Placement:
         return float(x), float(y)
 
     near, far = moved(_NEAR), moved(_FAR)
-    ratio = np.clip((_SHOULDER_Z - p0[2]) / _ARM_LENGTH, -1.0, 1.0)
-    elevation = float(np.clip(np.arccos(ratio), 0.4, _ELEVATION))
+    elevation = reach_elevation(p0[2])
     mid = (p0[:2] + np.asarray(near)) / 2
     target = (float(mid[0]), float(mid[1]), float(max(p0[2], 0.6)))
     return Placement(p0, R, far, near, elevation, target)

@@ -61,17 +61,21 @@ def _toml():
     return tomllib
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """The scenario of the TOML file ``path`` (format: the module docstring)."""
-    path = Path(path)
+def read_toml(path: str | Path, what: str, error: type[Exception] = InvalidParameterError) -> dict:
+    """The parsed TOML file ``path`` (a ``what`` file); ``error`` names what cannot be read."""
     tomllib = _toml()
     try:
-        doc = tomllib.loads(path.read_text())
+        return tomllib.loads(Path(path).read_text())
     except OSError as exc:
-        raise InvalidParameterError(f"cannot read scenario file {path}: {exc}") from exc
+        raise error(f"cannot read the {what} file {path}: {exc}") from exc
     except tomllib.TOMLDecodeError as exc:
-        raise InvalidParameterError(f"{path} is not valid TOML: {exc}") from exc
-    doc.setdefault("name", path.stem)
+        raise error(f"{path} is not valid TOML: {exc}") from exc
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """The scenario of the TOML file ``path`` (format: the module docstring)."""
+    doc = read_toml(path, "scenario")
+    doc.setdefault("name", Path(path).stem)
     return scenario_from_dict(doc)
 
 

@@ -24,12 +24,11 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
 from .._validation import positive
 from ..exceptions import InvalidParameterError
 from ..robots.robot import Robot
-from .paper import experiment_camera, experiment_reference, experiment_start
+from .paper import experiment, reach_elevation, tool_pose
 from .scenario import Scenario
 
 __all__ = ["TOOL_APPROACHES", "tool_approach", "tool_approach_duration", "tool_point"]
@@ -39,14 +38,11 @@ _ACROSS_FROM, _ACROSS_TO = -1.856, 1.344  # [m] along y, relative to the tool's 
 _ACROSS_AHEAD = 0.234  # [m] the walk-across line in front of the tool (DIA10: x = 1.05 m)
 _APPROACH_FROM = 2.0  # [m] beyond the stop point, along the tool's bearing
 _STAND_AT, _REACH_TIME = 2.0, 3.0  # [s]
-_SHOULDER_Z, _ARM_LENGTH = 1.35, 0.75  # the human model's shoulder height and arm [m]
 
 
 def tool_point(robot: Robot) -> np.ndarray:
     """The tool position p at ``q_home`` [m], shape (3,) (the DIA10: the paper's p0)."""
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, robot.q_home)
-    return data.oMf[robot.frame_id(robot.ee_frame)].translation.copy()
+    return tool_pose(robot).translation.copy()
 
 
 def _check(approach: str, human_speed: float) -> float:
@@ -78,12 +74,8 @@ def _motion(approach: str, speed: float, distance: float, p: np.ndarray) -> Any:
         return KeyframedWalk(
             [(0.0, *far), (walk, *near), (walk + _STAND_AT, *near), (2 * walk + _STAND_AT, *far)]
         )
-    ratio = np.clip((_SHOULDER_Z - p[2]) / _ARM_LENGTH, -1.0, 1.0)
-    elevation = float(np.clip(np.arccos(ratio), 0.4, 1.45))
-    return WalkAndReach(
-        far=far, near=near, walk_time=walk, reach_time=_REACH_TIME, elevation=elevation,
-        pause=0.0,
-    )  # fmt: skip
+    return WalkAndReach(far=far, near=near, walk_time=walk, reach_time=_REACH_TIME,
+                        elevation=reach_elevation(p[2]), pause=0.0)  # fmt: skip
 
 
 def tool_approach_duration(approach: str, human_speed: float) -> float:
@@ -129,16 +121,12 @@ def tool_approach(
         else positive(crossing_distance, "crossing_distance")
     )
     duration = tool_approach_duration(approach, speed) if duration_s is None else duration_s
-    return Scenario(
-        robot,
-        experiment_reference(1, robot),
-        start=experiment_start(1, robot),
-        people=(_motion(approach, speed, distance, p),),
-        cameras=(experiment_camera(resolution, robot),),
-        duration_s=float(duration),
-        seed=seed,
-        control_rate_hz=control_rate_hz,
-        sensor_rate_hz=sensor_rate_hz,
+    base = experiment(
+        1, robot, duration_s=float(duration), human=False, seed=seed, resolution=resolution,
+        control_rate_hz=control_rate_hz, sensor_rate_hz=sensor_rate_hz,
         perception_latency_s=perception_latency_s,
+    )  # fmt: skip
+    return base.with_(
+        people=(_motion(approach, speed, distance, p),),
         name=f"experiment 3 ({approach}, {speed:g} m/s, {distance:.2f} m)",
     )
