@@ -8,6 +8,7 @@
 * :class:`PostProcessing`: after the result is printed and written, each later step (the
   recording, the figures) runs on its own; a failure is reported and gives exit code 1,
   the result stays;
+* :func:`viewer`: the MeshCat view / HTML recording of ``--meshcat`` / ``--record``;
 * :func:`finish_parser`: ``--help`` shows every default and the valid robot names.
 """
 
@@ -18,9 +19,10 @@ import math
 import os
 import sys
 import tempfile
-from collections.abc import Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
+from typing import Any
 
 from .exceptions import InvalidParameterError
 
@@ -150,6 +152,30 @@ class PostProcessing:
 
     def exit_code(self) -> int:
         return 1 if self.failed else 0
+
+
+@contextmanager
+def viewer(
+    robot: Callable[[], Any], live: bool, record: Any, post: PostProcessing | None = None, **kw: Any
+) -> Iterator[Any]:
+    """The :class:`~hrica.viz.ExperimentView` of ``--meshcat`` / ``--record`` (None without
+    either) on ``robot()``: its URL printed, closed at the end and the recording's size printed
+    (with ``post``: as the post-processing step ``recording``)."""
+    if not (live or record):
+        yield None
+        return
+    from .viz import ExperimentView
+
+    view = ExperimentView(robot(), live=live, record=record, **kw)
+    if view.url:
+        print(f"MeshCat live view: {view.url}", file=sys.stderr, flush=True)
+    try:
+        yield view
+    finally:
+        with post.step("recording") if post is not None else nullcontext():
+            info = view.close()
+            if info is not None:
+                print(f"recording: {info.path} ({info.size / 1e6:.1f} MB)", file=sys.stderr)
 
 
 class _Formatter(argparse.HelpFormatter):

@@ -53,26 +53,12 @@ def _experiment(args: argparse.Namespace) -> int:
 
         result = run_remote_experiment(config, args.robot_url, progress=not args.quiet)
     else:
-        observer = None
-        if args.meshcat or args.record:
-            from .robots import load_robot
-            from .viz import ExperimentView
+        from .robots import load_robot
 
-            observer = ExperimentView(
-                load_robot(config.robot), live=args.meshcat, record=args.record
-            )
-            if observer.url:
-                print(f"MeshCat live view: {observer.url}", file=sys.stderr, flush=True)
-        try:
+        with checks.viewer(lambda: load_robot(config.robot), args.meshcat, args.record, post) as v:
             result = run_experiment(
-                config, progress=not args.quiet, observer=observer, safety_log=args.safety_log
+                config, progress=not args.quiet, observer=v, safety_log=args.safety_log
             )
-        finally:
-            if observer is not None:
-                with post.step("recording"):
-                    info = observer.close()
-                    if info is not None:
-                        print(f"recording: {info.path} ({info.size / 1e6:.1f} MB)", file=sys.stderr)
     print(json.dumps(result.to_json_dict(), indent=2), flush=True)
     if args.json:
         result.write_json(args.json)

@@ -210,33 +210,18 @@ def experiment_scenario(config: ExperimentConfig, robot: Any = None) -> Scenario
 
 
 def _experiment_scenario(config: ExperimentConfig, robot: Any) -> Scenario:
-    if config.number == 3:
-        from ..scenarios.tool import tool_approach
-
-        scenario = tool_approach(
-            robot,
-            config.approach,
-            human_speed=config.human_speed,
-            crossing_distance=config.crossing_distance,
-            duration_s=config.resolved_duration(),
-            seed=config.seed,
-            resolution=config.resolution,
-            control_rate_hz=config.control_rate_hz,
-            sensor_rate_hz=config.sensor_rate_hz,
-            perception_latency_s=config.perception_latency_s,
-        )
-        return scenario if config.human else scenario.with_(people=())
-    return experiment(
-        config.number,
-        robot,
-        duration_s=config.resolved_duration(),
-        human=config.human,
-        seed=config.seed,
-        resolution=config.resolution,
-        control_rate_hz=config.control_rate_hz,
-        sensor_rate_hz=config.sensor_rate_hz,
+    kw: dict[str, Any] = dict(
+        duration_s=config.resolved_duration(), seed=config.seed, resolution=config.resolution,
+        control_rate_hz=config.control_rate_hz, sensor_rate_hz=config.sensor_rate_hz,
         perception_latency_s=config.perception_latency_s,
-    )
+    )  # fmt: skip
+    if config.number != 3:
+        return experiment(config.number, robot, human=config.human, **kw)
+    from ..scenarios.tool import tool_approach
+
+    scenario = tool_approach(robot, config.approach, human_speed=config.human_speed,
+                             crossing_distance=config.crossing_distance, **kw)  # fmt: skip
+    return scenario if config.human else scenario.with_(people=())
 
 
 def experiment_sensing(config: ExperimentConfig, scenario: Scenario) -> KinectSensing | None:

@@ -124,7 +124,7 @@ def load_recording(args: argparse.Namespace) -> Any:
 
 def replay_main(args: argparse.Namespace) -> int:
     """Replay in shadow mode; print the summary; exit 1 if a command exceeded the limits."""
-    from .._cli_checks import check_output_paths
+    from .._cli_checks import check_output_paths, viewer
 
     check_output_paths(args)  # a bad --json / --plot / --record fails before the run
     from .shadow import camera_of, replay
@@ -134,22 +134,10 @@ def replay_main(args: argparse.Namespace) -> int:
     cam = camera_of(rec, robot, camera_pose=pose_from_args(args.camera_pose),
                     camera_frame=args.camera_frame, base_frame=args.base_frame,
                     near=args.near, far=args.far)  # fmt: skip
-    observer = None
-    if args.meshcat or args.record:
-        from ..viz import ExperimentView
-
-        observer = ExperimentView(robot, live=args.meshcat, record=args.record,
-                                  rate_hz=cam.rate, human_meshes=False)  # fmt: skip
-        if observer.url:
-            print(f"MeshCat live view: {observer.url}", file=sys.stderr, flush=True)
-    try:
+    with viewer(lambda: robot, args.meshcat, args.record, rate_hz=cam.rate,
+                human_meshes=False) as observer:  # fmt: skip
         result = replay(rec, robot, camera=cam, max_joint_gap=args.max_joint_gap,
                         filter=args.filter, distance=args.distance, observer=observer)  # fmt: skip
-    finally:
-        if observer is not None:
-            info = observer.close()
-            if info is not None:
-                print(f"recording: {info.path} ({info.size / 1e6:.1f} MB)", file=sys.stderr)
     if args.json is not None:
         result.write_json(args.json)
     if args.plot is not None:

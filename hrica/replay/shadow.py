@@ -43,6 +43,7 @@ from ..perception.pipeline import Perception
 from ..references.constant_pose import ConstantPose
 from ..references.sample import ReferenceSample
 from ..robots.robot import Robot
+from ..runner.metrics import command_violations
 from ..state import RobotState
 from .recording import BagError, Recording
 from .synthetic import base_frame_of
@@ -401,10 +402,8 @@ def replay(
                      observers=() if observer is None else (observer,),
                      robot=ShadowDriver(js_t[j0:], js_q[j0:]))  # fmt: skip
         log = result.log
-        finite = np.isfinite(log.u).all(axis=1)
         counts["steps"] = len(log.t)
-        counts["nonfinite"] = int((~finite).sum())
-        counts["over_limits"] = int((np.abs(log.u[finite]) > u_max * (1 + 1e-9)).any(axis=1).sum())
+        counts["nonfinite"], counts["over_limits"] = command_violations(log.u, u_max)
         counts["max_f_r"] = float(np.nanmax(log.f_r_norm, initial=0.0))
         min_d = log.link_distance.min(axis=0, initial=np.inf)
     sensing.poll(np.inf, js_q[-1])  # frames after the last joint state (within the gap)

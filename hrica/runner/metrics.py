@@ -7,13 +7,13 @@ times beside, the people's ground truth, sensing and robot extras).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["RunLog", "compute_metrics", "run_metrics", "trim"]
+__all__ = ["RunLog", "command_violations", "compute_metrics", "run_metrics", "trim"]
 
 
 @dataclass
@@ -85,11 +85,15 @@ def compute_metrics(
 
 def trim(log: RunLog, k: int) -> RunLog:
     """The first ``k`` records of ``log`` (a real-time run that ended early)."""
-    return RunLog(
-        log.t[:k], log.q[:k], log.u[:k], log.p[:k], log.p_d[:k], log.e_p[:k],
-        log.e_qv_norm[:k], log.cycle_time[:k], log.link_distance[:k], log.human_distance[:k],
-        log.f_r_norm[:k], list(log.link_names), log.joint_limit_violation[:k],
-    )  # fmt: skip
+    cut = {f.name: getattr(log, f.name)[:k] for f in fields(RunLog) if f.name != "link_names"}
+    return RunLog(**cut, link_names=list(log.link_names))
+
+
+def command_violations(u: NDArray[np.float64], vmax: NDArray[np.float64]) -> tuple[int, int]:
+    """Commands u (K, n) [rad/s] that are not finite, and finite ones beyond the velocity
+    limits ``vmax`` (n,) (by more than 1e-9 relative)."""
+    finite = np.isfinite(u).all(axis=1)
+    return int((~finite).sum()), int((np.abs(u[finite]) > vmax * (1 + 1e-9)).any(axis=1).sum())
 
 
 def _median_ms(x: Any) -> float:

@@ -34,6 +34,7 @@ from ..exceptions import InvalidParameterError
 from ..robots.robot import Robot
 from ..runner import CapsuleSensing, KinectSensing, SafetyLogObserver, capsule_obstacle, run
 from ..runner.contact import contact_keys, contact_rates
+from ..runner.metrics import command_violations
 from ..runner.profiles import safety_profile
 from ..scenarios.random import draw_walk as _walk  # noqa: F401 (old name)
 from ..scenarios.random import segment_clearance as _segment_clearance  # noqa: F401
@@ -195,14 +196,13 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
     log_obs = SafetyLogObserver(robot.nq, links, path)
     res = run(scenario, sensing=sensing, safety=layer, observers=[log_obs])
     log, m = res.log, res.metrics
-    finite = np.isfinite(log.u).all(axis=1)
-    too_fast = np.any(np.abs(log.u) > robot.velocity_limit * (1 + 1e-9), axis=1)
+    nonfinite, too_fast = command_violations(log.u, robot.velocity_limit)
     hd = log.human_distance
     # who moved: the robot-induced rate of the true distance in contact (issue #12)
     who = contact_keys(contact_rates(robot, scenario.people, log.t, log.q))
     return ScenarioResult(
         index, kinect, scenario.faults.kinds, speed, len(log.t), int(np.sum(hd <= 0.0)),
-        float(np.min(hd)), int((~finite).sum()), int((finite & too_fast).sum()),
+        float(np.min(hd)), nonfinite, too_fast,
         int(log.joint_limit_violation.sum()), layer.stops, layer.overruns, log_obs.log.count,
         len(layer.incidents), res.ssm_scale_min, m["compute_time_ms_median"],
         m["compute_time_ms_p99"], float(np.sum(hd < 0.1) / cfg.control_rate_hz),
