@@ -10,8 +10,11 @@ import numpy as np
 __all__ = ["summarize", "time_calls"]
 
 
-def time_calls(fn: Callable[[], object], repeats: int, warmup: int = 50) -> np.ndarray:
-    """Wall time of ``repeats`` calls of ``fn`` [s], shape (repeats,), after ``warmup`` calls."""
+def time_calls(
+    fn: Callable[[], object], repeats: int, warmup: int = 50, pause: float = 0.0
+) -> np.ndarray:
+    """Wall time of ``repeats`` calls of ``fn`` [s], shape (repeats,), after ``warmup`` calls
+    (with ``pause`` [s] of sleep, not timed, after each)."""
     for _ in range(warmup):
         fn()
     out = np.empty(repeats)
@@ -20,6 +23,8 @@ def time_calls(fn: Callable[[], object], repeats: int, warmup: int = 50) -> np.n
         t0 = clock()
         fn()
         out[i] = clock() - t0
+        if pause:
+            time.sleep(pause)
     return out
 
 

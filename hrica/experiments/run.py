@@ -171,14 +171,11 @@ def validate_config(config: ExperimentConfig) -> None:
     if not config.control_rate_hz > 0:
         raise InvalidParameterError(f"control_rate_hz must be > 0, got {config.control_rate_hz!r}")
     at_least_one_period(config.resolved_duration(), config.control_rate_hz, "duration_s")
-    if config.filter not in FILTERS:
-        raise InvalidParameterError(f"filter must be one of {FILTERS}, got {config.filter!r}")
-    if config.distance not in DISTANCES:
-        raise InvalidParameterError(f"distance must be one of {DISTANCES}, got {config.distance!r}")
-    if config.safety not in SAFETY_PROFILES:
-        raise InvalidParameterError(
-            f"safety must be one of {SAFETY_PROFILES}, got {config.safety!r}"
-        )
+    for name, valid in (("filter", FILTERS), ("distance", DISTANCES), ("safety", SAFETY_PROFILES)):
+        if getattr(config, name) not in valid:
+            raise InvalidParameterError(
+                f"{name} must be one of {valid}, got {getattr(config, name)!r}"
+            )
     if config.number == 3:
         from ..scenarios.tool import tool_approach_duration
 

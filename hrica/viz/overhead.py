@@ -78,6 +78,8 @@ def measure_viewer_overhead(
         of a frame drawn in the caller's thread, cloud included) and
         ``sync_frame_no_cloud_ms``.
     """
+    from ..bench._timing import time_calls
+
     period = positive(period, "period")
     work = positive(work, "work", allow_zero=True)
     robot = load_robot(robot_name)
@@ -108,6 +110,9 @@ def measure_viewer_overhead(
                 cloud = (points, labels) if i % 15 == 0 else None
                 view.update(q, link_repulsion=link, ee_repulsion=ee, cloud=cloud)
 
+            def frame(cloud: Any = (points, labels), view: LiveView = view) -> None:
+                view.update(q0, link_repulsion=link, ee_repulsion=ee, cloud=cloud, force=True)
+
             out.update({f"{mode}_{k}": v for k, v in _loop(cycles, period, work, step).items()})
             view.flush()
             counts = view.frame_counts
@@ -115,34 +120,17 @@ def measure_viewer_overhead(
                 out["background_frames_submitted"] = counts.submitted
                 out["background_frames_drawn"] = counts.drawn
                 out["background_frames_merged"] = counts.merged
-                handed = []
-                for _ in range(200):
-                    t = time.perf_counter()
-                    view.update(q0, link_repulsion=link, ee_repulsion=ee, cloud=(points, labels),
-                                force=True)  # fmt: skip
-                    handed.append(time.perf_counter() - t)
-                    time.sleep(period)
+                handed = time_calls(frame, 200, 0, period)
                 out["background_update_us"] = float(np.median(handed) * 1e6)
                 out["background_update_p99_us"] = float(np.percentile(handed, 99) * 1e6)
-                noop = []
                 view.update(q0, force=True)
-                for _ in range(2000):
-                    t = time.perf_counter()
-                    view.update(q0, link_repulsion=link)
-                    noop.append(time.perf_counter() - t)
+                noop = time_calls(lambda: view.update(q0, link_repulsion=link), 2000, 0)
                 out["noop_update_us"] = float(np.median(noop) * 1e6)
                 view.flush()
             else:
                 out["sync_frames_drawn"] = counts.drawn
-                full, light = [], []
-                for _ in range(30):
-                    t = time.perf_counter()
-                    view.update(q0, link_repulsion=link, ee_repulsion=ee, cloud=(points, labels),
-                                force=True)  # fmt: skip
-                    full.append(time.perf_counter() - t)
-                    t = time.perf_counter()
-                    view.update(q0, link_repulsion=link, ee_repulsion=ee, force=True)
-                    light.append(time.perf_counter() - t)
+                full = time_calls(frame, 30, 0)
+                light = time_calls(lambda: frame(cloud=None), 30, 0)
                 out["sync_frame_ms"] = float(np.median(full) * 1e3)
                 out["sync_frame_no_cloud_ms"] = float(np.median(light) * 1e3)
     return out
