@@ -53,12 +53,13 @@ def test_mesh_capsule_encloses_every_mesh_vertex():
     import numpy as np
     import pinocchio as pin
 
-    from hrica.robots.registry import _ERD, _mesh_to_capsule
+    from hrica.robots import mesh_to_capsules
+    from hrica.robots.registry import _ERD
 
     share = example_robot_data_share()
     urdf = share / "example-robot-data" / "robots" / _ERD["ur5"].urdf
     _, col, _ = pin.buildModelsFromUrdf(str(urdf), package_dirs=[str(share)])
-    caps = _mesh_to_capsule(col)
+    caps = mesh_to_capsules(col)[0]
     for mesh_obj, cap_obj in zip(col.geometryObjects, caps.geometryObjects, strict=True):
         if not isinstance(mesh_obj.geometry, coal.BVHModelBase):
             continue

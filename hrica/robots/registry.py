@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import ConfigurationError, ModelLoadError, UnknownRobotError
-from .capsules import capsulize, mesh_to_capsules
+from .capsules import capsulize
 from .dia10 import DIA10_ARM_JOINTS, DIA10_P0_CONFIGURATION, dia10_srdf, dia10_urdf
 from .example_robot_data import example_robot_data_share
 from .robot import Robot
@@ -238,11 +238,6 @@ def _load_dia10_left(ee_frame: str | None, posture: tuple[float, ...] | np.ndarr
         "dia10_left", reduced, rcol, rvis, ee_frame or "left_ee",
         np.array(DIA10_P0_CONFIGURATION, dtype=float), pairs,
     )  # fmt: skip
-
-
-def _mesh_to_capsule(geom: pin.GeometryModel) -> pin.GeometryModel:
-    """Each mesh replaced by its enclosing capsule (see :func:`~hrica.robots.mesh_to_capsules`)."""
-    return mesh_to_capsules(geom)[0]
 
 
 def _load_erd(name: str, ee_frame: str | None) -> Robot:
