@@ -42,6 +42,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..exceptions import ConfigurationError, InvalidParameterError
 from ..safety.soak import ScenarioResult, SoakConfig
 from ..safety.ssm import SSMParameters
@@ -174,30 +176,11 @@ def settings_id(row: Mapping[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
-def _result_row(r: ScenarioResult, cfg: SoakConfig) -> dict[str, Any]:
-    return {
-        "kinect": bool(r.kinect),
-        "faults": ";".join(r.faults) or "none",
-        "human_speed_m_s": float(r.human_speed),
-        "cycles": int(r.cycles),
-        "collisions": int(r.collisions),
-        "contact": bool(r.collisions > 0),
-        "contact_time_s": float(r.contact_time_s),
-        "robot_approach_contacts": int(r.robot_approach_contacts),
-        "contacts_robot_still_or_retreating": int(r.contacts_robot_still_or_retreating),
-        "time_below_10cm_s": float(r.time_below_10cm_s),
-        "min_distance_m": float(r.min_distance_m),
-        "position_error_rms_m": float(r.position_error_rms_m),
-        "position_error_max_m": float(r.position_error_max_m),
-        "nonfinite_commands": int(r.nonfinite_commands),
-        "velocity_limit_violations": int(r.velocity_limit_violations),
-        "joint_limit_violations": int(r.joint_limit_violations),
-        "watchdog_stops": int(r.watchdog_stops),
-        "overruns": int(r.overruns),
-        "incidents": int(r.incidents),
-        "min_ssm_scale": float(r.min_ssm_scale),
-        "compute_time_ms_median": float(r.compute_time_ms_median),  # measured, machine-dependent
-    }
+def _result_row(r: ScenarioResult) -> dict[str, Any]:
+    d = r._asdict()  # compute_time_ms_median: measured, machine-dependent
+    d.update(faults=";".join(r.faults) or "none", human_speed_m_s=r.human_speed,
+             contact=r.collisions > 0)  # fmt: skip
+    return {k: d[k].item() if isinstance(d[k], np.generic) else d[k] for k in RESULT_COLUMNS}
 
 
 # --------------------------------------------------------------------------- the table
@@ -317,10 +300,9 @@ def run_sweep(
             meta[(sid, i)] = {"settings_id": sid, **settings, "seed": sweep.seed, "index": i}
             calls.append(((sid, i), (cfg, i)))
     rows = list(existing)
-    cfgs = {settings_id(r): sweep.config(r) for r in sweep.rows}
 
     def keep(key: tuple[str, int], result: ScenarioResult) -> None:
-        rows.append({**meta[key], **_result_row(result, cfgs[key[0]])})
+        rows.append({**meta[key], **_result_row(result)})
         write_table(table, rows)
 
     batch = run_tasks(
