@@ -54,30 +54,25 @@ class ExperimentConfig:
         robot: Robot name or path for :func:`hrica.load_robot`, or a
             :class:`~hrica.robots.RobotSpec` (a URDF path with its SRDF, locks, …).
         duration_s: Simulated time [s] (default 20 s for 1, 24 s for 2: two loops).
-        control_rate_hz: Controller rate [Hz] (500).
+        control_rate_hz, sensor_rate_hz, perception_latency_s: Controller rate [Hz] (500),
+            depth frame rate [Hz] (30), capture → obstacles available [s] (one frame).
         human: Simulate the operator and the synthetic Kinect.
         avoidance: Use the link potential and the end-effector repulsion.
         filter: Robot-body filter of the perception (``spheres``, ``capsules``, ``cylinders``,
-            ``exact``).
-        distance: Link–obstacle distances (``exact`` Coal or the paper's ``spheres``).
-        sensor_rate_hz: Depth frame rate [Hz] (30).
-        perception_latency_s: Delay from capture to obstacles available [s] (one frame).
+            ``exact``). distance: Link–obstacle distances (``exact`` or the paper's ``spheres``).
         resolution: Kinect resolution, ``"320x240"`` (the paper's) or ``"640x480"``.
-        noise: Kinect v1 depth noise on or off.
+        noise: Kinect v1 depth noise on or off. seed: Seed of every random draw (sensor noise).
         velocity_aware: Use the velocity-aware end-effector escape.
         kp, ko, alpha: Gains of the kinematic controller.
-        seed: Seed of every random draw (sensor noise).
-        safety: ``"off"`` (the paper's controller, default) or ``"ssm"`` (the safe profile:
-            :class:`~hrica.safety.SafetyLayer` with the perception watchdog, the ISO/TS 15066
-            speed-and-separation monitor and the stop ramp) or ``"evade"`` (the safe profile
-            plus the velocity dampers of :class:`~hrica.safety.EvasionLayer`, the table as a
-            fixture).
+        safety: ``"off"`` (the paper's controller, default), ``"ssm"`` or ``"evade"``: the
+            profiles of :func:`~hrica.runner.safety_profile` (watchdog, ISO/TS 15066 SSM and
+            stop ramp; ``evade`` adds the velocity dampers, the table as a fixture).
         watchdog_max_age_s: Max age of obstacle data in the safe profile [s].
         occlusion: The shadow behind every depth point is occupied (issue 13; off: the
             paper's perception).
         cameras: Comma-separated camera presets (:func:`~hrica.scene.camera_presets`):
-            ``"front"`` (the paper's Kinect, the default), ``"front,side"``, ``"front,top"``;
-            ``front`` is the experiment's own camera (aimed at the robot's working area).
+            ``"front"`` (the paper's Kinect, aimed at the robot's working area: the default),
+            ``"front,side"``, ``"front,top"``.
         approach: Experiment 3's operator: ``walk_across``, ``walk_at`` or ``reach``.
         human_speed: Experiment 3's walking speed V [m/s].
         crossing_distance: Experiment 3's X [m] (None: the approach's default).
