@@ -26,7 +26,7 @@ def _options(parser: argparse.ArgumentParser, command: str) -> set[str]:
 
 
 @pytest.mark.parametrize("command", ["experiment", "demo", "record-sim", "replay",
-                                     "calibrate-camera"])  # fmt: skip
+                                     "calibrate-camera", "serve-sim"])  # fmt: skip
 def test_every_robot_command_has_the_same_robot_options(command):
     assert ROBOT_OPTIONS <= _options(build_parser(), command)
     assert ROBOT_OPTIONS - {"--robot"} <= _options(build_parser(), "robot")

@@ -93,7 +93,8 @@ def test_soak_main_writes_the_issue_keys(tmp_path, capsys):
 
 
 def test_path_clearance_keeps_every_walking_path_away_from_the_task_point():
-    from hrica.safety.soak import _segment_clearance, _walk
+    from hrica.scenarios.random import draw_walk as _walk
+    from hrica.scenarios.random import segment_clearance as _segment_clearance
 
     p0 = np.array([0.816, 0.656])
     cfg = SoakConfig(path_clearance=0.5)

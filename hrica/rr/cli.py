@@ -10,7 +10,7 @@ import threading
 
 from .._realtime import freeze_gc, perception_cpus, promote
 from ..exceptions import HricaError
-from ..robots.registry import load_robot
+from ..robots.cli import add_robot_options, robot_from_args
 from .server import DEFAULT_PORT, SimRobotServer
 
 __all__ = ["STATS_PREFIX", "add_serve_sim_arguments", "serve_sim_main"]
@@ -25,7 +25,7 @@ SERVICE_PRIORITY = 45
 
 def add_serve_sim_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``serve-sim`` options to ``parser``."""
-    parser.add_argument("--robot", default="dia10_left", help="robot to simulate")
+    add_robot_options(parser)  # the robot to simulate, as every command takes it
     parser.add_argument(
         "--port", type=int, default=DEFAULT_PORT, help=f"TCP port (default {DEFAULT_PORT}; 0: any)"
     )
@@ -58,7 +58,7 @@ def add_serve_sim_arguments(parser: argparse.ArgumentParser) -> None:
 def serve_sim_main(args: argparse.Namespace) -> int:
     """Serve until SIGINT/SIGTERM; print the URL first. Return the exit status."""
     try:
-        robot = load_robot(args.robot)
+        robot = robot_from_args(args.robot, args)
         if not args.rate > 0:
             raise HricaError(f"--rate must be > 0 Hz, got {args.rate}")
         server = SimRobotServer(

@@ -36,8 +36,6 @@ from ..runner import CapsuleSensing, KinectSensing, SafetyLogObserver, capsule_o
 from ..runner.contact import contact_keys, contact_rates
 from ..runner.metrics import command_violations
 from ..runner.profiles import safety_profile
-from ..scenarios.random import draw_walk as _walk  # noqa: F401 (old name)
-from ..scenarios.random import segment_clearance as _segment_clearance  # noqa: F401
 from ..scenarios.random import soak_scenario
 from ..scene import paper_environment
 from ..state import RobotState
