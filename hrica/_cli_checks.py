@@ -8,6 +8,7 @@
 * :class:`PostProcessing`: after the result is printed and written, each later step (the
   recording, the figures) runs on its own; a failure is reported and gives exit code 1,
   the result stays;
+* :func:`write_json`: a result document into a file, its folder created;
 * :func:`viewer`: the MeshCat view / HTML recording of ``--meshcat`` / ``--record``;
 * :func:`finish_parser`: ``--help`` shows every default and the valid robot names.
 """
@@ -15,6 +16,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import sys
@@ -113,6 +115,14 @@ def check_output_folder(path: str | os.PathLike, what: str) -> Path:
         where = "is a file" if base == p else f"cannot be created, {base} is a file"
         raise InvalidParameterError(f"{what} {p}: {where}, give a folder")
     _probe(base, f"{what} {p}")
+    return p
+
+
+def write_json(path: str | os.PathLike, doc: object, indent: int = 2) -> Path:
+    """Write ``doc`` as JSON (and a newline) to ``path``, creating its folder."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(json.dumps(doc, indent=indent) + "\n")
     return p
 
 

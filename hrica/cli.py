@@ -138,8 +138,7 @@ def _bench(args: argparse.Namespace) -> int:
         print(fmt(res), flush=True)
         doc.update(res)
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(doc, indent=2) + "\n")
+        checks.write_json(args.json, doc)
     return 0
 
 
@@ -173,11 +172,9 @@ def _run(args: argparse.Namespace) -> int:
         avoidance=avoidance, sensing=args.sensing if sensing else None,
         filter=args.filter, distance=args.distance, safety=args.safety,
     )  # fmt: skip
-    text = json.dumps(doc, indent=2)
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(text + "\n")
-    print(text)
+        checks.write_json(args.json, doc)
+    print(json.dumps(doc, indent=2))
     return 0
 
 

@@ -39,7 +39,7 @@ def add_calibrate_arguments(p: argparse.ArgumentParser) -> None:
 
 def calibrate_main(args: argparse.Namespace) -> int:
     """Print the pose (and the ``--camera-pose`` argument for ``hrica replay``)."""
-    from .._cli_checks import check_output_paths
+    from .._cli_checks import check_output_paths, write_json
 
     check_output_paths(args)  # a bad --json path fails before the work
     from ..replay.cli import load_recording, pose_from_args
@@ -77,7 +77,6 @@ def calibrate_main(args: argparse.Namespace) -> int:
         "replay_argument": "--camera-pose " + " ".join(f"{x:.6f}" for x in pose),
     }
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(doc, indent=2) + "\n")
+        write_json(args.json, doc)
     print(json.dumps(doc, indent=2))
     return 0 if res.converged else 1

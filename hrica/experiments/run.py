@@ -8,7 +8,6 @@ is described in :mod:`hrica.runner.run`.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from .._cli_checks import write_json
 from .._validation import at_least_one_period, positive
 from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
@@ -151,10 +151,7 @@ class ExperimentResult:
 
     def write_json(self, path: str | Path) -> Path:
         """Write :meth:`to_json_dict` to ``path``."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.to_json_dict(), indent=2) + "\n")
-        return path
+        return write_json(path, self.to_json_dict())
 
 
 def validate_config(config: ExperimentConfig) -> None:

@@ -26,7 +26,6 @@ For a :class:`~hrica.replay.Recording` and a robot:
 from __future__ import annotations
 
 import itertools
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -159,10 +158,9 @@ class ReplayResult:
 
     def write_json(self, path: str | Path) -> Path:
         """Write :meth:`to_json_dict` to ``path``."""
-        p = Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(json.dumps(self.to_json_dict(), indent=1) + "\n")
-        return p
+        from .._cli_checks import write_json
+
+        return write_json(path, self.to_json_dict(), indent=1)
 
 
 def _columns(robot: Robot, names: tuple[str, ...]) -> tuple[list[int], list[str]]:

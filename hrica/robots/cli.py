@@ -10,7 +10,6 @@ Wire it as a sub-command::
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -206,15 +205,14 @@ def show_fit(robot: Robot, q: np.ndarray | None = None, **view_options: Any) -> 
 
 def robot_main(args: argparse.Namespace) -> int:
     """Print the description; with ``--view`` keep the MeshCat overlay open (Ctrl-C ends)."""
-    from .._cli_checks import check_output_paths
+    from .._cli_checks import check_output_paths, write_json
 
     check_output_paths(args)  # a bad --json path fails before the work
     robot = robot_from_args(args.robot, args)
     doc = describe(robot)
     print(format_description(doc))
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(doc, indent=2) + "\n")
+        write_json(args.json, doc)
     if args.view:
         view = show_fit(robot)
         try:
