@@ -10,11 +10,13 @@ from .contact import ContactRates, contact_keys, contact_rates
 from .ground_truth import human_distances
 from .metrics import RunLog, compute_metrics, run_metrics
 from .observers import CycleInfo, Observer, ProgressObserver, SafetyLogObserver
+from .profiles import SAFETY_PROFILES, safety_profile
 from .robot import Loop, RobotDriver, SimulatedDriver
 from .run import RunResult, run
 from .sensing import CapsuleSensing, Frame, KinectSensing, Sensing, capsule_obstacle
 
 __all__ = [
+    "SAFETY_PROFILES",
     "CapsuleSensing",
     "ContactRates",
     "CycleInfo",
@@ -36,4 +38,5 @@ __all__ = [
     "human_distances",
     "run",
     "run_metrics",
+    "safety_profile",
 ]

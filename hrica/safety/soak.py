@@ -173,7 +173,7 @@ def safety_layer(robot: Robot, cfg: SoakConfig) -> SafetyLayer:
         return SafetyLayer(controller, ramp=CommandRamp(np.full(robot.nv, np.inf), dt))
     watchdog = PerceptionWatchdog(cfg.watchdog_max_age_s, detect_frozen=True)
     return safety_profile(cfg.safety, controller, fixtures=paper_environment(), watchdog=watchdog,
-                          ssm=cfg.ssm)  # fmt: skip
+                          ssm_parameters=cfg.ssm)  # fmt: skip
 
 
 def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
