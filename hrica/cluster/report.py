@@ -35,18 +35,15 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..exceptions import ConfigurationError
+from ..safety.soak import MUST_BE_ZERO as SOAK_MUST_BE_ZERO
 from .stats import RateBound, clopper_pearson
 from .sweep import RESULT_COLUMNS, read_table
 
 __all__ = ["Envelope", "class_rates", "speed_envelope", "write_report"]
 
 SPEED_BIN_M_S = 0.25
-MUST_BE_ZERO = (
-    "robot_approach_contacts",
-    "nonfinite_commands",
-    "velocity_limit_violations",
-    "joint_limit_violations",
-)
+#: The soak's must-be-zero counts that are columns of the table (contacts are rated apart).
+MUST_BE_ZERO = tuple(k for k in SOAK_MUST_BE_ZERO if k != "collisions")
 
 
 class Envelope(NamedTuple):
