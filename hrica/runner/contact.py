@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from ..geometry import capsule_distances
 from ..robots.robot import Robot
 from ..state import RobotState
+from .ground_truth import segments_at
 
 __all__ = ["ContactRates", "contact_keys", "contact_rates"]
 
@@ -46,17 +47,6 @@ class ContactRates(NamedTuple):
     distance: NDArray[np.float64]
     rate: NDArray[np.float64]
     dt: float
-
-
-def _pairs(state, people, robot_q, t):
-    state.update(robot_q)
-    c = state.capsules()
-    ra = np.array([x.a for x in c])
-    rb = np.array([x.b for x in c])
-    segs = [p.model.segments(p.pose(float(t))) for p in people]
-    ha = np.concatenate([a for a, _ in segs])
-    hb = np.concatenate([b for _, b in segs])
-    return ra, rb, ha, hb
 
 
 def contact_rates(
@@ -80,7 +70,7 @@ def contact_rates(
     hr = np.concatenate([p.model.radii for p in people])
     for s in range(0, K, chunk):
         e = min(s + chunk, K)
-        now = [_pairs(state, people, q[k], t[k]) for k in range(s, e)]
+        now = [segments_at(state, people, q[k], t[k]) for k in range(s, e)]
         ra = np.array([x[0] for x in now])[:, :, None]
         rb = np.array([x[1] for x in now])[:, :, None]
         ha = np.array([x[2] for x in now])[:, None]

@@ -22,6 +22,16 @@ from ..state import RobotState
 __all__ = ["human_distances"]
 
 
+def segments_at(state: RobotState, people: Sequence[Any], q: Any, t: float) -> tuple[Any, ...]:
+    """The robot's capsule segments at θ = ``q`` and the people's at ``t``: (a, b) end points
+    [m], shapes (n_caps, 3) and (n_body, 3)."""
+    state.update(q)
+    c = state.capsules()
+    segs = [p.model.segments(p.pose(float(t))) for p in people]
+    return (np.array([x.a for x in c]), np.array([x.b for x in c]),
+            np.concatenate([a for a, _ in segs]), np.concatenate([b for _, b in segs]))  # fmt: skip
+
+
 def human_distances(
     robot: Robot,
     people: Sequence[Any],
@@ -46,13 +56,7 @@ def human_distances(
         ra, rb = np.empty((m, n_caps, 3)), np.empty((m, n_caps, 3))
         ha, hb = np.empty((m, n_body, 3)), np.empty((m, n_body, 3))
         for i, k in enumerate(range(s, e)):
-            state.update(q[k])
-            c = state.capsules()
-            ra[i] = [x.a for x in c]
-            rb[i] = [x.b for x in c]
-            segs = [p.model.segments(p.pose(float(t[k]))) for p in people]
-            ha[i] = np.concatenate([a for a, _ in segs])
-            hb[i] = np.concatenate([b for _, b in segs])
+            ra[i], rb[i], ha[i], hb[i] = segments_at(state, people, q[k], t[k])
         d = capsule_distances(
             ra[:, :, None], rb[:, :, None], rr[None, :, None],
             ha[:, None], hb[:, None], radii[None, None],
