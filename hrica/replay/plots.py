@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..experiments.plots import _save
 from .shadow import ReplayResult
 
 __all__ = ["write_replay_plots"]
@@ -56,9 +57,3 @@ def write_replay_plots(result: ReplayResult, folder: str | Path) -> list[Path]:
     ax.set(xlabel="t [s]", ylabel="obstacles", title="obstacles per frame")
     out.append(_save(fig, folder / "obstacles.png"))
     return out
-
-
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return path
