@@ -44,7 +44,7 @@ def test_an_output_path_that_cannot_be_written_is_refused_before_the_run(
         raise AssertionError("the run started")
 
     monkeypatch.setattr("hrica.experiments.run_experiment", no_run)
-    monkeypatch.setattr("hrica.safety.cli.run_soak", no_run)
+    monkeypatch.setattr("hrica.cluster.soak.run_soak_parallel", no_run)
     assert main(argv(a_file)) == 2
     err = capsys.readouterr().err
     assert err.startswith("hrica: error:") and re.search(what, err)
