@@ -26,7 +26,6 @@ For a :class:`~hrica.replay.Recording` and a robot:
 from __future__ import annotations
 
 import itertools
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +42,7 @@ from ..perception.pipeline import Perception
 from ..references.constant_pose import ConstantPose
 from ..references.sample import ReferenceSample
 from ..robots.robot import Robot
+from ..runner.metrics import command_violations
 from ..state import RobotState
 from .recording import BagError, Recording
 from .synthetic import base_frame_of
@@ -158,10 +158,9 @@ class ReplayResult:
 
     def write_json(self, path: str | Path) -> Path:
         """Write :meth:`to_json_dict` to ``path``."""
-        p = Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(json.dumps(self.to_json_dict(), indent=1) + "\n")
-        return p
+        from .._cli_checks import write_json
+
+        return write_json(path, self.to_json_dict(), indent=1)
 
 
 def _columns(robot: Robot, names: tuple[str, ...]) -> tuple[list[int], list[str]]:
@@ -401,10 +400,8 @@ def replay(
                      observers=() if observer is None else (observer,),
                      robot=ShadowDriver(js_t[j0:], js_q[j0:]))  # fmt: skip
         log = result.log
-        finite = np.isfinite(log.u).all(axis=1)
         counts["steps"] = len(log.t)
-        counts["nonfinite"] = int((~finite).sum())
-        counts["over_limits"] = int((np.abs(log.u[finite]) > u_max * (1 + 1e-9)).any(axis=1).sum())
+        counts["nonfinite"], counts["over_limits"] = command_violations(log.u, u_max)
         counts["max_f_r"] = float(np.nanmax(log.f_r_norm, initial=0.0))
         min_d = log.link_distance.min(axis=0, initial=np.inf)
     sensing.poll(np.inf, js_q[-1])  # frames after the last joint state (within the gap)
