@@ -8,19 +8,23 @@
 * :class:`PostProcessing`: after the result is printed and written, each later step (the
   recording, the figures) runs on its own; a failure is reported and gives exit code 1,
   the result stays;
+* :func:`write_json`: a result document into a file, its folder created;
+* :func:`viewer`: the MeshCat view / HTML recording of ``--meshcat`` / ``--record``;
 * :func:`finish_parser`: ``--help`` shows every default and the valid robot names.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import sys
 import tempfile
-from collections.abc import Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
+from typing import Any
 
 from .exceptions import InvalidParameterError
 
@@ -114,6 +118,14 @@ def check_output_folder(path: str | os.PathLike, what: str) -> Path:
     return p
 
 
+def write_json(path: str | os.PathLike, doc: object, indent: int = 2) -> Path:
+    """Write ``doc`` as JSON (and a newline) to ``path``, creating its folder."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(json.dumps(doc, indent=indent) + "\n")
+    return p
+
+
 def check_output_paths(args: argparse.Namespace) -> None:
     """Check every output option of ``args`` that is set (see :data:`OUTPUT_FILES`,
     :data:`OUTPUT_FOLDERS`) before anything runs.
@@ -150,6 +162,30 @@ class PostProcessing:
 
     def exit_code(self) -> int:
         return 1 if self.failed else 0
+
+
+@contextmanager
+def viewer(
+    robot: Callable[[], Any], live: bool, record: Any, post: PostProcessing | None = None, **kw: Any
+) -> Iterator[Any]:
+    """The :class:`~hrica.viz.ExperimentView` of ``--meshcat`` / ``--record`` (None without
+    either) on ``robot()``: its URL printed, closed at the end and the recording's size printed
+    (with ``post``: as the post-processing step ``recording``)."""
+    if not (live or record):
+        yield None
+        return
+    from .viz import ExperimentView
+
+    view = ExperimentView(robot(), live=live, record=record, **kw)
+    if view.url:
+        print(f"MeshCat live view: {view.url}", file=sys.stderr, flush=True)
+    try:
+        yield view
+    finally:
+        with post.step("recording") if post is not None else nullcontext():
+            info = view.close()
+            if info is not None:
+                print(f"recording: {info.path} ({info.size / 1e6:.1f} MB)", file=sys.stderr)
 
 
 class _Formatter(argparse.HelpFormatter):

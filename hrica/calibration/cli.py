@@ -16,10 +16,10 @@ __all__ = ["add_calibrate_arguments", "calibrate_main"]
 
 def add_calibrate_arguments(p: argparse.ArgumentParser) -> None:
     """Add the ``hrica calibrate-camera`` arguments."""
-    from ..replay.cli import _robot_option
+    from ..robots.cli import add_robot_options
 
     p.add_argument("bag", type=Path, help="a ROS bag or depth folder with the robot in view")
-    _robot_option(p)
+    add_robot_options(p)
     p.add_argument("--depth-topic", default="/camera/depth/image_raw")
     p.add_argument("--camera-info-topic", default=None)
     p.add_argument("--joint-topic", default="/joint_states")
@@ -39,7 +39,7 @@ def add_calibrate_arguments(p: argparse.ArgumentParser) -> None:
 
 def calibrate_main(args: argparse.Namespace) -> int:
     """Print the pose (and the ``--camera-pose`` argument for ``hrica replay``)."""
-    from .._cli_checks import check_output_paths
+    from .._cli_checks import check_output_paths, write_json
 
     check_output_paths(args)  # a bad --json path fails before the work
     from ..replay.cli import load_recording, pose_from_args
@@ -77,7 +77,6 @@ def calibrate_main(args: argparse.Namespace) -> int:
         "replay_argument": "--camera-pose " + " ".join(f"{x:.6f}" for x in pose),
     }
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(doc, indent=2) + "\n")
+        write_json(args.json, doc)
     print(json.dumps(doc, indent=2))
     return 0 if res.converged else 1
