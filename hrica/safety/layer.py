@@ -33,6 +33,23 @@ Per cycle:
    v_r and T_s ≤ the SSM's: admissible whenever no free pair binds); if that fails too, the
    SSM's command is sent (an ``"evasion"`` incident). :attr:`EvasionResult.ssm_check` says
    which.
+4d. **Contact guard** (``ssm`` and ``evade`` profiles, every cycle the stop ramp shapes: a
+   stop, the resume after it, and a cycle whose controller failed): the ramped command is
+   projected onto "never closer", ∇ηᵀu ≥ 0 for every pair of the last obstacles below d_s
+   (:meth:`EvasionLayer.compute` with ``stopping=True``, exact distances measured here, not the
+   controller's). The ramp scales the last command down joint by joint and does not look at
+   the geometry: the same joint velocities that moved a link out of a person may, a few
+   centimetres later, move it back in (soak sweep 424242, ssm, human speed [1.0, 1.6],
+   scenario 51: an intrusion stop ramped a retreat into 14 cycles of approach in contact). The
+   guard may cut a joint faster than the ramp's a: giving up deceleration smoothness is the
+   price of never pushing into a person. When the distances cannot be measured (an obstacle
+   without a valid geometry, a ``coal`` fault) the guard cannot tell which way is in: the
+   command is 0 (u = 0 reduces no distance). The same holds during a **watchdog stop** with a
+   pair below d_s: the obstacles are then the last accepted frame's (an intrusion, stale or
+   frozen data), the person has moved on since, and "never closer" on where they were is not
+   "never closer" on where they are (scenario 51 above: the projection on the stale obstacles
+   changed nothing, the ground truth still saw the links approach at up to 4 mm/s). Holding
+   still (u = 0) is the only command that reduces no distance whatever the person did.
 5. While stopping, and resuming after a stop, the command passes the stop ramp
    (:class:`~hrica.safety.CommandRamp`, |Δu| ≤ a Δt); in normal operation it does not (a
    rate limit inside the position loop makes it oscillate). Then,
@@ -47,6 +64,7 @@ from collections.abc import Sequence
 from enum import IntEnum
 from typing import NamedTuple
 
+import coal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -77,7 +95,8 @@ class Incident(NamedTuple):
 
     Attributes:
         t: Time [s]. kind: ``"controller"``, ``"fallback"``, ``"state"``, ``"coal-pair"``,
-            ``"overrun"``, ``"obstacle"``, ``"evasion"``. message: What was raised or warned.
+            ``"overrun"``, ``"obstacle"``, ``"evasion"``, ``"guard"``. message: What was raised
+            or warned.
     """
 
     t: float
@@ -153,6 +172,14 @@ class SafetyLayer:
     ) -> None:
         self.controller = controller
         self.evasion = evasion
+        # the contact guard of step 4d: the evasion layer itself, or for the ssm profile one
+        # that only ever builds the "never closer" rows (no fixtures, no self pairs)
+        self._guard = evasion
+        if evasion is None and ssm is not None:
+            kin = controller.kinematic
+            self._guard = EvasionLayer(
+                controller.robot, dt=kin.dt, limit_margin=kin.limit_margin, self_collision=False
+            )
         self.verify_evasion = bool(verify_evasion)
         self.robot = controller.robot
         kin = controller.kinematic
@@ -228,6 +255,30 @@ class SafetyLayer:
         )
         return again._replace(u=np.asarray(u, dtype=np.float64).copy(), ssm_check="ssm command")
 
+    def _touching(self, distances) -> bool:
+        """A pair of ``distances`` (LinkDistances) is below d_s of the contact guard."""
+        if distances is None or not distances.distances.size:
+            return False
+        return bool(np.any(distances.distances < self._guard.params.safety))
+
+    def _guarded(self, state, u, obstacles, state_ok, trusted):
+        """Step 4d of the module docstring: ``u`` without any approach of a pair below d_s."""
+        guard = self._guard
+        if not obstacles:
+            return u
+        if not state_ok or any(
+            not isinstance(o.geometry, coal.CollisionGeometry) for o in obstacles
+        ):
+            return np.zeros_like(u)
+        try:
+            distances = guard._obstacle_calc.compute(state, obstacles)
+        except Exception as exc:  # a geometry Coal cannot query
+            self.incidents.append(Incident(self._t, "guard", f"{type(exc).__name__}: {exc}"))
+            return np.zeros_like(u)
+        if not trusted and self._touching(distances):
+            return np.zeros_like(u)
+        return guard.compute(state, u, obstacles, distances, stopping=True).u
+
     # ----------------------------------------------------------------- public
     def step(
         self,
@@ -295,6 +346,7 @@ class SafetyLayer:
         # The ramp shapes stops and the resume after a stop only: rate-limiting the nominal
         # command all the time puts a lag inside the K_p = 70 s⁻¹ position loop, which then
         # oscillates (a limit cycle of ~1 rad/s, measured in Experiment 1).
+        ramped = stop or self._resuming
         if stop:
             u = self.ramp(target)
             self._resuming = True
@@ -303,6 +355,9 @@ class SafetyLayer:
             self._resuming = not np.array_equal(u, target)
         else:
             u = target
+        trusted = wd is None or not wd.stop  # a watchdog stop: the obstacles are stale
+        if self._guard is not None and ramped and (self.evasion is None or step is None):
+            u = self._guarded(state, u, obstacles, state_ok, trusted)
         ev = None
         if self.evasion is not None and step is not None:
             distances = step.field.distances if step.field is not None else None
@@ -315,6 +370,8 @@ class SafetyLayer:
             if self.verify_evasion and ssm is not None and distances is not None:
                 ev = self._check_evasion(state, u, obstacles, distances, cap, ssm, ev)
             u = ev.u
+            if not trusted and self._touching(distances):
+                u = np.zeros_like(u)  # step 4d: stale obstacles and a person within d_s
         final = limit_command(u, state.q, self._lo, self._hi, self._vmax, self.dt, self._margin).u
         self.ramp.reset(final)
         self._held = self._last
