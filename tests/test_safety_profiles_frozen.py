@@ -16,13 +16,17 @@ code stays valid:
   rows and active set, at 40 configurations and random nominal commands (no closed loop: every
   cycle compared on its own).
 
-Re-recorded for the ``ssm`` soak keys only (branch ssmfix, the contact guard of
-:mod:`hrica.safety.layer` step 4d): in scenario 1 the phantom sphere inside the arm is among
-the last obstacles when the watchdog stops the arm at t = 0.834 s, so the arm now holds still
-instead of ramping down from 1.23 rad/s; min_distance_m 0.24185 → 0.23757 m, min_ssm_scale
-0.0015067 → 0.0013993, position_error_rms_m 0.020606 → 0.019484 m (136 of the 250 logged
-commands differ, all after 0.834 s). Scenario 11 and every ``evade`` and per-cycle key are
-unchanged (the evade keys and the cycle keys are the 05edcaf recording).
+Re-recorded for the soak keys of scenario 1 only (branch ssmfix, the contact guard of
+:mod:`hrica.safety.layer` step 4d): there the phantom sphere inside the arm is among the last
+obstacles when the watchdog stops the arm at t = 0.834 s, so the arm now holds still instead of
+ramping down from 1.23 rad/s (136 of the 250 logged commands differ, all from 0.84 s on):
+
+* ``ssm``: min_distance_m 0.24185 → 0.23757 m, min_ssm_scale 0.0015067 → 0.0013993,
+  position_error_rms_m 0.020606 → 0.019484 m;
+* ``evade``: min_distance_m 0.26018 → 0.25798 m, min_ssm_scale 0.0015607 → 0.0015745,
+  position_error_rms_m 0.030329 → 0.028945 m.
+
+Scenario 11 of both profiles and every per-cycle key are the 05edcaf recording.
 
 Everything to 1e-9 (commands [rad/s], distances [m]); counts exactly. The closed loops run with
 :mod:`hrica.fast` as the soak runs (on) — a change of another compiled path (distances,
