@@ -113,11 +113,38 @@ def test_ee_parameters_are_validated():
         EndEffectorRepulsion(v_max=-1)
 
 
-def test_scalar_magnitude_of_the_control_loop_equals_eq19():
-    rep = EndEffectorRepulsion(0.35, 0.6, 9.0)
+def test_scalar_magnitude_of_the_compiled_cycle_equals_eq19():
+    """magnitude_of (one float, the compiled cycle's form) equals repulsion_magnitude, the
+    definition, interpreted and compiled."""
+    from hrica.avoidance.repulsion import magnitude_of
+
     etas = np.concatenate([[-0.1, 0.0, 0.3, 0.6, 5.0, 500.0], np.linspace(-0.05, 1.0, 50)])
-    mine = np.array([rep._magnitude(float(e)) for e in etas])
-    np.testing.assert_allclose(mine, repulsion_magnitude(etas, 0.35, 0.6, 9.0), rtol=1e-14)
+    want = repulsion_magnitude(etas, 0.35, 0.6, 9.0)
+    mine = np.array([magnitude_of(float(e), 0.35, 0.6, 9.0) for e in etas])
+    np.testing.assert_allclose(mine, want, rtol=1e-14)
+    numba = pytest.importorskip("numba")
+    jit = numba.njit(magnitude_of)
+    np.testing.assert_allclose([jit(float(e), 0.35, 0.6, 9.0) for e in etas], want, rtol=1e-14)
+
+
+def test_resultant_is_eqs_20_21():
+    """f_i = Σ v_mag d_k over the obstacles in range; f_r has the closest one's magnitude
+    along f_i; nothing in range gives zeros and −1."""
+    from hrica.avoidance.repulsion import resultant
+
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(5, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    within = np.array([True, False, True, True, False])
+    eta = np.array([0.3, 0.01, 0.2, 0.2, 0.05])
+    mags = repulsion_magnitude(eta)
+    f = np.empty(6)
+    assert resultant(within, eta, d, mags, f) == 2  # the first of the tie 0.2
+    f_i = (mags[within, None] * d[within]).sum(axis=0)
+    np.testing.assert_allclose(f[:3], f_i, rtol=1e-15)
+    np.testing.assert_allclose(f[3:], mags[2] * f_i / np.linalg.norm(f_i), rtol=1e-15)
+    assert resultant(np.zeros(5, bool), eta, d, mags, f) == -1
+    assert not f.any()
 
 
 def test_ee_distance_equals_coal_full_sphere_distance_to_an_octree(state):

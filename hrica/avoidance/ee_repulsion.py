@@ -57,10 +57,10 @@ from ..state import RobotState
 from . import cell_grid, primitive_pairs
 from .errors import DistanceComputationError
 from .link_distances import _SKIP_MARGIN, LinkDistances, _filled, _world_box
+from .repulsion import repulsion_magnitude, resultant
 
 __all__ = ["EERepulsionResult", "EndEffectorRepulsion"]
 
-_LOG2 = math.log(2.0)
 _ON_AXIS = 1e-9  # [m] the end-effector point is an axis end / the axis witness is that end
 
 
@@ -156,18 +156,6 @@ class EndEffectorRepulsion:
         """w = 1 / (1 + e^{(1 − 2 a / V̇_r,max) c}) of the velocity-aware escape."""
         x = (1.0 - 2.0 * np.asarray(approach_speed, dtype=float) / self.vdot_max) * self.c
         return np.exp(-np.logaddexp(0.0, x))
-
-    def _magnitude(self, eta: float) -> float:
-        """v_mag(η) of eq 19 in Python floats, as :func:`repulsion_magnitude` computes it."""
-        x = (max(eta, 0.0) * (2.0 / self.rho) - 1.0) * self.b
-        # log(1 + e^x) (numpy's logaddexp(0, x)) without overflow
-        if x == 0.0:
-            lse = _LOG2
-        elif x < 0.0:
-            lse = math.log1p(math.exp(x))
-        else:
-            lse = x + math.log1p(math.exp(-x))
-        return self.v_max * math.exp(-lse)
 
     def _from_axis(self, distances: LinkDistances, axis, k: int, obs: Obstacle, pe: list[float]):
         """(η_E, p_O) of obstacle k from the link whose axis ends at the end effector, or
@@ -384,30 +372,16 @@ class EndEffectorRepulsion:
                 d_k = (1.0 - w) * normals[k] + w * t / nt
                 dirs[k] = d_k / np.linalg.norm(d_k)
                 weights[k] = w
-            dir_of = dirs.tolist()
         else:
-            dirs = normals  # d_k = n_k; returned as its own array below
-            dir_of = None
-        # eq 20: f_i = Σ_k v_mag(η_k) d_k; eq 21: f_r = v_mag(η_min) f_i / ‖f_i‖
-        f0 = f1 = f2 = 0.0
-        closest, m_closest, d_closest = -1, 0.0, math.inf
-        for k, d, nk in near:
-            m = self._magnitude(d)
-            mags[k] = m
-            dk = nk if dir_of is None else dir_of[k]
-            f0, f1, f2 = f0 + m * dk[0], f1 + m * dk[1], f2 + m * dk[2]
-            if d < d_closest:  # the first of ties
-                closest, m_closest, d_closest = k, m, d
-        f_i = np.array([f0, f1, f2])
-        norm_fi = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
-        if closest < 0 or norm_fi < 1e-12:
-            f_r = np.zeros(3)
-        else:
-            g = m_closest / norm_fi
-            f_r = np.array([g * f0, g * f1, g * f2])
+            dirs = normals.copy()  # d_k = n_k
+        # eq 19 at every η_k in range; eqs 20–21: f_i = Σ_k v_mag(η_k) d_k,
+        # f_r = v_mag(η_min) f_i / ‖f_i‖
+        if near:
+            mags[within] = repulsion_magnitude(dist[within], self.v_max, self.rho, self.b)
+        f = np.empty(6)
+        closest = resultant(within, dist, dirs, mags, f)
+        f_i, f_r = f[:3], f[3:]
         contact = within & (dist <= 0.0)
-        if dirs is normals:
-            dirs = normals.copy()
         return EERepulsionResult(
             f_r, f_i, p_e, dist, within, contact, normals, dirs, mags, p_obs, weights, closest
         )

@@ -74,6 +74,7 @@ from numpy.typing import NDArray
 
 from .._validation import positive
 from ..exceptions import InvalidParameterError
+from ..geometry.closest import closest_segment_point, distance_of
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
 from ..state import RobotState
@@ -162,16 +163,6 @@ class LinkDistances(NamedTuple):
         if self.distances.shape[1] == 0:
             return np.full(len(self.links), self.eta_lim)
         return self.distances.min(axis=1)
-
-
-def _closest_on_segment(
-    a: NDArray[np.float64], b: NDArray[np.float64], p: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """Closest point to ``p`` on the segment a–b."""
-    ab = b - a
-    den = float(ab @ ab)
-    t = 0.0 if den == 0.0 else min(1.0, max(0.0, float((p - a) @ ab) / den))
-    return a + t * ab
 
 
 class LinkDistanceCalculator:
@@ -570,7 +561,7 @@ class LinkDistanceCalculator:
         seed = lim if self.seed_cutoff else None
         prev = self._warm.get(key) if self.warm_start else None
         if prev is not None and prev[0] is obs.geometry and seg is not None:
-            ub = _point_segment_distance(prev[1], seg) - seg[2]
+            ub = distance_of(*closest_segment_point(seg[0], seg[1], prev[1])) - seg[2]
             seed = min(lim, max(ub, 0.0) + _WARM_MARGIN)
         d, po, pl, found = self._query(obs, i, oMg, link, seed)
         if seed is not None and seed < lim and (not found or d >= seed):
@@ -599,7 +590,7 @@ class LinkDistanceCalculator:
         """Normal and link point for a contact: from the obstacle centroid to the link axis."""
         c = np.asarray(obs.centroid, dtype=float)
         if seg is not None:
-            pl = _closest_on_segment(seg[0], seg[1], c)
+            pl = np.array(closest_segment_point(seg[0], seg[1], c)[:3])
         v = pl - c
         nv = float(np.linalg.norm(v))
         if nv < 1e-9:  # the link axis passes through the centroid: push straight up
@@ -617,16 +608,6 @@ def _filled(shape: tuple[int, ...], value, dtype=float) -> np.ndarray:
 def _seg_arrays(seg):
     """(a, b, r) with numpy end points, the form the sphere method and contact code take."""
     return np.array(seg[0]), np.array(seg[1]), seg[2]
-
-
-def _point_segment_distance(p, seg) -> float:
-    """‖p − closest point of the segment a–b‖ in Python floats (``seg = (a, b, r)``)."""
-    a, b, _ = seg
-    ab0, ab1, ab2 = b[0] - a[0], b[1] - a[1], b[2] - a[2]
-    ap0, ap1, ap2 = p[0] - a[0], p[1] - a[1], p[2] - a[2]
-    den = ab0 * ab0 + ab1 * ab1 + ab2 * ab2
-    t = 0.0 if den == 0.0 else min(1.0, max(0.0, (ap0 * ab0 + ap1 * ab1 + ap2 * ab2) / den))
-    return math.sqrt((ap0 - t * ab0) ** 2 + (ap1 - t * ab1) ** 2 + (ap2 - t * ab2) ** 2)
 
 
 def _world_box(obs: Obstacle):

@@ -1,6 +1,15 @@
-r"""The end-effector repulsion magnitude (paper §IV-B, eq 19, after Flacco et al. [8])."""
+r"""The end-effector repulsion magnitude (paper §IV-B, eq 19, after Flacco et al. [8]) and the
+resultant of eqs 20–21.
+
+:func:`repulsion_magnitude` is the definition of eq 19 (numpy); :func:`magnitude_of` is the
+same formula on one float, for the compiled control cycle (:mod:`hrica.fast`), tested equal to
+it. :func:`resultant` sums the per-obstacle terms (eqs 20–21) and runs both interpreted and
+compiled.
+"""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -8,7 +17,9 @@ from numpy.typing import ArrayLike, NDArray
 from .._validation import positive
 from ..exceptions import InvalidParameterError
 
-__all__ = ["repulsion_magnitude"]
+__all__ = ["magnitude_of", "repulsion_magnitude", "resultant"]
+
+_LOG2 = math.log(2.0)
 
 
 def repulsion_magnitude(
@@ -39,3 +50,54 @@ def repulsion_magnitude(
     # v_max / (1 + e^x) written without overflow for large x
     v = v_max * np.exp(-np.logaddexp(0.0, x))
     return float(v) if v.ndim == 0 else v
+
+
+def magnitude_of(eta: float, v_max: float, rho: float, b: float) -> float:
+    """v_mag(η) of eq 19 for one float: the compiled cycle's form (:mod:`hrica.fast`), tested
+    equal to :func:`repulsion_magnitude`, the definition (numpy's ``logaddexp(0, x)`` written
+    out: log(1 + e^x) without overflow)."""
+    x = (max(eta, 0.0) * (2.0 / rho) - 1.0) * b
+    if x == 0.0:
+        lse = _LOG2
+    elif x < 0.0:
+        lse = math.log1p(math.exp(x))
+    else:
+        lse = x + math.log1p(math.exp(-x))
+    return v_max * math.exp(-lse)
+
+
+def resultant(within, distances, directions, magnitudes, f) -> int:
+    r"""Eqs 20–21 from the per-obstacle terms, n_o obstacles:
+
+        f_i = Σ_{k in range} v_mag(η_k) d_k,     f_r = v_mag(η_min) f_i / ‖f_i‖
+
+    (f_r = 0 when nothing is in range or ‖f_i‖ < 10⁻¹²), written into ``f`` = [f_i; f_r],
+    shape (6,) [m/s]. ``within`` (n_o,), ``distances`` η_k (n_o,) [m], ``directions`` d_k
+    (n_o, 3), ``magnitudes`` v_mag(η_k) (n_o,) [m/s]. Returns the index of the closest obstacle
+    in range (the first of ties), −1 if none. Plain loops on floats: the same function runs
+    interpreted and compiled by Numba.
+    """
+    f0 = 0.0
+    f1 = 0.0
+    f2 = 0.0
+    closest = -1
+    m_closest = 0.0
+    d_closest = math.inf
+    for k in range(within.shape[0]):
+        if within[k]:
+            m = magnitudes[k]
+            f0 = f0 + m * directions[k, 0]
+            f1 = f1 + m * directions[k, 1]
+            f2 = f2 + m * directions[k, 2]
+            if distances[k] < d_closest:
+                closest = k
+                m_closest = m
+                d_closest = distances[k]
+    f[0], f[1], f[2] = f0, f1, f2
+    norm = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+    if closest < 0 or norm < 1e-12:
+        f[3], f[4], f[5] = 0.0, 0.0, 0.0
+    else:
+        g = m_closest / norm
+        f[3], f[4], f[5] = g * f0, g * f1, g * f2
+    return closest
