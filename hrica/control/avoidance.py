@@ -25,6 +25,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import fast
 from .._validation import check_avoidance_step
 from ..avoidance import EERepulsionResult, EndEffectorRepulsion, LinkFieldResult, LinkPotentialField
 from ..exceptions import InvalidParameterError
@@ -32,6 +33,7 @@ from ..obstacles import Obstacle
 from ..references.sample import ReferenceSample
 from ..robots.robot import Robot
 from ..state import RobotState
+from ._cycle import FusedCycle
 from .kinematic import ControlResult, KinematicController
 
 __all__ = ["AvoidanceController", "AvoidanceStep"]
@@ -147,6 +149,7 @@ class AvoidanceController:
                 f"kinematic controls {self.kinematic.robot.name!r} "
                 f"({self.kinematic.robot.nq} joints), not {robot.name!r} ({robot.nq} joints)"
             )
+        self._fused = FusedCycle()
 
     def with_spheres(self) -> AvoidanceController:
         """The same controller with the paper's sphere distances (§IV step 6) for the links.
@@ -175,7 +178,16 @@ class AvoidanceController:
         reference: ReferenceSample,
         obstacles: Sequence[Obstacle] = (),
     ) -> AvoidanceStep:
-        """One control cycle at the state's configuration (call ``state.update`` first)."""
+        """One control cycle at the state's configuration (call ``state.update`` first).
+
+        With :mod:`hrica.fast` on, the cycle runs as one compiled call where it can
+        (:mod:`hrica.control._cycle`: the same parts, equal to rounding); otherwise, and for
+        what that call does not cover, as the composition below.
+        """
+        if self.avoidance and self._fused is not None and fast.enabled():
+            parts = self._fused.step(self, state, reference, obstacles)
+            if parts is not None:
+                return tuple.__new__(AvoidanceStep, parts)
         obstacles = check_avoidance_step(self.robot, state, reference, obstacles)
         if not self.avoidance:
             res = self.kinematic.step(state, reference)

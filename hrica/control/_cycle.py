@@ -1,0 +1,615 @@
+r"""The compiled control cycle of :class:`~hrica.control.AvoidanceController` (:mod:`hrica.fast`).
+
+One :meth:`AvoidanceController.step <hrica.control.AvoidanceController.step>` is the
+composition of four parts, each defined once: the link distances of
+:class:`~hrica.avoidance.LinkDistanceCalculator` (with their compiled passes
+:func:`~hrica.avoidance.primitive_pairs.primitive_pairs` and
+:func:`~hrica.avoidance.cell_grid.grid_pairs`), the link field of
+:class:`~hrica.avoidance.LinkPotentialField` (eqs 16–17, its compiled per-pair terms), the
+end-effector repulsion of :class:`~hrica.avoidance.EndEffectorRepulsion` (eqs 18–21:
+:func:`~hrica.avoidance.repulsion.magnitude_of`, :func:`~hrica.avoidance.repulsion.resultant`)
+and the kinematic step (eqs 6–15, :func:`~hrica.control._kernels.step_kernel`). Called one by
+one from Python, the glue between them — argument checks, the obstacle rows, result arrays,
+one compiled call each — costs more than the mathematics. :class:`FusedCycle` runs the same
+compiled functions in **one** compiled call per cycle (plus one per sensed octree), with the
+obstacles packed into one preallocated array and every result written into one buffer, and
+returns the same :class:`~hrica.control.AvoidanceStep` (equal to the composed path to rounding:
+σ is summed in another order; tested).
+
+Inside the kernel, besides those functions, only copies and two short formulas: the
+end-effector frame's Jacobian from the world joint Jacobian ``data.J`` (LOCAL_WORLD_ALIGNED at
+the frame origin p: J_v − p × J_ω, on the columns of the joints that move the frame, as
+``pin.getFrameJacobian``; tested equal to it) and the end-effector normal
+n_k = (p − p_O)/‖p − p_O‖ of :meth:`EndEffectorRepulsion.compute`.
+
+Validation per cycle (the guarantee of issue #14): each obstacle's geometry sizes, placement,
+centroid and velocity are read into its row and checked in the kernel (finite, sizes > 0);
+a bad row runs :func:`~hrica.obstacle_checks.recheck_obstacles`, which raises
+:class:`~hrica.exceptions.InvalidObstacleError` naming ``obstacles[k]``. Octrees keep their
+node-count and threshold check; a geometry replaced by another object gets the full check.
+
+It applies with :mod:`hrica.fast` on to the exact distances without the velocity-aware escape
+and to the plain parts (the library's classes, not subclasses). Whatever its closed forms and
+cell search do not cover — another shape in range, a contact (η ≤ 0), a link that is not a
+capsule — makes it return ``None``, and the controller runs the composed path, which measures
+those pairs with Coal (so the results are those of that path); a joint at a limit or a
+singular decomposition runs the kinematic step's definition on the cycle's σ and f_r.
+"""
+
+from __future__ import annotations
+
+import math
+
+import coal
+import numpy as np
+
+from .._validation import check_step_arguments
+from ..avoidance import cell_grid, primitive_pairs
+from ..avoidance.ee_repulsion import EERepulsionResult, EndEffectorRepulsion
+from ..avoidance.link_distances import _SKIP_MARGIN, LinkDistances
+from ..avoidance.link_field import LinkFieldResult, LinkPotentialField
+from ..avoidance.primitive_pairs import BOX, CAPSULE, COAL, HIT, OTHER, SPHERE
+from ..obstacle_checks import _octree_key, recheck_obstacles
+from ..obstacles import Obstacle
+from . import _kernels
+from .kinematic import ControlResult, KinematicController, _plain
+
+__all__ = ["FusedCycle", "frame_jacobian"]
+
+GRID = 4  # an octree of its own points with a cell grid (``OTHER`` in the pass's rows)
+DONE, GRIDS, GENERAL, BAD_OBSTACLE, KINEMATIC = 0, 1, 2, 3, 4  # kernel outcomes
+
+# per obstacle, filled from Python each cycle: placement H (4, 4) row-major, sizes (3),
+# box corners in its frame (2, 3), centroid (3), velocity (3), kind, has a box
+_H, _PAR, _BOX, _CEN, _VEL, _KIND = 0, 16, 19, 25, 28, 31
+_COLS = 33
+_KINDS = {coal.Sphere: SPHERE, coal.Capsule: CAPSULE, coal.Box: BOX, coal.OcTree: GRID}
+
+
+def _layout(n_l: int, n_o: int, n: int) -> tuple[tuple, tuple]:
+    """(float fields, bool fields) of a cycle's result buffer, in memory order; consecutive
+    fields that one compiled function writes as one array: (f_eta, f_pot, f_s) the (3, n_l,
+    n_o) terms, (e_fi, e_fr) the (6,) resultant, k_* the kinematic buffer (4 n + 16,)."""
+    pairs = (n_l, n_o)
+    floats = (
+        ("ld_dist", pairs), ("ld_pl", (*pairs, 3)), ("ld_po", (*pairs, 3)),
+        ("ld_n", (*pairs, 3)), ("ld_grad", (*pairs, n)),
+        ("f_eta", pairs), ("f_pot", pairs), ("f_s", pairs), ("sigma", (n,)),
+        ("e_fi", (3,)), ("e_fr", (3,)), ("e_pe", (3,)), ("e_dist", (n_o,)),
+        ("e_n", (n_o, 3)), ("e_dir", (n_o, 3)), ("e_mag", (n_o,)), ("e_po", (n_o, 3)),
+        ("e_w", (n_o,)), ("e_closest", (1,)),
+        ("k_w", (n,)), ("k_ut", (n,)), ("k_un", (n,)), ("k_u", (n,)), ("k_vc", (6,)),
+        ("k_ep", (3,)), ("k_eq", (4,)), ("k_sc", (3,)),
+    )  # fmt: skip
+    bools = (
+        ("ld_within", pairs), ("ld_contact", pairs), ("f_sat", pairs), ("f_contact", pairs),
+        ("e_within", (n_o,)), ("e_contact", (n_o,)), ("k_clip", (n,)),
+    )  # fmt: skip
+    return floats, bools
+
+
+class _Buffers:
+    """Everything of one obstacle count: the per-cycle rows, the pass's scratch, the result
+    dtype and the offsets the kernel writes at."""
+
+    def __init__(self, n_l: int, n_o: int, n: int) -> None:
+        self.n_o = n_o
+        self.obst = np.zeros((n_o, _COLS))
+        self.H = self.obst[:, _H:_PAR].reshape(n_o, 4, 4)
+        self.par = self.obst[:, _PAR:_BOX]
+        self.box = self.obst[:, _BOX:_CEN].reshape(n_o, 2, 3)
+        self.cen = self.obst[:, _CEN:_VEL]
+        self.vel = self.obst[:, _VEL:_KIND]
+        self.kind = self.obst[:, _KIND:_COLS]
+        self.rows = np.zeros((n_o, 23))
+        self.status = np.zeros((n_l, n_o), dtype=np.int8)
+        self.out = np.zeros((n_l, n_o, 10 + n))
+        self.status_e = np.zeros((1, n_o), dtype=np.int8)
+        self.out_e = np.zeros((1, n_o, 10))
+        floats, bools = _layout(n_l, n_o, n)
+        names, formats, offsets, offs = [], [], [], []
+        at = 0
+        for name, shape in floats:
+            names.append(name)
+            formats.append((np.float64, shape))
+            offsets.append(at)
+            offs.append(at // 8)
+            at += 8 * math.prod(shape)
+        n_fb = at
+        for name, shape in bools:
+            names.append(name)
+            formats.append((np.bool_, shape))
+            offsets.append(at)
+            offs.append(at - n_fb)
+            at += math.prod(shape)
+        self.nbytes = at + (-at) % 8
+        self.dtype = np.dtype(
+            {"names": names, "formats": formats, "offsets": offsets, "itemsize": self.nbytes}
+        )
+        self.offs = np.array([*offs, n_fb], dtype=np.int64)
+        self.methods = np.full((n_l, n_o), "exact", dtype="<U7")
+
+
+class _Statics:
+    """The per-robot inputs of the kernel, made once per calculator, state and parts."""
+
+    def __init__(self, ctrl, calc, state) -> None:
+        rep = ctrl.repulsion
+        self.key = (calc, state.collision_data, state.data, ctrl.kinematic, rep)
+        self.G = calc._placement_view(state)
+        self.F = primitive_pairs.placement_view(state.data.oMf)
+        self.J = state.data.J
+        self.keep = (state.collision_data, state.data)  # the views' owners
+        fid = state.ee_frame_id
+        joint = int(state.model.frames[fid].parentJoint)
+        self.SI = np.array([fid, joint], dtype=np.int64)
+        self.Ge = rep._G.copy()
+        self.Lie, self.Lfe, self.noJ = rep._link_i, rep._link_f, rep._no_J
+        self.no_prev_e = rep._no_prev
+        self.n_l = len(calc.links)
+        self.buffers: _Buffers | None = None
+        self.P = np.zeros(17)
+        self.ok = (
+            self.G is not None
+            and self.F is not None
+            and self.n_l > 0
+            and state.robot.nq == state.model.nv
+            and type(self.J) is np.ndarray
+            and self.J.shape == (6, state.model.nv)
+        )
+
+    def buffers_for(self, n_o: int, n: int) -> _Buffers:
+        b = self.buffers
+        if b is None or b.n_o != n_o:
+            b = self.buffers = _Buffers(self.n_l, n_o, n)
+        return b
+
+
+def frame_jacobian(J, t, support_row, out) -> None:
+    """The LOCAL_WORLD_ALIGNED Jacobian (6, n) of a frame at position t (3,) [m] from the world
+    joint Jacobian ``data.J`` (6, nv): [J_v − t × J_ω; J_ω] on the columns where
+    ``support_row`` (nv,) is non-zero (the joints that move the frame), zeros elsewhere — as
+    ``pin.getFrameJacobian(model, data, frame, LOCAL_WORLD_ALIGNED)`` (tested equal)."""
+    t0, t1, t2 = t[0], t[1], t[2]
+    for c in range(out.shape[1]):
+        if support_row[c] != 0.0:
+            w0, w1, w2 = J[3, c], J[4, c], J[5, c]
+            out[0, c] = J[0, c] - (t1 * w2 - t2 * w1)
+            out[1, c] = J[1, c] - (t2 * w0 - t0 * w2)
+            out[2, c] = J[2, c] - (t0 * w1 - t1 * w0)
+            out[3, c], out[4, c], out[5, c] = w0, w1, w2
+        else:
+            for r in range(6):
+                out[r, c] = 0.0
+
+
+def _rows(obst, R) -> int:
+    """The pass's rows (``ObstacleRows`` layout) from the packed obstacles, after checking
+    them: the index of the first bad obstacle (a non-finite placement, centroid, velocity,
+    size or box, a size ≤ 0), or −1. Known primitives get the box of their sizes."""
+    for k in range(obst.shape[0]):
+        kind = int(obst[k, _KIND])
+        boxed = obst[k, _KIND + 1] != 0.0
+        ok = True
+        for c in range(_PAR):
+            ok = ok and math.isfinite(obst[k, c])
+        for c in range(_CEN, _KIND):
+            ok = ok and math.isfinite(obst[k, c])
+        p0, p1, p2 = obst[k, _PAR], obst[k, _PAR + 1], obst[k, _PAR + 2]
+        e0, e1, e2 = 0.0, 0.0, 0.0
+        if kind == SPHERE:
+            ok = ok and 0.0 < p0 < math.inf
+            e0, e1, e2 = p0, p0, p0
+        elif kind == CAPSULE:
+            ok = ok and 0.0 < p0 < math.inf and 0.0 <= p1 < math.inf
+            e0, e1, e2 = p0, p0, p1 + p0
+        elif kind == BOX:
+            ok = ok and 0.0 < p0 < math.inf and 0.0 < p1 < math.inf and 0.0 < p2 < math.inf
+            e0, e1, e2 = p0, p1, p2
+        elif boxed:
+            for c in range(_BOX, _CEN):
+                ok = ok and math.isfinite(obst[k, c])
+        if not ok:
+            return k
+        R[k, 0] = float(kind) if kind <= BOX else float(OTHER)
+        for c in range(12):
+            R[k, 2 + c] = obst[k, c]
+        R[k, 14], R[k, 15], R[k, 16] = p0, p1, p2
+        if kind == SPHERE or kind == CAPSULE or kind == BOX:
+            R[k, 1] = 1.0
+            R[k, 17], R[k, 18], R[k, 19] = -e0, -e1, -e2
+            R[k, 20], R[k, 21], R[k, 22] = e0, e1, e2
+        elif boxed:
+            R[k, 1] = 1.0
+            for c in range(6):
+                R[k, 17 + c] = obst[k, _BOX + c]
+        else:
+            R[k, 1] = 0.0
+    return -1
+
+
+def _fused(stage, G, F, J, q, p_d, pdot_d, q_d, omega_d, obst, R, status, out, Ge, status_e,
+           out_e, Li, Lf, Lie, Lfe, support, noJ, limits, P, SI, offs, raw):  # fmt: skip
+    """Stage 0: the rows and both passes (links, end-effector point), then — unless a sensed
+    octree has pairs left for its cell search (``GRIDS``) — :func:`_finish`. Stage 1 (after
+    the cell searches): :func:`_finish`. ``GENERAL``: a pair needs Coal; ``BAD_OBSTACLE``:
+    a row failed its check."""
+    n_l = Li.shape[0]
+    n_o = obst.shape[0]
+    if stage == 0:
+        if _rows(obst, R) >= 0:
+            return BAD_OBSTACLE
+        n_coal = primitive_pairs_k(G, Li, Lf, R, P[0], P[1], J, support, status, out)
+        fid = SI[0]
+        Ge[0, 9], Ge[0, 10], Ge[0, 11] = F[fid, 9], F[fid, 10], F[fid, 11]
+        n_coal += primitive_pairs_k(Ge, Lie, Lfe, R, P[2], P[3], noJ, noJ, status_e, out_e)
+        if n_coal:
+            grids = False
+            for k in range(n_o):
+                cells = int(obst[k, _KIND]) == GRID
+                left = status_e[0, k] == COAL
+                for i in range(n_l):
+                    if status[i, k] == COAL:
+                        if Lf[i, 3] == 0.0:
+                            return GENERAL
+                        left = True
+                if left:
+                    if not cells:
+                        return GENERAL
+                    grids = True
+            if grids:
+                return GRIDS
+    else:
+        for k in range(n_o):
+            if status_e[0, k] == COAL:
+                return GENERAL
+            for i in range(n_l):
+                if status[i, k] == COAL:
+                    return GENERAL
+    return _finish(F, J, q, p_d, pdot_d, q_d, omega_d, status, out, status_e, out_e, support,
+                   limits, P, SI, offs, raw)  # fmt: skip
+
+
+def _finish(F, J, q, p_d, pdot_d, q_d, omega_d, status, out, status_e, out_e, support, limits,
+            P, SI, offs, raw):  # fmt: skip
+    """The results of a cycle whose pairs are all measured: the link distances, the field
+    terms and σ (eq 16), the end-effector terms and f_r (eqs 18–21), the kinematic step
+    (eqs 6–15), written into ``raw`` at ``offs`` (the layout of :func:`_layout`)."""
+    n_l, n_o = status.shape
+    n = q.shape[0]
+    npairs = n_l * n_o
+    n_fb = offs[offs.shape[0] - 1]
+    f = raw[:n_fb].view(np.float64)
+    bb = raw[n_fb:].view(np.bool_)
+    dist = f[offs[0] : offs[0] + npairs].reshape((n_l, n_o))
+    pl = f[offs[1] : offs[1] + 3 * npairs].reshape((n_l, n_o, 3))
+    po = f[offs[2] : offs[2] + 3 * npairs].reshape((n_l, n_o, 3))
+    nrm = f[offs[3] : offs[3] + 3 * npairs].reshape((n_l, n_o, 3))
+    grad = f[offs[4] : offs[4] + n * npairs].reshape((n_l, n_o, n))
+    terms = f[offs[5] : offs[5] + 3 * npairs].reshape((3, n_l, n_o))
+    sigma = f[offs[8] : offs[8] + n]
+    e_f = f[offs[9] : offs[9] + 6]
+    e_pe = f[offs[11] : offs[11] + 3]
+    e_dist = f[offs[12] : offs[12] + n_o]
+    e_n = f[offs[13] : offs[13] + 3 * n_o].reshape((n_o, 3))
+    e_dir = f[offs[14] : offs[14] + 3 * n_o].reshape((n_o, 3))
+    e_mag = f[offs[15] : offs[15] + n_o]
+    e_po = f[offs[16] : offs[16] + 3 * n_o].reshape((n_o, 3))
+    e_w = f[offs[17] : offs[17] + n_o]
+    kbuf = f[offs[19] : offs[19] + 4 * n + 16]
+    b0 = 27  # the first bool field
+    within = bb[offs[b0] : offs[b0] + npairs].reshape((n_l, n_o))
+    contact = bb[offs[b0 + 1] : offs[b0 + 1] + npairs].reshape((n_l, n_o))
+    sat = bb[offs[b0 + 2] : offs[b0 + 2] + npairs].reshape((n_l, n_o))
+    f_contact = bb[offs[b0 + 3] : offs[b0 + 3] + npairs].reshape((n_l, n_o))
+    e_within = bb[offs[b0 + 4] : offs[b0 + 4] + n_o]
+    e_contact = bb[offs[b0 + 5] : offs[b0 + 5] + n_o]
+    clipped = bb[offs[b0 + 6] : offs[b0 + 6] + n]
+    # the link distances (LinkDistances)
+    for i in range(n_l):
+        for k in range(n_o):
+            dist[i, k] = out[i, k, 0]
+            for j in range(3):
+                pl[i, k, j] = out[i, k, 1 + j]
+                po[i, k, j] = out[i, k, 4 + j]
+                nrm[i, k, j] = out[i, k, 7 + j]
+            for c in range(n):
+                grad[i, k, c] = out[i, k, 10 + c]
+            w = status[i, k] == HIT
+            within[i, k] = w
+            contact[i, k] = w and out[i, k, 0] <= 0.0
+            f_contact[i, k] = contact[i, k]
+    # the field terms and σ = Σ_k Σ_L s ∇η (eq 16)
+    if field_terms_k(dist, within, P[5], P[6], P[7], terms, sat):
+        return GENERAL  # a non-finite η in range: the composed path raises
+    for c in range(n):
+        sigma[c] = 0.0
+    for i in range(n_l):
+        for k in range(n_o):
+            if within[i, k]:
+                s = terms[2, i, k]
+                for c in range(n):
+                    sigma[c] += s * grad[i, k, c]
+    # the end-effector terms: η_k, n_k = (p − p_O)/‖p − p_O‖, v_mag(η_k) (eqs 18–19)
+    fid = SI[0]
+    pe0, pe1, pe2 = F[fid, 9], F[fid, 10], F[fid, 11]
+    e_pe[0], e_pe[1], e_pe[2] = pe0, pe1, pe2
+    for k in range(n_o):
+        e_dist[k] = P[3]
+        e_within[k] = False
+        e_contact[k] = False
+        e_mag[k] = 0.0
+        e_w[k] = 0.0
+        for j in range(3):
+            e_n[k, j] = 0.0
+            e_dir[k, j] = 0.0
+            e_po[k, j] = 0.0
+        if status_e[0, k] != HIT:
+            continue
+        d = out_e[0, k, 0]
+        o0, o1, o2 = out_e[0, k, 4], out_e[0, k, 5], out_e[0, k, 6]
+        v0, v1, v2 = pe0 - o0, pe1 - o1, pe2 - o2
+        nv = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        if not (d > 0.0 and nv >= 1e-9):
+            return GENERAL  # a contact: the composed path's contact normal
+        e_n[k, 0], e_n[k, 1], e_n[k, 2] = v0 / nv, v1 / nv, v2 / nv
+        e_dir[k, 0], e_dir[k, 1], e_dir[k, 2] = e_n[k, 0], e_n[k, 1], e_n[k, 2]
+        e_po[k, 0], e_po[k, 1], e_po[k, 2] = o0, o1, o2
+        e_dist[k] = d
+        e_within[k] = True
+        e_mag[k] = magnitude_of_k(d, P[8], P[9], P[10])
+    f[offs[18]] = resultant_k(e_within, e_dist, e_dir, e_mag, e_f)  # eqs 20–21
+    # the kinematic step (eqs 6–15) with σ and f_r
+    acc = 0.0
+    for c in range(n):
+        acc += sigma[c] * sigma[c]
+    if not math.isfinite(acc):
+        return KINEMATIC  # the definition checks σ
+    Jf = np.empty((6, n))
+    frame_jacobian_k(J, e_pe, support[SI[1]], Jf)
+    H = np.zeros((4, 4))
+    for r in range(3):
+        for c in range(3):
+            H[r, c] = F[fid, 3 * c + r]
+        H[r, 3] = F[fid, 9 + r]
+    H[3, 3] = 1.0
+    ref = (p_d, pdot_d, q_d, omega_d)
+    if step_kernel_k(Jf, q, H, ref, e_f[3:6], sigma, limits, P[11:17], kbuf, clipped):
+        return KINEMATIC
+    return DONE
+
+
+def _grids(G, Li, Lf, k, occ, k0, res, bricks, boxes, P, prev, status, out, J, support, Ge,
+           Lie, Lfe, prev_e, status_e, out_e, noJ):  # fmt: skip
+    """The cell search of obstacle k for the links and for the end-effector point."""
+    grid_pairs_k(G, Li, Lf, k, occ, k0, res, bricks, boxes, P[1], prev, status, out, J, support)
+    grid_pairs_k(Ge, Lie, Lfe, k, occ, k0, res, bricks, boxes, P[3], prev_e, status_e, out_e,
+                 noJ, noJ)  # fmt: skip
+
+
+_compiled: list = []
+
+
+def _kernels_compiled() -> tuple:
+    """(fused, grids), compiled with the compiled parts they call (on first use)."""
+    if not _compiled:
+        import numba
+
+        from ..avoidance import link_field
+        from ..avoidance.repulsion import magnitude_of, resultant
+
+        jit = numba.njit(cache=True)
+        g = dict(globals())
+        g.update(
+            primitive_pairs_k=primitive_pairs.compiled(),
+            grid_pairs_k=cell_grid._compiled()[1],
+            field_terms_k=link_field._compiled_field_terms(),
+            step_kernel_k=_kernels.step_kernel,
+            magnitude_of_k=jit(magnitude_of),
+            resultant_k=jit(resultant),
+            frame_jacobian_k=jit(frame_jacobian),
+        )
+        g["_rows"] = jit(type(_rows)(_rows.__code__, g, "_rows"))
+        g["_finish"] = jit(type(_finish)(_finish.__code__, g, "_finish"))
+        _compiled.append(jit(type(_fused)(_fused.__code__, g, "_fused")))
+        _compiled.append(jit(type(_grids)(_grids.__code__, g, "_grids")))
+    return _compiled[0], _compiled[1]
+
+
+def _parts_plain(ctrl) -> bool:
+    """The controller's parts are the library's own, in the configuration the kernel runs."""
+    field, rep, kin = ctrl.field, ctrl.repulsion, ctrl.kinematic
+    return (
+        type(field) is LinkPotentialField
+        and field.distance == "exact"
+        and type(rep) is EndEffectorRepulsion
+        and not rep.velocity_aware
+        and type(kin) is KinematicController
+        and kin._compilable
+    )
+
+
+class FusedCycle:
+    """The compiled cycle of one :class:`~hrica.control.AvoidanceController` (module
+    docstring). :meth:`step` returns the parts of an ``AvoidanceStep`` or ``None`` (then the
+    controller runs its composed path)."""
+
+    def __init__(self) -> None:
+        self._statics: _Statics | None = None
+
+    def _statics_for(self, ctrl, calc, state) -> _Statics:
+        s = self._statics
+        if s is None or s.key != (
+            calc, state.collision_data, state.data, ctrl.kinematic, ctrl.repulsion
+        ):
+            s = self._statics = _Statics(ctrl, calc, state)
+        return s
+
+    def step(self, ctrl, state, reference, obstacles):
+        """One cycle: ``(u, ControlResult, LinkFieldResult, EERepulsionResult)`` or ``None``.
+
+        Raises:
+            ArgumentTypeError, InvalidParameterError: as ``check_step_arguments``.
+            InvalidObstacleError: an obstacle that is no longer measurable (which one, why).
+        """
+        check_step_arguments(ctrl.robot, state, reference)
+        if not (
+            (type(obstacles) is list or type(obstacles) is tuple)
+            and state.robot is ctrl.robot
+            and _parts_plain(ctrl)
+            and _plain(reference, None)
+        ):
+            return None
+        field, rep, kin = ctrl.field, ctrl.repulsion, ctrl.kinematic
+        calc = field.calculator(state)
+        st = self._statics_for(ctrl, calc, state)
+        if not st.ok:
+            return None
+        n = state.robot.nq
+        n_o = len(obstacles)
+        b = st.buffers_for(n_o, n)
+        grids = self._pack(obstacles, b)
+        if grids is None:
+            return None
+        fused, grid_kernel = _compiled or _kernels_compiled()
+        lim = calc.eta_lim
+        skip = lim + _SKIP_MARGIN
+        skip_e = rep.rho_bar + rep.ee_radius + _SKIP_MARGIN
+        P = st.P
+        P[:] = (
+            skip * skip, lim, skip_e * skip_e, rep.rho_bar, rep.ee_radius,
+            field.k, field.eta_lim, field.eta_min, rep.v_max, rep.rho, rep.b,
+            kin.kp, kin.ko, kin.dt, kin.alpha, kin.epsilon, kin.lambda_max,
+        )  # fmt: skip
+        raw = np.empty(b.nbytes, dtype=np.uint8)
+        G, F, J, q = st.G, st.F, st.J, state.q
+        p_d, pdot_d, q_d, omega_d = reference
+        args = (
+            G, F, J, q, p_d, pdot_d, q_d, omega_d, b.obst, b.rows, b.status, b.out, st.Ge,
+            b.status_e, b.out_e, calc._link_i, calc._link_f, st.Lie, st.Lfe, calc._support,
+            st.noJ, kin._limits, P, st.SI, b.offs, raw,
+        )  # fmt: skip
+        code = fused(0, *args)
+        if code == GRIDS:
+            self._grid_pass(grid_kernel, calc, rep, st, b, grids, P, state)
+            code = fused(1, *args)
+        if code == GENERAL:
+            return None
+        if code == BAD_OBSTACLE:
+            recheck_obstacles(obstacles)  # raises, naming obstacles[k]
+            return None
+        rec = np.ndarray((), b.dtype, raw)
+        g = rec.__getitem__
+        dist = tuple.__new__(LinkDistances, (
+            calc.links, calc.skipped, tuple([o.label for o in obstacles]), lim, g("ld_dist"),
+            g("ld_within"), g("ld_contact"), g("ld_pl"), g("ld_po"), g("ld_n"), g("ld_grad"),
+            b.methods.copy(),
+        ))  # fmt: skip
+        sigma = g("sigma")
+        fres = tuple.__new__(LinkFieldResult, (
+            sigma, dist, g("f_eta"), g("f_pot"), g("f_s"), g("f_sat"), g("f_contact"),
+        ))  # fmt: skip
+        e_fr, e_within = g("e_fr"), g("e_within")
+        rres = tuple.__new__(EERepulsionResult, (
+            e_fr, g("e_fi"), g("e_pe"), g("e_dist"), e_within, g("e_contact"), g("e_n"),
+            g("e_dir"), g("e_mag"), g("e_po"), g("e_w"), int(g("e_closest")[0]),
+        ))  # fmt: skip
+        if grids:
+            self._ee_warm(rep, grids, e_within, g("e_po"))
+        if calc._warm:
+            calc._warm = {}
+        if code == KINEMATIC:
+            res = kin.step_reference(state, reference, sigma, e_fr)
+            return res.u, res, fres, rres
+        scale, damping, sigma_min = g("k_sc").tolist()
+        u = g("k_u")
+        res = tuple.__new__(ControlResult, (
+            u, g("k_ut"), g("k_un"), g("k_vc"), g("k_ep"), g("k_eq"), g("k_w"), scale,
+            g("k_clip"), damping, sigma_min,
+        ))  # fmt: skip
+        return u, res, fres, rres
+
+    @staticmethod
+    def _pack(obstacles, b: _Buffers):
+        """Read every obstacle into its row; returns the sensed octrees with a cell grid as
+        ``[(k, grid, geometry)]``, or ``None`` for the composed path. An obstacle that cannot
+        be read, or whose geometry was replaced or (octree) changed, is re-checked in full
+        (which raises for a bad one)."""
+        grids = []
+        kinds = []
+        H, par, box, cen, vel = b.H, b.par, b.box, b.cen, b.vel
+        try:
+            for k, o in enumerate(obstacles):
+                if type(o) is not Obstacle:
+                    recheck_obstacles(obstacles)  # raises for a non-obstacle
+                    return None
+                g = o.geometry
+                rec = o.__dict__.get("_checked")
+                if rec is None or rec.geometry is not g:
+                    recheck_obstacles(obstacles)  # the full check of a new geometry
+                    rec = o.__dict__["_checked"]
+                H[k] = o.placement.homogeneous
+                cen[k] = o.centroid
+                vel[k] = o.velocity
+                kind = _KINDS.get(type(g), OTHER)
+                if kind == SPHERE:
+                    par[k, 0] = g.radius
+                elif kind == CAPSULE:
+                    par[k] = (g.radius, g.halfLength, 0.0)
+                elif kind == BOX:
+                    par[k] = g.halfSide
+                else:
+                    if rec.check(g) is not None or (
+                        rec.octree_key is not None and _octree_key(g) != rec.octree_key
+                    ):
+                        recheck_obstacles(obstacles)  # raises with what changed
+                        return None
+                    if kind == GRID:
+                        grid = cell_grid.cell_grid(o)
+                        if grid is None:
+                            kind = OTHER
+                        else:
+                            grids.append((k, grid, g))
+                    bounds = o.bounds
+                    if bounds is not None:
+                        box[k] = bounds
+                    kinds.append((kind, 0.0 if bounds is None else 1.0))
+                    continue
+                kinds.append((kind, 1.0))
+        except (AttributeError, TypeError, ValueError):
+            recheck_obstacles(obstacles)  # a placement or vector of the wrong kind: raises
+            return None
+        if kinds:
+            b.kind[:] = kinds
+        return grids
+
+    @staticmethod
+    def _grid_pass(grid_kernel, calc, rep, st: _Statics, b: _Buffers, grids, P, state) -> None:
+        """The cell searches between the two stages, with the warm starts of the composed
+        path (the calculator's witness per octree, the end effector's last witness)."""
+        prev_of = {}
+        for k, grid, geom in grids:
+            entry = calc._grid_prev.get(id(geom))
+            if entry is None or entry[0] is not geom:
+                entry = (geom, calc._no_prev.copy())
+            prev_of[id(geom)] = entry
+            prev_e = st.no_prev_e.copy()
+            warm = rep._warm.get(id(geom))
+            if warm is not None and warm[0] is geom:
+                prev_e[0] = warm[1]
+            grid_kernel(
+                st.G, calc._link_i, calc._link_f, k, grid.occ, grid.k0, grid.res, grid.bricks,
+                grid.boxes, P, entry[1], b.status, b.out, st.J, calc._support, st.Ge, st.Lie,
+                st.Lfe, prev_e, b.status_e, b.out_e, st.noJ,
+            )  # fmt: skip
+        calc._grid_prev = prev_of
+
+    @staticmethod
+    def _ee_warm(rep, grids, e_within, e_po) -> None:
+        """The end effector's warm start for the next cycle: the witness of each octree in
+        range (as the composed path keeps it)."""
+        warm = {}
+        for k, _, geom in grids:
+            if e_within[k]:
+                warm[id(geom)] = (geom, e_po[k].tolist())
+        rep._warm = warm
