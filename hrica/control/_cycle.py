@@ -44,14 +44,17 @@ import coal
 import numpy as np
 
 from .._validation import check_step_arguments
-from ..avoidance import cell_grid, primitive_pairs
+from ..avoidance import cell_grid
+from ..avoidance import primitive_pairs as pairs_module
+from ..avoidance.cell_grid import grid_pairs
 from ..avoidance.ee_repulsion import EERepulsionResult, EndEffectorRepulsion
 from ..avoidance.link_distances import _SKIP_MARGIN, LinkDistances
-from ..avoidance.link_field import LinkFieldResult, LinkPotentialField
-from ..avoidance.primitive_pairs import BOX, CAPSULE, COAL, HIT, OTHER, SPHERE
+from ..avoidance.link_field import LinkFieldResult, LinkPotentialField, _field_terms
+from ..avoidance.primitive_pairs import BOX, CAPSULE, COAL, HIT, OTHER, SPHERE, primitive_pairs
+from ..avoidance.repulsion import magnitude_of, resultant
 from ..obstacle_checks import _octree_key, recheck_obstacles
 from ..obstacles import Obstacle
-from . import _kernels
+from ._kernels import step_kernel
 from .kinematic import ControlResult, KinematicController, _plain
 
 __all__ = ["FusedCycle", "frame_jacobian"]
@@ -137,7 +140,7 @@ class _Statics:
         rep = ctrl.repulsion
         self.key = (calc, state.collision_data, state.data, ctrl.kinematic, rep)
         self.G = calc._placement_view(state)
-        self.F = primitive_pairs.placement_view(state.data.oMf)
+        self.F = pairs_module.placement_view(state.data.oMf)
         self.J = state.data.J
         self.keep = (state.collision_data, state.data)  # the views' owners
         fid = state.ee_frame_id
@@ -239,10 +242,10 @@ def _fused(stage, G, F, J, q, p_d, pdot_d, q_d, omega_d, obst, R, status, out, G
     if stage == 0:
         if _rows(obst, R) >= 0:
             return BAD_OBSTACLE
-        n_coal = primitive_pairs_k(G, Li, Lf, R, P[0], P[1], J, support, status, out)
+        n_coal = primitive_pairs(G, Li, Lf, R, P[0], P[1], J, support, status, out)
         fid = SI[0]
         Ge[0, 9], Ge[0, 10], Ge[0, 11] = F[fid, 9], F[fid, 10], F[fid, 11]
-        n_coal += primitive_pairs_k(Ge, Lie, Lfe, R, P[2], P[3], noJ, noJ, status_e, out_e)
+        n_coal += primitive_pairs(Ge, Lie, Lfe, R, P[2], P[3], noJ, noJ, status_e, out_e)
         if n_coal:
             grids = False
             for k in range(n_o):
@@ -320,7 +323,7 @@ def _finish(F, J, q, p_d, pdot_d, q_d, omega_d, status, out, status_e, out_e, su
             contact[i, k] = w and out[i, k, 0] <= 0.0
             f_contact[i, k] = contact[i, k]
     # the field terms and σ = Σ_k Σ_L s ∇η (eq 16)
-    if field_terms_k(dist, within, P[5], P[6], P[7], terms, sat):
+    if _field_terms(dist, within, P[5], P[6], P[7], terms, sat):
         return GENERAL  # a non-finite η in range: the composed path raises
     for c in range(n):
         sigma[c] = 0.0
@@ -357,8 +360,8 @@ def _finish(F, J, q, p_d, pdot_d, q_d, omega_d, status, out, status_e, out_e, su
         e_po[k, 0], e_po[k, 1], e_po[k, 2] = o0, o1, o2
         e_dist[k] = d
         e_within[k] = True
-        e_mag[k] = magnitude_of_k(d, P[8], P[9], P[10])
-    f[offs[18]] = resultant_k(e_within, e_dist, e_dir, e_mag, e_f)  # eqs 20–21
+        e_mag[k] = magnitude_of(d, P[8], P[9], P[10])
+    f[offs[18]] = resultant(e_within, e_dist, e_dir, e_mag, e_f)  # eqs 20–21
     # the kinematic step (eqs 6–15) with σ and f_r
     acc = 0.0
     for c in range(n):
@@ -366,7 +369,7 @@ def _finish(F, J, q, p_d, pdot_d, q_d, omega_d, status, out, status_e, out_e, su
     if not math.isfinite(acc):
         return KINEMATIC  # the definition checks σ
     Jf = np.empty((6, n))
-    frame_jacobian_k(J, e_pe, support[SI[1]], Jf)
+    frame_jacobian(J, e_pe, support[SI[1]], Jf)
     H = np.zeros((4, 4))
     for r in range(3):
         for c in range(3):
@@ -374,7 +377,7 @@ def _finish(F, J, q, p_d, pdot_d, q_d, omega_d, status, out, status_e, out_e, su
         H[r, 3] = F[fid, 9 + r]
     H[3, 3] = 1.0
     ref = (p_d, pdot_d, q_d, omega_d)
-    if step_kernel_k(Jf, q, H, ref, e_f[3:6], sigma, limits, P[11:17], kbuf, clipped):
+    if step_kernel(Jf, q, H, ref, e_f[3:6], sigma, limits, P[11:17], kbuf, clipped):
         return KINEMATIC
     return DONE
 
@@ -382,8 +385,8 @@ def _finish(F, J, q, p_d, pdot_d, q_d, omega_d, status, out, status_e, out_e, su
 def _grids(G, Li, Lf, k, occ, k0, res, bricks, boxes, P, prev, status, out, J, support, Ge,
            Lie, Lfe, prev_e, status_e, out_e, noJ):  # fmt: skip
     """The cell search of obstacle k for the links and for the end-effector point."""
-    grid_pairs_k(G, Li, Lf, k, occ, k0, res, bricks, boxes, P[1], prev, status, out, J, support)
-    grid_pairs_k(Ge, Lie, Lfe, k, occ, k0, res, bricks, boxes, P[3], prev_e, status_e, out_e,
+    grid_pairs(G, Li, Lf, k, occ, k0, res, bricks, boxes, P[1], prev, status, out, J, support)
+    grid_pairs(Ge, Lie, Lfe, k, occ, k0, res, bricks, boxes, P[3], prev_e, status_e, out_e,
                  noJ, noJ)  # fmt: skip
 
 
@@ -396,18 +399,16 @@ def _kernels_compiled() -> tuple:
         import numba
 
         from ..avoidance import link_field
-        from ..avoidance.repulsion import magnitude_of, resultant
 
         jit = numba.njit(cache=True)
-        g = dict(globals())
+        g = dict(globals())  # the same source, calling the compiled parts
         g.update(
-            primitive_pairs_k=primitive_pairs.compiled(),
-            grid_pairs_k=cell_grid._compiled()[1],
-            field_terms_k=link_field._compiled_field_terms(),
-            step_kernel_k=_kernels.step_kernel,
-            magnitude_of_k=jit(magnitude_of),
-            resultant_k=jit(resultant),
-            frame_jacobian_k=jit(frame_jacobian),
+            primitive_pairs=pairs_module.compiled(),
+            grid_pairs=cell_grid._compiled()[1],
+            _field_terms=link_field._compiled_field_terms(),
+            magnitude_of=jit(magnitude_of),
+            resultant=jit(resultant),
+            frame_jacobian=jit(frame_jacobian),
         )
         g["_rows"] = jit(type(_rows)(_rows.__code__, g, "_rows"))
         g["_finish"] = jit(type(_finish)(_finish.__code__, g, "_finish"))
@@ -440,7 +441,11 @@ class FusedCycle:
     def _statics_for(self, ctrl, calc, state) -> _Statics:
         s = self._statics
         if s is None or s.key != (
-            calc, state.collision_data, state.data, ctrl.kinematic, ctrl.repulsion
+            calc,
+            state.collision_data,
+            state.data,
+            ctrl.kinematic,
+            ctrl.repulsion,
         ):
             s = self._statics = _Statics(ctrl, calc, state)
         return s
