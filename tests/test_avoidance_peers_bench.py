@@ -20,10 +20,17 @@ def test_peers_bench_json_contract():
         assert row["tracking_error_m"]["max"] >= row["tracking_error_m"]["median"] >= 0
         assert 0 < row["min_distance_m"] < 1.0
         assert len(row["round_medians_us"]) == 2
+        ev = row["evade"]  # the same controller followed by hrica.safety.EvasionLayer
+        assert 0 < ev["median_us"] <= ev["p99_us"] and 0 < ev["min_distance_m"] < 1.0
+        assert row["ratio_evade_over_hrica"] == pytest.approx(ev["median_us"] / row["median_us"])
         if "mink" in row:
             assert row["ratio_hrica_over_mink"] == pytest.approx(
                 row["median_us"] / row["mink"]["median_us"]
             )
+            assert row["ratio_evade_over_mink"] == pytest.approx(
+                ev["median_us"] / row["mink"]["median_us"]
+            )
+    assert p["reference_update"]["median_us"] > 0
     assert p["0.1"]["target_median_us"] == 50.0 and p["0.6"]["target_median_us"] == 80.0
     json.dumps(r)
     assert "peers scene" in format_peers_table(r)

@@ -22,6 +22,12 @@ and ``CollisionAvoidanceLimit`` between every movable capsule and the two sphere
 in interleaved rounds (each round runs the next block of steps of every variant in turn), so a
 disturbance of the shared machine falls on all of them; the ratio hrica/mink per detection
 distance is the number to read (< 1: hrica is faster).
+
+``evade``: the same hrica controller followed by the evasion layer
+(:class:`hrica.safety.EvasionLayer` with its defaults and the arm's self-collision pairs: the
+velocity dampers of issue #12, a QP per step), timed as one cycle ``state.update`` + ``step`` +
+``EvasionLayer.compute``; it is given the cycle's link distances when η_lim covers the dampers'
+influence distance d_i, and measures its own otherwise.
 """
 
 from __future__ import annotations
@@ -114,17 +120,34 @@ class _Run:
 
 
 class _HricaRun(_Run):
-    def __init__(self, scene: _Scene, eta: float, compiled: bool = True) -> None:
+    def __init__(
+        self, scene: _Scene, eta: float, compiled: bool = True, evade: bool = False
+    ) -> None:
         from ..control import AvoidanceController
 
         super().__init__(scene)
-        self.name = f"hrica {eta:g}"
+        self.name = f"hrica {eta:g}" + (" evade" if evade else "")
         self.compiled = compiled
         self.state = RobotState(scene.robot)
         self.ctrl = AvoidanceController(scene.robot, eta_lim=eta, rho=eta)
         self.obstacles = scene.obstacles()
         self.q = scene.q0.copy()
         self.zero = np.zeros(3)
+        self.layer = None
+        if evade:
+            from ..safety import EvasionLayer
+
+            self.layer = EvasionLayer(scene.robot)
+            # the cycle's distances serve the dampers when they reach d_i
+            self.share = eta >= self.layer.params.influence
+
+    def _cycle(self, q: np.ndarray, ref) -> np.ndarray:
+        self.state.update(q)
+        step = self.ctrl.step(self.state, ref, self.obstacles)
+        if self.layer is None:
+            return step.u
+        dist = step.field.distances if self.share else None
+        return self.layer.compute(self.state, step.u, self.obstacles, dist).u
 
     def step(self, timed: bool) -> None:
         from ..references.sample import ReferenceSample
@@ -134,14 +157,12 @@ class _HricaRun(_Run):
         q = self.q
         if self.compiled:
             t0 = time.perf_counter_ns()
-            self.state.update(q)
-            u = self.ctrl.step(self.state, ref, self.obstacles).u
+            u = self._cycle(q, ref)
             t1 = time.perf_counter_ns()
         else:
             with fast.disabled():
                 t0 = time.perf_counter_ns()
-                self.state.update(q)
-                u = self.ctrl.step(self.state, ref, self.obstacles).u
+                u = self._cycle(q, ref)
                 t1 = time.perf_counter_ns()
         if timed:
             self.times.append(t1 - t0)
@@ -271,6 +292,7 @@ def run_peers_bench(
     *,
     etas: Sequence[float] = _ETAS,
     mink: bool | None = None,
+    evade: bool = True,
 ) -> dict:
     """Run the scene for every detection distance; returns ``{"peers": {...}}``.
 
@@ -280,12 +302,16 @@ def run_peers_bench(
         rounds: Interleaved rounds the timed steps are split into.
         etas: Detection distances η_lim = ρ [m].
         mink: Run mink too (``None``: when the ``peers`` extra is installed).
+        evade: Run the ``evade`` variant too (hrica + :class:`~hrica.safety.EvasionLayer`).
 
     Returns:
         ``{"peers": {"0.1": {"median_us", "p99_us", "tracking_error_m": {...},
         "min_distance_m", "mink": {...}, "ratio_hrica_over_mink", "fast_off": {...},
-        "ratio_fast_off_over_hrica"}, ..., "setup": {...}}}`` (``fast_off``: the same
-        controller with :mod:`hrica.fast` off, every pair through Coal).
+        "ratio_fast_off_over_hrica", "evade": {...}, "ratio_evade_over_mink",
+        "ratio_evade_over_hrica"}, ..., "reference_update": {...}, "setup": {...}}}``
+        (``fast_off``: the same controller with :mod:`hrica.fast` off, every pair through
+        Coal; ``evade``: with the evasion layer; ``reference_update``: ``RobotState.update``
+        alone in the same rounds, the machine's speed).
     """
     for name, v, low in (("steps", steps, 1), ("warmup", warmup, 0), ("rounds", rounds, 1)):
         if isinstance(v, bool) or int(v) != v or v < low:
@@ -297,6 +323,8 @@ def run_peers_bench(
     for eta in etas:
         key = f"{float(eta):g}"
         runs.append((key, "hrica", _HricaRun(scene, float(eta))))
+        if evade:
+            runs.append((key, "evade", _HricaRun(scene, float(eta), evade=True)))
         if fast.enabled():  # the same controller with every pair through Coal (the baseline)
             runs.append((key, "coal", _HricaRun(scene, float(eta), compiled=False)))
         if use_mink:
@@ -332,12 +360,19 @@ def run_peers_bench(
         row["min_distance_m"] = run.min_d
         if kind == "hrica":
             out[key] = {**row, "target_median_us": PEERS_TARGETS_US.get(key)}
+        elif kind == "evade":
+            out[key]["evade"] = row
+            out[key]["ratio_evade_over_hrica"] = row["median_us"] / out[key]["median_us"]
         elif kind == "coal":
             out[key]["fast_off"] = row
             out[key]["ratio_fast_off_over_hrica"] = row["median_us"] / out[key]["median_us"]
         else:
             out[key]["mink"] = row
             out[key]["ratio_hrica_over_mink"] = out[key]["median_us"] / row["median_us"]
+            if "evade" in out[key]:
+                out[key]["ratio_evade_over_mink"] = (
+                    out[key]["evade"]["median_us"] / row["median_us"]
+                )
     out["reference_update"] = _stats(ref_ns)
     out["setup"] = {
         "robot": scene.robot.name,
@@ -358,33 +393,41 @@ def format_peers_table(result: dict) -> str:
     """A plain-text table of :func:`run_peers_bench`'s result."""
     r = result["peers"] if "peers" in result else result
     s = r["setup"]
+    ref = r["reference_update"]["median_us"]
     lines = [
         f"peers scene: {s['robot']}, two spheres, {s['circle_radius_m']} m circle in y-z, "
         f"{s['period_s']:g} s, {s['rate_hz']:.0f} Hz, {s['steps']} timed steps after "
         f"{s['warmup']} (load average {s['load_average'][0]:.2f})",
-        f"{'eta_lim':>8}{'hrica med':>11}{'p99':>8}{'target':>8}{'mink med':>10}{'p99':>8}"
-        f"{'h/m':>7}{'track max [mm]':>16}{'min dist [mm]':>15}{'fast off':>10}",
+        f"{'eta_lim':>7}{'hrica med':>10}{'p99':>7}{'target':>7}{'/upd':>6}{'mink med':>9}"
+        f"{'p99':>7}{'h/m':>6}{'evade med':>10}{'e/m':>6}{'track max [mm]':>15}"
+        f"{'min dist [mm]':>14}{'fast off':>9}",
     ]
+
+    def num(value: float | None, width: int, fmt: str) -> str:
+        return f"{'-':>{width}}" if value is None else f"{value:>{width}{fmt}}"
+
     keys = [k for k in r if k not in ("setup", "reference_update")]
     for k in keys:
         row = r[k]
-        mk = row.get("mink")
-        m_med = f"{mk['median_us']:>10.1f}{mk['p99_us']:>8.0f}" if mk else f"{'-':>10}{'-':>8}"
-        ratio = f"{row['ratio_hrica_over_mink']:>7.2f}" if mk else f"{'-':>7}"
+        mk, ev, off = row.get("mink"), row.get("evade"), row.get("fast_off")
         track = f"{row['tracking_error_m']['max'] * 1e3:.2f}"
         dist = f"{row['min_distance_m'] * 1e3:.1f}"
         if mk:
             track += f" / {mk['tracking_error_m']['max'] * 1e3:.2f}"
             dist += f" / {mk['min_distance_m'] * 1e3:.1f}"
         tgt = row.get("target_median_us")
-        off = row.get("fast_off")
-        off_s = f"{off['median_us']:>10.1f}" if off else f"{'-':>10}"
         lines.append(
-            f"{k:>8}{row['median_us']:>11.1f}{row['p99_us']:>8.0f}"
-            f"{(f'{tgt:.0f}' if tgt else '-'):>8}{m_med}{ratio}{track:>16}{dist:>15}{off_s}"
+            f"{k:>7}{row['median_us']:>10.1f}{row['p99_us']:>7.0f}{num(tgt, 7, '.0f')}"
+            f"{row['median_us'] / ref:>6.1f}"
+            f"{num(mk and mk['median_us'], 9, '.1f')}{num(mk and mk['p99_us'], 7, '.0f')}"
+            f"{num(row.get('ratio_hrica_over_mink'), 6, '.2f')}"
+            f"{num(ev and ev['median_us'], 10, '.1f')}"
+            f"{num(row.get('ratio_evade_over_mink'), 6, '.2f')}"
+            f"{track:>15}{dist:>14}{num(off and off['median_us'], 9, '.1f')}"
         )
     lines.append(
-        f"machine reference, RobotState.update alone: {r['reference_update']['median_us']:.1f} us"
-        " (tracking / distance: hrica / mink; fast off: hrica with every pair through Coal)"
+        f"machine reference, RobotState.update alone: {ref:.1f} us (/upd: hrica median over it; "
+        "h/m, e/m: hrica, hrica + EvasionLayer over mink; tracking / distance: hrica / mink; "
+        "fast off: hrica with every pair through Coal)"
     )
     return "\n".join(lines)
