@@ -268,3 +268,73 @@ def test_a_changed_octree_is_refused_by_the_compiled_cycle(dia10_left, counted):
         ctrl.step(state, ref, [obs])
     with pytest.raises(InvalidObstacleError, match=r"obstacles\[1\] must be"):
         ctrl.step(state, ref, [Obstacle.from_shape(coal.Sphere(0.1)), coal.Sphere(0.1)])
+
+
+def test_compiled_cycle_follows_obstacles_changed_in_place(panda, counted):
+    """Placements moved in place or replaced, sizes and vectors changed: each cycle measures
+    the obstacles as they are then (the compiled cycle reads them through their memory)."""
+    fused, composed = AvoidanceController(panda), AvoidanceController(panda)
+    composed._fused = None
+    state = hrica.RobotState(panda)
+    tcp = state.ee_position
+    ref = ReferenceSample(tcp, np.zeros(3), state.ee_quaternion, np.zeros(3))
+    ball = Obstacle.from_shape(coal.Sphere(0.05), _at(tcp + np.array([0.0, 0.36, -0.15])))
+    bar = Obstacle.from_shape(coal.Capsule(0.03, 0.2), _at(tcp + np.array([0.3, 0.0, 0.0])))
+    box = Obstacle.from_shape(coal.Box(0.05, 0.05, 0.05), _at(tcp + np.array([0, -0.3, 0])))
+    changes = [
+        lambda: setattr(ball.placement, "translation", tcp + np.array([0.0, 0.2, -0.1])),
+        lambda: ball.placement.translation.__setitem__(2, tcp[2] - 0.05),
+        lambda: setattr(ball, "placement", _at(tcp + np.array([0.1, 0.25, 0.0]))),
+        lambda: setattr(ball.geometry, "radius", 0.09),
+        lambda: setattr(bar.geometry, "halfLength", 0.05),
+        lambda: setattr(box.geometry, "halfSide", np.array([0.06, 0.08, 0.04])),
+        lambda: setattr(
+            box,
+            "placement",
+            pin.SE3(pin.exp3(np.array([0.3, 0.2, 0.1])), tcp + np.array([0.0, -0.38, 0.0])),
+        ),
+        lambda: ball.velocity.__setitem__(0, 0.5),
+        lambda: setattr(bar, "centroid", [0.1, 0.2, 0.3]),  # a list: copied each cycle
+    ]
+    obstacles = [ball, bar, box]
+    for change in [lambda: None, *changes]:
+        change()
+        _assert_same(fused.step(state, ref, obstacles), composed.step(state, ref, obstacles))
+    assert counted["done"] == len(changes) + 1
+    moved = fused.step(state, ref, [bar, ball])  # another order, fewer obstacles
+    _assert_same(moved, composed.step(state, ref, [bar, ball]))
+
+
+@pytest.mark.parametrize("path", ["compiled", "composed", "coal"])
+def test_a_shape_grown_in_place_is_measured_at_its_new_size(panda, path):
+    """Sizes are read each cycle, and the box test uses the box of the sizes as they are now
+    (``Obstacle.bounds`` was set at construction): a ball grown from 5 cm to 30 cm in place
+    comes into range and is measured exactly (brute force over the capsules)."""
+    ctrl = AvoidanceController(panda)
+    if path == "composed":
+        ctrl._fused = None
+    state = hrica.RobotState(panda)
+    tcp = state.ee_position
+    ref = ReferenceSample(tcp, np.zeros(3), state.ee_quaternion, np.zeros(3))
+    centre = tcp + np.array([0.8, 0.0, 0.0])  # 0.69 m from the arm at 5 cm, 0.44 m at 30 cm
+    ball = Obstacle.from_shape(coal.Sphere(0.05), _at(centre))
+    with fast.disabled() if path == "coal" else _nothing():
+        assert ctrl.step(state, ref, [ball]).min_distance == np.inf  # out of range
+        ball.geometry.radius = 0.3
+        got = ctrl.step(state, ref, [ball]).min_distance
+    caps = [c for c in state.capsules() if c.joint > 0]
+    want = min(
+        float(np.linalg.norm(centre - (c.a + np.clip((centre - c.a) @ (c.b - c.a)
+              / ((c.b - c.a) @ (c.b - c.a)), 0, 1) * (c.b - c.a)))) - c.radius - 0.3
+        for c in caps
+    )  # fmt: skip
+    assert 0 < want < 0.6
+    assert got == pytest.approx(want, abs=1e-9)
+
+
+class _nothing:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False

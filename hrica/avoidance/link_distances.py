@@ -613,8 +613,9 @@ def _seg_arrays(seg):
 def _world_box(obs: Obstacle):
     """Centre m and half extents e of a base-frame box containing the obstacle, as the float
     tuple ``(m0, m1, m2, e0, e1, e2)``, or ``None``. Per axis, a point or box is
-    |c − m| − e (− its own half extent) away from it."""
-    bounds = obs.bounds
+    |c − m| − e (− its own half extent) away from it. A sphere, capsule or box gets the box of
+    its sizes as they are now (they may change in place)."""
+    bounds = primitive_pairs.local_bounds(obs.geometry, obs.bounds)
     if bounds is None:
         return None
     c = 0.5 * (bounds[0] + bounds[1])

@@ -53,7 +53,9 @@ __all__ = [
     "SPHERE",
     "ObstacleRows",
     "compiled",
+    "local_bounds",
     "placement_view",
+    "primitive_extents",
     "primitive_kind",
     "primitive_pairs",
 ]
@@ -73,6 +75,30 @@ def primitive_kind(geometry) -> tuple[int, tuple[float, float, float]]:
         h = geometry.halfSide
         return BOX, (float(h[0]), float(h[1]), float(h[2]))
     return OTHER, (0.0, 0.0, 0.0)
+
+
+def primitive_extents(kind: int, par) -> tuple[float, float, float]:
+    """Half extents of the box of a sphere, capsule or box (``primitive_kind``, kind ≠
+    ``OTHER``) around its frame's origin, from its sizes — read each cycle, since a shape's
+    sizes may change in place after ``Obstacle.bounds`` was set; zeros for ``OTHER``."""
+    a, b, c = par
+    if kind == SPHERE:
+        return a, a, a
+    if kind == CAPSULE:
+        return a, a, b + a
+    if kind == BOX:
+        return a, b, c
+    return 0.0, 0.0, 0.0
+
+
+def local_bounds(geometry, bounds) -> NDArray[np.float64] | None:
+    """Corners ``[min, max]`` (2, 3) of a box containing the shape in its frame: from its
+    sizes for a sphere, capsule or box (:func:`primitive_extents`), else ``bounds``."""
+    kind, par = primitive_kind(geometry)
+    if kind == OTHER:
+        return bounds
+    e = primitive_extents(kind, par)
+    return np.array([[-e[0], -e[1], -e[2]], [e[0], e[1], e[2]]])
 
 
 def placement_view(placements) -> NDArray[np.float64] | None:
@@ -222,32 +248,27 @@ def _pairs(G, Li, Lf, Ob, skip2, cutoff, J, support, status, out):
 
 class ObstacleRows:
     """The obstacles as the (n_o, 23) rows :func:`primitive_pairs` reads: kind, box flag,
-    pose (3, 4), parameters, box corners. Rebuilt each call (a pose or the bounds may change
-    between cycles); the kind of each geometry object is looked up once."""
-
-    def __init__(self) -> None:
-        self._kind_of: dict[int, tuple[object, list[float]]] = {}
+    pose (3, 4), parameters, box corners. Rebuilt each call: a pose, the bounds or the sizes of
+    a shape (``sphere.radius = r``) may change between cycles."""
 
     def build(self, obstacles, sensed_as_other: bool = False) -> NDArray[np.float64]:
         """Rows of ``obstacles``; ``sensed_as_other``: obstacles with points are ``OTHER``
         and have no box (the sphere method measures them)."""
         rows: list[float] = []
-        seen = {}
         for o in obstacles:
-            geom = o.geometry
-            entry = self._kind_of.get(id(geom))
-            if entry is None or entry[0] is not geom:
-                kind, par = primitive_kind(geom)
-                entry = (geom, [float(kind)], list(par))
-            seen[id(geom)] = entry
+            kind, par = primitive_kind(o.geometry)
             sensed = sensed_as_other and o.points is not None
+            known = kind != OTHER
             bounds = o.bounds
-            rows += [0.0] if sensed else entry[1]
-            rows.append(0.0 if bounds is None or sensed else 1.0)
+            rows.append(0.0 if sensed else float(kind))
+            rows.append(0.0 if (bounds is None and not known) or sensed else 1.0)
             rows += o.placement.homogeneous[:3].ravel().tolist()
-            rows += entry[2]
-            rows += _NO_BOX if bounds is None else bounds.ravel().tolist()
-        self._kind_of = seen
+            rows += par
+            if known:  # the box of the sizes as they are now
+                e = primitive_extents(kind, par)
+                rows += [-e[0], -e[1], -e[2], e[0], e[1], e[2]]
+            else:
+                rows += _NO_BOX if bounds is None else bounds.ravel().tolist()
         return np.array(rows).reshape(len(obstacles), 23)
 
 

@@ -38,6 +38,7 @@ singular decomposition runs the kinematic step's definition on the cycle's σ an
 
 from __future__ import annotations
 
+import ctypes
 import math
 
 import coal
@@ -50,7 +51,16 @@ from ..avoidance.cell_grid import grid_pairs
 from ..avoidance.ee_repulsion import EERepulsionResult, EndEffectorRepulsion
 from ..avoidance.link_distances import _SKIP_MARGIN, LinkDistances
 from ..avoidance.link_field import LinkFieldResult, LinkPotentialField, _field_terms
-from ..avoidance.primitive_pairs import BOX, CAPSULE, COAL, HIT, OTHER, SPHERE, primitive_pairs
+from ..avoidance.primitive_pairs import (
+    BOX,
+    CAPSULE,
+    COAL,
+    HIT,
+    OTHER,
+    SPHERE,
+    primitive_extents,
+    primitive_pairs,
+)
 from ..avoidance.repulsion import magnitude_of, resultant
 from ..obstacle_checks import _octree_key, recheck_obstacles
 from ..obstacles import Obstacle
@@ -62,10 +72,13 @@ __all__ = ["FusedCycle", "frame_jacobian"]
 GRID = 4  # an octree of its own points with a cell grid (``OTHER`` in the pass's rows)
 DONE, GRIDS, GENERAL, BAD_OBSTACLE, KINEMATIC = 0, 1, 2, 3, 4  # kernel outcomes
 
-# per obstacle, filled from Python each cycle: placement H (4, 4) row-major, sizes (3),
-# box corners in its frame (2, 3), centroid (3), velocity (3), kind, has a box
-_H, _PAR, _BOX, _CEN, _VEL, _KIND = 0, 16, 19, 25, 28, 31
-_COLS = 33
+# per obstacle, copied each cycle in one call from views of its own memory (``live``): the
+# placement's R column-major and t, the centroid, the velocity; and kept until they change
+# (``meta``): the sizes, the box corners in its frame (2, 3), the kind, has a box
+_LIVE = 18
+_CEN, _VEL = 12, 15
+_PAR, _BOX, _KIND = 0, 3, 9
+_META = 11
 _KINDS = {coal.Sphere: SPHERE, coal.Capsule: CAPSULE, coal.Box: BOX, coal.OcTree: GRID}
 
 
@@ -97,13 +110,11 @@ class _Buffers:
 
     def __init__(self, n_l: int, n_o: int, n: int) -> None:
         self.n_o = n_o
-        self.obst = np.zeros((n_o, _COLS))
-        self.H = self.obst[:, _H:_PAR].reshape(n_o, 4, 4)
-        self.par = self.obst[:, _PAR:_BOX]
-        self.box = self.obst[:, _BOX:_CEN].reshape(n_o, 2, 3)
-        self.cen = self.obst[:, _CEN:_VEL]
-        self.vel = self.obst[:, _VEL:_KIND]
-        self.kind = self.obst[:, _KIND:_COLS]
+        self.live_flat = np.zeros(n_o * _LIVE)
+        self.live = self.live_flat.reshape(n_o, _LIVE)
+        self.meta = np.zeros((n_o, _META))
+        self.slots: list = [None] * n_o  # what is known of the obstacle at each index
+        self.views: list | None = None  # their memory, in the order of ``live``
         self.rows = np.zeros((n_o, 23))
         self.status = np.zeros((n_l, n_o), dtype=np.int8)
         self.out = np.zeros((n_l, n_o, 10 + n))
@@ -186,61 +197,58 @@ def frame_jacobian(J, t, support_row, out) -> None:
                 out[r, c] = 0.0
 
 
-def _rows(obst, R) -> int:
+def _rows(live, meta, R) -> int:
     """The pass's rows (``ObstacleRows`` layout) from the packed obstacles, after checking
     them: the index of the first bad obstacle (a non-finite placement, centroid, velocity,
     size or box, a size ≤ 0), or −1. Known primitives get the box of their sizes."""
-    for k in range(obst.shape[0]):
-        kind = int(obst[k, _KIND])
-        boxed = obst[k, _KIND + 1] != 0.0
+    for k in range(live.shape[0]):
+        kind = int(meta[k, _KIND])
+        boxed = meta[k, _KIND + 1] != 0.0
         ok = True
-        for c in range(_PAR):
-            ok = ok and math.isfinite(obst[k, c])
-        for c in range(_CEN, _KIND):
-            ok = ok and math.isfinite(obst[k, c])
-        p0, p1, p2 = obst[k, _PAR], obst[k, _PAR + 1], obst[k, _PAR + 2]
-        e0, e1, e2 = 0.0, 0.0, 0.0
+        for c in range(_LIVE):
+            ok = ok and math.isfinite(live[k, c])
+        p0, p1, p2 = meta[k, _PAR], meta[k, _PAR + 1], meta[k, _PAR + 2]
         if kind == SPHERE:
             ok = ok and 0.0 < p0 < math.inf
-            e0, e1, e2 = p0, p0, p0
         elif kind == CAPSULE:
             ok = ok and 0.0 < p0 < math.inf and 0.0 <= p1 < math.inf
-            e0, e1, e2 = p0, p0, p1 + p0
         elif kind == BOX:
             ok = ok and 0.0 < p0 < math.inf and 0.0 < p1 < math.inf and 0.0 < p2 < math.inf
-            e0, e1, e2 = p0, p1, p2
         elif boxed:
-            for c in range(_BOX, _CEN):
-                ok = ok and math.isfinite(obst[k, c])
+            for c in range(_BOX, _KIND):
+                ok = ok and math.isfinite(meta[k, c])
         if not ok:
             return k
         R[k, 0] = float(kind) if kind <= BOX else float(OTHER)
-        for c in range(12):
-            R[k, 2 + c] = obst[k, c]
+        for r in range(3):  # the pose (3, 4) row-major from R column-major and t
+            for c in range(3):
+                R[k, 2 + 4 * r + c] = live[k, 3 * c + r]
+            R[k, 5 + 4 * r] = live[k, 9 + r]
         R[k, 14], R[k, 15], R[k, 16] = p0, p1, p2
-        if kind == SPHERE or kind == CAPSULE or kind == BOX:
+        if kind == SPHERE or kind == CAPSULE or kind == BOX:  # the box of the sizes now
+            e0, e1, e2 = primitive_extents(kind, (p0, p1, p2))
             R[k, 1] = 1.0
             R[k, 17], R[k, 18], R[k, 19] = -e0, -e1, -e2
             R[k, 20], R[k, 21], R[k, 22] = e0, e1, e2
         elif boxed:
             R[k, 1] = 1.0
             for c in range(6):
-                R[k, 17 + c] = obst[k, _BOX + c]
+                R[k, 17 + c] = meta[k, _BOX + c]
         else:
             R[k, 1] = 0.0
     return -1
 
 
-def _fused(stage, G, F, J, q, p_d, pdot_d, q_d, omega_d, obst, R, status, out, Ge, status_e,
-           out_e, Li, Lf, Lie, Lfe, support, noJ, limits, P, SI, offs, raw):  # fmt: skip
+def _fused(stage, G, F, J, q, p_d, pdot_d, q_d, omega_d, live, meta, R, status, out, Ge,
+           status_e, out_e, Li, Lf, Lie, Lfe, support, noJ, limits, P, SI, offs, raw):  # fmt: skip
     """Stage 0: the rows and both passes (links, end-effector point), then — unless a sensed
     octree has pairs left for its cell search (``GRIDS``) — :func:`_finish`. Stage 1 (after
     the cell searches): :func:`_finish`. ``GENERAL``: a pair needs Coal; ``BAD_OBSTACLE``:
     a row failed its check."""
     n_l = Li.shape[0]
-    n_o = obst.shape[0]
+    n_o = live.shape[0]
     if stage == 0:
-        if _rows(obst, R) >= 0:
+        if _rows(live, meta, R) >= 0:
             return BAD_OBSTACLE
         n_coal = primitive_pairs(G, Li, Lf, R, P[0], P[1], J, support, status, out)
         fid = SI[0]
@@ -249,7 +257,7 @@ def _fused(stage, G, F, J, q, p_d, pdot_d, q_d, omega_d, obst, R, status, out, G
         if n_coal:
             grids = False
             for k in range(n_o):
-                cells = int(obst[k, _KIND]) == GRID
+                cells = int(meta[k, _KIND]) == GRID
                 left = status_e[0, k] == COAL
                 for i in range(n_l):
                     if status[i, k] == COAL:
@@ -409,6 +417,7 @@ def _kernels_compiled() -> tuple:
             magnitude_of=jit(magnitude_of),
             resultant=jit(resultant),
             frame_jacobian=jit(frame_jacobian),
+            primitive_extents=jit(primitive_extents),
         )
         g["_rows"] = jit(type(_rows)(_rows.__code__, g, "_rows"))
         g["_finish"] = jit(type(_finish)(_finish.__code__, g, "_finish"))
@@ -428,6 +437,45 @@ def _parts_plain(ctrl) -> bool:
         and type(kin) is KinematicController
         and kin._compilable
     )
+
+
+class _Slot:
+    """What the compiled cycle keeps of the obstacle at one index (see ``FusedCycle._pack``)."""
+
+    __slots__ = (
+        "bounds", "centroid", "geometry", "kind", "obs", "placement", "rec", "size", "velocity",
+        "views", "volatile",
+    )  # fmt: skip
+
+
+def _se3_view(M) -> np.ndarray | None:
+    """A (12,) view of a ``pin.SE3``'s own memory, R column-major then t (what
+    ``M.rotation`` / ``M.translation`` reference), or ``None`` if it is not laid out so. The
+    caller keeps ``M`` alive while it uses the view."""
+    try:
+        R, t = M.rotation, M.translation
+        a = R.__array_interface__["data"][0]
+        same = M.rotation.__array_interface__["data"][0] == a  # a view, not a copy (R alive)
+    except Exception:  # pragma: no cover - another binding
+        return None
+    if not (same and R.flags.f_contiguous and t.__array_interface__["data"][0] - a == 72):
+        return None
+    view = np.frombuffer((ctypes.c_double * 12).from_address(a), dtype=np.float64)
+    if not (np.array_equal(view[:9].reshape(3, 3, order="F"), R) and np.array_equal(view[9:], t)):
+        return None  # pragma: no cover - layout differs
+    return view
+
+
+def _vector(v) -> tuple[np.ndarray, bool]:
+    """``v`` itself if it is a C-contiguous float64 (3,) array (read in place), else a (3,)
+    copy (True): a list, another dtype. Raises ValueError/TypeError for anything else."""
+    if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (3,):
+        if v.flags.c_contiguous:
+            return v, False
+    a = np.array(v, dtype=np.float64)
+    if a.shape != (3,):
+        raise ValueError("not a vector (3,)")
+    return a, True
 
 
 class FusedCycle:
@@ -490,7 +538,7 @@ class FusedCycle:
         G, F, J, q = st.G, st.F, st.J, state.q
         p_d, pdot_d, q_d, omega_d = reference
         args = (
-            G, F, J, q, p_d, pdot_d, q_d, omega_d, b.obst, b.rows, b.status, b.out, st.Ge,
+            G, F, J, q, p_d, pdot_d, q_d, omega_d, b.live, b.meta, b.rows, b.status, b.out, st.Ge,
             b.status_e, b.out_e, calc._link_i, calc._link_f, st.Lie, st.Lfe, calc._support,
             st.noJ, kin._limits, P, st.SI, b.offs, raw,
         )  # fmt: skip
@@ -534,59 +582,107 @@ class FusedCycle:
         ))  # fmt: skip
         return u, res, fres, rres
 
-    @staticmethod
-    def _pack(obstacles, b: _Buffers):
-        """Read every obstacle into its row; returns the sensed octrees with a cell grid as
-        ``[(k, grid, geometry)]``, or ``None`` for the composed path. An obstacle that cannot
-        be read, or whose geometry was replaced or (octree) changed, is re-checked in full
-        (which raises for a bad one)."""
+    def _pack(self, obstacles, b: _Buffers):
+        """Read every obstacle into its rows; returns the sensed octrees with a cell grid as
+        ``[(k, grid, geometry)]``, or ``None`` for the composed path.
+
+        Each obstacle's placement, centroid and velocity are read through views of their own
+        memory (kept per obstacle while it holds the same objects), all in one copy; its sizes
+        are read from the geometry every cycle. An obstacle that is new, holds other objects,
+        or whose geometry was replaced or (octree) changed, is checked again — in full, by
+        :func:`~hrica.obstacle_checks.recheck_obstacles`, if anything is wrong (it raises).
+        """
+        n_o = len(obstacles)
+        slots = b.slots
+        meta = b.meta
         grids = []
-        kinds = []
-        H, par, box, cen, vel = b.H, b.par, b.box, b.cen, b.vel
-        try:
-            for k, o in enumerate(obstacles):
-                if type(o) is not Obstacle:
-                    recheck_obstacles(obstacles)  # raises for a non-obstacle
+        for k, o in enumerate(obstacles):
+            s = slots[k]
+            if (
+                s is None
+                or s.volatile
+                or s.obs is not o
+                or o.geometry is not s.geometry
+                or o.placement is not s.placement
+                or o.centroid is not s.centroid
+                or o.velocity is not s.velocity
+                or o.bounds is not s.bounds
+                or o.__dict__.get("_checked") is not s.rec
+            ):
+                s = self._refresh(k, o, obstacles, b)
+                if s is None:
                     return None
-                g = o.geometry
-                rec = o.__dict__.get("_checked")
-                if rec is None or rec.geometry is not g:
-                    recheck_obstacles(obstacles)  # the full check of a new geometry
-                    rec = o.__dict__["_checked"]
-                H[k] = o.placement.homogeneous
-                cen[k] = o.centroid
-                vel[k] = o.velocity
-                kind = _KINDS.get(type(g), OTHER)
-                if kind == SPHERE:
-                    par[k, 0] = g.radius
-                elif kind == CAPSULE:
-                    par[k] = (g.radius, g.halfLength, 0.0)
-                elif kind == BOX:
-                    par[k] = g.halfSide
-                else:
-                    if rec.check(g) is not None or (
-                        rec.octree_key is not None and _octree_key(g) != rec.octree_key
-                    ):
-                        recheck_obstacles(obstacles)  # raises with what changed
-                        return None
-                    if kind == GRID:
-                        grid = cell_grid.cell_grid(o)
-                        if grid is None:
-                            kind = OTHER
-                        else:
-                            grids.append((k, grid, g))
-                    bounds = o.bounds
-                    if bounds is not None:
-                        box[k] = bounds
-                    kinds.append((kind, 0.0 if bounds is None else 1.0))
-                    continue
-                kinds.append((kind, 1.0))
+            g, kind = s.geometry, s.kind
+            if kind == SPHERE:
+                size = g.radius
+                if size != s.size:
+                    meta[k, _PAR] = s.size = size
+            elif kind == CAPSULE:
+                size = (g.radius, g.halfLength)
+                if size != s.size:
+                    meta[k, _PAR : _PAR + 2] = s.size = size
+            elif kind == BOX:
+                size = tuple(g.halfSide.tolist())
+                if size != s.size:
+                    meta[k, _PAR : _PAR + 3] = s.size = size
+            else:
+                rec = s.rec
+                if rec.check(g) is not None or (
+                    rec.octree_key is not None and _octree_key(g) != rec.octree_key
+                ):
+                    recheck_obstacles(obstacles)  # raises with what changed
+                    return None
+                if kind == GRID:
+                    grid = cell_grid.cell_grid(o)
+                    meta[k, _KIND] = OTHER if grid is None else GRID
+                    if grid is not None:
+                        grids.append((k, grid, g))
+        if b.views is None:
+            b.views = [v for s in slots for v in s.views]
+        if n_o:
+            np.concatenate(b.views, out=b.live_flat)
+        return grids
+
+    @staticmethod
+    def _refresh(k: int, o, obstacles, b: _Buffers):
+        """The slot of obstacle ``o`` at ``obstacles[k]``: its objects, the views of their
+        memory (copies where there is no view) and its kind and box; ``None`` for the
+        composed path. Raises (by the full check) for an obstacle that is not measurable."""
+        try:
+            if type(o) is not Obstacle:
+                recheck_obstacles(obstacles)  # raises for a non-obstacle
+                return None  # a subclass: the composed path
+            g = o.geometry
+            rec = o.__dict__.get("_checked")
+            if rec is None or rec.geometry is not g:
+                recheck_obstacles(obstacles)  # the full check of a new geometry
+                rec = o.__dict__["_checked"]
+            M = o.placement
+            view = _se3_view(M)
+            volatile = view is None
+            if volatile:  # R column-major and t, copied (an SE3 of another kind)
+                H = M.homogeneous
+                view = np.concatenate((H[:3, :3].ravel(order="F"), H[:3, 3]))
+            cen, copied_c = _vector(o.centroid)
+            vel, copied_v = _vector(o.velocity)
         except (AttributeError, TypeError, ValueError):
             recheck_obstacles(obstacles)  # a placement or vector of the wrong kind: raises
             return None
-        if kinds:
-            b.kind[:] = kinds
-        return grids
+        kind = _KINDS.get(type(g), OTHER)
+        bounds = o.bounds
+        meta = b.meta
+        if bounds is not None:
+            meta[k, _BOX:_KIND] = np.asarray(bounds, dtype=np.float64).reshape(6)
+        meta[k, _KIND] = kind
+        meta[k, _KIND + 1] = 0.0 if bounds is None and kind > BOX else 1.0
+        s = _Slot()
+        s.obs, s.geometry, s.placement, s.rec = o, g, M, rec
+        s.centroid, s.velocity, s.bounds = o.centroid, o.velocity, bounds
+        s.kind, s.size, s.views = kind, None, (view, cen, vel)
+        s.volatile = volatile or copied_c or copied_v
+        b.slots[k] = s
+        b.views = None
+        return s
 
     @staticmethod
     def _grid_pass(grid_kernel, calc, rep, st: _Statics, b: _Buffers, grids, P, state) -> None:
