@@ -163,6 +163,7 @@ class _Statics:
         self.n_l = len(calc.links)
         self.buffers: _Buffers | None = None
         self.P = np.zeros(17)
+        self.params: tuple = ()
         self.ok = (
             self.G is not None
             and self.F is not None
@@ -528,12 +529,14 @@ class FusedCycle:
         lim = calc.eta_lim
         skip = lim + _SKIP_MARGIN
         skip_e = rep.rho_bar + rep.ee_radius + _SKIP_MARGIN
-        P = st.P
-        P[:] = (
+        params = (
             skip * skip, lim, skip_e * skip_e, rep.rho_bar, rep.ee_radius,
             field.k, field.eta_lim, field.eta_min, rep.v_max, rep.rho, rep.b,
             kin.kp, kin.ko, kin.dt, kin.alpha, kin.epsilon, kin.lambda_max,
         )  # fmt: skip
+        P = st.P
+        if params != st.params:  # the parts' parameters are public: read every cycle
+            P[:] = st.params = params
         raw = np.empty(b.nbytes, dtype=np.uint8)
         G, F, J, q = st.G, st.F, st.J, state.q
         p_d, pdot_d, q_d, omega_d = reference

@@ -236,16 +236,19 @@ class KinematicController:
         )  # fmt: skip
 
 
+_F8 = np.dtype(np.float64)
+
+
 def _plain(reference: ReferenceSample, f_r: object) -> bool:
-    """True if the reference (and f_r) are float64 vectors of the expected shapes."""
-    nd, f8 = np.ndarray, np.float64
+    """True if the reference (and f_r) are float64 vectors of the expected shapes (the
+    native float64 dtype object: anything else takes the general path)."""
+    nd, f8 = np.ndarray, _F8
     p, v, qd, w = reference  # unrolled: this runs at 500 Hz
     return (
-        type(p) is nd and p.shape == (3,) and p.dtype == f8
-        and type(v) is nd and v.shape == (3,) and v.dtype == f8
-        and type(qd) is nd and qd.shape == (4,) and qd.dtype == f8
-        and type(w) is nd and w.shape == (3,) and w.dtype == f8
-        and (f_r is None or (type(f_r) is nd and f_r.shape == (3,) and f_r.dtype == f8))
+        type(p) is nd and type(v) is nd and type(qd) is nd and type(w) is nd
+        and p.dtype is f8 and v.dtype is f8 and qd.dtype is f8 and w.dtype is f8
+        and p.shape == (3,) and v.shape == (3,) and qd.shape == (4,) and w.shape == (3,)
+        and (f_r is None or (type(f_r) is nd and f_r.dtype is f8 and f_r.shape == (3,)))
     )  # fmt: skip
 
 
