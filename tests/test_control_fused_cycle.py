@@ -338,3 +338,24 @@ class _nothing:
 
     def __exit__(self, *exc):
         return False
+
+
+def test_compiled_eigenvalues_equal_lapack_on_weighted_jacobian_products():
+    """σ_min² = λ_min(J W⁻¹ Jᵀ) of the compiled step (Jacobi rotations) equals LAPACK's
+    (``dsyev``, the definition's) to rounding, near singularities too."""
+    from scipy.linalg import lapack
+
+    from hrica.control._kernels import _eigenvalues
+
+    rng = np.random.default_rng(13)
+    for i in range(300):
+        J = rng.normal(size=(6, 8))
+        if i % 3 == 0:
+            J[:, 0] = J[:, 1] * (1 + 1e-4)
+        if i % 5 == 0:
+            J[5] = J[4] + 1e-7 * rng.normal(size=8)
+        A = (J / rng.uniform(1.0, 5.0, 8)) @ J.T
+        want = lapack.dsyev(A, compute_v=0)[0]
+        got = np.sort(_eigenvalues(A))
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-14 * want.max())
+    assert np.isnan(_eigenvalues(np.full((6, 6), np.nan))).all()

@@ -11,7 +11,8 @@ its limits:
   v_o = −K_o e_qv + ω_d (eq 13), as :mod:`~hrica.control.laws`;
 - W_ii = 1 + |∂H/∂θ_i| (eqs 8–9), with c_i = (θ_max − θ_min)²/4, d⁺ = θ − θ_max,
   d⁻ = θ − θ_min: ∂H/∂θ_i = c_i (d⁺ + d⁻)/(d⁺ d⁻)², as :func:`joint_limit_weights`;
-- σ_min² = λ_min(J W⁻¹ Jᵀ), λ² = (1 − (σ_min/ε)²) λ_max² below ε, and J_w^† = Xᵀ with
+- σ_min² = λ_min(J W⁻¹ Jᵀ) (Jacobi rotations; the definition uses LAPACK's ``dsyev``: equal
+  to rounding), λ² = (1 − (σ_min/ε)²) λ_max² below ε, and J_w^† = Xᵀ with
   (J W⁻¹ Jᵀ + λ² I) X = J W⁻¹ (Cholesky), as :func:`damped_weighted_pseudo_inverse`;
 - u_task = J_w^† v_c, u_null = α (μ − J_w^† J μ) with μ = W⁻¹ σ (eq 14), as
   :func:`null_space_term`;
@@ -90,6 +91,52 @@ if numba is not None:
         return True
 
     @numba.njit(cache=True)
+    def _eigenvalues(A):  # pragma: no cover - compiled
+        """The eigenvalues of the symmetric A (m, m), by cyclic Jacobi rotations (Rutishauser's
+        form): for m = 6 a few sweeps, without LAPACK's set-up for a 6×6 matrix; accurate to
+        rounding (relative to ‖A‖; for a positive definite A even relative to each
+        eigenvalue). Unsorted; NaN entries come back as NaN."""
+        m = A.shape[0]
+        a = A.copy()
+        for _ in range(60):
+            off = 0.0
+            scale = 0.0
+            for p in range(m):
+                scale += a[p, p] * a[p, p]
+                for q in range(p + 1, m):
+                    off += a[p, q] * a[p, q]
+            if not off > 1e-36 * scale:  # converged (or not finite)
+                break
+            for p in range(m - 1):
+                for q in range(p + 1, m):
+                    apq = a[p, q]
+                    if apq == 0.0:
+                        continue
+                    app, aqq = a[p, p], a[q, q]
+                    theta = (aqq - app) / (2.0 * apq)
+                    if abs(theta) > 1e150:
+                        t = 0.5 / theta
+                    else:
+                        t = 1.0 / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                        if theta < 0.0:
+                            t = -t
+                    c = 1.0 / math.sqrt(t * t + 1.0)
+                    s = t * c
+                    a[p, p] = app - t * apq
+                    a[q, q] = aqq + t * apq
+                    a[p, q] = 0.0
+                    a[q, p] = 0.0
+                    for r in range(m):
+                        if r != p and r != q:
+                            arp, arq = a[r, p], a[r, q]
+                            a[r, p] = a[p, r] = c * arp - s * arq
+                            a[r, q] = a[q, r] = s * arp + c * arq
+        lam = np.empty(m)
+        for p in range(m):
+            lam[p] = a[p, p]
+        return lam
+
+    @numba.njit(cache=True)
     def _pseudo_inverse(J, w, epsilon, lambda_max, out):  # pragma: no cover - compiled
         """X = J_w^†ᵀ, (m, n), by Cholesky of J W⁻¹ Jᵀ + λ² I; None if not positive definite."""
         m, n = J.shape
@@ -104,11 +151,12 @@ if numba is not None:
                 for i in range(n):
                     acc += JWi[r, i] * J[s, i]
                 A[r, s] = acc
-        lam = np.linalg.eigvalsh(A)
+        lam = _eigenvalues(A)
+        lam_min = math.inf
         for j in range(m):
             if not math.isfinite(lam[j]):
                 return None
-        lam_min = lam[0]
+            lam_min = min(lam_min, lam[j])
         sigma_min = math.sqrt(max(lam_min, 0.0))
         lam2 = 0.0
         if sigma_min < epsilon:
