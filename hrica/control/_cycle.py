@@ -49,7 +49,7 @@ from ..avoidance import cell_grid
 from ..avoidance import primitive_pairs as pairs_module
 from ..avoidance.cell_grid import grid_pairs
 from ..avoidance.ee_repulsion import EERepulsionResult, EndEffectorRepulsion
-from ..avoidance.link_distances import _SKIP_MARGIN, LinkDistances
+from ..avoidance.link_distances import _SKIP_MARGIN, LinkDistanceCalculator, LinkDistances
 from ..avoidance.link_field import LinkFieldResult, LinkPotentialField, _field_terms
 from ..avoidance.primitive_pairs import (
     BOX,
@@ -516,6 +516,14 @@ class FusedCycle:
             return None
         field, rep, kin = ctrl.field, ctrl.repulsion, ctrl.kinematic
         calc = field.calculator(state)
+        if (
+            type(calc) is not LinkDistanceCalculator
+            or "compute" in calc.__dict__
+            or "compute" in field.__dict__
+            or "compute" in rep.__dict__
+            or "step" in kin.__dict__
+        ):
+            return None  # a part replaced or patched on the instance: the composed path
         st = self._statics_for(ctrl, calc, state)
         if not st.ok:
             return None
