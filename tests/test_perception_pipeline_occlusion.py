@@ -205,8 +205,8 @@ def test_two_orthogonal_views_of_a_box_fuse_to_the_box(robot):
     fused = Perception(robot, [front, side], **kw).process_views(frames, q)
     alone = Perception(robot, front, **kw).process(*frames[0], q)
 
-    def box_cells(res):
-        pts = np.concatenate([o.points for o in res.obstacles])
+    def box_cells(res):  # the occupied cells: kept points and every shadow cell
+        pts = np.concatenate([res.points[res.kept], res.shadow])
         near = np.all((pts > lo - 0.3) & (pts < hi + 0.3), axis=1)  # the box, not the room
         return np.unique(np.floor(pts[near] / RES).astype(int), axis=0)
 

@@ -11,8 +11,13 @@ of :mod:`hrica.scene.cameras`.
   distance between the robot's and the person's capsules, over the frames where the true
   distance is below η_lim: ``perceived_distance_error_max_m``, ``_p99_m`` and the fraction
   of frames optimistic by more than one octree cell (2 cm). Positive = optimistic.
-* **Volume** — the occupied volume of the obstacles [m³] (distinct 2 cm cells × cell
-  volume), mean over those frames.
+* **Volume** — over those frames, means of: the occupied volume [m³] (distinct 2 cm cells of
+  the kept points and of every shadow cell, the interior cells the octrees leave out
+  included; all within η_lim + a half-diagonal of the robot, the same region for every
+  camera set); the shadow alone (shadow cells without a measured point); the fraction of the
+  person's cells in that region (centre inside the person's capsules) that are occupied
+  (*covered*; 1 = nothing of the person is left free), mean and min; and the *excess*, the
+  occupied volume outside the person.
 * **Cost** — total pipeline time per frame, medians over the frames of the second around
   the closest approach, for the paper's perception (one camera, no shadows: the baseline),
   shadows with one camera, and shadows with two; also without shadows but with the
@@ -53,11 +58,38 @@ _ETA = 0.6
 _RES = 0.02
 
 
-def _volume(obstacles) -> float:
-    if not obstacles:
-        return 0.0
-    pts = np.concatenate([o.points for o in obstacles])
-    return len(np.unique(np.floor(pts / _RES).astype(np.int64), axis=0)) * _RES**3
+def _keys(cells: np.ndarray) -> np.ndarray:
+    """One int64 key per integer cell (N, 3) (|k| < 2²⁰ per axis)."""
+    c = cells.astype(np.int64) + (1 << 20)
+    return (c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2]
+
+
+def _occupied(res) -> tuple[np.ndarray, np.ndarray]:
+    """Keys of the occupied cells of a frame: the kept points' cells and every shadow cell
+    (also the interior ones the octrees leave out), and of the shadow cells alone."""
+    kept = np.floor(res.points[res.kept] / _RES)
+    shadow = np.floor(np.asarray(res.shadow).reshape(-1, 3) / _RES)
+    k_kept, k_shadow = _keys(kept), _keys(shadow)
+    return np.union1d(k_kept, k_shadow), np.setdiff1d(k_shadow, k_kept)
+
+
+def _person_cells(walk: KeyframedWalk, t: float, per: Perception, q: np.ndarray) -> np.ndarray:
+    """Keys of the 2 cm cells whose centre is inside the person's capsules and within
+    η_lim + a half-diagonal of the robot (the region where shadow cells are kept)."""
+    ha, hb = walk.model.segments(walk.pose(t))
+    rad = np.asarray(walk.model.radii, dtype=np.float64)
+    lo = np.floor((np.minimum(ha, hb).min(axis=0) - rad.max()) / _RES)
+    hi = np.ceil((np.maximum(ha, hb).max(axis=0) + rad.max()) / _RES)
+    axes = [np.arange(lo[j], hi[j] + 1) for j in range(3)]
+    ks = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    c = (ks + 0.5) * _RES
+    inside = np.zeros(len(c), dtype=bool)
+    for a, b, r in zip(ha, hb, rad, strict=True):
+        u = b - a
+        s = np.clip(((c - a) @ u) / max(float(u @ u), 1e-12), 0.0, 1.0)
+        inside |= np.linalg.norm(c - a - s[:, None] * u, axis=1) <= r
+    near = per.body.classify(c, q, per.eta_lim + per.half_diagonal)[1]
+    return _keys(ks[inside & near])
 
 
 def run_occlusion_bench(
@@ -102,14 +134,24 @@ def run_occlusion_bench(
         for occ in (False, True):
             per = Perception(robot, rig.cameras, method="exact", occlusion=occ)
             calc = LinkDistanceCalculator(robot, _ETA)
-            perceived, volume = [], []
-            for fr, close in zip(frames, near, strict=True):
+            perceived, volume, shadow, covered, excess = [], [], [], [], []
+            for t, fr, close in zip(times, frames, near, strict=True):
                 res = per.process_views([(f.depth, f.stamp) for f in fr], q)
                 perceived.append(calc.compute(state, res.obstacles).min_distance)
                 if close:
-                    volume.append(_volume(res.obstacles))
+                    occupied, shadow_only = _occupied(res)
+                    person = _person_cells(walk, float(t), per, q)
+                    volume.append(len(occupied) * _RES**3)
+                    shadow.append(len(shadow_only) * _RES**3)
+                    if len(person):
+                        covered.append(np.isin(person, occupied).mean())
+                    excess.append(len(np.setdiff1d(occupied, person)) * _RES**3)
             entry = perceived_distance_error(perceived, true_a, _ETA, _RES)
             entry["occupied_volume_mean_m3"] = float(np.mean(volume)) if volume else 0.0
+            entry["shadow_volume_mean_m3"] = float(np.mean(shadow)) if shadow else 0.0
+            entry["person_covered_fraction_mean"] = float(np.mean(covered)) if covered else 0.0
+            entry["person_covered_fraction_min"] = float(np.min(covered)) if covered else 0.0
+            entry["excess_volume_mean_m3"] = float(np.mean(excess)) if excess else 0.0
             error[names]["on" if occ else "off"] = entry
 
     # cost: noisy frames around the closest approach, configurations interleaved per frame
@@ -158,14 +200,19 @@ def run_occlusion_bench(
 def format_occlusion_table(result: dict) -> str:
     """Plain-text lines of :func:`run_occlusion_bench`'s result."""
     lines = ["occlusion (walk-across, exact depth): error = perceived − true, true < η_lim"]
-    lines.append("  cameras      shadows  err max m  err p99 m  optimistic>cell  volume m³")
+    lines.append(
+        "  cameras      shadows  err max m  err p99 m  optimistic>cell  volume m³  shadow m³"
+        "  person covered mean/min  excess m³"
+    )
     for cams, d in result["error"].items():
         for k, e in d.items():
             lines.append(
                 f"  {cams:<12} {k:<7} {e['perceived_distance_error_max_m']:10.3f} "
                 f"{e['perceived_distance_error_p99_m']:10.3f} "
                 f"{e['perceived_distance_optimistic_fraction']:16.3f} "
-                f"{e['occupied_volume_mean_m3']:10.4f}"
+                f"{e['occupied_volume_mean_m3']:10.4f} {e['shadow_volume_mean_m3']:10.4f} "
+                f"{e['person_covered_fraction_mean']:14.3f}/{e['person_covered_fraction_min']:.3f}"
+                f" {e['excess_volume_mean_m3']:10.4f}"
             )
     c = result["cost"]
     lines.append(f"  cost {c['resolution']} (noise on, {c['frames']} frames, medians):")

@@ -27,7 +27,7 @@ from .pipeline import (
     Perception,
     PerceptionResult,
 )
-from .shadow import cell_centres, shadow_cells
+from .shadow import boundary_cells, cell_centres, shadow_cells
 from .spheres import LinkSpheres, link_spheres
 from .tracking import CentroidTracker
 from .workspace import Workspace
@@ -59,6 +59,7 @@ __all__ = [
     "PointFate",
     "Projection",
     "Workspace",
+    "boundary_cells",
     "cell_centres",
     "compiled_kernels",
     "euclidean_clusters",

@@ -11,7 +11,7 @@ import numpy as np
 
 from ._kernels import HAVE_NUMBA
 
-__all__ = ["clearance_lower_bound", "depth_free_kernel", "traverse_kernel"]
+__all__ = ["boundary_kernel", "clearance_lower_bound", "depth_free_kernel", "traverse_kernel"]
 
 if HAVE_NUMBA:
     import numba
@@ -220,7 +220,7 @@ if HAVE_NUMBA:
 
     @numba.njit(cache=True)
     def depth_free_kernel(
-        centres, half, rot, trans, fx, fy, cx, cy, near, depth, width, height
+        centres, half, rot, trans, fx, fy, cx, cy, near, depth, width, height, margin
     ):  # pragma: no cover - compiled
         """Whether a camera saw each cube (centre, half side ``half``) free; see
         :func:`hrica.perception.fusion.seen_free` (the same test, pixel by pixel)."""
@@ -262,7 +262,7 @@ if HAVE_NUMBA:
             free = True
             for v in range(v0, v1 + 1):
                 for u in range(u0, u1 + 1):
-                    if not depth[v, u] > zmax:
+                    if not depth[v, u] > zmax + margin:
                         free = False
                         break
                 if not free:
@@ -270,5 +270,55 @@ if HAVE_NUMBA:
             out[i] = free
         return out
 
+    @numba.njit(cache=True)
+    def boundary_kernel(occupied, query, max_cells):  # pragma: no cover - compiled
+        """Whether each ``query`` cell (M, 3) has a cell among its 26 neighbours that is
+        neither in ``occupied`` (K, 3) nor in ``query`` (see
+        :func:`hrica.perception.shadow.boundary_cells`). Returns ``(mask, ok)``; ``ok`` False
+        (mask all True) when the dense grid of the cells' box would exceed ``max_cells``."""
+        m = query.shape[0]
+        mask = np.ones(m, dtype=np.bool_)
+        if m == 0:
+            return mask, True
+        lo = np.empty(3, dtype=np.int64)
+        hi = np.empty(3, dtype=np.int64)
+        for j in range(3):
+            lo[j] = query[0, j]
+            hi[j] = query[0, j]
+        for i in range(m):
+            for j in range(3):
+                lo[j] = min(lo[j], query[i, j])
+                hi[j] = max(hi[j], query[i, j])
+        for j in range(3):  # one empty layer around the query cells
+            lo[j] -= 1
+            hi[j] += 1
+        s0, s1, s2 = hi[0] - lo[0] + 1, hi[1] - lo[1] + 1, hi[2] - lo[2] + 1
+        if s0 * s1 * s2 > max_cells:
+            return mask, False
+        grid = np.zeros((s0, s1, s2), dtype=np.bool_)
+        for i in range(m):
+            grid[query[i, 0] - lo[0], query[i, 1] - lo[1], query[i, 2] - lo[2]] = True
+        for i in range(occupied.shape[0]):
+            a, b, c = occupied[i, 0] - lo[0], occupied[i, 1] - lo[1], occupied[i, 2] - lo[2]
+            if 0 <= a < s0 and 0 <= b < s1 and 0 <= c < s2:
+                grid[a, b, c] = True
+        for i in range(m):
+            a, b, c = query[i, 0] - lo[0], query[i, 1] - lo[1], query[i, 2] - lo[2]
+            if a == 0 or b == 0 or c == 0 or a == s0 - 1 or b == s1 - 1 or c == s2 - 1:
+                continue  # on the grid's rim: cannot happen (the empty layer), keep
+            full = True
+            for da in range(-1, 2):
+                for db in range(-1, 2):
+                    for dc in range(-1, 2):
+                        if not grid[a + da, b + db, c + dc]:
+                            full = False
+                            break
+                    if not full:
+                        break
+                if not full:
+                    break
+            mask[i] = not full
+        return mask, True
+
 else:  # pragma: no cover - exercised where numba is absent
-    traverse_kernel = depth_free_kernel = clearance_lower_bound = None
+    traverse_kernel = depth_free_kernel = clearance_lower_bound = boundary_kernel = None

@@ -1,11 +1,14 @@
 r"""Fusion of several depth cameras: when one camera's free space clears another's shadow.
 
 Each camera c contributes its measured points and their shadows (:mod:`.shadow`). The
-measured points of every camera are kept (evidence of something is never overruled). A cell
-of camera a's shadow is **cleared** by another camera b only when b *saw through* it:
+measured points of every camera are kept (evidence of something is never overruled).
+
+**The rule.** A cell is hidden (occupied) only if no camera that has it in its field of view
+and range sees through it: a cell of camera a's shadow is **cleared** by another camera b
+only when b *saw through* it,
 
     every pixel of b whose centre ray passes through the cell dilated by ρ_t has a valid
-    depth beyond the dilated cell,
+    depth beyond the dilated cell by more than the depth margin δ_z,
 
 i.e. with the cube C of half side h = res/2 + ρ_t around the cell centre (which contains the
 cell grown by ρ_t in every direction), its 8 corners projected into b's image (eqs 23–24
@@ -13,17 +16,19 @@ inverted), and the pixel rectangle [⌊u_min⌋, ⌈u_max⌉] × [⌊v_min⌋, �
 every pixel centre of the projection:
 
 * every corner is in front of b beyond its near limit (z_d > near), and the rectangle is
-  inside b's image;
-* every pixel of the rectangle has a valid measurement z > max over the corners of z_d.
+  inside b's image (a cell outside b's field of view is never cleared by b);
+* every pixel of the rectangle has a valid measurement z > max over the corners of z_d + δ_z.
   A zero pixel ("no measurement": a dropout, a black jumper, beyond the range) is unknown,
   not free, and keeps the cell.
 
-ρ_t = v_h · |t_a − t_b| + ``noise_margin``: whatever is hidden in the cell at a's capture
-time t_a can have moved by at most v_h |t_a − t_b| (v_h = 1.6 m/s, the walking speed of
-ISO 13855) by b's capture time, and b's depth may be too long by its noise (default 2 cm, ≈ 3σ
-of the Kinect's axial noise at 2.2 m). Cells farther in time than ``max_age`` are never
-cleared. Between b's pixel rays (≈ 5 mm apart at 1.5 m at 320×240) nothing is sampled;
-obstacles thinner than that are not protected (the same holds for a single camera).
+ρ_t = v_h · |t_a − t_b|: whatever is hidden in the cell at a's capture time t_a can have moved
+by at most v_h |t_a − t_b| (v_h = 1.6 m/s, the walking speed of ISO 13855) by b's capture
+time, in any direction, so the cube grows in every direction. δ_z = ``noise_margin``: b's
+depth may be too long by its noise (default 2 cm, ≈ 3σ of the Kinect's axial noise at 2.2 m);
+the noise is along b's rays, so it only asks the measured surface to lie δ_z farther, it does
+not widen the cube sideways. Cells farther in time than ``max_age`` are never cleared. Between
+b's pixel rays (≈ 5 mm apart at 1.5 m at 320×240) nothing is sampled; obstacles thinner than
+that are not protected (the same holds for a single camera).
 """
 
 from __future__ import annotations
@@ -41,7 +46,11 @@ _SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-
 
 
 def seen_free(
-    centres: ArrayLike, half: float, camera: DepthCamera, depth: NDArray[np.float64]
+    centres: ArrayLike,
+    half: float,
+    camera: DepthCamera,
+    depth: NDArray[np.float64],
+    depth_margin: float = 0.0,
 ) -> NDArray[np.bool_]:
     """Whether ``camera`` saw each cube (``centres`` (N, 3) [m], half side ``half`` [m]) free.
 
@@ -50,6 +59,7 @@ def seen_free(
         half: Half side h of the cubes [m] (the cell's half side plus the dilation ρ_t).
         camera: The camera whose frame tells.
         depth: Its depth frame in metres, shape (H, W) (0 = no measurement).
+        depth_margin: δ_z [m]: every pixel must measure farther than the cube by more.
 
     Returns:
         Mask (N,): True when every pixel ray through the cube measured a surface beyond it.
@@ -61,6 +71,7 @@ def seen_free(
         return _shadow_kernels.depth_free_kernel(
             c, float(half), np.ascontiguousarray(R), np.ascontiguousarray(t), camera.fx,
             camera.fy, camera.cx, camera.cy, camera.near, z_img, camera.width, camera.height,
+            float(depth_margin),
         )  # fmt: skip
     out = np.zeros(len(c), dtype=bool)
     for i in range(len(c)):
@@ -74,5 +85,5 @@ def seen_free(
         v0, v1 = int(np.floor(v.min())), int(np.ceil(v.max()))
         if u0 < 0 or v0 < 0 or u1 >= camera.width or v1 >= camera.height:
             continue
-        out[i] = bool(np.all(z_img[v0 : v1 + 1, u0 : u1 + 1] > z.max()))
+        out[i] = bool(np.all(z_img[v0 : v1 + 1, u0 : u1 + 1] > z.max() + depth_margin))
     return out

@@ -46,7 +46,7 @@ from .fate import PointFate
 from .fusion import seen_free
 from .joint_history import JointHistory
 from .plausibility import warn_if_implausible
-from .shadow import cell_centres, shadow_cells
+from .shadow import boundary_cells, cell_centres, shadow_cells
 from .tracking import CentroidTracker
 from .workspace import Workspace
 
@@ -102,6 +102,15 @@ def octree_of(points: NDArray[np.float64], resolution: float) -> coal.OcTree:
     for j, kj in enumerate((k0, k1, k2)):
         centres[:, j] = (kj + lo[j] + 0.5) * resolution
     return coal.makeOctree(centres, resolution)
+
+
+def _bounds(cloud: NDArray[np.float64], res: float) -> NDArray[np.float64]:
+    """The obstacle's box, the points' box grown by one cell (what
+    :class:`~hrica.obstacles.Obstacle` computes), per column (numpy's ``min(axis=0)`` on an
+    (N, 3) array is ≈ 20× slower here); the same values, bit for bit."""
+    lo = [float(cloud[:, j].min()) for j in range(3)]
+    hi = [float(cloud[:, j].max()) for j in range(3)]
+    return np.array([lo, hi]) + np.array([[-res], [res]])
 
 
 class PerceptionResult(NamedTuple):
@@ -180,9 +189,12 @@ class Perception:
     range of influence; cells count when their centre is within η_lim + ``resolution·√3/2``.
     With several cameras, a shadow cell of camera a is cleared when another camera b saw
     through it (:func:`~hrica.perception.fusion.seen_free`): every pixel ray of b through the
-    cell grown by ρ = v_h·|t_a − t_b| + ``clear_noise_m`` measured a valid depth beyond it,
-    and |t_a − t_b| ≤ ``clear_max_age_s``. Measured points are never cleared; a pixel without a
-    measurement never clears.
+    cell grown by ρ = v_h·|t_a − t_b| (motion, any direction) measured a valid depth beyond
+    it by more than ``clear_noise_m`` (depth noise, along b's rays), and
+    |t_a − t_b| ≤ ``clear_max_age_s``. Measured points are never cleared; a pixel without a
+    measurement never clears. Interior cells (all 26 neighbours occupied) are left out of the
+    obstacles' octrees (:func:`~hrica.perception.shadow.boundary_cells`: no distance changes);
+    :attr:`PerceptionResult.shadow` holds every shadow cell.
 
     Attributes:
         robot: The robot whose body is filtered out.
@@ -207,7 +219,8 @@ class Perception:
         shadow_depth_m: Depth of the shadows [m] (> 0; ``math.inf``: to the workspace limit).
         clear_speed: v_h, the speed of hidden objects in the clearing rule [m/s] (1.6, the
             walking speed of ISO 13855).
-        clear_noise_m: Depth error allowed for in the clearing rule [m].
+        clear_noise_m: Depth error allowed for in the clearing rule [m]: the clearing camera
+            must measure this much beyond the cell (not a sideways growth of the cell).
         clear_max_age_s: Frames farther apart in time never clear each other's shadows [s].
     """
 
@@ -377,7 +390,7 @@ class Perception:
         members = [idx[cl.labels == k] for k in range(cl.count)]
         lap("clustering")
 
-        shadows: list[NDArray[np.float64]] = []
+        shadows: list[NDArray[np.int64]] = []
         if self.occlusion:
             members, shadows = self._shadows(members, pts, view, views, fate, cluster, idx, lap)
 
@@ -385,25 +398,31 @@ class Perception:
         clouds = [np.take(pts, m, axis=0) for m in members]
         centroids = np.array([[c[:, j].mean() for j in range(3)] for c in clouds]).reshape(-1, 3)
         velocities, ids = self.tracker.update(centroids, stamp)
+        res = self.octree_resolution
         for k in range(len(members)):
             cloud = clouds[k]
             if self.occlusion:
-                cloud = np.concatenate([cloud[fate[members[k]] == KEPT], shadows[k]])
+                kept = cloud[fate[members[k]] == KEPT]
+                cells = shadows[k]
+                if len(cells):  # interior shadow cells change no distance: boundary only
+                    cells = cells[boundary_cells(np.floor(kept * (1.0 / res)), cells)]
+                cloud = np.concatenate([kept, cell_centres(cells, res)])
             obstacles.append(
                 Obstacle(
-                    octree_of(cloud, self.octree_resolution),
+                    octree_of(cloud, res),
                     pin.SE3.Identity(),
                     centroids[k].copy(),
                     velocities[k].copy(),
                     cloud,
-                    self.octree_resolution,
+                    res,
                     f"cluster {ids[k]}",
                     float(stamp),
+                    _bounds(cloud, res),
                 )
             )
         lap("octree")
         timings["total"] = (time.perf_counter() - t_start) * 1e3
-        shadow_points = np.concatenate(shadows) if shadows else np.zeros((0, 3))
+        shadow_points = cell_centres(np.concatenate(shadows), res) if shadows else np.zeros((0, 3))
         v0 = views[0]
         return PerceptionResult(
             obstacles, pts, pixels, fate, cluster, v0.q, self.body.elements(v0.q), float(stamp),
@@ -523,7 +542,7 @@ class Perception:
     def _shadows(self, members, pts, view, views, fate, cluster, idx, lap):
         """Shadow cells of each cluster (kept, not cleared, in influence); fates of the
         points beyond η_lim. Returns the clusters that still make an obstacle and their
-        shadow cell centres."""
+        shadow cells (integer keys k, (M, 3))."""
         ws = self.workspace
         assert ws is not None
         res = self.octree_resolution
@@ -560,19 +579,20 @@ class Perception:
                     dt = abs(other.stamp - vw.stamp)
                     if dt > self.clear_max_age_s:
                         continue
-                    rho = self.clear_speed * dt + self.clear_noise_m
-                    free = seen_free(centres, 0.5 * res + rho, self.cameras[j], other.depth)
+                    rho = self.clear_speed * dt  # motion: any direction; noise: along b's rays
+                    free = seen_free(
+                        centres, 0.5 * res + rho, self.cameras[j], other.depth, self.clear_noise_m
+                    )
                     sc, centres = sc[~free], centres[~free]
                 parts.append(sc)
             cells = np.concatenate(parts) if parts else np.zeros((0, 3), dtype=np.int64)
             if len(parts) > 1 and len(cells):  # the union of the views' cells
-                lo = cells.min(axis=0)
-                span = cells.max(axis=0) - lo + 1
+                lo = [int(cells[:, j].min()) for j in range(3)]
+                span = [int(cells[:, j].max()) - lo[j] + 1 for j in range(3)]
                 key = ((cells[:, 0] - lo[0]) * span[1] + (cells[:, 1] - lo[1])) * span[2] + (
                     cells[:, 2] - lo[2]
                 )
                 cells = cells[np.unique(key, return_index=True)[1]]
-            cells = cell_centres(cells, res)
             inner = inner_all[m]
             fate[m[~inner]] = OUTSIDE_INFLUENCE  # only a shadow's origin
             if inner.any() or len(cells):

@@ -44,15 +44,62 @@ from .._validation import positive
 from ..exceptions import InvalidParameterError
 from . import _shadow_kernels
 
-__all__ = ["cell_centres", "shadow_cells", "shadow_lengths"]
+__all__ = ["boundary_cells", "cell_centres", "shadow_cells", "shadow_lengths"]
 
 #: Largest dense occupancy grid [cells] the compiled walk allocates (else the numpy path).
 _DENSE_SHADOW_CELLS = 16_000_000
+
+#: Largest dense grid [cells] of :func:`boundary_cells` (beyond it every cell is kept).
+_DENSE_BOUNDARY_CELLS = 8_000_000
+
+_NEIGHBOURS = np.array(
+    [(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if i or j or k]
+)
 
 
 def cell_centres(cells: NDArray[np.int64], resolution: float) -> NDArray[np.float64]:
     """Centres (k + ½)·res of integer cells (N, 3), shape (N, 3) [m]."""
     return (np.asarray(cells, dtype=np.float64) + 0.5) * resolution
+
+
+def boundary_cells(occupied: ArrayLike, query: ArrayLike) -> NDArray[np.bool_]:
+    r"""Which ``query`` cells lie on the boundary of the occupied set O = occupied ∪ query.
+
+    A cell is *interior* when all 26 cells around it are in O, else on the boundary; the mask
+    (M,) is True on the boundary. Dropping interior cells keeps every distance from outside:
+    for x ∉ O its closest point y ∈ O lies on ∂O, and a cell whose 26 neighbours are all in O
+    has its 3×3×3 block in O, so it holds no point of ∂O (its points are at ≥ res from the
+    block's surface); y therefore lies in a boundary cell, which is kept, and
+    dist(x, O) = dist(x, boundary cells). The robot never sits inside O (its padded body is
+    cut out of the shadows and the clouds), so every link distance, witness, gradient,
+    damper and SSM term built on the octree is unchanged, with fewer cells to build and to
+    measure.
+
+    Args:
+        occupied: Cells k (K, 3) (integers) of O that are not queried (the measured points).
+        query: Cells (M, 3) (distinct) to classify (the shadow cells).
+    """
+    occ = np.ascontiguousarray(np.asarray(occupied, dtype=np.int64).reshape(-1, 3))
+    qc = np.ascontiguousarray(np.asarray(query, dtype=np.int64).reshape(-1, 3))
+    if not len(qc):
+        return np.zeros(0, dtype=bool)
+    if fast.enabled():
+        mask, ok = _shadow_kernels.boundary_kernel(occ, qc, _DENSE_BOUNDARY_CELLS)
+        if ok:
+            return mask
+    lo = np.array([qc[:, j].min() for j in range(3)]) - 1
+    span = np.array([qc[:, j].max() for j in range(3)]) - lo + 2
+    if int(np.prod(span)) > _DENSE_BOUNDARY_CELLS:
+        return np.ones(len(qc), dtype=bool)
+    grid = np.zeros(tuple(int(x) for x in span), dtype=bool)
+    grid[tuple((qc - lo).T)] = True
+    rel = occ - lo
+    inside = np.all((rel >= 0) & (rel < span), axis=1)
+    grid[tuple(rel[inside].T)] = True
+    full = np.ones(len(qc), dtype=bool)
+    for d in _NEIGHBOURS:
+        full &= grid[tuple((qc - lo + d).T)]
+    return ~full
 
 
 def shadow_lengths(

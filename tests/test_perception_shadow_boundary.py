@@ -1,0 +1,123 @@
+"""The occlusion obstacles against brute force: interior cells left out of the octrees change
+no distance, and the bounded ray walk drops no shadow cell that can matter (issue 13)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hrica import fast
+from hrica.avoidance.link_distances import LinkDistanceCalculator
+from hrica.obstacles import Obstacle
+from hrica.perception import DepthCamera, Perception, boundary_cells, cell_centres, look_at
+from hrica.perception.fate import PointFate
+from hrica.perception.shadow import _shadow_cells_numpy, shadow_lengths
+from hrica.scene import KinectNoise, Scene, SceneCapsule, SyntheticKinect
+from hrica.state import RobotState
+
+RES = 0.02
+
+
+@pytest.fixture()
+def kernels():
+    """Restore the compiled-paths switch after a test that flips it."""
+    before = fast.enabled()
+    yield
+    fast.set_enabled(before)
+
+
+def _box_distance(x: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """min over the cubes [k res, (k + 1) res]³ of the distance to each point x (N, 3)."""
+    lo, hi = cells * RES, (cells + 1) * RES
+    gap = np.maximum(np.maximum(lo[None] - x[:, None], x[:, None] - hi[None]), 0.0)
+    return np.sqrt((gap * gap).sum(axis=2)).min(axis=1)
+
+
+def _blob(rng) -> np.ndarray:
+    """Distinct cells of a random blob: a ball with holes and loose cells (has an interior)."""
+    k = np.stack(np.meshgrid(*[np.arange(14)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    r = np.linalg.norm(k - rng.uniform(5, 9, 3), axis=1)
+    keep = (r < rng.uniform(4, 6)) & (rng.random(len(k)) > 0.05)
+    keep |= rng.random(len(k)) < 0.03
+    return k[keep]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_boundary_cells_leave_every_distance_from_outside_unchanged(seed, kernels):
+    rng = np.random.default_rng(seed)
+    cells = _blob(rng)
+    split = rng.random(len(cells)) < 0.3  # "measured" cells and queried "shadow" cells
+    occupied, query = cells[split], cells[~split]
+    masks = []
+    for on in (True, False):
+        fast.set_enabled(on)
+        masks.append(boundary_cells(occupied, query))
+    np.testing.assert_array_equal(masks[0], masks[1])
+    mask = masks[0]
+    assert 0 < mask.sum() < len(query)  # there is an interior, and it is dropped
+    have = {tuple(c) for c in cells}
+    for c, m in zip(query, mask, strict=True):  # interior ⟺ all 26 neighbours occupied
+        full = all(
+            tuple(c + np.array([i, j, k])) in have
+            for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
+        )  # fmt: skip
+        assert m == (not full)
+    x = rng.uniform(-0.05, 0.33, (3000, 3))
+    outside = _box_distance(x, cells) > 0.0
+    full_d = _box_distance(x[outside], cells)
+    hollow_d = _box_distance(x[outside], np.concatenate([occupied, query[mask]]))
+    np.testing.assert_allclose(hollow_d, full_d, rtol=0, atol=1e-12)
+
+
+def _person_scene(robot, rng):
+    """One to three upright capsules (people, arms) at random in front of the arm."""
+    parts = []
+    for i in range(int(rng.integers(1, 4))):
+        x, y = rng.uniform(0.95, 1.35), rng.uniform(0.2, 1.1)
+        z0 = rng.uniform(0.7, 1.1)
+        r = rng.uniform(0.05, 0.16)
+        parts.append(SceneCapsule.human((x, y, z0), (x, y, z0 + rng.uniform(0.1, 0.6)), r, f"p{i}"))
+    return Scene(robot, parts)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_occlusion_obstacles_equal_the_unbounded_ray_walk_of_every_point(robot, seed):
+    """Random scenes: the pipeline's occupied cells (kept points and every shadow cell) hold
+    every cell of the full per-pixel ray walk (no start offset, no end bound) of every
+    non-robot point that matters — cropped to the region the cells are kept in (centre within
+    η_lim + a half-diagonal, outside the padded body) — and nothing else, and the link
+    distances to its hollow octrees equal those to an octree of all those cells."""
+    rng = np.random.default_rng(100 + seed)
+    q = robot.q_home + rng.uniform(-0.3, 0.3, robot.nq)
+    eye = (2.4, rng.uniform(0.2, 1.1), rng.uniform(0.9, 1.6))
+    cam = DepthCamera.kinect_v1(pose=look_at(eye, (0.8, 0.6, 1.1)))
+    frame = SyntheticKinect(cam, KinectNoise.off()).render(_person_scene(robot, rng), 0.0, q)
+    per = Perception(robot, cam, method="exact", occlusion=True, min_cluster_points=1)
+    res = per.process(frame.depth, 0.0, q)
+    ws = per.workspace
+    casters = res.points[(res.fate == PointFate.KEPT) | (res.fate == PointFate.OUTSIDE_INFLUENCE)]
+    origin = cam.pose.translation
+    u = casters - origin
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    length = shadow_lengths(casters, u, per.shadow_depth_m, ws.centre, ws.radius, ws.floor_z)
+    go = length > 0
+    brute = _shadow_cells_numpy(casters[go], u[go], length[go], RES)
+    keep = per.body.classify(cell_centres(brute, RES), q, per.eta_lim + per.half_diagonal)[1]
+    brute = brute[keep]
+    got = np.floor(res.shadow / RES).astype(np.int64)
+    kept_cells = np.floor(res.points[res.kept] / RES).astype(np.int64)
+    want_set = {tuple(c) for c in brute}
+    got_set = {tuple(c) for c in got}
+    assert len(want_set) > 100  # the scene casts shadows into the range of influence
+    assert want_set == got_set
+    # distances: the hollow octrees against an octree of every occupied cell
+    state = RobotState(robot, q)
+    full = Obstacle.from_points(
+        cell_centres(np.unique(np.concatenate([kept_cells, brute]), axis=0), RES), RES
+    )
+    d_got = LinkDistanceCalculator(robot, 0.6).compute(state, res.obstacles)
+    d_full = LinkDistanceCalculator(robot, 0.6).compute(state, [full])
+    assert sum(len(o.points) for o in res.obstacles) < len(got_set) + (res.kept.sum())
+    np.testing.assert_allclose(
+        d_got.link_min_distances(), d_full.link_min_distances(), rtol=0, atol=1e-9
+    )
