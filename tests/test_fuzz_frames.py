@@ -104,7 +104,8 @@ def test_fuzz_frames_give_finite_obstacles_or_an_error_and_never_silently_nothin
     with np.errstate(invalid="ignore", over="ignore"):
         z = depth.astype(np.float64) / scale
         inside = float(np.mean((z >= CAM.near) & (z <= CAM.far)))
-    if inside < 0.05:
-        assert warned, f"{inside:.0%} of the pixels in range, no warning"
+        measured = float(np.mean(np.isfinite(z) & (z > 0)))  # only pixels that hit something
+    if measured == 0.0 or (measured >= 0.01 and inside < 0.05 * measured):
+        assert warned, f"{inside:.0%} of the pixels in range, {measured:.0%} measured, no warning"
     if inside > 0.3 and abs(np.median(z[np.isfinite(z) & (z > 0)]) - 2.4) < 1.5:
         assert not warned, [str(w.message) for w in caught]

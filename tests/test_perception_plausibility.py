@@ -15,8 +15,9 @@ from hrica.perception.plausibility import (
     assess_depth_frame,
     check_depth_input,
 )
+from hrica.robots.registry import load_robot
 from hrica.safety import PerceptionWatchdog
-from hrica.scene import KinectNoise, Scene, SyntheticKinect, WalkToward
+from hrica.scene import KeyframedWalk, KinectNoise, Scene, SyntheticKinect, WalkToward
 
 CAM = DepthCamera.kinect_v1("320x240")  # range [0.8, 4.0] m
 
@@ -126,3 +127,29 @@ def test_the_watchdog_rejects_a_frame_out_of_range_and_stops_the_robot(frame, pe
 def test_perception_says_how_to_make_a_camera(robot):
     with pytest.raises(TypeError, match=r"DepthCamera.kinect_v1\('320x240'\)"):
         Perception(robot, "kinect")  # type: ignore[arg-type]
+
+
+def test_a_scene_without_walls_is_plausible_but_measurements_out_of_range_still_warn():
+    """An open scene (a Panda and a person, nothing behind them: 4 % of the pixels measure)
+    leaves most pixels without a measurement: only the pixels that hit something are judged,
+    and they are in range. The same few measurements in the wrong units, or out of range,
+    still warn."""
+    panda = load_robot("panda")
+    person = KeyframedWalk([(0.0, 1.3, 0.9), (1.0, 1.3, 0.9)])
+    scene = Scene(panda, humans=[person])
+    frame = SyntheticKinect(CAM, KinectNoise(), seed=3).render(scene, 0.5, panda.q_home)
+    v = assess_depth_frame(frame.depth, CAM.near, CAM.far)
+    assert v.valid_fraction < 0.1  # the old rule (10 % of all pixels) warned here
+    assert v.plausible and 0.0 < v.measured_fraction < 0.1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DepthPlausibilityWarning)
+        Perception(panda, CAM).process(frame.depth, frame.stamp, panda.q_home)
+    sparse = np.zeros(CAM.shape)
+    sparse[100:110, 150:160] = 2.0  # a hundred pixels in range: plausible
+    assert assess_depth_frame(sparse, CAM.near, CAM.far).plausible
+    sparse[100:110, 150:160] = 2000.0  # the same pixels in millimetres as metres
+    assert "millimetres" in " ".join(assess_depth_frame(sparse, CAM.near, CAM.far).reasons)
+    sparse[100:110, 150:160] = 9.0  # out of range
+    assert "outside the sensor range" in " ".join(
+        assess_depth_frame(sparse, CAM.near, CAM.far).reasons
+    )

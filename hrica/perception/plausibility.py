@@ -10,10 +10,14 @@ all-NaN and all-zero frames. Hence two levels:
   integer dtype that cannot hold the camera's near limit at the depth scale (``int8`` holds at
   most 127 units = 0.127 m at 1000 units/m, below any depth camera's near limit: an 8-bit
   image), negative integer depths; a stamp that is not a finite time [s].
-* **Implausible** (:func:`assess_depth_frame`, :class:`DepthPlausibility`): fewer than
-  :data:`MIN_VALID_FRACTION` of the pixels have a finite depth z ∈ [near, far]; the median of
-  the measured (finite, > 0) depths lies outside [near, far]; float values that look like
-  millimetres (median > far, but median / 1000 within [near, far]). The paper profile warns
+* **Implausible** (:func:`assess_depth_frame`, :class:`DepthPlausibility`): no pixel is
+  finite, or no pixel has a measurement (every one 0); fewer than :data:`MIN_VALID_FRACTION`
+  of the *measured* pixels (finite, > 0) have a depth z ∈ [near, far]; the median of the
+  measured depths lies outside [near, far]; float values that look like millimetres (median
+  > far, but median / 1000 within [near, far]). Only the pixels that hit something are
+  judged: a scene without walls (a robot and a person in an open hall, a synthetic scene)
+  leaves most pixels without a measurement (0) and is a plausible frame; a frame in the wrong
+  units puts its measurements out of range, whatever their number. The paper profile warns
   (:class:`DepthPlausibilityWarning`, from :class:`~hrica.perception.Perception`); the safe
   profiles' :class:`~hrica.safety.PerceptionWatchdog` rejects such frames from their pixel
   counts (more than :data:`MAX_OUT_OF_RANGE_FRACTION` out of range, on top of its invalid and
@@ -44,7 +48,8 @@ __all__ = [
     "warn_if_implausible",
 ]
 
-#: Smallest fraction of pixels with a finite depth in [near, far] of a plausible frame.
+#: Smallest fraction of the measured pixels (finite, > 0) with a depth in [near, far] of a
+#: plausible frame.
 MIN_VALID_FRACTION = 0.1
 #: Largest fraction of out-of-range pixels of a frame the watchdog accepts (the median of a
 #: frame with more lies outside the range).
@@ -66,11 +71,13 @@ class DepthPlausibility(NamedTuple):
         valid_fraction: Fraction of pixels with a finite depth z ∈ [near, far].
         median: Median of the measured (finite, > 0) depths [m] (NaN if none).
         reasons: Why the frame is implausible, in words (empty: plausible).
+        measured_fraction: Fraction of pixels with a measurement (finite, > 0).
     """
 
     valid_fraction: float
     median: float
     reasons: tuple[str, ...]
+    measured_fraction: float = math.nan
 
     @property
     def plausible(self) -> bool:
@@ -142,15 +149,17 @@ def assess_depth_frame(
         median = float(np.partition(measured, measured.size // 2)[measured.size // 2])
     valid = inside / n
     reasons = []
-    if valid < MIN_VALID_FRACTION:
-        what = (
-            "every pixel is NaN/inf"
-            if not np.isfinite(z).any()
-            else "every pixel is 0 (no measurement)"
-            if not measured.size
-            else f"only {valid:.0%} of the pixels have a depth in [{near:g}, {far:g}] m"
+    if not measured.size:  # none in the sample: look at every pixel before saying so
+        zf = flat.astype(np.float64)
+        if not np.isfinite(zf).any():
+            reasons.append("every pixel is NaN/inf")
+        elif not np.count_nonzero(np.isfinite(zf) & (zf > 0)):
+            reasons.append("every pixel is 0 (no measurement)")
+    elif inside < MIN_VALID_FRACTION * measured.size:
+        reasons.append(
+            f"only {inside / measured.size:.0%} of the measured pixels have a depth in "
+            f"[{near:g}, {far:g}] m"
         )
-        reasons.append(what)
     if measured.size and not near <= median <= far:
         if not is_int and depth_scale is None and median > far and near <= median / _MM <= far:
             reasons.append(
@@ -162,7 +171,7 @@ def assess_depth_frame(
                 f"the median measured depth {median:.3g} m is outside the sensor range "
                 f"[{near:g}, {far:g}] m (wrong depth_scale?)"
             )
-    return DepthPlausibility(valid, median, tuple(reasons))
+    return DepthPlausibility(valid, median, tuple(reasons), measured.size / n)
 
 
 def warn_if_implausible(
