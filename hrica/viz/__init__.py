@@ -14,6 +14,7 @@ from .notebook import iframe_html, notebook_view
 from .overhead import measure_viewer_overhead
 from .recorder import Recorder, RecordingInfo
 from .server import MeshcatServer, ViewerError
+from .shadow import shadow_mesh
 from .shapes import TriangleMesh, arrow_mesh, capsule_mesh, frustum_segments, sphere_mesh
 
 
@@ -50,6 +51,7 @@ __all__ = [
     "meshcat_scene_ready_js",
     "notebook_view",
     "screenshot",
+    "shadow_mesh",
     "sphere_mesh",
     "split_cloud",
 ]

@@ -19,7 +19,8 @@ or :meth:`LiveView.flush`. ``background=False`` draws in the caller's thread.
 Layers live at separate MeshCat paths (toggle them in the browser's "Open Controls" tree, or
 with :meth:`LiveView.set_visible`): ``robot``, ``cloud/obstacle``, ``cloud/robot``,
 ``cloud/outside_workspace``, ``cloud/outside_influence``, ``repulsion/links``,
-``repulsion/ee``, ``reference``, ``camera``, ``humans``, ``spheres``.
+``repulsion/ee``, ``reference``, ``camera``, ``humans``, ``spheres``, ``shadow`` (the
+occlusion shadow volume, :mod:`hrica.viz.shadow`).
 
 Repulsion (paper §IV, eqs 12–16): at each link's witness point p_i (the point of the link
 closest to the obstacle, at distance η_i) an arrow along the repulsive direction −∇η with
@@ -86,6 +87,7 @@ LAYERS: tuple[str, ...] = (
     "camera",
     "humans",
     "spheres",
+    "shadow",
 )
 
 HUMAN_COLOUR = (0.96, 0.76, 0.62)
@@ -482,6 +484,15 @@ class LiveView(ClosesOnExit):
             )
             self._present.add(path)
 
+    @_in_worker
+    def show_shadow(self, centres: ArrayLike, resolution: float = 0.02) -> None:
+        """Draw the shadow volume: the surface of the cells holding ``centres`` (N, 3) [m]
+        (:attr:`PerceptionResult.shadow <hrica.perception.PerceptionResult>`) of side
+        ``resolution`` [m] (:func:`~hrica.viz.shadow.shadow_mesh`); none clears the layer."""
+        from .shadow import shadow_mesh
+
+        self._set_mesh("shadow", shadow_mesh(centres, resolution), lit=True, opacity=0.35)
+
     # ---------------------------------------------------------------- repulsion
     @_in_worker
     def show_link_repulsion(
@@ -699,6 +710,7 @@ class LiveView(ClosesOnExit):
         reference: tuple[ArrayLike, pin.SE3] | None = None,
         human_poses: Sequence[Any] | None = None,
         force: bool = False,
+        shadow: tuple[ArrayLike, float] | None = None,
     ) -> bool:
         """Draw one frame unless the previous one is less than ``1/rate_hz`` old.
 
@@ -717,6 +729,7 @@ class LiveView(ClosesOnExit):
             human_poses: People for :meth:`show_human_meshes` (``HumanPose`` or
                 ``(placement, q)``); not recorded (recordings draw ``humans`` capsules).
             force: Draw even if the last frame is recent.
+            shadow: ``(centres, resolution)`` for :meth:`show_shadow` (not recorded).
 
         Returns:
             True if a frame was drawn (in the background: handed over), False if it was
@@ -735,6 +748,8 @@ class LiveView(ClosesOnExit):
             q=q, cloud=cloud, link_repulsion=link_repulsion, ee_repulsion=ee_repulsion,
             humans=humans, reference=reference, human_poses=human_poses,
         )  # fmt: skip
+        if shadow is not None:
+            frame["shadow"] = shadow
         if self._worker is not None:
             self._worker.submit(frame)
         else:
@@ -755,6 +770,7 @@ class LiveView(ClosesOnExit):
         humans: Sequence[Any] | None = None,
         reference: tuple[ArrayLike, pin.SE3] | None = None,
         human_poses: Sequence[Any] | None = None,
+        shadow: tuple[ArrayLike, float] | None = None,
     ) -> None:
         """Draw the layers of one frame in this process (None: layer unchanged)."""
         self._frames_drawn += 1
@@ -775,3 +791,5 @@ class LiveView(ClosesOnExit):
             self.show_reference(*reference)
         if human_poses is not None:
             self.show_human_meshes(human_poses)
+        if shadow is not None:
+            self.show_shadow(*shadow)
