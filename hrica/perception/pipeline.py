@@ -473,13 +473,16 @@ class Perception:
             far = np.flatnonzero(~robot & ~near)
             c = self._clearance_bound(np.take(p_in, far, axis=0), q, self.candidate_limit)
             caster = c <= self.candidate_limit
-            far_idx = inside[far[caster]]
-            order = np.argsort(np.concatenate([cand, far_idx]), kind="stable")
-            cand = np.concatenate([cand, far_idx])[order]
-            n_near = int(near.sum())
-            inner = np.concatenate([np.ones(n_near, bool), np.zeros(len(far_idx), bool)])[order]
-            c_start = np.concatenate([np.zeros(n_near), c[caster]])[order]
-            start = np.maximum(c_start - self._near_cell - 1e-9, 0.0)
+            # the candidates in point order: the near points and the casters beyond η_lim
+            c_all = np.zeros(len(p_in))
+            c_all[far] = c
+            chosen = near.copy()
+            chosen[far[caster]] = True
+            pick = np.flatnonzero(chosen)
+            cand = inside[pick]
+            inner = near[pick]
+            start = np.maximum(c_all[pick] - self._near_cell - 1e-9, 0.0)
+            start[inner] = 0.0
         return _View(
             pts, bp.pixels, fate, cand, q, stamp, z, inner, start, bp.n_invalid,
             bp.n_no_measurement, bp.n_out_of_range, plausibility,
