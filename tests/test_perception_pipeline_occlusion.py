@@ -255,6 +255,27 @@ def test_seen_free_compiled_equals_numpy_and_zero_pixels_never_clear(rng, kernel
     assert not seen_free(cam.pose.translation + 1.5 * ray, 0.03, cam, depth)[0]
 
 
+def test_seen_free_asks_the_depth_margin_along_the_ray_and_a_pixel_more_sideways(kernels):
+    """A cube 1.5 m in front of a camera: a wall 3 cm behind it clears it with a 2 cm depth
+    margin, not with a 4 cm one; a blank pixel just outside the cube's own rectangle keeps
+    it with the 1-pixel margin (edges bleed), and not without."""
+    cam = DepthCamera.kinect_v1(pose=look_at((2.5, 0.0, 1.0), (0.0, 0.0, 1.0)))
+    centre = cam.pose.translation + cam.pose.rotation @ np.array([0.0, 0.0, 1.5])
+    for flag in (True, False):
+        fast.set_enabled(flag)
+        wall = np.full(cam.shape, 1.5 + 0.01 + 0.03)  # 3 cm behind the cube's back face
+        assert seen_free(centre[None], 0.01, cam, wall, 0.02)[0]
+        assert not seen_free(centre[None], 0.01, cam, wall, 0.04)[0]
+        # the cube's pixel rectangle, then a blank pixel right beside it
+        u = cam.fx * 0.01 / 1.49 + cam.cx
+        blank = wall.copy()
+        blank[round(cam.cy), int(np.ceil(u)) + 1] = 0.0
+        assert not seen_free(centre[None], 0.01, cam, blank, 0.0)[0]
+        assert seen_free(centre[None], 0.01, cam, blank, 0.0, pixel_margin=0)[0]
+    with pytest.raises(InvalidParameterError, match="pixel_margin"):
+        seen_free(centre[None], 0.01, cam, wall, 0.0, pixel_margin=-1)
+
+
 def test_occlusion_is_off_by_default_and_the_paper_obstacles_are_the_kept_points(robot):
     """The paper profile: no shadow, obstacles made of exactly the kept points."""
     cam = camera_presets("front")[0]

@@ -220,7 +220,7 @@ if HAVE_NUMBA:
 
     @numba.njit(cache=True)
     def depth_free_kernel(
-        centres, half, rot, trans, fx, fy, cx, cy, near, depth, width, height, margin
+        centres, half, rot, trans, fx, fy, cx, cy, near, depth, width, height, margin, pad
     ):  # pragma: no cover - compiled
         """Whether a camera saw each cube (centre, half side ``half``) free; see
         :func:`hrica.perception.fusion.seen_free` (the same test, pixel by pixel)."""
@@ -253,10 +253,10 @@ if HAVE_NUMBA:
                             vmax = max(vmax, v)
             if not zmin > near:
                 continue
-            u0 = np.int64(np.floor(umin))
-            u1 = np.int64(np.ceil(umax))
-            v0 = np.int64(np.floor(vmin))
-            v1 = np.int64(np.ceil(vmax))
+            u0 = np.int64(np.floor(umin)) - pad
+            u1 = np.int64(np.ceil(umax)) + pad
+            v0 = np.int64(np.floor(vmin)) - pad
+            v1 = np.int64(np.ceil(vmax)) + pad
             if u0 < 0 or v0 < 0 or u1 >= width or v1 >= height:
                 continue
             free = True

@@ -26,9 +26,11 @@ by at most v_h |t_a − t_b| (v_h = 1.6 m/s, the walking speed of ISO 13855) by 
 time, in any direction, so the cube grows in every direction. δ_z = ``noise_margin``: b's
 depth may be too long by its noise (default 2 cm, ≈ 3σ of the Kinect's axial noise at 2.2 m);
 the noise is along b's rays, so it only asks the measured surface to lie δ_z farther, it does
-not widen the cube sideways. Cells farther in time than ``max_age`` are never cleared. Between
-b's pixel rays (≈ 5 mm apart at 1.5 m at 320×240) nothing is sampled; obstacles thinner than
-that are not protected (the same holds for a single camera).
+not widen the cube sideways. A pixel's depth can come from its neighbour (the Kinect v1
+matches a correlation window: depth edges bleed by about a pixel), so the rectangle is grown
+by ``pixel_margin`` (1 px) on every side. Cells farther in time than ``max_age`` are never
+cleared. Between b's pixel rays (≈ 5 mm apart at 1.5 m at 320×240) nothing is sampled;
+obstacles thinner than that are not protected (the same holds for a single camera).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import fast
+from ..exceptions import InvalidParameterError
 from . import _shadow_kernels
 from .camera import DepthCamera
 
@@ -51,6 +54,7 @@ def seen_free(
     camera: DepthCamera,
     depth: NDArray[np.float64],
     depth_margin: float = 0.0,
+    pixel_margin: int = 1,
 ) -> NDArray[np.bool_]:
     """Whether ``camera`` saw each cube (``centres`` (N, 3) [m], half side ``half`` [m]) free.
 
@@ -60,6 +64,7 @@ def seen_free(
         camera: The camera whose frame tells.
         depth: Its depth frame in metres, shape (H, W) (0 = no measurement).
         depth_margin: δ_z [m]: every pixel must measure farther than the cube by more.
+        pixel_margin: Pixels added to the rectangle on every side (≥ 0).
 
     Returns:
         Mask (N,): True when every pixel ray through the cube measured a surface beyond it.
@@ -67,11 +72,14 @@ def seen_free(
     c = np.ascontiguousarray(np.asarray(centres, dtype=np.float64).reshape(-1, 3))
     z_img = np.ascontiguousarray(depth, dtype=np.float64)
     R, t = camera.pose.rotation, camera.pose.translation
+    pad = int(pixel_margin)
+    if pad != pixel_margin or pad < 0:
+        raise InvalidParameterError(f"pixel_margin must be an integer ≥ 0, got {pixel_margin!r}")
     if fast.enabled() and len(c):
         return _shadow_kernels.depth_free_kernel(
             c, float(half), np.ascontiguousarray(R), np.ascontiguousarray(t), camera.fx,
             camera.fy, camera.cx, camera.cy, camera.near, z_img, camera.width, camera.height,
-            float(depth_margin),
+            float(depth_margin), pad,
         )  # fmt: skip
     out = np.zeros(len(c), dtype=bool)
     for i in range(len(c)):
@@ -81,8 +89,8 @@ def seen_free(
             continue
         u = camera.fx * pd[:, 0] / z + camera.cx
         v = camera.fy * pd[:, 1] / z + camera.cy
-        u0, u1 = int(np.floor(u.min())), int(np.ceil(u.max()))
-        v0, v1 = int(np.floor(v.min())), int(np.ceil(v.max()))
+        u0, u1 = int(np.floor(u.min())) - pad, int(np.ceil(u.max())) + pad
+        v0, v1 = int(np.floor(v.min())) - pad, int(np.ceil(v.max())) + pad
         if u0 < 0 or v0 < 0 or u1 >= camera.width or v1 >= camera.height:
             continue
         out[i] = bool(np.all(z_img[v0 : v1 + 1, u0 : u1 + 1] > z.max() + depth_margin))

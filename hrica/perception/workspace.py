@@ -5,6 +5,15 @@ capsule at every configuration, above a floor cut. Its radius is a bound from th
 chain (triangle inequality), padded: a point outside it cannot touch the robot, so dropping
 it never removes a real obstacle of the arm. Points below
 ``floor_z`` are the (known) floor and are dropped too.
+
+Caveat of the paper's padding (5 cm, :class:`~hrica.perception.Perception`'s default with
+occlusion off): "cannot touch" is not "cannot matter". A point up to η_lim beyond the reach
+can still be within the range of influence of a link near the ball's surface, and the
+repulsion (eqs 15–16), the dampers and the SSM would have reacted to it. In the walk-across
+of issue 13 (a person at x = 1.15 m in front of the DIA10) the whole person is cropped while
+0.17 m from the forearm. The paper profile keeps this crop, so that its published numbers do
+not change; ``Workspace.of_robot(robot, padding=eta_lim)`` (what ``occlusion=True`` uses)
+keeps every point that can be within η_lim of the arm.
 """
 
 from __future__ import annotations
