@@ -201,7 +201,7 @@ def test_two_orthogonal_views_of_a_box_fuse_to_the_box(robot):
     scene = Scene(None, _box_room(lo, hi))
     frames = [(f.depth, f.stamp) for f in rig.render(scene, 0.0)]
     q = robot.q_home
-    kw = dict(method="exact", occlusion=True, eta_lim=1.0, clear_noise_m=0.0)
+    kw = dict(method="exact", occlusion=True, eta_lim=1.0, clear_noise_m=0.0, clear_pixel_margin=0)
     fused = Perception(robot, [front, side], **kw).process_views(frames, q)
     alone = Perception(robot, front, **kw).process(*frames[0], q)
 
@@ -221,6 +221,10 @@ def test_two_orthogonal_views_of_a_box_fuse_to_the_box(robot):
     grown = np.prod(hi - lo + 2 * RES) / RES**3  # cells of the box grown by one cell
     assert len(cells) <= grown
     assert len(box_cells(alone)) > 1.3 * len(cells)  # one camera's shadow blocks more
+    # the default pixel margin (edge bleed of real sensors) only keeps more
+    kw["clear_pixel_margin"] = 1
+    padded = box_cells(Perception(robot, [front, side], **kw).process_views(frames, q))
+    assert have <= {tuple(k) for k in padded} and len(padded) < 1.3 * len(cells)
 
 
 def test_a_free_view_far_in_time_clears_nothing(robot):
@@ -230,7 +234,7 @@ def test_a_free_view_far_in_time_clears_nothing(robot):
     rig = SyntheticCameras([front, side], KinectNoise.off())
     f = rig.render(Scene(None, _box_room(lo, hi)), 0.0)
     q = robot.q_home
-    kw = dict(method="exact", occlusion=True, eta_lim=1.0, clear_noise_m=0.0)
+    kw = dict(method="exact", occlusion=True, eta_lim=1.0, clear_noise_m=0.0, clear_pixel_margin=0)
     sync = Perception(robot, [front, side], **kw).process_views([(g.depth, 0.0) for g in f], q)
     late = Perception(robot, [front, side], **kw).process_views(
         [(f[0].depth, 0.0), (f[1].depth, 0.5)], q

@@ -222,6 +222,8 @@ class Perception:
         clear_noise_m: Depth error allowed for in the clearing rule [m]: the clearing camera
             must measure this much beyond the cell (not a sideways growth of the cell).
         clear_max_age_s: Frames farther apart in time never clear each other's shadows [s].
+        clear_pixel_margin: Pixels added on every side of the clearing rectangle (depth edges
+            bleed by about a pixel; 0 for exact synthetic depth).
     """
 
     robot: Robot
@@ -243,6 +245,7 @@ class Perception:
     clear_speed: float = 1.6
     clear_noise_m: float = 0.02
     clear_max_age_s: float = 0.1
+    clear_pixel_margin: int = 1
 
     def __post_init__(self) -> None:
         several = isinstance(self.camera, (list, tuple))
@@ -283,6 +286,10 @@ class Perception:
         self.clear_speed = positive(self.clear_speed, "clear_speed", allow_zero=True)
         self.clear_noise_m = positive(self.clear_noise_m, "clear_noise_m", allow_zero=True)
         self.clear_max_age_s = positive(self.clear_max_age_s, "clear_max_age_s", allow_zero=True)
+        pad = self.clear_pixel_margin
+        if isinstance(pad, bool) or int(pad) != pad or pad < 0:
+            raise InvalidParameterError(f"clear_pixel_margin must be an integer ≥ 0, got {pad!r}")
+        self.clear_pixel_margin = int(pad)
         # validate clustering parameters now rather than at the first frame
         euclidean_clusters(np.zeros((0, 3)), self.cluster_cell, self.min_cluster_points)
 
@@ -584,8 +591,9 @@ class Perception:
                         continue
                     rho = self.clear_speed * dt  # motion: any direction; noise: along b's rays
                     free = seen_free(
-                        centres, 0.5 * res + rho, self.cameras[j], other.depth, self.clear_noise_m
-                    )
+                        centres, 0.5 * res + rho, self.cameras[j], other.depth,
+                        self.clear_noise_m, self.clear_pixel_margin,
+                    )  # fmt: skip
                     sc, centres = sc[~free], centres[~free]
                 parts.append(sc)
             cells = np.concatenate(parts) if parts else np.zeros((0, 3), dtype=np.int64)
