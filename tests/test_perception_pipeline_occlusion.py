@@ -201,12 +201,12 @@ def test_two_orthogonal_views_of_a_box_fuse_to_the_box(robot):
     scene = Scene(None, _box_room(lo, hi))
     frames = [(f.depth, f.stamp) for f in rig.render(scene, 0.0)]
     q = robot.q_home
-    kw = dict(method="exact", occlusion=True, eta_lim=1.0, clear_noise_m=0.0)
+    kw = dict(method="exact", occlusion=True, eta_lim=1.0, clear_noise_m=0.0, clear_pixel_margin=0)
     fused = Perception(robot, [front, side], **kw).process_views(frames, q)
     alone = Perception(robot, front, **kw).process(*frames[0], q)
 
-    def box_cells(res):
-        pts = np.concatenate([o.points for o in res.obstacles])
+    def box_cells(res):  # the occupied cells: kept points and every shadow cell
+        pts = np.concatenate([res.points[res.kept], res.shadow])
         near = np.all((pts > lo - 0.3) & (pts < hi + 0.3), axis=1)  # the box, not the room
         return np.unique(np.floor(pts[near] / RES).astype(int), axis=0)
 
@@ -221,6 +221,10 @@ def test_two_orthogonal_views_of_a_box_fuse_to_the_box(robot):
     grown = np.prod(hi - lo + 2 * RES) / RES**3  # cells of the box grown by one cell
     assert len(cells) <= grown
     assert len(box_cells(alone)) > 1.3 * len(cells)  # one camera's shadow blocks more
+    # the default pixel margin (edge bleed of real sensors) only keeps more
+    kw["clear_pixel_margin"] = 1
+    padded = box_cells(Perception(robot, [front, side], **kw).process_views(frames, q))
+    assert have <= {tuple(k) for k in padded} and len(padded) < 1.3 * len(cells)
 
 
 def test_a_free_view_far_in_time_clears_nothing(robot):
@@ -230,7 +234,7 @@ def test_a_free_view_far_in_time_clears_nothing(robot):
     rig = SyntheticCameras([front, side], KinectNoise.off())
     f = rig.render(Scene(None, _box_room(lo, hi)), 0.0)
     q = robot.q_home
-    kw = dict(method="exact", occlusion=True, eta_lim=1.0, clear_noise_m=0.0)
+    kw = dict(method="exact", occlusion=True, eta_lim=1.0, clear_noise_m=0.0, clear_pixel_margin=0)
     sync = Perception(robot, [front, side], **kw).process_views([(g.depth, 0.0) for g in f], q)
     late = Perception(robot, [front, side], **kw).process_views(
         [(f[0].depth, 0.0), (f[1].depth, 0.5)], q
@@ -253,6 +257,27 @@ def test_seen_free_compiled_equals_numpy_and_zero_pixels_never_clear(rng, kernel
     # a cube at the blank pixels' direction is not free
     ray = cam.pose.rotation @ np.array([(160 - cam.cx) / cam.fx, (120 - cam.cy) / cam.fy, 1.0])
     assert not seen_free(cam.pose.translation + 1.5 * ray, 0.03, cam, depth)[0]
+
+
+def test_seen_free_asks_the_depth_margin_along_the_ray_and_a_pixel_more_sideways(kernels):
+    """A cube 1.5 m in front of a camera: a wall 3 cm behind it clears it with a 2 cm depth
+    margin, not with a 4 cm one; a blank pixel just outside the cube's own rectangle keeps
+    it with the 1-pixel margin (edges bleed), and not without."""
+    cam = DepthCamera.kinect_v1(pose=look_at((2.5, 0.0, 1.0), (0.0, 0.0, 1.0)))
+    centre = cam.pose.translation + cam.pose.rotation @ np.array([0.0, 0.0, 1.5])
+    for flag in (True, False):
+        fast.set_enabled(flag)
+        wall = np.full(cam.shape, 1.5 + 0.01 + 0.03)  # 3 cm behind the cube's back face
+        assert seen_free(centre[None], 0.01, cam, wall, 0.02)[0]
+        assert not seen_free(centre[None], 0.01, cam, wall, 0.04)[0]
+        # the cube's pixel rectangle, then a blank pixel right beside it
+        u = cam.fx * 0.01 / 1.49 + cam.cx
+        blank = wall.copy()
+        blank[round(cam.cy), int(np.ceil(u)) + 1] = 0.0
+        assert not seen_free(centre[None], 0.01, cam, blank, 0.0)[0]
+        assert seen_free(centre[None], 0.01, cam, blank, 0.0, pixel_margin=0)[0]
+    with pytest.raises(InvalidParameterError, match="pixel_margin"):
+        seen_free(centre[None], 0.01, cam, wall, 0.0, pixel_margin=-1)
 
 
 def test_occlusion_is_off_by_default_and_the_paper_obstacles_are_the_kept_points(robot):

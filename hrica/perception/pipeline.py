@@ -46,7 +46,7 @@ from .fate import PointFate
 from .fusion import seen_free
 from .joint_history import JointHistory
 from .plausibility import warn_if_implausible
-from .shadow import cell_centres, shadow_cells
+from .shadow import boundary_cells, cell_centres, shadow_cells
 from .tracking import CentroidTracker
 from .workspace import Workspace
 
@@ -102,6 +102,15 @@ def octree_of(points: NDArray[np.float64], resolution: float) -> coal.OcTree:
     for j, kj in enumerate((k0, k1, k2)):
         centres[:, j] = (kj + lo[j] + 0.5) * resolution
     return coal.makeOctree(centres, resolution)
+
+
+def _bounds(cloud: NDArray[np.float64], res: float) -> NDArray[np.float64]:
+    """The obstacle's box, the points' box grown by one cell (what
+    :class:`~hrica.obstacles.Obstacle` computes), per column (numpy's ``min(axis=0)`` on an
+    (N, 3) array is ≈ 20× slower here); the same values, bit for bit."""
+    lo = [float(cloud[:, j].min()) for j in range(3)]
+    hi = [float(cloud[:, j].max()) for j in range(3)]
+    return np.array([lo, hi]) + np.array([[-res], [res]])
 
 
 class PerceptionResult(NamedTuple):
@@ -180,9 +189,12 @@ class Perception:
     range of influence; cells count when their centre is within η_lim + ``resolution·√3/2``.
     With several cameras, a shadow cell of camera a is cleared when another camera b saw
     through it (:func:`~hrica.perception.fusion.seen_free`): every pixel ray of b through the
-    cell grown by ρ = v_h·|t_a − t_b| + ``clear_noise_m`` measured a valid depth beyond it,
-    and |t_a − t_b| ≤ ``clear_max_age_s``. Measured points are never cleared; a pixel without a
-    measurement never clears.
+    cell grown by ρ = v_h·|t_a − t_b| (motion, any direction) measured a valid depth beyond
+    it by more than ``clear_noise_m`` (depth noise, along b's rays), and
+    |t_a − t_b| ≤ ``clear_max_age_s``. Measured points are never cleared; a pixel without a
+    measurement never clears. Interior cells (all 26 neighbours occupied) are left out of the
+    obstacles' octrees (:func:`~hrica.perception.shadow.boundary_cells`: no distance changes);
+    :attr:`PerceptionResult.shadow` holds every shadow cell.
 
     Attributes:
         robot: The robot whose body is filtered out.
@@ -207,8 +219,11 @@ class Perception:
         shadow_depth_m: Depth of the shadows [m] (> 0; ``math.inf``: to the workspace limit).
         clear_speed: v_h, the speed of hidden objects in the clearing rule [m/s] (1.6, the
             walking speed of ISO 13855).
-        clear_noise_m: Depth error allowed for in the clearing rule [m].
+        clear_noise_m: Depth error allowed for in the clearing rule [m]: the clearing camera
+            must measure this much beyond the cell (not a sideways growth of the cell).
         clear_max_age_s: Frames farther apart in time never clear each other's shadows [s].
+        clear_pixel_margin: Pixels added on every side of the clearing rectangle (depth edges
+            bleed by about a pixel; 0 for exact synthetic depth).
     """
 
     robot: Robot
@@ -230,6 +245,7 @@ class Perception:
     clear_speed: float = 1.6
     clear_noise_m: float = 0.02
     clear_max_age_s: float = 0.1
+    clear_pixel_margin: int = 1
 
     def __post_init__(self) -> None:
         several = isinstance(self.camera, (list, tuple))
@@ -270,6 +286,10 @@ class Perception:
         self.clear_speed = positive(self.clear_speed, "clear_speed", allow_zero=True)
         self.clear_noise_m = positive(self.clear_noise_m, "clear_noise_m", allow_zero=True)
         self.clear_max_age_s = positive(self.clear_max_age_s, "clear_max_age_s", allow_zero=True)
+        pad = self.clear_pixel_margin
+        if isinstance(pad, bool) or int(pad) != pad or pad < 0:
+            raise InvalidParameterError(f"clear_pixel_margin must be an integer ≥ 0, got {pad!r}")
+        self.clear_pixel_margin = int(pad)
         # validate clustering parameters now rather than at the first frame
         euclidean_clusters(np.zeros((0, 3)), self.cluster_cell, self.min_cluster_points)
 
@@ -377,7 +397,7 @@ class Perception:
         members = [idx[cl.labels == k] for k in range(cl.count)]
         lap("clustering")
 
-        shadows: list[NDArray[np.float64]] = []
+        shadows: list[NDArray[np.int64]] = []
         if self.occlusion:
             members, shadows = self._shadows(members, pts, view, views, fate, cluster, idx, lap)
 
@@ -385,25 +405,31 @@ class Perception:
         clouds = [np.take(pts, m, axis=0) for m in members]
         centroids = np.array([[c[:, j].mean() for j in range(3)] for c in clouds]).reshape(-1, 3)
         velocities, ids = self.tracker.update(centroids, stamp)
+        res = self.octree_resolution
         for k in range(len(members)):
             cloud = clouds[k]
             if self.occlusion:
-                cloud = np.concatenate([cloud[fate[members[k]] == KEPT], shadows[k]])
+                kept = cloud[fate[members[k]] == KEPT]
+                cells = shadows[k]
+                if len(cells):  # interior shadow cells change no distance: boundary only
+                    cells = cells[boundary_cells(np.floor(kept * (1.0 / res)), cells)]
+                cloud = np.concatenate([kept, cell_centres(cells, res)])
             obstacles.append(
                 Obstacle(
-                    octree_of(cloud, self.octree_resolution),
+                    octree_of(cloud, res),
                     pin.SE3.Identity(),
                     centroids[k].copy(),
                     velocities[k].copy(),
                     cloud,
-                    self.octree_resolution,
+                    res,
                     f"cluster {ids[k]}",
                     float(stamp),
+                    _bounds(cloud, res),
                 )
             )
         lap("octree")
         timings["total"] = (time.perf_counter() - t_start) * 1e3
-        shadow_points = np.concatenate(shadows) if shadows else np.zeros((0, 3))
+        shadow_points = cell_centres(np.concatenate(shadows), res) if shadows else np.zeros((0, 3))
         v0 = views[0]
         return PerceptionResult(
             obstacles, pts, pixels, fate, cluster, v0.q, self.body.elements(v0.q), float(stamp),
@@ -454,13 +480,16 @@ class Perception:
             far = np.flatnonzero(~robot & ~near)
             c = self._clearance_bound(np.take(p_in, far, axis=0), q, self.candidate_limit)
             caster = c <= self.candidate_limit
-            far_idx = inside[far[caster]]
-            order = np.argsort(np.concatenate([cand, far_idx]), kind="stable")
-            cand = np.concatenate([cand, far_idx])[order]
-            n_near = int(near.sum())
-            inner = np.concatenate([np.ones(n_near, bool), np.zeros(len(far_idx), bool)])[order]
-            c_start = np.concatenate([np.zeros(n_near), c[caster]])[order]
-            start = np.maximum(c_start - self._near_cell - 1e-9, 0.0)
+            # the candidates in point order: the near points and the casters beyond η_lim
+            c_all = np.zeros(len(p_in))
+            c_all[far] = c
+            chosen = near.copy()
+            chosen[far[caster]] = True
+            pick = np.flatnonzero(chosen)
+            cand = inside[pick]
+            inner = near[pick]
+            start = np.maximum(c_all[pick] - self._near_cell - 1e-9, 0.0)
+            start[inner] = 0.0
         return _View(
             pts, bp.pixels, fate, cand, q, stamp, z, inner, start, bp.n_invalid,
             bp.n_no_measurement, bp.n_out_of_range, plausibility,
@@ -523,7 +552,7 @@ class Perception:
     def _shadows(self, members, pts, view, views, fate, cluster, idx, lap):
         """Shadow cells of each cluster (kept, not cleared, in influence); fates of the
         points beyond η_lim. Returns the clusters that still make an obstacle and their
-        shadow cell centres."""
+        shadow cells (integer keys k, (M, 3))."""
         ws = self.workspace
         assert ws is not None
         res = self.octree_resolution
@@ -560,19 +589,21 @@ class Perception:
                     dt = abs(other.stamp - vw.stamp)
                     if dt > self.clear_max_age_s:
                         continue
-                    rho = self.clear_speed * dt + self.clear_noise_m
-                    free = seen_free(centres, 0.5 * res + rho, self.cameras[j], other.depth)
+                    rho = self.clear_speed * dt  # motion: any direction; noise: along b's rays
+                    free = seen_free(
+                        centres, 0.5 * res + rho, self.cameras[j], other.depth,
+                        self.clear_noise_m, self.clear_pixel_margin,
+                    )  # fmt: skip
                     sc, centres = sc[~free], centres[~free]
                 parts.append(sc)
             cells = np.concatenate(parts) if parts else np.zeros((0, 3), dtype=np.int64)
             if len(parts) > 1 and len(cells):  # the union of the views' cells
-                lo = cells.min(axis=0)
-                span = cells.max(axis=0) - lo + 1
+                lo = [int(cells[:, j].min()) for j in range(3)]
+                span = [int(cells[:, j].max()) - lo[j] + 1 for j in range(3)]
                 key = ((cells[:, 0] - lo[0]) * span[1] + (cells[:, 1] - lo[1])) * span[2] + (
                     cells[:, 2] - lo[2]
                 )
                 cells = cells[np.unique(key, return_index=True)[1]]
-            cells = cell_centres(cells, res)
             inner = inner_all[m]
             fate[m[~inner]] = OUTSIDE_INFLUENCE  # only a shadow's origin
             if inner.any() or len(cells):
