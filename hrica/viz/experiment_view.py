@@ -93,6 +93,8 @@ class ExperimentView:
         self._next_frame = 0.0
         self._cloud: tuple[np.ndarray, np.ndarray] | None = None
         self._reference_sent = False
+        #: Side of the shadow cells drawn [m] (the perception's octree resolution).
+        self.shadow_resolution = 0.02
 
     @property
     def url(self) -> str | None:
@@ -117,15 +119,32 @@ class ExperimentView:
             cloud=self._cloud, link_repulsion=rep, ee_repulsion=ee, humans=info.humans or None
         )
         if self.view is not None and self.view.due():
+            live = dict(layers, **self._live_only(info))
             poses = getattr(info, "human_poses", None)
             if self.human_meshes and poses:
-                live = dict(layers, humans=None)
-                self.view.update(info.state.q, human_poses=poses, **live)
+                self.view.update(info.state.q, human_poses=poses, **dict(live, humans=None))
             else:
-                self.view.update(info.state.q, **layers)
+                self.view.update(info.state.q, **live)
         if self.recorder is not None and info.t + 1e-12 >= self._next_frame:
             self._next_frame += self._period
             self.recorder.add_frame(info.state.q, **layers)
+
+    def _live_only(self, info: Any) -> dict[str, Any]:
+        """The live view's extra layers (not recorded): the perception's shadow cells when
+        occlusion is on, and the evasion layer's pairs near their bound with the tool's
+        deviation from its reference."""
+        out: dict[str, Any] = {}
+        res = info.perception
+        shadow = getattr(res, "shadow", None) if res is not None else None
+        if shadow is not None and len(shadow):
+            out["shadow"] = (shadow, self.shadow_resolution)
+        evasion = getattr(getattr(info, "safe", None), "evasion", None)
+        if evasion is not None:
+            from .constraints import constraint_picture
+
+            ref = getattr(info.reference, "p_d", None)
+            out["constraints"] = constraint_picture(evasion, info.state.ee_position, ref)
+        return out
 
     def close(self) -> RecordingInfo | None:
         """Write the recording (if any) and close the live view; return the recording's info."""
