@@ -27,6 +27,7 @@ from .errors import (
     ServiceLostError,
 )
 from .gaps import GapHistogram
+from .wire import LatestValueWire
 
 __all__ = ["RemoteRobot", "RemoteState"]
 
@@ -121,6 +122,8 @@ class RemoteRobot(ClosesOnExit):
         self._closed_by_peer = False
         self._lost_reason: str | None = None
         self._state_seqno = 0
+        self._state_key: Any = None
+        self._last: RemoteState | None = None
         self._last_change = time.perf_counter()
         self._skip_gap = True
         self.applied_command = np.zeros(self.n)
@@ -160,8 +163,8 @@ class RemoteRobot(ClosesOnExit):
             self.check_robot_info(self._client.robot_info)
             self._closed_by_peer = False
             self._lost_reason = None
-            self._state_wire = self._client.robot_state.Connect()
-            self._state_wire.WireConnectionClosedCallback = self._on_closed
+            self._state_wire = LatestValueWire(self._client.robot_state, self._on_closed)
+            self._state_key, self._last = None, None
             self._last_seqno = -1
             self._last_change = time.perf_counter()
             self._skip_gap = True
@@ -197,8 +200,8 @@ class RemoteRobot(ClosesOnExit):
     def _wait_first_state(self) -> Any:
         deadline = time.perf_counter() + self.connect_timeout
         while time.perf_counter() < deadline:
-            ok, s, _ = self._state_wire.TryGetInValue()
-            if ok:
+            _, s = self._state_wire.latest()
+            if s is not None:
                 self._last_seqno = self._state_seqno = int(s.seqno)
                 self._last_change = time.perf_counter()
                 return s
@@ -211,8 +214,8 @@ class RemoteRobot(ClosesOnExit):
         """Wait until a published state shows ``command_mode == mode``."""
         deadline = time.perf_counter() + self.connect_timeout
         while time.perf_counter() < deadline:
-            ok, s, _ = self._state_wire.TryGetInValue()
-            if ok and int(s.command_mode) == mode:
+            _, s = self._state_wire.latest()
+            if s is not None and int(s.command_mode) == mode:
                 self._last_seqno = self._state_seqno = int(s.seqno)
                 self._last_change = time.perf_counter()
                 return
@@ -344,27 +347,37 @@ class RemoteRobot(ClosesOnExit):
         if self._closed_by_peer:
             raise self._lost("the connection was closed")
         try:
-            ok, s, _ = self._state_wire.TryGetInValue()
+            key, s = self._state_wire.latest(self._state_key)
         except self._RR.RobotRaconteurException as exc:
             raise self._lost(str(exc), exc) from exc
         now = time.perf_counter()
-        age = 0.0
-        if ok and int(s.seqno) != self._last_seqno:
-            self.last_gap_s = now - self._last_change
-            if self._skip_gap:
-                self._skip_gap = False
-            else:
-                self.state_gaps.add(self.last_gap_s)
-            self._last_seqno = int(s.seqno)
-            self._last_change = now
-        else:
-            age = now - self._last_change
-            if age > self.loss_timeout:
-                raise self._lost(
-                    f"no new robot_state for {1e3 * age:.0f} ms "
-                    f"(loss_timeout {1e3 * self.loss_timeout:.0f} ms; longest gap "
-                    f"{1e3 * max(age, self.state_gaps.longest_s):.0f} ms)"
-                )
+        if s is not None:
+            self._state_key = key
+            seqno = int(s.seqno)
+            new = seqno != self._last_seqno
+            if new:
+                self.last_gap_s = now - self._last_change
+                if self._skip_gap:
+                    self._skip_gap = False
+                else:
+                    self.state_gaps.add(self.last_gap_s)
+                self._last_seqno = seqno
+                self._last_change = now
+            if self._last is None or self._last.seqno != seqno:
+                self._last = self._parse(s)
+            if new:
+                return self._last
+        age = now - self._last_change
+        if age > self.loss_timeout or self._last is None:
+            raise self._lost(
+                f"no new robot_state for {1e3 * age:.0f} ms "
+                f"(loss_timeout {1e3 * self.loss_timeout:.0f} ms; longest gap "
+                f"{1e3 * max(age, self.state_gaps.longest_s):.0f} ms)"
+            )
+        return self._last._replace(age_s=age)
+
+    def _parse(self, s: Any) -> RemoteState:
+        """A new ``robot_state`` → :class:`RemoteState` (age 0); checks the robot's mode."""
         q = np.asarray(s.joint_position, dtype=float)
         qdot = np.asarray(s.joint_velocity, dtype=float)
         if q.shape != (self.n,) or not np.all(np.isfinite(q)):
@@ -385,7 +398,7 @@ class RemoteRobot(ClosesOnExit):
         self._state_seqno = int(s.seqno)
         self.applied_command = np.asarray(s.joint_velocity_command, dtype=float)
         stamp = float(s.ts[0]["microseconds"]) * 1e-6 if s.ts is not None else float("nan")
-        return RemoteState(q, qdot, int(s.seqno), stamp, age)
+        return RemoteState(q, qdot, int(s.seqno), stamp, 0.0)
 
     def _errors_text(self) -> str:
         try:

@@ -110,7 +110,9 @@ class SimulatedRobotService:
         self._mode = self._HALT
         self._enabled = bool(enabled)
         self._errors: list[str] = []
-        self._command: tuple[Any, float] | None = None  # (RobotJointCommand, arrival time)
+        # (RobotJointCommand, arrival time, u as floats, why it is refused or None), checked on
+        # arrival by the receiving thread so that a tick only picks it
+        self._command: tuple[Any, float, np.ndarray, str | None] | None = None
         self._fresh = False
         self._seqno = 0
         self._zero = np.zeros(robot.nv)
@@ -125,6 +127,7 @@ class SimulatedRobotService:
         """Time between the starts of consecutive ticks of the clock thread."""
         self.tick_work_max_s = 0.0
         """Longest time one tick took (integrate, build and publish the state) [s]."""
+        self._state = self._new_state()
         self.robot_info = self._make_robot_info()
         self.device_info = self.robot_info.device_info
         self.robot_state: Any = None  # set by Robot Raconteur when the service is registered
@@ -257,8 +260,10 @@ class SimulatedRobotService:
 
     def _on_command(self, value: Any, ts: Any, ep: Any) -> None:
         arrival = time.perf_counter()
+        problem = self._check(value)
+        u = None if problem is not None else np.asarray(value.command, dtype=float)
         with self._lock:
-            self._command = (value, arrival)
+            self._command = (value, arrival, u, problem)
 
     def _run(self) -> None:
         next_tick = time.perf_counter()
@@ -321,12 +326,11 @@ class SimulatedRobotService:
             fresh = False
             if self._mode == self._VEL and self._enabled and not self._errors:
                 if self._command is not None:
-                    cmd, arrival = self._command
+                    cmd, arrival, u_cmd, problem = self._command
                     lag = self._seqno - int(cmd.state_seqno)
                     if now - arrival <= self.command_timeout and 0 <= lag <= self._max_state_lag:
-                        problem = self._check(cmd)
                         if problem is None:
-                            u = np.asarray(cmd.command, dtype=float)
+                            u = u_cmd
                             fresh = True
                         else:
                             self.refused_commands += 1
@@ -357,29 +361,34 @@ class SimulatedRobotService:
             flags |= f["valid_velocity_command"]
         return flags
 
-    def _make_state(self, q: np.ndarray, u: np.ndarray, fresh: bool) -> Any:
+    def _new_state(self) -> Any:
+        """The one ``RobotState`` structure every tick fills in (the wire packs it at once,
+        so reusing it is safe; a new structure per tick cost ≈ 90 µs of the tick)."""
         s = self._node.NewStructure(f"{ROBOT_SERVICE}.RobotState")
-        ts = np.zeros((1,), self._ts_dtype)
-        ts[0]["microseconds"] = round(self._sim.t * 1e6)
-        s.ts = ts
+        s.ts = np.zeros((1,), self._ts_dtype)
+        s.operational_mode = self._op_auto
+        s.joint_effort = np.zeros(self.robot.nv)
+        s.joint_position_command = np.zeros(0)
+        s.kin_chain_tcp = np.zeros((1,), self._pose_dtype)
+        s.trajectory_running = False
+        return s
+
+    def _make_state(self, q: np.ndarray, u: np.ndarray, fresh: bool) -> Any:
+        s = self._state
+        s.ts[0]["microseconds"] = round(self._sim.t * 1e6)
         s.seqno = self._seqno
         s.command_mode = self._mode
-        s.operational_mode = self._op_auto
         s.controller_state = self.controller_state
         s.robot_state_flags = self._flags(fresh)
         s.joint_position = q
         s.joint_velocity = self._sim.qdot
-        s.joint_effort = np.zeros(self.robot.nv)
-        s.joint_position_command = np.zeros(0)
         s.joint_velocity_command = np.array(u, dtype=float)
         pin.framesForwardKinematics(self.robot.model, self._data, q)
         oMf = self._data.oMf[self._ee]
-        pose = np.zeros((1,), self._pose_dtype)
+        pose = s.kin_chain_tcp[0]
         x, y, z, w = pin.Quaternion(oMf.rotation).coeffs()
-        pose[0]["orientation"] = (w, x, y, z)
-        pose[0]["position"] = tuple(oMf.translation)
-        s.kin_chain_tcp = pose
-        s.trajectory_running = False
+        pose["orientation"] = (w, x, y, z)
+        pose["position"] = tuple(oMf.translation)
         return s
 
     def _identifier(self, name: str) -> Any:
