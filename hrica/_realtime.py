@@ -256,3 +256,49 @@ def reset_to_normal(cpus: set[int] | None = None, nice: int = 0) -> str:
         except OSError:
             pass
     return " ".join(x for x in out if x)
+
+
+PERCEPTION_NICE = -10
+"""Nice value of the perception process's own scheduling group (:func:`own_cpu_share`)."""
+
+
+def own_cpu_share(nice: int = PERCEPTION_NICE) -> str:
+    """Give this (normal) process its own CPU share against the other users of the machine.
+
+    Linux with ``sched_autogroup_enabled`` (the default on desktops and on the project's
+    machine) shares CPU time between *sessions* (autogroups) first, and a process's nice
+    value only counts within its session: a perception process at nice −10 still got 1/N of
+    the CPU beside N busy shells (measured: 3 frames/s at nice 0 and at nice −10). So this
+    starts a session of its own (``setsid``: a new autogroup), sets that group's nice
+    (``/proc/self/autogroup``) and the process's own (for machines without autogroups).
+    Negative values need root, ``CAP_SYS_NICE`` or an ``RLIMIT_NICE``; what was refused
+    stays at 0. It stays a normal process: it can never delay a real-time one (the loop,
+    the robot), and cannot trip the kernel's real-time throttling, which a real-time
+    perception using most of a core beside the loop would.
+
+    Returns:
+        What was applied, e.g. ``"own session, group nice -10, nice -10"``.
+    """
+    out = []
+    try:
+        os.setsid()
+        out.append("own session")
+    except OSError:  # already a session or group leader
+        pass
+    try:
+        with open("/proc/self/autogroup", "w", encoding="ascii") as f:
+            f.write(str(int(nice)))
+    except OSError:
+        pass
+    try:
+        with open("/proc/self/autogroup", encoding="ascii") as f:
+            out.append(f"group nice {f.read().split()[-1]}")
+    except (OSError, IndexError):
+        pass
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, int(nice))
+    except (OSError, AttributeError):
+        pass
+    if hasattr(os, "getpriority"):
+        out.append(f"nice {os.getpriority(os.PRIO_PROCESS, 0)}")
+    return ", ".join(out)

@@ -49,7 +49,9 @@ def _experiment(args: argparse.Namespace) -> int:
     if args.robot_url:
         from .experiments.remote import run_remote_experiment
 
-        result = run_remote_experiment(config, args.robot_url, progress=not args.quiet)
+        result = run_remote_experiment(
+            config, args.robot_url, progress=not args.quiet, safety_log=args.safety_log
+        )
     else:
         observer = None
         if args.meshcat or args.record:

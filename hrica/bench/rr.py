@@ -109,21 +109,26 @@ def _stop_load(procs: list[subprocess.Popen]) -> None:
 class _Operator:
     """The remote experiment's perception process beside the loop, fed every cycle."""
 
-    def __init__(self, robot: Any, duration_s: float) -> None:
+    def __init__(self, robot: Any, duration_s: float, nice: int | None = None) -> None:
         from ..experiments import ExperimentConfig
         from ..experiments.sensing_worker import SensingWorker
 
         config = ExperimentConfig(1, robot=robot.name, duration_s=max(duration_s, 1.0))
-        self.worker = SensingWorker(config, robot.nq)
+        self.worker = SensingWorker(config, robot.nq, nice=nice)
         self.frames = 0
+        self.render_ms: list[float] = []
+        self.process_ms: list[float] = []
 
     def push(self, t: float, state: RobotState) -> dict[str, Any]:
         self.worker.push(t, state.q)
         return {}
 
     def pick_up(self, cycle: Any) -> None:
-        if self.worker.latest() is not None:
+        frame = self.worker.latest()
+        if frame is not None:
             self.frames += 1
+            self.render_ms.append(frame.render_ms)
+            self.process_ms.append(frame.process_ms)
 
     def close(self) -> None:
         self.worker.close()
@@ -139,6 +144,7 @@ def run_rr_bench(
     load: int = 0,
     with_operator: bool = False,
     realtime: bool = True,
+    perception_nice: int | None = None,
 ) -> dict:
     """Measure the round trip and the 500 Hz loop over Robot Raconteur on loopback.
 
@@ -167,7 +173,7 @@ def run_rr_bench(
     stats = None
     aborted = None
     try:
-        operator = _Operator(robot, duration_s) if with_operator else None
+        operator = _Operator(robot, duration_s, perception_nice) if with_operator else None
         service = SimServiceProcess(robot_name, realtime=realtime)
         try:
             with RemoteRobot(service.url, robot) as remote:
@@ -214,6 +220,12 @@ def run_rr_bench(
         "with_operator": bool(with_operator),
         "perception_frames": operator.frames if operator is not None else 0,
         "perception_scheduling": operator.worker.scheduling if operator is not None else None,
+        "perception_render_median_ms": (
+            float(np.median(operator.render_ms)) if operator and operator.render_ms else None
+        ),
+        "perception_process_median_ms": (
+            float(np.median(operator.process_ms)) if operator and operator.process_ms else None
+        ),
         "aborted": aborted,
         "service_ticks": svc.get("ticks"),
         "service_late_ticks": svc.get("late_ticks"),

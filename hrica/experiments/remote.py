@@ -35,6 +35,7 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -42,7 +43,7 @@ import numpy as np
 from ..exceptions import HricaError
 from ..obstacles import Obstacle
 from ..robots.registry import load_robot
-from ..runner import Frame, ProgressObserver, run
+from ..runner import Frame, ProgressObserver, SafetyLogObserver, run
 from ..state import RobotState
 from .run import (
     ExperimentConfig,
@@ -214,18 +215,33 @@ def _median(x: Any) -> float:
     return float(np.median(a)) if a.size else float("nan")
 
 
+BUILD_SLACK_S = 1e-3
+"""An octree is built in a cycle only with this much of the period left [s] (one build
+costs ≈ 1 ms)..."""
+
+BUILD_EVERY = 5
+"""... but at least every ``BUILD_EVERY``-th cycle, so that a busy loop still gets its
+obstacles (≈ 1 ms late in one cycle of five)."""
+
+
 class WorkerSensing:
     """The sensing strategy of a remote run: the :class:`SensingWorker` process and the feed.
 
     ``poll`` pushes (t, θ) into the worker's ring and returns the newest *complete* obstacle
-    set once (a :class:`~hrica.runner.Frame` stamped with its capture time); ``idle`` builds
-    at most one octree in the cycle's slack.
+    set once (a :class:`~hrica.runner.Frame` stamped with its capture time); ``idle`` picks
+    up frames and builds at most one octree, only in the cycle's slack: when ``slack()``
+    (the time left in the cycle [s]) exceeds :data:`BUILD_SLACK_S`, or after
+    :data:`BUILD_EVERY` cycles without a chance.
     """
 
-    def __init__(self, config: ExperimentConfig, nq: int, nice: int = 0) -> None:
+    def __init__(self, config: ExperimentConfig, nq: int, nice: int = 0, slack: Any = None) -> None:
         self.worker = SensingWorker(config, nq, nice=nice)
         self.feed = _ObstacleFeed(self.worker)
         self._given = 0
+        self._slack = slack
+        self._waited = 0
+        self.deferred_cycles = 0
+        """Cycles whose slack was too short for perception work."""
 
     def poll(self, t: float, q: np.ndarray) -> list[Frame]:
         self.worker.push(t, q)
@@ -236,6 +252,15 @@ class WorkerSensing:
         return []
 
     def idle(self, t: float) -> None:
+        if (
+            self._slack is not None
+            and self._slack() <= BUILD_SLACK_S
+            and self._waited < BUILD_EVERY - 1
+        ):
+            self._waited += 1
+            self.deferred_cycles += 1
+            return
+        self._waited = 0
         self.feed.work(t)
 
     def metrics(self) -> dict[str, float | int]:
@@ -252,6 +277,7 @@ class WorkerSensing:
                 float(np.percentile(latency, 99) * 1e3) if latency.size else float("nan")
             ),
             "octree_build_median_ms": _median(np.asarray(feed.build_s) * 1e3),
+            "perception_deferred_cycles": int(self.deferred_cycles),
         }
 
     def close(self) -> None:
@@ -291,6 +317,20 @@ class RemoteDriver:
     def __init__(self, url: str, robot: Any, **connect: Any) -> None:
         self.url, self.robot, self.connect = url, robot, connect
         self.stats: Any = None
+        self.incidents: list[Any] = []
+        """The loop's incidents (``state_gap`` holds, ``service_lost``), in order."""
+        self._deadline = float("inf")
+
+    def slack(self) -> float:
+        """Time left in the current cycle [s] (``inf`` outside the loop)."""
+        return self._deadline - time.perf_counter()
+
+    def _sent(self, loop: Any, cycle: Any) -> bool:
+        self._deadline = cycle.deadline
+        try:
+            return loop.sent(cycle.k, cycle.t)
+        finally:
+            self._deadline = float("inf")
 
     def drive(self, scenario: Any, loop: Any) -> dict[str, float | int]:
         from ..rr import RemoteRobot, run_remote_loop
@@ -300,7 +340,7 @@ class RemoteDriver:
             move_to(remote, scenario.q0, rate_hz=rate)
             stats = run_remote_loop(
                 remote, _LoopStep(loop), _Clock(), scenario.duration_s, rate,
-                on_cycle=lambda c: loop.sent(c.k, c.t), realtime=True,
+                on_cycle=lambda c: self._sent(loop, c), realtime=True, safety_log=self,
             )  # fmt: skip
         self.stats = stats
         return {
@@ -311,7 +351,33 @@ class RemoteDriver:
             "loop_holds": int(stats.holds),
             "loop_hold_cycles": int(stats.hold_cycles),
             "longest_state_gap_ms": 1e3 * float(stats.longest_gap_s),
+            "loop_incidents": len(stats.incidents),
         }
+
+
+class _RemoteSafetyLog(SafetyLogObserver):
+    """The per-cycle safety log of a remote run, with the loop's incidents beside the layer's.
+
+    The Robot Raconteur incidents (``state_gap``: late states ridden through with u = 0;
+    ``service_lost``: the halt) are on the loop's clock, like the records, and are merged
+    with the safety layer's in time order. The file is written at the end of the run *and*
+    when the run ends with an error (:meth:`write`), so a lost service leaves its log.
+    """
+
+    def __init__(self, nq: int, links: list[str], path: Any, driver: RemoteDriver) -> None:
+        super().__init__(nq, links, path)
+        self.driver = driver
+
+    def write(self, layer: Any) -> None:
+        incidents = list(layer.incidents) if layer is not None else []
+        incidents += self.driver.incidents
+        self.log.incidents = sorted(incidents, key=lambda i: i.t)
+        if self.path is not None:
+            self.log.save(self.path)
+
+    def finish(self, result: Any) -> None:
+        self.write(result.layer)
+        result.metrics["safety_log_records"] = self.log.count
 
 
 def run_remote_experiment(
@@ -324,6 +390,7 @@ def run_remote_experiment(
     loss_timeout: float = 0.5,
     connect_timeout: float = 5.0,
     worker_nice: int = 0,
+    safety_log: str | Path | None = None,
 ) -> RemoteExperimentResult:
     """Run Experiment ``config.number`` in real time on the robot at ``url``.
 
@@ -339,6 +406,9 @@ def run_remote_experiment(
         connect_timeout: Longest wait to connect [s].
         worker_nice: Priority decrement of the perception process (measured under load:
             10 starved it to 2–3 frames/s with no gain in loop rate, so 0).
+        safety_log: Write the per-cycle safety log (:class:`~hrica.safety.SafetyLog`) there,
+            with the Robot Raconteur incidents (``state_gap``, ``service_lost``) beside the
+            safety layer's; written also when the run ends with an error.
 
     Raises:
         InvalidParameterError: a bad configuration.
@@ -359,18 +429,33 @@ def run_remote_experiment(
         loss_timeout=loss_timeout,
         connect_timeout=connect_timeout,
     )
-    sensing = WorkerSensing(config, robot.nq, nice=worker_nice) if config.human else None
+    sensing = (
+        WorkerSensing(config, robot.nq, nice=worker_nice, slack=driver.slack)
+        if config.human
+        else None
+    )
     bar = ProgressObserver(scenario.cycles + 16, f"experiment {config.number} @ {url}", progress)
+    observers: list[Any] = [bar]
+    log = None
+    if safety_log is not None:
+        links = [li.name for li in controller.field.calculator(RobotState(robot)).links]
+        log = _RemoteSafetyLog(robot.nq, links, safety_log, driver)
+        observers.append(log)
+    layer = safety_layer(config, controller)
     try:
         res = run(
             scenario,
             controller=controller,
             sensing=sensing,
-            safety=safety_layer(config, controller),
-            observers=[bar],
+            safety=layer,
+            observers=observers,
             robot=driver,
             avoidance=config.avoidance,
         )
+    except BaseException:
+        if log is not None:
+            log.write(layer)  # the records and incidents up to the failure
+        raise
     finally:
         if sensing is not None:
             sensing.close()

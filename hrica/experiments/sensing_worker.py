@@ -7,11 +7,14 @@ timeout). The split:
 
 - The control loop writes every measured sample (t, θ) into a shared-memory ring
   (:class:`JointRing`, no pickling, no lock: the row first, then the count).
-- The worker process (``spawn`` context) copies new samples into its
-  :class:`~hrica.perception.joint_history.JointHistory`, and whenever the loop time reaches
-  the next slot of the 30 Hz grid it captures the scene at the newest (t, θ) (the operator at
-  t, the robot at θ(t)), runs the perception and sends the clusters back
-  (:class:`FrameClusters`: point arrays, velocities, capture stamp), not the octrees.
+- The worker process (``spawn`` context) runs the runner's sensing strategy,
+  :class:`hrica.runner.KinectSensing` of the experiment's scenario (:func:`worker_sensing`:
+  one sensing implementation for local and remote runs). It feeds every new sample to
+  ``poll(t, θ)`` in order, so a frame is captured at the first sample at or after each slot
+  of the 30 Hz grid k/f_s of the loop's time — the local run's grid — with the operator at
+  t, the robot at θ(t) and the joint history up to t; it sends the clusters back
+  (:class:`FrameClusters`: point arrays, velocities, capture stamp), not the octrees. Slots
+  the worker could not serve (busy with a frame) are skipped, not queued.
 - A receiver thread in the control process blocks on the pipe (the GIL is released while
   it waits), so the loop only ever picks up complete frames (:meth:`SensingWorker.latest`).
   The loop builds the :class:`~hrica.obstacles.Obstacle` octrees itself.
@@ -46,7 +49,7 @@ from numpy.typing import ArrayLike, NDArray
 from .._closing import ClosesOnExit
 from ..exceptions import HricaError
 
-__all__ = ["FrameClusters", "JointRing", "SensingWorker", "SensingWorkerError"]
+__all__ = ["FrameClusters", "JointRing", "SensingWorker", "SensingWorkerError", "worker_sensing"]
 
 
 _THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
@@ -139,7 +142,21 @@ class JointRing:
         return rows[:, 0], rows[:, 1:], c
 
 
-def _warm_up(sensing: Any, q: NDArray[np.float64]) -> None:
+def worker_sensing(config: Any, robot: Any) -> Any:
+    """The runner's sensing strategy of ``config`` as the worker runs it.
+
+    :class:`hrica.runner.KinectSensing` of the experiment's scenario — the same scene,
+    cameras, noise seeds, perception and 30 Hz capture grid as a local run — with no simulated
+    latency (the worker's latency is real: it sends each frame as soon as it is processed).
+    """
+    from ..runner.sensing import KinectSensing
+    from .run import experiment_scenario
+
+    scenario = experiment_scenario(config, robot).with_(perception_latency_s=0.0)
+    return KinectSensing(scenario, config.filter, config.noise, config.occlusion)
+
+
+def _warm_up(config: Any, robot: Any) -> None:
     """One frame through a throwaway copy of the sensing, before the worker reports ready.
 
     The first frame of a fresh process costs ≈ 1.8 s (lazy initialisation, compiled kernels
@@ -147,66 +164,86 @@ def _warm_up(sensing: Any, q: NDArray[np.float64]) -> None:
     its first obstacles after 2.3 s. The copy has its own noise generator, history and
     tracker, so the run's frames are unchanged.
     """
-    sensing.history.append(0.0, q)
-    frame = sensing.kinect.render(sensing.scene, 0.0, q)
-    sensing.perception.process(frame.depth, 0.0, sensing.history)
+    worker_sensing(config, robot).poll(0.0, robot.q_home)
+
+
+def _catch_up(sensing: Any, t_newest: float) -> int:
+    """Skip the capture slots that a busy worker can no longer serve; return how many.
+
+    Captures stay on the sensor grid k/f_s of the loop's time (the local run's grid): when
+    the newest sample is a full period past the next slot, the next slot becomes the last one
+    at or before it, so the next frame is at most one period old instead of a backlog.
+    """
+    skipped = 0
+    while sensing.next_capture + sensing.period <= t_newest + 1e-12:
+        sensing.next_capture += sensing.period
+        skipped += 1
+    return skipped
 
 
 def _worker_main(
-    config: Any, raw: Any, n: int, capacity: int, conn: Any, stop: Any, nice: int, cpus: Any
+    config: Any,
+    raw: Any,
+    n: int,
+    capacity: int,
+    conn: Any,
+    stop: Any,
+    nice: int,
+    cpus: Any,
+    share: bool = False,
 ) -> None:
     """Body of the worker process (module level so that ``spawn`` can import it)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     from .._realtime import reset_to_normal
 
     scheduling = reset_to_normal(cpus, nice)
+    if share:
+        from .._realtime import own_cpu_share
+
+        scheduling += ", " + own_cpu_share()
     parent = mp.parent_process()
     try:
         from ..robots.registry import load_robot
-        from .run import _Sensing
 
         robot = load_robot(config.robot)
-        sensing = _Sensing(config, robot)
-        _warm_up(_Sensing(config, robot), robot.q_home)
+        sensing = worker_sensing(config, robot)
+        _warm_up(config, robot)
         ring = JointRing(raw, n, capacity)
         resolution = float(sensing.perception.octree_resolution)
         conn.send(("ready", scheduling))
         last = 0
-        next_capture = 0.0
-        history = sensing.history
         while not stop.is_set():
             if parent is not None and not parent.is_alive():
                 return
             ts, qs, last = ring.read_since(last)
-            for t, q in zip(ts, qs, strict=True):
-                history.append(t, q)
-            if not len(history) or history.latest_time + 1e-12 < next_capture:
+            if not ts.size:
                 time.sleep(0.001)
                 continue
-            t, q = history.latest_time, history.latest()
-            while next_capture <= t + 1e-12:  # frames missed while busy are skipped
-                next_capture += sensing.period
-            w0 = time.perf_counter()
-            frame = sensing.kinect.render(sensing.scene, t, q)
-            w1 = time.perf_counter()
-            result = sensing.perception.process(frame.depth, t, history)
-            w2 = time.perf_counter()
-            obstacles = result.obstacles
-            conn.send(
-                (
-                    "frame",
-                    FrameClusters(
-                        stamp=float(t),
-                        q=np.asarray(q, dtype=float),
-                        points=[np.asarray(o.points) for o in obstacles],
-                        velocities=np.array([o.velocity for o in obstacles]).reshape(-1, 3),
-                        labels=[o.label for o in obstacles],
-                        resolution=resolution,
-                        render_ms=(w1 - w0) * 1e3,
-                        process_ms=(w2 - w1) * 1e3,
-                    ),
-                )
-            )
+            _catch_up(sensing, float(ts[-1]))
+            for t, q in zip(ts, qs, strict=True):
+                w0 = time.perf_counter()
+                frames = sensing.poll(float(t), q)  # captures on the first sample ≥ its slot
+                if not frames:
+                    continue
+                total_ms = (time.perf_counter() - w0) * 1e3
+                process_ms = sensing.process_s[-1] * 1e3
+                for frame in frames:
+                    obstacles = frame.obstacles
+                    conn.send(
+                        (
+                            "frame",
+                            FrameClusters(
+                                stamp=float(frame.stamp),
+                                q=np.asarray(q, dtype=float),
+                                points=[np.asarray(o.points) for o in obstacles],
+                                velocities=np.array([o.velocity for o in obstacles]).reshape(-1, 3),
+                                labels=[o.label for o in obstacles],
+                                resolution=resolution,
+                                render_ms=total_ms - process_ms,
+                                process_ms=process_ms,
+                            ),
+                        )
+                    )
     except (BrokenPipeError, EOFError):  # the parent went away
         return
     except BaseException as exc:  # reported to the parent, which raises it as its own error
@@ -248,6 +285,7 @@ class SensingWorker(ClosesOnExit):
         start_timeout: float = 120.0,
         nice: int = 0,
         cpus: str | set[int] | None = "auto",
+        own_share: bool = True,
     ) -> None:
         if cpus == "auto":
             from .._realtime import perception_cpus, realtime_permitted
@@ -266,7 +304,7 @@ class SensingWorker(ClosesOnExit):
         """How the worker runs, e.g. ``"SCHED_OTHER nice 0 on CPUs [0]"``."""
         self._proc = ctx.Process(
             target=_worker_main,
-            args=(config, self.ring.raw, n, capacity, send, self._stop, nice, cpus),
+            args=(config, self.ring.raw, n, capacity, send, self._stop, nice, cpus, own_share),
             name="hrica-sensing",
             daemon=True,
         )

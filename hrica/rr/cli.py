@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import threading
@@ -48,6 +49,12 @@ def add_serve_sim_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--rate", type=float, default=500.0, help="simulation rate [Hz]")
     parser.add_argument(
+        "--exit-with-parent",
+        action="store_true",
+        help="stop serving when the process that started this one exits (used by "
+        "SimServiceProcess: a killed benchmark or test leaves no real-time robot behind)",
+    )
+    parser.add_argument(
         "--no-realtime",
         action="store_true",
         help="do not run the robot's threads in the real-time class (SCHED_FIFO, where the "
@@ -91,9 +98,11 @@ def serve_sim_main(args: argparse.Namespace) -> int:
         policy += f" on CPUs {sorted(promotion.cpus)}"
     print(f"hrica serve-sim: {robot.name} at {server.url} [{where}]{auth}", flush=True)
     print(f"hrica serve-sim: scheduling {policy}", file=sys.stderr, flush=True)
+    parent = os.getppid()
     try:
         while not stop.wait(0.2):
-            pass
+            if args.exit_with_parent and os.getppid() != parent:
+                break  # the parent died: this process was re-parented
     finally:
         server.close()
         for s, h in previous.items():

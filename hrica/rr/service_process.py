@@ -56,6 +56,7 @@ class SimServiceProcess(ClosesOnExit):
         realtime: bool = True,
     ) -> None:
         args = ["--robot", robot, "--port", str(port), "--command-timeout", str(command_timeout)]
+        args.append("--exit-with-parent")
         if not realtime:
             args.append("--no-realtime")
         if password_file is not None:
