@@ -32,11 +32,27 @@ CPU convention on a multi-core machine: the control loop is pinned to :func:`con
 (the last CPU it may use) and a simulated robot on the same machine (``serve-sim``) to
 :func:`perception_cpus` (all the others). (Unpinned, the robot's clock thread, at a higher
 real-time priority than the loop, preempted it on its own core: 1–4 % overruns under load.)
-The perception process is a normal process: when the loop can be real-time
-(:func:`realtime_permitted`) it cannot take the loop's CPU time wherever it runs, so it is left
-free to use the idle time of every core (pinned to the other cores it got 0 frames in a 4 s
-run beside a CPU hog on this 2-core machine); otherwise it is pinned to
-:func:`perception_cpus`, off the loop's core.
+**The perception process** (the remote experiment's operator, synthetic Kinect and
+perception, ≈ 27 ms of CPU per 33 ms frame here) stays a *normal* process, never real-time:
+real-time, it would use most of a core beside the loop and trip the kernel's real-time
+throttling (``sched_rt_runtime_us``: 95 % per CPU), which would then stall the loop itself.
+Being normal, it can never delay the loop or the robot; what it must get is the CPU time they
+leave, against the other users of the machine. Linux's autogroups (``sched_autogroup_enabled``,
+on here) share CPU time between *sessions* first, so the worker's nice value alone did
+nothing against other engineers' shells (3 frames/s at nice 0 and at nice −10, load 5–8).
+:func:`own_cpu_share` starts a session of its own for it and sets that group's nice to
+:data:`PERCEPTION_NICE` (and the process's nice, for machines without autogroups): measured
+in ``hrica bench rr --with-operator`` at load 5–6, 3 → 23 frames/s, render 68 → 35 ms.
+Affinity: when the loop can be real-time (:func:`realtime_permitted`) the worker is not
+pinned (it uses the idle time of both cores; the loop preempts it at once on its own);
+otherwise it is pinned to :func:`perception_cpus`, off the loop's core.
+
+**Robot Raconteur's own threads.** Its Python wire connection converted *every* state the
+robot published into Python objects on Robot Raconteur's threads, with the GIL held, to fire
+``WireValueChanged`` — 500 conversions a second of 0.1–0.4 ms (354 ms of GIL time in 2 s),
+competing with the loop on its pinned CPU. The client's wire (:mod:`hrica.rr.wire`) converts
+a state only when the loop reads it and it is new; see :mod:`hrica.bench.rr` for what the
+round trip consists of.
 """
 
 from __future__ import annotations

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 import threading
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -17,11 +19,19 @@ import hrica
 from hrica.cli import main
 from hrica.experiments import ExperimentConfig, experiment_start, run_experiment
 from hrica.experiments import remote as remote_mod
-from hrica.experiments.remote import run_remote_experiment
-from hrica.experiments.sensing_worker import JointRing, SensingWorker, SensingWorkerError
+from hrica.experiments.remote import SlackGate, run_remote_experiment
+from hrica.experiments.run import experiment_scenario, experiment_sensing
+from hrica.experiments.sensing_worker import (
+    JointRing,
+    SensingWorker,
+    SensingWorkerError,
+    _catch_up,
+    worker_sensing,
+)
 from hrica.experiments.tasks import experiment_human
 from hrica.geometry import capsule_distances
 from hrica.rr import ServiceLostError, SimServiceProcess
+from hrica.safety.log import load_safety_log
 
 
 def _children() -> set[int]:
@@ -69,6 +79,48 @@ def test_joint_ring_returns_samples_in_order_and_skips_rows_about_to_be_overwrit
     assert c == 40
     np.testing.assert_allclose(q[:, 0], np.arange(40 - 16 + 8, 40))  # the newest, in order
     np.testing.assert_allclose(t, 0.1 * q[:, 0])
+
+
+def test_worker_sensing_captures_the_local_runs_frames_at_the_same_stamps_and_points():
+    # the worker feeds its samples to the runner's KinectSensing in order: the same 30 Hz
+    # grid, the same first sample at or after each slot, the same noise draws and history
+    config = ExperimentConfig(1, duration_s=0.3)
+    robot = hrica.load_robot("dia10_left")
+    scenario = experiment_scenario(config, robot)
+    local = experiment_sensing(config, scenario)
+    worker = worker_sensing(config, robot)
+    q0 = experiment_start(1, robot)
+    got_local, got_worker = [], []
+    for k in range(int(0.3 * 500) + 20):  # + the local run's one-frame latency
+        t = k / 500.0
+        q = q0 + 0.01 * np.sin(t) * np.ones(robot.nq)
+        got_local += local.poll(t, q)
+        if t <= 0.3:
+            got_worker += worker.poll(t, q)
+    assert len(got_worker) == 10  # slots 0, 1/30, ..., 9/30 within 0.3 s
+    assert [f.stamp for f in got_worker] == [f.stamp for f in got_local[:10]]
+    for a, b in zip(got_worker, got_local, strict=False):
+        assert len(a.obstacles) == len(b.obstacles)
+        for oa, ob in zip(a.obstacles, b.obstacles, strict=True):
+            np.testing.assert_array_equal(oa.points, ob.points)
+
+
+def test_a_busy_worker_skips_the_slots_it_missed_instead_of_queueing_them():
+    sensing = SimpleNamespace(next_capture=1 / 30, period=1 / 30)
+    assert _catch_up(sensing, 0.05) == 0 and sensing.next_capture == pytest.approx(1 / 30)
+    # 0.2 s behind: the next capture is the last slot at or before the newest sample
+    assert _catch_up(sensing, 0.25) == 6
+    assert sensing.next_capture == pytest.approx(7 / 30) and sensing.next_capture <= 0.25
+
+
+def test_slack_gate_defers_perception_work_to_cycles_with_slack_but_never_five_in_a_row():
+    slack = [0.0015]
+    gate = SlackGate(lambda: slack[0])
+    assert all(gate() for _ in range(10)) and gate.deferred == 0  # 1.5 ms left: every cycle
+    slack[0] = 0.0005  # 0.5 ms left: only every 5th cycle
+    allowed = [gate() for _ in range(20)]
+    assert allowed == [False, False, False, False, True] * 4
+    assert gate.deferred == 16
 
 
 def test_sensing_worker_reports_a_bad_configuration_as_our_error_and_is_reaped():
@@ -137,7 +189,35 @@ def test_remote_regulation_without_operator_matches_the_local_final_error(servic
     assert mr["position_error_max_m"] == pytest.approx(ml["position_error_max_m"], rel=0.05)
 
 
-def test_killing_the_service_mid_run_raises_service_lost_and_leaves_no_child(monkeypatch):
+def test_remote_hold_is_an_incident_in_the_safety_log_file(monkeypatch, tmp_path):
+    svc = SimServiceProcess("dia10_left")
+    original = remote_mod.move_to
+
+    def move_then_silence_the_service(*args, **kwargs):
+        out = original(*args, **kwargs)
+        os.kill(svc.pid, signal.SIGSTOP)  # its clock and sockets fall silent for 0.2 s
+        timer = threading.Timer(0.2, os.kill, (svc.pid, signal.SIGCONT))
+        timer.daemon = True
+        timer.start()
+        return out
+
+    monkeypatch.setattr(remote_mod, "move_to", move_then_silence_the_service)
+    path = tmp_path / "remote-log.npz"
+    try:
+        config = ExperimentConfig(1, duration_s=1.0, human=False)
+        result = run_remote_experiment(config, svc.url, progress=False, safety_log=path)
+    finally:
+        os.kill(svc.pid, signal.SIGCONT)
+        svc.close()
+    data = load_safety_log(path)
+    gaps = [i for i in data.incidents if i.kind == "state_gap"]
+    assert len(gaps) == result.metrics["loop_holds"] >= 1
+    assert "no new robot_state for" in gaps[0].message and "held for" in gaps[0].message
+    assert 0.0 <= gaps[0].t <= data.t[-1]  # on the loop's clock, like the records
+    assert len(data.t) == result.metrics["cycles"] == result.metrics["safety_log_records"]
+
+
+def test_killing_the_service_mid_run_raises_service_lost_and_leaves_no_child(monkeypatch, tmp_path):
     svc = SimServiceProcess("dia10_left")
     killed = threading.Event()
     original = remote_mod.move_to
@@ -153,12 +233,20 @@ def test_killing_the_service_mid_run_raises_service_lost_and_leaves_no_child(mon
     before = _children() - {svc.pid}
     try:
         with pytest.raises(ServiceLostError, match="lost the robot service"):
-            run_remote_experiment(ExperimentConfig(1, duration_s=30.0), svc.url, progress=False)
+            run_remote_experiment(
+                ExperimentConfig(1, duration_s=30.0), svc.url, progress=False,
+                safety_log=tmp_path / "lost.npz",
+            )  # fmt: skip
         assert killed.is_set()
     finally:
         svc.kill()
     assert mp.active_children() == []
     assert _children() <= before
+    # the log up to the loss is written, ending with the halt
+    data = load_safety_log(tmp_path / "lost.npz")
+    assert data.incidents[-1].kind == "service_lost"
+    assert "lost the robot service" in data.incidents[-1].message
+    assert len(data.t) > 0 and data.incidents[-1].t >= data.t[-1]
 
 
 def test_cli_experiment_against_no_service_exits_nonzero_with_the_message(capsys):

@@ -63,3 +63,24 @@ def test_blas_thread_limit_reports_what_it_did():
     import numpy  # noqa: F401  (loads OpenBLAS)
 
     assert limit_blas_threads(1) in ("OpenBLAS: 1 thread", "OpenBLAS: not found")
+
+
+def test_own_cpu_share_starts_a_session_of_its_own_with_the_groups_nice():
+    # in a child: setsid and nice cannot be undone in this process (+5 is always permitted)
+    import subprocess
+    from pathlib import Path
+
+    code = (
+        "import os\n"
+        "from hrica._realtime import own_cpu_share\n"
+        "print(own_cpu_share(5))\n"
+        "print(os.getsid(0) == os.getpid(), os.getpriority(os.PRIO_PROCESS, 0))\n"
+    )
+    root = str(Path(__file__).resolve().parents[1])
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=dict(os.environ, PYTHONPATH=root), timeout=60, check=True)  # fmt: skip
+    said, facts = out.stdout.strip().splitlines()
+    assert facts == "True 5"  # a session leader, nice +5
+    assert said.startswith("own session") and said.endswith("nice 5")
+    if Path("/proc/self/autogroup").exists():
+        assert "group nice 5" in said

@@ -380,6 +380,66 @@ def test_service_reports_its_tick_count_and_tick_gaps_on_a_clean_exit(robot):
     assert gaps.longest_s > 0 and stats["scheduling"]
 
 
+def test_the_client_converts_only_the_new_states_it_reads(robot, service, monkeypatch):
+    # Robot Raconteur's own wire callback converted every state the robot sent (500/s, on
+    # its threads, with the GIL); the client's wire converts a state when it is read and new
+    from RobotRaconteur import RobotRaconteurPythonUtil as RRU
+
+    conversions = []
+    original = RRU.UnpackMessageElement
+
+    def counting(*args, **kwargs):
+        conversions.append(1)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(RRU, "UnpackMessageElement", counting)
+    with RemoteRobot(service.url, robot) as remote:
+        first = remote.read_state().seqno
+        conversions.clear()
+        reads, last = 0, first
+        while last < first + 50:  # the robot ticks on; read every 0.1 s (≈ 50 ticks)
+            time.sleep(0.1)
+            last = remote.read_state().seqno
+            reads += 1
+        idle = len(conversions)
+        conversions.clear()
+        seen = set()
+        for _ in range(200):  # read far faster than the robot ticks
+            seen.add(remote.read_state().seqno)
+    # the robot sent last - first ≥ 50 states: at most one conversion per read, not per state
+    assert idle <= reads < last - first
+    assert len(conversions) <= len(seen)  # one per new state, none for a state already read
+
+
+def test_a_service_started_by_a_process_that_dies_stops_serving():
+    code = (
+        "import os\n"
+        "from hrica.rr import SimServiceProcess\n"
+        "s = SimServiceProcess('dia10_left', realtime=False)\n"
+        "print(s.pid, flush=True)\n"
+        "os._exit(0)\n"  # no clean-up: as if killed
+    )
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, timeout=120, check=True)  # fmt: skip
+    pid = int(out.stdout.split()[0])
+
+    def serving() -> bool:
+        try:
+            return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[
+                0
+            ] != "Z"
+        except OSError:
+            return False
+
+    guard = time.perf_counter() + 30.0  # only against a hang: it checks every 0.2 s
+    while serving() and time.perf_counter() < guard:
+        time.sleep(0.05)
+    if serving():
+        os.kill(pid, signal.SIGKILL)
+    assert not serving()
+
+
 def test_gap_histogram_counts_each_gap_in_its_bin_and_keeps_the_longest():
     h = GapHistogram()
     for gap in (0.0, 0.002, 0.0029, 0.003, 0.012, 0.75):

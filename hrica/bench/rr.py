@@ -6,7 +6,27 @@ The simulated DIA10 (``serve-sim``) runs in a child process; this process is the
   (the service echoes the u it applied in ``joint_velocity_command``). Each probe reads a
   state, writes a uniquely tagged u and polls the state until the tag comes back; probes start
   at a random phase of the service's period, so the figure includes the wait for the next
-  service tick (uniform in [0, Δt]) as a real controller's would.
+  service tick (uniform in [0, Δt], 1 ms on average) as a real controller's would.
+
+  What it consists of (both processes time-stamped on the same monotonic clock, 600 probes,
+  load 4–5, issue #16), median per part, before → after the fixes:
+
+  ===========================================  =========  =======
+  read the state (client)                         318 µs    35 µs
+  write the command (client, pack + send)         213 µs   124 µs
+  command on the wire → in the robot's hands      247 µs   200 µs
+  wait for the robot's next tick (the phase)      629 µs   806 µs
+  the tick (integrate, state, publish)            513 µs   285 µs
+  state on the wire → seen by the client       not timed   350 µs
+  total (``hrica bench rr`` median, load 3–5)    2.55 ms  2.03 ms
+  ===========================================  =========  =======
+
+  The causes removed: Robot Raconteur's wire converted all 500 states/s on its own threads
+  with the GIL held (:mod:`hrica.rr.wire`), delaying the client's reads and the delivery of
+  states; the robot built a new ``RobotState`` structure per tick (90 µs) and checked each
+  command at every tick instead of once on arrival. What remains is the phase (inherent to a
+  robot on its own clock), Robot Raconteur's synchronous send (the sending thread waits for
+  its I/O thread) and the conversion of one state per cycle.
 - **Loop**: :func:`hrica.rr.run_remote_loop` with the kinematic controller regulating to a
   pose 7 cm away, at ``rate_hz`` for ``duration_s``: achieved rate and overrun fraction.
 - **Baseline, same run**: ``state.update`` + ``controller.step`` in-process, so the RR
@@ -34,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from .._realtime import control_cpu, promote
+from .._realtime import control_cpu, freeze_gc, promote
 from ..control import KinematicController
 from ..references import ConstantPose
 from ..robots.registry import load_robot
@@ -181,6 +201,9 @@ def run_rr_bench(
                 target = RobotState(robot, q0).ee_position + np.array([0.05, -0.04, 0.03])
                 reference = ConstantPose(target)
                 local_us = _local_step_us(robot, controller, reference, 500)
+                # the loop freezes the collector too; its collection is then short, and the
+                # robot's 20 ms command timeout does not fire between the probes and the loop
+                freeze_gc()
                 promotion = promote(cpus=control_cpu()) if realtime else None
                 try:
                     rtt, lost = _roundtrips(remote, roundtrip_samples, 1.0 / 500.0, seed)

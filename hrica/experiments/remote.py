@@ -11,7 +11,8 @@ integrates eq 1 on its own 500 Hz clock; this process is the controller PC of th
 3. The experiment: :func:`~hrica.rr.run_remote_loop` at 500 Hz on absolute deadlines, with
    the loop's wall-clock time t for the reference, the operator and the Kinect. Per cycle,
    *before* u is computed: (t, θ) goes into the worker's shared ring. *After* u is sent (in
-   the cycle's slack): a newly arrived frame is picked up, and at most one cluster octree per
+   the cycle's slack, when more than 1 ms of the period is left, or at least every 5th cycle:
+   :class:`SlackGate`): a newly arrived frame is picked up, and at most one cluster octree per
    cycle is built (``Obstacle.from_points``, ≈ 1 ms); the new obstacle set replaces the old one
    once complete, so the controller always uses the newest complete set, and a frame older
    than the set in use is dropped. Perception latency = t (set in use) − capture stamp.
@@ -58,6 +59,7 @@ from .sensing_worker import FrameClusters, SensingWorker
 __all__ = [
     "RemoteDriver",
     "RemoteExperimentResult",
+    "SlackGate",
     "StartMoveError",
     "WorkerSensing",
     "move_to",
@@ -216,12 +218,38 @@ def _median(x: Any) -> float:
 
 
 BUILD_SLACK_S = 1e-3
-"""An octree is built in a cycle only with this much of the period left [s] (one build
-costs ≈ 1 ms)..."""
+"""Perception work (frame pick-up, one octree ≈ 1 ms) runs in a cycle only with more than
+this much of the period left [s] ..."""
 
 BUILD_EVERY = 5
-"""... but at least every ``BUILD_EVERY``-th cycle, so that a busy loop still gets its
-obstacles (≈ 1 ms late in one cycle of five)."""
+"""... or when the last ``BUILD_EVERY - 1`` cycles had no chance, so that a busy loop still
+gets its obstacles (≈ 1 ms late in one cycle of five)."""
+
+
+class SlackGate:
+    """``gate()`` → True when this cycle may do perception work (see :data:`BUILD_SLACK_S`).
+
+    Args:
+        slack: ``() -> float``, the time left in the current cycle [s].
+        min_slack_s: Work only with more than this left [s].
+        every: ... or at least every ``every``-th call.
+    """
+
+    def __init__(
+        self, slack: Any, min_slack_s: float = BUILD_SLACK_S, every: int = BUILD_EVERY
+    ) -> None:
+        self.slack, self.min_slack_s, self.every = slack, float(min_slack_s), int(every)
+        self._waited = 0
+        self.deferred = 0
+        """Calls that returned False (cycles without enough slack)."""
+
+    def __call__(self) -> bool:
+        if self.slack() > self.min_slack_s or self._waited >= self.every - 1:
+            self._waited = 0
+            return True
+        self._waited += 1
+        self.deferred += 1
+        return False
 
 
 class WorkerSensing:
@@ -229,19 +257,15 @@ class WorkerSensing:
 
     ``poll`` pushes (t, θ) into the worker's ring and returns the newest *complete* obstacle
     set once (a :class:`~hrica.runner.Frame` stamped with its capture time); ``idle`` picks
-    up frames and builds at most one octree, only in the cycle's slack: when ``slack()``
-    (the time left in the cycle [s]) exceeds :data:`BUILD_SLACK_S`, or after
-    :data:`BUILD_EVERY` cycles without a chance.
+    up frames and builds at most one octree, only in the cycle's slack (:class:`SlackGate`
+    on ``slack()``, the time left in the cycle [s]; None: every cycle).
     """
 
     def __init__(self, config: ExperimentConfig, nq: int, nice: int = 0, slack: Any = None) -> None:
         self.worker = SensingWorker(config, nq, nice=nice)
         self.feed = _ObstacleFeed(self.worker)
         self._given = 0
-        self._slack = slack
-        self._waited = 0
-        self.deferred_cycles = 0
-        """Cycles whose slack was too short for perception work."""
+        self.gate = SlackGate(slack) if slack is not None else None
 
     def poll(self, t: float, q: np.ndarray) -> list[Frame]:
         self.worker.push(t, q)
@@ -252,16 +276,8 @@ class WorkerSensing:
         return []
 
     def idle(self, t: float) -> None:
-        if (
-            self._slack is not None
-            and self._slack() <= BUILD_SLACK_S
-            and self._waited < BUILD_EVERY - 1
-        ):
-            self._waited += 1
-            self.deferred_cycles += 1
-            return
-        self._waited = 0
-        self.feed.work(t)
+        if self.gate is None or self.gate():
+            self.feed.work(t)
 
     def metrics(self) -> dict[str, float | int]:
         feed = self.feed
@@ -277,7 +293,7 @@ class WorkerSensing:
                 float(np.percentile(latency, 99) * 1e3) if latency.size else float("nan")
             ),
             "octree_build_median_ms": _median(np.asarray(feed.build_s) * 1e3),
-            "perception_deferred_cycles": int(self.deferred_cycles),
+            "perception_deferred_cycles": int(self.gate.deferred) if self.gate else 0,
         }
 
     def close(self) -> None:
