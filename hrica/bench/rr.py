@@ -129,12 +129,12 @@ def _stop_load(procs: list[subprocess.Popen]) -> None:
 class _Operator:
     """The remote experiment's perception process beside the loop, fed every cycle."""
 
-    def __init__(self, robot: Any, duration_s: float, nice: int | None = None) -> None:
+    def __init__(self, robot: Any, duration_s: float) -> None:
         from ..experiments import ExperimentConfig
         from ..experiments.sensing_worker import SensingWorker
 
         config = ExperimentConfig(1, robot=robot.name, duration_s=max(duration_s, 1.0))
-        self.worker = SensingWorker(config, robot.nq, nice=nice)
+        self.worker = SensingWorker(config, robot.nq)
         self.frames = 0
         self.render_ms: list[float] = []
         self.process_ms: list[float] = []
@@ -164,7 +164,6 @@ def run_rr_bench(
     load: int = 0,
     with_operator: bool = False,
     realtime: bool = True,
-    perception_nice: int | None = None,
 ) -> dict:
     """Measure the round trip and the 500 Hz loop over Robot Raconteur on loopback.
 
@@ -193,7 +192,7 @@ def run_rr_bench(
     stats = None
     aborted = None
     try:
-        operator = _Operator(robot, duration_s, perception_nice) if with_operator else None
+        operator = _Operator(robot, duration_s) if with_operator else None
         service = SimServiceProcess(robot_name, realtime=realtime)
         try:
             with RemoteRobot(service.url, robot) as remote:
@@ -325,6 +324,14 @@ def format_rr_table(result: dict) -> str:
     busy = f"{r['load_processes']} CPU-bound processes"
     if r["with_operator"]:
         busy += f" + the perception process ({r['perception_frames']} frames)"
+        if r.get("perception_render_median_ms") is not None:
+            rows.append(
+                (
+                    "perception frame (median)",
+                    f"render {r['perception_render_median_ms']:.1f} ms + perception "
+                    f"{r['perception_process_median_ms']:.1f} ms; {r['perception_scheduling']}",
+                )
+            )
     rows += [
         ("beside the loop", busy),
         ("targets met (≥ 495 Hz, ≤ 1 %, p99 ≤ 5 ms)", "yes" if r["targets_met"] else "NO"),
