@@ -6,6 +6,7 @@ import multiprocessing as mp
 import os
 import signal
 import threading
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -191,23 +192,31 @@ def test_remote_regulation_without_operator_matches_the_local_final_error(servic
 
 def test_remote_hold_is_an_incident_in_the_safety_log_file(monkeypatch, tmp_path):
     svc = SimServiceProcess("dia10_left")
-    original = remote_mod.move_to
+    stopped = threading.Event()
 
-    def move_then_silence_the_service(*args, **kwargs):
-        out = original(*args, **kwargs)
-        os.kill(svc.pid, signal.SIGSTOP)  # its clock and sockets fall silent for 0.2 s
-        timer = threading.Timer(0.2, os.kill, (svc.pid, signal.SIGCONT))
-        timer.daemon = True
-        timer.start()
-        return out
+    def resume_after_0_2_s():  # started now, so it is promoted with the loop's threads
+        stopped.wait()
+        time.sleep(0.2)
+        os.kill(svc.pid, signal.SIGCONT)
 
-    monkeypatch.setattr(remote_mod, "move_to", move_then_silence_the_service)
+    helper = threading.Thread(target=resume_after_0_2_s, daemon=True)
+    helper.start()
+
+    class SilenceAtCycle100(remote_mod.ProgressObserver):
+        def __call__(self, info):
+            super().__call__(info)
+            if info.k == 100 and not stopped.is_set():
+                os.kill(svc.pid, signal.SIGSTOP)  # its clock and sockets fall silent
+                stopped.set()
+
+    monkeypatch.setattr(remote_mod, "ProgressObserver", SilenceAtCycle100)
     path = tmp_path / "remote-log.npz"
     try:
         config = ExperimentConfig(1, duration_s=1.0, human=False)
         result = run_remote_experiment(config, svc.url, progress=False, safety_log=path)
     finally:
-        os.kill(svc.pid, signal.SIGCONT)
+        stopped.set()
+        helper.join()
         svc.close()
     data = load_safety_log(path)
     gaps = [i for i in data.incidents if i.kind == "state_gap"]
