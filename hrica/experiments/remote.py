@@ -64,6 +64,7 @@ __all__ = [
     "WorkerSensing",
     "move_to",
     "run_remote_experiment",
+    "warm_up",
 ]
 
 #: Environment variables with the credentials of an authenticated robot service.
@@ -371,6 +372,36 @@ class RemoteDriver:
         }
 
 
+def warm_up(config: ExperimentConfig, robot: Any, scenario: Any) -> None:
+    """One cycle with a sensed obstacle through a throwaway controller, before the loop.
+
+    The first cycle that sees an obstacle otherwise loads (or compiles) the compiled kernels
+    of the distance and field computations — several seconds on the loaded 2-core machine,
+    with the GIL held, *inside* the real-time loop: measured, a 5.6 s stall that raised
+    ``ServiceLostError`` and one of 10.7 s (Robot Raconteur's threads, needing the GIL, could
+    not deliver states either). The throwaway controller (and safety layer) has the run's
+    settings, so the same code paths are warmed, and the run's own are untouched.
+    """
+    controller = build_controller(config, robot)
+    layer = safety_layer(config, controller)
+    state = RobotState(robot, scenario.q0)
+    # a 10 cm cube of points 0.25 m beside the tool: inside η_lim, so every term is active
+    grid = np.linspace(-0.05, 0.05, 6)
+    cube = np.stack(np.meshgrid(grid, grid, grid), axis=-1).reshape(-1, 3)
+    obstacle = Obstacle.from_points(
+        state.ee_position + np.array([0.25, 0.0, 0.0]) + cube, 0.02,
+        velocity=np.zeros(3), label="warm-up", stamp=0.0,
+    )  # fmt: skip
+    reference = scenario.reference.sample(0.0)
+    if layer is not None:
+        layer.step(state, reference, [obstacle], 0.0, q=scenario.q0)
+    elif config.avoidance:
+        controller.step(state, reference, [obstacle])
+    else:
+        controller.step(state, reference)
+        controller.field.calculator(state).compute(state, [obstacle])
+
+
 class _RemoteSafetyLog(SafetyLogObserver):
     """The per-cycle safety log of a remote run, with the loop's incidents beside the layer's.
 
@@ -458,6 +489,7 @@ def run_remote_experiment(
         log = _RemoteSafetyLog(robot.nq, links, safety_log, driver)
         observers.append(log)
     layer = safety_layer(config, controller)
+    warm_up(config, robot, scenario)
     try:
         res = run(
             scenario,
