@@ -14,7 +14,9 @@ interface ``com.robotraconteur.robotics.robot.Robot`` of the companion definitio
 
 Real time on a busy PC: both ends freeze the garbage collector after set-up and run their
 threads in the real-time class where the OS permits it (``serve-sim`` always, the loop with
-``realtime=True``); why, with the measurements, in :mod:`hrica._realtime`.
+``realtime=True``); why, with the measurements, in :mod:`hrica._realtime`. The client's
+``robot_state`` wire converts a state only when it is read and new (:mod:`hrica.rr.wire`;
+Robot Raconteur's own callback converted all 500 states/s on its threads, with the GIL).
 
 Needs ``pip install 'robotraconteur>=1.2' 'robotraconteurcompanion>=0.4'``; importing
 ``hrica.rr`` without them raises :class:`MissingDependencyError` saying so.

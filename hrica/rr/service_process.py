@@ -18,6 +18,7 @@ __all__ = ["SimServiceProcess"]
 
 _CHILD = (
     "import argparse, sys\n"
+    "sys.path.insert(0, sys.argv.pop(1))\n"  # this hrica, whatever the working directory holds
     "from hrica.rr.cli import add_serve_sim_arguments, serve_sim_main\n"
     "p = argparse.ArgumentParser()\n"
     "add_serve_sim_arguments(p)\n"
@@ -66,7 +67,7 @@ class SimServiceProcess(ClosesOnExit):
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [root, env.get("PYTHONPATH")]))
         env.setdefault("OPENBLAS_NUM_THREADS", "1")
         self._proc = subprocess.Popen(
-            [sys.executable, "-c", _CHILD, *args],
+            [sys.executable, "-c", _CHILD, root, *args],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
