@@ -222,19 +222,22 @@ def run_remote_loop(
     watch = _GcWatch()
     promotion = None
     scheduling = "normal"
-    if gc_freeze:
-        freeze_gc()
-    if realtime:
+    if realtime:  # first: the collection below, and Robot Raconteur's threads, then run
+        # at real-time priority (measured at load 11-13: a collection at normal priority,
+        # beside a busy perception process, left the first read 508 ms "without a state")
         promotion = promote(CLIENT_PRIORITY, control_cpu())
         scheduling = promotion.policy
         if promotion.cpus is not None:
             scheduling += f" on CPUs {sorted(promotion.cpus)}"
+    if gc_freeze:
+        freeze_gc()
     gc.callbacks.append(watch)
-    remote.reset_gaps()
     t = 0.0
-    t0 = time.perf_counter()
-    deadline = t0
+    t0 = deadline = time.perf_counter()
     try:
+        remote.wait_for_new_state()  # the set-up above is no gap of the robot's
+        remote.reset_gaps()
+        t0 = deadline = time.perf_counter()
         while True:
             start = time.perf_counter()
             t = start - t0

@@ -327,6 +327,41 @@ class RemoteRobot(ClosesOnExit):
         self.state_gaps = GapHistogram()
         self._skip_gap = True
 
+    def wait_for_new_state(self, timeout: float | None = None) -> RemoteState:
+        """Wait for a state newer than the last one read, and return it (age 0).
+
+        For the start of a loop after a pause in reading (set-up work): the time since the
+        last read is not a gap of the robot's, and is not counted as one.
+
+        Raises:
+            ServiceLostError: no new state within ``timeout`` [s] (default ``loss_timeout``),
+                or the connection is closed.
+        """
+        timeout = self.loss_timeout if timeout is None else positive(timeout, "timeout")
+        seqno = self._last_seqno
+        end = time.perf_counter() + timeout
+        while True:
+            if self._state_wire is None or self._closed_by_peer:
+                raise self._lost("the connection was closed")
+            try:
+                key, s = self._state_wire.latest(self._state_key)
+            except self._RR.RobotRaconteurException as exc:
+                raise self._lost(str(exc), exc) from exc
+            if s is not None:
+                self._state_key = key
+                if int(s.seqno) != seqno:
+                    self._last_seqno = int(s.seqno)
+                    self._last_change = time.perf_counter()
+                    self._skip_gap = True
+                    self._last = self._parse(s)
+                    return self._last
+            if time.perf_counter() > end:
+                raise self._lost(
+                    f"no new robot_state for {1e3 * timeout:.0f} ms at the start of the loop "
+                    f"(loss_timeout {1e3 * self.loss_timeout:.0f} ms)"
+                )
+            time.sleep(0.0005)
+
     def read_state(self) -> RemoteState:
         """The latest ``robot_state``: ``(q, qdot, seqno, stamp)``.
 
