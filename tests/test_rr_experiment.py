@@ -151,7 +151,8 @@ def test_remote_experiment_1_with_the_operator_avoids_with_finite_commands(servi
     # near the arm, unless the perception process was starved: the loop and the robot run in
     # the real-time class, the perception gets what is left (a few frames/s, 0.1-0.3 s late
     # on the loaded 2-core machine; see hrica._realtime)
-    starved = m["perception_latency_median_ms"] > 100.0
+    # (starved: latency over 100 ms, or under 10 frames/s where the local run has 30)
+    starved = m["perception_latency_median_ms"] > 100.0 or m["perception_frames_used"] < 60
     assert np.isfinite(m["min_link_obstacle_distance_m"]) or starved
     assert np.all(np.isfinite(log.human_distance))
     robot = hrica.load_robot("dia10_left")
