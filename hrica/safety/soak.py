@@ -23,28 +23,25 @@ Each scenario (seeded by ``(seed, index)``) is drawn by :func:`hrica.scenarios.s
 
 from __future__ import annotations
 
-import json
-import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from .._progress import Progress
 from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
-from ..robots.registry import load_robot
 from ..robots.robot import Robot
 from ..runner import CapsuleSensing, KinectSensing, SafetyLogObserver, capsule_obstacle, run
 from ..runner.contact import contact_keys, contact_rates
-from ..scenarios.random import draw_walk as _walk  # noqa: F401 (old name)
-from ..scenarios.random import segment_clearance as _segment_clearance  # noqa: F401
+from ..runner.metrics import command_violations
+from ..runner.profiles import safety_profile
 from ..scenarios.random import soak_scenario
+from ..scene import paper_environment
 from ..state import RobotState
 from .deceleration import CommandRamp
 from .layer import SafetyLayer
-from .ssm import SpeedSeparationMonitor, SSMParameters
+from .ssm import SSMParameters
 from .watchdog import PerceptionWatchdog
 
 __all__ = [
@@ -167,26 +164,16 @@ class ScenarioResult(NamedTuple):
 
 
 def safety_layer(robot: Robot, cfg: SoakConfig) -> SafetyLayer:
-    """The soak's layer: ``ssm`` (watchdog + SSM + ramp), ``watchdog`` (no SSM) or ``off``
-    (the paper's controller alone, no watchdog, SSM or ramp; the fallbacks still catch)."""
+    """The soak's layer: :func:`~hrica.runner.safety_profile` ``cfg.safety`` with the
+    watchdog (``"watchdog"``: no SSM), or for ``off`` the paper's controller alone (no
+    watchdog, SSM or ramp; the fallbacks still catch)."""
     dt = 1.0 / cfg.control_rate_hz
     controller = AvoidanceController(robot, dt=dt)
-    ssm = SpeedSeparationMonitor(robot, cfg.ssm) if cfg.safety in ("ssm", "evade") else None
-    watchdog = (
-        PerceptionWatchdog(cfg.watchdog_max_age_s, detect_frozen=True)
-        if cfg.safety != "off"
-        else None
-    )
-    ramp = CommandRamp(np.full(robot.nv, np.inf), dt) if cfg.safety == "off" else None
-    evasion = None
-    if cfg.safety == "evade":
-        from ..scene import paper_environment
-        from .evasion import EvasionLayer, scene_fixtures
-
-        fix = scene_fixtures(paper_environment())
-        margin = controller.kinematic.limit_margin
-        evasion = EvasionLayer(robot, fixtures=fix, dt=dt, limit_margin=margin)
-    return SafetyLayer(controller, ssm=ssm, watchdog=watchdog, ramp=ramp, evasion=evasion)
+    if cfg.safety == "off":
+        return SafetyLayer(controller, ramp=CommandRamp(np.full(robot.nv, np.inf), dt))
+    watchdog = PerceptionWatchdog(cfg.watchdog_max_age_s, detect_frozen=True)
+    return safety_profile(cfg.safety, controller, fixtures=paper_environment(), watchdog=watchdog,
+                          ssm_parameters=cfg.ssm)  # fmt: skip
 
 
 def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
@@ -207,14 +194,13 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
     log_obs = SafetyLogObserver(robot.nq, links, path)
     res = run(scenario, sensing=sensing, safety=layer, observers=[log_obs])
     log, m = res.log, res.metrics
-    finite = np.isfinite(log.u).all(axis=1)
-    too_fast = np.any(np.abs(log.u) > robot.velocity_limit * (1 + 1e-9), axis=1)
+    nonfinite, too_fast = command_violations(log.u, robot.velocity_limit)
     hd = log.human_distance
     # who moved: the robot-induced rate of the true distance in contact (issue #12)
     who = contact_keys(contact_rates(robot, scenario.people, log.t, log.q))
     return ScenarioResult(
         index, kinect, scenario.faults.kinds, speed, len(log.t), int(np.sum(hd <= 0.0)),
-        float(np.min(hd)), int((~finite).sum()), int((finite & too_fast).sum()),
+        float(np.min(hd)), nonfinite, too_fast,
         int(log.joint_limit_violation.sum()), layer.stops, layer.overruns, log_obs.log.count,
         len(layer.incidents), res.ssm_scale_min, m["compute_time_ms_median"],
         m["compute_time_ms_p99"], float(np.sum(hd < 0.1) / cfg.control_rate_hz),
@@ -232,12 +218,13 @@ def run_soak(
     first: int = 0,
     partial: str | Path | None = None,
 ) -> dict[str, Any]:
-    """Run every scenario of ``cfg``; return the soak JSON document.
+    """Run every scenario of ``cfg`` in this process; return the soak JSON document
+    (:func:`hrica.cluster.run_soak_parallel` with ``ray=False``: Ctrl-C returns what finished).
 
     Keys (the issue's, exactly): ``scenarios``, ``collisions``, ``min_distance_m``,
     ``nonfinite_commands``, ``velocity_limit_violations``, ``joint_limit_violations``,
     ``watchdog_stops``, ``overruns``, ``log_records``, ``cycles``; plus ``details``
-    (parameters, wall time, per-fault and per-path counts).
+    (parameters, wall time, per-fault and per-path counts, ``scenario_results``, ``backend``).
 
     Args:
         cfg: The soak parameters.
@@ -246,17 +233,9 @@ def run_soak(
             ``first … first + cfg.scenarios − 1`` are the same in any split).
         partial: Rewrite the JSON document there after every scenario.
     """
-    robot = load_robot("dia10_left")
-    results: list[ScenarioResult] = []
-    t_start = time.perf_counter()
-    with Progress(cfg.scenarios, "soak", enabled=progress) as bar:
-        for i in range(cfg.scenarios):
-            results.append(run_scenario(robot, cfg, first + i))
-            bar.update(i + 1)
-            if partial is not None:
-                doc = summarise(results, cfg, time.perf_counter() - t_start)
-                Path(partial).write_text(json.dumps(doc, indent=2, default=str) + "\n")
-    return summarise(results, cfg, time.perf_counter() - t_start)
+    from ..cluster.soak import run_soak_parallel
+
+    return run_soak_parallel(cfg, ray=False, first=first, progress=progress, partial=partial)
 
 
 def _max_or_minus_inf(value: float | None) -> float:
