@@ -51,7 +51,9 @@ def _experiment(args: argparse.Namespace) -> int:
     if args.robot_url:
         from .experiments.remote import run_remote_experiment
 
-        result = run_remote_experiment(config, args.robot_url, progress=not args.quiet)
+        result = run_remote_experiment(
+            config, args.robot_url, progress=not args.quiet, safety_log=args.safety_log
+        )
     else:
         from .robots import load_robot
 

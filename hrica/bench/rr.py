@@ -6,7 +6,27 @@ The simulated DIA10 (``serve-sim``) runs in a child process; this process is the
   (the service echoes the u it applied in ``joint_velocity_command``). Each probe reads a
   state, writes a uniquely tagged u and polls the state until the tag comes back; probes start
   at a random phase of the service's period, so the figure includes the wait for the next
-  service tick (uniform in [0, Δt]) as a real controller's would.
+  service tick (uniform in [0, Δt], 1 ms on average) as a real controller's would.
+
+  What it consists of (both processes time-stamped on the same monotonic clock, 600 probes,
+  load 4–5, issue #16), median per part, before → after the fixes:
+
+  ===========================================  =========  =======
+  read the state (client)                         318 µs    35 µs
+  write the command (client, pack + send)         213 µs   124 µs
+  command on the wire → in the robot's hands      247 µs   200 µs
+  wait for the robot's next tick (the phase)      629 µs   806 µs
+  the tick (integrate, state, publish)            513 µs   285 µs
+  state on the wire → seen by the client       not timed   350 µs
+  total (``hrica bench rr`` median, load 3–5)    2.55 ms  2.03 ms
+  ===========================================  =========  =======
+
+  The causes removed: Robot Raconteur's wire converted all 500 states/s on its own threads
+  with the GIL held (:mod:`hrica.rr.wire`), delaying the client's reads and the delivery of
+  states; the robot built a new ``RobotState`` structure per tick (90 µs) and checked each
+  command at every tick instead of once on arrival. What remains is the phase (inherent to a
+  robot on its own clock), Robot Raconteur's synchronous send (the sending thread waits for
+  its I/O thread) and the conversion of one state per cycle.
 - **Loop**: :func:`hrica.rr.run_remote_loop` with the kinematic controller regulating to a
   pose 7 cm away, at ``rate_hz`` for ``duration_s``: achieved rate and overrun fraction.
 - **Baseline, same run**: ``state.update`` + ``controller.step`` in-process, so the RR
@@ -34,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from .._realtime import control_cpu, promote
+from .._realtime import control_cpu, freeze_gc, promote
 from ..control import KinematicController
 from ..references import ConstantPose
 from ..robots.registry import load_robot
@@ -116,14 +136,19 @@ class _Operator:
         config = ExperimentConfig(1, robot=robot.name, duration_s=max(duration_s, 1.0))
         self.worker = SensingWorker(config, robot.nq)
         self.frames = 0
+        self.render_ms: list[float] = []
+        self.process_ms: list[float] = []
 
     def push(self, t: float, state: RobotState) -> dict[str, Any]:
         self.worker.push(t, state.q)
         return {}
 
     def pick_up(self, cycle: Any) -> None:
-        if self.worker.latest() is not None:
+        frame = self.worker.latest()
+        if frame is not None:
             self.frames += 1
+            self.render_ms.append(frame.render_ms)
+            self.process_ms.append(frame.process_ms)
 
     def close(self) -> None:
         self.worker.close()
@@ -175,6 +200,9 @@ def run_rr_bench(
                 target = RobotState(robot, q0).ee_position + np.array([0.05, -0.04, 0.03])
                 reference = ConstantPose(target)
                 local_us = _local_step_us(robot, controller, reference, 500)
+                # the loop freezes the collector too; its collection is then short, and the
+                # robot's 20 ms command timeout does not fire between the probes and the loop
+                freeze_gc()
                 promotion = promote(cpus=control_cpu()) if realtime else None
                 try:
                     rtt, lost = _roundtrips(remote, roundtrip_samples, 1.0 / 500.0, seed)
@@ -214,6 +242,12 @@ def run_rr_bench(
         "with_operator": bool(with_operator),
         "perception_frames": operator.frames if operator is not None else 0,
         "perception_scheduling": operator.worker.scheduling if operator is not None else None,
+        "perception_render_median_ms": (
+            float(np.median(operator.render_ms)) if operator and operator.render_ms else None
+        ),
+        "perception_process_median_ms": (
+            float(np.median(operator.process_ms)) if operator and operator.process_ms else None
+        ),
         "aborted": aborted,
         "service_ticks": svc.get("ticks"),
         "service_late_ticks": svc.get("late_ticks"),
@@ -290,6 +324,14 @@ def format_rr_table(result: dict) -> str:
     busy = f"{r['load_processes']} CPU-bound processes"
     if r["with_operator"]:
         busy += f" + the perception process ({r['perception_frames']} frames)"
+        if r.get("perception_render_median_ms") is not None:
+            rows.append(
+                (
+                    "perception frame (median)",
+                    f"render {r['perception_render_median_ms']:.1f} ms + perception "
+                    f"{r['perception_process_median_ms']:.1f} ms; {r['perception_scheduling']}",
+                )
+            )
     rows += [
         ("beside the loop", busy),
         ("targets met (≥ 495 Hz, ≤ 1 %, p99 ≤ 5 ms)", "yes" if r["targets_met"] else "NO"),
