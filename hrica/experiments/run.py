@@ -220,11 +220,6 @@ def experiment_sensing(config: ExperimentConfig, scenario: Scenario) -> KinectSe
     return KinectSensing(scenario, config.filter, config.noise, config.occlusion)
 
 
-def _Sensing(config: ExperimentConfig, robot: Any) -> KinectSensing | None:
-    """The operator's Kinect and perception (used by the sensing worker process)."""
-    return experiment_sensing(config, experiment_scenario(config, robot))
-
-
 def safety_layer(config: ExperimentConfig, controller: AvoidanceController) -> Any:
     """The :func:`~hrica.runner.safety_profile` of ``config.safety`` (None for ``"off"``),
     the paper's table as the fixture of ``"evade"``."""
