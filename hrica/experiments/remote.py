@@ -11,7 +11,8 @@ integrates eq 1 on its own 500 Hz clock; this process is the controller PC of th
 3. The experiment: :func:`~hrica.rr.run_remote_loop` at 500 Hz on absolute deadlines, with
    the loop's wall-clock time t for the reference, the operator and the Kinect. Per cycle,
    *before* u is computed: (t, θ) goes into the worker's shared ring. *After* u is sent (in
-   the cycle's slack): a newly arrived frame is picked up, and at most one cluster octree per
+   the cycle's slack, when more than 1 ms of the period is left, or at least every 5th cycle:
+   :class:`SlackGate`): a newly arrived frame is picked up, and at most one cluster octree per
    cycle is built (``Obstacle.from_points``, ≈ 1 ms); the new obstacle set replaces the old one
    once complete, so the controller always uses the newest complete set, and a frame older
    than the set in use is dropped. Perception latency = t (set in use) − capture stamp.
@@ -35,6 +36,7 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -42,7 +44,7 @@ import numpy as np
 from ..exceptions import HricaError
 from ..obstacles import Obstacle
 from ..robots.registry import load_robot
-from ..runner import Frame, ProgressObserver, run
+from ..runner import Frame, ProgressObserver, SafetyLogObserver, run
 from ..state import RobotState
 from .run import (
     ExperimentConfig,
@@ -57,10 +59,12 @@ from .sensing_worker import FrameClusters, SensingWorker
 __all__ = [
     "RemoteDriver",
     "RemoteExperimentResult",
+    "SlackGate",
     "StartMoveError",
     "WorkerSensing",
     "move_to",
     "run_remote_experiment",
+    "warm_up",
 ]
 
 #: Environment variables with the credentials of an authenticated robot service.
@@ -214,18 +218,55 @@ def _median(x: Any) -> float:
     return float(np.median(a)) if a.size else float("nan")
 
 
+BUILD_SLACK_S = 1e-3
+"""Perception work (frame pick-up, one octree ≈ 1 ms) runs in a cycle only with more than
+this much of the period left [s] ..."""
+
+BUILD_EVERY = 5
+"""... or when the last ``BUILD_EVERY - 1`` cycles had no chance, so that a busy loop still
+gets its obstacles (≈ 1 ms late in one cycle of five)."""
+
+
+class SlackGate:
+    """``gate()`` → True when this cycle may do perception work (see :data:`BUILD_SLACK_S`).
+
+    Args:
+        slack: ``() -> float``, the time left in the current cycle [s].
+        min_slack_s: Work only with more than this left [s].
+        every: ... or at least every ``every``-th call.
+    """
+
+    def __init__(
+        self, slack: Any, min_slack_s: float = BUILD_SLACK_S, every: int = BUILD_EVERY
+    ) -> None:
+        self.slack, self.min_slack_s, self.every = slack, float(min_slack_s), int(every)
+        self._waited = 0
+        self.deferred = 0
+        """Calls that returned False (cycles without enough slack)."""
+
+    def __call__(self) -> bool:
+        if self.slack() > self.min_slack_s or self._waited >= self.every - 1:
+            self._waited = 0
+            return True
+        self._waited += 1
+        self.deferred += 1
+        return False
+
+
 class WorkerSensing:
     """The sensing strategy of a remote run: the :class:`SensingWorker` process and the feed.
 
     ``poll`` pushes (t, θ) into the worker's ring and returns the newest *complete* obstacle
-    set once (a :class:`~hrica.runner.Frame` stamped with its capture time); ``idle`` builds
-    at most one octree in the cycle's slack.
+    set once (a :class:`~hrica.runner.Frame` stamped with its capture time); ``idle`` picks
+    up frames and builds at most one octree, only in the cycle's slack (:class:`SlackGate`
+    on ``slack()``, the time left in the cycle [s]; None: every cycle).
     """
 
-    def __init__(self, config: ExperimentConfig, nq: int, nice: int = 0) -> None:
+    def __init__(self, config: ExperimentConfig, nq: int, nice: int = 0, slack: Any = None) -> None:
         self.worker = SensingWorker(config, nq, nice=nice)
         self.feed = _ObstacleFeed(self.worker)
         self._given = 0
+        self.gate = SlackGate(slack) if slack is not None else None
 
     def poll(self, t: float, q: np.ndarray) -> list[Frame]:
         self.worker.push(t, q)
@@ -236,7 +277,8 @@ class WorkerSensing:
         return []
 
     def idle(self, t: float) -> None:
-        self.feed.work(t)
+        if self.gate is None or self.gate():
+            self.feed.work(t)
 
     def metrics(self) -> dict[str, float | int]:
         feed = self.feed
@@ -252,6 +294,7 @@ class WorkerSensing:
                 float(np.percentile(latency, 99) * 1e3) if latency.size else float("nan")
             ),
             "octree_build_median_ms": _median(np.asarray(feed.build_s) * 1e3),
+            "perception_deferred_cycles": int(self.gate.deferred) if self.gate else 0,
         }
 
     def close(self) -> None:
@@ -291,6 +334,20 @@ class RemoteDriver:
     def __init__(self, url: str, robot: Any, **connect: Any) -> None:
         self.url, self.robot, self.connect = url, robot, connect
         self.stats: Any = None
+        self.incidents: list[Any] = []
+        """The loop's incidents (``state_gap`` holds, ``service_lost``), in order."""
+        self._deadline = float("inf")
+
+    def slack(self) -> float:
+        """Time left in the current cycle [s] (``inf`` outside the loop)."""
+        return self._deadline - time.perf_counter()
+
+    def _sent(self, loop: Any, cycle: Any) -> bool:
+        self._deadline = cycle.deadline
+        try:
+            return loop.sent(cycle.k, cycle.t)
+        finally:
+            self._deadline = float("inf")
 
     def drive(self, scenario: Any, loop: Any) -> dict[str, float | int]:
         from ..rr import RemoteRobot, run_remote_loop
@@ -300,7 +357,7 @@ class RemoteDriver:
             move_to(remote, scenario.q0, rate_hz=rate)
             stats = run_remote_loop(
                 remote, _LoopStep(loop), _Clock(), scenario.duration_s, rate,
-                on_cycle=lambda c: loop.sent(c.k, c.t), realtime=True,
+                on_cycle=lambda c: self._sent(loop, c), realtime=True, safety_log=self,
             )  # fmt: skip
         self.stats = stats
         return {
@@ -311,7 +368,63 @@ class RemoteDriver:
             "loop_holds": int(stats.holds),
             "loop_hold_cycles": int(stats.hold_cycles),
             "longest_state_gap_ms": 1e3 * float(stats.longest_gap_s),
+            "loop_incidents": len(stats.incidents),
         }
+
+
+def warm_up(config: ExperimentConfig, robot: Any, scenario: Any) -> None:
+    """One cycle with a sensed obstacle through a throwaway controller, before the loop.
+
+    The first cycle that sees an obstacle otherwise loads (or compiles) the compiled kernels
+    of the distance and field computations — several seconds on the loaded 2-core machine,
+    with the GIL held, *inside* the real-time loop: measured, a 5.6 s stall that raised
+    ``ServiceLostError`` and one of 10.7 s (Robot Raconteur's threads, needing the GIL, could
+    not deliver states either). The throwaway controller (and safety layer) has the run's
+    settings, so the same code paths are warmed, and the run's own are untouched.
+    """
+    controller = build_controller(config, robot)
+    layer = safety_layer(config, controller)
+    state = RobotState(robot, scenario.q0)
+    # a 10 cm cube of points 0.25 m beside the tool: inside η_lim, so every term is active
+    grid = np.linspace(-0.05, 0.05, 6)
+    cube = np.stack(np.meshgrid(grid, grid, grid), axis=-1).reshape(-1, 3)
+    obstacle = Obstacle.from_points(
+        state.ee_position + np.array([0.25, 0.0, 0.0]) + cube, 0.02,
+        velocity=np.zeros(3), label="warm-up", stamp=0.0,
+    )  # fmt: skip
+    reference = scenario.reference.sample(0.0)
+    if layer is not None:
+        layer.step(state, reference, [obstacle], 0.0, q=scenario.q0)
+    elif config.avoidance:
+        controller.step(state, reference, [obstacle])
+    else:
+        controller.step(state, reference)
+        controller.field.calculator(state).compute(state, [obstacle])
+
+
+class _RemoteSafetyLog(SafetyLogObserver):
+    """The per-cycle safety log of a remote run, with the loop's incidents beside the layer's.
+
+    The Robot Raconteur incidents (``state_gap``: late states ridden through with u = 0;
+    ``service_lost``: the halt) are on the loop's clock, like the records, and are merged
+    with the safety layer's in time order. The file is written at the end of the run *and*
+    when the run ends with an error (:meth:`write`), so a lost service leaves its log.
+    """
+
+    def __init__(self, nq: int, links: list[str], path: Any, driver: RemoteDriver) -> None:
+        super().__init__(nq, links, path)
+        self.driver = driver
+
+    def write(self, layer: Any) -> None:
+        incidents = list(layer.incidents) if layer is not None else []
+        incidents += self.driver.incidents
+        self.log.incidents = sorted(incidents, key=lambda i: i.t)
+        if self.path is not None:
+            self.log.save(self.path)
+
+    def finish(self, result: Any) -> None:
+        self.write(result.layer)
+        result.metrics["safety_log_records"] = self.log.count
 
 
 def run_remote_experiment(
@@ -324,6 +437,7 @@ def run_remote_experiment(
     loss_timeout: float = 0.5,
     connect_timeout: float = 5.0,
     worker_nice: int = 0,
+    safety_log: str | Path | None = None,
 ) -> RemoteExperimentResult:
     """Run Experiment ``config.number`` in real time on the robot at ``url``.
 
@@ -339,6 +453,9 @@ def run_remote_experiment(
         connect_timeout: Longest wait to connect [s].
         worker_nice: Priority decrement of the perception process (measured under load:
             10 starved it to 2–3 frames/s with no gain in loop rate, so 0).
+        safety_log: Write the per-cycle safety log (:class:`~hrica.safety.SafetyLog`) there,
+            with the Robot Raconteur incidents (``state_gap``, ``service_lost``) beside the
+            safety layer's; written also when the run ends with an error.
 
     Raises:
         InvalidParameterError: a bad configuration.
@@ -359,18 +476,34 @@ def run_remote_experiment(
         loss_timeout=loss_timeout,
         connect_timeout=connect_timeout,
     )
-    sensing = WorkerSensing(config, robot.nq, nice=worker_nice) if config.human else None
+    sensing = (
+        WorkerSensing(config, robot.nq, nice=worker_nice, slack=driver.slack)
+        if config.human
+        else None
+    )
     bar = ProgressObserver(scenario.cycles + 16, f"experiment {config.number} @ {url}", progress)
+    observers: list[Any] = [bar]
+    log = None
+    if safety_log is not None:
+        links = [li.name for li in controller.field.calculator(RobotState(robot)).links]
+        log = _RemoteSafetyLog(robot.nq, links, safety_log, driver)
+        observers.append(log)
+    layer = safety_layer(config, controller)
+    warm_up(config, robot, scenario)
     try:
         res = run(
             scenario,
             controller=controller,
             sensing=sensing,
-            safety=safety_layer(config, controller),
-            observers=[bar],
+            safety=layer,
+            observers=observers,
             robot=driver,
             avoidance=config.avoidance,
         )
+    except BaseException:
+        if log is not None:
+            log.write(layer)  # the records and incidents up to the failure
+        raise
     finally:
         if sensing is not None:
             sensing.close()

@@ -8,7 +8,6 @@ is described in :mod:`hrica.runner.run`.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,11 +15,13 @@ from typing import Any
 
 import numpy as np
 
+from .._cli_checks import write_json
 from .._validation import at_least_one_period, positive
 from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
-from ..robots.registry import load_robot
+from ..robots.registry import RobotSpec, load_robot
 from ..runner import CycleInfo, KinectSensing, ProgressObserver, RunLog, SafetyLogObserver, run
+from ..runner.profiles import SAFETY_PROFILES, safety_profile
 from ..runner.run import json_number
 from ..scenarios import Scenario, experiment
 from ..state import RobotState
@@ -39,7 +40,6 @@ __all__ = [
 
 FILTERS = ("spheres", "capsules", "cylinders", "exact")
 DISTANCES = ("exact", "spheres")
-SAFETY_PROFILES = ("off", "ssm", "evade")
 
 
 @dataclass(frozen=True)
@@ -51,39 +51,35 @@ class ExperimentConfig:
             2 (rectangle of four waypoints while the operator approaches repeatedly) or
             3 (Experiment 1's task while a person comes to the tool:
             :func:`~hrica.scenarios.tool_approach`, ``approach`` at ``human_speed``).
-        robot: Robot name for :func:`hrica.load_robot`.
+        robot: Robot name or path for :func:`hrica.load_robot`, or a
+            :class:`~hrica.robots.RobotSpec` (a URDF path with its SRDF, locks, …).
         duration_s: Simulated time [s] (default 20 s for 1, 24 s for 2: two loops).
-        control_rate_hz: Controller rate [Hz] (500).
+        control_rate_hz, sensor_rate_hz, perception_latency_s: Controller rate [Hz] (500),
+            depth frame rate [Hz] (30), capture → obstacles available [s] (one frame).
         human: Simulate the operator and the synthetic Kinect.
         avoidance: Use the link potential and the end-effector repulsion.
         filter: Robot-body filter of the perception (``spheres``, ``capsules``, ``cylinders``,
-            ``exact``).
-        distance: Link–obstacle distances (``exact`` Coal or the paper's ``spheres``).
-        sensor_rate_hz: Depth frame rate [Hz] (30).
-        perception_latency_s: Delay from capture to obstacles available [s] (one frame).
+            ``exact``). distance: Link–obstacle distances (``exact`` or the paper's ``spheres``).
         resolution: Kinect resolution, ``"320x240"`` (the paper's) or ``"640x480"``.
-        noise: Kinect v1 depth noise on or off.
+        noise: Kinect v1 depth noise on or off. seed: Seed of every random draw (sensor noise).
         velocity_aware: Use the velocity-aware end-effector escape.
         kp, ko, alpha: Gains of the kinematic controller.
-        seed: Seed of every random draw (sensor noise).
-        safety: ``"off"`` (the paper's controller, default) or ``"ssm"`` (the safe profile:
-            :class:`~hrica.safety.SafetyLayer` with the perception watchdog, the ISO/TS 15066
-            speed-and-separation monitor and the stop ramp) or ``"evade"`` (the safe profile
-            plus the velocity dampers of :class:`~hrica.safety.EvasionLayer`, the table as a
-            fixture).
+        safety: ``"off"`` (the paper's controller, default), ``"ssm"`` or ``"evade"``: the
+            profiles of :func:`~hrica.runner.safety_profile` (watchdog, ISO/TS 15066 SSM and
+            stop ramp; ``evade`` adds the velocity dampers, the table as a fixture).
         watchdog_max_age_s: Max age of obstacle data in the safe profile [s].
         occlusion: The shadow behind every depth point is occupied (issue 13; off: the
             paper's perception).
         cameras: Comma-separated camera presets (:func:`~hrica.scene.camera_presets`):
-            ``"front"`` (the paper's Kinect, the default), ``"front,side"``, ``"front,top"``;
-            ``front`` is the experiment's own camera (aimed at the robot's working area).
+            ``"front"`` (the paper's Kinect, aimed at the robot's working area: the default),
+            ``"front,side"``, ``"front,top"``.
         approach: Experiment 3's operator: ``walk_across``, ``walk_at`` or ``reach``.
         human_speed: Experiment 3's walking speed V [m/s].
         crossing_distance: Experiment 3's X [m] (None: the approach's default).
     """
 
     number: int = 1
-    robot: str = "dia10_left"
+    robot: str | RobotSpec = "dia10_left"
     duration_s: float | None = None
     control_rate_hz: float = 500.0
     human: bool = True
@@ -133,13 +129,16 @@ class ExperimentResult:
         rate = c.control_rate_hz
         doc: dict[str, Any] = {
             "experiment": c.number,
-            "robot": c.robot,
+            "robot": str(c.robot),
             "avoidance": c.avoidance,
             "human": c.human,
             "duration_s": c.resolved_duration(),
             "control_rate_hz": int(rate) if float(rate).is_integer() else rate,
             "seed": c.seed,
         }
+        options = c.robot.options() if isinstance(c.robot, RobotSpec) else {}
+        if options:  # a URDF with --srdf / --lock ...: how it was loaded
+            doc["robot_options"] = options
         if c.human:
             doc.update(filter=c.filter, distance=c.distance, sensor_rate_hz=c.sensor_rate_hz)
             if c.occlusion or c.cameras != "front":  # the paper's document is unchanged
@@ -152,10 +151,7 @@ class ExperimentResult:
 
     def write_json(self, path: str | Path) -> Path:
         """Write :meth:`to_json_dict` to ``path``."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.to_json_dict(), indent=2) + "\n")
-        return path
+        return write_json(path, self.to_json_dict())
 
 
 def validate_config(config: ExperimentConfig) -> None:
@@ -167,14 +163,11 @@ def validate_config(config: ExperimentConfig) -> None:
     if not config.control_rate_hz > 0:
         raise InvalidParameterError(f"control_rate_hz must be > 0, got {config.control_rate_hz!r}")
     at_least_one_period(config.resolved_duration(), config.control_rate_hz, "duration_s")
-    if config.filter not in FILTERS:
-        raise InvalidParameterError(f"filter must be one of {FILTERS}, got {config.filter!r}")
-    if config.distance not in DISTANCES:
-        raise InvalidParameterError(f"distance must be one of {DISTANCES}, got {config.distance!r}")
-    if config.safety not in SAFETY_PROFILES:
-        raise InvalidParameterError(
-            f"safety must be one of {SAFETY_PROFILES}, got {config.safety!r}"
-        )
+    for name, valid in (("filter", FILTERS), ("distance", DISTANCES), ("safety", SAFETY_PROFILES)):
+        if getattr(config, name) not in valid:
+            raise InvalidParameterError(
+                f"{name} must be one of {valid}, got {getattr(config, name)!r}"
+            )
     if config.number == 3:
         from ..scenarios.tool import tool_approach_duration
 
@@ -206,33 +199,18 @@ def experiment_scenario(config: ExperimentConfig, robot: Any = None) -> Scenario
 
 
 def _experiment_scenario(config: ExperimentConfig, robot: Any) -> Scenario:
-    if config.number == 3:
-        from ..scenarios.tool import tool_approach
-
-        scenario = tool_approach(
-            robot,
-            config.approach,
-            human_speed=config.human_speed,
-            crossing_distance=config.crossing_distance,
-            duration_s=config.resolved_duration(),
-            seed=config.seed,
-            resolution=config.resolution,
-            control_rate_hz=config.control_rate_hz,
-            sensor_rate_hz=config.sensor_rate_hz,
-            perception_latency_s=config.perception_latency_s,
-        )
-        return scenario if config.human else scenario.with_(people=())
-    return experiment(
-        config.number,
-        robot,
-        duration_s=config.resolved_duration(),
-        human=config.human,
-        seed=config.seed,
-        resolution=config.resolution,
-        control_rate_hz=config.control_rate_hz,
-        sensor_rate_hz=config.sensor_rate_hz,
+    kw: dict[str, Any] = dict(
+        duration_s=config.resolved_duration(), seed=config.seed, resolution=config.resolution,
+        control_rate_hz=config.control_rate_hz, sensor_rate_hz=config.sensor_rate_hz,
         perception_latency_s=config.perception_latency_s,
-    )
+    )  # fmt: skip
+    if config.number != 3:
+        return experiment(config.number, robot, human=config.human, **kw)
+    from ..scenarios.tool import tool_approach
+
+    scenario = tool_approach(robot, config.approach, human_speed=config.human_speed,
+                             crossing_distance=config.crossing_distance, **kw)  # fmt: skip
+    return scenario if config.human else scenario.with_(people=())
 
 
 def experiment_sensing(config: ExperimentConfig, scenario: Scenario) -> KinectSensing | None:
@@ -242,33 +220,17 @@ def experiment_sensing(config: ExperimentConfig, scenario: Scenario) -> KinectSe
     return KinectSensing(scenario, config.filter, config.noise, config.occlusion)
 
 
-def _Sensing(config: ExperimentConfig, robot: Any) -> KinectSensing:
-    """The operator's Kinect and perception (used by the sensing worker process)."""
-    return KinectSensing(
-        experiment_scenario(config, robot), config.filter, config.noise, config.occlusion
-    )
-
-
 def safety_layer(config: ExperimentConfig, controller: AvoidanceController) -> Any:
-    """The safe profile's :class:`~hrica.safety.SafetyLayer` (None for ``safety="off"``;
-    ``"evade"`` adds the velocity dampers with the paper's table as a fixture)."""
-    if config.safety not in ("ssm", "evade"):
-        return None
-    from ..safety import EvasionLayer, PerceptionWatchdog, SafetyLayer, SpeedSeparationMonitor
-    from ..safety.evasion import scene_fixtures
+    """The :func:`~hrica.runner.safety_profile` of ``config.safety`` (None for ``"off"``),
+    the paper's table as the fixture of ``"evade"``."""
+    from ..safety import PerceptionWatchdog
     from ..scene import paper_environment
 
-    watchdog = (
-        PerceptionWatchdog(config.watchdog_max_age_s, detect_frozen=config.noise)
-        if config.human
-        else None
-    )
-    robot, dt = controller.robot, controller.kinematic.dt
-    evasion = None
-    if config.safety == "evade":
-        evasion = EvasionLayer(robot, fixtures=scene_fixtures(paper_environment()), dt=dt)
-    ssm = SpeedSeparationMonitor(robot)
-    return SafetyLayer(controller, ssm=ssm, watchdog=watchdog, evasion=evasion)
+    watchdog = None
+    if config.human:
+        watchdog = PerceptionWatchdog(config.watchdog_max_age_s, detect_frozen=config.noise)
+    return safety_profile(config.safety, controller, fixtures=paper_environment(),
+                          watchdog=watchdog)  # fmt: skip
 
 
 def build_controller(config: ExperimentConfig, robot: Any) -> AvoidanceController:

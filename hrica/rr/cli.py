@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import threading
 
 from .._realtime import freeze_gc, perception_cpus, promote
 from ..exceptions import HricaError
-from ..robots.registry import load_robot
+from ..robots.cli import add_robot_options, robot_from_args
 from .server import DEFAULT_PORT, SimRobotServer
 
 __all__ = ["STATS_PREFIX", "add_serve_sim_arguments", "serve_sim_main"]
@@ -25,7 +26,7 @@ SERVICE_PRIORITY = 45
 
 def add_serve_sim_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``serve-sim`` options to ``parser``."""
-    parser.add_argument("--robot", default="dia10_left", help="robot to simulate")
+    add_robot_options(parser)  # the robot to simulate, as every command takes it
     parser.add_argument(
         "--port", type=int, default=DEFAULT_PORT, help=f"TCP port (default {DEFAULT_PORT}; 0: any)"
     )
@@ -48,6 +49,12 @@ def add_serve_sim_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--rate", type=float, default=500.0, help="simulation rate [Hz]")
     parser.add_argument(
+        "--exit-with-parent",
+        action="store_true",
+        help="stop serving when the process that started this one exits (used by "
+        "SimServiceProcess: a killed benchmark or test leaves no real-time robot behind)",
+    )
+    parser.add_argument(
         "--no-realtime",
         action="store_true",
         help="do not run the robot's threads in the real-time class (SCHED_FIFO, where the "
@@ -58,7 +65,7 @@ def add_serve_sim_arguments(parser: argparse.ArgumentParser) -> None:
 def serve_sim_main(args: argparse.Namespace) -> int:
     """Serve until SIGINT/SIGTERM; print the URL first. Return the exit status."""
     try:
-        robot = load_robot(args.robot)
+        robot = robot_from_args(args.robot, args)
         if not args.rate > 0:
             raise HricaError(f"--rate must be > 0 Hz, got {args.rate}")
         server = SimRobotServer(
@@ -91,9 +98,11 @@ def serve_sim_main(args: argparse.Namespace) -> int:
         policy += f" on CPUs {sorted(promotion.cpus)}"
     print(f"hrica serve-sim: {robot.name} at {server.url} [{where}]{auth}", flush=True)
     print(f"hrica serve-sim: scheduling {policy}", file=sys.stderr, flush=True)
+    parent = os.getppid()
     try:
         while not stop.wait(0.2):
-            pass
+            if args.exit_with_parent and os.getppid() != parent:
+                break  # the parent died: this process was re-parented
     finally:
         server.close()
         for s, h in previous.items():
