@@ -61,6 +61,7 @@ import ctypes
 import gc
 import os
 import sys
+import time
 from typing import NamedTuple
 
 __all__ = [
@@ -73,6 +74,7 @@ __all__ = [
     "promote",
     "realtime_permitted",
     "reset_to_normal",
+    "sleep_until",
 ]
 
 SWITCH_INTERVAL_S = 2e-4
@@ -318,3 +320,20 @@ def own_cpu_share(nice: int = PERCEPTION_NICE) -> str:
     if hasattr(os, "getpriority"):
         out.append(f"nice {os.getpriority(os.PRIO_PROCESS, 0)}")
     return ", ".join(out)
+
+
+#: The last part of a period spent polling the clock instead of sleeping [s]: on an idle
+#: virtual machine a sleeping vCPU wakes up late (measured: the robot's tick gaps reached
+#: 7.4 ms with nothing else running), a polling one does not.
+SPIN_S = 0.5e-3
+
+
+def sleep_until(deadline: float, spin_s: float = SPIN_S) -> None:
+    """Sleep until ``time.perf_counter()`` reaches ``deadline`` [s]: ``time.sleep`` up to
+    ``spin_s`` before it, then poll the clock (the wake-up of a sleeping CPU is not late by
+    more than the sleep part)."""
+    rest = deadline - time.perf_counter() - spin_s
+    if rest > 0:
+        time.sleep(rest)
+    while time.perf_counter() < deadline:
+        pass

@@ -9,7 +9,7 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
-from .._realtime import control_cpu, freeze_gc, promote
+from .._realtime import control_cpu, freeze_gc, promote, sleep_until
 from .._validation import positive
 from ..references.sample import ReferenceSample
 from ..safety import Incident
@@ -264,7 +264,7 @@ def run_remote_loop(
             deadline += period
             delay = deadline - end
             if delay > 0:
-                time.sleep(delay)
+                sleep_until(deadline)
             else:
                 overruns += 1
                 if delay < -period:

@@ -45,6 +45,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from .._realtime import sleep_until
 from .._validation import positive
 from ..robots.robot import Robot
 from ..sim.simulated_robot import SimulatedRobot
@@ -280,7 +281,7 @@ class SimulatedRobotService:
             next_tick += self.dt
             delay = next_tick - time.perf_counter()
             if delay > 0:
-                time.sleep(delay)
+                sleep_until(next_tick)
             elif delay < -self.dt:  # more than a period behind: do not burst to catch up
                 self.late_ticks += 1
                 next_tick = time.perf_counter()
