@@ -84,3 +84,30 @@ def test_own_cpu_share_starts_a_session_of_its_own_with_the_groups_nice():
     assert said.startswith("own session") and said.endswith("nice 5")
     if Path("/proc/self/autogroup").exists():
         assert "group nice 5" in said
+
+
+def test_sleep_until_never_returns_before_the_deadline_and_sleeps_only_until_the_spin(
+    monkeypatch,
+):
+    import time
+
+    from hrica import _realtime
+
+    slept: list[float] = []
+    real_sleep = time.sleep
+
+    def record(s: float) -> None:
+        slept.append(s)
+        real_sleep(s)
+
+    for delay in (0.0002, 0.002, 0.004):
+        slept.clear()
+        monkeypatch.setattr(_realtime.time, "sleep", record)
+        deadline = time.perf_counter() + delay
+        _realtime.sleep_until(deadline, spin_s=0.0005)
+        monkeypatch.undo()
+        assert time.perf_counter() >= deadline
+        if delay <= 0.0005:
+            assert slept == []  # all of it polled
+        else:
+            assert len(slept) == 1 and slept[0] <= delay - 0.0005 + 1e-6
