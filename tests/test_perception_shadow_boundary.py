@@ -8,10 +8,11 @@ import pytest
 
 from hrica import fast
 from hrica.avoidance.link_distances import LinkDistanceCalculator
+from hrica.exceptions import InvalidParameterError
 from hrica.obstacles import Obstacle
 from hrica.perception import DepthCamera, Perception, boundary_cells, cell_centres, look_at
 from hrica.perception.fate import PointFate
-from hrica.perception.shadow import _shadow_cells_numpy, shadow_lengths
+from hrica.perception.shadow import _shadow_cells_numpy, shadow_cells, shadow_lengths
 from hrica.scene import KinectNoise, Scene, SceneCapsule, SyntheticKinect
 from hrica.state import RobotState
 
@@ -121,3 +122,79 @@ def test_occlusion_obstacles_equal_the_unbounded_ray_walk_of_every_point(robot, 
     np.testing.assert_allclose(
         d_got.link_min_distances(), d_full.link_min_distances(), rtol=0, atol=1e-9
     )
+
+
+@pytest.mark.parametrize("kernels_on", [True, False])
+def test_a_cell_repeated_in_the_query_is_marked_once_at_its_first_row(rng, kernels, kernels_on):
+    """Two cameras' shadows of one cluster repeat cells: the boundary mask marks each
+    distinct cell once, at its first row, and equals the mask of the distinct cells."""
+    fast.set_enabled(kernels_on)
+    cells = _blob(rng)
+    occupied, query = cells[::5], np.delete(cells, np.s_[::5], axis=0)
+    twice = np.concatenate([query, query[::-1][: len(query) // 2]])
+    once = boundary_cells(occupied, query)
+    mask = boundary_cells(occupied, twice)
+    np.testing.assert_array_equal(mask[: len(query)], once)
+    assert not mask[len(query) :].any()
+    assert 0 < once.sum() < len(query)  # the blob has an interior
+
+
+def _walk_cases(rng, n=200):
+    """Rays along the axes and the diagonals (ties between axes: the ray passes exactly
+    through cell edges), starting near a cell face, then random rays."""
+    ties = [(1, 0, 0), (0, -1, 0), (0, 0, 1), (1, 1, 0), (-1, 1, 1), (1, -1, -1), (0, 1, -1)]
+    dirs = np.concatenate([np.array(ties, dtype=float), rng.normal(size=(n, 3))])
+    dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+    pts = rng.uniform(0.9, 1.1, (len(dirs), 3))
+    pts[: len(ties)] = np.round(pts[: len(ties)] / RES) * RES + 0.003
+    return pts, dirs, len(ties)
+
+
+def _closure_distance(x, cells):
+    """Distance of the points x (N, 3) to the union of the closed cells."""
+    return _box_distance(x, cells)
+
+
+def test_the_slab_walk_visits_the_cells_of_the_exact_segment_reference(rng, kernels):
+    """The compiled slab-by-slab walk against the numpy reference (the cells of the
+    midpoints between consecutive boundary crossings), ray by ray: equal for rays in general
+    position. For rays through cell edges and corners (axis ties) the cells that only touch
+    the ray there are a tie either way, so there both must hold every point of the segment
+    in their closure, and every cell must touch it."""
+    pts, dirs, n_ties = _walk_cases(rng)
+    origins = pts - 2.0 * dirs  # one camera per ray: the shadow goes along dirs
+    for i in range(len(pts)):
+        depth = float(rng.uniform(0.01, 0.4))
+        got = []
+        for flag in (True, False):
+            fast.set_enabled(flag)
+            got.append(shadow_cells(pts[i : i + 1], origins[i], depth, RES))
+        if i >= n_ties:
+            assert {tuple(c) for c in got[0]} == {tuple(c) for c in got[1]}, i
+            continue
+        t = np.linspace(0.0, depth, 2001)
+        seg = pts[i] + t[:, None] * dirs[i]
+        for cells in got:
+            assert _closure_distance(seg, cells).max() <= 1e-12
+            # each closed cell meets the segment (to the samples' spacing)
+            touch = [_closure_distance(seg, c[None]).min() for c in cells]
+            assert max(touch) <= depth / 2000 + 1e-12
+
+
+def test_labelled_shadow_cells_are_the_cells_of_each_group_on_its_own(rng, kernels):
+    """With labels (the clusters of one camera in one walk) each group's cells are exactly
+    the cells of its points alone, compiled and numpy alike."""
+    pts = rng.uniform(-0.3, 0.3, (240, 3)) + np.array([1.0, 0.2, 1.0])
+    labels = np.repeat(np.arange(4), 60)
+    origin = np.array([2.5, 0.1, 1.2])
+    for flag in (True, False):
+        fast.set_enabled(flag)
+        cells, groups = shadow_cells(pts, origin, 0.3, RES, labels=labels)
+        assert (np.diff(groups) >= 0).all()
+        for g in range(4):
+            alone = shadow_cells(pts[labels == g], origin, 0.3, RES)
+            mine = cells[groups == g]
+            assert len(mine) == len({tuple(c) for c in mine})  # distinct per group
+            assert {tuple(c) for c in mine} == {tuple(c) for c in alone}
+    with pytest.raises(InvalidParameterError, match="non-decreasing"):
+        shadow_cells(pts, origin, 0.3, RES, labels=labels[::-1])

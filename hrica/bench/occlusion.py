@@ -11,23 +11,38 @@ of :mod:`hrica.scene.cameras`.
   distance between the robot's and the person's capsules, over the frames where the true
   distance is below η_lim: ``perceived_distance_error_max_m``, ``_p99_m`` and the fraction
   of frames optimistic by more than one octree cell (2 cm). Positive = optimistic.
-* **Volume** — over those frames, means of: the occupied volume [m³] (distinct 2 cm cells of
-  the kept points and of every shadow cell, the interior cells the octrees leave out
-  included; all within η_lim + a half-diagonal of the robot, the same region for every
-  camera set); the shadow alone (shadow cells without a measured point); the fraction of the
-  person's cells in that region (centre inside the person's capsules) that are occupied
-  (*covered*; 1 = nothing of the person is left free), mean and min; and the *excess*, the
-  occupied volume outside the person.
+* **Volume** — over those frames, means (and the max of the first) of: the occupied volume
+  [m³] (distinct 2 cm cells of the kept points and of every shadow cell, the interior cells
+  the octrees leave out included; all within η_lim + a half-diagonal of the robot, the same
+  region for every camera set); the shadow alone (shadow cells without a measured point);
+  the fraction of the person's cells in that region (centre inside the person's capsules)
+  that are occupied (*covered*; 1 = nothing of the person is left free), mean and min; and
+  the *excess*, the occupied volume outside the person.
+* **Volume, like for like** (``"to_limit"``) — one camera against two is only a fair
+  comparison when neither assumes a thickness: with the default 0.3 m shadow one camera
+  leaves whatever is hidden deeper free (its shadow holds ≈ 2/3 of the person), and a second
+  camera adds exactly that hidden space. So the comparison runs with every shadow to the
+  workspace limit (``shadow_depth_m = inf``): then a cell is blocked only if it is hidden
+  from every camera that has it in view (the second camera's free-space observations bound
+  each shadow), and two cameras must block less than one. Reported per camera set: mean and
+  max volume over the frames, coverage, and the fraction of frames in which the set blocks
+  no more than one camera (``frames_not_above_one_camera_fraction``).
 * **Cost** — total pipeline time per frame, medians over the frames of the second around
   the closest approach, for the paper's perception (one camera, no shadows: the baseline),
   shadows with one camera, and shadows with two; also without shadows but with the
   occlusion profile's workspace (reach + η_lim: the paper's crops this person), which isolates
   the shadows' own cost; all in the same run, interleaved frame by frame so that the
-  machine's load hits each alike; ratios to the baseline.
+  machine's load hits each alike; ratios to the baseline. Beside the wall time, the
+  process CPU time of the same calls (``cpu_median_ms``): on the loaded 2-core machine a
+  frame waits for a CPU (tens of involuntary context switches per frame, no voluntary ones,
+  no page faults, one thread), so the wall time there measures the load, the CPU time the
+  work.
 """
 
 from __future__ import annotations
 
+import math
+import os
 import time
 from collections.abc import Sequence
 
@@ -106,7 +121,7 @@ def run_occlusion_bench(
         cost_frames: Frames timed per configuration (around the closest approach).
 
     Returns:
-        ``{"error": {cameras: {"off" | "on": {...}}}, "cost": {...}}``.
+        ``{"error": {cameras: {"off" | "on" | "to_limit": {...}}}, "cost": {...}}``.
     """
     robot = load_robot("dia10_left")
     walk = KeyframedWalk(WALK_ACROSS)
@@ -131,8 +146,12 @@ def run_occlusion_bench(
         rig = SyntheticCameras(camera_presets(names), KinectNoise.off())
         frames = [rig.render(scene, float(t), q) for t in times]
         error[names] = {}
-        for occ in (False, True):
-            per = Perception(robot, rig.cameras, method="exact", occlusion=occ)
+        for mode in ("off", "on", "to_limit"):
+            occ = mode != "off"
+            depth = math.inf if mode == "to_limit" else 0.3
+            per = Perception(
+                robot, rig.cameras, method="exact", occlusion=occ, shadow_depth_m=depth
+            )
             calc = LinkDistanceCalculator(robot, _ETA)
             perceived, volume, shadow, covered, excess = [], [], [], [], []
             for t, fr, close in zip(times, frames, near, strict=True):
@@ -148,11 +167,20 @@ def run_occlusion_bench(
                     excess.append(len(np.setdiff1d(occupied, person)) * _RES**3)
             entry = perceived_distance_error(perceived, true_a, _ETA, _RES)
             entry["occupied_volume_mean_m3"] = float(np.mean(volume)) if volume else 0.0
+            entry["occupied_volume_max_m3"] = float(np.max(volume)) if volume else 0.0
+            entry["occupied_volume_per_frame_m3"] = [float(v) for v in volume]
             entry["shadow_volume_mean_m3"] = float(np.mean(shadow)) if shadow else 0.0
             entry["person_covered_fraction_mean"] = float(np.mean(covered)) if covered else 0.0
             entry["person_covered_fraction_min"] = float(np.min(covered)) if covered else 0.0
             entry["excess_volume_mean_m3"] = float(np.mean(excess)) if excess else 0.0
-            error[names]["on" if occ else "off"] = entry
+            error[names][mode] = entry
+    one = error[camera_sets[0]]["to_limit"]["occupied_volume_per_frame_m3"]
+    for names in camera_sets[1:]:
+        entry = error[names]["to_limit"]
+        two = entry["occupied_volume_per_frame_m3"]
+        entry["frames_not_above_one_camera_fraction"] = float(
+            np.mean(np.array(two) <= np.array(one) + 1e-12)
+        )
 
     # cost: noisy frames around the closest approach, configurations interleaved per frame
     t_close = float(times[int(np.argmin(true_a))])
@@ -174,22 +202,30 @@ def run_occlusion_bench(
     }
     rendered = {id(r): [r.render(scene, float(t), q) for t in cost_times] for r in (rig1, rig2)}
     ms: dict[str, list[float]] = {k: [] for k in configs}
+    cpu: dict[str, list[float]] = {k: [] for k in configs}
     for per, rig in configs.values():  # warm up (compiled kernels loaded)
         for fr in rendered[id(rig)][:3]:
             per.process_views([(f.depth, f.stamp) for f in fr], q)
     for i in range(cost_frames):
         for k, (per, rig) in configs.items():
             fr = rendered[id(rig)][i]
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             per.process_views([(f.depth, f.stamp) for f in fr], q)
             ms[k].append((time.perf_counter() - t0) * 1e3)
+            cpu[k].append((time.process_time() - c0) * 1e3)
     med = {k: float(np.median(v)) for k, v in ms.items()}
+    cpu_med = {k: float(np.median(v)) for k, v in cpu.items()}
     base = med["baseline_no_shadows"]
     cost = {
         "resolution": "320x240",
         "frames": cost_frames,
         "total_median_ms": med,
         "ratio_to_baseline": {k: v / base for k, v in med.items()},
+        "cpu_median_ms": cpu_med,
+        "cpu_ratio_to_baseline": {
+            k: v / cpu_med["baseline_no_shadows"] for k, v in cpu_med.items()
+        },
+        "load_average_1min": float(os.getloadavg()[0]) if hasattr(os, "getloadavg") else None,
         "targets_ms": OCCLUSION_TARGETS_MS,
         "meets_target": {k: med[k] <= v for k, v in OCCLUSION_TARGETS_MS.items()},
         "two_cameras": two,
@@ -214,10 +250,25 @@ def format_occlusion_table(result: dict) -> str:
                 f"{e['person_covered_fraction_mean']:14.3f}/{e['person_covered_fraction_min']:.3f}"
                 f" {e['excess_volume_mean_m3']:10.4f}"
             )
+    lines.append("  like for like, shadows to the workspace limit: volume mean / max m³, covered")
+    for cams, d in result["error"].items():
+        e = d["to_limit"]
+        extra = e.get("frames_not_above_one_camera_fraction")
+        lines.append(
+            f"    {cams:<12} {e['occupied_volume_mean_m3']:.4f} / {e['occupied_volume_max_m3']:.4f}"
+            f"  {e['person_covered_fraction_mean']:.3f}"
+            + ("" if extra is None else f"  frames not above one camera {extra:.3f}")
+        )
     c = result["cost"]
-    lines.append(f"  cost {c['resolution']} (noise on, {c['frames']} frames, medians):")
+    lines.append(
+        f"  cost {c['resolution']} (noise on, {c['frames']} frames, medians; load "
+        f"{c.get('load_average_1min')}): wall ms ×ratio, CPU ms ×ratio"
+    )
     for k, v in c["total_median_ms"].items():
         tgt = c["targets_ms"].get(k)
         ok = "" if tgt is None else f"  target ≤ {tgt:.0f} ms: {'met' if v <= tgt else 'NOT met'}"
-        lines.append(f"    {k:<24} {v:7.2f} ms  ×{c['ratio_to_baseline'][k]:.2f}{ok}")
+        lines.append(
+            f"    {k:<36} {v:7.2f} ×{c['ratio_to_baseline'][k]:.2f}   "
+            f"{c['cpu_median_ms'][k]:7.2f} ×{c['cpu_ratio_to_baseline'][k]:.2f}{ok}"
+        )
     return "\n".join(lines)

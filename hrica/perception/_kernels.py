@@ -27,6 +27,8 @@ __all__ = [
     "cell_keys",
     "classify_units",
     "compiled_kernels",
+    "empty_box",
+    "grow_box",
     "voxel_clusters",
     "voxel_components",
 ]
@@ -69,6 +71,23 @@ if HAVE_NUMBA:
             s = 1.0
         dx, dy, dz = wx - s * ux, wy - s * uy, wz - s * uz
         return dx * dx + dy * dy + dz * dz
+
+    @numba.njit(cache=True)
+    def empty_box():  # pragma: no cover - compiled
+        """An empty integer box (lo, hi), shapes (3,): lo = +max, hi = −max."""
+        lo = np.full(3, np.iinfo(np.int64).max, dtype=np.int64)
+        hi = np.full(3, np.iinfo(np.int64).min, dtype=np.int64)
+        return lo, hi
+
+    @numba.njit(cache=True)
+    def grow_box(lo, hi, k0, k1, k2, pad):  # pragma: no cover - compiled
+        """Grow the box (lo, hi) in place to hold the cell k ± ``pad`` (per axis)."""
+        lo[0] = min(lo[0], k0 - pad)
+        lo[1] = min(lo[1], k1 - pad)
+        lo[2] = min(lo[2], k2 - pad)
+        hi[0] = max(hi[0], k0 + pad)
+        hi[1] = max(hi[1], k1 + pad)
+        hi[2] = max(hi[2], k2 + pad)
 
     @numba.njit(cache=True)
     def back_project_kernel(z, rays_t, t, near, far):  # pragma: no cover - compiled
@@ -266,17 +285,11 @@ if HAVE_NUMBA:
         """
         n = points.shape[0]
         ks = np.empty((n, 3), dtype=np.int64)
-        lo = np.empty(3, dtype=np.int64)
-        hi = np.empty(3, dtype=np.int64)
-        for j in range(3):
-            lo[j] = np.iinfo(np.int64).max
-            hi[j] = np.iinfo(np.int64).min
+        lo, hi = empty_box()
         for i in range(n):
             for j in range(3):
-                v = np.int64(np.floor(points[i, j] * inv))
-                ks[i, j] = v
-                lo[j] = min(lo[j], v)
-                hi[j] = max(hi[j], v)
+                ks[i, j] = np.int64(np.floor(points[i, j] * inv))
+            grow_box(lo, hi, ks[i, 0], ks[i, 1], ks[i, 2], 0)
         span = hi - lo + 1
         if n == 0 or span[0] * span[1] * span[2] > max_cells:
             return np.empty(0, dtype=np.int64), lo, span, False
@@ -384,3 +397,4 @@ if HAVE_NUMBA:
 else:  # pragma: no cover
     back_project_kernel = voxel_components = None
     ball_indices = classify_units = back_project_crop = cell_keys = voxel_clusters = None
+    empty_box = grow_box = None

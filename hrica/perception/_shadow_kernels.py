@@ -11,40 +11,55 @@ import numpy as np
 
 from ._kernels import HAVE_NUMBA
 
-__all__ = ["boundary_kernel", "clearance_lower_bound", "depth_free_kernel", "traverse_kernel"]
+__all__ = [
+    "boundary_kernel",
+    "clearance_lower_bound",
+    "depth_free_kernel",
+    "traverse_kernel",
+]
 
 if HAVE_NUMBA:
     import numba
 
-    @numba.njit(cache=True)
-    def _axis(p, u, c, res):  # pragma: no cover - compiled
-        """DDA set-up of one axis: step, t of the first boundary, t between boundaries."""
-        if u > 0.0:
-            return 1, ((c + 1) * res - p) / u, res / u
-        if u < 0.0:
-            return -1, (c * res - p) / u, -res / u
-        return 0, np.inf, np.inf
+    from ._kernels import _seg_dist2, empty_box, grow_box
+
+    @numba.njit(cache=True, inline="always")
+    def _unit_distance(px, py, pz, la, lu, linv, lrs, k):  # pragma: no cover - compiled
+        """‖p − segment_k‖ − r_k: the distance of p to unit k's capsule (< 0 inside)."""
+        s2 = _seg_dist2(
+            px, py, pz, la[k, 0], la[k, 1], la[k, 2], lu[k, 0], lu[k, 1], lu[k, 2], linv[k]
+        )
+        return np.sqrt(s2) - lrs[k]
 
     @numba.njit(cache=True)
-    def _capsules_distance(px, py, pz, la, lu, linv, lrs):  # pragma: no cover - compiled
-        """min_k (‖p − segment_k‖ − r_k)."""
+    def _reach_distance(px, py, pz, la, lu, linv, lrs, reach, hint):  # pragma: no cover
+        """min_k (‖p − segment_k‖ − r_k) when it exceeds ``reach``; else some value ≤ reach
+        (the first unit within reach ends the search, unit ``hint`` first). Returns the value
+        and the unit that ended it (or ``hint``)."""
+        m = la.shape[0]
         best = np.inf
-        for k in range(la.shape[0]):
-            wx, wy, wz = px - la[k, 0], py - la[k, 1], pz - la[k, 2]
-            s = (wx * lu[k, 0] + wy * lu[k, 1] + wz * lu[k, 2]) * linv[k]
-            if s < 0.0:
-                s = 0.0
-            elif s > 1.0:
-                s = 1.0
-            ex = wx - s * lu[k, 0]
-            ey = wy - s * lu[k, 1]
-            ez = wz - s * lu[k, 2]
-            best = min(best, np.sqrt(ex * ex + ey * ey + ez * ez) - lrs[k])
-        return best
+        for jj in range(m):
+            k = hint if jj == 0 else (jj - 1 if jj - 1 < hint else jj)
+            d = _unit_distance(px, py, pz, la, lu, linv, lrs, k)
+            if d <= reach:
+                return d, k
+            best = min(best, d)
+        return best, hint
+
+    @numba.njit(cache=True, inline="always")
+    def _mark(stamp, keys, labels, m, key, tag):  # pragma: no cover - compiled
+        """Record cell ``key`` for label tag − 1 unless it already is; returns the count."""
+        if stamp[key] == tag:
+            return m
+        stamp[key] = tag
+        keys[m] = key
+        labels[m] = tag - 1
+        return m + 1
 
     @numba.njit(cache=True)
     def traverse_kernel(
         points,
+        labels,
         origin,
         depth,
         centre,
@@ -60,22 +75,33 @@ if HAVE_NUMBA:
         lrs,
         reach,
     ):  # pragma: no cover - compiled
-        """Distinct grid cells k = ⌊x · inv⌋ of the shadow segments p + t û, t ∈ [t₀, t₁].
+        """Grid cells k = ⌊x · inv⌋ of the shadow segments p + t û, t ∈ [t₀, t₁), distinct
+        per label (``labels`` (N,) non-decreasing: the cluster of each point).
 
         û = (p − origin)/‖p − origin‖ and L = min(depth, exit from the ball, floor) as in
         :func:`hrica.perception.shadow.shadow_lengths`, t₁ = min(L, stop, L + reach − c(e))
         with c(e) the distance of the end e = p + L û to the capsules (la, lu, linv, lrs;
         none: no such bound) — the segment cannot come within ``reach`` of them after t₁
-        (1-Lipschitz). A 3-D DDA
-        visits every cell a segment passes through, its first cell included. Returns
-        ``(cells, ok)``: the cells (M, 3) and ``ok`` False (cells empty) when the dense
-        occupancy grid of the segments' box would exceed ``max_cells`` cells.
+        (1-Lipschitz).
+
+        The walk goes slab by slab along the ray's major axis a (|û_a| ≥ |û_b|, |û_c|): in
+        one slab [k·res, (k+1)·res) of a the segment moves by at most one cell side along b
+        and along c, so its cells there are those of its two ends in the slab and, when both
+        b and c change, the one it crosses first — the cells a 3-D DDA (Amanatides & Woo)
+        visits, found without its data-dependent choice of the next axis at every step.
+        Returns ``(cells, labels, ok)``: cells (M, 3) in label order and their labels;
+        ``ok`` False (empty) when the dense grid of the segments' box would exceed
+        ``max_cells`` cells.
         """
         n0 = points.shape[0]
         pts = np.empty((n0, 3))
         dirs = np.empty((n0, 3))
         lengths = np.empty(n0)
+        labs = np.empty(n0, dtype=np.int64)
+        lo, hi = empty_box()
+        hint = 0
         n = 0
+        n_slabs = 0  # bound on the slabs of all walks
         for i in range(n0):
             dx = points[i, 0] - origin[0]
             dy = points[i, 1] - origin[1]
@@ -93,9 +119,9 @@ if HAVE_NUMBA:
                 if uz < 0.0:
                     length = min(length, (floor_z - points[i, 2]) / uz)
             if la.shape[0] > 0 and length > 0.0:
-                c_end = _capsules_distance(
+                c_end, hint = _reach_distance(
                     points[i, 0] + length * ux, points[i, 1] + length * uy,
-                    points[i, 2] + length * uz, la, lu, linv, lrs,
+                    points[i, 2] + length * uz, la, lu, linv, lrs, reach, hint,
                 )  # fmt: skip
                 length = min(length, length + reach - c_end)
             length = min(length, stop[i])
@@ -107,78 +133,77 @@ if HAVE_NUMBA:
             pts[n, 2] = points[i, 2] + t0 * uz
             dirs[n, 0], dirs[n, 1], dirs[n, 2] = ux, uy, uz
             lengths[n] = length - t0
+            labs[n] = labels[i]
+            k0 = np.int64(np.floor(pts[n, 0] * inv))
+            k1 = np.int64(np.floor(pts[n, 1] * inv))
+            k2 = np.int64(np.floor(pts[n, 2] * inv))
+            grow_box(lo, hi, k0, k1, k2, 1)  # one spare cell against round-off
+            e = lengths[n]
+            e0 = np.int64(np.floor((pts[n, 0] + e * ux) * inv))
+            e1 = np.int64(np.floor((pts[n, 1] + e * uy) * inv))
+            e2 = np.int64(np.floor((pts[n, 2] + e * uz) * inv))
+            grow_box(lo, hi, e0, e1, e2, 1)
+            n_slabs += max(abs(e0 - k0), abs(e1 - k1), abs(e2 - k2)) + 2
             n += 1
-        points = pts
-        lo = np.empty(3, dtype=np.int64)
-        hi = np.empty(3, dtype=np.int64)
-        for j in range(3):
-            lo[j] = np.iinfo(np.int64).max
-            hi[j] = np.iinfo(np.int64).min
-        for i in range(n):
-            for j in range(3):
-                a = np.int64(np.floor(points[i, j] * inv))
-                b = np.int64(np.floor((points[i, j] + lengths[i] * dirs[i, j]) * inv))
-                lo[j] = min(lo[j], min(a, b) - 1)  # one spare cell against round-off
-                hi[j] = max(hi[j], max(a, b) + 1)
         span = hi - lo + 1
-        if n == 0:
-            return np.empty((0, 3), dtype=np.int64), True
-        if span[0] * span[1] * span[2] > max_cells:
-            return np.empty((0, 3), dtype=np.int64), False
-        grid = np.zeros(span[0] * span[1] * span[2], dtype=np.bool_)
-        s1, s2 = span[1], span[2]
-        cap = 1024
-        shadow = np.empty((cap, 3), dtype=np.int64)
-        n_shadow = 0
+        if n == 0 or span[0] * span[1] * span[2] > max_cells:
+            return np.empty((0, 3), dtype=np.int64), np.empty(0, dtype=np.int64), n == 0
+        # at most three new cells per slab, and each cell once per label
+        n_labels = labs[n - 1] - labs[0] + 1
+        cap = min(3 * n_slabs, span[0] * span[1] * span[2] * n_labels)
+        keys = np.empty(cap, dtype=np.int64)
+        out_l = np.empty(cap, dtype=np.int64)
+        stamp = np.zeros(span[0] * span[1] * span[2], dtype=np.int32)  # last label + 1 there
+        stride = np.array([span[1] * span[2], span[2], 1], dtype=np.int64)
         res = 1.0 / inv
-        st0, st1, st2 = s1 * s2, s2, 1
+        m = 0
         for i in range(n):
+            tag = labs[i] + 1
+            u0, u1, u2 = abs(dirs[i, 0]), abs(dirs[i, 1]), abs(dirs[i, 2])
+            a = 0 if u0 >= u1 and u0 >= u2 else (1 if u1 >= u2 else 2)
+            bx = 1 if a == 0 else 0
+            cx = 2 if a != 2 else 1
+            # along b and c in cell units: k = ⌊pbi + t·dbi⌋
+            pbi, pci = pts[i, bx] * inv, pts[i, cx] * inv
+            dbi, dci = dirs[i, bx] * inv, dirs[i, cx] * inv
+            sa, sb, sc = stride[a], stride[bx], stride[cx]
+            off = lo[a] * sa + lo[bx] * sb + lo[cx] * sc
             length = lengths[i]
-            # scalars, not small arrays: the grid stores could alias them and force reloads
-            c0 = np.int64(np.floor(points[i, 0] * inv))
-            c1 = np.int64(np.floor(points[i, 1] * inv))
-            c2 = np.int64(np.floor(points[i, 2] * inv))
-            d0, tm0, td0 = _axis(points[i, 0], dirs[i, 0], c0, res)
-            d1, tm1, td1 = _axis(points[i, 1], dirs[i, 1], c1, res)
-            d2, tm2, td2 = _axis(points[i, 2], dirs[i, 2], c2, res)
-            key = ((c0 - lo[0]) * s1 + (c1 - lo[1])) * s2 + (c2 - lo[2])
+            ka = np.int64(np.floor(pts[i, a] * inv))
+            kb = np.int64(np.floor(pbi))
+            kc = np.int64(np.floor(pci))
+            inv_da = 1.0 / dirs[i, a]
+            step = 1 if inv_da > 0.0 else -1
+            # t of the slab's exit boundary (ka + 1)·res or ka·res, then one slab per t_step
+            t_x = ((ka + (1 if step > 0 else 0)) * res - pts[i, a]) * inv_da
+            t_step = res * abs(inv_da)
             while True:
-                if not grid[key]:
-                    grid[key] = True
-                    if n_shadow == cap:
-                        grown = np.empty((2 * cap, 3), dtype=np.int64)
-                        grown[:cap] = shadow
-                        shadow = grown
-                        cap *= 2
-                    shadow[n_shadow, 0] = c0
-                    shadow[n_shadow, 1] = c1
-                    shadow[n_shadow, 2] = c2
-                    n_shadow += 1
-                if tm0 <= tm1 and tm0 <= tm2:
-                    if not tm0 < length:
-                        break
-                    c0 += d0
-                    if c0 < lo[0] or c0 > hi[0]:
-                        break
-                    tm0 += td0
-                    key += d0 * st0
-                elif tm1 <= tm2:
-                    if not tm1 < length:
-                        break
-                    c1 += d1
-                    if c1 < lo[1] or c1 > hi[1]:
-                        break
-                    tm1 += td1
-                    key += d1 * st1
-                else:
-                    if not tm2 < length:
-                        break
-                    c2 += d2
-                    if c2 < lo[2] or c2 > hi[2]:
-                        break
-                    tm2 += td2
-                    key += d2 * st2
-        return shadow[:n_shadow].copy(), True
+                last = not t_x < length
+                t_hi = length if last else t_x
+                kb1 = np.int64(np.floor(pbi + t_hi * dbi))
+                kc1 = np.int64(np.floor(pci + t_hi * dci))
+                base = ka * sa - off
+                m = _mark(stamp, keys, out_l, m, base + kb * sb + kc * sc, tag)
+                if kb1 != kb or kc1 != kc:
+                    m = _mark(stamp, keys, out_l, m, base + kb1 * sb + kc1 * sc, tag)
+                    if kb1 != kb and kc1 != kc:  # the cell between: the first crossing's
+                        if (max(kb, kb1) - pbi) / dbi <= (max(kc, kc1) - pci) / dci:
+                            key = base + kb1 * sb + kc * sc
+                        else:
+                            key = base + kb * sb + kc1 * sc
+                        m = _mark(stamp, keys, out_l, m, key, tag)
+                if last:
+                    break
+                ka += step
+                t_x += t_step
+                kb, kc = kb1, kc1
+        cells = np.empty((m, 3), dtype=np.int64)
+        for j in range(m):
+            rest, cells[j, 2] = divmod(keys[j], span[2])
+            cells[j, 0], cells[j, 1] = divmod(rest, span[1])
+            for d in range(3):
+                cells[j, d] += lo[d]
+        return cells, out_l[:m].copy(), True
 
     @numba.njit(cache=True)
     def clearance_lower_bound(pts, la, lu, linv, lrs, cap):  # pragma: no cover - compiled
@@ -203,16 +228,7 @@ if HAVE_NUMBA:
                 if bound[k] > cap:
                     best = min(best, bound[k])
                     continue
-                wx, wy, wz = px - la[k, 0], py - la[k, 1], pz - la[k, 2]
-                s = (wx * lu[k, 0] + wy * lu[k, 1] + wz * lu[k, 2]) * linv[k]
-                if s < 0.0:
-                    s = 0.0
-                elif s > 1.0:
-                    s = 1.0
-                ex = wx - s * lu[k, 0]
-                ey = wy - s * lu[k, 1]
-                ez = wz - s * lu[k, 2]
-                v = np.sqrt(ex * ex + ey * ey + ez * ez) - lrs[k]
+                v = _unit_distance(px, py, pz, la, lu, linv, lrs, k)
                 bound[k] = v
                 best = min(best, v)
             out[i] = best
@@ -259,6 +275,8 @@ if HAVE_NUMBA:
             v1 = np.int64(np.ceil(vmax)) + pad
             if u0 < 0 or v0 < 0 or u1 >= width or v1 >= height:
                 continue
+            if not depth[(v0 + v1) // 2, (u0 + u1) // 2] > zmax + margin:
+                continue  # the middle pixel first: a hidden cell fails there at once
             free = True
             for v in range(v0, v1 + 1):
                 for u in range(u0, u1 + 1):
@@ -274,43 +292,40 @@ if HAVE_NUMBA:
     def boundary_kernel(occupied, query, max_cells):  # pragma: no cover - compiled
         """Whether each ``query`` cell (M, 3) has a cell among its 26 neighbours that is
         neither in ``occupied`` (K, 3) nor in ``query`` (see
-        :func:`hrica.perception.shadow.boundary_cells`). Returns ``(mask, ok)``; ``ok`` False
-        (mask all True) when the dense grid of the cells' box would exceed ``max_cells``."""
+        :func:`hrica.perception.shadow.boundary_cells`), and whether it is the first row of
+        its cell (``query`` may repeat cells). Returns ``(boundary, first, ok)``; ``ok``
+        False (both all True) when the dense grid of the cells' box would exceed
+        ``max_cells``."""
         m = query.shape[0]
         mask = np.ones(m, dtype=np.bool_)
+        first = np.ones(m, dtype=np.bool_)
         if m == 0:
-            return mask, True
-        lo = np.empty(3, dtype=np.int64)
-        hi = np.empty(3, dtype=np.int64)
-        for j in range(3):
-            lo[j] = query[0, j]
-            hi[j] = query[0, j]
-        for i in range(m):
-            for j in range(3):
-                lo[j] = min(lo[j], query[i, j])
-                hi[j] = max(hi[j], query[i, j])
-        for j in range(3):  # one empty layer around the query cells
-            lo[j] -= 1
-            hi[j] += 1
+            return mask, first, True
+        lo, hi = empty_box()
+        for i in range(m):  # with one empty layer around the query cells
+            grow_box(lo, hi, query[i, 0], query[i, 1], query[i, 2], 1)
         s0, s1, s2 = hi[0] - lo[0] + 1, hi[1] - lo[1] + 1, hi[2] - lo[2] + 1
         if s0 * s1 * s2 > max_cells:
-            return mask, False
-        grid = np.zeros((s0, s1, s2), dtype=np.bool_)
-        for i in range(m):
-            grid[query[i, 0] - lo[0], query[i, 1] - lo[1], query[i, 2] - lo[2]] = True
+            return mask, first, False
+        # 0 free, 1 occupied, 2 a query cell not met yet, 3 one met
+        grid = np.zeros((s0, s1, s2), dtype=np.uint8)
         for i in range(occupied.shape[0]):
             a, b, c = occupied[i, 0] - lo[0], occupied[i, 1] - lo[1], occupied[i, 2] - lo[2]
             if 0 <= a < s0 and 0 <= b < s1 and 0 <= c < s2:
-                grid[a, b, c] = True
+                grid[a, b, c] = 1
+        for i in range(m):
+            grid[query[i, 0] - lo[0], query[i, 1] - lo[1], query[i, 2] - lo[2]] = 2
         for i in range(m):
             a, b, c = query[i, 0] - lo[0], query[i, 1] - lo[1], query[i, 2] - lo[2]
-            if a == 0 or b == 0 or c == 0 or a == s0 - 1 or b == s1 - 1 or c == s2 - 1:
-                continue  # on the grid's rim: cannot happen (the empty layer), keep
+            if grid[a, b, c] == 3:
+                first[i] = mask[i] = False
+                continue
+            grid[a, b, c] = 3
             full = True
             for da in range(-1, 2):
                 for db in range(-1, 2):
                     for dc in range(-1, 2):
-                        if not grid[a + da, b + db, c + dc]:
+                        if grid[a + da, b + db, c + dc] == 0:
                             full = False
                             break
                     if not full:
@@ -318,7 +333,7 @@ if HAVE_NUMBA:
                 if not full:
                     break
             mask[i] = not full
-        return mask, True
+        return mask, first, True
 
 else:  # pragma: no cover - exercised where numba is absent
     traverse_kernel = depth_free_kernel = clearance_lower_bound = boundary_kernel = None

@@ -40,13 +40,13 @@ from ..obstacles import Obstacle
 from ..robots.robot import Robot
 from . import _kernels, _shadow_kernels
 from .body_filter import BodyElements, BodyFilter
-from .camera import DepthCamera
+from .camera import BackProjection, DepthCamera
 from .clustering import euclidean_clusters
 from .fate import PointFate
 from .fusion import seen_free
 from .joint_history import JointHistory
 from .plausibility import warn_if_implausible
-from .shadow import boundary_cells, cell_centres, shadow_cells
+from .shadow import _boundary_and_first, cell_centres, shadow_cells
 from .tracking import CentroidTracker
 from .workspace import Workspace
 
@@ -376,15 +376,15 @@ class Perception:
         self.plausibility = views[0].plausibility
         if len(views) == 1:
             v0 = views[0]
-            pts, pixels, fate, idx = v0.points, v0.pixels, v0.fate, v0.near
+            pts, pixels, fate, idx = v0.bp.points, v0.bp.pixels, v0.fate, v0.near
             view = np.zeros(len(pts), dtype=np.int64)
         else:
-            offsets = np.cumsum([0] + [len(v.points) for v in views])
-            pts = np.concatenate([v.points for v in views])
-            pixels = np.concatenate([v.pixels for v in views])
+            offsets = np.cumsum([0] + [len(v.bp.points) for v in views])
+            pts = np.concatenate([v.bp.points for v in views])
+            pixels = np.concatenate([v.bp.pixels for v in views])
             fate = np.concatenate([v.fate for v in views])
             idx = np.concatenate([v.near + o for v, o in zip(views, offsets, strict=False)])
-            view = np.repeat(np.arange(len(views)), [len(v.points) for v in views])
+            view = np.repeat(np.arange(len(views)), [len(v.bp.points) for v in views])
         stamp = min(v.stamp for v in views)
         lap("influence_crop")
 
@@ -412,7 +412,8 @@ class Perception:
                 kept = cloud[fate[members[k]] == KEPT]
                 cells = shadows[k]
                 if len(cells):  # interior shadow cells change no distance: boundary only
-                    cells = cells[boundary_cells(np.floor(kept * (1.0 / res)), cells)]
+                    outer, first = _boundary_and_first(np.floor(kept * (1.0 / res)), cells)
+                    shadows[k], cells = cells[first], cells[outer]
                 cloud = np.concatenate([kept, cell_centres(cells, res)])
             obstacles.append(
                 Obstacle(
@@ -433,8 +434,8 @@ class Perception:
         v0 = views[0]
         return PerceptionResult(
             obstacles, pts, pixels, fate, cluster, v0.q, self.body.elements(v0.q), float(stamp),
-            timings, sum(v.n_invalid for v in views), sum(v.n_no_measurement for v in views),
-            sum(v.n_out_of_range for v in views), view, shadow_points,
+            timings, sum(v.bp.n_invalid for v in views), sum(v.bp.n_no_measurement for v in views),
+            sum(v.bp.n_out_of_range for v in views), view, shadow_points,
         )  # fmt: skip
 
     def _view(self, k: int, depth, stamp, joints, lap) -> _View:
@@ -490,10 +491,7 @@ class Perception:
             inner = near[pick]
             start = np.maximum(c_all[pick] - self._near_cell - 1e-9, 0.0)
             start[inner] = 0.0
-        return _View(
-            pts, bp.pixels, fate, cand, q, stamp, z, inner, start, bp.n_invalid,
-            bp.n_no_measurement, bp.n_out_of_range, plausibility,
-        )  # fmt: skip
+        return _View(bp, fate, cand, q, stamp, z, inner, start, plausibility)
 
     @property
     def _near_cell(self) -> float:
@@ -552,63 +550,67 @@ class Perception:
     def _shadows(self, members, pts, view, views, fate, cluster, idx, lap):
         """Shadow cells of each cluster (kept, not cleared, in influence); fates of the
         points beyond η_lim. Returns the clusters that still make an obstacle and their
-        shadow cells (integer keys k, (M, 3))."""
+        shadow cells (integer keys k, (M, 3)).
+
+        One walk per camera over the points of every cluster (labelled by cluster), one
+        influence crop and one clearing test per pair of cameras over all the cells; each
+        cell is judged on its own, so this is the per-cluster definition, batched.
+        """
         ws = self.workspace
         assert ws is not None
         res = self.octree_resolution
         hd = self.half_diagonal
+        n_views = len(views)
         inner_all = np.zeros(len(pts), dtype=bool)
         start_all = np.zeros(len(pts))
         offset = 0
         for vw in views:
             inner_all[vw.near + offset] = vw.inner
             start_all[vw.near + offset] = vw.start
-            offset += len(vw.points)
-        kept_members, cells_out = [], []
-        for m in members:
-            cand = np.take(pts, m, axis=0)
-            vm = view[m]
-            parts = []
-            for k, vw in enumerate(views):
-                mine = m if len(views) == 1 else m[vm == k]
-                if not len(mine):
+            offset += len(vw.bp.points)
+        order = np.concatenate(members) if members else np.zeros(0, dtype=np.int64)
+        lab = np.repeat(np.arange(len(members)), [len(m) for m in members])
+        parts_c, parts_l = [], []
+        for k, vw in enumerate(views):
+            mine = order if n_views == 1 else order[view[order] == k]
+            mine_l = lab if n_views == 1 else lab[view[order] == k]
+            if not len(mine):
+                continue
+            sc, sl = shadow_cells(
+                np.take(pts, mine, axis=0), self.cameras[k].pose.translation,
+                self.shadow_depth_m, res, centre=ws.centre, radius=ws.radius,
+                floor_z=ws.floor_z, start=start_all[mine], capsules=self._capsules(vw.q),
+                labels=mine_l,
+            )  # fmt: skip
+            centres = cell_centres(sc, res)
+            if len(centres):  # the influence crop first: clearing costs more per cell
+                keep = self.body.classify(centres, vw.q, self.eta_lim + hd)[1]
+                sc, sl, centres = sc[keep], sl[keep], centres[keep]
+            for j, other in enumerate(views):
+                if j == k or other.depth is None or not len(centres):
                     continue
-                sc = shadow_cells(
-                    cand if len(views) == 1 else cand[vm == k],
-                    self.cameras[k].pose.translation, self.shadow_depth_m, res,
-                    centre=ws.centre, radius=ws.radius, floor_z=ws.floor_z,
-                    start=start_all[mine], capsules=self._capsules(vw.q),
+                dt = abs(other.stamp - vw.stamp)
+                if dt > self.clear_max_age_s:
+                    continue
+                rho = self.clear_speed * dt  # motion: any direction; noise: along b's rays
+                free = seen_free(
+                    centres, 0.5 * res + rho, self.cameras[j], other.depth,
+                    self.clear_noise_m, self.clear_pixel_margin,
                 )  # fmt: skip
-                centres = cell_centres(sc, res)
-                if len(centres):  # the influence crop first: clearing costs more per cell
-                    keep = self.body.classify(centres, vw.q, self.eta_lim + hd)[1]
-                    sc, centres = sc[keep], centres[keep]
-                for j, other in enumerate(views):
-                    if j == k or other.depth is None or not len(centres):
-                        continue
-                    dt = abs(other.stamp - vw.stamp)
-                    if dt > self.clear_max_age_s:
-                        continue
-                    rho = self.clear_speed * dt  # motion: any direction; noise: along b's rays
-                    free = seen_free(
-                        centres, 0.5 * res + rho, self.cameras[j], other.depth,
-                        self.clear_noise_m, self.clear_pixel_margin,
-                    )  # fmt: skip
-                    sc, centres = sc[~free], centres[~free]
-                parts.append(sc)
-            cells = np.concatenate(parts) if parts else np.zeros((0, 3), dtype=np.int64)
-            if len(parts) > 1 and len(cells):  # the union of the views' cells
-                lo = [int(cells[:, j].min()) for j in range(3)]
-                span = [int(cells[:, j].max()) - lo[j] + 1 for j in range(3)]
-                key = ((cells[:, 0] - lo[0]) * span[1] + (cells[:, 1] - lo[1])) * span[2] + (
-                    cells[:, 2] - lo[2]
-                )
-                cells = cells[np.unique(key, return_index=True)[1]]
-            inner = inner_all[m]
-            fate[m[~inner]] = OUTSIDE_INFLUENCE  # only a shadow's origin
-            if inner.any() or len(cells):
+                sc, sl, centres = sc[~free], sl[~free], centres[~free]
+            parts_c.append(sc)
+            parts_l.append(sl)
+        # each view's cells are grouped by cluster: the union per cluster (a cell seen in
+        # the shadow of two views repeats; the octree stage keeps its first row)
+        bounds = [np.searchsorted(sl, np.arange(len(members) + 1)) for sl in parts_l]
+        fate[order[~inner_all[order]]] = OUTSIDE_INFLUENCE  # only a shadow's origin
+        kept_members, cells_out = [], []
+        for k, m in enumerate(members):
+            mine = [sc[b[k] : b[k + 1]] for sc, b in zip(parts_c, bounds, strict=True)]
+            mc = mine[0] if len(mine) == 1 else np.concatenate(mine or [np.zeros((0, 3), int)])
+            if len(mc) or inner_all[m].any():
                 kept_members.append(m)
-                cells_out.append(cells)
+                cells_out.append(mc)
             else:
                 cluster[m] = -1
         fate[idx[~inner_all[idx] & (fate[idx] == NOISE)]] = OUTSIDE_INFLUENCE
@@ -620,10 +622,12 @@ class Perception:
 
 
 class _View(NamedTuple):
-    """Stages 1–4 of one camera's frame."""
+    """Stages 1–4 of one camera's frame: its back-projection, the fate of each point, the
+    candidates for clustering (``near``, point indices) and, with occlusion, the frame in
+    metres (several cameras), which candidates are within η_lim (``inner``) and where their
+    shadows start to matter (``start`` [m])."""
 
-    points: NDArray[np.float64]
-    pixels: NDArray[np.int64]
+    bp: BackProjection
     fate: NDArray[np.int8]
     near: NDArray[np.int64]
     q: NDArray[np.float64]
@@ -631,7 +635,4 @@ class _View(NamedTuple):
     depth: NDArray[np.float64] | None
     inner: NDArray[np.bool_] | None
     start: NDArray[np.float64] | None
-    n_invalid: int
-    n_no_measurement: int
-    n_out_of_range: int
     plausibility: object

@@ -73,24 +73,33 @@ def boundary_cells(occupied: ArrayLike, query: ArrayLike) -> NDArray[np.bool_]:
     dist(x, O) = dist(x, boundary cells). The robot never sits inside O (its padded body is
     cut out of the shadows and the clouds), so every link distance, witness, gradient,
     damper and SSM term built on the octree is unchanged, with fewer cells to build and to
-    measure.
+    measure. A cell repeated in ``query`` is marked at its first row only.
 
     Args:
         occupied: Cells k (K, 3) (integers) of O that are not queried (the measured points).
-        query: Cells (M, 3) (distinct) to classify (the shadow cells).
+        query: Cells (M, 3) to classify (the shadow cells).
     """
+    return _boundary_and_first(occupied, query)[0]
+
+
+def _boundary_and_first(
+    occupied: ArrayLike, query: ArrayLike
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """:func:`boundary_cells` (at first rows only) and the mask of each cell's first row."""
     occ = np.ascontiguousarray(np.asarray(occupied, dtype=np.int64).reshape(-1, 3))
     qc = np.ascontiguousarray(np.asarray(query, dtype=np.int64).reshape(-1, 3))
     if not len(qc):
-        return np.zeros(0, dtype=bool)
+        return np.zeros(0, dtype=bool), np.zeros(0, dtype=bool)
     if fast.enabled():
-        mask, ok = _shadow_kernels.boundary_kernel(occ, qc, _DENSE_BOUNDARY_CELLS)
+        mask, first, ok = _shadow_kernels.boundary_kernel(occ, qc, _DENSE_BOUNDARY_CELLS)
         if ok:
-            return mask
+            return mask, first
+    first = np.zeros(len(qc), dtype=bool)
+    first[np.unique(qc, axis=0, return_index=True)[1]] = True
     lo = np.array([qc[:, j].min() for j in range(3)]) - 1
     span = np.array([qc[:, j].max() for j in range(3)]) - lo + 2
     if int(np.prod(span)) > _DENSE_BOUNDARY_CELLS:
-        return np.ones(len(qc), dtype=bool)
+        return first.copy(), first
     grid = np.zeros(tuple(int(x) for x in span), dtype=bool)
     grid[tuple((qc - lo).T)] = True
     rel = occ - lo
@@ -99,7 +108,7 @@ def boundary_cells(occupied: ArrayLike, query: ArrayLike) -> NDArray[np.bool_]:
     full = np.ones(len(qc), dtype=bool)
     for d in _NEIGHBOURS:
         full &= grid[tuple((qc - lo + d).T)]
-    return ~full
+    return ~full & first, first
 
 
 def shadow_lengths(
@@ -139,7 +148,8 @@ def shadow_cells(
     start: ArrayLike | None = None,
     stop: ArrayLike | None = None,
     capsules: tuple | None = None,
-) -> NDArray[np.int64]:
+    labels: ArrayLike | None = None,
+) -> NDArray[np.int64] | tuple[NDArray[np.int64], NDArray[np.int64]]:
     """The grid cells k (k = ⌊x / res⌋, integers, shape (M, 3), distinct) of the shadows S(p).
 
     Every cell that a segment S(p) passes through, the cell of p itself included; centres by
@@ -160,6 +170,9 @@ def shadow_cells(
             (m,), and a distance [m]: only the part of each shadow that can come within
             ``reach`` of these capsules is wanted. With e the shadow's end and c(e) its
             distance to them (1-Lipschitz along the ray), t ≤ L + reach − c(e).
+        labels: Group of each point (N,) (integers, non-decreasing: the cluster of each
+            point). Then the cells are distinct per group, in group order, and the result is
+            ``(cells, groups)`` with the group of each cell (M,).
 
     Raises:
         InvalidParameterError: bad shapes, non-finite points, depth or resolution ≤ 0, an
@@ -186,8 +199,15 @@ def shadow_cells(
     t1 = np.full(len(p), np.inf) if stop is None else np.asarray(stop, np.float64).reshape(-1)
     if t1.shape != (len(p),) or np.isnan(t1).any():
         raise InvalidParameterError(f"stop must be (N,) offsets, got {np.shape(stop)}")
+    if labels is not None:
+        labels = np.ascontiguousarray(np.asarray(labels, dtype=np.int64).reshape(-1))
+        if labels.shape != (len(p),) or (len(p) > 1 and (np.diff(labels) < 0).any()):
+            raise InvalidParameterError(
+                f"labels must be (N,) non-decreasing integers, got {np.shape(labels)}"
+            )
     if len(p) == 0:
-        return np.zeros((0, 3), dtype=np.int64)
+        empty = np.zeros((0, 3), dtype=np.int64)
+        return empty if labels is None else (empty, np.zeros(0, dtype=np.int64))
     d = p - o
     nrm = np.sqrt(np.einsum("ij,ij->i", d, d))
     if not (nrm > 0).all():
@@ -201,12 +221,13 @@ def shadow_cells(
         linv, lr = (np.ascontiguousarray(x, dtype=np.float64).reshape(-1) for x in (linv, lr))
         reach = float(reach)
     if fast.enabled():
-        cells, ok = _shadow_kernels.traverse_kernel(
-            p, o, depth, c, float(radius), float(floor_z), np.ascontiguousarray(t0),
+        lab = np.zeros(len(p), dtype=np.int64) if labels is None else labels
+        cells, lab, ok = _shadow_kernels.traverse_kernel(
+            p, lab, o, depth, c, float(radius), float(floor_z), np.ascontiguousarray(t0),
             np.ascontiguousarray(t1), inv, _DENSE_SHADOW_CELLS, la, lu, linv, lr, reach,
         )  # fmt: skip
         if ok:
-            return cells
+            return cells if labels is None else (cells, lab)
     u = d / nrm[:, None]
     length = shadow_lengths(p, u, depth, c, float(radius), float(floor_z))
     if len(la):
@@ -219,10 +240,16 @@ def shadow_cells(
         length = np.minimum(length, length + reach - c_end)
     length = np.minimum(length, t1)
     keep = t0 < length
-    if not keep.any():
-        return np.zeros((0, 3), dtype=np.int64)
     p, u, length = p[keep] + t0[keep, None] * u[keep], u[keep], length[keep] - t0[keep]
-    return _shadow_cells_numpy(p, u, length, res)
+    if labels is None:
+        if not len(p):
+            return np.zeros((0, 3), dtype=np.int64)
+        return _shadow_cells_numpy(p, u, length, res)
+    lab = labels[keep]
+    groups = np.unique(lab)
+    parts = [_shadow_cells_numpy(p[lab == g], u[lab == g], length[lab == g], res) for g in groups]
+    cells = np.concatenate(parts) if parts else np.zeros((0, 3), dtype=np.int64)
+    return cells, np.repeat(groups, [len(c) for c in parts]).astype(np.int64)
 
 
 def _shadow_cells_numpy(
