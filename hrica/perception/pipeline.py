@@ -196,6 +196,16 @@ class Perception:
     obstacles' octrees (:func:`~hrica.perception.shadow.boundary_cells`: no distance changes);
     :attr:`PerceptionResult.shadow` holds every shadow cell.
 
+    One camera against several: ``shadow_depth_m`` is an assumption (nothing hidden is
+    thicker); with one camera nothing checks it, with several the other cameras' free space
+    bounds every shadow. The sound comparison of the space they block is therefore the one
+    without the assumption, ``shadow_depth_m=math.inf``: then a cell is blocked only if it is
+    hidden from every camera that has it in view, so a second camera can only clear cells
+    inside the first one's view (blocked₂ ⊆ blocked₁ there, up to the clearing margins);
+    outside it one camera treats what it cannot see as free, two do not. At a finite depth
+    two cameras block *more* than one where the first camera's shadow is too short (the
+    second one sees that the hidden space goes deeper).
+
     Attributes:
         robot: The robot whose body is filtered out.
         camera: The depth camera (intrinsics, pose T_rd, range), or a sequence of cameras.

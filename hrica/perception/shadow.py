@@ -14,8 +14,11 @@ surface the camera sees; ``depth = inf`` extends every shadow to the workspace l
 
 Representation: octree cells. Every grid cell of side ``resolution`` (the obstacle octree's
 own grid, cells [k·res, (k+1)·res) per axis) that a segment passes through is occupied; the
-cells are found exactly by a 3-D DDA walk along each ray (Amanatides & Woo 1987; numpy
-reference: the cells of the midpoints between consecutive cell-boundary crossings). The
+cells are found exactly by walking each ray slab by slab along its major axis (in one slab
+the ray moves at most one cell along each other axis: the cells of a 3-D DDA, Amanatides &
+Woo 1987, without its data-dependent choice of axis per step; numpy reference: the cells of
+the midpoints between consecutive cell-boundary crossings; a ray exactly through a cell edge
+or corner may differ there by the cells it only touches). The
 cells are added to the cluster's octree, so every consumer of the obstacles (link distances,
 end-effector repulsion, dampers, SSM, the remote sensing worker that rebuilds octrees from
 ``Obstacle.points``) sees the shadow without a change, and the octree's distances stay
@@ -24,9 +27,14 @@ larger than to the shadow; the shadow cells' centres, which go into ``Obstacle.p
 within ``resolution·√3/2`` of it).
 
 Why cells: a shadow volume per cluster (an extruded hull) fills the concave space between a
-person's arm and body and is as costly to query; distances in depth space would change every
-consumer. Cells cost one walk of ≈ 3·L/res steps per pixel (compiled) and reuse the octree
-query every consumer already makes.
+person's arm and body and is as costly to query; distances in depth space (Flacco et al.)
+would change every consumer (link distances, end-effector repulsion, dampers, SSM, the remote
+worker) and the test per cell — project the cell, scan its ≈ 25 pixels — costs as much as
+the ≈ 25 rays that cross it, for every cell of the region, hidden or not. A per-tile
+dedupe (one ray per 2×2 pixels, cells grown by one) would be conservative only with a
+one-cell shell around every shadow (distances pessimistic by up to 2 cm, volume up) and
+saves no more than the walk. Cells cost one walk of ≈ L/res slabs per pixel (compiled, all
+clusters of a camera in one call) and reuse the octree query every consumer already makes.
 
 The robot's own shadow: only points that the self-filter keeps cast shadows. The robot's
 pixels (removed as the robot) cast none, so the space the arm hides is not blocked by a
