@@ -227,6 +227,37 @@ def test_two_orthogonal_views_of_a_box_fuse_to_the_box(robot):
     assert have <= {tuple(k) for k in padded} and len(padded) < 1.3 * len(cells)
 
 
+def test_to_the_workspace_limit_a_second_camera_blocks_less_and_only_clears(robot):
+    """With no thickness assumed (shadows to the workspace limit) a second camera only clears
+    where the first one can judge: around the box (well inside the front camera's view) every
+    cell the fused views block is one the front camera blocks alone (within a cell: the
+    clearing test's pixel rectangle is conservative at shadow edges), and fewer of them."""
+    lo, hi = np.array([0.95, 0.20, 1.00]), np.array([1.15, 0.40, 1.20])
+    front = DepthCamera.kinect_v1(pose=look_at((2.6, 0.30, 1.10), (1.05, 0.30, 1.10)))
+    side = DepthCamera.kinect_v1(pose=look_at((1.05, 1.90, 1.10), (1.05, 0.30, 1.10)))
+    rig = SyntheticCameras([front, side], KinectNoise.off())
+    frames = [(f.depth, f.stamp) for f in rig.render(Scene(None, _box_room(lo, hi)), 0.0)]
+    q = robot.q_home
+
+    def occupied(cams, depth):
+        per = Perception(robot, cams, method="exact", occlusion=True, eta_lim=1.0,
+                         shadow_depth_m=depth)  # fmt: skip
+        res = per.process_views(frames[: len(cams)], q)
+        pts = np.concatenate([res.points[res.kept], res.shadow])
+        pts = pts[np.all((pts > lo - 0.3) & (pts < hi + 0.3), axis=1)]  # the box, not the room
+        return np.unique(np.floor(pts / RES).astype(int), axis=0)
+
+    alone, fused = occupied([front], np.inf), occupied([front, side], np.inf)
+    have = {tuple(k) for k in alone}
+    near = [
+        any((int(a + i), int(b + j), int(c + k)) in have
+            for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1))
+        for a, b, c in fused
+    ]  # fmt: skip
+    assert all(near)
+    assert len(fused) < 0.9 * len(alone)
+
+
 def test_a_free_view_far_in_time_clears_nothing(robot):
     lo, hi = np.array([0.95, 0.20, 1.00]), np.array([1.15, 0.40, 1.20])
     front = DepthCamera.kinect_v1(pose=look_at((2.6, 0.30, 1.10), (1.05, 0.30, 1.10)))
