@@ -115,6 +115,30 @@ def _wrap(a: float) -> float:
     return float((a + np.pi) % (2 * np.pi) - np.pi)
 
 
+def _check_arm(arm: str) -> str:
+    if arm not in ("right", "left"):
+        raise InvalidParameterError(f"arm must be 'right' or 'left', got {arm!r}")
+    return arm
+
+
+def _reach_profile(ph: float, hold_until: float, retracted_at: float) -> float:
+    """Reach fraction in [0, 1] at phase ``ph`` of one reach: smoothstep up in [0, 0.3),
+    held until ``hold_until``, smoothstep down until ``retracted_at``, then at rest."""
+    if ph < 0.3:
+        return float(_smooth(ph / 0.3))
+    if ph < hold_until:
+        return 1.0
+    if ph < retracted_at:
+        return float(_smooth(1.0 - (ph - hold_until) / 0.3))
+    return 0.0
+
+
+def _reaching(model: HumanModel, arm: str, shoulder: float, elbow: float) -> NDArray[np.float64]:
+    """Standing (knees 0.05 rad), ``arm`` at shoulder flexion and elbow angles [rad]."""
+    arm_q = {f"{arm}_shoulder_Z": shoulder, f"{arm}_elbow_Z": elbow}
+    return model.configuration(**arm_q, left_knee_Z=0.05, right_knee_Z=0.05)
+
+
 class KeyframedWalk(HumanMotion):
     """Walk through keyframes; stand (facing the robot) where two keyframes share a position.
 
@@ -256,10 +280,8 @@ class ReachArm(HumanMotion):
     ) -> None:
         super().__init__(model)
         self.target = np.asarray(target, float)
-        if arm not in ("right", "left"):
-            raise InvalidParameterError(f"arm must be 'right' or 'left', got {arm!r}")
+        self.arm = _check_arm(arm)
         self.position = np.asarray(position, float)
-        self.arm = arm
         self.period = positive(period, "period")
         self.elevation = float(elevation)
         self.t0 = float(t0)
@@ -267,24 +289,11 @@ class ReachArm(HumanMotion):
     def reach(self, t: float) -> float:
         """Reach fraction in [0, 1] at time ``t``."""
         ph = ((t - self.t0) / self.period) % 1.0 if t >= self.t0 else 0.0
-        if ph < 0.3:
-            return float(_smooth(ph / 0.3))
-        if ph < 0.5:
-            return 1.0
-        if ph < 0.8:
-            return float(_smooth(1.0 - (ph - 0.5) / 0.3))
-        return 0.0
+        return _reach_profile(ph, 0.5, 0.8)
 
     def pose(self, t: float) -> HumanPose:
         r = self.reach(float(t))
         x, y = self.position
-        q = self.model.configuration(
-            **{
-                f"{self.arm}_shoulder_Z": r * self.elevation,
-                f"{self.arm}_elbow_Z": 0.3 - 0.2 * r,
-                "left_knee_Z": 0.05,
-                "right_knee_Z": 0.05,
-            }
-        )
+        q = _reaching(self.model, self.arm, r * self.elevation, 0.3 - 0.2 * r)
         tx, ty = self.target
         return HumanPose(standing_placement(x, y, _facing_robot(x - tx, y - ty)), q)

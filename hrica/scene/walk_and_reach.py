@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike
 from .._validation import positive
 from ..exceptions import InvalidParameterError
 from .human import HumanModel, HumanPose, standing_placement
-from .motions import KeyframedWalk, _smooth
+from .motions import KeyframedWalk, _check_arm, _reach_profile, _reaching
 
 __all__ = ["WalkAndReach"]
 
@@ -50,8 +50,7 @@ class WalkAndReach(KeyframedWalk):
         t0: float = 0.0,
         model: HumanModel | None = None,
     ) -> None:
-        if arm not in ("right", "left"):
-            raise InvalidParameterError(f"arm must be 'right' or 'left', got {arm!r}")
+        _check_arm(arm)
         for name, v in (("reaches", reaches), ("cycles", cycles)):
             if int(v) != v or v < 1:
                 raise InvalidParameterError(f"{name} must be a positive integer, got {v!r}")
@@ -81,14 +80,7 @@ class WalkAndReach(KeyframedWalk):
         """Reach fraction in [0, 1] at time ``t`` (0 while walking)."""
         for a, b in self.reach_windows:
             if a <= t < b:
-                ph = ((t - a) / self.reach_time) % 1.0
-                if ph < 0.3:
-                    return float(_smooth(ph / 0.3))
-                if ph < 0.6:
-                    return 1.0
-                if ph < 0.9:
-                    return float(_smooth(1.0 - (ph - 0.6) / 0.3))
-                return 0.0
+                return _reach_profile(((t - a) / self.reach_time) % 1.0, 0.6, 0.9)
         return 0.0
 
     def pose(self, t: float) -> HumanPose:
@@ -96,14 +88,7 @@ class WalkAndReach(KeyframedWalk):
         if r <= 0.0:
             return super().pose(t)
         x, y, yaw, _, _ = self.floor_state(float(t))
-        q = self.model.configuration(
-            **{
-                f"{self.arm}_shoulder_Z": r * self.elevation,
-                f"{self.arm}_elbow_Z": 1.2 - 1.1 * r,
-                "left_knee_Z": 0.05,
-                "right_knee_Z": 0.05,
-            }
-        )
+        q = _reaching(self.model, self.arm, r * self.elevation, 1.2 - 1.1 * r)
         return HumanPose(standing_placement(x, y, yaw), q)
 
     @property
