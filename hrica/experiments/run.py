@@ -9,7 +9,7 @@ is described in :mod:`hrica.runner.run`.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +24,7 @@ from ..runner import CycleInfo, KinectSensing, ProgressObserver, RunLog, SafetyL
 from ..runner.profiles import SAFETY_PROFILES, safety_profile
 from ..runner.run import json_number
 from ..scenarios import Scenario, experiment
+from ..scenarios.timing import Timing
 from ..state import RobotState
 
 __all__ = [
@@ -43,8 +44,11 @@ DISTANCES = ("exact", "spheres")
 
 
 @dataclass(frozen=True)
-class ExperimentConfig:
-    """Settings of one run; the defaults are the paper's (§VI).
+class ExperimentConfig(Timing):
+    """Settings of one run; the defaults are the paper's (§VI). The timing (``seed`` of every
+    random draw, 500 Hz control, 30 Hz frames, one frame latency) is a
+    :class:`~hrica.scenarios.Timing`; ``duration_s`` defaults to 20 s for Experiment 1, 24 s
+    for 2 (two loops), :func:`~hrica.scenarios.tool_approach_duration` for 3.
 
     Attributes:
         number: 1 (regulation at p0 while the operator walks toward the robot and away),
@@ -53,15 +57,12 @@ class ExperimentConfig:
             :func:`~hrica.scenarios.tool_approach`, ``approach`` at ``human_speed``).
         robot: Robot name or path for :func:`hrica.load_robot`, or a
             :class:`~hrica.robots.RobotSpec` (a URDF path with its SRDF, locks, …).
-        duration_s: Simulated time [s] (default 20 s for 1, 24 s for 2: two loops).
-        control_rate_hz, sensor_rate_hz, perception_latency_s: Controller rate [Hz] (500),
-            depth frame rate [Hz] (30), capture → obstacles available [s] (one frame).
         human: Simulate the operator and the synthetic Kinect.
         avoidance: Use the link potential and the end-effector repulsion.
         filter: Robot-body filter of the perception (``spheres``, ``capsules``, ``cylinders``,
             ``exact``). distance: Link–obstacle distances (``exact`` or the paper's ``spheres``).
         resolution: Kinect resolution, ``"320x240"`` (the paper's) or ``"640x480"``.
-        noise: Kinect v1 depth noise on or off. seed: Seed of every random draw (sensor noise).
+        noise: Kinect v1 depth noise on or off.
         velocity_aware: Use the velocity-aware end-effector escape.
         kp, ko, alpha: Gains of the kinematic controller.
         safety: ``"off"`` (the paper's controller, default), ``"ssm"`` or ``"evade"``: the
@@ -80,21 +81,17 @@ class ExperimentConfig:
 
     number: int = 1
     robot: str | RobotSpec = "dia10_left"
-    duration_s: float | None = None
-    control_rate_hz: float = 500.0
+    duration_s: float | None = field(default=None, kw_only=True)
     human: bool = True
     avoidance: bool = True
     filter: str = "exact"
     distance: str = "exact"
-    sensor_rate_hz: float = 30.0
-    perception_latency_s: float = 1.0 / 30.0
     resolution: str = "320x240"
     noise: bool = True
     velocity_aware: bool = False
     kp: float = 70.0
     ko: float = 70.0
     alpha: float = -1e-2
-    seed: int = 0
     safety: str = "off"
     watchdog_max_age_s: float = 0.1
     occlusion: bool = False
@@ -158,10 +155,7 @@ def validate_config(config: ExperimentConfig) -> None:
     """Raise :class:`~hrica.InvalidParameterError` for a configuration no run can use."""
     if config.number not in (1, 2, 3):
         raise InvalidParameterError(f"experiment number must be 1, 2 or 3, got {config.number!r}")
-    if not config.resolved_duration() > 0:
-        raise InvalidParameterError(f"duration_s must be > 0, got {config.duration_s!r}")
-    if not config.control_rate_hz > 0:
-        raise InvalidParameterError(f"control_rate_hz must be > 0, got {config.control_rate_hz!r}")
+    config.check_timing(config.resolved_duration())
     at_least_one_period(config.resolved_duration(), config.control_rate_hz, "duration_s")
     for name, valid in (("filter", FILTERS), ("distance", DISTANCES), ("safety", SAFETY_PROFILES)):
         if getattr(config, name) not in valid:
@@ -174,8 +168,6 @@ def validate_config(config: ExperimentConfig) -> None:
         tool_approach_duration(config.approach, config.human_speed)  # raises if invalid
         if config.crossing_distance is not None:
             positive(config.crossing_distance, "crossing_distance")
-    if not config.sensor_rate_hz > 0 or config.perception_latency_s < 0:
-        raise InvalidParameterError("sensor_rate_hz must be > 0 and perception_latency_s ≥ 0")
     if not isinstance(config.occlusion, bool):
         raise InvalidParameterError(f"occlusion must be True or False, got {config.occlusion!r}")
     from ..scene.cameras import camera_presets
@@ -199,11 +191,7 @@ def experiment_scenario(config: ExperimentConfig, robot: Any = None) -> Scenario
 
 
 def _experiment_scenario(config: ExperimentConfig, robot: Any) -> Scenario:
-    kw: dict[str, Any] = dict(
-        duration_s=config.resolved_duration(), seed=config.seed, resolution=config.resolution,
-        control_rate_hz=config.control_rate_hz, sensor_rate_hz=config.sensor_rate_hz,
-        perception_latency_s=config.perception_latency_s,
-    )  # fmt: skip
+    kw = config.timing(duration_s=config.resolved_duration(), resolution=config.resolution)
     if config.number != 3:
         return experiment(config.number, robot, human=config.human, **kw)
     from ..scenarios.tool import tool_approach
@@ -243,7 +231,7 @@ def build_controller(config: ExperimentConfig, robot: Any) -> AvoidanceControlle
         ko=config.ko,
         alpha=config.alpha,
         velocity_aware=config.velocity_aware,
-        dt=1.0 / config.control_rate_hz,
+        dt=config.dt,
     )
 
 

@@ -37,6 +37,7 @@ from ..runner.contact import contact_keys, contact_rates
 from ..runner.metrics import command_violations
 from ..runner.profiles import safety_profile
 from ..scenarios.random import soak_scenario
+from ..scenarios.timing import Timing
 from ..scene import paper_environment
 from ..state import RobotState
 from .deceleration import CommandRamp
@@ -66,14 +67,12 @@ MUST_BE_ZERO = (
 
 
 @dataclass(frozen=True)
-class SoakConfig:
-    """Parameters of a soak run (see the module docstring).
+class SoakConfig(Timing):
+    """Parameters of a soak run (see the module docstring); the timing of each scenario is a
+    :class:`~hrica.scenarios.Timing` (``seed``: the base seed S; ``duration_s`` default 2.5 s).
 
     Attributes:
         scenarios: Number of scenarios N.
-        seed: Base seed S.
-        duration_s: Simulated time per scenario [s].
-        control_rate_hz, sensor_rate_hz, perception_latency_s: Loop timing.
         human_speed: Range of walking speeds [m/s].
         start_distance, stop_distance: Ranges of the start and stop distance from the base [m].
         kinect_every: Every k-th scenario uses the synthetic Kinect + perception (0: none).
@@ -93,11 +92,7 @@ class SoakConfig:
     """
 
     scenarios: int = 200
-    seed: int = 0
-    duration_s: float = 2.5
-    control_rate_hz: float = 500.0
-    sensor_rate_hz: float = 30.0
-    perception_latency_s: float = 1.0 / 30.0
+    duration_s: float = field(default=2.5, kw_only=True)
     human_speed: tuple[float, float] = (0.5, 1.6)
     start_distance: tuple[float, float] = (1.8, 2.2)
     stop_distance: tuple[float, float] = (1.3, 1.8)
@@ -124,8 +119,7 @@ class SoakConfig:
                 raise InvalidParameterError(f"{name} must be a range 0 < lo ≤ hi, got {(lo, hi)}")
         if self.stop_distance[1] > self.start_distance[0]:
             raise InvalidParameterError("stop_distance must lie inside start_distance")
-        if not self.duration_s > 0 or not self.control_rate_hz > 0 or not self.sensor_rate_hz > 0:
-            raise InvalidParameterError("duration_s, control_rate_hz, sensor_rate_hz must be > 0")
+        self.check_timing()
 
 
 class ScenarioResult(NamedTuple):
@@ -167,7 +161,7 @@ def safety_layer(robot: Robot, cfg: SoakConfig) -> SafetyLayer:
     """The soak's layer: :func:`~hrica.runner.safety_profile` ``cfg.safety`` with the
     watchdog (``"watchdog"``: no SSM), or for ``off`` the paper's controller alone (no
     watchdog, SSM or ramp; the fallbacks still catch)."""
-    dt = 1.0 / cfg.control_rate_hz
+    dt = cfg.dt
     controller = AvoidanceController(robot, dt=dt)
     if cfg.safety == "off":
         return SafetyLayer(controller, ramp=CommandRamp(np.full(robot.nv, np.inf), dt))

@@ -12,6 +12,7 @@ from typing import Any
 from .paper import experiment, workspace_placement
 from .random import SoakDraw, soak_scenario
 from .scenario import Scenario
+from .timing import Timing
 from .toml import load_scenario, scenario_from_dict
 from .tool import TOOL_APPROACHES, tool_approach, tool_approach_duration, tool_point
 
@@ -20,6 +21,7 @@ __all__ = [
     "TOOL_APPROACHES",
     "Scenario",
     "SoakDraw",
+    "Timing",
     "experiment",
     "load_scenario",
     "register",

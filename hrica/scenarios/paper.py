@@ -191,17 +191,17 @@ def experiment(
     *,
     duration_s: float | None = None,
     human: bool = True,
-    seed: int = 0,
     resolution: str = "320x240",
-    control_rate_hz: float = 500.0,
-    sensor_rate_hz: float = 30.0,
-    perception_latency_s: float = 1.0 / 30.0,
+    **timing: Any,
 ) -> Scenario:
     """Experiment ``number`` (1: regulation at p0; 2: the rectangle) on ``robot``.
 
     Args:
         duration_s: Simulated time [s] (default 20 s for 1, 24 s for 2: two loops).
         human: Include the operator (and the camera).
+        resolution: The Kinect's, ``"320x240"`` or ``"640x480"``.
+        timing: ``seed``, ``control_rate_hz``, ``sensor_rate_hz``, ``perception_latency_s``
+            (:class:`~hrica.scenarios.Timing`).
     """
     _check(number)
     duration = (20.0 if number == 1 else 24.0) if duration_s is None else float(duration_s)
@@ -212,11 +212,8 @@ def experiment(
         people=(experiment_human(number, robot),) if human else (),
         cameras=(experiment_camera(resolution, robot),),
         duration_s=duration,
-        seed=seed,
-        control_rate_hz=control_rate_hz,
-        sensor_rate_hz=sensor_rate_hz,
-        perception_latency_s=perception_latency_s,
         name=f"experiment {number}",
+        **timing,
     )
 
 

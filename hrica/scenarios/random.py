@@ -93,12 +93,8 @@ def soak_scenario(robot: Robot, cfg: Any, index: int) -> SoakDraw:
         robot,
         reference,
         people=(motion,),
-        duration_s=cfg.duration_s,
-        seed=cfg.seed * 100003 + index,
-        control_rate_hz=cfg.control_rate_hz,
-        sensor_rate_hz=cfg.sensor_rate_hz,
-        perception_latency_s=cfg.perception_latency_s,
         faults=plan,
         name=f"soak {cfg.seed}/{index}",
+        **cfg.timing(seed=cfg.seed * 100003 + index),
     )
     return SoakDraw(scenario, speed, kinect)

@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 from ..exceptions import InvalidParameterError
 from ..robots.robot import Robot
 from ..safety.faults import FaultPlan
+from .timing import Timing
 
 __all__ = ["Scenario"]
 
@@ -22,8 +23,9 @@ def _default_fixtures() -> tuple[Any, ...]:
 
 
 @dataclass(frozen=True, eq=False)
-class Scenario:
-    """One closed-loop situation, independent of how it is sensed, controlled or driven.
+class Scenario(Timing):
+    """One closed-loop situation, independent of how it is sensed, controlled or driven;
+    its time (``duration_s`` default 10 s, ``seed``, rates, latency) is a :class:`Timing`.
 
     Attributes:
         robot: The robot model (:func:`hrica.load_robot`).
@@ -34,11 +36,6 @@ class Scenario:
         fixtures: Static scene primitives a depth camera sees (default: the paper's room).
         cameras: Depth cameras (:class:`~hrica.perception.DepthCamera`); the synthetic Kinect
             sensing uses the first (default: the Kinect v1 in its default pose).
-        duration_s: Simulated time [s].
-        seed: Seed of every random draw of the run (sensor noise).
-        control_rate_hz: Controller rate [Hz] (dt = 1/rate).
-        sensor_rate_hz: Depth frame rate [Hz].
-        perception_latency_s: Capture → obstacles available [s].
         faults: Injected faults (simulated time; :class:`~hrica.safety.faults.FaultPlan`).
         name: A label (JSON ``scenario``).
     """
@@ -49,11 +46,6 @@ class Scenario:
     people: tuple[Any, ...] = ()
     fixtures: tuple[Any, ...] = field(default_factory=_default_fixtures)
     cameras: tuple[Any, ...] = ()
-    duration_s: float = 10.0
-    seed: int = 0
-    control_rate_hz: float = 500.0
-    sensor_rate_hz: float = 30.0
-    perception_latency_s: float = 1.0 / 30.0
     faults: FaultPlan = field(default_factory=FaultPlan)
     name: str = ""
 
@@ -63,14 +55,7 @@ class Scenario:
                 "reference must have sample(t) (ConstantPose, WaypointPath), got "
                 f"{self.reference!r}"
             )
-        for key in ("duration_s", "control_rate_hz", "sensor_rate_hz"):
-            v = getattr(self, key)
-            if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
-                raise InvalidParameterError(f"{key} must be a finite number > 0, got {v!r}")
-        if not self.perception_latency_s >= 0:
-            raise InvalidParameterError(
-                f"perception_latency_s must be ≥ 0, got {self.perception_latency_s!r}"
-            )
+        self.check_timing()
         if self.start is not None:
             q = np.asarray(self.start, dtype=float)
             if q.shape != (self.robot.nq,) or not np.isfinite(q).all():
@@ -87,11 +72,6 @@ class Scenario:
         """θ(0) [rad], shape (n,)."""
         q = self.robot.q_home if self.start is None else self.start
         return np.array(q, dtype=float)
-
-    @property
-    def dt(self) -> float:
-        """Control period [s]."""
-        return 1.0 / self.control_rate_hz
 
     @property
     def cycles(self) -> int:

@@ -94,11 +94,8 @@ def tool_approach(
     human_speed: float = 0.5,
     crossing_distance: float | None = None,
     duration_s: float | None = None,
-    seed: int = 0,
     resolution: str = "320x240",
-    control_rate_hz: float = 500.0,
-    sensor_rate_hz: float = 30.0,
-    perception_latency_s: float = 1.0 / 30.0,
+    **timing: Any,
 ) -> Scenario:
     """A person coming to the tool (module docstring) as a :class:`Scenario`.
 
@@ -109,6 +106,8 @@ def tool_approach(
         crossing_distance: X [m]: the walk-across line x = X, or the distance from the base
             where the person stops (default per approach, module docstring).
         duration_s: Simulated time [s] (default :func:`tool_approach_duration`).
+        resolution, timing: The Kinect's resolution and the :class:`~hrica.scenarios.Timing`
+            keywords, as for :func:`~hrica.scenarios.experiment`.
 
     Raises:
         InvalidParameterError: an unknown approach, a speed or distance that is not > 0.
@@ -121,11 +120,8 @@ def tool_approach(
         else positive(crossing_distance, "crossing_distance")
     )
     duration = tool_approach_duration(approach, speed) if duration_s is None else duration_s
-    base = experiment(
-        1, robot, duration_s=float(duration), human=False, seed=seed, resolution=resolution,
-        control_rate_hz=control_rate_hz, sensor_rate_hz=sensor_rate_hz,
-        perception_latency_s=perception_latency_s,
-    )  # fmt: skip
+    base = experiment(1, robot, duration_s=float(duration), human=False, resolution=resolution,
+                      **timing)  # fmt: skip
     return base.with_(
         people=(_motion(approach, speed, distance, p),),
         name=f"experiment 3 ({approach}, {speed:g} m/s, {distance:.2f} m)",
