@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from ..geometry import capsule_distances
 from ..robots.robot import Robot
 from ..state import RobotState
-from .ground_truth import segments_at
+from .ground_truth import pair_distances
 
 __all__ = ["ContactRates", "contact_keys", "contact_rates"]
 
@@ -68,14 +68,7 @@ def contact_rates(
     state = RobotState(robot, q[0])
     rr = np.array([c.radius for c in state.capsules()])
     hr = np.concatenate([p.model.radii for p in people])
-    for s in range(0, K, chunk):
-        e = min(s + chunk, K)
-        now = [segments_at(state, people, q[k], t[k]) for k in range(s, e)]
-        ra = np.array([x[0] for x in now])[:, :, None]
-        rb = np.array([x[1] for x in now])[:, :, None]
-        ha = np.array([x[2] for x in now])[:, None]
-        hb = np.array([x[3] for x in now])[:, None]
-        D0 = capsule_distances(ra, rb, rr[None, :, None], ha, hb, hr[None, None])
+    for s, e, D0, ha, hb in pair_distances(state, people, t, q, chunk):
         dist[s:e] = D0.min(axis=(1, 2))
         close = D0 <= near
         ks = [k for k in range(s, e) if k + 1 < K and close[k - s].any()]

@@ -9,7 +9,7 @@ loop is never slowed by it.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -19,7 +19,7 @@ from ..geometry import capsule_distances
 from ..robots.robot import Robot
 from ..state import RobotState
 
-__all__ = ["human_distances"]
+__all__ = ["human_distances", "pair_distances"]
 
 
 def segments_at(state: RobotState, people: Sequence[Any], q: Any, t: float) -> tuple[Any, ...]:
@@ -32,6 +32,22 @@ def segments_at(state: RobotState, people: Sequence[Any], q: Any, t: float) -> t
             np.concatenate([a for a, _ in segs]), np.concatenate([b for _, b in segs]))  # fmt: skip
 
 
+def pair_distances(state: RobotState, people: Sequence, t: Any, q: Any, chunk: int) -> Iterator:
+    """Per chunk of cycles s … e−1 of times ``t`` (K,) [s] and configurations ``q`` (K, n)
+    [rad]: (s, e, D, a, b), D_ij(θ_k, t_k) of every robot capsule i and body capsule j, shape
+    (e − s, n_caps, n_body) [m], and the body end points a, b, shape (e − s, 1, n_body, 3)."""
+    rr = np.array([c.radius for c in state.capsules()])
+    radii = np.concatenate([p.model.radii for p in people])
+    for s in range(0, len(t), chunk):
+        e = min(s + chunk, len(t))
+        now = [segments_at(state, people, q[k], t[k]) for k in range(s, e)]
+        ra, rb, ha, hb = (np.array([x[i] for x in now]) for i in range(4))
+        ha, hb = ha[:, None], hb[:, None]
+        D = capsule_distances(ra[:, :, None], rb[:, :, None], rr[None, :, None], ha, hb,
+                              radii[None, None])  # fmt: skip
+        yield s, e, D, ha, hb
+
+
 def human_distances(
     robot: Robot,
     people: Sequence[Any],
@@ -41,25 +57,8 @@ def human_distances(
 ) -> NDArray[np.float64]:
     """d_k [m], shape (K,), for times ``t`` (K,) [s] and configurations ``q`` (K, n) [rad]
     (nan without people)."""
-    K = len(t)
-    out = np.full(K, np.nan)
-    if not people or K == 0:
-        return out
-    state = RobotState(robot, q[0])
-    caps = state.capsules()
-    rr = np.array([c.radius for c in caps])
-    radii = np.concatenate([p.model.radii for p in people])
-    n_caps, n_body = len(caps), len(radii)
-    for s in range(0, K, chunk):
-        e = min(s + chunk, K)
-        m = e - s
-        ra, rb = np.empty((m, n_caps, 3)), np.empty((m, n_caps, 3))
-        ha, hb = np.empty((m, n_body, 3)), np.empty((m, n_body, 3))
-        for i, k in enumerate(range(s, e)):
-            ra[i], rb[i], ha[i], hb[i] = segments_at(state, people, q[k], t[k])
-        d = capsule_distances(
-            ra[:, :, None], rb[:, :, None], rr[None, :, None],
-            ha[:, None], hb[:, None], radii[None, None],
-        )  # fmt: skip
-        out[s:e] = d.min(axis=(1, 2))
+    out = np.full(len(t), np.nan)
+    if people and len(t):
+        for s, e, D, _, _ in pair_distances(RobotState(robot, q[0]), people, t, q, chunk):
+            out[s:e] = D.min(axis=(1, 2))
     return out
