@@ -49,7 +49,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..robots.robot import Robot
-from .server import ViewerError
+from .server import ChildProcess, ViewerError
 
 __all__ = ["DrawingWorker", "FrameCounts", "portable_robot"]
 
@@ -127,7 +127,7 @@ class _Reply:
         self.error: BaseException | None = None
 
 
-class DrawingWorker:
+class DrawingWorker(ChildProcess):
     """The caller's handle on a drawing worker process (see the module docstring).
 
     Args:
@@ -189,16 +189,6 @@ class DrawingWorker:
         self._thread.start()
 
     # ------------------------------------------------------------------ caller side
-    @property
-    def pid(self) -> int:
-        """Process id of the worker."""
-        return int(self._proc.pid)
-
-    @property
-    def running(self) -> bool:
-        """Whether the worker process is alive."""
-        return self._proc.poll() is None
-
     @property
     def counts(self) -> FrameCounts:
         """Frames submitted, drawn and merged so far."""
@@ -277,11 +267,7 @@ class DrawingWorker:
                 self._conn.send(("close", None))
             except OSError:
                 pass
-            try:
-                self._proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                self._proc.kill()
-                self._proc.wait()
+            self._wait_or_kill(timeout)
         self._conn.close()
         atexit.unregister(self.close)
 

@@ -22,7 +22,30 @@ class ViewerError(HricaError, RuntimeError):
     """The MeshCat server or the browser could not be started or reached."""
 
 
-class MeshcatServer(ClosesOnExit):
+class ChildProcess(ClosesOnExit):
+    """A process of the viewer (``self._proc``): its id, whether it is alive, its stop."""
+
+    _proc: subprocess.Popen
+
+    @property
+    def pid(self) -> int:
+        """Process id."""
+        return int(self._proc.pid)
+
+    @property
+    def running(self) -> bool:
+        """Whether the process is alive."""
+        return self._proc.poll() is None
+
+    def _wait_or_kill(self, timeout: float) -> None:
+        try:
+            self._proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+
+
+class MeshcatServer(ChildProcess):
     """The MeshCat ZeroMQ ↔ websocket bridge, run in its own process.
 
     Unlike ``meshcat.Visualizer()`` (whose web server in meshcat 0.3.2 listens on every
@@ -83,25 +106,11 @@ class MeshcatServer(ClosesOnExit):
         self.web_url: str = urls["web_url"]
         """Page to open in a browser, e.g. ``http://127.0.0.1:7000/static/``."""
 
-    @property
-    def pid(self) -> int:
-        """Process id of the server."""
-        return int(self._proc.pid)
-
-    @property
-    def running(self) -> bool:
-        """Whether the server process is alive."""
-        return self._proc.poll() is None
-
     def close(self) -> None:
         """Stop the server process (idempotent)."""
         if self._proc.poll() is None:
             self._proc.terminate()
-            try:
-                self._proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self._proc.kill()
-                self._proc.wait()
+            self._wait_or_kill(5)
         for pipe in (self._proc.stdin, self._proc.stdout):
             if pipe is not None:
                 pipe.close()
