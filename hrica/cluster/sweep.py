@@ -160,11 +160,6 @@ class Sweep:
         except TypeError as exc:
             raise InvalidParameterError(f"invalid settings {dict(row)}: {exc}") from exc
 
-    def swept_keys(self) -> list[str]:
-        """The settings that differ between rows (the table's settings columns)."""
-        keys = sorted({k for r in self.rows for k in r})
-        return [k for k in keys if len({json.dumps(r.get(k)) for r in self.rows}) > 1] or keys
-
 
 def _normalise(row: Mapping[str, Any]) -> dict[str, Any]:
     return {k: list(v) if isinstance(v, tuple) else v for k, v in sorted(row.items())}

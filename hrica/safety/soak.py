@@ -251,22 +251,16 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
             faults[f] = faults.get(f, 0) + 1
     collided = [r.index for r in results if r.collisions]
     params = asdict(cfg)
+
+    def total(*keys: str) -> dict[str, int]:
+        return {k: int(sum(getattr(r, k) for r in results)) for k in keys}
+
     return {
         "scenarios": len(results),
-        "collisions": int(sum(r.collisions for r in results)),
-        "robot_approach_contacts": int(sum(r.robot_approach_contacts for r in results)),
-        "contacts_robot_still_or_retreating": int(
-            sum(r.contacts_robot_still_or_retreating for r in results)
-        ),
+        **total("collisions", "robot_approach_contacts", "contacts_robot_still_or_retreating"),
         "contact_time_s": float(sum(r.contact_time_s for r in results)),
         "min_distance_m": float(min(r.min_distance_m for r in results)),
-        "nonfinite_commands": int(sum(r.nonfinite_commands for r in results)),
-        "velocity_limit_violations": int(sum(r.velocity_limit_violations for r in results)),
-        "joint_limit_violations": int(sum(r.joint_limit_violations for r in results)),
-        "watchdog_stops": int(sum(r.watchdog_stops for r in results)),
-        "overruns": int(sum(r.overruns for r in results)),
-        "log_records": int(sum(r.log_records for r in results)),
-        "cycles": int(sum(r.cycles for r in results)),
+        **total(*MUST_BE_ZERO[2:], "watchdog_stops", "overruns", "log_records", "cycles"),
         "compute_time_ms_median": float(np.median([r.compute_time_ms_median for r in results])),
         "compute_time_ms_p99": float(max(r.compute_time_ms_p99 for r in results)),
         "details": {
@@ -278,7 +272,7 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
                 r.index for r in results if r.robot_approach_contacts
             ],
             "faults_injected": faults,
-            "incidents": int(sum(r.incidents for r in results)),
+            **total("incidents"),
             "min_ssm_scale": float(min(r.min_ssm_scale for r in results)),
             "max_human_speed_m_s": float(max(r.human_speed for r in results)),
             # perceived − true closest distance while within η_lim, Kinect scenarios only

@@ -92,7 +92,6 @@ class ExperimentView:
         self._period = 1.0 / rate_hz
         self._next_frame = 0.0
         self._cloud: tuple[np.ndarray, np.ndarray] | None = None
-        self._reference_sent = False
         #: Side of the shadow cells drawn [m] (the perception's octree resolution).
         self.shadow_resolution = 0.02
 
