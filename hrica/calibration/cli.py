@@ -16,22 +16,15 @@ __all__ = ["add_calibrate_arguments", "calibrate_main"]
 
 def add_calibrate_arguments(p: argparse.ArgumentParser) -> None:
     """Add the ``hrica calibrate-camera`` arguments."""
-    from ..robots.cli import add_robot_options
+    from ..replay.cli import add_recording_options
 
-    p.add_argument("bag", type=Path, help="a ROS bag or depth folder with the robot in view")
-    add_robot_options(p)
-    p.add_argument("--depth-topic", default="/camera/depth/image_raw")
-    p.add_argument("--camera-info-topic", default=None)
-    p.add_argument("--joint-topic", default="/joint_states")
+    add_recording_options(
+        p, "a ROS bag or depth folder with the robot in view", "--initial-pose",
+        "rough T_base_camera to start from [m]", "camera frame in /tf for T_0",
+    )  # fmt: skip
     p.add_argument("--frame", type=int, default=0, help="index of the depth frame to use")
     p.add_argument("--q", type=float, nargs="+", default=None,
                    help="θ at the frame [rad] (default: joint states at its stamp)")  # fmt: skip
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--camera-frame", default=None, help="camera frame in /tf for T_0")
-    g.add_argument("--initial-pose", type=float, nargs=7, default=None,
-                   metavar=("X", "Y", "Z", "QW", "QX", "QY", "QZ"),
-                   help="rough T_base_camera to start from [m]")  # fmt: skip
-    p.add_argument("--base-frame", default=None)
     p.add_argument("--start-threshold", type=float, default=0.3,
                    help="first inlier distance [m] (≈ the initial pose's error)")  # fmt: skip
     p.add_argument("--json", type=Path, default=None)
