@@ -42,6 +42,17 @@ def positive(value: float, name: str, *, allow_zero: bool = False) -> float:
     return v
 
 
+def positive_int(value: object, name: str) -> int:
+    """Return ``value`` as an int if it is a whole number ≥ 1 (not a bool)."""
+    try:
+        ok = not isinstance(value, bool) and int(value) == value and value >= 1  # type: ignore
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise InvalidParameterError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)  # type: ignore[call-overload]
+
+
 _STEP_TYPES: tuple[type, type, type] | None = None
 
 

@@ -7,8 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._validation import positive
-from ..exceptions import InvalidParameterError
+from .._validation import positive, positive_int
 from .human import HumanModel, HumanPose, standing_placement
 from .motions import KeyframedWalk, _check_arm, _reach_profile, _reaching
 
@@ -51,9 +50,7 @@ class WalkAndReach(KeyframedWalk):
         model: HumanModel | None = None,
     ) -> None:
         _check_arm(arm)
-        for name, v in (("reaches", reaches), ("cycles", cycles)):
-            if int(v) != v or v < 1:
-                raise InvalidParameterError(f"{name} must be a positive integer, got {v!r}")
+        reaches, cycles = positive_int(reaches, "reaches"), positive_int(cycles, "cycles")
         f, n = np.asarray(far, float), np.asarray(near, float)
         self.walk_time = positive(walk_time, "walk_time")
         self.reach_time = positive(reach_time, "reach_time")

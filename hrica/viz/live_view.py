@@ -48,7 +48,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .._closing import ClosesOnExit
-from .._validation import as_vector, positive
+from .._validation import as_vector, positive, positive_int
 from ..exceptions import InvalidParameterError
 from ..perception.spheres import link_spheres
 from ..robots.robot import Robot
@@ -146,6 +146,21 @@ def _segments_object(points: NDArray, colours: NDArray) -> mg.LineSegments:
     )
 
 
+#: The frame layers of :meth:`LiveView.update`: the method drawing each, and how its value is
+#: passed (``*``: a tuple of arguments, a cloud's layer mapping as one; ``**``: keywords).
+_LAYERS = {
+    "q": ("show_robot", ""),
+    "cloud": ("show_cloud", "*"),
+    "link_repulsion": ("show_link_repulsion", "**"),
+    "ee_repulsion": ("show_ee_repulsion", "*"),
+    "humans": ("show_humans", ""),
+    "reference": ("show_reference", "*"),
+    "human_poses": ("show_human_meshes", ""),
+    "constraints": ("show_constraints", ""),
+    "shadow": ("show_shadow", "*"),
+}
+
+
 class LiveView(ClosesOnExit):
     """A MeshCat view of a robot and what the avoidance controller sees.
 
@@ -201,20 +216,8 @@ class LiveView(ClosesOnExit):
         self.arrow_scale = positive(arrow_scale, "arrow_scale")
         self.ee_scale = positive(ee_scale, "ee_scale")
         self.point_size = positive(point_size, "point_size")
-        if isinstance(max_points, bool) or int(max_points) != max_points or max_points < 1:
-            raise InvalidParameterError(
-                f"max_points must be a positive integer, got {max_points!r}"
-            )
-        self.max_points = int(max_points)
-        if (
-            isinstance(sphere_lambda, bool)
-            or int(sphere_lambda) != sphere_lambda
-            or sphere_lambda < 1
-        ):
-            raise InvalidParameterError(
-                f"sphere_lambda (λ) must be a positive integer, got {sphere_lambda!r}"
-            )
-        self.sphere_lambda = int(sphere_lambda)
+        self.max_points = positive_int(max_points, "max_points")
+        self.sphere_lambda = positive_int(sphere_lambda, "sphere_lambda (λ)")
         self.show_spheres_with_robot = bool(show_spheres)
         self._server: MeshcatServer | None = None
         if zmq_url is None:
@@ -402,24 +405,22 @@ class LiveView(ClosesOnExit):
         return np.concatenate(centres), np.concatenate(radii)
 
     # ---------------------------------------------------------------- generic layers
-    def _set_mesh(self, layer: str, mesh: TriangleMesh, *, lit: bool, opacity: float = 1.0) -> None:
-        path = f"{layer}/geom"
-        if len(mesh.faces) == 0:
+    def _set(self, path: str, obj: Any) -> None:
+        """Draw ``obj`` at ``path``; None deletes what is there."""
+        if obj is None:
             if path in self._present:
                 self.vis[path].delete()
                 self._present.discard(path)
             return
-        self.vis[path].set_object(_mesh_object(mesh, lit=lit, opacity=opacity))
+        self.vis[path].set_object(obj)
         self._present.add(path)
 
+    def _set_mesh(self, layer: str, mesh: TriangleMesh, *, lit: bool, opacity: float = 1.0) -> None:
+        obj = _mesh_object(mesh, lit=lit, opacity=opacity) if len(mesh.faces) else None
+        self._set(f"{layer}/geom", obj)
+
     def _set_segments(self, path: str, points: NDArray, colours: NDArray) -> None:
-        if len(points) == 0:
-            if path in self._present:
-                self.vis[path].delete()
-                self._present.discard(path)
-            return
-        self.vis[path].set_object(_segments_object(points, colours))
-        self._present.add(path)
+        self._set(path, _segments_object(points, colours) if len(points) else None)
 
     @_in_worker
     def set_visible(self, layer: str, visible: bool) -> None:
@@ -469,21 +470,15 @@ class LiveView(ClosesOnExit):
             pts, ids = layers[name]
             path = f"cloud/{name}/points"
             if len(pts) == 0:
-                if path in self._present:
-                    self.vis[path].delete()
-                    self._present.discard(path)
+                self._set(path, None)
                 continue
             pts, ids = self._subsample(pts, ids)
             if name == "obstacle":
                 rgb = cluster_colours(ids)
             else:
                 rgb = np.tile(LAYER_COLOURS[name], (len(pts), 1))
-            self.vis[path].set_object(
-                mg.Points(
-                    mg.PointsGeometry(_f32(pts), _f32(rgb)), mg.PointsMaterial(size=self.point_size)
-                )
-            )
-            self._present.add(path)
+            geometry = mg.PointsGeometry(_f32(pts), _f32(rgb))
+            self._set(path, mg.Points(geometry, mg.PointsMaterial(size=self.point_size)))
 
     @_in_worker
     def show_shadow(self, centres: ArrayLike, resolution: float = 0.02) -> None:
@@ -773,38 +768,18 @@ class LiveView(ClosesOnExit):
             )  # fmt: skip
         return True
 
-    def _draw(
-        self,
-        q: ArrayLike | None = None,
-        cloud: tuple[Any, ...] | Mapping[str, ArrayLike] | None = None,
-        link_repulsion: Mapping[str, Any] | None = None,
-        ee_repulsion: tuple[ArrayLike, ArrayLike] | None = None,
-        humans: Sequence[Any] | None = None,
-        reference: tuple[ArrayLike, pin.SE3] | None = None,
-        human_poses: Sequence[Any] | None = None,
-        constraints: Any = None,
-        shadow: tuple[ArrayLike, float] | None = None,
-    ) -> None:
-        """Draw the layers of one frame in this process (None: layer unchanged)."""
+    def _draw(self, **layers: Any) -> None:
+        """Draw the layers of one frame (:meth:`update`'s keywords) in this process, in the
+        order of :data:`_LAYERS` (None or absent: layer unchanged)."""
         self._frames_drawn += 1
-        if q is not None:
-            self.show_robot(q)
-        if cloud is not None:
-            if isinstance(cloud, Mapping):
-                self.show_cloud(cloud)
+        for name, (method, spread) in _LAYERS.items():
+            value = layers.get(name)
+            if value is None:
+                continue
+            show = getattr(self, method)
+            if spread == "*" and not (name == "cloud" and isinstance(value, Mapping)):
+                show(*value)
+            elif spread == "**":
+                show(**value)
             else:
-                self.show_cloud(*cloud)
-        if link_repulsion is not None:
-            self.show_link_repulsion(**link_repulsion)
-        if ee_repulsion is not None:
-            self.show_ee_repulsion(*ee_repulsion)
-        if humans is not None:
-            self.show_humans(humans)
-        if reference is not None:
-            self.show_reference(*reference)
-        if human_poses is not None:
-            self.show_human_meshes(human_poses)
-        if constraints is not None:
-            self.show_constraints(constraints)
-        if shadow is not None:
-            self.show_shadow(*shadow)
+                show(value)
