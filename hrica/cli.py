@@ -21,23 +21,14 @@ def _config(args: argparse.Namespace, number: int, **over: Any) -> Any:
     from .experiments import ExperimentConfig
     from .robots.cli import robot_spec_from_args
 
-    kw: dict[str, Any] = dict(
-        number=number,
-        robot=robot_spec_from_args(args),
-        duration_s=args.duration,
-        human=not args.no_human,
-        avoidance=not args.no_avoidance,
-        filter=args.filter,
-        distance=args.distance,
-        seed=args.seed,
-        velocity_aware=args.velocity_aware,
-        safety=args.safety,
-        occlusion=getattr(args, "occlusion", "off") == "on",
-        cameras=getattr(args, "cameras", "front"),
-    )
+    same = ["filter", "distance", "seed", "velocity_aware", "safety", "cameras"]
     if number == 3:  # a person coming to the tool (issue #12)
-        kw.update(approach=args.approach, human_speed=args.human_speed,
-                  crossing_distance=args.crossing_distance)  # fmt: skip
+        same += ["approach", "human_speed", "crossing_distance"]
+    kw: dict[str, Any] = dict(
+        number=number, robot=robot_spec_from_args(args), duration_s=args.duration,
+        human=not args.no_human, avoidance=not args.no_avoidance,
+        occlusion=args.occlusion == "on", **{k: getattr(args, k) for k in same},
+    )  # fmt: skip
     kw.update(over)
     return ExperimentConfig(**kw)
 

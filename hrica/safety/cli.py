@@ -59,21 +59,15 @@ def soak_main(args: argparse.Namespace) -> int:
     checks.check_output_paths(args)
     if args.json is not None:  # run_soak rewrites it after every scenario
         args.json.parent.mkdir(parents=True, exist_ok=True)
+    same = ("scenarios", "seed", "safety", "kinect_every", "fault_probability", "path_clearance",
+            "cameras")  # fmt: skip
     cfg = SoakConfig(
-        scenarios=args.scenarios,
-        seed=args.seed,
-        duration_s=args.duration,
-        safety=args.safety,
-        kinect_every=args.kinect_every,
-        human_speed=tuple(args.human_speed),
-        stop_distance=tuple(args.stop_distance),
-        fault_probability=args.fault_probability,
-        path_clearance=args.path_clearance,
-        occlusion=args.occlusion == "on",
-        cameras=args.cameras,
+        duration_s=args.duration, human_speed=tuple(args.human_speed),
+        stop_distance=tuple(args.stop_distance), occlusion=args.occlusion == "on",
         ssm=SSMParameters(human_speed=args.ssm_human_speed),
         log_dir=None if args.log_dir is None else str(args.log_dir),
-    )
+        **{k: getattr(args, k) for k in same},
+    )  # fmt: skip
     from ..cluster.cli import ray_target
     from ..cluster.soak import run_soak_parallel
 
