@@ -18,10 +18,7 @@ def add_calibrate_arguments(p: argparse.ArgumentParser) -> None:
     """Add the ``hrica calibrate-camera`` arguments."""
     from ..replay.cli import add_recording_options
 
-    add_recording_options(
-        p, "a ROS bag or depth folder with the robot in view", "--initial-pose",
-        "rough T_base_camera to start from [m]", "camera frame in /tf for T_0",
-    )  # fmt: skip
+    add_recording_options(p, "--initial-pose", "rough T_base_camera to start from [m]")
     p.add_argument("--frame", type=int, default=0, help="index of the depth frame to use")
     p.add_argument("--q", type=float, nargs="+", default=None,
                    help="θ at the frame [rad] (default: joint states at its stamp)")  # fmt: skip

@@ -84,30 +84,25 @@ def record_sim_main(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_recording_options(p: argparse.ArgumentParser, bag: str, pose: str, pose_help: str,
-                          frame_help: str, base_help: str | None = None) -> None:  # fmt: skip
-    """The recording, robot, topic and camera-pose options of ``replay`` and
-    ``calibrate-camera`` (``pose``: the option giving T_base_camera instead of /tf)."""
-    p.add_argument("bag", type=Path, help=bag)
+def add_recording_options(p: argparse.ArgumentParser, pose: str, pose_help: str) -> None:
+    """The recording, robot, topic and camera options of ``replay`` and ``calibrate-camera``
+    (``pose``: the option giving T_base_camera [m] instead of /tf)."""
+    p.add_argument("bag", type=Path, help="a ROS 1 .bag, a ROS 2 bag folder or a depth folder")
     add_robot_options(p)
     p.add_argument("--depth-topic", default="/camera/depth/image_raw")
     p.add_argument("--camera-info-topic", default=None,
                    help="default: camera_info beside the depth topic")  # fmt: skip
     p.add_argument("--joint-topic", default="/joint_states")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--camera-frame", default=None, help=frame_help)
+    g.add_argument("--camera-frame", default=None, help="camera frame in /tf (default: header's)")
     g.add_argument(pose, type=float, nargs=7, default=None,
                    metavar=("X", "Y", "Z", "QW", "QX", "QY", "QZ"), help=pose_help)  # fmt: skip
-    p.add_argument("--base-frame", default=None, help=base_help)
+    p.add_argument("--base-frame", default=None, help="robot base frame in /tf (URDF root link)")
 
 
 def add_replay_arguments(p: argparse.ArgumentParser) -> None:
     """Add the ``hrica replay`` arguments."""
-    add_recording_options(
-        p, "a ROS 1 .bag, a ROS 2 bag folder or a depth folder", "--camera-pose",
-        "T_base_camera instead of /tf [m]", "camera frame in /tf (default: header's)",
-        "robot base frame in /tf (URDF root link)",
-    )  # fmt: skip
+    add_recording_options(p, "--camera-pose", "T_base_camera instead of /tf [m]")
     p.add_argument("--near", type=float, default=0.8, help="nearest valid depth [m]")
     p.add_argument("--far", type=float, default=4.0, help="farthest valid depth [m]")
     p.add_argument("--max-joint-gap", type=float, default=0.05,
