@@ -64,7 +64,7 @@ from .colours import (
     hex_colour,
 )
 from .human_meshes import HumanMeshes
-from .recorder import Recorder, RecordingInfo
+from .recorder import Recorder, RecordingInfo, load_visuals
 from .server import MeshcatServer, ViewerError
 from .shapes import (
     TriangleMesh,
@@ -342,23 +342,10 @@ class LiveView(ClosesOnExit):
 
     # ---------------------------------------------------------------- robot
     def _load_robot(self, colour: Sequence[float] | None) -> None:
-        from pinocchio.visualize import MeshcatVisualizer
-
-        viz = MeshcatVisualizer(self.robot.model, None, self.robot.visual_model)
-        viz.initViewer(viewer=self.vis, loadModel=False)
-        viz.loadViewerModel(
-            rootNodeName="robot",
-            visual_color=None if colour is None else list(np.asarray(colour, float)),
-        )
-        self._visual_nodes = [
-            self.vis[viz.getViewerNodeName(go, pin.GeometryType.VISUAL)]
-            for go in self.robot.visual_model.geometryObjects
-        ]
-        self.visual_paths = [
-            viz.getViewerNodeName(go, pin.GeometryType.VISUAL)
-            for go in self.robot.visual_model.geometryObjects
-        ]
+        rgba = None if colour is None else list(np.asarray(colour, float))
+        self.visual_paths = load_visuals(self.vis, self.robot, rgba)
         """MeshCat paths of the robot's visuals (relative to ``/meshcat``)."""
+        self._visual_nodes = [self.vis[path] for path in self.visual_paths]
 
     def visual_transforms(self, q: ArrayLike) -> list[NDArray[np.float64]]:
         """Placements (4, 4) of the robot's visuals at θ = ``q`` (mesh scale applied)."""

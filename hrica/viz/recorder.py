@@ -98,6 +98,25 @@ def _y_to(direction: NDArray) -> NDArray:
     return np.stack([r[:, 0], r[:, 2], -r[:, 1]], axis=1)  # y -> direction, right-handed
 
 
+def _placed(node: Any, rotation: NDArray, position: NDArray, scale: list[float]) -> None:
+    t = np.eye(4)
+    t[:3, :3], t[:3, 3] = rotation, position
+    node.set_transform(t)
+    node.set_property("scale", "vector3", scale)
+
+
+def load_visuals(vis: meshcat.Visualizer, robot: Robot, colour: Any = None) -> list[str]:
+    """Load the robot's visuals under ``robot/`` of ``vis`` (``colour``: RGBA overriding
+    theirs); return their MeshCat paths (relative to ``/meshcat``)."""
+    from pinocchio.visualize import MeshcatVisualizer
+
+    viz = MeshcatVisualizer(robot.model, None, robot.visual_model)
+    viz.initViewer(viewer=vis, loadModel=False)
+    viz.loadViewerModel(rootNodeName="robot", visual_color=colour)
+    vt = pin.GeometryType.VISUAL
+    return [viz.getViewerNodeName(go, vt) for go in robot.visual_model.geometryObjects]
+
+
 class Recorder:
     """Collect frames of a run and save them as a standalone animated HTML page.
 
@@ -250,15 +269,7 @@ class Recorder:
         )  # fmt: skip
 
     def _build(self, vis: meshcat.Visualizer) -> str:
-        from pinocchio.visualize import MeshcatVisualizer
-
-        viz = MeshcatVisualizer(self.robot.model, None, self.robot.visual_model)
-        viz.initViewer(viewer=vis, loadModel=False)
-        viz.loadViewerModel(rootNodeName="robot")
-        names = [
-            viz.getViewerNodeName(go, pin.GeometryType.VISUAL)
-            for go in self.robot.visual_model.geometryObjects
-        ]
+        names = load_visuals(vis, self.robot)
         scales = [np.asarray(go.meshScale, float) for go in self.robot.visual_model.geometryObjects]
         n_arrows = max(len(f.arrows) for f in self._frames)
         bins = distance_colour(np.arange(_BINS + 1) / _BINS, 1.0)  # colour of each bin's low edge
@@ -319,8 +330,7 @@ class Recorder:
         shaft, head = f[f"{path}/shaft"], f[f"{path}/head"]
         if arrow is None or np.linalg.norm(arrow[3:6]) < 1e-9:
             for node in (shaft, head):
-                node.set_transform(np.eye(4))
-                node.set_property("scale", "vector3", _HIDDEN)
+                _placed(node, np.eye(3), np.zeros(3), _HIDDEN)
             return
         o, v = arrow[:3], arrow[3:6]
         ell = float(np.linalg.norm(v))
@@ -328,35 +338,20 @@ class Recorder:
         h = min(_HEAD_L, ell)
         s = h / _HEAD_L
         rot = _y_to(u)
-        ts = np.eye(4)
-        ts[:3, :3] = rot
-        ts[:3, 3] = o + u * (ell - h) / 2
-        th = np.eye(4)
-        th[:3, :3] = rot
-        th[:3, 3] = o + u * (ell - h / 2)
-        shaft.set_transform(ts)
-        shaft.set_property("scale", "vector3", [s, max(ell - h, 1e-6), s])
-        head.set_transform(th)
-        head.set_property("scale", "vector3", [_HEAD_R * s, h, _HEAD_R * s])
+        _placed(shaft, rot, o + u * (ell - h) / 2, [s, max(ell - h, 1e-6), s])
+        _placed(head, rot, o + u * (ell - h / 2), [_HEAD_R * s, h, _HEAD_R * s])
 
     @staticmethod
     def _capsule_frame(f: Any, path: str, cap: tuple[NDArray, NDArray, float] | None) -> None:
         nodes = [f[f"{path}/body"], f[f"{path}/a"], f[f"{path}/b"]]
         if cap is None:
             for node in nodes:
-                node.set_transform(np.eye(4))
-                node.set_property("scale", "vector3", _HIDDEN)
+                _placed(node, np.eye(3), np.zeros(3), _HIDDEN)
             return
         a, b, r = cap
         ab = b - a
         ell = float(np.linalg.norm(ab))
-        t = np.eye(4)
-        t[:3, :3] = _y_to(ab) if ell > 1e-9 else np.eye(3)
-        t[:3, 3] = 0.5 * (a + b)
-        nodes[0].set_transform(t)
-        nodes[0].set_property("scale", "vector3", [r, max(ell, 1e-6), r])
+        rot = _y_to(ab) if ell > 1e-9 else np.eye(3)
+        _placed(nodes[0], rot, 0.5 * (a + b), [r, max(ell, 1e-6), r])
         for node, c in ((nodes[1], a), (nodes[2], b)):
-            tc = np.eye(4)
-            tc[:3, 3] = c
-            node.set_transform(tc)
-            node.set_property("scale", "vector3", [r, r, r])
+            _placed(node, np.eye(3), c, [r, r, r])
