@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from ..avoidance.potential import potential_gradient_scale
 from ..robots.robot import Robot
 from .cloud_layers import cloud_labels
 from .live_view import LiveView
@@ -43,8 +44,8 @@ def link_repulsion_arrays(step: Any) -> dict[str, Any] | None:
         po[hit] = d.points_obstacle[rows, k][hit]
         nrm[hit] = d.normals[rows, k][hit]
         s = np.abs(field.scales[rows, k])
-        eta_ref = 0.1
-        s_ref = 5.0 / eta_ref**2 * max(1 / eta_ref - 1 / d.eta_lim, 1e-9)
+        eta_ref = 0.1  # s_ref = |s(η_ref)| of the link potential (k = 5), kept > 0
+        s_ref = max(-potential_gradient_scale(eta_ref, 5.0, d.eta_lim), 5.0 / eta_ref**2 * 1e-9)
         mag[hit] = (s / (s + s_ref))[hit]
     nrm[~np.isfinite(dist)] = [0.0, 0.0, 1.0]
     return {
