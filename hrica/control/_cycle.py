@@ -39,7 +39,10 @@ singular decomposition runs the kinematic step's definition on the cycle's σ an
 from __future__ import annotations
 
 import ctypes
+import itertools
 import math
+import operator
+import sys
 
 import coal
 import numpy as np
@@ -104,11 +107,32 @@ def _layout(n_l: int, n_o: int, n: int) -> tuple[tuple, tuple]:
     return floats, bools
 
 
+_KEY = operator.attrgetter(
+    "geometry", "placement", "centroid", "velocity", "bounds", "_checked", "label"
+)
+_RADIUS = operator.attrgetter("radius")
+_RADIUS_HALF_LENGTH = operator.attrgetter("radius", "halfLength")
+#: reference counts say when result memory can be written again (not in free-threaded builds)
+_REFCOUNTS = getattr(sys, "_is_gil_enabled", lambda: True)()
+
+#: The result fields in the order of the result tuples: LinkDistances' arrays (7), σ and the
+#: field's (6), the end-effector repulsion's (11) and its closest index, the kinematic step's
+#: (7), its scalars (scale, λ², σ_min) and the clipped joints.
+_RESULT_FIELDS = (
+    "ld_dist", "ld_within", "ld_contact", "ld_pl", "ld_po", "ld_n", "ld_grad",
+    "sigma", "f_eta", "f_pot", "f_s", "f_sat", "f_contact",
+    "e_fr", "e_fi", "e_pe", "e_dist", "e_within", "e_contact", "e_n", "e_dir", "e_mag",
+    "e_po", "e_w", "e_closest",
+    "k_u", "k_ut", "k_un", "k_vc", "k_ep", "k_eq", "k_w", "k_sc", "k_clip",
+)  # fmt: skip
+
+
 class _Buffers:
     """Everything of one obstacle count: the per-cycle rows, the pass's scratch, the result
     dtype and the offsets the kernel writes at."""
 
-    def __init__(self, n_l: int, n_o: int, n: int) -> None:
+    def __init__(self, st: _Statics, n_o: int) -> None:
+        n_l, n = st.n_l, st.n
         self.n_o = n_o
         self.live_flat = np.zeros(n_o * _LIVE)
         self.live = self.live_flat.reshape(n_o, _LIVE)
@@ -142,18 +166,100 @@ class _Buffers:
         )
         self.offs = np.array([*offs, n_fb], dtype=np.int64)
         self.methods = np.full((n_l, n_o), "exact", dtype="<U7")
+        self.labels: tuple = ()
+        self.steady = False  # see remember()
+        self.objs: list = []
+        self.keys: list = []
+        self.sizes: tuple = ()
+        self.spheres: list = []
+        self.capsules: list = []
+        self.boxes: list = []
+        self.results: list[_Results] = []  # result sets that may be written again
+        calc, kin = st.calc, st.kin
+        # the compiled call's arguments after the per-cycle ones (θ, the reference, ``raw``)
+        self.args = (
+            st.G, st.F, st.J, self.live, self.meta, self.rows, self.status, self.out, st.Ge,
+            self.status_e, self.out_e, calc._link_i, calc._link_f, st.Lie, st.Lfe,
+            calc._support, st.noJ, kin._limits, st.P, st.SI, self.offs,
+        )  # fmt: skip
+
+    def remember(self, obstacles) -> None:
+        """After a full pack: if every obstacle is a known primitive read in place, keep what
+        identifies them (the obstacles, the objects they hold, their labels) so that the next
+        cycles only compare identities and read the sizes (:meth:`read_sizes`)."""
+        slots = self.slots
+        self.steady = all(s.kind <= BOX and not s.volatile for s in slots)
+        if not self.steady:
+            return
+        self.objs = list(obstacles)
+        self.keys = list(itertools.chain.from_iterable(map(_KEY, obstacles)))
+        self.spheres = [s.geometry for s in slots if s.kind == SPHERE]
+        self.capsules = [s.geometry for s in slots if s.kind == CAPSULE]
+        self.boxes = [s.geometry for s in slots if s.kind == BOX]
+        self.sizes = self.read_sizes()
+
+    def read_sizes(self) -> tuple:
+        """The primitives' sizes now (a shape may be resized in place)."""
+        return (
+            list(map(_RADIUS, self.spheres)),
+            list(map(_RADIUS_HALF_LENGTH, self.capsules)),
+            [g.halfSide.tolist() for g in self.boxes],
+        )
+
+    def result_set(self) -> _Results:
+        """A result buffer with its views that no one outside holds any more, or a new one."""
+        for r in self.results:
+            if r.free():
+                r.methods[...] = "exact"
+                return r
+        r = _Results(self)
+        self.results.append(r)
+        if len(self.results) > 2:
+            del self.results[0]
+        return r
+
+
+class _Results:
+    """One cycle's result memory: the buffer ``raw`` and its views in the order of
+    :data:`_RESULT_FIELDS`, and the ``methods`` array.
+
+    The arrays of a cycle's results belong to the caller. They are written again only when
+    no one else holds any of them or a view into their memory: every view's and the buffer's
+    reference count is back to what it was when they were made (CPython's count; with a
+    free-threaded interpreter every cycle gets new arrays)."""
+
+    __slots__ = ("counts", "methods", "raw", "rec", "views")
+
+    def __init__(self, b: _Buffers) -> None:
+        self.raw = np.empty(b.nbytes, dtype=np.uint8)
+        self.rec = np.ndarray((), b.dtype, self.raw)
+        self.views = list(map(self.rec.__getitem__, _RESULT_FIELDS))
+        self.methods = b.methods.copy()
+        self.views.append(self.methods)
+        self.counts = self._counts() if _REFCOUNTS else None
+
+    def _counts(self) -> tuple:
+        return (sys.getrefcount(self.raw), sys.getrefcount(self.rec),
+                list(map(sys.getrefcount, self.views)))  # fmt: skip
+
+    def free(self) -> bool:
+        return self.counts is not None and self._counts() == self.counts
 
 
 class _Statics:
-    """The per-robot inputs of the kernel, made once per calculator, state and parts."""
+    """The per-robot inputs of the kernel, made once per state and parts (``key``), with the
+    static arguments of the compiled call in the order :func:`_fused` takes them."""
 
     def __init__(self, ctrl, calc, state) -> None:
         rep = ctrl.repulsion
-        self.key = (calc, state.collision_data, state.data, ctrl.kinematic, rep)
+        self.field, self.rep, self.kin, self.state, self.calc = (
+            ctrl.field, rep, ctrl.kinematic, state, calc,
+        )  # fmt: skip
         self.G = calc._placement_view(state)
         self.F = pairs_module.placement_view(state.data.oMf)
         self.J = state.data.J
         self.keep = (state.collision_data, state.data)  # the views' owners
+        self.collision_data, self.data = state.collision_data, state.data
         fid = state.ee_frame_id
         joint = int(state.model.frames[fid].parentJoint)
         self.SI = np.array([fid, joint], dtype=np.int64)
@@ -161,6 +267,7 @@ class _Statics:
         self.Lie, self.Lfe, self.noJ = rep._link_i, rep._link_f, rep._no_J
         self.no_prev_e = rep._no_prev
         self.n_l = len(calc.links)
+        self.n = state.robot.nq
         self.buffers: _Buffers | None = None
         self.P = np.zeros(17)
         self.params: tuple = ()
@@ -173,10 +280,23 @@ class _Statics:
             and self.J.shape == (6, state.model.nv)
         )
 
-    def buffers_for(self, n_o: int, n: int) -> _Buffers:
+    def current(self, ctrl, state) -> bool:
+        """The statics still describe this controller's parts and this state."""
+        field = ctrl.field
+        return (
+            field is self.field
+            and ctrl.repulsion is self.rep
+            and ctrl.kinematic is self.kin
+            and state is self.state
+            and field._calc is self.calc
+            and state.collision_data is self.collision_data
+            and state.data is self.data
+        )
+
+    def buffers_for(self, n_o: int) -> _Buffers:
         b = self.buffers
         if b is None or b.n_o != n_o:
-            b = self.buffers = _Buffers(self.n_l, n_o, n)
+            b = self.buffers = _Buffers(self, n_o)
         return b
 
 
@@ -240,8 +360,8 @@ def _rows(live, meta, R) -> int:
     return -1
 
 
-def _fused(stage, G, F, J, q, p_d, pdot_d, q_d, omega_d, live, meta, R, status, out, Ge,
-           status_e, out_e, Li, Lf, Lie, Lfe, support, noJ, limits, P, SI, offs, raw):  # fmt: skip
+def _fused(stage, q, p_d, pdot_d, q_d, omega_d, raw, G, F, J, live, meta, R, status, out, Ge,
+           status_e, out_e, Li, Lf, Lie, Lfe, support, noJ, limits, P, SI, offs):  # fmt: skip
     """Stage 0: the rows and both passes (links, end-effector point), then — unless a sensed
     octree has pairs left for its cell search (``GRIDS``) — :func:`_finish`. Stage 1 (after
     the cell searches): :func:`_finish`. ``GENERAL``: a pair needs Coal; ``BAD_OBSTACLE``:
@@ -487,17 +607,20 @@ class FusedCycle:
     def __init__(self) -> None:
         self._statics: _Statics | None = None
 
-    def _statics_for(self, ctrl, calc, state) -> _Statics:
-        s = self._statics
-        if s is None or s.key != (
-            calc,
-            state.collision_data,
-            state.data,
-            ctrl.kinematic,
-            ctrl.repulsion,
-        ):
-            s = self._statics = _Statics(ctrl, calc, state)
-        return s
+    def _setup(self, ctrl, state) -> _Statics | None:
+        """The statics of this controller and state, or ``None`` (the composed path) when the
+        parts are not the library's own or the state's memory is not laid out for views."""
+        self._statics = None
+        if not (state.robot is ctrl.robot and _parts_plain(ctrl)):
+            return None
+        calc = ctrl.field.calculator(state)
+        if type(calc) is not LinkDistanceCalculator:
+            return None
+        st = _Statics(ctrl, calc, state)
+        if not st.ok:
+            return None
+        self._statics = st
+        return st
 
     def step(self, ctrl, state, reference, obstacles):
         """One cycle: ``(u, ControlResult, LinkFieldResult, EERepulsionResult)`` or ``None``.
@@ -507,33 +630,29 @@ class FusedCycle:
             InvalidObstacleError: an obstacle that is no longer measurable (which one, why).
         """
         check_step_arguments(ctrl.robot, state, reference)
-        if not (
-            (type(obstacles) is list or type(obstacles) is tuple)
-            and state.robot is ctrl.robot
-            and _parts_plain(ctrl)
-            and _plain(reference, None)
-        ):
+        if not ((type(obstacles) is list or type(obstacles) is tuple) and _plain(reference, None)):
             return None
-        field, rep, kin = ctrl.field, ctrl.repulsion, ctrl.kinematic
-        calc = field.calculator(state)
+        st = self._statics
+        if st is None or not st.current(ctrl, state):
+            st = self._setup(ctrl, state)
+            if st is None:
+                return None
+        field, rep, kin, calc = st.field, st.rep, st.kin, st.calc
         if (
-            type(calc) is not LinkDistanceCalculator
+            field.distance != "exact"
+            or rep.velocity_aware
             or "compute" in calc.__dict__
             or "compute" in field.__dict__
             or "compute" in rep.__dict__
             or "step" in kin.__dict__
         ):
-            return None  # a part replaced or patched on the instance: the composed path
-        st = self._statics_for(ctrl, calc, state)
-        if not st.ok:
-            return None
-        n = state.robot.nq
-        n_o = len(obstacles)
-        b = st.buffers_for(n_o, n)
+            return None  # a part reconfigured or patched on the instance: the composed path
+        b = st.buffers
+        if b is None or b.n_o != len(obstacles):
+            b = st.buffers_for(len(obstacles))
         grids = self._pack(obstacles, b)
         if grids is None:
             return None
-        fused, grid_kernel = _compiled or _kernels_compiled()
         lim = calc.eta_lim
         skip = lim + _SKIP_MARGIN
         skip_e = rep.rho_bar + rep.ee_radius + _SKIP_MARGIN
@@ -542,60 +661,47 @@ class FusedCycle:
             field.k, field.eta_lim, field.eta_min, rep.v_max, rep.rho, rep.b,
             kin.kp, kin.ko, kin.dt, kin.alpha, kin.epsilon, kin.lambda_max,
         )  # fmt: skip
-        P = st.P
         if params != st.params:  # the parts' parameters are public: read every cycle
-            P[:] = st.params = params
-        raw = np.empty(b.nbytes, dtype=np.uint8)
-        G, F, J, q = st.G, st.F, st.J, state.q
+            st.P[:] = st.params = params
+        fused = (_compiled or _kernels_compiled())[0]
+        out = b.result_set()
+        raw = out.raw
+        q = state.q
         p_d, pdot_d, q_d, omega_d = reference
-        args = (
-            G, F, J, q, p_d, pdot_d, q_d, omega_d, b.live, b.meta, b.rows, b.status, b.out, st.Ge,
-            b.status_e, b.out_e, calc._link_i, calc._link_f, st.Lie, st.Lfe, calc._support,
-            st.noJ, kin._limits, P, st.SI, b.offs, raw,
-        )  # fmt: skip
-        code = fused(0, *args)
-        if code == GRIDS:
-            self._grid_pass(grid_kernel, calc, rep, st, b, grids, P, state)
-            code = fused(1, *args)
-        if code == GENERAL:
-            return None
-        if code == BAD_OBSTACLE:
-            recheck_obstacles(obstacles)  # raises, naming obstacles[k]
-            return None
-        rec = np.ndarray((), b.dtype, raw)
-        g = rec.__getitem__
-        dist = tuple.__new__(LinkDistances, (
-            calc.links, calc.skipped, tuple([o.label for o in obstacles]), lim, g("ld_dist"),
-            g("ld_within"), g("ld_contact"), g("ld_pl"), g("ld_po"), g("ld_n"), g("ld_grad"),
-            b.methods.copy(),
-        ))  # fmt: skip
-        sigma = g("sigma")
-        fres = tuple.__new__(LinkFieldResult, (
-            sigma, dist, g("f_eta"), g("f_pot"), g("f_s"), g("f_sat"), g("f_contact"),
-        ))  # fmt: skip
-        e_fr, e_within = g("e_fr"), g("e_within")
-        rres = tuple.__new__(EERepulsionResult, (
-            e_fr, g("e_fi"), g("e_pe"), g("e_dist"), e_within, g("e_contact"), g("e_n"),
-            g("e_dir"), g("e_mag"), g("e_po"), g("e_w"), int(g("e_closest")[0]),
-        ))  # fmt: skip
+        code = fused(0, q, p_d, pdot_d, q_d, omega_d, raw, *b.args)
+        if code:
+            if code == GRIDS:
+                self._grid_pass(_compiled[1], calc, rep, st, b, grids, st.P)
+                code = fused(1, q, p_d, pdot_d, q_d, omega_d, raw, *b.args)
+            if code == GENERAL:
+                return None
+            if code == BAD_OBSTACLE:
+                recheck_obstacles(obstacles)  # raises, naming obstacles[k]
+                return None
+        v = out.views
+        dist = tuple.__new__(
+            LinkDistances, (calc.links, calc.skipped, b.labels, lim, *v[0:7], v[34])
+        )
+        sigma = v[7]
+        fres = tuple.__new__(LinkFieldResult, (sigma, dist, *v[8:13]))
+        e_fr, e_within, e_po = v[13], v[17], v[22]
+        rres = tuple.__new__(EERepulsionResult, (*v[13:24], int(v[24][0])))
         if grids:
-            self._ee_warm(rep, grids, e_within, g("e_po"))
+            self._ee_warm(rep, grids, e_within, e_po)
         if calc._warm:
             calc._warm = {}
         if code == KINEMATIC:
             res = kin.step_reference(state, reference, sigma, e_fr)
             return res.u, res, fres, rres
-        scale, damping, sigma_min = g("k_sc").tolist()
-        u = g("k_u")
-        res = tuple.__new__(ControlResult, (
-            u, g("k_ut"), g("k_un"), g("k_vc"), g("k_ep"), g("k_eq"), g("k_w"), scale,
-            g("k_clip"), damping, sigma_min,
-        ))  # fmt: skip
+        scale, damping, sigma_min = v[32].tolist()
+        u = v[25]
+        res = tuple.__new__(ControlResult, (*v[25:32], scale, v[33], damping, sigma_min))
         return u, res, fres, rres
 
     def _pack(self, obstacles, b: _Buffers):
         """Read every obstacle into its rows; returns the sensed octrees with a cell grid as
-        ``[(k, grid, geometry)]``, or ``None`` for the composed path.
+        ``[(k, grid, geometry)]``, or ``None`` for the composed path (``b.labels``: the
+        obstacles' labels).
 
         Each obstacle's placement, centroid and velocity are read through views of their own
         memory (kept per obstacle while it holds the same objects), all in one copy; its sizes
@@ -603,16 +709,31 @@ class FusedCycle:
         or whose geometry was replaced or (octree) changed, is checked again — in full, by
         :func:`~hrica.obstacle_checks.recheck_obstacles`, if anything is wrong (it raises).
         """
-        n_o = len(obstacles)
+        if b.steady:  # the same obstacles holding the same objects as last cycle: sizes only
+            try:
+                keys = list(map(_KEY, obstacles))
+            except AttributeError:
+                keys = None
+            if (
+                keys is not None
+                and all(map(operator.is_, obstacles, b.objs))
+                and all(map(operator.is_, itertools.chain.from_iterable(keys), b.keys))
+                and b.read_sizes() == b.sizes
+            ):
+                if b.views:
+                    np.concatenate(b.views, out=b.live_flat)
+                return []
+        b.steady = False
         slots = b.slots
         meta = b.meta
         grids = []
+        labels = []
         for k, o in enumerate(obstacles):
             s = slots[k]
             if (
                 s is None
-                or s.volatile
                 or s.obs is not o
+                or s.volatile
                 or o.geometry is not s.geometry
                 or o.placement is not s.placement
                 or o.centroid is not s.centroid
@@ -623,21 +744,23 @@ class FusedCycle:
                 s = self._refresh(k, o, obstacles, b)
                 if s is None:
                     return None
-            g, kind = s.geometry, s.kind
+            labels.append(o.label)
+            kind = s.kind
             if kind == SPHERE:
-                size = g.radius
+                size = s.geometry.radius
                 if size != s.size:
                     meta[k, _PAR] = s.size = size
             elif kind == CAPSULE:
+                g = s.geometry
                 size = (g.radius, g.halfLength)
                 if size != s.size:
                     meta[k, _PAR : _PAR + 2] = s.size = size
             elif kind == BOX:
-                size = tuple(g.halfSide.tolist())
+                size = tuple(s.geometry.halfSide.tolist())
                 if size != s.size:
                     meta[k, _PAR : _PAR + 3] = s.size = size
             else:
-                rec = s.rec
+                g, rec = s.geometry, s.rec
                 if rec.check(g) is not None or (
                     rec.octree_key is not None and _octree_key(g) != rec.octree_key
                 ):
@@ -648,10 +771,12 @@ class FusedCycle:
                     meta[k, _KIND] = OTHER if grid is None else GRID
                     if grid is not None:
                         grids.append((k, grid, g))
+        b.labels = tuple(labels)
         if b.views is None:
             b.views = [v for s in slots for v in s.views]
-        if n_o:
+        if slots:
             np.concatenate(b.views, out=b.live_flat)
+        b.remember(obstacles)
         return grids
 
     @staticmethod
@@ -696,7 +821,7 @@ class FusedCycle:
         return s
 
     @staticmethod
-    def _grid_pass(grid_kernel, calc, rep, st: _Statics, b: _Buffers, grids, P, state) -> None:
+    def _grid_pass(grid_kernel, calc, rep, st: _Statics, b: _Buffers, grids, P) -> None:
         """The cell searches between the two stages, with the warm starts of the composed
         path (the calculator's witness per octree, the end effector's last witness)."""
         prev_of = {}
