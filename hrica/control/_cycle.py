@@ -177,8 +177,9 @@ class _Buffers:
         self.results: list[_Results] = []  # result sets that may be written again
         calc, kin = st.calc, st.kin
         # the compiled call's arguments after the per-cycle ones (θ, the reference, ``raw``)
+        self.addr = np.zeros((n_o, 3), dtype=np.int64)
         self.args = (
-            st.G, st.F, st.J, self.live, self.meta, self.rows, self.status, self.out, st.Ge,
+            st.G, st.F, st.J, self.addr, self.live, self.meta, self.rows, self.status, self.out, st.Ge,
             self.status_e, self.out_e, calc._link_i, calc._link_f, st.Lie, st.Lfe,
             calc._support, st.noJ, kin._limits, st.P, st.SI, self.offs,
         )  # fmt: skip
@@ -210,7 +211,6 @@ class _Buffers:
         """A result buffer with its views that no one outside holds any more, or a new one."""
         for r in self.results:
             if r.free():
-                r.methods[...] = "exact"
                 return r
         r = _Results(self)
         self.results.append(r)
@@ -221,21 +221,19 @@ class _Buffers:
 
 class _Results:
     """One cycle's result memory: the buffer ``raw`` and its views in the order of
-    :data:`_RESULT_FIELDS`, and the ``methods`` array.
+    :data:`_RESULT_FIELDS`.
 
     The arrays of a cycle's results belong to the caller. They are written again only when
     no one else holds any of them or a view into their memory: every view's and the buffer's
     reference count is back to what it was when they were made (CPython's count; with a
     free-threaded interpreter every cycle gets new arrays)."""
 
-    __slots__ = ("counts", "methods", "raw", "rec", "views")
+    __slots__ = ("counts", "raw", "rec", "views")
 
     def __init__(self, b: _Buffers) -> None:
         self.raw = np.empty(b.nbytes, dtype=np.uint8)
         self.rec = np.ndarray((), b.dtype, self.raw)
         self.views = list(map(self.rec.__getitem__, _RESULT_FIELDS))
-        self.methods = b.methods.copy()
-        self.views.append(self.methods)
         self.counts = self._counts() if _REFCOUNTS else None
 
     def _counts(self) -> tuple:
@@ -360,8 +358,20 @@ def _rows(live, meta, R) -> int:
     return -1
 
 
-def _fused(stage, q, p_d, pdot_d, q_d, omega_d, raw, G, F, J, live, meta, R, status, out, Ge,
-           status_e, out_e, Li, Lf, Lie, Lfe, support, noJ, limits, P, SI, offs):  # fmt: skip
+def _gather(addr, live) -> None:
+    """Each obstacle's live row from its own memory: at ``addr[k]`` (the addresses of its
+    placement's R column-major and t (12,), its centroid (3,) and its velocity (3,)), copied
+    into ``live[k]`` (18,). The compiled form reads the same addresses in the kernel."""
+    for k in range(addr.shape[0]):
+        at = 0
+        for j, size in enumerate((12, 3, 3)):
+            mem = (ctypes.c_double * size).from_address(int(addr[k, j]))
+            live[k, at : at + size] = np.frombuffer(mem, dtype=np.float64)
+            at += size
+
+
+def _fused(stage, q, p_d, pdot_d, q_d, omega_d, raw, G, F, J, addr, live, meta, R, status, out,
+           Ge, status_e, out_e, Li, Lf, Lie, Lfe, support, noJ, limits, P, SI, offs):  # fmt: skip
     """Stage 0: the rows and both passes (links, end-effector point), then — unless a sensed
     octree has pairs left for its cell search (``GRIDS``) — :func:`_finish`. Stage 1 (after
     the cell searches): :func:`_finish`. ``GENERAL``: a pair needs Coal; ``BAD_OBSTACLE``:
@@ -369,6 +379,7 @@ def _fused(stage, q, p_d, pdot_d, q_d, omega_d, raw, G, F, J, live, meta, R, sta
     n_l = Li.shape[0]
     n_o = live.shape[0]
     if stage == 0:
+        _gather(addr, live)
         if _rows(live, meta, R) >= 0:
             return BAD_OBSTACLE
         n_coal = primitive_pairs(G, Li, Lf, R, P[0], P[1], J, support, status, out)
@@ -540,11 +551,39 @@ def _kernels_compiled() -> tuple:
             frame_jacobian=jit(frame_jacobian),
             primitive_extents=jit(primitive_extents),
         )
+        g["_gather"] = _compiled_gather()
         g["_rows"] = jit(type(_rows)(_rows.__code__, g, "_rows"))
         g["_finish"] = jit(type(_finish)(_finish.__code__, g, "_finish"))
         _compiled.append(jit(type(_fused)(_fused.__code__, g, "_fused")))
         _compiled.append(jit(type(_grids)(_grids.__code__, g, "_grids")))
     return _compiled[0], _compiled[1]
+
+
+def _compiled_gather():
+    """:func:`_gather` compiled: the addresses read as float64 pointers."""
+    import numba
+    from numba import types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def f8_pointer(typingctx, address):
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
+
+        return types.CPointer(types.float64)(types.int64), codegen
+
+    @numba.njit(cache=True)
+    def gather(addr, live):  # pragma: no cover - compiled
+        for k in range(addr.shape[0]):
+            at = 0
+            for j in range(3):
+                size = 12 if j == 0 else 3
+                mem = numba.carray(f8_pointer(addr[k, j]), size)
+                for c in range(size):
+                    live[k, at + c] = mem[c]
+                at += size
+
+    return gather
 
 
 def _parts_plain(ctrl) -> bool:
@@ -680,7 +719,7 @@ class FusedCycle:
                 return None
         v = out.views
         dist = tuple.__new__(
-            LinkDistances, (calc.links, calc.skipped, b.labels, lim, *v[0:7], v[34])
+            LinkDistances, (calc.links, calc.skipped, b.labels, lim, *v[0:7], b.methods.copy())
         )
         sigma = v[7]
         fres = tuple.__new__(LinkFieldResult, (sigma, dist, *v[8:13]))
@@ -720,8 +759,6 @@ class FusedCycle:
                 and all(map(operator.is_, itertools.chain.from_iterable(keys), b.keys))
                 and b.read_sizes() == b.sizes
             ):
-                if b.views:
-                    np.concatenate(b.views, out=b.live_flat)
                 return []
         b.steady = False
         slots = b.slots
@@ -773,9 +810,10 @@ class FusedCycle:
                         grids.append((k, grid, g))
         b.labels = tuple(labels)
         if b.views is None:
-            b.views = [v for s in slots for v in s.views]
-        if slots:
-            np.concatenate(b.views, out=b.live_flat)
+            b.views = [v for s in slots for v in s.views]  # kept: the memory the kernel reads
+            b.addr[...] = np.array(
+                [v.__array_interface__["data"][0] for v in b.views], dtype=np.int64
+            ).reshape(b.addr.shape)
         b.remember(obstacles)
         return grids
 
