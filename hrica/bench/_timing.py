@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import gc
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import numpy as np
+from numpy.typing import NDArray
 
-__all__ = ["summarize", "time_calls"]
+__all__ = ["interleaved_rounds", "stats_ns", "summarize", "time_calls"]
 
 
 def time_calls(
@@ -34,3 +36,49 @@ def summarize(seconds: np.ndarray) -> dict[str, float]:
         "median_us": float(np.median(seconds) * 1e6),
         "p99_us": float(np.percentile(seconds, 99) * 1e6),
     }
+
+
+def stats_ns(samples_ns: list[int]) -> dict[str, float]:
+    """Median, p99 and mean [µs] and the count of times given in nanoseconds."""
+    us = np.asarray(samples_ns, dtype=float) / 1e3
+    return {
+        "median_us": float(np.median(us)),
+        "p99_us": float(np.percentile(us, 99)),
+        "mean_us": float(us.mean()),
+        "n": len(us),
+    }
+
+
+def interleaved_rounds(
+    variants: Mapping[str, Callable[[NDArray[np.int64]], list[int]]],
+    steps: int,
+    rounds: int,
+    reference: Callable[[NDArray[np.int64]], list[int]],
+) -> tuple[dict[str, list[list[int]]], list[list[int]]]:
+    """Round-robin timing of variants that run on the same machine at the same time.
+
+    The steps 0 … ``steps``−1 are split into ``rounds`` consecutive blocks; in round r every
+    variant runs block r (``variants[name](block)`` returns the block's times [ns]), then the
+    ``reference`` does (the machine's speed in the same round). The order of the variants
+    turns by one each round, so that no variant is always the one that runs first after the
+    reference (with the caches of the others). The garbage collector is off during the rounds.
+
+    Returns:
+        The times [ns] of each variant per round, and those of the reference.
+    """
+    names = list(variants)
+    blocks = [b for b in np.array_split(np.arange(int(steps)), max(1, int(rounds))) if len(b)]
+    times: dict[str, list[list[int]]] = {name: [] for name in names}
+    ref: list[list[int]] = []
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for r, block in enumerate(blocks):
+            turn = r % len(names) if names else 0
+            for name in names[turn:] + names[:turn]:
+                times[name].append(list(variants[name](block)))
+            ref.append(list(reference(block)))
+    finally:
+        if enabled:
+            gc.enable()
+    return times, ref

@@ -53,6 +53,7 @@ from ..obstacles import Obstacle
 from ..robots import load_robot
 from ..robots.capsules import segment_of
 from ..state import RobotState
+from ._timing import interleaved_rounds, stats_ns
 
 __all__ = [
     "AVOIDANCE_TARGETS_US",
@@ -145,16 +146,6 @@ def _ckdtree_distances(state, links, geoms, trees, obstacles, eta_lim):
     )  # fmt: skip
 
 
-def _stats(samples_ns: list[int]) -> dict[str, float]:
-    us = np.asarray(samples_ns, dtype=float) / 1e3
-    return {
-        "median_us": float(np.median(us)),
-        "p99_us": float(np.percentile(us, 99)),
-        "mean_us": float(us.mean()),
-        "n": len(us),
-    }
-
-
 def _make_cycle(robot, variant: str, obstacles: list[Obstacle]) -> Callable[[NDArray], NDArray]:
     """A closure running one full control cycle at θ for the given distance variant.
 
@@ -234,7 +225,7 @@ def _time_interleaved(
     warmup: int,
     ref_state: RobotState,
 ) -> tuple[dict[str, list[list[int]]], list[list[int]]]:
-    """Round-robin timing: in each round every variant runs its next block of ``qs``.
+    """:func:`~hrica.bench._timing.interleaved_rounds` over the configurations ``qs``.
 
     Returns the per-round times [ns] of each variant and of the reference
     (``RobotState.update`` alone on ``ref_state``). The warm-up runs the last ``warmup``
@@ -243,16 +234,16 @@ def _time_interleaved(
     for cycle in cycles.values():
         for q in qs[len(qs) - warmup :]:
             cycle(q)
-    blocks = np.array_split(np.arange(len(qs)), rounds)
-    times: dict[str, list[list[int]]] = {name: [] for name in cycles}
-    ref: list[list[int]] = []
-    for block in blocks:
-        if len(block) == 0:
-            continue
-        for name, cycle in cycles.items():
-            times[name].append(_time_cycles(cycle, qs[block], warmup=0))
-        ref.append(_time_cycles(_update_only(ref_state), qs[block], warmup=0))
-    return times, ref
+
+    def timed(cycle):
+        return lambda block: _time_cycles(cycle, qs[block], warmup=0)
+
+    return interleaved_rounds(
+        {name: timed(cycle) for name, cycle in cycles.items()},
+        len(qs),
+        rounds,
+        timed(_update_only(ref_state)),
+    )
 
 
 def _update_only(state: RobotState) -> Callable[[NDArray], NDArray]:
@@ -332,9 +323,9 @@ def run_avoidance_bench(
     n_rounds = max(1, min(int(rounds), len(qs)))
     times, ref = _time_interleaved(cycles, qs, n_rounds, min(len(qs), 50), RobotState(robot))
     for v in variants:
-        out[v] = _stats([t for block in times[v] for t in block])
+        out[v] = stats_ns([t for block in times[v] for t in block])
         out[v]["round_medians_us"] = [float(np.median(b)) / 1e3 for b in times[v]]
-    out["reference_update"] = _stats([t for block in ref for t in block])
+    out["reference_update"] = stats_ns([t for block in ref for t in block])
     out["reference_update"]["round_medians_us"] = [float(np.median(b)) / 1e3 for b in ref]
     ex = out["exact"]["median_us"]
     out["ratio_ckdtree_over_exact"] = out["ckdtree"]["median_us"] / ex
@@ -353,7 +344,7 @@ def run_avoidance_bench(
         obs = Obstacle.from_points(pts, resolution, label="person")
         build = (time.perf_counter() - t0) * 1e3
         row = {"points": int(n_pts), "octree_build_ms": build}
-        row.update(_stats(_time_cycles(_make_cycle(robot, "exact", [obs]), qs)))
+        row.update(stats_ns(_time_cycles(_make_cycle(robot, "exact", [obs]), qs)))
         scaling_p.append(row)
     out["scaling_points"] = scaling_p
 
@@ -373,7 +364,7 @@ def run_avoidance_bench(
     t_o, _ = _time_interleaved(by_count, qs, n_rounds, min(len(qs), 50), RobotState(robot))
     for count in counts:
         row = {"obstacles": count, "points": int(points // count * count)}
-        row.update(_stats([t for block in t_o[str(count)] for t in block]))
+        row.update(stats_ns([t for block in t_o[str(count)] for t in block]))
         scaling_o.append(row)
     out["scaling_obstacles"] = scaling_o
     med = {row["obstacles"]: row["median_us"] for row in scaling_o}

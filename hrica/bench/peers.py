@@ -19,9 +19,10 @@ capsules merged from cylinder + end spheres, the fingers fixed), and each step i
 ``Configuration.update(θ)`` + ``solve_ik`` (a ``FrameTask`` on the TCP, ``ConfigurationLimit``
 and ``CollisionAvoidanceLimit`` between every movable capsule and the two spheres with
 ``collision_detection_distance`` = η_lim, solver daqp) on the same trajectory. All variants run
-in interleaved rounds (each round runs the next block of steps of every variant in turn), so a
-disturbance of the shared machine falls on all of them; the ratio hrica/mink per detection
-distance is the number to read (< 1: hrica is faster).
+in interleaved rounds (:func:`~hrica.bench._timing.interleaved_rounds`: each round runs the
+next block of steps of every variant in turn, the order turned by one each round so that no
+variant always runs first), so a disturbance of the shared machine falls on all of them; the
+ratio hrica/mink per detection distance is the number to read (< 1: hrica is faster).
 
 ``evade``: the same hrica controller followed by the evasion layer
 (:class:`hrica.safety.EvasionLayer` with its defaults and the arm's self-collision pairs: the
@@ -32,7 +33,6 @@ influence distance d_i, and measures its own otherwise.
 
 from __future__ import annotations
 
-import gc
 import math
 import os
 import time
@@ -47,6 +47,7 @@ from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots import load_robot
 from ..state import RobotState
+from ._timing import interleaved_rounds, stats_ns
 
 __all__ = ["PEERS_TARGETS_US", "format_peers_table", "run_peers_bench"]
 
@@ -112,6 +113,13 @@ class _Run:
         self.track: list[float] = []
         self.min_d = math.inf
         self.check_state = RobotState(scene.robot)
+
+    def run_block(self, block: np.ndarray) -> list[int]:
+        """The next ``len(block)`` timed steps; their times [ns]."""
+        start = len(self.times)
+        for _ in block:
+            self.step(True)  # type: ignore[attr-defined]  # each controller's own
+        return self.times[start:]
 
     def record(self, q: np.ndarray, p_d: np.ndarray) -> None:
         self.check_state.update(q)
@@ -280,15 +288,10 @@ def _have_peers() -> bool:
     return True
 
 
-def _stats(ns: list[int]) -> dict[str, float]:
-    us = np.asarray(ns, dtype=float) / 1e3
-    return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)), "n": len(us)}
-
-
 def run_peers_bench(
     steps: int = 1000,
     warmup: int = 100,
-    rounds: int = 5,
+    rounds: int = 10,
     *,
     etas: Sequence[float] = _ETAS,
     mink: bool | None = None,
@@ -332,30 +335,26 @@ def run_peers_bench(
     for _, _, run in runs:
         for _ in range(int(warmup)):
             run.step(False)
-    blocks = np.array_split(np.arange(int(steps)), max(1, min(int(rounds), int(steps))))
     ref_state = RobotState(scene.robot)
-    ref_ns: list[int] = []
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        for block in blocks:
-            for _, _, run in runs:
-                for _ in block:
-                    run.step(True)
-            for _ in block:
-                t0 = time.perf_counter_ns()
-                ref_state.update(scene.q0)
-                ref_ns.append(time.perf_counter_ns() - t0)
-    finally:
-        if enabled:
-            gc.enable()
+
+    def reference(block: np.ndarray) -> list[int]:
+        ns = []
+        for _ in block:
+            t0 = time.perf_counter_ns()
+            ref_state.update(scene.q0)
+            ns.append(time.perf_counter_ns() - t0)
+        return ns
+
+    n_rounds = max(1, min(int(rounds), int(steps)))
+    times, ref = interleaved_rounds(
+        {f"{kind} {key}": run.run_block for key, kind, run in runs}, steps, n_rounds, reference
+    )
+    ref_ns = [t for block in ref for t in block]
     out: dict = {}
     for key, kind, run in runs:
         tr = np.asarray(run.track)
-        row = _stats(run.times)
-        row["round_medians_us"] = [
-            float(np.median(run.times[b[0] : b[-1] + 1])) / 1e3 for b in blocks if len(b)
-        ]
+        row = stats_ns(run.times)
+        row["round_medians_us"] = [float(np.median(b)) / 1e3 for b in times[f"{kind} {key}"]]
         row["tracking_error_m"] = {"median": float(np.median(tr)), "max": float(tr.max())}
         row["min_distance_m"] = run.min_d
         if kind == "hrica":
@@ -373,12 +372,12 @@ def run_peers_bench(
                 out[key]["ratio_evade_over_mink"] = (
                     out[key]["evade"]["median_us"] / row["median_us"]
                 )
-    out["reference_update"] = _stats(ref_ns)
+    out["reference_update"] = stats_ns(ref_ns)
     out["setup"] = {
         "robot": scene.robot.name,
         "steps": int(steps),
         "warmup": int(warmup),
-        "rounds": len(blocks),
+        "rounds": n_rounds,
         "circle_radius_m": _RADIUS,
         "period_s": _PERIOD,
         "rate_hz": 1.0 / _DT,
