@@ -184,6 +184,44 @@ def test_results_of_one_cycle_are_not_overwritten_by_the_next(panda):
         np.testing.assert_array_equal(_fields(first)[k], v, err_msg=k)
 
 
+def test_a_view_into_a_result_keeps_its_memory_from_the_next_cycles(panda):
+    """Result memory is written again only when no one holds any of its arrays: a slice of u
+    and a reshaped distance array, kept after the step itself is dropped, stay as they were."""
+    ctrl = AvoidanceController(panda)
+    state = hrica.RobotState(panda)
+    tcp = state.ee_position
+    obstacles = [Obstacle.from_shape(coal.Sphere(0.05), _at(tcp + np.array([0.0, 0.2, -0.1])))]
+    ref = ReferenceSample(tcp + 0.01, np.zeros(3), state.ee_quaternion, np.zeros(3))
+    step = ctrl.step(state, ref, obstacles)
+    part, dist = step.u[:3], step.field.distances.distances.reshape(-1)
+    kept = part.copy(), dist.copy()
+    del step
+    for k in range(4):
+        state.update(panda.q_home + 0.03 * (k + 1))
+        ctrl.step(state, ref, obstacles)
+    np.testing.assert_array_equal(part, kept[0])
+    np.testing.assert_array_equal(dist, kept[1])
+
+
+def test_result_memory_is_written_again_once_released(panda):
+    """The memory of a result no one holds any more serves a later cycle (no allocation per
+    cycle in a control loop), and the values there are that cycle's."""
+    ctrl = AvoidanceController(panda)
+    reference = AvoidanceController(panda)
+    reference._fused = None
+    state = hrica.RobotState(panda)
+    tcp = state.ee_position
+    obstacles = [Obstacle.from_shape(coal.Sphere(0.05), _at(tcp + np.array([0.0, 0.2, -0.1])))]
+    ref = ReferenceSample(tcp + 0.01, np.zeros(3), state.ee_quaternion, np.zeros(3))
+    seen = set()
+    for k in range(6):
+        state.update(panda.q_home + 0.02 * k)
+        step = ctrl.step(state, ref, obstacles)
+        seen.add(step.u.__array_interface__["data"][0])
+        _assert_same(step, reference.step(state, ref, obstacles))
+    assert len(seen) <= 2  # a loop that keeps the last step only needs two
+
+
 @pytest.mark.parametrize("name", ["panda", "dia10_left", "ur5"])
 def test_frame_jacobian_from_the_joint_jacobian_equals_pinocchio(name):
     import numba
@@ -294,6 +332,7 @@ def test_compiled_cycle_follows_obstacles_changed_in_place(panda, counted):
             pin.SE3(pin.exp3(np.array([0.3, 0.2, 0.1])), tcp + np.array([0.0, -0.38, 0.0])),
         ),
         lambda: ball.velocity.__setitem__(0, 0.5),
+        lambda: setattr(box, "label", "moved box"),
         lambda: setattr(bar, "centroid", [0.1, 0.2, 0.3]),  # a list: copied each cycle
     ]
     obstacles = [ball, bar, box]
@@ -359,3 +398,36 @@ def test_compiled_eigenvalues_equal_lapack_on_weighted_jacobian_products():
         got = np.sort(_eigenvalues(A))
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-14 * want.max())
     assert np.isnan(_eigenvalues(np.full((6, 6), np.nan))).all()
+
+
+def test_compiled_cycle_equals_the_numpy_definitions_with_coal(panda):
+    """With :mod:`hrica.fast` off every part runs its numpy definition and every pair goes
+    through Coal: the compiled cycle gives the same command and terms (closed-form distances
+    equal Coal's to 1e-9 m) along the peers bench's circle."""
+    from hrica.bench.peers import _Scene
+
+    scene = _Scene()
+    in_range = 0
+    for eta in (0.1, 0.3, 0.6):
+        fused = AvoidanceController(panda, eta_lim=eta, rho=eta)
+        plain = AvoidanceController(panda, eta_lim=eta, rho=eta)
+        s1, s2 = hrica.RobotState(panda), hrica.RobotState(panda)
+        obstacles = scene.obstacles()
+        q = scene.q0.copy()
+        for k in range(0, 400, 20):
+            p_d, v_d = scene.target(k)
+            ref = ReferenceSample(p_d, v_d, scene.quat0, np.zeros(3))
+            s1.update(q)
+            s2.update(q)
+            a = fused.step(s1, ref, obstacles)
+            with fast.disabled():
+                b = plain.step(s2, ref, obstacles)
+            da, db = a.field.distances, b.field.distances
+            np.testing.assert_array_equal(da.within, db.within)
+            np.testing.assert_allclose(da.distances, db.distances, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(a.field.sigma, b.field.sigma, rtol=1e-6, atol=1e-9)
+            np.testing.assert_allclose(a.repulsion.f_r, b.repulsion.f_r, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-9)
+            in_range += int(da.within.sum())
+            q = q + a.u * 0.04
+    assert in_range > 20  # pairs in range were compared, not only free ones
