@@ -22,6 +22,16 @@ the frame origin p: J_v − p × J_ω, on the columns of the joints that move th
 ``pin.getFrameJacobian``; tested equal to it) and the end-effector normal
 n_k = (p − p_O)/‖p − p_O‖ of :meth:`EndEffectorRepulsion.compute`.
 
+What stays in Python per cycle (the hot path of ``bench peers``): the identity checks that the
+parts, the state and the obstacles are those the kernel's arguments were made for (the
+obstacles and the objects they hold compared by identity in C calls, the primitives' sizes
+read, since a shape may be resized in place), the parts' public parameters read, the one
+compiled call, and the result tuples built on views of its buffer. The kernel reads each
+obstacle's placement, centroid and velocity at their own addresses (kept alive with the
+obstacle's slot). The result buffer and its views are made once and written again only when
+no one holds any of them any more (reference counts back to those they were made with), so a
+loop that keeps the last step alternates between two buffers and allocates nothing.
+
 Validation per cycle (the guarantee of issue #14): each obstacle's geometry sizes, placement,
 centroid and velocity are read into its row and checked in the kernel (finite, sizes > 0);
 a bad row runs :func:`~hrica.obstacle_checks.recheck_obstacles`, which raises
@@ -67,6 +77,7 @@ from ..avoidance.primitive_pairs import (
 from ..avoidance.repulsion import magnitude_of, resultant
 from ..obstacle_checks import _octree_key, recheck_obstacles
 from ..obstacles import Obstacle
+from ..references.sample import ReferenceSample
 from ._kernels import step_kernel
 from .kinematic import ControlResult, KinematicController, _plain
 
@@ -170,7 +181,7 @@ class _Buffers:
         self.steady = False  # see remember()
         self.objs: list = []
         self.keys: list = []
-        self.sizes: tuple = ()
+        self.sizes: list = []
         self.spheres: list = []
         self.capsules: list = []
         self.boxes: list = []
@@ -199,13 +210,14 @@ class _Buffers:
         self.boxes = [s.geometry for s in slots if s.kind == BOX]
         self.sizes = self.read_sizes()
 
-    def read_sizes(self) -> tuple:
+    def read_sizes(self) -> list:
         """The primitives' sizes now (a shape may be resized in place)."""
-        return (
-            list(map(_RADIUS, self.spheres)),
-            list(map(_RADIUS_HALF_LENGTH, self.capsules)),
-            [g.halfSide.tolist() for g in self.boxes],
-        )
+        sizes = list(map(_RADIUS, self.spheres))
+        if self.capsules:
+            sizes += map(_RADIUS_HALF_LENGTH, self.capsules)
+        if self.boxes:
+            sizes += [g.halfSide.tolist() for g in self.boxes]
+        return sizes
 
     def result_set(self) -> _Results:
         """A result buffer with its views that no one outside holds any more, or a new one."""
@@ -668,14 +680,16 @@ class FusedCycle:
             ArgumentTypeError, InvalidParameterError: as ``check_step_arguments``.
             InvalidObstacleError: an obstacle that is no longer measurable (which one, why).
         """
-        check_step_arguments(ctrl.robot, state, reference)
-        if not ((type(obstacles) is list or type(obstacles) is tuple) and _plain(reference, None)):
-            return None
         st = self._statics
         if st is None or not st.current(ctrl, state):
+            check_step_arguments(ctrl.robot, state, reference)
             st = self._setup(ctrl, state)
             if st is None:
                 return None
+        elif type(reference) is not ReferenceSample:  # the state is the one checked before
+            check_step_arguments(ctrl.robot, state, reference)
+        if not ((type(obstacles) is list or type(obstacles) is tuple) and _plain(reference, None)):
+            return None
         field, rep, kin, calc = st.field, st.rep, st.kin, st.calc
         if (
             field.distance != "exact"

@@ -110,9 +110,16 @@ if numba is not None:
             for p in range(m - 1):
                 for q in range(p + 1, m):
                     apq = a[p, q]
+                    app, aqq = a[p, p], a[q, q]
+                    # below 1e-17 of both diagonals a rotation changes nothing but rounding
+                    # (an eigenvalue moves by ≤ |a_pq|): set to zero (Rutishauser's threshold)
+                    big = abs(apq) * 1e17
+                    if big < abs(app) and big < abs(aqq):
+                        a[p, q] = 0.0
+                        a[q, p] = 0.0
+                        continue
                     if apq == 0.0:
                         continue
-                    app, aqq = a[p, p], a[q, q]
                     theta = (aqq - app) / (2.0 * apq)
                     if abs(theta) > 1e150:
                         t = 0.5 / theta
@@ -129,8 +136,12 @@ if numba is not None:
                     for r in range(m):
                         if r != p and r != q:
                             arp, arq = a[r, p], a[r, q]
-                            a[r, p] = a[p, r] = c * arp - s * arq
-                            a[r, q] = a[q, r] = s * arp + c * arq
+                            x = c * arp - s * arq
+                            y = s * arp + c * arq
+                            a[r, p] = x
+                            a[p, r] = x
+                            a[r, q] = y
+                            a[q, r] = y
         lam = np.empty(m)
         for p in range(m):
             lam[p] = a[p, p]
