@@ -190,9 +190,9 @@ class _Buffers:
         # the compiled call's arguments after the per-cycle ones (θ, the reference, ``raw``)
         self.addr = np.zeros((n_o, 3), dtype=np.int64)
         self.args = (
-            st.G, st.F, st.J, self.addr, self.live, self.meta, self.rows, self.status, self.out, st.Ge,
-            self.status_e, self.out_e, calc._link_i, calc._link_f, st.Lie, st.Lfe,
-            calc._support, st.noJ, kin._limits, st.P, st.SI, self.offs,
+            st.G, st.F, st.J, self.addr, self.live, self.meta, self.rows, self.status,
+            self.out, st.Ge, self.status_e, self.out_e, calc._link_i, calc._link_f, st.Lie,
+            st.Lfe, calc._support, st.noJ, kin._limits, st.P, st.SI, self.offs,
         )  # fmt: skip
 
     def remember(self, obstacles) -> None:
