@@ -121,6 +121,15 @@ class _Run:
             self.step(True)  # type: ignore[attr-defined]  # each controller's own
         return self.times[start:]
 
+    def advance(self, q: np.ndarray, u: np.ndarray, p_d: np.ndarray, ns: int | None) -> None:
+        """After a step at θ = ``q`` with command ``u``: keep its time [ns] and record it
+        (unless ``ns`` is None: warm-up), then θ ← θ + u Δt."""
+        if ns is not None:
+            self.times.append(ns)
+            self.record(q, p_d)
+        self.q = q + u * _DT
+        self.k += 1
+
     def record(self, q: np.ndarray, p_d: np.ndarray) -> None:
         self.check_state.update(q)
         self.track.append(float(np.linalg.norm(p_d - self.check_state.ee_position)))
@@ -172,11 +181,7 @@ class _HricaRun(_Run):
                 t0 = time.perf_counter_ns()
                 u = self._cycle(q, ref)
                 t1 = time.perf_counter_ns()
-        if timed:
-            self.times.append(t1 - t0)
-            self.record(q, p_d)
-        self.q = q + u * _DT
-        self.k += 1
+        self.advance(q, u, p_d, t1 - t0 if timed else None)
 
 
 def _mjcf(robot, centres: Sequence[np.ndarray]) -> tuple[str, list[str]]:
@@ -271,11 +276,7 @@ class _MinkRun(_Run):
         self.conf.update(q)
         v = mink.solve_ik(self.conf, [self.task], _DT, "daqp", limits=self.limits)
         t1 = time.perf_counter_ns()
-        if timed:
-            self.times.append(t1 - t0)
-            self.record(q, p_d)
-        self.q = q + v * _DT
-        self.k += 1
+        self.advance(q, v, p_d, t1 - t0 if timed else None)
 
 
 def _have_peers() -> bool:
