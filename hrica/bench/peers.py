@@ -110,9 +110,7 @@ class _Run:
         self.scene = scene
         self.k = 0
         self.times = []
-        self.track: list[float] = []
-        self.min_d = math.inf
-        self.check_state = RobotState(scene.robot)
+        self.samples: list[tuple[np.ndarray, np.ndarray]] = []  # (θ, p_d) of each timed step
 
     def run_block(self, block: np.ndarray) -> list[int]:
         """The next ``len(block)`` timed steps; their times [ns]."""
@@ -122,18 +120,28 @@ class _Run:
         return self.times[start:]
 
     def advance(self, q: np.ndarray, u: np.ndarray, p_d: np.ndarray, ns: int | None) -> None:
-        """After a step at θ = ``q`` with command ``u``: keep its time [ns] and record it
-        (unless ``ns`` is None: warm-up), then θ ← θ + u Δt."""
+        """After a step at θ = ``q`` with command ``u``: keep its time [ns] and (θ, p_d)
+        (unless ``ns`` is None: warm-up), then θ ← θ + u Δt.
+
+        The tracking error and the distances are computed afterwards (:meth:`metrics`), so
+        the bench's own bookkeeping does not run between the timed steps (it evicted the
+        controllers' caches and roughly doubled every timed part, hrica's and mink's alike)."""
         if ns is not None:
             self.times.append(ns)
-            self.record(q, p_d)
+            self.samples.append((q, p_d))
         self.q = q + u * _DT
         self.k += 1
 
-    def record(self, q: np.ndarray, p_d: np.ndarray) -> None:
-        self.check_state.update(q)
-        self.track.append(float(np.linalg.norm(p_d - self.check_state.ee_position)))
-        self.min_d = min(self.min_d, self.scene.min_distance(self.check_state))
+    def metrics(self) -> tuple[np.ndarray, float]:
+        """‖p_d − p‖ [m] of every timed step, (steps,), and the smallest movable
+        capsule–sphere distance over them [m], from the recorded θ."""
+        state = RobotState(self.scene.robot)
+        track, min_d = [], math.inf
+        for q, p_d in self.samples:
+            state.update(q)
+            track.append(float(np.linalg.norm(p_d - state.ee_position)))
+            min_d = min(min_d, self.scene.min_distance(state))
+        return np.asarray(track), min_d
 
 
 class _HricaRun(_Run):
@@ -353,11 +361,11 @@ def run_peers_bench(
     ref_ns = [t for block in ref for t in block]
     out: dict = {}
     for key, kind, run in runs:
-        tr = np.asarray(run.track)
+        tr, min_d = run.metrics()
         row = stats_ns(run.times)
         row["round_medians_us"] = [float(np.median(b)) / 1e3 for b in times[f"{kind} {key}"]]
         row["tracking_error_m"] = {"median": float(np.median(tr)), "max": float(tr.max())}
-        row["min_distance_m"] = run.min_d
+        row["min_distance_m"] = min_d
         if kind == "hrica":
             out[key] = {**row, "target_median_us": PEERS_TARGETS_US.get(key)}
         elif kind == "evade":
