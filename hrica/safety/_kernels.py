@@ -229,3 +229,32 @@ if numba is not None:
         pair_terms=pair_terms, admissible=admissible, damper_rows=damper_rows,
         verified_candidate=verified_candidate,
     )  # fmt: skip
+
+    @numba.njit(cache=True)
+    def self_pairs_near(P, gi, gj, reach, limit):  # pragma: no cover - compiled
+        """Some self pair within the bound (see ``evasion.self_pairs_near``)."""
+        for k in range(gi.shape[0]):
+            a, b = gi[k], gj[k]
+            d0 = P[a, 9] - P[b, 9]
+            d1 = P[a, 10] - P[b, 10]
+            d2 = P[a, 11] - P[b, 11]
+            if math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - reach[k] < limit:
+                return True
+        return False
+
+    @numba.njit(cache=True)
+    def velocity_box(q, lower, upper, vmax, margin, dt):  # pragma: no cover - compiled
+        """ℓ, h of the evasion QP's box (see ``evasion.velocity_box``)."""
+        n = q.shape[0]
+        lo = np.empty(n)
+        hi = np.empty(n)
+        for i in range(n):
+            x = (lower[i] + margin - q[i]) / dt
+            x = 0.0 if x > 0.0 else x
+            lo[i] = -vmax[i] if -vmax[i] > x else x
+            y = (upper[i] - margin - q[i]) / dt
+            y = 0.0 if y < 0.0 else y
+            hi[i] = vmax[i] if vmax[i] < y else y
+        return lo, hi
+
+    KERNELS.update(self_pairs_near=self_pairs_near, velocity_box=velocity_box)

@@ -78,6 +78,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import coal
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
@@ -87,6 +88,7 @@ from .._validation import as_vector, positive
 from ..avoidance.link_distances import LinkDistanceCalculator, LinkDistances
 from ..exceptions import InvalidParameterError
 from ..geometry import segment_distances
+from ..geometry.closest import closest_segment_box
 from ..obstacles import Obstacle
 from ..robots.capsules import segment_of
 from ..robots.robot import Robot
@@ -337,6 +339,42 @@ def _damper_rows():
     return _KERNELS["damper_rows"] if fast.enabled() and _KERNELS else damper_rows
 
 
+#: Margin over the fixtures' cutoff d_i of :func:`fixtures_clear` [m]: far above the 10⁻⁹ m
+#: agreement of the closed form with Coal.
+_CLEAR_MARGIN = 1e-6
+_CLEAR_COMPILED = None
+
+
+def _fixtures_clear():
+    """The Numba compilation of :func:`fixtures_clear` (its closest-point function compiled
+    too; on first use)."""
+    global _CLEAR_COMPILED
+    if _CLEAR_COMPILED is None:
+        import numba
+
+        from ..avoidance.primitive_pairs import _jit_closest
+        from ..geometry import closest as cl
+
+        g = dict(globals())
+        g["closest_segment_box"] = _jit_closest(numba, cl)["closest_segment_box"]
+        code = fixtures_clear.__code__
+        _CLEAR_COMPILED = numba.njit(cache=True)(type(fixtures_clear)(code, g, "fixtures_clear"))
+    return _CLEAR_COMPILED
+
+
+def _fixture_boxes(fixtures) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """Poses (n_f, 3, 4) and half extents (n_f, 3) [m] of fixtures that are all ``coal.Box``
+    (read every cycle: a fixture may be moved or resized in place), or None."""
+
+    poses, halves = [], []
+    for f in fixtures:
+        if type(f.geometry) is not coal.Box:
+            return None
+        poses.append(f.placement.homogeneous[:3])
+        halves.append(f.geometry.halfSide)
+    return np.array(poses), np.array(halves, dtype=np.float64)
+
+
 def _drop_flat(block: tuple | None) -> tuple | None:
     """``block`` without the pair rows whose distance no joint can change: ‖∇η‖ < 10⁻⁶ m/rad
     (a witness on the axis of the only joint that moves it; no command helps, and such rows
@@ -368,6 +406,57 @@ def _block(out: list) -> tuple | None:
         np.array(b, dtype=np.float64), np.array(soft, dtype=bool), pair,
         np.array(witness, dtype=np.float64),
     )  # fmt: skip
+
+
+def self_pairs_near(P, gi, gj, reach, limit: float) -> bool:
+    """Some self pair may be within ``limit`` [m]: ‖c_i − c_j‖ − (h_i + r_i + h_j + r_j) <
+    limit for a pair (the centre-distance bound of :meth:`EvasionLayer._self_rows`).
+
+    ``P``: the placements of the collision objects, (n_g, 12) (R column-major, then t:
+    :func:`~hrica.avoidance.primitive_pairs.placement_view`); ``gi``, ``gj``: the objects of
+    each pair; ``reach``: h_i + r_i + h_j + r_j of each pair [m] (:mod:`hrica.safety._kernels`
+    compiles it).
+    """
+    c = P[:, 9:12]
+    gap = np.sqrt(((c[gi] - c[gj]) ** 2).sum(axis=1)) - reach
+    return bool((gap < limit).any())
+
+
+def fixtures_clear(P, geoms, half, radius, boxes, box_half, limit: float) -> bool:
+    r"""Every movable capsule is at least ``limit`` [m] from every box fixture (exactly: the
+    closest points of its axis a–b = c ∓ h z and the box,
+    :func:`~hrica.geometry.closest.closest_segment_box`, δ − r ≥ limit), so the fixtures'
+    distance calculator would find no pair within its cutoff (the caller adds a margin over
+    the closed form's 10⁻⁹ m agreement with Coal).
+
+    ``P``: placements (n_g, 12) as in :func:`self_pairs_near`; ``geoms``, ``half``,
+    ``radius``: the capsules' objects, half lengths h and radii r [m]; ``boxes``: the boxes'
+    poses, (n_f, 3, 4); ``box_half``: their half extents, (n_f, 3) [m]
+    (:mod:`hrica.safety._kernels` compiles it).
+    """
+    a = np.empty(3)
+    b = np.empty(3)
+    for k in range(geoms.shape[0]):
+        g = geoms[k]
+        for j in range(3):
+            z = half[k] * P[g, 6 + j]
+            a[j] = P[g, 9 + j] - z
+            b[j] = P[g, 9 + j] + z
+        for f in range(boxes.shape[0]):
+            x0, x1, x2, y0, y1, y2 = closest_segment_box(a, b, boxes[f], box_half[f])
+            delta = math.sqrt((x0 - y0) ** 2 + (x1 - y1) ** 2 + (x2 - y2) ** 2)
+            if delta - radius[k] < limit:
+                return False
+    return True
+
+
+def velocity_box(q, lower, upper, vmax, margin: float, dt: float):
+    """ℓ, h of :meth:`EvasionLayer.box`: ℓ = max(−θ̇_max, min(0, (θ_min + m − θ)/Δt)), h =
+    min(θ̇_max, max(0, (θ_max − m − θ)/Δt)), each (n,) [rad/s] (:mod:`hrica.safety._kernels`
+    compiles it)."""
+    lo = np.maximum(-vmax, np.minimum(0.0, (lower + margin - q) / dt))
+    hi = np.minimum(vmax, np.maximum(0.0, (upper - margin - q) / dt))
+    return lo, hi
 
 
 class EvasionLayer:
@@ -451,6 +540,8 @@ class EvasionLayer:
         self._vmax = np.asarray(robot.velocity_limit, dtype=np.float64)
         self._names = robot.joint_names
         self._joint_labels = [(f"{name}+", f"{name}-") for name in robot.joint_names]
+        self._cap_geoms = np.array([c[0] for c in caps], dtype=np.intp)
+        self._view_of = None  # (GeometryData, its placement view) of the last state
 
     # ----------------------------------------------------------------- rows
     # Each builder returns a block of rows (kinds, labels, d, A, b, soft, pairs) or None, in
@@ -541,6 +632,46 @@ class EvasionLayer:
         gap = np.maximum(np.maximum(self._box_lo[:, None] - hi, lo - self._box_hi[:, None]), 0.0)
         return bool(((gap * gap).sum(axis=2) < self.params.fixture_influence**2).any())
 
+    def _placements(self, state: RobotState) -> NDArray[np.float64] | None:
+        """The (n_g, 12) view of the state's ``oMg``
+        (:func:`~hrica.avoidance.primitive_pairs.placement_view`, kept per ``GeometryData``)
+        when :mod:`hrica.fast` is on, else None (then the numpy definitions run)."""
+        if not (fast.enabled() and _KERNELS):
+            return None
+        data = state.collision_data
+        last = self._view_of
+        if last is None or last[0] is not data:
+            from ..avoidance.primitive_pairs import placement_view
+
+            self._view_of = last = (data, placement_view(data.oMg))
+        return last[1]
+
+    def _fixtures_in_range(self, view, H) -> bool:
+        """The fixtures' distances must be measured: :meth:`_fixtures_near` (the numpy
+        definition, ``view`` None), or, compiled, not :func:`fixtures_clear` — exact capsule–box
+        distances, which prove "nothing within d_i" wherever the boxes' bound does and more
+        (then the fixtures' calculator, whose capsule–box closed form and Coal agree to 10⁻⁹ m,
+        would find no pair within d_i: the same rows, none)."""
+        if view is None:
+            return self._fixtures_near(H)
+        boxes = _fixture_boxes(self.fixtures)
+        if boxes is None or not self._all_capsules:
+            H = np.array([self._homogeneous(view, g) for g in self._geoms])
+            return self._fixtures_near(H)
+        if not self._moving_caps:
+            return False
+        return not _fixtures_clear()(
+            view, self._cap_geoms, self._cap_half, self._cap_radius, boxes[0], boxes[1],
+            self.params.fixture_influence + _CLEAR_MARGIN,
+        )  # fmt: skip
+
+    @staticmethod
+    def _homogeneous(view, g: int) -> NDArray[np.float64]:
+        H = np.eye(4)
+        H[:3, :3] = view[g, :9].reshape(3, 3, order="F")
+        H[:3, 3] = view[g, 9:]
+        return H
+
     @staticmethod
     def _point_jacobian(state: RobotState, joint: int, point) -> NDArray[np.float64]:
         if joint == 0:
@@ -567,11 +698,10 @@ class EvasionLayer:
         return ("joint",) * r, names, x, A, b, soft, ((-1, -1),) * r, none
 
     def box(self, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """ℓ, h of the module docstring at θ = q, shape (n,) each [rad/s] (ℓ ≤ 0 ≤ h)."""
-        m, dt = self.limit_margin, self.dt
-        lo = np.maximum(-self._vmax, np.minimum(0.0, (self._lo + m - q) / dt))
-        hi = np.minimum(self._vmax, np.maximum(0.0, (self._hi - m - q) / dt))
-        return lo, hi
+        """ℓ, h of the module docstring at θ = q, shape (n,) each [rad/s] (ℓ ≤ 0 ≤ h;
+        :func:`velocity_box`)."""
+        f = _KERNELS["velocity_box"] if fast.enabled() and _KERNELS else velocity_box
+        return f(q, self._lo, self._hi, self._vmax, self.limit_margin, self.dt)
 
     def rows(
         self,
@@ -589,11 +719,21 @@ class EvasionLayer:
             rows = self._pair_rows(distances, obstacles, "obstacle", approach_cap, stopping)
             blocks.append(_drop_flat(rows))
         oMg = state.collision_data.oMg
-        H = np.array([oMg[g].homogeneous for g in self._geoms]) if self._geoms else None
-        if self.fixtures and self._fixtures_near(H):
+        view = self._placements(state)
+        H = None
+        if view is None:
+            H = np.array([oMg[g].homogeneous for g in self._geoms]) if self._geoms else None
+        if self.fixtures and self._fixtures_in_range(view, H):
             fd = self._fixture_calc.compute(state, self.fixtures)
             blocks.append(_drop_flat(self._pair_rows(fd, self.fixtures, "fixture", None, stopping)))
-        blocks.append(_drop_flat(self._self_rows(state, H, stopping)))
+        sp = self._self
+        if view is not None and sp is not None and sp.pairs:
+            # the centre-distance bound of _self_rows, compiled: no pair near, no rows
+            if _KERNELS["self_pairs_near"](view, sp.i, sp.j, sp.reach, self.params.self_influence):
+                H = np.array([oMg[g].homogeneous for g in self._geoms])
+                blocks.append(_drop_flat(self._self_rows(state, H, stopping)))
+        else:
+            blocks.append(_drop_flat(self._self_rows(state, H, stopping)))
         if not stopping:
             blocks.append(self._joint_rows(state.q))
         blocks = [blk for blk in blocks if blk is not None]
