@@ -93,3 +93,94 @@ def test_the_candidate_kernel_equals_its_numpy_definition(seed):
     np.testing.assert_allclose(got[0], want[0], rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(got[1], want[1], rtol=1e-12, atol=1e-15)
     assert bool(got[2]) == bool(want[2])
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_pair_table_kernel_equals_its_numpy_definition(seed):
+    """The SSM's per-call table (terms, within and free split, rows, min S): bit for bit."""
+    rng = np.random.default_rng(300 + seed)
+    n_l, n_o = rng.integers(1, 9), rng.integers(1, 17)
+    D, within, _, grads = _pairs(rng, n_l, n_o)
+    if seed % 4 == 0:
+        within[:] = True  # no free pair
+    elif seed % 4 == 1:
+        within[:] = False  # all free
+    vh_o, m_o = rng.uniform(0, 2, n_o), rng.uniform(0, 0.2, n_o)
+    args = (D, within, 0.6, vh_o, m_o, 0.104, grads)
+    want = ssm.pair_table(*args)
+    got = KERNELS["pair_table"](*args)
+    assert len(got) == len(want)
+    for w, g in zip(want, got, strict=True):
+        assert np.asarray(g).dtype == np.asarray(w).dtype
+        np.testing.assert_array_equal(g, w)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_velocity_box_and_self_bound_kernels_equal_their_definitions(seed):
+    rng = np.random.default_rng(400 + seed)
+    n = 8
+    lower, upper = -rng.uniform(1, 3, n), rng.uniform(1, 3, n)
+    q = rng.uniform(lower - 0.01, upper + 0.01)
+    q[:2] = lower[:2] + 0.01 * rng.random(2)  # near a bound: the box is cut by Δt
+    vmax = rng.uniform(0.5, 3, n)
+    args = (q, lower, upper, vmax, 0.0174, 0.002)
+    for w, g in zip(evasion.velocity_box(*args), KERNELS["velocity_box"](*args), strict=True):
+        np.testing.assert_array_equal(g, w)
+    P = rng.normal(0, 0.5, (12, 12))
+    gi, gj = rng.integers(0, 12, 30), rng.integers(0, 12, 30)
+    reach = rng.uniform(0.0, 1.2, 30)
+    for limit in (-0.5, 0.06, 0.3, 2.0):
+        args = (P, gi, gj, reach, limit)
+        assert KERNELS["self_pairs_near"](*args) == evasion.self_pairs_near(*args)
+
+
+def test_fixture_prune_is_exact_and_never_hides_a_fixture_row():
+    """The compiled exact capsule–box test equals its Python definition, and wherever it says
+    "clear" the fixtures' distance calculator (Coal) finds no pair within d_i, so the evasion
+    rows are the same as the numpy definitions' — over boxes placed at random around the arm,
+    clear and in range."""
+    import coal
+    import pinocchio as pin
+
+    from hrica import fast
+    from hrica.obstacles import Obstacle
+    from hrica.robots import load_robot
+    from hrica.safety import EvasionLayer
+    from hrica.safety.evasion import _fixture_boxes, _fixtures_clear
+    from hrica.state import RobotState
+
+    robot = load_robot("dia10_left")
+    state = RobotState(robot)
+    rng = np.random.default_rng(5150)
+    clear_count = near_count = 0
+    for _ in range(40):
+        q = rng.uniform(robot.lower, robot.upper)
+        state.update(q)
+        fixtures = []
+        for _ in range(2):
+            R = pin.Quaternion(rng.normal(size=4)).normalized().matrix()
+            centre = state.ee_position + rng.uniform(-0.5, 0.5, 3)
+            box = coal.Box(*rng.uniform(0.05, 0.6, 3))
+            fixtures.append(Obstacle.from_shape(box, pin.SE3(R, centre), human=False))
+        layer = EvasionLayer(robot, fixtures=fixtures)
+        view = layer._placements(state)
+        assert view is not None
+        boxes = _fixture_boxes(layer.fixtures)
+        limit = layer.params.fixture_influence + 1e-6
+        args = (view, layer._cap_geoms, layer._cap_half, layer._cap_radius, *boxes, limit)
+        clear = _fixtures_clear()(*args)
+        assert clear == evasion.fixtures_clear(*args)
+        with fast.disabled():  # Coal's distances
+            fd = layer._fixture_calc.compute(state, layer.fixtures)
+        in_range = bool((fd.within & (fd.distances < layer.params.fixture_influence)).any())
+        if clear:
+            clear_count += 1
+            assert not in_range
+        near_count += in_range
+        got = layer.rows(state)[0]
+        with fast.disabled():
+            want = layer.rows(state)[0]
+        assert got.kind == want.kind and got.label == want.label
+        np.testing.assert_allclose(got.A, want.A, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(got.b, want.b, rtol=0, atol=1e-9)
+    assert clear_count >= 5 and near_count >= 5  # both sides were exercised

@@ -258,3 +258,48 @@ if numba is not None:
         return lo, hi
 
     KERNELS.update(self_pairs_near=self_pairs_near, velocity_box=velocity_box)
+
+    @numba.njit(cache=True)
+    def pair_table(D, within, eta_lim, vh_o, margin_o, t_r, gradients):  # pragma: no cover
+        """:func:`pair_terms` and the split into within and free pairs (see
+        ``ssm.pair_table``)."""
+        sep, v_h, margin, a0, free_bound, has_free = pair_terms(
+            D, within, eta_lim, vh_o, margin_o, t_r
+        )
+        n_l, n_o = D.shape
+        n = gradients.shape[2]
+        m = 0
+        for i in range(n_l):
+            for k in range(n_o):
+                if within[i, k]:
+                    m += 1
+        P = n_l * n_o
+        within_idx = np.empty(m, dtype=np.intp)
+        free_idx = np.empty(P - m, dtype=np.intp)
+        rows = np.empty((m, n))
+        sep_w, vh_w, m_w = np.empty(m), np.empty(m), np.empty(m)
+        a0_f, vh_f = np.empty(P - m), np.empty(P - m)
+        r = 0
+        f = 0
+        sep_min = math.inf
+        for i in range(n_l):
+            for k in range(n_o):
+                p = i * n_o + k
+                if sep[p] < sep_min:
+                    sep_min = sep[p]
+                if within[i, k]:
+                    within_idx[r] = p
+                    for j in range(n):
+                        rows[r, j] = -gradients[i, k, j]
+                    sep_w[r], vh_w[r], m_w[r] = sep[p], v_h[p], margin[p]
+                    r += 1
+                else:
+                    free_idx[f] = p
+                    a0_f[f], vh_f[f] = a0[p], v_h[p]
+                    f += 1
+        return (
+            sep, v_h, margin, a0, free_bound, has_free, within_idx, rows, sep_w, vh_w, m_w,
+            free_idx, a0_f, vh_f, sep_min,
+        )
+
+    KERNELS.update(pair_table=pair_table)

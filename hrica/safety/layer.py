@@ -203,6 +203,15 @@ class SafetyLayer:
             self.robot.velocity_limit,
         )
         self._margin = kin.limit_margin
+        # the evasion QP's box is limit_command's set (same limits, Δt and margin): then its
+        # command passes limit_command unchanged (see step)
+        self._box_is_limits = evasion is not None and (
+            evasion.dt == self.dt
+            and evasion.limit_margin == self._margin
+            and np.array_equal(evasion._lo, self._lo)
+            and np.array_equal(evasion._hi, self._hi)
+            and np.array_equal(evasion._vmax, self._vmax)
+        )
         self.incidents: list[Incident] = []
         self.overruns = 0
         self.stops = 0  # transitions into a watchdog stop
@@ -372,7 +381,16 @@ class SafetyLayer:
             u = ev.u
             if not trusted and self._touching(distances):
                 u = np.zeros_like(u)  # step 4d: stale obstacles and a person within d_s
-        final = limit_command(u, state.q, self._lo, self._hi, self._vmax, self.dt, self._margin).u
+        if ev is not None and u is ev.solution.u and self._box_is_limits:
+            # u is the QP's point, clipped into ℓ ≤ u ≤ h (a speed cap only shrinks the box):
+            # |u_i| ≤ θ̇_max,i, so limit_command's scale is 1 (|u_i|/θ̇_max,i ≤ 1, division is
+            # monotone), and h_i ≤ max(0, (θ_max,i − m − θ_i)/Δt), the same expression, likewise
+            # ℓ_i: nothing is clipped and limit_command would return u itself
+            final = u
+        else:
+            final = limit_command(
+                u, state.q, self._lo, self._hi, self._vmax, self.dt, self._margin
+            ).u
         self.ramp.reset(final)
         self._held = self._last
         self._last = final

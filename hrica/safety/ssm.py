@@ -432,6 +432,24 @@ def pair_terms(D, within, eta_lim: float, vh_o, margin_o, t_r: float) -> tuple:
     return sep, v_h, margin, a0, free_bound, has_free
 
 
+def pair_table(D, within, eta_lim: float, vh_o, margin_o, t_r: float, gradients) -> tuple:
+    """:func:`pair_terms` and their split into the pairs within η_lim and the free ones: the
+    terms of :func:`pair_terms`, then the within pairs' indices, rows −∇ηᵀ (m, n) and
+    (S, v_h, margin), the free pairs' indices and (a0, v_h), and min S [m] (row-major;
+    ``gradients`` (n_l, n_o, n))."""
+    sep, v_h, margin, a0, free_bound, has_free = pair_terms(D, within, eta_lim, vh_o, margin_o, t_r)
+    n_l, n_o = D.shape
+    flat = within.ravel()
+    within_idx = np.flatnonzero(flat)
+    rows = -gradients.reshape(n_l * n_o, -1)[within_idx]
+    free_idx = np.flatnonzero(~flat)
+    return (
+        sep, v_h, margin, a0, free_bound, has_free, within_idx, rows,
+        sep[within_idx], v_h[within_idx], margin[within_idx], free_idx, a0[free_idx],
+        v_h[free_idx], float(sep.min()),
+    )  # fmt: skip
+
+
 def admissible(v_h, margin, v, t_s: float, t_r: float, sep, tol: float) -> bool:
     """True if every pair retreats (v_r ≤ ``tol``) or keeps S ≥ S_p(v_r, T_s)."""
     return bool(((v <= tol) | (protective_distances(v_h, margin, v, t_s, t_r) <= sep)).all())
@@ -477,6 +495,7 @@ def verified_candidate(
 _DEFINITIONS = {
     "verified_candidate": verified_candidate,
     "pair_terms": pair_terms,
+    "pair_table": pair_table,
     "admissible": admissible,
     "pair_speeds": pair_speeds,
     "allowed_scales": allowed_scales,
@@ -724,30 +743,25 @@ class SpeedSeparationMonitor:
         t_r = p.reaction_time
         terms = [p.obstacle_terms(obstacles[k] if k < len(obstacles) else None) for k in range(n_o)]
         per_obstacle = np.array(terms, dtype=np.float64).reshape(n_o, 2)
-        within = distances.within
-        sep, v_h, margin, a0, free_bound, has_free = _formulas()["pair_terms"](
-            distances.distances, within, distances.eta_lim,
-            per_obstacle[:, 0].copy(), per_obstacle[:, 1].copy(), t_r,
+        (
+            sep, v_h, margin, a0, free_bound, has_free, within_idx, rows, sep_w, vh_w, m_w,
+            free_idx, a0_f, vh_f, sep_min,
+        ) = _formulas()["pair_table"](
+            distances.distances, distances.within, distances.eta_lim,
+            per_obstacle[:, 0].copy(), per_obstacle[:, 1].copy(), t_r, distances.gradients,
         )  # fmt: skip
-        flat = within.ravel()
         gradients = distances.gradients
         n = gradients.shape[-1]
         grads = gradients.reshape(n_l * n_o, n)
-        within_idx = np.flatnonzero(flat)
-        rows = -grads[within_idx]
-        if within_idx.size == flat.size:
-            free_idx = within_idx[:0]
+        if not free_idx.size:
             radii, stack = np.zeros(0), grads
         else:
-            free_idx = np.flatnonzero(~flat)
             jac, radii = self._link_speed_jacobians(state, distances, np.flatnonzero(has_free))
             stack = np.concatenate((grads, jac.reshape(-1, n)))
         stack = np.ascontiguousarray(stack)
         return _Pairs(
             (n_l, n_o), sep, v_h, margin, a0, within_idx, rows, free_idx, free_bound, radii,
-            stack, float(sep.min()),
-            (sep[within_idx], v_h[within_idx], margin[within_idx]),
-            (a0[free_idx], v_h[free_idx]),
+            stack, sep_min, (sep_w, vh_w, m_w), (a0_f, vh_f),
         )  # fmt: skip
 
     @staticmethod
