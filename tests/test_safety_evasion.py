@@ -216,6 +216,36 @@ def test_an_empty_damper_set_gives_the_least_relaxed_command():
     assert sol.u[0] <= 0.5 + 1e-12
 
 
+def test_a_relaxed_solution_reports_its_rows_active_at_the_relaxed_bound():
+    """``QPSolution.active`` of a relaxed solution names the rows at the bound the QP enforced,
+    b_λ = b + λ* max(−b, 0) on the soft rows (``QPSolution.bound``), not at the unreachable b:
+    u0 ≥ 1 (soft) against u0 ≤ 0.5 (hard) ends at u0 = 0.5 with both rows binding; two
+    opposite retreats on one joint end at u0 = 0 with both relaxed rows at 0."""
+    n = 2
+    box = (-2 * np.ones(n), 2 * np.ones(n))
+    A = np.array([[-1.0, 0.0], [1.0, 0.0]])
+    b = np.array([-1.0, 0.5])
+    soft = np.array([True, False])
+    sol = project_weighted(np.zeros(n), np.ones(n), A, b, *box, soft)
+    assert sol.status == "relaxed" and 0 < sol.relaxation < 1
+    want_bound = np.where(soft, b + sol.relaxation * np.maximum(-b, 0.0), b)
+    np.testing.assert_array_equal(sol.bound, want_bound)
+    np.testing.assert_array_equal(sol.active, np.abs(A @ sol.u - want_bound) <= 1e-9)
+    assert sol.active.tolist() == [True, True]  # u0 = 1 − λ* = 0.5 presses on both rows
+    np.testing.assert_allclose(sol.slack, [1.0 - sol.u[0], 0.0], atol=1e-12)  # as given
+    A = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0]])
+    b = np.array([-1.0, -1.0, 0.0])  # u0 ≥ 1, u0 ≤ −1 (soft), u1 ≥ 0 (hard)
+    sol = project_weighted(np.array([0.3, -0.5]), np.ones(n), A, b, *box, np.array([1, 1, 0], bool))
+    assert sol.status == "relaxed" and sol.relaxation == 1.0
+    np.testing.assert_array_equal(sol.bound, [0.0, 0.0, 0.0])
+    assert sol.active.tolist() == [True, True, True]
+    # an optimal solution: the bound is b itself
+    sol = project_weighted(np.array([0.3, 0.5]), np.ones(n), A[2:], b[2:], *box)
+    assert sol.status == "optimal" and sol.bound is not None
+    np.testing.assert_array_equal(sol.bound, b[2:])
+    assert not sol.active.any()
+
+
 def test_command_is_nominal_when_nothing_binds(layers):
     robot, layer = layers["dia10_left"]
     state = RobotState(robot, robot.q_home)

@@ -298,8 +298,21 @@ if numba is not None:
                     a0_f[f], vh_f[f] = a0[p], v_h[p]
                     f += 1
         return (
-            sep, v_h, margin, a0, free_bound, has_free, within_idx, rows, sep_w, vh_w, m_w,
-            free_idx, a0_f, vh_f, sep_min,
+            sep,
+            v_h,
+            margin,
+            a0,
+            free_bound,
+            has_free,
+            within_idx,
+            rows,
+            sep_w,
+            vh_w,
+            m_w,
+            free_idx,
+            a0_f,
+            vh_f,
+            sep_min,
         )
 
     KERNELS.update(pair_table=pair_table)

@@ -57,6 +57,18 @@ _PRIMAL_TOL = 1e-9
 _OPTIMAL = (1, 2)
 
 
+#: A row is active when |A u − b| ≤ this at u* [m/s or rad/s].
+_ACTIVE_TOL = 1e-9
+
+
+def _optimum(x, flag: int, lower, upper) -> NDArray[np.float64] | None:
+    """DAQP's point clipped into the box (its round-off there), or None if it gave no optimum
+    or a non-finite one."""
+    if flag not in _OPTIMAL or not np.isfinite(x).all():
+        return None
+    return np.minimum(np.maximum(x, lower), upper)
+
+
 class QPSolution(NamedTuple):
     """The result of :meth:`WeightedProjection.solve`.
 
@@ -65,10 +77,15 @@ class QPSolution(NamedTuple):
         status: ``"optimal"`` (every row kept), ``"relaxed"`` (the negative soft bounds
             relaxed by the fraction ``relaxation``) or ``"failed"`` (the solver gave no
             optimum even at λ = 1; u is then 0, inside every row with b ≥ 0).
-        slack: Violation of each row at u*, max(A u − b, 0), shape (m,).
-        active: Rows at their bound at u* (|A u − b| ≤ 1e-9), shape (m,) bool.
+        slack: Violation of each row at u*, max(A u − b, 0), shape (m,) (of the rows as given:
+            a relaxed soft row shows how far it was relaxed).
+        active: Rows at the bound that u* was solved for (|A u − b_λ| ≤ 1e-9, b_λ =
+            ``bound``), shape (m,) bool.
         iterations: DAQP's active-set iterations (all solves).
         relaxation: λ* (0 when optimal).
+        bound: b_λ, the bounds u* was solved for, shape (m,): b, or for a relaxed solution
+            b + λ* max(−b, 0) on the soft rows (module docstring); None only from code that
+            builds a QPSolution itself.
     """
 
     u: NDArray[np.float64]
@@ -77,6 +94,7 @@ class QPSolution(NamedTuple):
     active: NDArray[np.bool_]
     iterations: int
     relaxation: float = 0.0
+    bound: NDArray[np.float64] | None = None
 
 
 class WeightedProjection:
@@ -123,22 +141,25 @@ class WeightedProjection:
         f = -self.weights * u_bar
         bl = np.concatenate((lower, self._minus_inf(m)))
         x, flag, it = self._solve(f, A, b, lower, upper, bl)
-        status, lam = "optimal", 0.0
+        status, lam, bound = "optimal", 0.0, b
         if flag not in _OPTIMAL and m and soft is not None:
             need = np.where(soft & (b < 0.0), -b, 0.0)
             if need.any():
                 x, flag, it2, lam = self._relaxed(f, A, b, need, lower, upper, bl)
                 it += it2
-                status = "relaxed"
-        if flag not in _OPTIMAL or not np.isfinite(x).all():
+                status, bound = "relaxed", b + lam * need  # the bounds that x was solved for
+        x = _optimum(x, flag, lower, upper)
+        if x is None:
             x = np.zeros(n)
             status = "failed"
-        x = np.minimum(np.maximum(x, lower), upper)  # DAQP's round-off on the box
         if m:
-            r = A @ x - b
-            return QPSolution(x, status, np.maximum(r, 0.0), np.abs(r) <= 1e-9, it, lam)
+            r = A @ x
+            return QPSolution(
+                x, status, np.maximum(r - b, 0.0), np.abs(r - bound) <= _ACTIVE_TOL, it, lam,
+                bound,
+            )  # fmt: skip
         e = np.zeros(0)
-        return QPSolution(x, status, e, np.zeros(0, dtype=bool), it, lam)
+        return QPSolution(x, status, e, np.zeros(0, dtype=bool), it, lam, e)
 
     def solve_point(
         self,
@@ -152,9 +173,7 @@ class WeightedProjection:
         ``"failed"`` (no report: the SSM's candidates need the point only)."""
         bl = np.concatenate((lower, self._minus_inf(len(b))))
         x, flag, _ = self._solve(-self.weights * u_bar, A, b, lower, upper, bl)
-        if flag not in _OPTIMAL or not np.isfinite(x).all():
-            return None
-        return np.minimum(np.maximum(x, lower), upper)  # DAQP's round-off on the box
+        return _optimum(x, flag, lower, upper)
 
     def _solve(self, f, A, b, lower, upper, bl):
         bu = np.concatenate((upper, b))

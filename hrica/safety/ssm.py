@@ -584,16 +584,10 @@ class SpeedSeparationMonitor:
         """
         if self.method == "uniform":
             return self.compute_uniform(state, u, distances, obstacles)
-        u_bar = as_vector(u, state.n, "u")
-        n_l, n_o = distances.distances.shape
-        if n_o == 0:
-            return self._empty(u_bar, n_l)
-        f = _formulas()
-        pairs = self._pairs(state, distances, obstacles)
-        tau = self._tau(u_bar)
-        allowed, s_star, v_bar = self._uniform(pairs, u_bar, tau, f)
-        if s_star >= 1.0:
-            return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal", f, v_bar)
+        start = self._start(state, u, distances, obstacles)
+        if isinstance(start, SSMResult):
+            return start
+        u_bar, f, pairs, tau, allowed, s_star = start
         uniform = s_star * u_bar
         d = uniform - u_bar  # ‖·‖ as np.linalg.norm: √(dᵀd)
         best, best_dist = None, math.sqrt(float(d @ d)) * (1.0 - 1e-9)
@@ -638,16 +632,27 @@ class SpeedSeparationMonitor:
 
         Args: as :meth:`compute`.
         """
+        start = self._start(state, u, distances, obstacles)
+        if isinstance(start, SSMResult):
+            return start
+        u_bar, f, pairs, _, allowed, s = start
+        return self._result(pairs, u_bar, s * u_bar, s, allowed, "uniform", f)
+
+    def _start(self, state, u, distances, obstacles) -> SSMResult | tuple:
+        """The part both methods share: the ``"nominal"`` result when ū is admissible (or
+        there is no obstacle), else (ū, the formulas, the pairs, τ̄, s* of every pair, the
+        uniform scale s)."""
         u_bar = as_vector(u, state.n, "u")
         n_l, n_o = distances.distances.shape
         if n_o == 0:
             return self._empty(u_bar, n_l)
         f = _formulas()
         pairs = self._pairs(state, distances, obstacles)
-        allowed, s, v_bar = self._uniform(pairs, u_bar, self._tau(u_bar), f)
+        tau = self._tau(u_bar)
+        allowed, s, v_bar = self._uniform(pairs, u_bar, tau, f)
         if s >= 1.0:
             return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal", f, v_bar)
-        return self._result(pairs, u_bar, s * u_bar, s, allowed, "uniform", f)
+        return u_bar, f, pairs, tau, allowed, s
 
     def admits(
         self,

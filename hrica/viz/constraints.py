@@ -45,7 +45,6 @@ __all__ = [
 #: The tool's deviation segment p → p_d (orange).
 DEVIATION_COLOUR = (1.0, 0.5, 0.0)
 _PAIR_KINDS = ("obstacle", "fixture", "self")
-_ACTIVE_TOL = 1e-9  # [m/s], as QPSolution.active
 
 
 class ConstraintPicture(NamedTuple):
@@ -57,8 +56,8 @@ class ConstraintPicture(NamedTuple):
         link_points: Witness point on the link, shape (k, 3) [m].
         other_points: Witness point on the other body, shape (k, 3) [m].
         slack: s = b_λ − (−∇ηᵀu) ≥ 0, shape (k,) [m/s] (module docstring).
-        active: The row is at its enforced bound (s ≤ 10⁻⁹ m/s: ``EvasionResult.active``
-            when the solution is not relaxed), shape (k,).
+        active: The row is at its enforced bound b_λ (|s| ≤ 10⁻⁹ m/s:
+            ``EvasionResult.active``), shape (k,).
         slack_range: Rows with s ≤ this are drawn [m/s]; the colour scale.
         tool: The tool position p, shape (3,) [m] (None: not drawn).
         reference: The reference position p_d, shape (3,) [m] (None: not drawn).
@@ -108,12 +107,10 @@ def constraint_picture(
             f"result must be a hrica.safety.EvasionResult, got {type(result).__name__}"
         )
     slack_range = positive(slack_range, "slack_range", allow_zero=True)
-    b = np.asarray(rows.b, dtype=np.float64)
-    lam = float(result.solution.relaxation)
-    if lam > 0:  # the bounds the relaxed QP enforced
-        b = np.where(np.asarray(rows.soft, dtype=bool), b + lam * np.maximum(-b, 0.0), b)
+    sol = result.solution
+    b = np.asarray(rows.b if sol.bound is None else sol.bound, dtype=np.float64)  # b_λ
     slack = b - np.asarray(result.rate, dtype=np.float64)
-    active = np.abs(slack) <= _ACTIVE_TOL
+    active = np.asarray(sol.active, dtype=bool)
     pair = np.array([k in _PAIR_KINDS for k in rows.kind], dtype=bool)
     if rows.witness is None:
         raise InvalidParameterError("the result's rows carry no witness points")
