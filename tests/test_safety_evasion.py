@@ -486,5 +486,10 @@ def test_the_bench_rows_report_cycles_qp_and_constraint_counts():
         assert q["daqp"]["max_diff_vs_daqp"] == 0.0
         assert q["ssm_project_command"]["max_diff_vs_daqp"] < 1e-6
     assert r["qp"]["capsules"]["constraints"]["median"] > r["qp"]["cloud"]["constraints"]["median"]
+    assert r["evade"]["constraints_median"] == r["qp"]["cloud"]["constraints"]["median"]
+    assert r["evade"]["constraints_max"] == r["qp"]["cloud"]["constraints"]["max"]
     json.dumps(r)
-    assert any("targets:" in line for line in format_evasion_rows(r))
+    lines = format_evasion_rows(r)
+    assert any("targets:" in line for line in lines)
+    evade_row = next(line for line in lines if line.strip().startswith("evade "))
+    assert f"{r['evade']['constraints_max']} max) + box" in evade_row  # the constraint count

@@ -10,7 +10,9 @@ disturbance of the shared machine falls on all of them):
 
 The people walk toward the arm at 1 m/s (their ``velocity``), so the dampers bind.
 
-QP alone: every projection the ``evade`` cycles solved (rows, box, ū) is solved again, timed
+QP alone: every projection the ``evade`` cycles solve (rows, box, ū; recorded in an untimed
+second pass over the same trajectory, which also gives the constraint count printed beside
+the ``evade`` row) is solved again, timed
 per call in interleaved rounds, on two sets — the cloud's (few rows: one obstacle) and that of
 the 15 ground-truth body capsules of a person against the arm (tens of rows) — by
 
@@ -78,7 +80,17 @@ def _timed(fn: Callable[[NDArray], object], items, cpu: list[int] | None = None)
     return out
 
 
-def _cycles(robot, obstacles: list[Obstacle], problems: list):
+def _record(problems: list | None, layer, state: RobotState, safe) -> None:
+    """Append the evasion QP of the cycle (ū, rows, bounds, soft, box) to ``problems``."""
+    e = safe.evasion
+    if problems is not None and e is not None:
+        box = layer.evasion.box(state.q)
+        problems.append((e.nominal, e.rows.A, e.rows.b, e.rows.soft, *box))
+
+
+def _cycles(robot, obstacles: list[Obstacle], problems: list | None):
+    """The three cycles; the ``evade`` cycle appends its QP to ``problems`` (None: it does
+    not, as timed: the recording would be timed with it)."""
     from ..control.avoidance import AvoidanceController
     from ..references.sample import ReferenceSample
     from ..safety import EvasionLayer, SafetyLayer, SpeedSeparationMonitor
@@ -105,10 +117,8 @@ def _cycles(robot, obstacles: list[Obstacle], problems: list):
             def cycle(q, state=state, layer=layer, ref=ref, record=name == "evade"):
                 state.update(q)
                 safe = layer.step(state, ref, obstacles, 0.0)
-                if record and safe.evasion is not None:
-                    e = safe.evasion
-                    box = layer.evasion.box(state.q)
-                    problems.append((e.nominal, e.rows.A, e.rows.b, e.rows.soft, *box))
+                if record:
+                    _record(problems, layer, state, safe)
                 return safe.u
 
         out[name] = cycle
@@ -234,12 +244,10 @@ def run_evasion_bench(
         o = Obstacle.from_points(pts, resolution, label="person")
         o.velocity[:] = (-1.0, 0.0, 0.0)  # walking at the robot (the base is at the origin)
         obstacles.append(o)
-    problems: list = []
-    cycles = _cycles(robot, obstacles, problems)
+    cycles = _cycles(robot, obstacles, None)  # timed without recording the QPs
     for cycle in cycles.values():  # warm-up (octree warm starts, caches)
         for q in qs[-20:]:
             cycle(q)
-    problems.clear()
     blocks = np.array_split(np.arange(len(qs)), max(1, min(rounds, len(qs))))
     times: dict[str, list[int]] = {k: [] for k in cycles}
     cpu: dict[str, list[int]] = {k: [] for k in cycles}
@@ -253,6 +261,15 @@ def run_evasion_bench(
     out["cpu_ratio_evade_over_paper"] = (
         out["evade"]["cpu_median_us"] / out["paper"]["cpu_median_us"]
     )
+    # the QPs of the evade cycles, and the constraint count per cycle: the same cycles again,
+    # untimed, recording each cycle's QP
+    problems: list = []
+    record = _cycles(robot, obstacles, problems)["evade"]
+    for q in qs:
+        record(q)
+    rows = np.array([len(p[2]) for p in problems])
+    out["evade"]["constraints_median"] = float(np.median(rows)) if rows.size else 0.0
+    out["evade"]["constraints_max"] = int(rows.max()) if rows.size else 0
     paper = out["paper"]["median_us"]
     out["ratio_ssm_over_paper"] = out["ssm"]["median_us"] / paper
     out["ratio_evade_over_paper"] = out["evade"]["median_us"] / paper
@@ -288,9 +305,15 @@ def format_evasion_rows(r: dict) -> list[str]:
     for v in ("paper", "ssm", "evade"):
         cpu = r[v].get("cpu_median_us", float("nan"))
         cpu_paper = r["paper"].get("cpu_median_us", float("nan"))
+        rows = ""
+        if "constraints_median" in r[v]:
+            rows = (
+                f"   {r[v]['constraints_median']:.0f} rows median "
+                f"({r[v]['constraints_max']} max) + box"
+            )
         lines.append(
             f"  {v:<50}{r[v]['median_us']:>13.1f}{r[v]['p99_us']:>11.1f}"
-            f"{r[v]['median_us'] / paper:>10.2f}{cpu:>12.1f}{cpu / cpu_paper:>9.2f}"
+            f"{r[v]['median_us'] / paper:>10.2f}{cpu:>12.1f}{cpu / cpu_paper:>9.2f}{rows}"
         )
     for which, title in (("cloud", "the cloud"), ("capsules", "15 body capsules")):
         q = r["qp"][which]
