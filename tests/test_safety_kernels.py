@@ -184,3 +184,30 @@ def test_fixture_prune_is_exact_and_never_hides_a_fixture_row():
         np.testing.assert_allclose(got.A, want.A, rtol=0, atol=1e-9)
         np.testing.assert_allclose(got.b, want.b, rtol=0, atol=1e-9)
     assert clear_count >= 5 and near_count >= 5  # both sides were exercised
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_directional_qp_bounds_and_report_kernels_equal_their_definitions(seed):
+    """The directional QP's right-hand sides and box, T_s, and the report (S_p, the first
+    least-slack pair, v_a(T_s)): bit for bit, ties of the least slack included."""
+    rng = np.random.default_rng(500 + seed)
+    m, n = rng.integers(0, 12), 8
+    sep, v_h, margin = rng.uniform(-0.1, 0.8, m), rng.uniform(0, 2, m), rng.uniform(0, 0.2, m)
+    vmax, a = rng.uniform(0.5, 3, n), rng.uniform(2, 12, n)
+    for t_bound in (0.0, 0.01, 0.25):
+        args = (sep, v_h, margin, t_bound, 0.104, vmax, a, 1e-9)
+        for w, g in zip(ssm.qp_bounds(*args), KERNELS["qp_bounds"](*args), strict=True):
+            np.testing.assert_array_equal(g, w)
+    u = rng.normal(0, 1, n) * rng.choice([0.0, 1.0])
+    inv_a = 1.0 / a
+    assert KERNELS["stop_time"](u, inv_a) == ssm.stop_time(u, inv_a)
+    P = max(int(m), 1)
+    sep, v_h, margin = rng.uniform(-0.1, 0.8, P), rng.uniform(0, 2, P), rng.uniform(0, 0.2, P)
+    v_r = rng.normal(0, 0.5, P)
+    if P > 2 and seed % 2:
+        sep[1], v_h[1], margin[1], v_r[1] = sep[2], v_h[2], margin[2], v_r[2]  # a tie
+    want = ssm.report(u, inv_a, sep, v_h, margin, v_r, 0.104)
+    got = KERNELS["report"](u, inv_a, sep, v_h, margin, v_r, 0.104)
+    assert got[0] == want[0] and int(got[2]) == want[2]
+    np.testing.assert_array_equal(got[1], want[1])
+    np.testing.assert_array_equal(got[3], want[3])

@@ -316,3 +316,36 @@ if numba is not None:
         )
 
     KERNELS.update(pair_table=pair_table)
+
+    @numba.njit(cache=True)
+    def qp_bounds(sep, v_h, margin, t_bound, t_r, vmax, a, tol):  # pragma: no cover
+        """b, −c, c of the directional QP (see ``ssm.qp_bounds``)."""
+        w = allowed_speed(sep, v_h, margin, t_bound, t_r)
+        b = np.empty(w.shape[0])
+        for i in range(w.shape[0]):
+            x = w[i] - tol
+            b[i] = 0.0 if x < 0.0 else x
+        n = vmax.shape[0]
+        lo = np.empty(n)
+        cap = np.empty(n)
+        for i in range(n):
+            x = a[i] * t_bound
+            cap[i] = vmax[i] if vmax[i] < x else x
+            lo[i] = -cap[i]
+        return b, lo, cap
+
+    @numba.njit(cache=True)
+    def report(u, inv_a, sep, v_h, margin, v_r, t_r):  # pragma: no cover - compiled
+        """T_s, S_p, the least-slack pair and v_a(T_s) (see ``ssm.report``)."""
+        t_s = _tau(u, inv_a)
+        protective = protective_distances(v_h, margin, v_r, t_s, t_r)
+        j = 0
+        best = math.inf
+        for i in range(sep.shape[0]):
+            x = sep[i] - protective[i]
+            if x < best:
+                best = x
+                j = i
+        return t_s, protective, j, allowed_speed(sep, v_h, margin, t_s, t_r)
+
+    KERNELS.update(stop_time=_tau, qp_bounds=qp_bounds, report=report)

@@ -432,6 +432,29 @@ def pair_terms(D, within, eta_lim: float, vh_o, margin_o, t_r: float) -> tuple:
     return sep, v_h, margin, a0, free_bound, has_free
 
 
+def stop_time(u, inv_a) -> float:
+    """T_s = max_i |u_i| / a_i [s] (``inv_a`` = 1/a_i; 0 for n = 0)."""
+    return float((np.abs(u) * inv_a).max()) if u.size else 0.0
+
+
+def qp_bounds(sep, v_h, margin, t_bound: float, t_r: float, vmax, a, tol: float) -> tuple:
+    """The right-hand sides of the directional QP for the stop-time bound T = ``t_bound``:
+    b = max(v_a(T) − tol, 0) of the pairs within η_lim (rows ``tol`` inside v_a and ≥ 0, so
+    that u = 0 is feasible), the box −c ≤ u ≤ c with c = min(θ̇_max, a T): (b, −c, c)."""
+    w = allowed_speed(sep, v_h, margin, t_bound, t_r)
+    cap = np.minimum(vmax, a * t_bound)
+    return np.maximum(w - tol, 0.0), -cap, cap
+
+
+def report(u, inv_a, sep, v_h, margin, v_r, t_r: float) -> tuple:
+    """The command-dependent part of :class:`SSMResult` at u with speeds v_r: T_s, S_p of
+    every pair, the pair with the least S − S_p (the first) and v_a(T_s) of every pair."""
+    t_s = stop_time(u, inv_a)
+    protective = protective_distances(v_h, margin, v_r, t_s, t_r)
+    j = int(np.argmin(sep - protective))
+    return t_s, protective, j, allowed_speed(sep, v_h, margin, t_s, t_r)
+
+
 def pair_table(D, within, eta_lim: float, vh_o, margin_o, t_r: float, gradients) -> tuple:
     """:func:`pair_terms` and their split into the pairs within η_lim and the free ones: the
     terms of :func:`pair_terms`, then the within pairs' indices, rows −∇ηᵀ (m, n) and
@@ -496,6 +519,9 @@ _DEFINITIONS = {
     "verified_candidate": verified_candidate,
     "pair_terms": pair_terms,
     "pair_table": pair_table,
+    "stop_time": stop_time,
+    "qp_bounds": qp_bounds,
+    "report": report,
     "admissible": admissible,
     "pair_speeds": pair_speeds,
     "allowed_scales": allowed_scales,
@@ -728,10 +754,8 @@ class SpeedSeparationMonitor:
         )
 
     def _tau(self, u: NDArray[np.float64]) -> float:
-        """T_s = max_i |u_i| / a_i [s]."""
-        if not u.size:
-            return 0.0
-        return float((np.abs(u) * self._inv_a).max())
+        """T_s = max_i |u_i| / a_i [s] (:func:`stop_time`)."""
+        return _formulas()["stop_time"](u, self._inv_a)
 
     def _pairs(
         self, state: RobotState, distances: LinkDistances, obstacles: Sequence[Obstacle]
@@ -793,11 +817,10 @@ class SpeedSeparationMonitor:
         """The QP command for the stop-time bound T = ``t_bound`` [s] and its v_r, verified,
         or None (``qp``: the QP's rows and ū, shared by the bounds)."""
         t_r = self.params.reaction_time
-        w = f["allowed_speed"](*pairs.within_terms, t_bound, t_r)
-        cap = self._cap(t_bound)
         # rows 1 nm/s (RETREAT_TOLERANCE) inside v_a, and still ≥ 0 so that u = 0 is feasible
-        b = np.maximum(w - RETREAT_TOLERANCE, 0.0)
-        lo = -cap
+        b, lo, cap = f["qp_bounds"](
+            *pairs.within_terms, t_bound, t_r, self._vmax, self.deceleration, RETREAT_TOLERANCE
+        )
         u = _least_distance_solve(qp, b, lo, cap)
         if u is None:  # cannot happen (u = 0 is feasible): the safe side anyway
             return None
@@ -845,14 +868,13 @@ class SpeedSeparationMonitor:
         t_r = self.params.reaction_time
         if v_r is None:
             v_r = self._speeds(pairs, u, f)
-        t_s = self._tau(u)
-        protective = f["protective_distances"](pairs.v_h, pairs.margin, v_r, t_s, t_r)
-        j = int(np.argmin(pairs.sep - protective))  # the first least slack
+        t_s, protective, j, a_s = f["report"](
+            u, self._inv_a, pairs.sep, pairs.v_h, pairs.margin, v_r, t_r
+        )  # j: the first least slack
         if scale is None:
             nn = float(u_bar @ u_bar)
             scale = 1.0 if nn == 0.0 else min(max(float(u_bar @ u) / nn, 0.0), 1.0)
         shape = pairs.shape
-        a_s = f["allowed_speed"](pairs.sep, pairs.v_h, pairs.margin, t_s, t_r)
         return SSMResult(
             scale, u, pairs.sep_min, float(protective[j]), divmod(j, shape[1]),
             v_r.reshape(shape), protective.reshape(shape), allowed.reshape(shape), t_s, method,
