@@ -211,3 +211,16 @@ def test_directional_qp_bounds_and_report_kernels_equal_their_definitions(seed):
     assert got[0] == want[0] and int(got[2]) == want[2]
     np.testing.assert_array_equal(got[1], want[1])
     np.testing.assert_array_equal(got[3], want[3])
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_joint_bound_checks_equal_their_definitions(seed):
+    from hrica.safety import layer
+
+    rng = np.random.default_rng(600 + seed)
+    lower, upper = -rng.uniform(1, 3, 8), rng.uniform(1, 3, 8)
+    for q in (rng.uniform(lower, upper), rng.uniform(lower - 0.2, upper + 0.2), lower, upper):
+        for room in (0.0, 0.15, 1.0):
+            args = (q, lower, upper, room)
+            assert KERNELS["joints_clear"](*args) == evasion.joints_clear(*args)
+        assert KERNELS["in_box"](q, lower, upper) == layer.in_box(q, lower, upper)

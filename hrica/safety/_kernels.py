@@ -349,3 +349,21 @@ if numba is not None:
         return t_s, protective, j, allowed_speed(sep, v_h, margin, t_s, t_r)
 
     KERNELS.update(stop_time=_tau, qp_bounds=qp_bounds, report=report)
+
+    @numba.njit(cache=True)
+    def joints_clear(q, lower, upper, room):  # pragma: no cover - compiled
+        """Every joint at least ``room`` from both bounds (see ``evasion.joints_clear``)."""
+        for i in range(q.shape[0]):
+            if not (upper[i] - q[i] >= room and q[i] - lower[i] >= room):
+                return False
+        return True
+
+    @numba.njit(cache=True)
+    def in_box(q, lower, upper):  # pragma: no cover - compiled
+        """lower ≤ q ≤ upper for every joint (see ``layer.in_box``)."""
+        for i in range(q.shape[0]):
+            if q[i] < lower[i] or q[i] > upper[i]:
+                return False
+        return True
+
+    KERNELS.update(joints_clear=joints_clear, in_box=in_box)

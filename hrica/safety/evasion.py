@@ -362,17 +362,18 @@ def _fixtures_clear():
     return _CLEAR_COMPILED
 
 
-def _fixture_boxes(fixtures) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+def _fixture_boxes(fixtures, out=None) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
     """Poses (n_f, 3, 4) and half extents (n_f, 3) [m] of fixtures that are all ``coal.Box``
-    (read every cycle: a fixture may be moved or resized in place), or None."""
-
-    poses, halves = [], []
-    for f in fixtures:
+    (read every cycle: a fixture may be moved or resized in place), or None; written into
+    ``out`` (a pair of such arrays) when given."""
+    n_f = len(fixtures)
+    poses, halves = out if out is not None else (np.empty((n_f, 3, 4)), np.empty((n_f, 3)))
+    for k, f in enumerate(fixtures):
         if type(f.geometry) is not coal.Box:
             return None
-        poses.append(f.placement.homogeneous[:3])
-        halves.append(f.geometry.halfSide)
-    return np.array(poses), np.array(halves, dtype=np.float64)
+        poses[k] = f.placement.homogeneous[:3]
+        halves[k] = f.geometry.halfSide
+    return poses, halves
 
 
 def _drop_flat(block: tuple | None) -> tuple | None:
@@ -448,6 +449,12 @@ def fixtures_clear(P, geoms, half, radius, boxes, box_half, limit: float) -> boo
             if delta - radius[k] < limit:
                 return False
     return True
+
+
+def joints_clear(q, lower, upper, room: float) -> bool:
+    """Every joint is at least ``room`` [rad] from both of its bounds (no joint damper row)."""
+    up, down = upper - q, q - lower
+    return bool(min(up.min(), down.min()) >= room)
 
 
 def velocity_box(q, lower, upper, vmax, margin: float, dt: float):
@@ -542,6 +549,8 @@ class EvasionLayer:
         self._joint_labels = [(f"{name}+", f"{name}-") for name in robot.joint_names]
         self._cap_geoms = np.array([c[0] for c in caps], dtype=np.intp)
         self._view_of = None  # (GeometryData, its placement view) of the last state
+        n_f = len(self.fixtures)
+        self._box_buffers = (np.empty((n_f, 3, 4)), np.empty((n_f, 3)))  # _fixture_boxes
 
     # ----------------------------------------------------------------- rows
     # Each builder returns a block of rows (kinds, labels, d, A, b, soft, pairs) or None, in
@@ -654,7 +663,7 @@ class EvasionLayer:
         would find no pair within d_i: the same rows, none)."""
         if view is None:
             return self._fixtures_near(H)
-        boxes = _fixture_boxes(self.fixtures)
+        boxes = _fixture_boxes(self.fixtures, self._box_buffers)
         if boxes is None or not self._all_capsules:
             H = np.array([self._homogeneous(view, g) for g in self._geoms])
             return self._fixtures_near(H)
@@ -681,9 +690,11 @@ class EvasionLayer:
     def _joint_rows(self, q: NDArray[np.float64]):
         p = self.params
         span = p.joint_influence - p.joint_safety
-        up, down = self._hi - q, q - self._lo
-        if min(up.min(), down.min()) >= p.joint_influence:
+        if (_KERNELS["joints_clear"] if fast.enabled() and _KERNELS else joints_clear)(
+            q, self._lo, self._hi, p.joint_influence
+        ):
             return None
+        up, down = self._hi - q, q - self._lo
         room = np.stack((up, down), axis=1)  # (n, 2): to the upper, lower bound
         ji, side = np.nonzero(room < p.joint_influence)  # joint by joint, + before −
         r = ji.size

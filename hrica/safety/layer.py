@@ -68,18 +68,25 @@ import coal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import fast
 from .._validation import positive
 from ..control.avoidance import AvoidanceController, AvoidanceStep
 from ..control.velocity_limits import limit_command
 from ..obstacles import Obstacle
 from ..references.sample import ReferenceSample
 from ..state import RobotState
+from ._kernels import KERNELS as _KERNELS
 from .deceleration import CommandRamp, deceleration_limits
 from .evasion import EvasionLayer, EvasionResult
 from .ssm import SpeedSeparationMonitor, SSMResult
 from .watchdog import PerceptionWatchdog, WatchdogStatus
 
 __all__ = ["CycleMode", "Incident", "SafeStep", "SafetyLayer"]
+
+
+def in_box(q, lower, upper) -> bool:
+    """lower ≤ q ≤ upper for every joint (:mod:`hrica.safety._kernels` compiles it)."""
+    return not bool(((q < lower) | (q > upper)).any())
 
 
 class CycleMode(IntEnum):
@@ -230,6 +237,8 @@ class SafetyLayer:
         return step
 
     def _recovery(self, q: NDArray[np.float64], u: NDArray[np.float64]):
+        if (_KERNELS["in_box"] if fast.enabled() and _KERNELS else in_box)(q, self._lo, self._hi):
+            return u, np.zeros(q.size, dtype=bool)  # no joint outside its limits
         lo, hi = self._lo + self._margin, self._hi - self._margin
         below, above = q < self._lo, q > self._hi
         out = below | above
