@@ -63,7 +63,8 @@ def test_damper_row_kernel_equals_its_numpy_definition(seed):
     v_o = rng.normal(0, 1, (n_o, 3))
     cap = np.where(rng.random((n_l, n_o)) < 0.3, np.inf, rng.uniform(0, 1, (n_l, n_o)))
     for mode in (0, 1, 2):
-        args = (D, within, normals, grads, v_o, cap, mode, 0.4, 0.08, 0.8, 0.05)
+        p_link, p_obs = rng.normal(size=(2, n_l, n_o, 3))
+        args = (D, within, normals, grads, v_o, cap, mode, 0.4, 0.08, 0.8, 0.05, p_link, p_obs)
         for w, g in zip(evasion.damper_rows(*args), KERNELS["damper_rows"](*args), strict=True):
             np.testing.assert_array_equal(g, w)
 

@@ -131,7 +131,9 @@ if numba is not None:
         return True
 
     @numba.njit(cache=True)
-    def damper_rows(D, within, normals, gradients, v_o, cap, mode, di, ds, xi, v_sep):
+    def damper_rows(
+        D, within, normals, gradients, v_o, cap, mode, di, ds, xi, v_sep, p_link, p_obstacle
+    ):
         """The rows of the pairs (see ``evasion.damper_rows``)."""  # pragma: no cover
         n_l, n_o = D.shape
         n = gradients.shape[2]
@@ -145,6 +147,7 @@ if numba is not None:
         d = np.empty(count)
         A = np.empty((count, n))
         b = np.empty(count)
+        W = np.empty((count, 2, 3))
         r = 0
         for i in range(n_l):
             for k in range(n_o):
@@ -154,6 +157,9 @@ if numba is not None:
                 ii[r], kk[r], d[r] = i, k, x
                 for j in range(n):
                     A[r, j] = -gradients[i, k, j]
+                for j in range(3):
+                    W[r, 0, j] = p_link[i, k, j]
+                    W[r, 1, j] = p_obstacle[i, k, j]
                 if mode == 2:
                     b[r] = 0.0
                 else:
@@ -170,7 +176,7 @@ if numba is not None:
                         bound = min(bound, -v_sep)
                     b[r] = bound
                 r += 1
-        return ii, kk, d, A, b
+        return ii, kk, d, A, b, W
 
     @numba.njit(cache=True)
     def _tau(u, inv_a):  # pragma: no cover - compiled

@@ -304,15 +304,18 @@ class _SelfPairs:
         self.reach = (self.half + self.radius)[self.si] + (self.half + self.radius)[self.sj]
 
 
-def damper_rows(D, within, normals, gradients, v_o, cap, mode: int, di, ds, xi, v_sep):
+def damper_rows(
+    D, within, normals, gradients, v_o, cap, mode: int, di, ds, xi, v_sep, p_link, p_obstacle
+):
     r"""The pair rows −∇ηᵀu ≤ b of one distance set, vectorised over the pairs (row-major).
 
     Which pairs: ``mode`` 0 those within d_i, 1 every pair within the cutoff (each capped by
     ``cap``, (n_l, n_o) [m/s]), 2 (stopping) those below d_s, with b = 0 ("never closer").
     Otherwise b = min(cap, ξ (d − d_s)/(d_i − d_s) − max(nᵀv_O, 0)) within d_i and
     min(b, −v_sep) below d_s. ``D``, ``within`` (n_l, n_o); ``normals`` (n_l, n_o, 3);
-    ``gradients`` (n_l, n_o, n); ``v_o`` (n_o, 3). Returns the link and obstacle index, d [m],
-    A = −∇ηᵀ (r, n) and b (r,) of the r rows (:mod:`hrica.safety._kernels` compiles it).
+    ``gradients`` (n_l, n_o, n); ``v_o`` (n_o, 3); ``p_link``, ``p_obstacle`` the witness points
+    (n_l, n_o, 3). Returns the link and obstacle index, d [m], A = −∇ηᵀ (r, n), b (r,) and the
+    witness points (r, 2, 3) [m] of the r rows (:mod:`hrica.safety._kernels` compiles it).
     """
     if mode == 2:
         use = within & (D < ds)
@@ -323,15 +326,16 @@ def damper_rows(D, within, normals, gradients, v_o, cap, mode: int, di, ds, xi, 
     ii, kk = np.nonzero(use)
     d = D[ii, kk]
     A = -gradients[ii, kk]
+    witness = np.stack((p_link[ii, kk], p_obstacle[ii, kk]), axis=1)
     if mode == 2:
-        return ii, kk, d, A, np.zeros(ii.size)
+        return ii, kk, d, A, np.zeros(ii.size), witness
     b = cap[ii, kk].astype(np.float64) if mode == 1 else np.full(ii.size, np.inf)
     near = d < di
     # only the approaching part of the obstacle's velocity: max(nᵀv_O, 0)
     approach = np.maximum((normals[ii, kk] * v_o[kk]).sum(axis=1), 0.0)
     b = np.where(near, np.minimum(b, xi * (d - ds) / (di - ds) - approach), b)
     b = np.where(d < ds, np.minimum(b, -v_sep), b)
-    return ii, kk, d, A, b
+    return ii, kk, d, A, b, witness
 
 
 def _damper_rows():
@@ -566,9 +570,10 @@ class EvasionLayer:
             for k in range(min(len(obstacles), len(v_o))):
                 v_o[k] = obstacles[k].velocity
         mode = 2 if stopping else (1 if cap is not None else 0)
-        ii, kk, d, A, b = _damper_rows()(
+        ii, kk, d, A, b, witness = _damper_rows()(
             dist.distances, dist.within, dist.normals, dist.gradients, v_o,
             cap if cap is not None else dist.distances, mode, di, ds, xi, p.separation_speed,
+            dist.points_link, dist.points_obstacle,
         )  # fmt: skip
         r = ii.size
         if not r:
@@ -577,7 +582,6 @@ class EvasionLayer:
         links, labels = dist.links, dist.labels
         il, kl = ii.tolist(), kk.tolist()
         names = [f"{links[i].name}|{labels[k]}" for i, k in zip(il, kl, strict=True)]
-        witness = np.stack((dist.points_link[ii, kk], dist.points_obstacle[ii, kk]), axis=1)
         return (kind,) * r, names, d, A, b, soft, tuple(zip(il, kl, strict=True)), witness
 
     def _self_rows(self, state: RobotState, H, stopping: bool = False):
