@@ -225,3 +225,26 @@ def test_joint_bound_checks_equal_their_definitions(seed):
             args = (q, lower, upper, room)
             assert KERNELS["joints_clear"](*args) == evasion.joints_clear(*args)
         assert KERNELS["in_box"](q, lower, upper) == layer.in_box(q, lower, upper)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_the_limit_check_kernel_says_when_limit_command_changes_nothing(seed):
+    """The compiled check is True exactly when ``limit_command`` returns the command itself
+    (finite, within the speed limits, not leaving the position bounds within Δt)."""
+    from hrica.safety import layer
+
+    rng = np.random.default_rng(700 + seed)
+    lower, upper = -rng.uniform(1, 3, 8), rng.uniform(1, 3, 8)
+    vmax = rng.uniform(0.5, 3, 8)
+    seen = set()
+    for _ in range(50):
+        q = rng.uniform(lower - 0.01, upper + 0.01)
+        q[rng.integers(8)] = rng.choice([lower[0], upper[0], 0.0])
+        u = rng.normal(0, 1.2, 8) * rng.choice([0.05, 1.0])
+        if rng.random() < 0.1:
+            u[rng.integers(8)] = np.nan
+        args = (u, q, lower, upper, vmax, 0.002, 0.0174)
+        want = layer.within_limits(*args)
+        assert KERNELS["within_limits"](*args) == want
+        seen.add(want)
+    assert seen == {True, False}

@@ -373,3 +373,18 @@ if numba is not None:
         return True
 
     KERNELS.update(joints_clear=joints_clear, in_box=in_box)
+
+    @numba.njit(cache=True)
+    def within_limits(u, q, lower, upper, vmax, dt, margin):  # pragma: no cover - compiled
+        """``limit_command`` would return ``u`` unchanged (see ``layer.within_limits``)."""
+        for i in range(u.shape[0]):
+            x = u[i]
+            if not math.isfinite(x) or abs(x) / vmax[i] > 1.0:
+                return False
+            hi = (upper[i] - margin - q[i]) / dt
+            lo = (lower[i] + margin - q[i]) / dt
+            if x > (0.0 if hi < 0.0 else hi) or x < (0.0 if lo > 0.0 else lo):
+                return False
+        return True
+
+    KERNELS.update(within_limits=within_limits)

@@ -84,6 +84,12 @@ from .watchdog import PerceptionWatchdog, WatchdogStatus
 __all__ = ["CycleMode", "Incident", "SafeStep", "SafetyLayer"]
 
 
+def within_limits(u, q, lower, upper, vmax, dt: float, margin: float) -> bool:
+    """:func:`~hrica.control.limit_command` returns ``u`` itself (finite, no joint above its
+    speed limit, none leaving its position bounds within Δt): the same tests, in its order."""
+    return limit_command(u, q, lower, upper, vmax, dt, margin).u is u
+
+
 def in_box(q, lower, upper) -> bool:
     """lower ≤ q ≤ upper for every joint (:mod:`hrica.safety._kernels` compiles it)."""
     return not bool(((q < lower) | (q > upper)).any())
@@ -396,6 +402,14 @@ class SafetyLayer:
             # monotone), and h_i ≤ max(0, (θ_max,i − m − θ_i)/Δt), the same expression, likewise
             # ℓ_i: nothing is clipped and limit_command would return u itself
             final = u
+        elif (
+            fast.enabled()
+            and _KERNELS
+            and _KERNELS["within_limits"](
+                u, state.q, self._lo, self._hi, self._vmax, self.dt, self._margin
+            )
+        ):
+            final = u  # limit_command would return u itself (its tests, compiled)
         else:
             final = limit_command(
                 u, state.q, self._lo, self._hi, self._vmax, self.dt, self._margin
