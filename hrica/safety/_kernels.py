@@ -1,11 +1,16 @@
-r"""Compiled paths (Numba) of the SSM's per-pair formulas (:mod:`hrica.safety.ssm`).
+r"""Compiled paths (Numba) of the safety layer's small formulas (SSM, evasion rows, layer).
 
-Each kernel evaluates, in one compiled loop over the pairs, the numpy definition of the same
-name in :mod:`hrica.safety.ssm` (``pair_speeds``, ``allowed_scales``, ``allowed_speed``,
-``protective_distances``): the same IEEE operations in the same order per pair, so the same
-numbers bit for bit (tested). :mod:`hrica.fast` switches between both; without Numba the
-numpy definitions run. A few to a few tens of pairs per call: one compiled call costs less
-than the dozen small numpy calls of the definition.
+Each kernel evaluates, in one compiled loop, the numpy (or plain Python) definition of the
+same name: in :mod:`hrica.safety.ssm` (``pair_speeds``, ``allowed_scales``, ``allowed_speed``,
+``protective_distances``, ``pair_terms``, ``pair_table``, ``admissible``,
+``verified_candidate``, ``qp_bounds``, ``report``, ``stop_time``), :mod:`hrica.safety.evasion`
+(``damper_rows``, ``self_pairs_near``, ``velocity_box``, ``joints_clear``; its
+``fixtures_clear`` is compiled there, from its own source) and :mod:`hrica.safety.layer`
+(``in_box``, ``within_limits``): the same IEEE operations in the same order, so the same
+numbers bit for bit (tested; ``verified_candidate``'s matrix product to 1 ulp).
+:mod:`hrica.fast` switches between both; without Numba the definitions run. A few to a few
+tens of pairs per call: one compiled call costs less than the dozen small numpy calls of the
+definition.
 """
 
 from __future__ import annotations
