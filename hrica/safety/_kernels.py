@@ -1,11 +1,16 @@
-r"""Compiled paths (Numba) of the SSM's per-pair formulas (:mod:`hrica.safety.ssm`).
+r"""Compiled paths (Numba) of the safety layer's small formulas (SSM, evasion rows, layer).
 
-Each kernel evaluates, in one compiled loop over the pairs, the numpy definition of the same
-name in :mod:`hrica.safety.ssm` (``pair_speeds``, ``allowed_scales``, ``allowed_speed``,
-``protective_distances``): the same IEEE operations in the same order per pair, so the same
-numbers bit for bit (tested). :mod:`hrica.fast` switches between both; without Numba the
-numpy definitions run. A few to a few tens of pairs per call: one compiled call costs less
-than the dozen small numpy calls of the definition.
+Each kernel evaluates, in one compiled loop, the numpy (or plain Python) definition of the
+same name: in :mod:`hrica.safety.ssm` (``pair_speeds``, ``allowed_scales``, ``allowed_speed``,
+``protective_distances``, ``pair_terms``, ``pair_table``, ``admissible``,
+``verified_candidate``, ``qp_bounds``, ``report``, ``stop_time``), :mod:`hrica.safety.evasion`
+(``damper_rows``, ``self_pairs_near``, ``velocity_box``, ``joints_clear``; its
+``fixtures_clear`` is compiled there, from its own source) and :mod:`hrica.safety.layer`
+(``in_box``, ``within_limits``): the same IEEE operations in the same order, so the same
+numbers bit for bit (tested; ``verified_candidate``'s matrix product to 1 ulp).
+:mod:`hrica.fast` switches between both; without Numba the definitions run. A few to a few
+tens of pairs per call: one compiled call costs less than the dozen small numpy calls of the
+definition.
 """
 
 from __future__ import annotations
@@ -131,7 +136,9 @@ if numba is not None:
         return True
 
     @numba.njit(cache=True)
-    def damper_rows(D, within, normals, gradients, v_o, cap, mode, di, ds, xi, v_sep):
+    def damper_rows(
+        D, within, normals, gradients, v_o, cap, mode, di, ds, xi, v_sep, p_link, p_obstacle
+    ):
         """The rows of the pairs (see ``evasion.damper_rows``)."""  # pragma: no cover
         n_l, n_o = D.shape
         n = gradients.shape[2]
@@ -145,6 +152,7 @@ if numba is not None:
         d = np.empty(count)
         A = np.empty((count, n))
         b = np.empty(count)
+        W = np.empty((count, 2, 3))
         r = 0
         for i in range(n_l):
             for k in range(n_o):
@@ -154,6 +162,9 @@ if numba is not None:
                 ii[r], kk[r], d[r] = i, k, x
                 for j in range(n):
                     A[r, j] = -gradients[i, k, j]
+                for j in range(3):
+                    W[r, 0, j] = p_link[i, k, j]
+                    W[r, 1, j] = p_obstacle[i, k, j]
                 if mode == 2:
                     b[r] = 0.0
                 else:
@@ -170,7 +181,7 @@ if numba is not None:
                         bound = min(bound, -v_sep)
                     b[r] = bound
                 r += 1
-        return ii, kk, d, A, b
+        return ii, kk, d, A, b, W
 
     @numba.njit(cache=True)
     def _tau(u, inv_a):  # pragma: no cover - compiled
@@ -229,3 +240,156 @@ if numba is not None:
         pair_terms=pair_terms, admissible=admissible, damper_rows=damper_rows,
         verified_candidate=verified_candidate,
     )  # fmt: skip
+
+    @numba.njit(cache=True)
+    def self_pairs_near(P, gi, gj, reach, limit):  # pragma: no cover - compiled
+        """Some self pair within the bound (see ``evasion.self_pairs_near``)."""
+        for k in range(gi.shape[0]):
+            a, b = gi[k], gj[k]
+            d0 = P[a, 9] - P[b, 9]
+            d1 = P[a, 10] - P[b, 10]
+            d2 = P[a, 11] - P[b, 11]
+            if math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - reach[k] < limit:
+                return True
+        return False
+
+    @numba.njit(cache=True)
+    def velocity_box(q, lower, upper, vmax, margin, dt):  # pragma: no cover - compiled
+        """ℓ, h of the evasion QP's box (see ``evasion.velocity_box``)."""
+        n = q.shape[0]
+        lo = np.empty(n)
+        hi = np.empty(n)
+        for i in range(n):
+            x = (lower[i] + margin - q[i]) / dt
+            x = 0.0 if x > 0.0 else x
+            lo[i] = -vmax[i] if -vmax[i] > x else x
+            y = (upper[i] - margin - q[i]) / dt
+            y = 0.0 if y < 0.0 else y
+            hi[i] = vmax[i] if vmax[i] < y else y
+        return lo, hi
+
+    KERNELS.update(self_pairs_near=self_pairs_near, velocity_box=velocity_box)
+
+    @numba.njit(cache=True)
+    def pair_table(D, within, eta_lim, vh_o, margin_o, t_r, gradients):  # pragma: no cover
+        """:func:`pair_terms` and the split into within and free pairs (see
+        ``ssm.pair_table``)."""
+        sep, v_h, margin, a0, free_bound, has_free = pair_terms(
+            D, within, eta_lim, vh_o, margin_o, t_r
+        )
+        n_l, n_o = D.shape
+        n = gradients.shape[2]
+        m = 0
+        for i in range(n_l):
+            for k in range(n_o):
+                if within[i, k]:
+                    m += 1
+        P = n_l * n_o
+        within_idx = np.empty(m, dtype=np.intp)
+        free_idx = np.empty(P - m, dtype=np.intp)
+        rows = np.empty((m, n))
+        sep_w, vh_w, m_w = np.empty(m), np.empty(m), np.empty(m)
+        a0_f, vh_f = np.empty(P - m), np.empty(P - m)
+        r = 0
+        f = 0
+        sep_min = math.inf
+        for i in range(n_l):
+            for k in range(n_o):
+                p = i * n_o + k
+                if sep[p] < sep_min:
+                    sep_min = sep[p]
+                if within[i, k]:
+                    within_idx[r] = p
+                    for j in range(n):
+                        rows[r, j] = -gradients[i, k, j]
+                    sep_w[r], vh_w[r], m_w[r] = sep[p], v_h[p], margin[p]
+                    r += 1
+                else:
+                    free_idx[f] = p
+                    a0_f[f], vh_f[f] = a0[p], v_h[p]
+                    f += 1
+        return (
+            sep,
+            v_h,
+            margin,
+            a0,
+            free_bound,
+            has_free,
+            within_idx,
+            rows,
+            sep_w,
+            vh_w,
+            m_w,
+            free_idx,
+            a0_f,
+            vh_f,
+            sep_min,
+        )
+
+    KERNELS.update(pair_table=pair_table)
+
+    @numba.njit(cache=True)
+    def qp_bounds(sep, v_h, margin, t_bound, t_r, vmax, a, tol):  # pragma: no cover
+        """b, −c, c of the directional QP (see ``ssm.qp_bounds``)."""
+        w = allowed_speed(sep, v_h, margin, t_bound, t_r)
+        b = np.empty(w.shape[0])
+        for i in range(w.shape[0]):
+            x = w[i] - tol
+            b[i] = 0.0 if x < 0.0 else x
+        n = vmax.shape[0]
+        lo = np.empty(n)
+        cap = np.empty(n)
+        for i in range(n):
+            x = a[i] * t_bound
+            cap[i] = vmax[i] if vmax[i] < x else x
+            lo[i] = -cap[i]
+        return b, lo, cap
+
+    @numba.njit(cache=True)
+    def report(u, inv_a, sep, v_h, margin, v_r, t_r):  # pragma: no cover - compiled
+        """T_s, S_p, the least-slack pair and v_a(T_s) (see ``ssm.report``)."""
+        t_s = _tau(u, inv_a)
+        protective = protective_distances(v_h, margin, v_r, t_s, t_r)
+        j = 0
+        best = math.inf
+        for i in range(sep.shape[0]):
+            x = sep[i] - protective[i]
+            if x < best:
+                best = x
+                j = i
+        return t_s, protective, j, allowed_speed(sep, v_h, margin, t_s, t_r)
+
+    KERNELS.update(stop_time=_tau, qp_bounds=qp_bounds, report=report)
+
+    @numba.njit(cache=True)
+    def joints_clear(q, lower, upper, room):  # pragma: no cover - compiled
+        """Every joint at least ``room`` from both bounds (see ``evasion.joints_clear``)."""
+        for i in range(q.shape[0]):
+            if not (upper[i] - q[i] >= room and q[i] - lower[i] >= room):
+                return False
+        return True
+
+    @numba.njit(cache=True)
+    def in_box(q, lower, upper):  # pragma: no cover - compiled
+        """lower ≤ q ≤ upper for every joint (see ``layer.in_box``)."""
+        for i in range(q.shape[0]):
+            if q[i] < lower[i] or q[i] > upper[i]:
+                return False
+        return True
+
+    KERNELS.update(joints_clear=joints_clear, in_box=in_box)
+
+    @numba.njit(cache=True)
+    def within_limits(u, q, lower, upper, vmax, dt, margin):  # pragma: no cover - compiled
+        """``limit_command`` would return ``u`` unchanged (see ``layer.within_limits``)."""
+        for i in range(u.shape[0]):
+            x = u[i]
+            if not math.isfinite(x) or abs(x) / vmax[i] > 1.0:
+                return False
+            hi = (upper[i] - margin - q[i]) / dt
+            lo = (lower[i] + margin - q[i]) / dt
+            if x > (0.0 if hi < 0.0 else hi) or x < (0.0 if lo > 0.0 else lo):
+                return False
+        return True
+
+    KERNELS.update(within_limits=within_limits)

@@ -68,18 +68,31 @@ import coal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import fast
 from .._validation import positive
 from ..control.avoidance import AvoidanceController, AvoidanceStep
 from ..control.velocity_limits import limit_command
 from ..obstacles import Obstacle
 from ..references.sample import ReferenceSample
 from ..state import RobotState
+from ._kernels import KERNELS as _KERNELS
 from .deceleration import CommandRamp, deceleration_limits
 from .evasion import EvasionLayer, EvasionResult
 from .ssm import SpeedSeparationMonitor, SSMResult
 from .watchdog import PerceptionWatchdog, WatchdogStatus
 
 __all__ = ["CycleMode", "Incident", "SafeStep", "SafetyLayer"]
+
+
+def within_limits(u, q, lower, upper, vmax, dt: float, margin: float) -> bool:
+    """:func:`~hrica.control.limit_command` returns ``u`` itself (finite, no joint above its
+    speed limit, none leaving its position bounds within Δt): the same tests, in its order."""
+    return limit_command(u, q, lower, upper, vmax, dt, margin).u is u
+
+
+def in_box(q, lower, upper) -> bool:
+    """lower ≤ q ≤ upper for every joint (:mod:`hrica.safety._kernels` compiles it)."""
+    return not bool(((q < lower) | (q > upper)).any())
 
 
 class CycleMode(IntEnum):
@@ -203,6 +216,15 @@ class SafetyLayer:
             self.robot.velocity_limit,
         )
         self._margin = kin.limit_margin
+        # the evasion QP's box is limit_command's set (same limits, Δt and margin): then its
+        # command passes limit_command unchanged (see step)
+        self._box_is_limits = evasion is not None and (
+            evasion.dt == self.dt
+            and evasion.limit_margin == self._margin
+            and np.array_equal(evasion._lo, self._lo)
+            and np.array_equal(evasion._hi, self._hi)
+            and np.array_equal(evasion._vmax, self._vmax)
+        )
         self.incidents: list[Incident] = []
         self.overruns = 0
         self.stops = 0  # transitions into a watchdog stop
@@ -221,6 +243,8 @@ class SafetyLayer:
         return step
 
     def _recovery(self, q: NDArray[np.float64], u: NDArray[np.float64]):
+        if (_KERNELS["in_box"] if fast.enabled() and _KERNELS else in_box)(q, self._lo, self._hi):
+            return u, np.zeros(q.size, dtype=bool)  # no joint outside its limits
         lo, hi = self._lo + self._margin, self._hi - self._margin
         below, above = q < self._lo, q > self._hi
         out = below | above
@@ -372,7 +396,24 @@ class SafetyLayer:
             u = ev.u
             if not trusted and self._touching(distances):
                 u = np.zeros_like(u)  # step 4d: stale obstacles and a person within d_s
-        final = limit_command(u, state.q, self._lo, self._hi, self._vmax, self.dt, self._margin).u
+        if ev is not None and u is ev.solution.u and self._box_is_limits:
+            # u is the QP's point, clipped into ℓ ≤ u ≤ h (a speed cap only shrinks the box):
+            # |u_i| ≤ θ̇_max,i, so limit_command's scale is 1 (|u_i|/θ̇_max,i ≤ 1, division is
+            # monotone), and h_i ≤ max(0, (θ_max,i − m − θ_i)/Δt), the same expression, likewise
+            # ℓ_i: nothing is clipped and limit_command would return u itself
+            final = u
+        elif (
+            fast.enabled()
+            and _KERNELS
+            and _KERNELS["within_limits"](
+                u, state.q, self._lo, self._hi, self._vmax, self.dt, self._margin
+            )
+        ):
+            final = u  # limit_command would return u itself (its tests, compiled)
+        else:
+            final = limit_command(
+                u, state.q, self._lo, self._hi, self._vmax, self.dt, self._margin
+            ).u
         self.ramp.reset(final)
         self._held = self._last
         self._last = final

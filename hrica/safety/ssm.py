@@ -432,6 +432,47 @@ def pair_terms(D, within, eta_lim: float, vh_o, margin_o, t_r: float) -> tuple:
     return sep, v_h, margin, a0, free_bound, has_free
 
 
+def stop_time(u, inv_a) -> float:
+    """T_s = max_i |u_i| / a_i [s] (``inv_a`` = 1/a_i; 0 for n = 0)."""
+    return float((np.abs(u) * inv_a).max()) if u.size else 0.0
+
+
+def qp_bounds(sep, v_h, margin, t_bound: float, t_r: float, vmax, a, tol: float) -> tuple:
+    """The right-hand sides of the directional QP for the stop-time bound T = ``t_bound``:
+    b = max(v_a(T) − tol, 0) of the pairs within η_lim (rows ``tol`` inside v_a and ≥ 0, so
+    that u = 0 is feasible), the box −c ≤ u ≤ c with c = min(θ̇_max, a T): (b, −c, c)."""
+    w = allowed_speed(sep, v_h, margin, t_bound, t_r)
+    cap = np.minimum(vmax, a * t_bound)
+    return np.maximum(w - tol, 0.0), -cap, cap
+
+
+def report(u, inv_a, sep, v_h, margin, v_r, t_r: float) -> tuple:
+    """The command-dependent part of :class:`SSMResult` at u with speeds v_r: T_s, S_p of
+    every pair, the pair with the least S − S_p (the first) and v_a(T_s) of every pair."""
+    t_s = stop_time(u, inv_a)
+    protective = protective_distances(v_h, margin, v_r, t_s, t_r)
+    j = int(np.argmin(sep - protective))
+    return t_s, protective, j, allowed_speed(sep, v_h, margin, t_s, t_r)
+
+
+def pair_table(D, within, eta_lim: float, vh_o, margin_o, t_r: float, gradients) -> tuple:
+    """:func:`pair_terms` and their split into the pairs within η_lim and the free ones: the
+    terms of :func:`pair_terms`, then the within pairs' indices, rows −∇ηᵀ (m, n) and
+    (S, v_h, margin), the free pairs' indices and (a0, v_h), and min S [m] (row-major;
+    ``gradients`` (n_l, n_o, n))."""
+    sep, v_h, margin, a0, free_bound, has_free = pair_terms(D, within, eta_lim, vh_o, margin_o, t_r)
+    n_l, n_o = D.shape
+    flat = within.ravel()
+    within_idx = np.flatnonzero(flat)
+    rows = -gradients.reshape(n_l * n_o, -1)[within_idx]
+    free_idx = np.flatnonzero(~flat)
+    return (
+        sep, v_h, margin, a0, free_bound, has_free, within_idx, rows,
+        sep[within_idx], v_h[within_idx], margin[within_idx], free_idx, a0[free_idx],
+        v_h[free_idx], float(sep.min()),
+    )  # fmt: skip
+
+
 def admissible(v_h, margin, v, t_s: float, t_r: float, sep, tol: float) -> bool:
     """True if every pair retreats (v_r ≤ ``tol``) or keeps S ≥ S_p(v_r, T_s)."""
     return bool(((v <= tol) | (protective_distances(v_h, margin, v, t_s, t_r) <= sep)).all())
@@ -477,6 +518,10 @@ def verified_candidate(
 _DEFINITIONS = {
     "verified_candidate": verified_candidate,
     "pair_terms": pair_terms,
+    "pair_table": pair_table,
+    "stop_time": stop_time,
+    "qp_bounds": qp_bounds,
+    "report": report,
     "admissible": admissible,
     "pair_speeds": pair_speeds,
     "allowed_scales": allowed_scales,
@@ -565,16 +610,10 @@ class SpeedSeparationMonitor:
         """
         if self.method == "uniform":
             return self.compute_uniform(state, u, distances, obstacles)
-        u_bar = as_vector(u, state.n, "u")
-        n_l, n_o = distances.distances.shape
-        if n_o == 0:
-            return self._empty(u_bar, n_l)
-        f = _formulas()
-        pairs = self._pairs(state, distances, obstacles)
-        tau = self._tau(u_bar)
-        allowed, s_star, v_bar = self._uniform(pairs, u_bar, tau, f)
-        if s_star >= 1.0:
-            return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal", f, v_bar)
+        start = self._start(state, u, distances, obstacles)
+        if isinstance(start, SSMResult):
+            return start
+        u_bar, f, pairs, tau, allowed, s_star = start
         uniform = s_star * u_bar
         d = uniform - u_bar  # ‖·‖ as np.linalg.norm: √(dᵀd)
         best, best_dist = None, math.sqrt(float(d @ d)) * (1.0 - 1e-9)
@@ -619,16 +658,27 @@ class SpeedSeparationMonitor:
 
         Args: as :meth:`compute`.
         """
+        start = self._start(state, u, distances, obstacles)
+        if isinstance(start, SSMResult):
+            return start
+        u_bar, f, pairs, _, allowed, s = start
+        return self._result(pairs, u_bar, s * u_bar, s, allowed, "uniform", f)
+
+    def _start(self, state, u, distances, obstacles) -> SSMResult | tuple:
+        """The part both methods share: the ``"nominal"`` result when ū is admissible (or
+        there is no obstacle), else (ū, the formulas, the pairs, τ̄, s* of every pair, the
+        uniform scale s)."""
         u_bar = as_vector(u, state.n, "u")
         n_l, n_o = distances.distances.shape
         if n_o == 0:
             return self._empty(u_bar, n_l)
         f = _formulas()
         pairs = self._pairs(state, distances, obstacles)
-        allowed, s, v_bar = self._uniform(pairs, u_bar, self._tau(u_bar), f)
+        tau = self._tau(u_bar)
+        allowed, s, v_bar = self._uniform(pairs, u_bar, tau, f)
         if s >= 1.0:
             return self._result(pairs, u_bar, u_bar.copy(), 1.0, allowed, "nominal", f, v_bar)
-        return self._result(pairs, u_bar, s * u_bar, s, allowed, "uniform", f)
+        return u_bar, f, pairs, tau, allowed, s
 
     def admits(
         self,
@@ -704,10 +754,8 @@ class SpeedSeparationMonitor:
         )
 
     def _tau(self, u: NDArray[np.float64]) -> float:
-        """T_s = max_i |u_i| / a_i [s]."""
-        if not u.size:
-            return 0.0
-        return float((np.abs(u) * self._inv_a).max())
+        """T_s = max_i |u_i| / a_i [s] (:func:`stop_time`)."""
+        return _formulas()["stop_time"](u, self._inv_a)
 
     def _pairs(
         self, state: RobotState, distances: LinkDistances, obstacles: Sequence[Obstacle]
@@ -724,30 +772,25 @@ class SpeedSeparationMonitor:
         t_r = p.reaction_time
         terms = [p.obstacle_terms(obstacles[k] if k < len(obstacles) else None) for k in range(n_o)]
         per_obstacle = np.array(terms, dtype=np.float64).reshape(n_o, 2)
-        within = distances.within
-        sep, v_h, margin, a0, free_bound, has_free = _formulas()["pair_terms"](
-            distances.distances, within, distances.eta_lim,
-            per_obstacle[:, 0].copy(), per_obstacle[:, 1].copy(), t_r,
+        (
+            sep, v_h, margin, a0, free_bound, has_free, within_idx, rows, sep_w, vh_w, m_w,
+            free_idx, a0_f, vh_f, sep_min,
+        ) = _formulas()["pair_table"](
+            distances.distances, distances.within, distances.eta_lim,
+            per_obstacle[:, 0].copy(), per_obstacle[:, 1].copy(), t_r, distances.gradients,
         )  # fmt: skip
-        flat = within.ravel()
         gradients = distances.gradients
         n = gradients.shape[-1]
         grads = gradients.reshape(n_l * n_o, n)
-        within_idx = np.flatnonzero(flat)
-        rows = -grads[within_idx]
-        if within_idx.size == flat.size:
-            free_idx = within_idx[:0]
+        if not free_idx.size:
             radii, stack = np.zeros(0), grads
         else:
-            free_idx = np.flatnonzero(~flat)
             jac, radii = self._link_speed_jacobians(state, distances, np.flatnonzero(has_free))
             stack = np.concatenate((grads, jac.reshape(-1, n)))
         stack = np.ascontiguousarray(stack)
         return _Pairs(
             (n_l, n_o), sep, v_h, margin, a0, within_idx, rows, free_idx, free_bound, radii,
-            stack, float(sep.min()),
-            (sep[within_idx], v_h[within_idx], margin[within_idx]),
-            (a0[free_idx], v_h[free_idx]),
+            stack, sep_min, (sep_w, vh_w, m_w), (a0_f, vh_f),
         )  # fmt: skip
 
     @staticmethod
@@ -774,11 +817,10 @@ class SpeedSeparationMonitor:
         """The QP command for the stop-time bound T = ``t_bound`` [s] and its v_r, verified,
         or None (``qp``: the QP's rows and ū, shared by the bounds)."""
         t_r = self.params.reaction_time
-        w = f["allowed_speed"](*pairs.within_terms, t_bound, t_r)
-        cap = self._cap(t_bound)
         # rows 1 nm/s (RETREAT_TOLERANCE) inside v_a, and still ≥ 0 so that u = 0 is feasible
-        b = np.maximum(w - RETREAT_TOLERANCE, 0.0)
-        lo = -cap
+        b, lo, cap = f["qp_bounds"](
+            *pairs.within_terms, t_bound, t_r, self._vmax, self.deceleration, RETREAT_TOLERANCE
+        )
         u = _least_distance_solve(qp, b, lo, cap)
         if u is None:  # cannot happen (u = 0 is feasible): the safe side anyway
             return None
@@ -826,14 +868,13 @@ class SpeedSeparationMonitor:
         t_r = self.params.reaction_time
         if v_r is None:
             v_r = self._speeds(pairs, u, f)
-        t_s = self._tau(u)
-        protective = f["protective_distances"](pairs.v_h, pairs.margin, v_r, t_s, t_r)
-        j = int(np.argmin(pairs.sep - protective))  # the first least slack
+        t_s, protective, j, a_s = f["report"](
+            u, self._inv_a, pairs.sep, pairs.v_h, pairs.margin, v_r, t_r
+        )  # j: the first least slack
         if scale is None:
             nn = float(u_bar @ u_bar)
             scale = 1.0 if nn == 0.0 else min(max(float(u_bar @ u) / nn, 0.0), 1.0)
         shape = pairs.shape
-        a_s = f["allowed_speed"](pairs.sep, pairs.v_h, pairs.margin, t_s, t_r)
         return SSMResult(
             scale, u, pairs.sep_min, float(protective[j]), divmod(j, shape[1]),
             v_r.reshape(shape), protective.reshape(shape), allowed.reshape(shape), t_s, method,
