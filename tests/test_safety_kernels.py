@@ -63,7 +63,8 @@ def test_damper_row_kernel_equals_its_numpy_definition(seed):
     v_o = rng.normal(0, 1, (n_o, 3))
     cap = np.where(rng.random((n_l, n_o)) < 0.3, np.inf, rng.uniform(0, 1, (n_l, n_o)))
     for mode in (0, 1, 2):
-        args = (D, within, normals, grads, v_o, cap, mode, 0.4, 0.08, 0.8, 0.05)
+        p_link, p_obs = rng.normal(size=(2, n_l, n_o, 3))
+        args = (D, within, normals, grads, v_o, cap, mode, 0.4, 0.08, 0.8, 0.05, p_link, p_obs)
         for w, g in zip(evasion.damper_rows(*args), KERNELS["damper_rows"](*args), strict=True):
             np.testing.assert_array_equal(g, w)
 
@@ -93,3 +94,157 @@ def test_the_candidate_kernel_equals_its_numpy_definition(seed):
     np.testing.assert_allclose(got[0], want[0], rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(got[1], want[1], rtol=1e-12, atol=1e-15)
     assert bool(got[2]) == bool(want[2])
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_pair_table_kernel_equals_its_numpy_definition(seed):
+    """The SSM's per-call table (terms, within and free split, rows, min S): bit for bit."""
+    rng = np.random.default_rng(300 + seed)
+    n_l, n_o = rng.integers(1, 9), rng.integers(1, 17)
+    D, within, _, grads = _pairs(rng, n_l, n_o)
+    if seed % 4 == 0:
+        within[:] = True  # no free pair
+    elif seed % 4 == 1:
+        within[:] = False  # all free
+    vh_o, m_o = rng.uniform(0, 2, n_o), rng.uniform(0, 0.2, n_o)
+    args = (D, within, 0.6, vh_o, m_o, 0.104, grads)
+    want = ssm.pair_table(*args)
+    got = KERNELS["pair_table"](*args)
+    assert len(got) == len(want)
+    for w, g in zip(want, got, strict=True):
+        assert np.asarray(g).dtype == np.asarray(w).dtype
+        np.testing.assert_array_equal(g, w)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_velocity_box_and_self_bound_kernels_equal_their_definitions(seed):
+    rng = np.random.default_rng(400 + seed)
+    n = 8
+    lower, upper = -rng.uniform(1, 3, n), rng.uniform(1, 3, n)
+    q = rng.uniform(lower - 0.01, upper + 0.01)
+    q[:2] = lower[:2] + 0.01 * rng.random(2)  # near a bound: the box is cut by Δt
+    vmax = rng.uniform(0.5, 3, n)
+    args = (q, lower, upper, vmax, 0.0174, 0.002)
+    for w, g in zip(evasion.velocity_box(*args), KERNELS["velocity_box"](*args), strict=True):
+        np.testing.assert_array_equal(g, w)
+    P = rng.normal(0, 0.5, (12, 12))
+    gi, gj = rng.integers(0, 12, 30), rng.integers(0, 12, 30)
+    reach = rng.uniform(0.0, 1.2, 30)
+    for limit in (-0.5, 0.06, 0.3, 2.0):
+        args = (P, gi, gj, reach, limit)
+        assert KERNELS["self_pairs_near"](*args) == evasion.self_pairs_near(*args)
+
+
+def test_fixture_prune_is_exact_and_never_hides_a_fixture_row():
+    """The compiled exact capsule–box test equals its Python definition, and wherever it says
+    "clear" the fixtures' distance calculator (Coal) finds no pair within d_i, so the evasion
+    rows are the same as the numpy definitions' — over boxes placed at random around the arm,
+    clear and in range."""
+    import coal
+    import pinocchio as pin
+
+    from hrica import fast
+    from hrica.obstacles import Obstacle
+    from hrica.robots import load_robot
+    from hrica.safety import EvasionLayer
+    from hrica.safety.evasion import _fixture_boxes, _fixtures_clear
+    from hrica.state import RobotState
+
+    robot = load_robot("dia10_left")
+    state = RobotState(robot)
+    rng = np.random.default_rng(5150)
+    clear_count = near_count = 0
+    for _ in range(40):
+        q = rng.uniform(robot.lower, robot.upper)
+        state.update(q)
+        fixtures = []
+        for _ in range(2):
+            R = pin.Quaternion(rng.normal(size=4)).normalized().matrix()
+            centre = state.ee_position + rng.uniform(-0.5, 0.5, 3)
+            box = coal.Box(*rng.uniform(0.05, 0.6, 3))
+            fixtures.append(Obstacle.from_shape(box, pin.SE3(R, centre), human=False))
+        layer = EvasionLayer(robot, fixtures=fixtures)
+        view = layer._placements(state)
+        assert view is not None
+        boxes = _fixture_boxes(layer.fixtures)
+        limit = layer.params.fixture_influence + 1e-6
+        args = (view, layer._cap_geoms, layer._cap_half, layer._cap_radius, *boxes, limit)
+        clear = _fixtures_clear()(*args)
+        assert clear == evasion.fixtures_clear(*args)
+        with fast.disabled():  # Coal's distances
+            fd = layer._fixture_calc.compute(state, layer.fixtures)
+        in_range = bool((fd.within & (fd.distances < layer.params.fixture_influence)).any())
+        if clear:
+            clear_count += 1
+            assert not in_range
+        near_count += in_range
+        got = layer.rows(state)[0]
+        with fast.disabled():
+            want = layer.rows(state)[0]
+        assert got.kind == want.kind and got.label == want.label
+        np.testing.assert_allclose(got.A, want.A, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(got.b, want.b, rtol=0, atol=1e-9)
+    assert clear_count >= 5 and near_count >= 5  # both sides were exercised
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_directional_qp_bounds_and_report_kernels_equal_their_definitions(seed):
+    """The directional QP's right-hand sides and box, T_s, and the report (S_p, the first
+    least-slack pair, v_a(T_s)): bit for bit, ties of the least slack included."""
+    rng = np.random.default_rng(500 + seed)
+    m, n = rng.integers(0, 12), 8
+    sep, v_h, margin = rng.uniform(-0.1, 0.8, m), rng.uniform(0, 2, m), rng.uniform(0, 0.2, m)
+    vmax, a = rng.uniform(0.5, 3, n), rng.uniform(2, 12, n)
+    for t_bound in (0.0, 0.01, 0.25):
+        args = (sep, v_h, margin, t_bound, 0.104, vmax, a, 1e-9)
+        for w, g in zip(ssm.qp_bounds(*args), KERNELS["qp_bounds"](*args), strict=True):
+            np.testing.assert_array_equal(g, w)
+    u = rng.normal(0, 1, n) * rng.choice([0.0, 1.0])
+    inv_a = 1.0 / a
+    assert KERNELS["stop_time"](u, inv_a) == ssm.stop_time(u, inv_a)
+    P = max(int(m), 1)
+    sep, v_h, margin = rng.uniform(-0.1, 0.8, P), rng.uniform(0, 2, P), rng.uniform(0, 0.2, P)
+    v_r = rng.normal(0, 0.5, P)
+    if P > 2 and seed % 2:
+        sep[1], v_h[1], margin[1], v_r[1] = sep[2], v_h[2], margin[2], v_r[2]  # a tie
+    want = ssm.report(u, inv_a, sep, v_h, margin, v_r, 0.104)
+    got = KERNELS["report"](u, inv_a, sep, v_h, margin, v_r, 0.104)
+    assert got[0] == want[0] and int(got[2]) == want[2]
+    np.testing.assert_array_equal(got[1], want[1])
+    np.testing.assert_array_equal(got[3], want[3])
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_joint_bound_checks_equal_their_definitions(seed):
+    from hrica.safety import layer
+
+    rng = np.random.default_rng(600 + seed)
+    lower, upper = -rng.uniform(1, 3, 8), rng.uniform(1, 3, 8)
+    for q in (rng.uniform(lower, upper), rng.uniform(lower - 0.2, upper + 0.2), lower, upper):
+        for room in (0.0, 0.15, 1.0):
+            args = (q, lower, upper, room)
+            assert KERNELS["joints_clear"](*args) == evasion.joints_clear(*args)
+        assert KERNELS["in_box"](q, lower, upper) == layer.in_box(q, lower, upper)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_the_limit_check_kernel_says_when_limit_command_changes_nothing(seed):
+    """The compiled check is True exactly when ``limit_command`` returns the command itself
+    (finite, within the speed limits, not leaving the position bounds within Δt)."""
+    from hrica.safety import layer
+
+    rng = np.random.default_rng(700 + seed)
+    lower, upper = -rng.uniform(1, 3, 8), rng.uniform(1, 3, 8)
+    vmax = rng.uniform(0.5, 3, 8)
+    seen = set()
+    for _ in range(50):
+        q = rng.uniform(lower - 0.01, upper + 0.01)
+        q[rng.integers(8)] = rng.choice([lower[0], upper[0], 0.0])
+        u = rng.normal(0, 1.2, 8) * rng.choice([0.05, 1.0])
+        if rng.random() < 0.1:
+            u[rng.integers(8)] = np.nan
+        args = (u, q, lower, upper, vmax, 0.002, 0.0174)
+        want = layer.within_limits(*args)
+        assert KERNELS["within_limits"](*args) == want
+        seen.add(want)
+    assert seen == {True, False}

@@ -78,6 +78,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import coal
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
@@ -87,6 +88,7 @@ from .._validation import as_vector, positive
 from ..avoidance.link_distances import LinkDistanceCalculator, LinkDistances
 from ..exceptions import InvalidParameterError
 from ..geometry import segment_distances
+from ..geometry.closest import closest_segment_box
 from ..obstacles import Obstacle
 from ..robots.capsules import segment_of
 from ..robots.robot import Robot
@@ -302,15 +304,18 @@ class _SelfPairs:
         self.reach = (self.half + self.radius)[self.si] + (self.half + self.radius)[self.sj]
 
 
-def damper_rows(D, within, normals, gradients, v_o, cap, mode: int, di, ds, xi, v_sep):
+def damper_rows(
+    D, within, normals, gradients, v_o, cap, mode: int, di, ds, xi, v_sep, p_link, p_obstacle
+):
     r"""The pair rows −∇ηᵀu ≤ b of one distance set, vectorised over the pairs (row-major).
 
     Which pairs: ``mode`` 0 those within d_i, 1 every pair within the cutoff (each capped by
     ``cap``, (n_l, n_o) [m/s]), 2 (stopping) those below d_s, with b = 0 ("never closer").
     Otherwise b = min(cap, ξ (d − d_s)/(d_i − d_s) − max(nᵀv_O, 0)) within d_i and
     min(b, −v_sep) below d_s. ``D``, ``within`` (n_l, n_o); ``normals`` (n_l, n_o, 3);
-    ``gradients`` (n_l, n_o, n); ``v_o`` (n_o, 3). Returns the link and obstacle index, d [m],
-    A = −∇ηᵀ (r, n) and b (r,) of the r rows (:mod:`hrica.safety._kernels` compiles it).
+    ``gradients`` (n_l, n_o, n); ``v_o`` (n_o, 3); ``p_link``, ``p_obstacle`` the witness points
+    (n_l, n_o, 3). Returns the link and obstacle index, d [m], A = −∇ηᵀ (r, n), b (r,) and the
+    witness points (r, 2, 3) [m] of the r rows (:mod:`hrica.safety._kernels` compiles it).
     """
     if mode == 2:
         use = within & (D < ds)
@@ -321,20 +326,58 @@ def damper_rows(D, within, normals, gradients, v_o, cap, mode: int, di, ds, xi, 
     ii, kk = np.nonzero(use)
     d = D[ii, kk]
     A = -gradients[ii, kk]
+    witness = np.stack((p_link[ii, kk], p_obstacle[ii, kk]), axis=1)
     if mode == 2:
-        return ii, kk, d, A, np.zeros(ii.size)
+        return ii, kk, d, A, np.zeros(ii.size), witness
     b = cap[ii, kk].astype(np.float64) if mode == 1 else np.full(ii.size, np.inf)
     near = d < di
     # only the approaching part of the obstacle's velocity: max(nᵀv_O, 0)
     approach = np.maximum((normals[ii, kk] * v_o[kk]).sum(axis=1), 0.0)
     b = np.where(near, np.minimum(b, xi * (d - ds) / (di - ds) - approach), b)
     b = np.where(d < ds, np.minimum(b, -v_sep), b)
-    return ii, kk, d, A, b
+    return ii, kk, d, A, b, witness
 
 
 def _damper_rows():
     """The compiled :func:`damper_rows` when :mod:`hrica.fast` is on, else the definition."""
     return _KERNELS["damper_rows"] if fast.enabled() and _KERNELS else damper_rows
+
+
+#: Margin over the fixtures' cutoff d_i of :func:`fixtures_clear` [m]: far above the 10⁻⁹ m
+#: agreement of the closed form with Coal.
+_CLEAR_MARGIN = 1e-6
+_CLEAR_COMPILED = None
+
+
+def _fixtures_clear():
+    """The Numba compilation of :func:`fixtures_clear` (its closest-point function compiled
+    too; on first use)."""
+    global _CLEAR_COMPILED
+    if _CLEAR_COMPILED is None:
+        import numba
+
+        from ..avoidance.primitive_pairs import _jit_closest
+        from ..geometry import closest as cl
+
+        g = dict(globals())
+        g["closest_segment_box"] = _jit_closest(numba, cl)["closest_segment_box"]
+        code = fixtures_clear.__code__
+        _CLEAR_COMPILED = numba.njit(cache=True)(type(fixtures_clear)(code, g, "fixtures_clear"))
+    return _CLEAR_COMPILED
+
+
+def _fixture_boxes(fixtures, out=None) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """Poses (n_f, 3, 4) and half extents (n_f, 3) [m] of fixtures that are all ``coal.Box``
+    (read every cycle: a fixture may be moved or resized in place), or None; written into
+    ``out`` (a pair of such arrays) when given."""
+    n_f = len(fixtures)
+    poses, halves = out if out is not None else (np.empty((n_f, 3, 4)), np.empty((n_f, 3)))
+    for k, f in enumerate(fixtures):
+        if type(f.geometry) is not coal.Box:
+            return None
+        poses[k] = f.placement.homogeneous[:3]
+        halves[k] = f.geometry.halfSide
+    return poses, halves
 
 
 def _drop_flat(block: tuple | None) -> tuple | None:
@@ -368,6 +411,63 @@ def _block(out: list) -> tuple | None:
         np.array(b, dtype=np.float64), np.array(soft, dtype=bool), pair,
         np.array(witness, dtype=np.float64),
     )  # fmt: skip
+
+
+def self_pairs_near(P, gi, gj, reach, limit: float) -> bool:
+    """Some self pair may be within ``limit`` [m]: ‖c_i − c_j‖ − (h_i + r_i + h_j + r_j) <
+    limit for a pair (the centre-distance bound of :meth:`EvasionLayer._self_rows`).
+
+    ``P``: the placements of the collision objects, (n_g, 12) (R column-major, then t:
+    :func:`~hrica.avoidance.primitive_pairs.placement_view`); ``gi``, ``gj``: the objects of
+    each pair; ``reach``: h_i + r_i + h_j + r_j of each pair [m] (:mod:`hrica.safety._kernels`
+    compiles it).
+    """
+    c = P[:, 9:12]
+    gap = np.sqrt(((c[gi] - c[gj]) ** 2).sum(axis=1)) - reach
+    return bool((gap < limit).any())
+
+
+def fixtures_clear(P, geoms, half, radius, boxes, box_half, limit: float) -> bool:
+    r"""Every movable capsule is at least ``limit`` [m] from every box fixture (exactly: the
+    closest points of its axis a–b = c ∓ h z and the box,
+    :func:`~hrica.geometry.closest.closest_segment_box`, δ − r ≥ limit), so the fixtures'
+    distance calculator would find no pair within its cutoff (the caller adds a margin over
+    the closed form's 10⁻⁹ m agreement with Coal).
+
+    ``P``: placements (n_g, 12) as in :func:`self_pairs_near`; ``geoms``, ``half``,
+    ``radius``: the capsules' objects, half lengths h and radii r [m]; ``boxes``: the boxes'
+    poses, (n_f, 3, 4); ``box_half``: their half extents, (n_f, 3) [m]
+    (:mod:`hrica.safety._kernels` compiles it).
+    """
+    a = np.empty(3)
+    b = np.empty(3)
+    for k in range(geoms.shape[0]):
+        g = geoms[k]
+        for j in range(3):
+            z = half[k] * P[g, 6 + j]
+            a[j] = P[g, 9 + j] - z
+            b[j] = P[g, 9 + j] + z
+        for f in range(boxes.shape[0]):
+            x0, x1, x2, y0, y1, y2 = closest_segment_box(a, b, boxes[f], box_half[f])
+            delta = math.sqrt((x0 - y0) ** 2 + (x1 - y1) ** 2 + (x2 - y2) ** 2)
+            if delta - radius[k] < limit:
+                return False
+    return True
+
+
+def joints_clear(q, lower, upper, room: float) -> bool:
+    """Every joint is at least ``room`` [rad] from both of its bounds (no joint damper row)."""
+    up, down = upper - q, q - lower
+    return bool(min(up.min(), down.min()) >= room)
+
+
+def velocity_box(q, lower, upper, vmax, margin: float, dt: float):
+    """ℓ, h of :meth:`EvasionLayer.box`: ℓ = max(−θ̇_max, min(0, (θ_min + m − θ)/Δt)), h =
+    min(θ̇_max, max(0, (θ_max − m − θ)/Δt)), each (n,) [rad/s] (:mod:`hrica.safety._kernels`
+    compiles it)."""
+    lo = np.maximum(-vmax, np.minimum(0.0, (lower + margin - q) / dt))
+    hi = np.minimum(vmax, np.maximum(0.0, (upper - margin - q) / dt))
+    return lo, hi
 
 
 class EvasionLayer:
@@ -451,6 +551,10 @@ class EvasionLayer:
         self._vmax = np.asarray(robot.velocity_limit, dtype=np.float64)
         self._names = robot.joint_names
         self._joint_labels = [(f"{name}+", f"{name}-") for name in robot.joint_names]
+        self._cap_geoms = np.array([c[0] for c in caps], dtype=np.intp)
+        self._view_of = None  # (GeometryData, its placement view) of the last state
+        n_f = len(self.fixtures)
+        self._box_buffers = (np.empty((n_f, 3, 4)), np.empty((n_f, 3)))  # _fixture_boxes
 
     # ----------------------------------------------------------------- rows
     # Each builder returns a block of rows (kinds, labels, d, A, b, soft, pairs) or None, in
@@ -466,9 +570,10 @@ class EvasionLayer:
             for k in range(min(len(obstacles), len(v_o))):
                 v_o[k] = obstacles[k].velocity
         mode = 2 if stopping else (1 if cap is not None else 0)
-        ii, kk, d, A, b = _damper_rows()(
+        ii, kk, d, A, b, witness = _damper_rows()(
             dist.distances, dist.within, dist.normals, dist.gradients, v_o,
             cap if cap is not None else dist.distances, mode, di, ds, xi, p.separation_speed,
+            dist.points_link, dist.points_obstacle,
         )  # fmt: skip
         r = ii.size
         if not r:
@@ -477,7 +582,6 @@ class EvasionLayer:
         links, labels = dist.links, dist.labels
         il, kl = ii.tolist(), kk.tolist()
         names = [f"{links[i].name}|{labels[k]}" for i, k in zip(il, kl, strict=True)]
-        witness = np.stack((dist.points_link[ii, kk], dist.points_obstacle[ii, kk]), axis=1)
         return (kind,) * r, names, d, A, b, soft, tuple(zip(il, kl, strict=True)), witness
 
     def _self_rows(self, state: RobotState, H, stopping: bool = False):
@@ -541,6 +645,46 @@ class EvasionLayer:
         gap = np.maximum(np.maximum(self._box_lo[:, None] - hi, lo - self._box_hi[:, None]), 0.0)
         return bool(((gap * gap).sum(axis=2) < self.params.fixture_influence**2).any())
 
+    def _placements(self, state: RobotState) -> NDArray[np.float64] | None:
+        """The (n_g, 12) view of the state's ``oMg``
+        (:func:`~hrica.avoidance.primitive_pairs.placement_view`, kept per ``GeometryData``)
+        when :mod:`hrica.fast` is on, else None (then the numpy definitions run)."""
+        if not (fast.enabled() and _KERNELS):
+            return None
+        data = state.collision_data
+        last = self._view_of
+        if last is None or last[0] is not data:
+            from ..avoidance.primitive_pairs import placement_view
+
+            self._view_of = last = (data, placement_view(data.oMg))
+        return last[1]
+
+    def _fixtures_in_range(self, view, H) -> bool:
+        """The fixtures' distances must be measured: :meth:`_fixtures_near` (the numpy
+        definition, ``view`` None), or, compiled, not :func:`fixtures_clear` — exact capsule–box
+        distances, which prove "nothing within d_i" wherever the boxes' bound does and more
+        (then the fixtures' calculator, whose capsule–box closed form and Coal agree to 10⁻⁹ m,
+        would find no pair within d_i: the same rows, none)."""
+        if view is None:
+            return self._fixtures_near(H)
+        boxes = _fixture_boxes(self.fixtures, self._box_buffers)
+        if boxes is None or not self._all_capsules:
+            H = np.array([self._homogeneous(view, g) for g in self._geoms])
+            return self._fixtures_near(H)
+        if not self._moving_caps:
+            return False
+        return not _fixtures_clear()(
+            view, self._cap_geoms, self._cap_half, self._cap_radius, boxes[0], boxes[1],
+            self.params.fixture_influence + _CLEAR_MARGIN,
+        )  # fmt: skip
+
+    @staticmethod
+    def _homogeneous(view, g: int) -> NDArray[np.float64]:
+        H = np.eye(4)
+        H[:3, :3] = view[g, :9].reshape(3, 3, order="F")
+        H[:3, 3] = view[g, 9:]
+        return H
+
     @staticmethod
     def _point_jacobian(state: RobotState, joint: int, point) -> NDArray[np.float64]:
         if joint == 0:
@@ -550,9 +694,11 @@ class EvasionLayer:
     def _joint_rows(self, q: NDArray[np.float64]):
         p = self.params
         span = p.joint_influence - p.joint_safety
-        up, down = self._hi - q, q - self._lo
-        if min(up.min(), down.min()) >= p.joint_influence:
+        if (_KERNELS["joints_clear"] if fast.enabled() and _KERNELS else joints_clear)(
+            q, self._lo, self._hi, p.joint_influence
+        ):
             return None
+        up, down = self._hi - q, q - self._lo
         room = np.stack((up, down), axis=1)  # (n, 2): to the upper, lower bound
         ji, side = np.nonzero(room < p.joint_influence)  # joint by joint, + before −
         r = ji.size
@@ -567,11 +713,10 @@ class EvasionLayer:
         return ("joint",) * r, names, x, A, b, soft, ((-1, -1),) * r, none
 
     def box(self, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """ℓ, h of the module docstring at θ = q, shape (n,) each [rad/s] (ℓ ≤ 0 ≤ h)."""
-        m, dt = self.limit_margin, self.dt
-        lo = np.maximum(-self._vmax, np.minimum(0.0, (self._lo + m - q) / dt))
-        hi = np.minimum(self._vmax, np.maximum(0.0, (self._hi - m - q) / dt))
-        return lo, hi
+        """ℓ, h of the module docstring at θ = q, shape (n,) each [rad/s] (ℓ ≤ 0 ≤ h;
+        :func:`velocity_box`)."""
+        f = _KERNELS["velocity_box"] if fast.enabled() and _KERNELS else velocity_box
+        return f(q, self._lo, self._hi, self._vmax, self.limit_margin, self.dt)
 
     def rows(
         self,
@@ -589,11 +734,21 @@ class EvasionLayer:
             rows = self._pair_rows(distances, obstacles, "obstacle", approach_cap, stopping)
             blocks.append(_drop_flat(rows))
         oMg = state.collision_data.oMg
-        H = np.array([oMg[g].homogeneous for g in self._geoms]) if self._geoms else None
-        if self.fixtures and self._fixtures_near(H):
+        view = self._placements(state)
+        H = None
+        if view is None:
+            H = np.array([oMg[g].homogeneous for g in self._geoms]) if self._geoms else None
+        if self.fixtures and self._fixtures_in_range(view, H):
             fd = self._fixture_calc.compute(state, self.fixtures)
             blocks.append(_drop_flat(self._pair_rows(fd, self.fixtures, "fixture", None, stopping)))
-        blocks.append(_drop_flat(self._self_rows(state, H, stopping)))
+        sp = self._self
+        if view is not None and sp is not None and sp.pairs:
+            # the centre-distance bound of _self_rows, compiled: no pair near, no rows
+            if _KERNELS["self_pairs_near"](view, sp.i, sp.j, sp.reach, self.params.self_influence):
+                H = np.array([oMg[g].homogeneous for g in self._geoms])
+                blocks.append(_drop_flat(self._self_rows(state, H, stopping)))
+        else:
+            blocks.append(_drop_flat(self._self_rows(state, H, stopping)))
         if not stopping:
             blocks.append(self._joint_rows(state.q))
         blocks = [blk for blk in blocks if blk is not None]
