@@ -14,8 +14,11 @@ surface the camera sees; ``depth = inf`` extends every shadow to the workspace l
 
 Representation: octree cells. Every grid cell of side ``resolution`` (the obstacle octree's
 own grid, cells [k·res, (k+1)·res) per axis) that a segment passes through is occupied; the
-cells are found exactly by a 3-D DDA walk along each ray (Amanatides & Woo 1987; numpy
-reference: the cells of the midpoints between consecutive cell-boundary crossings). The
+cells are found exactly by walking each ray slab by slab along its major axis (in one slab
+the ray moves at most one cell along each other axis: the cells of a 3-D DDA, Amanatides &
+Woo 1987, without its data-dependent choice of axis per step; numpy reference: the cells of
+the midpoints between consecutive cell-boundary crossings; a ray exactly through a cell edge
+or corner may differ there by the cells it only touches). The
 cells are added to the cluster's octree, so every consumer of the obstacles (link distances,
 end-effector repulsion, dampers, SSM, the remote sensing worker that rebuilds octrees from
 ``Obstacle.points``) sees the shadow without a change, and the octree's distances stay
@@ -24,9 +27,14 @@ larger than to the shadow; the shadow cells' centres, which go into ``Obstacle.p
 within ``resolution·√3/2`` of it).
 
 Why cells: a shadow volume per cluster (an extruded hull) fills the concave space between a
-person's arm and body and is as costly to query; distances in depth space would change every
-consumer. Cells cost one walk of ≈ 3·L/res steps per pixel (compiled) and reuse the octree
-query every consumer already makes.
+person's arm and body and is as costly to query; distances in depth space (Flacco et al.)
+would change every consumer (link distances, end-effector repulsion, dampers, SSM, the remote
+worker) and the test per cell — project the cell, scan its ≈ 25 pixels — costs as much as
+the ≈ 25 rays that cross it, for every cell of the region, hidden or not. A per-tile
+dedupe (one ray per 2×2 pixels, cells grown by one) would be conservative only with a
+one-cell shell around every shadow (distances pessimistic by up to 2 cm, volume up) and
+saves no more than the walk. Cells cost one walk of ≈ L/res slabs per pixel (compiled, all
+clusters of a camera in one call) and reuse the octree query every consumer already makes.
 
 The robot's own shadow: only points that the self-filter keeps cast shadows. The robot's
 pixels (removed as the robot) cast none, so the space the arm hides is not blocked by a
@@ -73,24 +81,33 @@ def boundary_cells(occupied: ArrayLike, query: ArrayLike) -> NDArray[np.bool_]:
     dist(x, O) = dist(x, boundary cells). The robot never sits inside O (its padded body is
     cut out of the shadows and the clouds), so every link distance, witness, gradient,
     damper and SSM term built on the octree is unchanged, with fewer cells to build and to
-    measure.
+    measure. A cell repeated in ``query`` is marked at its first row only.
 
     Args:
         occupied: Cells k (K, 3) (integers) of O that are not queried (the measured points).
-        query: Cells (M, 3) (distinct) to classify (the shadow cells).
+        query: Cells (M, 3) to classify (the shadow cells).
     """
+    return _boundary_and_first(occupied, query)[0]
+
+
+def _boundary_and_first(
+    occupied: ArrayLike, query: ArrayLike
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """:func:`boundary_cells` (at first rows only) and the mask of each cell's first row."""
     occ = np.ascontiguousarray(np.asarray(occupied, dtype=np.int64).reshape(-1, 3))
     qc = np.ascontiguousarray(np.asarray(query, dtype=np.int64).reshape(-1, 3))
     if not len(qc):
-        return np.zeros(0, dtype=bool)
+        return np.zeros(0, dtype=bool), np.zeros(0, dtype=bool)
     if fast.enabled():
-        mask, ok = _shadow_kernels.boundary_kernel(occ, qc, _DENSE_BOUNDARY_CELLS)
+        mask, first, ok = _shadow_kernels.boundary_kernel(occ, qc, _DENSE_BOUNDARY_CELLS)
         if ok:
-            return mask
+            return mask, first
+    first = np.zeros(len(qc), dtype=bool)
+    first[np.unique(qc, axis=0, return_index=True)[1]] = True
     lo = np.array([qc[:, j].min() for j in range(3)]) - 1
     span = np.array([qc[:, j].max() for j in range(3)]) - lo + 2
     if int(np.prod(span)) > _DENSE_BOUNDARY_CELLS:
-        return np.ones(len(qc), dtype=bool)
+        return first.copy(), first
     grid = np.zeros(tuple(int(x) for x in span), dtype=bool)
     grid[tuple((qc - lo).T)] = True
     rel = occ - lo
@@ -99,7 +116,7 @@ def boundary_cells(occupied: ArrayLike, query: ArrayLike) -> NDArray[np.bool_]:
     full = np.ones(len(qc), dtype=bool)
     for d in _NEIGHBOURS:
         full &= grid[tuple((qc - lo + d).T)]
-    return ~full
+    return ~full & first, first
 
 
 def shadow_lengths(
@@ -139,7 +156,8 @@ def shadow_cells(
     start: ArrayLike | None = None,
     stop: ArrayLike | None = None,
     capsules: tuple | None = None,
-) -> NDArray[np.int64]:
+    labels: ArrayLike | None = None,
+) -> NDArray[np.int64] | tuple[NDArray[np.int64], NDArray[np.int64]]:
     """The grid cells k (k = ⌊x / res⌋, integers, shape (M, 3), distinct) of the shadows S(p).
 
     Every cell that a segment S(p) passes through, the cell of p itself included; centres by
@@ -160,6 +178,9 @@ def shadow_cells(
             (m,), and a distance [m]: only the part of each shadow that can come within
             ``reach`` of these capsules is wanted. With e the shadow's end and c(e) its
             distance to them (1-Lipschitz along the ray), t ≤ L + reach − c(e).
+        labels: Group of each point (N,) (integers, non-decreasing: the cluster of each
+            point). Then the cells are distinct per group, in group order, and the result is
+            ``(cells, groups)`` with the group of each cell (M,).
 
     Raises:
         InvalidParameterError: bad shapes, non-finite points, depth or resolution ≤ 0, an
@@ -186,8 +207,15 @@ def shadow_cells(
     t1 = np.full(len(p), np.inf) if stop is None else np.asarray(stop, np.float64).reshape(-1)
     if t1.shape != (len(p),) or np.isnan(t1).any():
         raise InvalidParameterError(f"stop must be (N,) offsets, got {np.shape(stop)}")
+    if labels is not None:
+        labels = np.ascontiguousarray(np.asarray(labels, dtype=np.int64).reshape(-1))
+        if labels.shape != (len(p),) or (len(p) > 1 and (np.diff(labels) < 0).any()):
+            raise InvalidParameterError(
+                f"labels must be (N,) non-decreasing integers, got {np.shape(labels)}"
+            )
     if len(p) == 0:
-        return np.zeros((0, 3), dtype=np.int64)
+        empty = np.zeros((0, 3), dtype=np.int64)
+        return empty if labels is None else (empty, np.zeros(0, dtype=np.int64))
     d = p - o
     nrm = np.sqrt(np.einsum("ij,ij->i", d, d))
     if not (nrm > 0).all():
@@ -201,12 +229,13 @@ def shadow_cells(
         linv, lr = (np.ascontiguousarray(x, dtype=np.float64).reshape(-1) for x in (linv, lr))
         reach = float(reach)
     if fast.enabled():
-        cells, ok = _shadow_kernels.traverse_kernel(
-            p, o, depth, c, float(radius), float(floor_z), np.ascontiguousarray(t0),
+        lab = np.zeros(len(p), dtype=np.int64) if labels is None else labels
+        cells, lab, ok = _shadow_kernels.traverse_kernel(
+            p, lab, o, depth, c, float(radius), float(floor_z), np.ascontiguousarray(t0),
             np.ascontiguousarray(t1), inv, _DENSE_SHADOW_CELLS, la, lu, linv, lr, reach,
         )  # fmt: skip
         if ok:
-            return cells
+            return cells if labels is None else (cells, lab)
     u = d / nrm[:, None]
     length = shadow_lengths(p, u, depth, c, float(radius), float(floor_z))
     if len(la):
@@ -219,10 +248,16 @@ def shadow_cells(
         length = np.minimum(length, length + reach - c_end)
     length = np.minimum(length, t1)
     keep = t0 < length
-    if not keep.any():
-        return np.zeros((0, 3), dtype=np.int64)
     p, u, length = p[keep] + t0[keep, None] * u[keep], u[keep], length[keep] - t0[keep]
-    return _shadow_cells_numpy(p, u, length, res)
+    if labels is None:
+        if not len(p):
+            return np.zeros((0, 3), dtype=np.int64)
+        return _shadow_cells_numpy(p, u, length, res)
+    lab = labels[keep]
+    groups = np.unique(lab)
+    parts = [_shadow_cells_numpy(p[lab == g], u[lab == g], length[lab == g], res) for g in groups]
+    cells = np.concatenate(parts) if parts else np.zeros((0, 3), dtype=np.int64)
+    return cells, np.repeat(groups, [len(c) for c in parts]).astype(np.int64)
 
 
 def _shadow_cells_numpy(
