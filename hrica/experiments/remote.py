@@ -162,10 +162,13 @@ def move_to(
 
 
 class _ObstacleFeed:
-    """Frames from the worker → complete obstacle sets, one octree built per :meth:`work`."""
+    """Frames from the worker → complete obstacle sets, one octree built per :meth:`work`;
+    a complete set is put in use by :meth:`release` at ``stamp + budget_s`` (or at once when
+    it is complete later than that)."""
 
-    def __init__(self, worker: SensingWorker) -> None:
+    def __init__(self, worker: SensingWorker, budget_s: float = 0.0) -> None:
         self.worker = worker
+        self.budget_s = float(budget_s)
         self.current: list[Obstacle] = []
         self.current_stamp = -np.inf
         self.sets: list[list[Obstacle]] = [[]]
@@ -175,14 +178,24 @@ class _ObstacleFeed:
         self.render_ms: list[float] = []
         self.process_ms: list[float] = []
         self.dropped = 0
+        self.ages: list[tuple[float, ...]] = []
+        """Per frame used: (stamp, picked up, rendered, processed, sent, received, taken,
+        complete, in use), ``time.perf_counter()`` times except the stamp (loop time) [s]."""
+        self.t0 = np.inf
+        """The loop's time origin on ``time.perf_counter()`` (estimated: min of perf − t)."""
         self._frame: FrameClusters | None = None
+        self._taken = np.nan
         self._built: list[Obstacle] = []
+        self._ready: tuple[FrameClusters, list[Obstacle], float, float] | None = None
 
     def work(self, t: float) -> None:
-        """Pick up a newer frame; build one octree of the pending one; swap when complete."""
+        """Pick up a newer frame; build one octree of the pending one; ready when complete."""
+        now = time.perf_counter()
+        self.t0 = min(self.t0, now - t)
         new = self.worker.latest()
         if new is not None:
-            if new.stamp <= self.current_stamp:
+            newest = self.current_stamp if self._ready is None else self._ready[0].stamp
+            if new.stamp <= newest:
                 self.dropped += 1
             else:
                 if self._frame is not None:
@@ -190,6 +203,7 @@ class _ObstacleFeed:
                 self._frame, self._built = new, []
                 self.render_ms.append(new.render_ms)
                 self.process_ms.append(new.process_ms)
+                self._taken = now
         f = self._frame
         if f is None:
             return
@@ -207,10 +221,52 @@ class _ObstacleFeed:
             )
             self.build_s.append(time.perf_counter() - t0)
         if len(self._built) == len(f.points):
-            self.current, self.current_stamp = self._built, f.stamp
-            self.sets.append(self.current)
-            self.latency.append(t - f.stamp)
+            if self._ready is not None:
+                self.dropped += 1  # a newer set was complete before the older one was due
+            self._ready = (f, self._built, self._taken, time.perf_counter())
             self._frame, self._built = None, []
+            self.release(t)
+
+    def release(self, t: float) -> bool:
+        """Put the complete set in use when t ≥ its stamp + ``budget_s``; True if it was."""
+        r = self._ready
+        if r is None or t + 1e-12 < r[0].stamp + self.budget_s:
+            return False
+        f, built, taken, complete = r
+        self.current, self.current_stamp, self._ready = built, f.stamp, None
+        self.sets.append(built)
+        self.latency.append(t - f.stamp)
+        rendered = f.picked_up + 1e-3 * f.render_ms
+        self.ages.append((f.stamp, f.picked_up, rendered, rendered + 1e-3 * f.process_ms,
+                          f.sent, f.received, taken, complete, time.perf_counter()))  # fmt: skip
+        return True
+
+
+_AGE_STAGES = (
+    "pickup", "render", "perception", "send", "receive", "take", "octrees", "hold",
+)  # fmt: skip
+
+
+def frame_age_metrics(ages: list[tuple[float, ...]], t0: float) -> dict[str, float]:
+    """Median time of each stage from capture to obstacles in use [ms], and their sum.
+
+    Stages: capture → the worker takes the sample (``pickup``), ``render``, ``perception``,
+    pickling and sending (``send``), → received by the control process (``receive``), →
+    taken by the loop (``take``), → every octree built (``octrees``), → in use (``hold``:
+    the wait for the latency budget).
+    """
+    if not ages:
+        return {}
+    a = np.asarray(ages, dtype=float)
+    times = np.column_stack((a[:, 0] + t0, a[:, 1:]))
+    out = {
+        f"frame_age_{name}_median_ms": float(np.median(np.diff(times, axis=1)[:, i]) * 1e3)
+        for i, name in enumerate(_AGE_STAGES)
+    }
+    total = (times[:, -1] - times[:, 0]) * 1e3
+    out["frame_age_median_ms"] = float(np.median(total))
+    out["frame_age_p90_ms"] = float(np.percentile(total, 90))
+    return out
 
 
 def _median(x: Any) -> float:
@@ -264,13 +320,14 @@ class WorkerSensing:
 
     def __init__(self, config: ExperimentConfig, nq: int, nice: int = 0, slack: Any = None) -> None:
         self.worker = SensingWorker(config, nq, nice=nice)
-        self.feed = _ObstacleFeed(self.worker)
+        self.feed = _ObstacleFeed(self.worker, config.perception_latency_s)
         self._given = 0
         self.gate = SlackGate(slack) if slack is not None else None
 
     def poll(self, t: float, q: np.ndarray) -> list[Frame]:
         self.worker.push(t, q)
         feed = self.feed
+        feed.release(t)
         if len(feed.sets) - 1 > self._given:
             self._given = len(feed.sets) - 1
             return [Frame(float(feed.current_stamp), feed.current)]
@@ -294,7 +351,9 @@ class WorkerSensing:
                 float(np.percentile(latency, 99) * 1e3) if latency.size else float("nan")
             ),
             "octree_build_median_ms": _median(np.asarray(feed.build_s) * 1e3),
+            "perception_late_frames": int(np.sum(latency > feed.budget_s + 2e-3)),
             "perception_deferred_cycles": int(self.gate.deferred) if self.gate else 0,
+            **frame_age_metrics(feed.ages, feed.t0),
         }
 
     def close(self) -> None:

@@ -71,6 +71,9 @@ class FrameClusters(NamedTuple):
         resolution: Octree cell size to build the obstacles with [m].
         render_ms: Time to render the frame [ms].
         process_ms: Time of the perception pipeline [ms].
+        picked_up: ``time.perf_counter()`` when the worker took the capturing sample [s].
+        sent: ``time.perf_counter()`` when the worker sent the frame [s].
+        received: ``time.perf_counter()`` when the control process received it [s].
     """
 
     stamp: float
@@ -81,6 +84,9 @@ class FrameClusters(NamedTuple):
     resolution: float
     render_ms: float
     process_ms: float
+    picked_up: float = float("nan")
+    sent: float = float("nan")
+    received: float = float("nan")
 
 
 class JointRing:
@@ -241,6 +247,8 @@ def _worker_main(
                                 resolution=resolution,
                                 render_ms=total_ms - process_ms,
                                 process_ms=process_ms,
+                                picked_up=w0,
+                                sent=time.perf_counter(),
                             ),
                         )
                     )
@@ -358,7 +366,7 @@ class SensingWorker(ClosesOnExit):
                     self._error = f"the sensing worker exited (exit code {self._proc.exitcode})"
                 return
             if kind == "frame":
-                self._frames.append(payload)
+                self._frames.append(payload._replace(received=time.perf_counter()))
                 self.frames_received += 1
             elif kind == "error":
                 self._error = f"the sensing worker failed: {payload}"

@@ -29,7 +29,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import InvalidParameterError
 from ..perception.camera import DepthCamera
-from .raycast import raycast
+from .primitives import Primitive
+from .raycast import RayCast, raycast
 from .scene import Scene
 
 __all__ = ["KinectNoise", "SyntheticCameras", "SyntheticFrame", "SyntheticKinect"]
@@ -138,11 +139,34 @@ class SyntheticKinect:
         self.camera = DepthCamera.kinect_v1() if camera is None else camera
         self.noise = KinectNoise() if noise is None else noise
         self.rng = np.random.default_rng(seed)
+        self._static: tuple[tuple[Primitive, ...], bytes, RayCast] | None = None
+
+    def _environment(self, environment: Sequence[Primitive]) -> RayCast:
+        """The image of the static ``environment`` alone, cast once per environment and pose."""
+        env = tuple(environment)
+        pose = self.camera.pose.homogeneous.tobytes()
+        c = self._static
+        if c is None or c[1] != pose or len(c[0]) != len(env) or any(
+            a is not b for a, b in zip(c[0], env, strict=True)
+        ):
+            c = self._static = (env, pose, raycast(self.camera, env))
+        return c[2]
 
     def render(self, scene: Scene, t: float, q: ArrayLike | None = None) -> SyntheticFrame:
-        """The frame captured at time ``t`` [s] with the robot at ``q`` (default its q_home)."""
+        """The frame captured at time ``t`` [s] with the robot at ``q`` (default its q_home).
+
+        The static environment (last in :meth:`Scene.primitives`) is cast once and reused
+        (:func:`raycast` with ``behind``: the same image bit for bit); only the robot and
+        the people are cast per frame.
+        """
         prims, qq = scene.primitives(t, q)
-        rc = raycast(self.camera, prims)
+        n = len(prims) - len(scene.environment)
+        if scene.environment and all(
+            a is b for a, b in zip(prims[n:], scene.environment, strict=True)
+        ):
+            rc = raycast(self.camera, prims[:n], self._environment(scene.environment))
+        else:
+            rc = raycast(self.camera, prims)
         z = self.noise.apply(rc.depth, rc.cos_incidence, self.rng)
         cam = self.camera
         z[(z < cam.near) | (z > cam.far)] = 0.0

@@ -67,8 +67,17 @@ def pixel_window(
     return v0, v1, u0, u1
 
 
-def raycast(camera: DepthCamera, primitives: Sequence[Primitive]) -> RayCast:
-    """First hit of every pixel's ray among ``primitives`` (the camera must be outside them)."""
+def raycast(
+    camera: DepthCamera, primitives: Sequence[Primitive], behind: RayCast | None = None
+) -> RayCast:
+    """First hit of every pixel's ray among ``primitives`` (the camera must be outside them).
+
+    ``behind``: the image of further primitives, listed *after* ``primitives`` (an earlier
+    ``raycast`` of them with this camera; a static environment is cast once). The result is
+    the image of the whole list, bit for bit: a pixel takes the ``behind`` hit only where it
+    is strictly nearer (ties go to the earlier primitive, as in one pass), with its
+    primitive index shifted by ``len(primitives)``, its label and its incidence.
+    """
     H, W = camera.shape
     rays = camera.rays_base.reshape(H, W, 3)
     dd_all = camera.ray_norms2.reshape(H, W)
@@ -91,6 +100,12 @@ def raycast(camera: DepthCamera, primitives: Sequence[Primitive]) -> RayCast:
         prim[v0:v1, u0:u1][closer] = k
     labels = np.full((H, W), NONE, dtype=np.uint8)
     cos = np.zeros((H, W))
+    if behind is not None:
+        far = behind.depth < depth
+        depth[far] = behind.depth[far]
+        prim[far] = behind.primitive[far] + len(primitives)
+        labels[far] = behind.labels[far]
+        cos[far] = behind.cos_incidence[far]
     for k, (p, win) in enumerate(zip(primitives, windows, strict=True)):
         if win is None:
             continue
