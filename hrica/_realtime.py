@@ -331,9 +331,21 @@ SPIN_S = 0.5e-3
 def sleep_until(deadline: float, spin_s: float = SPIN_S) -> None:
     """Sleep until ``time.perf_counter()`` reaches ``deadline`` [s]: ``time.sleep`` up to
     ``spin_s`` before it, then poll the clock (the wake-up of a sleeping CPU is not late by
-    more than the sleep part)."""
+    more than the sleep part).
+
+    Each poll yields (``os.sched_yield``, which releases the GIL): a bare ``pass`` loop held
+    the GIL and, in ``SCHED_FIFO`` with every thread of the process pinned to the same CPU,
+    the CPU itself, so Robot Raconteur's threads could not take in a command (robot side)
+    or a state (client side) during the last 0.5 ms of a period; a command that arrived
+    then missed the tick. Measured with ``hrica bench rr``, 3 + 3 alternating runs at load
+    10–12: round trip median 2.33–2.35 ms with the bare loop, 1.76–1.99 ms yielding; p99
+    3.33–3.41 → 2.78–3.08 ms.
+    """
     rest = deadline - time.perf_counter() - spin_s
     if rest > 0:
         time.sleep(rest)
     while time.perf_counter() < deadline:
-        pass
+        _yield()
+
+
+_yield = getattr(os, "sched_yield", lambda: time.sleep(0))

@@ -111,3 +111,35 @@ def test_sleep_until_never_returns_before_the_deadline_and_sleeps_only_until_the
             assert slept == []  # all of it polled
         else:
             assert len(slept) == 1 and slept[0] <= delay - 0.0005 + 1e-6
+
+
+def test_sleep_until_lets_the_other_threads_run_while_it_polls():
+    """The polling part releases the GIL: a thread that needs it (Robot Raconteur's, taking
+    in a command) runs during the poll, not only after the switch interval (here 1 s)."""
+    import sys
+    import threading
+    import time
+
+    from hrica import _realtime
+
+    count, stop = [0], threading.Event()
+
+    def other() -> None:
+        while not stop.is_set():
+            count[0] += 1
+            time.sleep(1e-5)  # gives the GIL up; needs it back to go on
+
+    interval = sys.getswitchinterval()
+    thread = threading.Thread(target=other, daemon=True)
+    thread.start()
+    try:
+        time.sleep(0.01)
+        sys.setswitchinterval(1.0)
+        before = count[0]
+        _realtime.sleep_until(time.perf_counter() + 0.03, spin_s=0.03)  # all of it polled
+        during = count[0] - before
+    finally:
+        sys.setswitchinterval(interval)
+        stop.set()
+        thread.join(5.0)
+    assert during >= 5

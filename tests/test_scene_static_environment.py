@@ -41,12 +41,12 @@ def test_casting_the_tail_of_the_list_behind_equals_one_pass_bit_for_bit(seed):
     rng = np.random.default_rng(seed)
     prims = []
     for _ in range(8):
-        a = rng.uniform(-0.6, 0.6, 3) + [0, 0, 1]
+        a = rng.uniform(-0.6, 0.6, 3) + np.array([0.0, 0.0, 1.0])
         prims.append(SceneCapsule(a, a + rng.uniform(-0.4, 0.4, 3), rng.uniform(0.03, 0.2),
                                   label=[ROBOT, HUMAN][int(rng.integers(2))]))  # fmt: skip
     for _ in range(3):
         R = pin.exp3(rng.normal(size=3))
-        prims.append(Box(pin.SE3(R, rng.uniform(-0.5, 0.5, 3) + [0, 0, 1]),
+        prims.append(Box(pin.SE3(R, rng.uniform(-0.5, 0.5, 3) + np.array([0.0, 0.0, 1.0])),
                          rng.uniform(0.05, 0.3, 3)))  # fmt: skip
     prims += [Plane([0.0, 0.0, 1.0], 0.0), Plane([1.0, 0.0, 0.0], -1.0)]
     prims.insert(int(rng.integers(3, 8)), prims[int(rng.integers(0, 3))])  # a tie

@@ -43,16 +43,14 @@ import numpy as np
 
 from ..exceptions import HricaError
 from ..obstacles import Obstacle
-from ..robots.registry import load_robot
-from ..runner import Frame, ProgressObserver, SafetyLogObserver, run
+from ..runner import Frame, ProgressObserver, SafetyLogObserver
 from ..state import RobotState
 from .run import (
     ExperimentConfig,
     ExperimentResult,
     build_controller,
-    experiment_scenario,
+    experiment_setup,
     safety_layer,
-    validate_config,
 )
 from .sensing_worker import FrameClusters, SensingWorker
 
@@ -523,10 +521,8 @@ def run_remote_experiment(
         StartMoveError: the robot did not reach θ(0).
         SensingWorkerError: the perception process failed.
     """
-    validate_config(config)
-    robot = load_robot(config.robot)
-    scenario = experiment_scenario(config, robot)
-    controller = build_controller(config, robot)
+    setup = experiment_setup(config)
+    robot, scenario = setup.robot, setup.scenario
     driver = RemoteDriver(
         url,
         robot,
@@ -541,44 +537,23 @@ def run_remote_experiment(
         else None
     )
     bar = ProgressObserver(scenario.cycles + 16, f"experiment {config.number} @ {url}", progress)
-    observers: list[Any] = [bar]
     log = None
     if safety_log is not None:
-        links = [li.name for li in controller.field.calculator(RobotState(robot)).links]
-        log = _RemoteSafetyLog(robot.nq, links, safety_log, driver)
-        observers.append(log)
-    layer = safety_layer(config, controller)
+        log = _RemoteSafetyLog(robot.nq, setup.link_names(), safety_log, driver)
     warm_up(config, robot, scenario)
     try:
-        res = run(
-            scenario,
-            controller=controller,
-            sensing=sensing,
-            safety=layer,
-            observers=observers,
-            robot=driver,
-            avoidance=config.avoidance,
-        )
+        res = setup.run(sensing, [bar] if log is None else [bar, log], robot=driver)
     except BaseException:
         if log is not None:
-            log.write(layer)  # the records and incidents up to the failure
+            log.write(setup.layer)  # the records and incidents up to the failure
         raise
     finally:
         if sensing is not None:
             sensing.close()
     if res.log.t.size == 0:
         raise HricaError(f"the run against {url} completed no control cycle")
-    reference = scenario.reference
     stats = driver.stats
-    return RemoteExperimentResult(
-        config,
-        res.metrics,
-        res.log,
-        reference.path() if hasattr(reference, "path") else None,
-        robot_url=url,
-        loop_rate_hz=stats.loop_rate_hz,
-        overrun_fraction=stats.overrun_fraction,
-        perception_latency_s=(
-            np.asarray(sensing.feed.latency) if sensing is not None else np.zeros(0)
-        ),
-    )
+    latency = np.asarray(sensing.feed.latency) if sensing is not None else np.zeros(0)
+    return setup.result(res, RemoteExperimentResult, robot_url=url,
+                        loop_rate_hz=stats.loop_rate_hz, overrun_fraction=stats.overrun_fraction,
+                        perception_latency_s=latency)  # fmt: skip

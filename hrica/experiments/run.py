@@ -30,9 +30,11 @@ __all__ = [
     "CycleInfo",
     "ExperimentConfig",
     "ExperimentResult",
+    "ExperimentSetup",
     "build_controller",
     "experiment_scenario",
     "experiment_sensing",
+    "experiment_setup",
     "run_experiment",
     "safety_layer",
     "validate_config",
@@ -247,6 +249,41 @@ def build_controller(config: ExperimentConfig, robot: Any) -> AvoidanceControlle
     )
 
 
+@dataclass(frozen=True)
+class ExperimentSetup:
+    """What a run of ``config`` is made of (:func:`experiment_setup`), local or remote."""
+
+    config: ExperimentConfig
+    robot: Any
+    scenario: Scenario
+    controller: AvoidanceController
+    layer: Any
+
+    def link_names(self) -> list[str]:
+        """The robot links of the safety log's columns."""
+        return [li.name for li in self.controller.field.calculator(RobotState(self.robot)).links]
+
+    def run(self, sensing: Any, observers: list[Any], robot: Any = None) -> Any:
+        """:func:`hrica.runner.run` of the scenario with these parts (``robot``: the driver)."""
+        return run(self.scenario, controller=self.controller, sensing=sensing, safety=self.layer,
+                   observers=observers, robot=robot, avoidance=self.config.avoidance)  # fmt: skip
+
+    def result(self, res: Any, cls: type = ExperimentResult, **extra: Any) -> Any:
+        """``cls`` (an :class:`ExperimentResult`) of the finished run ``res``."""
+        reference = self.scenario.reference
+        path = reference.path() if hasattr(reference, "path") else None
+        return cls(self.config, res.metrics, res.log, path, **extra)
+
+
+def experiment_setup(config: ExperimentConfig) -> ExperimentSetup:
+    """Check ``config`` and build its robot, scenario, controller and safety layer."""
+    validate_config(config)
+    robot = load_robot(config.robot)
+    controller = build_controller(config, robot)
+    scenario = experiment_scenario(config, robot)
+    return ExperimentSetup(config, robot, scenario, controller, safety_layer(config, controller))
+
+
 def run_experiment(
     config: ExperimentConfig,
     *,
@@ -262,27 +299,13 @@ def run_experiment(
         observer: Called with a :class:`CycleInfo` at the end of every cycle (a viewer).
         safety_log: Write the per-cycle safety log (:class:`~hrica.safety.SafetyLog`) there.
     """
-    validate_config(config)
-    robot = load_robot(config.robot)
-    scenario = experiment_scenario(config, robot)
-    controller = build_controller(config, robot)
-    layer = safety_layer(config, controller)
+    setup = experiment_setup(config)
     observers: list[Any] = [
-        ProgressObserver(scenario.cycles, f"experiment {config.number}", enabled=progress)
+        ProgressObserver(setup.scenario.cycles, f"experiment {config.number}", enabled=progress)
     ]
     if observer is not None:
         observers.append(observer)
     if safety_log is not None:
-        links = [li.name for li in controller.field.calculator(RobotState(robot)).links]
-        observers.append(SafetyLogObserver(robot.nq, links, safety_log))
-    res = run(
-        scenario,
-        controller=controller,
-        sensing=experiment_sensing(config, scenario),
-        safety=layer,
-        observers=observers,
-        avoidance=config.avoidance,
-    )
-    reference = scenario.reference
-    path = reference.path() if hasattr(reference, "path") else None
-    return ExperimentResult(config, res.metrics, res.log, path)
+        observers.append(SafetyLogObserver(setup.robot.nq, setup.link_names(), safety_log))
+    res = setup.run(experiment_sensing(config, setup.scenario), observers)
+    return setup.result(res)

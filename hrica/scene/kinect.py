@@ -146,8 +146,11 @@ class SyntheticKinect:
         env = tuple(environment)
         pose = self.camera.pose.homogeneous.tobytes()
         c = self._static
-        if c is None or c[1] != pose or len(c[0]) != len(env) or any(
-            a is not b for a, b in zip(c[0], env, strict=True)
+        if (
+            c is None
+            or c[1] != pose
+            or len(c[0]) != len(env)
+            or any(a is not b for a, b in zip(c[0], env, strict=True))
         ):
             c = self._static = (env, pose, raycast(self.camera, env))
         return c[2]
