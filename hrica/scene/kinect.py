@@ -90,15 +90,23 @@ class KinectNoise:
         theta = np.arccos(np.clip(cos_incidence[grazing], 0.0, 1.0))
         p_drop = (theta - self.grazing_start) / (self.grazing_end - self.grazing_start)
         keep[grazing] = rng.random(theta.shape) >= p_drop
-        zn = z + rng.standard_normal(depth.shape) * (self.axial * z * z)
+        # zn = z + N(0, 1) · (k z) z, in place (the same operations on the same values)
+        zn = rng.standard_normal(depth.shape)
+        sigma = np.multiply(self.axial, z)
+        sigma *= z
+        zn *= sigma
+        zn += z
         if self.disparity_step > 0:
             fb = self.focal * self.baseline
-            with np.errstate(divide="ignore"):
-                disp = np.where(zn > 0, fb / zn, 0.0)
-            disp = np.round(disp / self.disparity_step) * self.disparity_step
-            with np.errstate(divide="ignore"):
-                zn = np.where(disp > 0, fb / disp, 0.0)
-        return np.where(keep & (zn > 0), zn, 0.0)
+            disp = np.zeros_like(zn)
+            np.divide(fb, zn, out=disp, where=zn > 0)
+            disp /= self.disparity_step
+            np.round(disp, out=disp)
+            disp *= self.disparity_step
+            zn = np.zeros_like(disp)
+            np.divide(fb, disp, out=zn, where=disp > 0)
+        keep &= zn > 0
+        return np.where(keep, zn, 0.0)
 
 
 class SyntheticFrame(NamedTuple):

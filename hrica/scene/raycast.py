@@ -39,6 +39,10 @@ class RayCast(NamedTuple):
     cos_incidence: NDArray[np.float64]
 
 
+_CORNERS = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=bool)
+"""The 8 corners of a box: True takes the upper bound of that axis."""
+
+
 def pixel_window(
     camera: DepthCamera, lo: NDArray[np.float64], hi: NDArray[np.float64]
 ) -> tuple[int, int, int, int] | None:
@@ -47,9 +51,7 @@ def pixel_window(
     ``None`` when the box is entirely behind the camera; the whole image when it straddles
     the camera plane (projection is not bounded there).
     """
-    corners = np.array(
-        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-    )
+    corners = np.where(_CORNERS, hi, lo)
     pd = (corners - camera.pose.translation) @ camera.pose.rotation
     z = pd[:, 2]
     if np.all(z <= 0):
@@ -96,16 +98,16 @@ def raycast(
         t = p.first_hit(origin, d, dd_all[v0:v1, u0:u1].reshape(-1)).reshape(v1 - v0, u1 - u0)
         sub = depth[v0:v1, u0:u1]
         closer = t < sub
-        sub[closer] = t[closer]
-        prim[v0:v1, u0:u1][closer] = k
+        np.copyto(sub, t, where=closer)
+        np.copyto(prim[v0:v1, u0:u1], k, where=closer)
     labels = np.full((H, W), NONE, dtype=np.uint8)
     cos = np.zeros((H, W))
     if behind is not None:
         far = behind.depth < depth
-        depth[far] = behind.depth[far]
-        prim[far] = behind.primitive[far] + len(primitives)
-        labels[far] = behind.labels[far]
-        cos[far] = behind.cos_incidence[far]
+        np.copyto(depth, behind.depth, where=far)
+        np.copyto(prim, behind.primitive + len(primitives), where=far)
+        np.copyto(labels, behind.labels, where=far)
+        np.copyto(cos, behind.cos_incidence, where=far)
     for k, (p, win) in enumerate(zip(primitives, windows, strict=True)):
         if win is None:
             continue
