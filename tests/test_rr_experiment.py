@@ -20,9 +20,15 @@ import hrica
 from hrica.cli import main
 from hrica.experiments import ExperimentConfig, experiment_start, run_experiment
 from hrica.experiments import remote as remote_mod
-from hrica.experiments.remote import SlackGate, run_remote_experiment
+from hrica.experiments.remote import (
+    SlackGate,
+    _ObstacleFeed,
+    frame_age_metrics,
+    run_remote_experiment,
+)
 from hrica.experiments.run import experiment_scenario, experiment_sensing
 from hrica.experiments.sensing_worker import (
+    FrameClusters,
     JointRing,
     SensingWorker,
     SensingWorkerError,
@@ -114,6 +120,40 @@ def test_a_busy_worker_skips_the_slots_it_missed_instead_of_queueing_them():
     assert sensing.next_capture == pytest.approx(7 / 30) and sensing.next_capture <= 0.25
 
 
+class _FakeWorker:
+    def __init__(self) -> None:
+        self.frames: list = []
+
+    def latest(self):
+        return self.frames.pop() if self.frames else None
+
+
+def _clusters(stamp: float) -> FrameClusters:
+    cube = np.stack(np.meshgrid(*[np.linspace(0, 0.1, 4)] * 3), axis=-1).reshape(-1, 3)
+    return FrameClusters(stamp, np.zeros(6), [cube + np.array([1.0, 0.0, 1.0])], np.zeros((1, 3)),
+                         ["cluster 0"], 0.02, 20.0, 5.0, picked_up=0.0, sent=0.0,
+                         received=0.0)  # fmt: skip
+
+
+def test_a_frame_complete_early_is_used_at_its_stamp_plus_the_budget_and_a_late_one_at_once():
+    worker = _FakeWorker()
+    feed = _ObstacleFeed(worker, budget_s=1 / 30)
+    worker.frames.append(_clusters(1.0))
+    feed.work(1.004)  # picked up and its one octree built: complete, not yet due
+    assert feed.latency == [] and not feed.release(1.03)
+    assert feed.release(1.0 + 1 / 30) and feed.latency == [pytest.approx(1 / 30)]
+    assert feed.current_stamp == 1.0 and len(feed.sets) == 2
+    worker.frames.append(_clusters(2.0))
+    feed.work(2.05)  # complete after its due time: in use at once
+    assert feed.latency[-1] == pytest.approx(0.05) and feed.current_stamp == 2.0
+    worker.frames.append(_clusters(1.5))  # older than the set in use: dropped
+    feed.work(2.06)
+    assert feed.dropped == 1 and feed.current_stamp == 2.0
+    ages = frame_age_metrics(feed.ages, feed.t0)
+    assert ages["frame_age_render_median_ms"] == pytest.approx(20.0)
+    assert ages["frame_age_perception_median_ms"] == pytest.approx(5.0)
+
+
 def test_slack_gate_defers_perception_work_to_cycles_with_slack_but_never_five_in_a_row():
     slack = [0.0015]
     gate = SlackGate(lambda: slack[0])
@@ -147,7 +187,9 @@ def test_remote_experiment_1_with_the_operator_avoids_with_finite_commands(servi
     assert log.t[-1] < 6.0
     # the operator was seen, and the obstacles were used causally (captured before use)
     assert m["perception_frames_used"] >= 1
-    assert np.all(result.perception_latency_s > 0)
+    # no frame in use before its capture time + the latency budget (the local run's latency)
+    assert np.all(result.perception_latency_s >= config.perception_latency_s - 1e-9)
+    assert 0 < m["frame_age_render_median_ms"] < m["frame_age_median_ms"]
     # near the arm, unless the perception process was starved: the loop and the robot run in
     # the real-time class, the perception gets what is left (a few frames/s, 0.1-0.3 s late
     # on the loaded 2-core machine; see hrica._realtime)

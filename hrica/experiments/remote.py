@@ -14,8 +14,13 @@ integrates eq 1 on its own 500 Hz clock; this process is the controller PC of th
    the cycle's slack, when more than 1 ms of the period is left, or at least every 5th cycle:
    :class:`SlackGate`): a newly arrived frame is picked up, and at most one cluster octree per
    cycle is built (``Obstacle.from_points``, ≈ 1 ms); the new obstacle set replaces the old one
-   once complete, so the controller always uses the newest complete set, and a frame older
-   than the set in use is dropped. Perception latency = t (set in use) − capture stamp.
+   once complete and due, so the controller always uses the newest complete set, and a frame
+   older than the set in use is dropped. **Latency budget**: a complete set is put in use at
+   ``stamp + config.perception_latency_s`` (the local run's latency, one 30 Hz frame), or at
+   once when it is complete later than that (``perception_late_frames``); 0 uses every set as
+   soon as it is complete. Perception latency = t (set in use) − capture stamp; the frame's
+   age at each stage (capture → the worker takes the sample → rendered → perceived → received
+   → octrees built → in use) is in the ``frame_age_*`` metrics (:func:`frame_age_metrics`).
 4. Ground truth (robot capsules vs the operator's capsules) is computed after the run from
    the logged (t, θ) — the same quantities as :func:`~hrica.experiments.run_experiment`,
    kept out of the real-time loop.
@@ -499,8 +504,9 @@ def run_remote_experiment(
     """Run Experiment ``config.number`` in real time on the robot at ``url``.
 
     Args:
-        config: The settings (``perception_latency_s`` is not used: the latency is real,
-            and reported).
+        config: The settings (``perception_latency_s`` is the latency budget: a frame is
+            used no earlier than its capture time plus this, as in a local run; later when the
+            real pipeline is slower, counted in ``perception_late_frames``).
         url: Robot Raconteur URL of a robot implementing
             ``com.robotraconteur.robotics.robot.Robot``.
         progress: Draw a progress bar (default: when stderr is a terminal).
