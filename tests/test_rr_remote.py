@@ -140,10 +140,13 @@ def test_command_outside_the_velocity_limits_is_refused_and_halts(robot, service
         before = remote.read_state().q
         u = np.zeros(robot.nv)
         u[2] = 1.5 * robot.velocity_limit[2]
-        remote.send_velocity(u)
+        # the robot judges a command at its next tick only if it is fresh (≤ 20 ms, on a
+        # state ≤ 10 ticks old); on a busy PC one send may arrive stale and be ignored, so
+        # it is sent again on each new state, for up to 2,500 of the robot's own ticks (5 s)
+        start = remote.read_state().seqno
         with pytest.raises(RobotFaultError, match="exceeds its limit"):
-            for _ in range(500):
-                remote.read_state()
+            while remote.read_state().seqno - start < 2500:
+                remote.send_velocity(u)
                 time.sleep(0.001)
         after = remote.read_state().q  # no longer commanding: a plain read
         np.testing.assert_array_equal(after, before)

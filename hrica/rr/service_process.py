@@ -38,7 +38,8 @@ class SimServiceProcess(ClosesOnExit):
         port: TCP port (0: any free port).
         password_file: Password file (authentication required).
         command_timeout: Velocity-command timeout [s].
-        start_timeout: Longest wait for the child to serve [s].
+        start_timeout: Longest wait for the child to serve [s] (120 s: at load 14–16 on the
+            2-core machine a start took more than 30 s, failing tests that waited 30 s).
         realtime: Run the robot's threads in the real-time class where the OS permits it
             (``serve-sim`` without ``--no-realtime``; see :mod:`hrica._realtime`).
 
@@ -53,7 +54,7 @@ class SimServiceProcess(ClosesOnExit):
         port: int = 0,
         password_file: str | Path | None = None,
         command_timeout: float = 0.020,
-        start_timeout: float = 30.0,
+        start_timeout: float = 120.0,
         realtime: bool = True,
     ) -> None:
         args = ["--robot", robot, "--port", str(port), "--command-timeout", str(command_timeout)]
