@@ -7,10 +7,9 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._validation import positive
-from ..exceptions import InvalidParameterError
+from .._validation import positive, positive_int
 from .human import HumanModel, HumanPose, standing_placement
-from .motions import KeyframedWalk, _smooth
+from .motions import KeyframedWalk, _check_arm, _reach_profile, _reaching
 
 __all__ = ["WalkAndReach"]
 
@@ -50,11 +49,8 @@ class WalkAndReach(KeyframedWalk):
         t0: float = 0.0,
         model: HumanModel | None = None,
     ) -> None:
-        if arm not in ("right", "left"):
-            raise InvalidParameterError(f"arm must be 'right' or 'left', got {arm!r}")
-        for name, v in (("reaches", reaches), ("cycles", cycles)):
-            if int(v) != v or v < 1:
-                raise InvalidParameterError(f"{name} must be a positive integer, got {v!r}")
+        _check_arm(arm)
+        reaches, cycles = positive_int(reaches, "reaches"), positive_int(cycles, "cycles")
         f, n = np.asarray(far, float), np.asarray(near, float)
         self.walk_time = positive(walk_time, "walk_time")
         self.reach_time = positive(reach_time, "reach_time")
@@ -81,14 +77,7 @@ class WalkAndReach(KeyframedWalk):
         """Reach fraction in [0, 1] at time ``t`` (0 while walking)."""
         for a, b in self.reach_windows:
             if a <= t < b:
-                ph = ((t - a) / self.reach_time) % 1.0
-                if ph < 0.3:
-                    return float(_smooth(ph / 0.3))
-                if ph < 0.6:
-                    return 1.0
-                if ph < 0.9:
-                    return float(_smooth(1.0 - (ph - 0.6) / 0.3))
-                return 0.0
+                return _reach_profile(((t - a) / self.reach_time) % 1.0, 0.6, 0.9)
         return 0.0
 
     def pose(self, t: float) -> HumanPose:
@@ -96,14 +85,7 @@ class WalkAndReach(KeyframedWalk):
         if r <= 0.0:
             return super().pose(t)
         x, y, yaw, _, _ = self.floor_state(float(t))
-        q = self.model.configuration(
-            **{
-                f"{self.arm}_shoulder_Z": r * self.elevation,
-                f"{self.arm}_elbow_Z": 1.2 - 1.1 * r,
-                "left_knee_Z": 0.05,
-                "right_knee_Z": 0.05,
-            }
-        )
+        q = _reaching(self.model, self.arm, r * self.elevation, 1.2 - 1.1 * r)
         return HumanPose(standing_placement(x, y, yaw), q)
 
     @property
