@@ -14,8 +14,13 @@ integrates eq 1 on its own 500 Hz clock; this process is the controller PC of th
    the cycle's slack, when more than 1 ms of the period is left, or at least every 5th cycle:
    :class:`SlackGate`): a newly arrived frame is picked up, and at most one cluster octree per
    cycle is built (``Obstacle.from_points``, ≈ 1 ms); the new obstacle set replaces the old one
-   once complete, so the controller always uses the newest complete set, and a frame older
-   than the set in use is dropped. Perception latency = t (set in use) − capture stamp.
+   once complete and due, so the controller always uses the newest complete set, and a frame
+   older than the set in use is dropped. **Latency budget**: a complete set is put in use at
+   ``stamp + config.perception_latency_s`` (the local run's latency, one 30 Hz frame), or at
+   once when it is complete later than that (``perception_late_frames``); 0 uses every set as
+   soon as it is complete. Perception latency = t (set in use) − capture stamp; the frame's
+   age at each stage (capture → the worker takes the sample → rendered → perceived → received
+   → octrees built → in use) is in the ``frame_age_*`` metrics (:func:`frame_age_metrics`).
 4. Ground truth (robot capsules vs the operator's capsules) is computed after the run from
    the logged (t, θ) — the same quantities as :func:`~hrica.experiments.run_experiment`,
    kept out of the real-time loop.
@@ -43,16 +48,14 @@ import numpy as np
 
 from ..exceptions import HricaError
 from ..obstacles import Obstacle
-from ..robots.registry import load_robot
-from ..runner import Frame, ProgressObserver, SafetyLogObserver, run
+from ..runner import Frame, ProgressObserver, SafetyLogObserver
 from ..state import RobotState
 from .run import (
     ExperimentConfig,
     ExperimentResult,
     build_controller,
-    experiment_scenario,
+    experiment_setup,
     safety_layer,
-    validate_config,
 )
 from .sensing_worker import FrameClusters, SensingWorker
 
@@ -162,10 +165,13 @@ def move_to(
 
 
 class _ObstacleFeed:
-    """Frames from the worker → complete obstacle sets, one octree built per :meth:`work`."""
+    """Frames from the worker → complete obstacle sets, one octree built per :meth:`work`;
+    a complete set is put in use by :meth:`release` at ``stamp + budget_s`` (or at once when
+    it is complete later than that)."""
 
-    def __init__(self, worker: SensingWorker) -> None:
+    def __init__(self, worker: SensingWorker, budget_s: float = 0.0) -> None:
         self.worker = worker
+        self.budget_s = float(budget_s)
         self.current: list[Obstacle] = []
         self.current_stamp = -np.inf
         self.sets: list[list[Obstacle]] = [[]]
@@ -175,14 +181,24 @@ class _ObstacleFeed:
         self.render_ms: list[float] = []
         self.process_ms: list[float] = []
         self.dropped = 0
+        self.ages: list[tuple[float, ...]] = []
+        """Per frame used: (stamp, picked up, rendered, processed, sent, received, taken,
+        complete, in use), ``time.perf_counter()`` times except the stamp (loop time) [s]."""
+        self.t0 = np.inf
+        """The loop's time origin on ``time.perf_counter()`` (estimated: min of perf − t)."""
         self._frame: FrameClusters | None = None
+        self._taken = np.nan
         self._built: list[Obstacle] = []
+        self._ready: tuple[FrameClusters, list[Obstacle], float, float] | None = None
 
     def work(self, t: float) -> None:
-        """Pick up a newer frame; build one octree of the pending one; swap when complete."""
+        """Pick up a newer frame; build one octree of the pending one; ready when complete."""
+        now = time.perf_counter()
+        self.t0 = min(self.t0, now - t)
         new = self.worker.latest()
         if new is not None:
-            if new.stamp <= self.current_stamp:
+            newest = self.current_stamp if self._ready is None else self._ready[0].stamp
+            if new.stamp <= newest:
                 self.dropped += 1
             else:
                 if self._frame is not None:
@@ -190,6 +206,7 @@ class _ObstacleFeed:
                 self._frame, self._built = new, []
                 self.render_ms.append(new.render_ms)
                 self.process_ms.append(new.process_ms)
+                self._taken = now
         f = self._frame
         if f is None:
             return
@@ -207,10 +224,52 @@ class _ObstacleFeed:
             )
             self.build_s.append(time.perf_counter() - t0)
         if len(self._built) == len(f.points):
-            self.current, self.current_stamp = self._built, f.stamp
-            self.sets.append(self.current)
-            self.latency.append(t - f.stamp)
+            if self._ready is not None:
+                self.dropped += 1  # a newer set was complete before the older one was due
+            self._ready = (f, self._built, self._taken, time.perf_counter())
             self._frame, self._built = None, []
+            self.release(t)
+
+    def release(self, t: float) -> bool:
+        """Put the complete set in use when t ≥ its stamp + ``budget_s``; True if it was."""
+        r = self._ready
+        if r is None or t + 1e-12 < r[0].stamp + self.budget_s:
+            return False
+        f, built, taken, complete = r
+        self.current, self.current_stamp, self._ready = built, f.stamp, None
+        self.sets.append(built)
+        self.latency.append(t - f.stamp)
+        rendered = f.picked_up + 1e-3 * f.render_ms
+        self.ages.append((f.stamp, f.picked_up, rendered, rendered + 1e-3 * f.process_ms,
+                          f.sent, f.received, taken, complete, time.perf_counter()))  # fmt: skip
+        return True
+
+
+_AGE_STAGES = (
+    "pickup", "render", "perception", "send", "receive", "take", "octrees", "hold",
+)  # fmt: skip
+
+
+def frame_age_metrics(ages: list[tuple[float, ...]], t0: float) -> dict[str, float]:
+    """Median time of each stage from capture to obstacles in use [ms], and their sum.
+
+    Stages: capture → the worker takes the sample (``pickup``), ``render``, ``perception``,
+    pickling and sending (``send``), → received by the control process (``receive``), →
+    taken by the loop (``take``), → every octree built (``octrees``), → in use (``hold``:
+    the wait for the latency budget).
+    """
+    if not ages:
+        return {}
+    a = np.asarray(ages, dtype=float)
+    times = np.column_stack((a[:, 0] + t0, a[:, 1:]))
+    out = {
+        f"frame_age_{name}_median_ms": float(np.median(np.diff(times, axis=1)[:, i]) * 1e3)
+        for i, name in enumerate(_AGE_STAGES)
+    }
+    total = (times[:, -1] - times[:, 0]) * 1e3
+    out["frame_age_median_ms"] = float(np.median(total))
+    out["frame_age_p90_ms"] = float(np.percentile(total, 90))
+    return out
 
 
 def _median(x: Any) -> float:
@@ -264,13 +323,14 @@ class WorkerSensing:
 
     def __init__(self, config: ExperimentConfig, nq: int, nice: int = 0, slack: Any = None) -> None:
         self.worker = SensingWorker(config, nq, nice=nice)
-        self.feed = _ObstacleFeed(self.worker)
+        self.feed = _ObstacleFeed(self.worker, config.perception_latency_s)
         self._given = 0
         self.gate = SlackGate(slack) if slack is not None else None
 
     def poll(self, t: float, q: np.ndarray) -> list[Frame]:
         self.worker.push(t, q)
         feed = self.feed
+        feed.release(t)
         if len(feed.sets) - 1 > self._given:
             self._given = len(feed.sets) - 1
             return [Frame(float(feed.current_stamp), feed.current)]
@@ -294,7 +354,9 @@ class WorkerSensing:
                 float(np.percentile(latency, 99) * 1e3) if latency.size else float("nan")
             ),
             "octree_build_median_ms": _median(np.asarray(feed.build_s) * 1e3),
+            "perception_late_frames": int(np.sum(latency > feed.budget_s + 2e-3)),
             "perception_deferred_cycles": int(self.gate.deferred) if self.gate else 0,
+            **frame_age_metrics(feed.ages, feed.t0),
         }
 
     def close(self) -> None:
@@ -442,8 +504,9 @@ def run_remote_experiment(
     """Run Experiment ``config.number`` in real time on the robot at ``url``.
 
     Args:
-        config: The settings (``perception_latency_s`` is not used: the latency is real,
-            and reported).
+        config: The settings (``perception_latency_s`` is the latency budget: a frame is
+            used no earlier than its capture time plus this, as in a local run; later when the
+            real pipeline is slower, counted in ``perception_late_frames``).
         url: Robot Raconteur URL of a robot implementing
             ``com.robotraconteur.robotics.robot.Robot``.
         progress: Draw a progress bar (default: when stderr is a terminal).
@@ -464,10 +527,8 @@ def run_remote_experiment(
         StartMoveError: the robot did not reach θ(0).
         SensingWorkerError: the perception process failed.
     """
-    validate_config(config)
-    robot = load_robot(config.robot)
-    scenario = experiment_scenario(config, robot)
-    controller = build_controller(config, robot)
+    setup = experiment_setup(config)
+    robot, scenario = setup.robot, setup.scenario
     driver = RemoteDriver(
         url,
         robot,
@@ -482,44 +543,23 @@ def run_remote_experiment(
         else None
     )
     bar = ProgressObserver(scenario.cycles + 16, f"experiment {config.number} @ {url}", progress)
-    observers: list[Any] = [bar]
     log = None
     if safety_log is not None:
-        links = [li.name for li in controller.field.calculator(RobotState(robot)).links]
-        log = _RemoteSafetyLog(robot.nq, links, safety_log, driver)
-        observers.append(log)
-    layer = safety_layer(config, controller)
+        log = _RemoteSafetyLog(robot.nq, setup.link_names(), safety_log, driver)
     warm_up(config, robot, scenario)
     try:
-        res = run(
-            scenario,
-            controller=controller,
-            sensing=sensing,
-            safety=layer,
-            observers=observers,
-            robot=driver,
-            avoidance=config.avoidance,
-        )
+        res = setup.run(sensing, [bar] if log is None else [bar, log], robot=driver)
     except BaseException:
         if log is not None:
-            log.write(layer)  # the records and incidents up to the failure
+            log.write(setup.layer)  # the records and incidents up to the failure
         raise
     finally:
         if sensing is not None:
             sensing.close()
     if res.log.t.size == 0:
         raise HricaError(f"the run against {url} completed no control cycle")
-    reference = scenario.reference
     stats = driver.stats
-    return RemoteExperimentResult(
-        config,
-        res.metrics,
-        res.log,
-        reference.path() if hasattr(reference, "path") else None,
-        robot_url=url,
-        loop_rate_hz=stats.loop_rate_hz,
-        overrun_fraction=stats.overrun_fraction,
-        perception_latency_s=(
-            np.asarray(sensing.feed.latency) if sensing is not None else np.zeros(0)
-        ),
-    )
+    latency = np.asarray(sensing.feed.latency) if sensing is not None else np.zeros(0)
+    return setup.result(res, RemoteExperimentResult, robot_url=url,
+                        loop_rate_hz=stats.loop_rate_hz, overrun_fraction=stats.overrun_fraction,
+                        perception_latency_s=latency)  # fmt: skip

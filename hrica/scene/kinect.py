@@ -29,7 +29,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import InvalidParameterError
 from ..perception.camera import DepthCamera
-from .raycast import raycast
+from .primitives import Primitive
+from .raycast import RayCast, raycast
 from .scene import Scene
 
 __all__ = ["KinectNoise", "SyntheticCameras", "SyntheticFrame", "SyntheticKinect"]
@@ -89,15 +90,23 @@ class KinectNoise:
         theta = np.arccos(np.clip(cos_incidence[grazing], 0.0, 1.0))
         p_drop = (theta - self.grazing_start) / (self.grazing_end - self.grazing_start)
         keep[grazing] = rng.random(theta.shape) >= p_drop
-        zn = z + rng.standard_normal(depth.shape) * (self.axial * z * z)
+        # zn = z + N(0, 1) · (k z) z, in place (the same operations on the same values)
+        zn = rng.standard_normal(depth.shape)
+        sigma = np.multiply(self.axial, z)
+        sigma *= z
+        zn *= sigma
+        zn += z
         if self.disparity_step > 0:
             fb = self.focal * self.baseline
-            with np.errstate(divide="ignore"):
-                disp = np.where(zn > 0, fb / zn, 0.0)
-            disp = np.round(disp / self.disparity_step) * self.disparity_step
-            with np.errstate(divide="ignore"):
-                zn = np.where(disp > 0, fb / disp, 0.0)
-        return np.where(keep & (zn > 0), zn, 0.0)
+            disp = np.zeros_like(zn)
+            np.divide(fb, zn, out=disp, where=zn > 0)
+            disp /= self.disparity_step
+            np.round(disp, out=disp)
+            disp *= self.disparity_step
+            zn = np.zeros_like(disp)
+            np.divide(fb, disp, out=zn, where=disp > 0)
+        keep &= zn > 0
+        return np.where(keep, zn, 0.0)
 
 
 class SyntheticFrame(NamedTuple):
@@ -138,11 +147,37 @@ class SyntheticKinect:
         self.camera = DepthCamera.kinect_v1() if camera is None else camera
         self.noise = KinectNoise() if noise is None else noise
         self.rng = np.random.default_rng(seed)
+        self._static: tuple[tuple[Primitive, ...], bytes, RayCast] | None = None
+
+    def _environment(self, environment: Sequence[Primitive]) -> RayCast:
+        """The image of the static ``environment`` alone, cast once per environment and pose."""
+        env = tuple(environment)
+        pose = self.camera.pose.homogeneous.tobytes()
+        c = self._static
+        if (
+            c is None
+            or c[1] != pose
+            or len(c[0]) != len(env)
+            or any(a is not b for a, b in zip(c[0], env, strict=True))
+        ):
+            c = self._static = (env, pose, raycast(self.camera, env))
+        return c[2]
 
     def render(self, scene: Scene, t: float, q: ArrayLike | None = None) -> SyntheticFrame:
-        """The frame captured at time ``t`` [s] with the robot at ``q`` (default its q_home)."""
+        """The frame captured at time ``t`` [s] with the robot at ``q`` (default its q_home).
+
+        The static environment (last in :meth:`Scene.primitives`) is cast once and reused
+        (:func:`raycast` with ``behind``: the same image bit for bit); only the robot and
+        the people are cast per frame.
+        """
         prims, qq = scene.primitives(t, q)
-        rc = raycast(self.camera, prims)
+        n = len(prims) - len(scene.environment)
+        if scene.environment and all(
+            a is b for a, b in zip(prims[n:], scene.environment, strict=True)
+        ):
+            rc = raycast(self.camera, prims[:n], self._environment(scene.environment))
+        else:
+            rc = raycast(self.camera, prims)
         z = self.noise.apply(rc.depth, rc.cos_incidence, self.rng)
         cam = self.camera
         z[(z < cam.near) | (z > cam.far)] = 0.0
