@@ -393,3 +393,183 @@ if numba is not None:
         return True
 
     KERNELS.update(within_limits=within_limits)
+
+    from ._daqp import quadprog
+
+    @numba.njit(cache=True)
+    def _least_distance(u_bar, C, scale, b, lo, hi, fn, sett):  # pragma: no cover - compiled
+        """``ssm._least_distance_solve``: DAQP on the unit rows C (zero rows dropped, their
+        b ≥ 0 checked), or (x, False)."""
+        n = u_bar.shape[0]
+        m = 0
+        for r in range(C.shape[0]):
+            if scale[r] > 0:
+                m += 1
+            elif b[r] < 0:
+                return np.zeros(n), False
+        A = np.empty((m, n))
+        bu = np.empty(n + m)
+        bl = np.empty(n + m)
+        for i in range(n):
+            bu[i], bl[i] = hi[i], lo[i]
+        k = 0
+        for r in range(C.shape[0]):
+            if scale[r] > 0:
+                for j in range(n):
+                    A[k, j] = C[r, j]
+                bu[n + k] = b[r] / scale[r]
+                bl[n + k] = -1e30
+                k += 1
+        f = np.empty(n)
+        for i in range(n):
+            f[i] = -u_bar[i]
+        x = np.empty(n)
+        lam = np.empty(n + m)
+        flag, _ = quadprog(
+            fn, sett, np.eye(n), f, A, bu, bl, np.zeros(n + m, dtype=np.int32), x, lam
+        )
+        if flag != 1 and flag != 2:
+            return x, False
+        for i in range(n):
+            if not math.isfinite(x[i]):
+                return x, False
+        for i in range(n):
+            x[i] = min(max(x[i], lo[i]), hi[i])
+        return x, True
+
+    @numba.njit(cache=True)
+    def directional(
+        u_bar, s_star, tau, fractions, rows, sep_w, vh_w, m_w, stack, n_pairs, free_bound,
+        radii, free_idx, a0_f, vh_f, inv_a, t_r, v_h, margin, sep, vmax, decel, tol, fn, sett,
+    ):  # pragma: no cover - compiled
+        """The candidates of ``SpeedSeparationMonitor.compute`` after its uniform scale: per
+        stop-time bound the QP (``qp_bounds``, DAQP), ``verified_candidate``, the closest
+        verified one if closer than s* ū, and its report. Returns (method: 0 uniform,
+        1 fallback, 2 directional; u; v_r; T_s; S_p; the least-slack pair; v_a(T_s))."""
+        n = u_bar.shape[0]
+        uniform = s_star * u_bar
+        d = uniform - u_bar
+        best_dist = math.sqrt(np.dot(d, d)) * (1.0 - 1e-9)
+        found = False
+        tried = False
+        verified = False
+        best_u = uniform
+        best_v = np.empty(0)
+        m = rows.shape[0]
+        scale = np.empty(m)
+        C = np.empty((m, n))
+        setup = False
+        for fraction in fractions:
+            t_bound = fraction * tau
+            if not t_bound > 0:
+                continue
+            tried = True
+            if found:
+                e = np.empty(n)
+                for i in range(n):
+                    c = min(vmax[i], decel[i] * t_bound)
+                    e[i] = u_bar[i] - min(max(u_bar[i], -c), c)
+                if math.sqrt(np.dot(e, e)) > best_dist * (1.0 + 1e-9):
+                    continue
+            if not setup:
+                for r in range(m):
+                    s = 0.0
+                    for j in range(n):
+                        s += rows[r, j] * rows[r, j]
+                    scale[r] = math.sqrt(s)
+                    for j in range(n):
+                        C[r, j] = rows[r, j] / scale[r] if scale[r] > 0 else 0.0
+                setup = True
+            b, lo, cap = qp_bounds(sep_w, vh_w, m_w, t_bound, t_r, vmax, decel, tol)
+            x, ok = _least_distance(u_bar, C, scale, b, lo, cap, fn, sett)
+            if not ok:
+                continue
+            x, v, ok = verified_candidate(
+                x, lo, cap, stack, n_pairs, free_bound, radii, free_idx, a0_f, vh_f, inv_a,
+                t_r, v_h, margin, sep, vmax, tol,
+            )
+            if not ok:
+                continue
+            verified = True
+            d = x - u_bar
+            dist = math.sqrt(np.dot(d, d))
+            if dist < best_dist:
+                best_u, best_v, best_dist, found = x, v, dist, True
+        if found:
+            method = 2
+        else:
+            method = 1 if tried and not verified else 0
+            best_v = pair_speeds(np.dot(stack, best_u), n_pairs, free_bound, radii)
+        t_s, protective, j, a_s = report(best_u, inv_a, sep, v_h, margin, best_v, t_r)
+        return method, best_u, best_v, t_s, protective, j, a_s
+
+    KERNELS.update(directional=directional)
+
+    @numba.njit(cache=True)
+    def _daqp_box(H, f, A, b, lower, upper, fn, sett):  # pragma: no cover - compiled
+        """``qp.WeightedProjection._solve``: (x, flag, iterations)."""
+        n, m = lower.shape[0], b.shape[0]
+        bu = np.empty(n + m)
+        bl = np.empty(n + m)
+        for i in range(n):
+            bu[i], bl[i] = upper[i], lower[i]
+        for r in range(m):
+            bu[n + r], bl[n + r] = b[r], -1e30
+        x = np.empty(n)
+        lam = np.empty(n + m)
+        flag, it = quadprog(fn, sett, H, f, A, bu, bl, np.zeros(n + m, dtype=np.int32), x, lam)
+        return x, flag, it
+
+    @numba.njit(cache=True)
+    def projection(H, weights, u_bar, A, b, lower, upper, soft, fn, sett, active_tol):
+        """``qp.WeightedProjection.solve`` (the bisection on λ included): returns (x, status:
+        0 optimal, 1 relaxed, 2 failed, slack, active, iterations, λ*, b_λ)."""  # pragma: no cover
+        n, m = u_bar.shape[0], b.shape[0]
+        f = np.empty(n)
+        for i in range(n):
+            f[i] = -weights[i] * u_bar[i]
+        x, flag, it = _daqp_box(H, f, A, b, lower, upper, fn, sett)
+        status, lam = 0, 0.0
+        bound = b
+        if flag != 1 and flag != 2 and m:
+            need = np.zeros(m)
+            some = False
+            for r in range(m):
+                if soft[r] and b[r] < 0.0:
+                    need[r] = -b[r]
+                    some = True
+            if some:
+                x, flag, it2 = _daqp_box(H, f, A, b + need, lower, upper, fn, sett)
+                lo_l, hi_l = 0.0, 1.0
+                for _ in range(6):
+                    mid = 0.5 * (lo_l + hi_l)
+                    xm, fm, im = _daqp_box(H, f, A, b + mid * need, lower, upper, fn, sett)
+                    it2 += im
+                    if fm == 1 or fm == 2:
+                        x, flag, hi_l = xm, fm, mid
+                    else:
+                        lo_l = mid
+                it += it2
+                status, lam = 1, hi_l
+                bound = b + hi_l * need
+        ok = flag == 1 or flag == 2
+        for i in range(n):
+            if not math.isfinite(x[i]):
+                ok = False
+        if ok:
+            for i in range(n):
+                x[i] = min(max(x[i], lower[i]), upper[i])
+        else:
+            x = np.zeros(n)
+            status = 2
+        slack = np.empty(m)
+        active = np.empty(m, dtype=np.bool_)
+        if m:
+            r_ = np.dot(A, x)
+            for r in range(m):
+                e = r_[r] - b[r]
+                slack[r] = e if e > 0.0 else 0.0
+                active[r] = abs(r_[r] - bound[r]) <= active_tol
+        return x, status, slack, active, it, lam, bound
+
+    KERNELS.update(projection=projection, daqp_box=_daqp_box)

@@ -46,6 +46,10 @@ import daqp
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import fast
+from . import _daqp
+from ._kernels import KERNELS as _KERNELS
+
 __all__ = ["QPSolution", "WeightedProjection", "project_weighted"]
 
 _INF = 1e30  # DAQP's "no bound" (its own default is ±1e30)
@@ -55,6 +59,8 @@ _PRIMAL_TOL = 1e-9
 #: DAQP exit flags: 1 optimal, 2 optimal with a soft row violated, -1 infeasible,
 #: -2 cycling, -3 unbounded, -4 iteration limit, -5 non-convex, -6 initial point infeasible.
 _OPTIMAL = (1, 2)
+_SETTINGS = _daqp.settings(_PRIMAL_TOL)
+_STATUS = ("optimal", "relaxed", "failed")
 
 
 #: A row is active when |A u − b| ≤ this at u* [m/s or rad/s].
@@ -136,6 +142,13 @@ class WeightedProjection:
 
         Inputs are trusted (finite, consistent shapes): the caller builds them.
         """
+        if fast.enabled() and _KERNELS and _daqp.available():  # the same, in one call
+            x, code, slack, active, it, lam, bound = _KERNELS["projection"](
+                self._H, self.weights, u_bar, np.ascontiguousarray(A), b, lower, upper,
+                np.zeros(len(b), bool) if soft is None else soft, _daqp.FUNCTION, _SETTINGS,
+                _ACTIVE_TOL,
+            )  # fmt: skip
+            return QPSolution(x, _STATUS[code], slack, active, it, lam, bound)
         n = u_bar.size
         m = len(b)
         f = -self.weights * u_bar
@@ -176,6 +189,10 @@ class WeightedProjection:
         return _optimum(x, flag, lower, upper)
 
     def _solve(self, f, A, b, lower, upper, bl):
+        if fast.enabled() and _KERNELS and _daqp.available():
+            return _KERNELS["daqp_box"](
+                self._H, f, np.ascontiguousarray(A), b, lower, upper, _daqp.FUNCTION, _SETTINGS
+            )
         bu = np.concatenate((upper, b))
         x, _, flag, info = daqp.solve(
             self._H, f, A, bu, bl, self._flags(bu.size), primal_tol=_PRIMAL_TOL

@@ -128,7 +128,8 @@ from ..robots.robot import Robot
 from ..state import RobotState
 from ._kernels import KERNELS as _COMPILED
 from .deceleration import DEFAULT_STOP_TIME_S, deceleration_limits
-from .qp import WeightedProjection
+from . import _daqp
+from .qp import _PRIMAL_TOL, WeightedProjection
 
 _LOCAL = pin.ReferenceFrame.LOCAL
 #: Approach speeds up to this count as a retreat in the verification [m/s]: the round-off of
@@ -138,6 +139,8 @@ _METHODS = ("directional", "uniform")
 #: The stop-time bounds T = f τ̄ for which the QP is solved (the closest verified result wins):
 #: a small T lowers S_p (v_h T) and so admits faster approach, but caps |u_i| ≤ a_i T.
 STOP_TIME_FRACTIONS = (1.0, 0.25)
+_FRACTIONS = np.array(STOP_TIME_FRACTIONS)
+_SETTINGS = _daqp.settings(_PRIMAL_TOL)  # the DAQP settings of hrica.safety.qp
 
 __all__ = [
     "RETREAT_TOLERANCE",
@@ -614,6 +617,18 @@ class SpeedSeparationMonitor:
         if isinstance(start, SSMResult):
             return start
         u_bar, f, pairs, tau, allowed, s_star = start
+        if f is _COMPILED and _daqp.available():  # the loop below in one compiled call
+            a0_f, vh_f = pairs.free_terms
+            method, u, v_r, *rep = f["directional"](
+                u_bar, s_star, tau, _FRACTIONS, pairs.rows, *pairs.within_terms, pairs.stack,
+                pairs.sep.size, pairs.free_bound, pairs.radii, pairs.free_idx, a0_f, vh_f,
+                self._inv_a, self.params.reaction_time, pairs.v_h, pairs.margin, pairs.sep,
+                self._vmax, self.deceleration, RETREAT_TOLERANCE, _daqp.FUNCTION, _SETTINGS,
+            )  # fmt: skip
+            return self._result(
+                pairs, u_bar, u, s_star if method < 2 else None, allowed,
+                ("uniform", "fallback", "directional")[method], f, v_r, rep,
+            )  # fmt: skip
         uniform = s_star * u_bar
         d = uniform - u_bar  # ‖·‖ as np.linalg.norm: √(dᵀd)
         best, best_dist = None, math.sqrt(float(d @ d)) * (1.0 - 1e-9)
@@ -863,13 +878,14 @@ class SpeedSeparationMonitor:
         method: str,
         f: dict,
         v_r: NDArray[np.float64] | None = None,
+        rep: list | None = None,
     ) -> SSMResult:
-        """The full (n_l, n_o) report of the command ``u`` (``v_r``: its speeds if known)."""
-        t_r = self.params.reaction_time
+        """The full (n_l, n_o) report of the command ``u`` (``v_r``: its speeds if known;
+        ``rep``: its :func:`report` if known)."""
         if v_r is None:
             v_r = self._speeds(pairs, u, f)
-        t_s, protective, j, a_s = f["report"](
-            u, self._inv_a, pairs.sep, pairs.v_h, pairs.margin, v_r, t_r
+        t_s, protective, j, a_s = rep or f["report"](
+            u, self._inv_a, pairs.sep, pairs.v_h, pairs.margin, v_r, self.params.reaction_time
         )  # j: the first least slack
         if scale is None:
             nn = float(u_bar @ u_bar)
