@@ -573,3 +573,78 @@ if numba is not None:
         return x, status, slack, active, it, lam, bound
 
     KERNELS.update(projection=projection, daqp_box=_daqp_box)
+
+    @numba.njit(cache=True)
+    def pair_stack(
+        D, within, eta_lim, vh_o, margin_o, t_r, gradients, J, P, geoms, ends, radii, support
+    ):  # pragma: no cover - compiled
+        """``pair_table`` and the stack of ``SpeedSeparationMonitor._make_pairs``: [∇η of every
+        pair; the velocities of the segment ends and ω of each link with a free pair] (P + 9 f,
+        n), with the radii (f,) of those links. The end velocities v + ω × x at the world end
+        points x (placements ``P`` (n_g, 12), ends (n_l, 2, 3) in the geometry frames) from the
+        world joint Jacobian J (6, n) on the link's ``support`` columns: the same norms as the
+        LOCAL map of the definition (to rounding)."""
+        out = pair_table(D, within, eta_lim, vh_o, margin_o, t_r, gradients)
+        has_free = out[5]
+        n_l, n_o = D.shape
+        n = gradients.shape[2]
+        f = 0
+        for i in range(n_l):
+            if has_free[i]:
+                f += 1
+        stack = np.empty((n_l * n_o + 9 * f, n))
+        for i in range(n_l):
+            for k in range(n_o):
+                for j in range(n):
+                    stack[i * n_o + k, j] = gradients[i, k, j]
+        rad = np.empty(f)
+        r = n_l * n_o
+        s = 0
+        for i in range(n_l):
+            if not has_free[i]:
+                continue
+            g = geoms[i]
+            rad[s] = radii[i]
+            s += 1
+            for e in range(2):
+                x = np.empty(3)
+                for a in range(3):
+                    x[a] = (
+                        P[g, a] * ends[i, e, 0] + P[g, 3 + a] * ends[i, e, 1]
+                        + P[g, 6 + a] * ends[i, e, 2] + P[g, 9 + a]
+                    )  # fmt: skip
+                for c in range(n):
+                    if support[i, c] != 0.0:
+                        w0, w1, w2 = J[3, c], J[4, c], J[5, c]
+                        stack[r, c] = J[0, c] + (w1 * x[2] - w2 * x[1])
+                        stack[r + 1, c] = J[1, c] + (w2 * x[0] - w0 * x[2])
+                        stack[r + 2, c] = J[2, c] + (w0 * x[1] - w1 * x[0])
+                    else:
+                        stack[r, c] = stack[r + 1, c] = stack[r + 2, c] = 0.0
+                r += 3
+            for c in range(n):
+                on = support[i, c] != 0.0
+                for a in range(3):
+                    stack[r + a, c] = J[3 + a, c] if on else 0.0
+            r += 3
+        return out, stack, rad
+
+    KERNELS.update(pair_stack=pair_stack)
+
+    @numba.njit(cache=True)
+    def uniform(stack, u_bar, n_pairs, free_bound, radii, a0, v_h, tau, t_r):  # pragma: no cover
+        """``SpeedSeparationMonitor._uniform``: s* of every pair, the uniform scale and v̄_r."""
+        v = pair_speeds(np.dot(stack, u_bar), n_pairs, free_bound, radii)
+        allowed = allowed_scales(a0, v_h, v, tau, t_r)
+        s = min(1.0, allowed.min()) if allowed.shape[0] else 1.0
+        return allowed, max(s, 0.0), v
+
+    @numba.njit(cache=True)
+    def admits_within(rows, u, vmax, sep, v_h, margin, inv_a, t_r, tol):  # pragma: no cover
+        """``SpeedSeparationMonitor.admits`` with ``free_pairs=False``."""
+        for i in range(u.shape[0]):
+            if not abs(u[i]) <= vmax[i]:
+                return False
+        return admissible(v_h, margin, np.dot(rows, u), _tau(u, inv_a), t_r, sep, tol)
+
+    KERNELS.update(uniform=uniform, admits_within=admits_within)

@@ -722,10 +722,15 @@ class SpeedSeparationMonitor:
         f = _formulas()
         if free_pairs:
             return self._verify(pairs, u, f) is not None
+        sep, v_h, margin = pairs.within_terms
+        if f is _COMPILED:
+            return f["admits_within"](
+                pairs.rows, u, self._vmax, sep, v_h, margin, self._inv_a,
+                self.params.reaction_time, RETREAT_TOLERANCE,
+            )  # fmt: skip
         if not (np.abs(u) <= self._vmax).all():
             return False
         v_r = pairs.rows @ u  # −∇ηᵀu of the pairs within the cutoff
-        sep, v_h, margin = pairs.within_terms
         return f["admissible"](
             v_h, margin, v_r, self._tau(u), self.params.reaction_time, sep, RETREAT_TOLERANCE
         )
@@ -787,22 +792,33 @@ class SpeedSeparationMonitor:
         t_r = p.reaction_time
         terms = [p.obstacle_terms(obstacles[k] if k < len(obstacles) else None) for k in range(n_o)]
         per_obstacle = np.array(terms, dtype=np.float64).reshape(n_o, 2)
-        (
-            sep, v_h, margin, a0, free_bound, has_free, within_idx, rows, sep_w, vh_w, m_w,
-            free_idx, a0_f, vh_f, sep_min,
-        ) = _formulas()["pair_table"](
+        args = (
             distances.distances, distances.within, distances.eta_lim,
             per_obstacle[:, 0].copy(), per_obstacle[:, 1].copy(), t_r, distances.gradients,
         )  # fmt: skip
-        gradients = distances.gradients
-        n = gradients.shape[-1]
-        grads = gradients.reshape(n_l * n_o, n)
-        if not free_idx.size:
-            radii, stack = np.zeros(0), grads
+        f = _formulas()
+        view = self._placements(state) if f is _COMPILED else None
+        if view is not None:  # the table and the stack below in one compiled call
+            geoms, ends, radii_all, support = self._link_ends(state, distances)
+            table, stack, radii = f["pair_stack"](
+                *args, state.data.J, view, geoms, ends, radii_all, support
+            )
         else:
-            jac, radii = self._link_speed_jacobians(state, distances, np.flatnonzero(has_free))
-            stack = np.concatenate((grads, jac.reshape(-1, n)))
-        stack = np.ascontiguousarray(stack)
+            table = f["pair_table"](*args)
+        (
+            sep, v_h, margin, a0, free_bound, has_free, within_idx, rows, sep_w, vh_w, m_w,
+            free_idx, a0_f, vh_f, sep_min,
+        ) = table
+        if view is None:
+            gradients = distances.gradients
+            n = gradients.shape[-1]
+            grads = gradients.reshape(n_l * n_o, n)
+            if not free_idx.size:
+                radii, stack = np.zeros(0), grads
+            else:
+                jac, radii = self._link_speed_jacobians(state, distances, np.flatnonzero(has_free))
+                stack = np.concatenate((grads, jac.reshape(-1, n)))
+            stack = np.ascontiguousarray(stack)
         return _Pairs(
             (n_l, n_o), sep, v_h, margin, a0, within_idx, rows, free_idx, free_bound, radii,
             stack, sep_min, (sep_w, vh_w, m_w), (a0_f, vh_f),
@@ -818,6 +834,11 @@ class SpeedSeparationMonitor:
         self, pairs: _Pairs, u_bar: NDArray[np.float64], tau: float, f: dict
     ) -> tuple[NDArray[np.float64], float, NDArray[np.float64]]:
         """s* of every pair, the uniform scale min(1, min s*) ≥ 0 and v̄_r (the speeds at ū)."""
+        if f is _COMPILED:
+            return f["uniform"](
+                pairs.stack, u_bar, pairs.sep.size, pairs.free_bound, pairs.radii, pairs.a0,
+                pairs.v_h, tau, self.params.reaction_time,
+            )  # fmt: skip
         v_bar = self._speeds(pairs, u_bar, f)
         allowed = f["allowed_scales"](pairs.a0, pairs.v_h, v_bar, tau, self.params.reaction_time)
         return allowed, max(min(1.0, float(allowed.min())), 0.0), v_bar
@@ -926,6 +947,45 @@ class SpeedSeparationMonitor:
             self._maps_key = key
             self._maps = (np.array(maps), np.array(radii))
         return self._maps
+
+    def _placements(self, state: RobotState) -> NDArray[np.float64] | None:
+        """The (n_g, 12) view of the state's ``oMg``
+        (:func:`~hrica.avoidance.primitive_pairs.placement_view`, kept per ``GeometryData``),
+        or None."""
+        data = state.collision_data
+        last = getattr(self, "_view_of", None)
+        if last is None or last[0] is not data:
+            from ..avoidance.primitive_pairs import placement_view
+
+            self._view_of = last = (data, placement_view(data.oMg))
+        return last[1]
+
+    def _link_ends(self, state: RobotState, distances: LinkDistances) -> tuple:
+        """Per link (cached): its geometry, the segment ends in the geometry frame (n_l, 2, 3)
+        (a shape that is not a capsule: its origin, with its bounding radius), the radii
+        (n_l,) [m] and the support columns (n_l, n) of its joint."""
+        key = distances.links
+        if getattr(self, "_ends_key", None) is not key:
+            from ..avoidance.link_distances import _support_masks
+
+            gm = self.robot.collision_model
+            masks = _support_masks(state.model)
+            ends, radii = [], []
+            for link in distances.links:
+                geom = gm.geometryObjects[link.geometry].geometry
+                seg = segment_of(geom, pin.SE3.Identity())
+                if seg is None:
+                    geom.computeLocalAABB()
+                    seg = (np.zeros(3), np.zeros(3), float(geom.aabb_radius))
+                ends.append((seg[0], seg[1]))
+                radii.append(float(seg[2]))
+            self._ends_key = key
+            self._ends = (
+                np.array([link.geometry for link in distances.links], dtype=np.intp),
+                np.array(ends, dtype=np.float64).reshape(-1, 2, 3), np.array(radii),
+                np.ascontiguousarray(masks[[link.joint for link in distances.links]]),
+            )  # fmt: skip
+        return self._ends
 
     def _link_speed_jacobians(
         self, state: RobotState, distances: LinkDistances, links: NDArray[np.intp]
