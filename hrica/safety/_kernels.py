@@ -584,8 +584,8 @@ if numba is not None:
         points x (placements ``P`` (n_g, 12), ends (n_l, 2, 3) in the geometry frames) from the
         world joint Jacobian J (6, n) on the link's ``support`` columns: the same norms as the
         LOCAL map of the definition (to rounding)."""
-        out = pair_table(D, within, eta_lim, vh_o, margin_o, t_r, gradients)
-        has_free = out[5]
+        table = pair_table(D, within, eta_lim, vh_o, margin_o, t_r, gradients)
+        has_free = table[5]
         n_l, n_o = D.shape
         n = gradients.shape[2]
         f = 0
@@ -627,9 +627,44 @@ if numba is not None:
                 for a in range(3):
                     stack[r + a, c] = J[3 + a, c] if on else 0.0
             r += 3
-        return out, stack, rad
+        return table, stack, rad
 
-    KERNELS.update(pair_stack=pair_stack)
+    @numba.njit(cache=True)
+    def pair_stack_packed(
+        D, within, eta_lim, vh_o, margin_o, t_r, gradients, J, P, geoms, ends, radii, support,
+        fout, iout,
+    ):  # pragma: no cover - compiled
+        """:func:`pair_stack` written into one float and one int buffer (a returned array
+        costs a Python object each): floats sep, v_h, margin, a0 (P each), rows (m n), S, v_h,
+        margin of the m within pairs, a0, v_h of the P − m free ones, the stack, the radii;
+        ints free_bound, within_idx, free_idx. Returns (m, f, sep_min), f the links with a
+        free pair."""
+        table, stack, rad = pair_stack(
+            D, within, eta_lim, vh_o, margin_o, t_r, gradients, J, P, geoms, ends, radii,
+            support,
+        )  # fmt: skip
+        sep, v_h, margin, a0, free_bound, _, within_idx, rows, sep_w, vh_w, m_w = table[:11]
+        free_idx, a0_f, vh_f, sep_min = table[11], table[12], table[13], table[14]
+        o = 0
+        for a in (sep, v_h, margin, a0):
+            fout[o : o + a.shape[0]] = a
+            o += a.shape[0]
+        m = rows.shape[0]
+        fout[o : o + rows.size] = rows.ravel()
+        o += rows.size
+        for a in (sep_w, vh_w, m_w, a0_f, vh_f):
+            fout[o : o + a.shape[0]] = a
+            o += a.shape[0]
+        fout[o : o + stack.size] = stack.ravel()
+        o += stack.size
+        fout[o : o + rad.shape[0]] = rad
+        k = 0
+        for a in (free_bound, within_idx, free_idx):
+            iout[k : k + a.shape[0]] = a
+            k += a.shape[0]
+        return m, rad.shape[0], sep_min
+
+    KERNELS.update(pair_stack=pair_stack, pair_stack_packed=pair_stack_packed)
 
     @numba.njit(cache=True)
     def uniform(stack, u_bar, n_pairs, free_bound, radii, a0, v_h, tau, t_r):  # pragma: no cover
@@ -648,3 +683,25 @@ if numba is not None:
         return admissible(v_h, margin, np.dot(rows, u), _tau(u, inv_a), t_r, sep, tol)
 
     KERNELS.update(uniform=uniform, admits_within=admits_within)
+
+    @numba.njit(cache=True)
+    def damper_rows_kept(
+        D, within, normals, gradients, v_o, cap, mode, di, ds, xi, v_sep, p_link, p_obstacle,
+        min_gradient2,
+    ):  # pragma: no cover - compiled
+        """``evasion._drop_flat(damper_rows(...))``'s rows: those with ‖∇η‖² ≥
+        ``min_gradient2``."""
+        ii, kk, d, A, b, W = damper_rows(
+            D, within, normals, gradients, v_o, cap, mode, di, ds, xi, v_sep, p_link, p_obstacle
+        )
+        keep = np.empty(ii.shape[0], dtype=np.bool_)
+        for r in range(ii.shape[0]):
+            s = 0.0
+            for j in range(A.shape[1]):
+                s += A[r, j] * A[r, j]
+            keep[r] = s >= min_gradient2
+        if keep.all():
+            return ii, kk, d, A, b, W
+        return ii[keep], kk[keep], d[keep], A[keep], b[keep], W[keep]
+
+    KERNELS.update(damper_rows_kept=damper_rows_kept)

@@ -338,11 +338,6 @@ def damper_rows(
     return ii, kk, d, A, b, witness
 
 
-def _damper_rows():
-    """The compiled :func:`damper_rows` when :mod:`hrica.fast` is on, else the definition."""
-    return _KERNELS["damper_rows"] if fast.enabled() and _KERNELS else damper_rows
-
-
 #: Margin over the fixtures' cutoff d_i of :func:`fixtures_clear` [m]: far above the 10⁻⁹ m
 #: agreement of the closed form with Coal.
 _CLEAR_MARGIN = 1e-6
@@ -570,11 +565,16 @@ class EvasionLayer:
             for k in range(min(len(obstacles), len(v_o))):
                 v_o[k] = obstacles[k].velocity
         mode = 2 if stopping else (1 if cap is not None else 0)
-        ii, kk, d, A, b, witness = _damper_rows()(
+        args = (
             dist.distances, dist.within, dist.normals, dist.gradients, v_o,
             cap if cap is not None else dist.distances, mode, di, ds, xi, p.separation_speed,
             dist.points_link, dist.points_obstacle,
         )  # fmt: skip
+        compiled = fast.enabled() and _KERNELS
+        if compiled:  # _drop_flat's rows, in the same call
+            ii, kk, d, A, b, witness = _KERNELS["damper_rows_kept"](*args, _MIN_GRADIENT2)
+        else:
+            ii, kk, d, A, b, witness = damper_rows(*args)
         r = ii.size
         if not r:
             return None
@@ -582,7 +582,8 @@ class EvasionLayer:
         links, labels = dist.links, dist.labels
         il, kl = ii.tolist(), kk.tolist()
         names = [f"{links[i].name}|{labels[k]}" for i, k in zip(il, kl, strict=True)]
-        return (kind,) * r, names, d, A, b, soft, tuple(zip(il, kl, strict=True)), witness
+        block = (kind,) * r, names, d, A, b, soft, tuple(zip(il, kl, strict=True)), witness
+        return block if compiled else _drop_flat(block)
 
     def _self_rows(self, state: RobotState, H, stopping: bool = False):
         sp = self._self
@@ -731,8 +732,7 @@ class EvasionLayer:
         if obstacles and distances is None:
             distances = self._obstacle_calc.compute(state, obstacles)
         if distances is not None and distances.distances.size:
-            rows = self._pair_rows(distances, obstacles, "obstacle", approach_cap, stopping)
-            blocks.append(_drop_flat(rows))
+            blocks.append(self._pair_rows(distances, obstacles, "obstacle", approach_cap, stopping))
         oMg = state.collision_data.oMg
         view = self._placements(state)
         H = None
@@ -740,7 +740,7 @@ class EvasionLayer:
             H = np.array([oMg[g].homogeneous for g in self._geoms]) if self._geoms else None
         if self.fixtures and self._fixtures_in_range(view, H):
             fd = self._fixture_calc.compute(state, self.fixtures)
-            blocks.append(_drop_flat(self._pair_rows(fd, self.fixtures, "fixture", None, stopping)))
+            blocks.append(self._pair_rows(fd, self.fixtures, "fixture", None, stopping))
         sp = self._self
         if view is not None and sp is not None and sp.pairs:
             # the centre-distance bound of _self_rows, compiled: no pair near, no rows

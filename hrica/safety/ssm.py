@@ -800,9 +800,28 @@ class SpeedSeparationMonitor:
         view = self._placements(state) if f is _COMPILED else None
         if view is not None:  # the table and the stack below in one compiled call
             geoms, ends, radii_all, support = self._link_ends(state, distances)
-            table, stack, radii = f["pair_stack"](
-                *args, state.data.J, view, geoms, ends, radii_all, support
+            n = distances.gradients.shape[-1]
+            P = n_l * n_o
+            fout = np.empty(P * (10 + 2 * n) + 9 * n_l * n + n_l)
+            iout = np.empty(3 * P, dtype=np.intp)
+            m, f_l, sep_min = f["pair_stack_packed"](
+                *args, state.data.J, view, geoms, ends, radii_all, support, fout, iout
             )
+            sep, v_h, margin, a0 = fout[:P], fout[P : 2 * P], fout[2 * P : 3 * P], fout[3 * P : 4 * P]
+            o = 4 * P + m * n
+            rows = fout[4 * P : o].reshape(m, n)
+            sep_w, vh_w, m_w = fout[o : o + m], fout[o + m : o + 2 * m], fout[o + 2 * m : o + 3 * m]
+            o += 3 * m
+            a0_f, vh_f = fout[o : o + P - m], fout[o + P - m : o + 2 * (P - m)]
+            o += 2 * (P - m)
+            stack = fout[o : o + (P + 9 * f_l) * n].reshape(-1, n)
+            o += (P + 9 * f_l) * n
+            radii = fout[o : o + f_l]
+            free_bound, within_idx, free_idx = iout[:P], iout[P : P + m], iout[P + m : 2 * P]
+            return _Pairs(
+                (n_l, n_o), sep, v_h, margin, a0, within_idx, rows, free_idx, free_bound, radii,
+                stack, sep_min, (sep_w, vh_w, m_w), (a0_f, vh_f),
+            )  # fmt: skip
         else:
             table = f["pair_table"](*args)
         (
