@@ -705,3 +705,27 @@ if numba is not None:
         return ii[keep], kk[keep], d[keep], A[keep], b[keep], W[keep]
 
     KERNELS.update(damper_rows_kept=damper_rows_kept)
+
+    @numba.njit(cache=True)
+    def ssm_pass(
+        u_bar, fractions, rows, sep_w, vh_w, m_w, stack, n_pairs, free_bound, radii, free_idx,
+        a0_f, vh_f, a0, inv_a, t_r, v_h, margin, sep, vmax, decel, tol, fn, sett,
+    ):  # pragma: no cover - compiled
+        """``SpeedSeparationMonitor.compute`` (directional) after its pair table: τ̄, the
+        uniform scale (``uniform``), and below 1 the candidates (``directional``). Returns
+        (method: 0 uniform, 1 fallback, 2 directional, 3 nominal; u; v_r; s* of every pair;
+        the uniform scale; then :func:`report`)."""
+        tau = _tau(u_bar, inv_a)
+        allowed, s, v_bar = uniform(stack, u_bar, n_pairs, free_bound, radii, a0, v_h, tau, t_r)
+        if s >= 1.0:
+            u = u_bar.copy()
+            t_s, protective, j, a_s = report(u, inv_a, sep, v_h, margin, v_bar, t_r)
+            return 3, u, v_bar, allowed, s, t_s, protective, j, a_s
+        method, u, v, t_s, protective, j, a_s = directional(
+            u_bar, s, tau, fractions, rows, sep_w, vh_w, m_w, stack, n_pairs, free_bound,
+            radii, free_idx, a0_f, vh_f, inv_a, t_r, v_h, margin, sep, vmax, decel, tol, fn,
+            sett,
+        )  # fmt: skip
+        return method, u, v, allowed, s, t_s, protective, j, a_s
+
+    KERNELS.update(ssm_pass=ssm_pass)

@@ -228,6 +228,15 @@ class EvasionResult(NamedTuple):
         return math.sqrt(float(d @ d))
 
 
+def vector(u, n: int, name: str, error: type[Exception] = InvalidParameterError) -> NDArray:
+    """``as_vector(u, n, name, error)``: ``u`` itself if it is already a finite float64 (n,) array (the
+    check in one dot product; an overflow of uᵀu takes the full check), else the full check."""
+    if type(u) is np.ndarray and u.shape == (n,) and u.dtype == np.float64:
+        if math.isfinite(float(u @ u)):
+            return u
+    return as_vector(u, n, name, error)
+
+
 def scene_fixtures(primitives: Sequence[object]) -> list[Obstacle]:
     """The boxes of a scene's environment (:func:`~hrica.scene.paper_environment`: the table
     and the box on it) as fixtures (known shapes, ``human=False``); planes (floor, wall) are
@@ -808,13 +817,15 @@ class EvasionLayer:
             raise InvalidParameterError(
                 f"state is of robot {state.robot.name!r}, evasion layer of {self.robot.name!r}"
             )
-        u_bar = as_vector(u, state.n, "u", InvalidParameterError)
+        u_bar = vector(u, state.n, "u")
         cap = None
         if approach_cap is not None:
             if distances is None:
                 raise InvalidParameterError("approach_cap needs the distances it refers to")
             cap = np.asarray(approach_cap, dtype=np.float64)
-            if cap.shape != distances.distances.shape or np.isnan(cap).any():
+            if cap.shape != distances.distances.shape or (
+                math.isnan(float(cap.sum())) and np.isnan(cap).any()  # sum: NaN if one is
+            ):
                 raise InvalidParameterError(
                     f"approach_cap must have shape {distances.distances.shape} without NaN, "
                     f"got {cap.shape}"

@@ -59,6 +59,7 @@ Per cycle:
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Sequence
 from enum import IntEnum
@@ -348,7 +349,7 @@ class SafetyLayer:
             mode = CycleMode.STOP
         n = self.robot.nv
         nominal = np.zeros(n) if step is None else np.asarray(step.u, dtype=float)
-        if not np.isfinite(nominal).all():
+        if not math.isfinite(float(nominal @ nominal)) and not np.isfinite(nominal).all():
             self.incidents.append(Incident(t, "controller", "non-finite command replaced by 0"))
             nominal, mode = np.zeros(n), CycleMode.STOP
         target, recovering = (

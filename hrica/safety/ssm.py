@@ -121,14 +121,15 @@ from numpy.typing import ArrayLike, NDArray
 from .. import fast
 from .._validation import as_vector, positive
 from ..avoidance.link_distances import LinkDistances
-from ..exceptions import InvalidParameterError
+from ..exceptions import ConfigurationError, InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.capsules import segment_of
 from ..robots.robot import Robot
 from ..state import RobotState
+from . import _daqp
 from ._kernels import KERNELS as _COMPILED
 from .deceleration import DEFAULT_STOP_TIME_S, deceleration_limits
-from . import _daqp
+from .evasion import vector
 from .qp import _PRIMAL_TOL, WeightedProjection
 
 _LOCAL = pin.ReferenceFrame.LOCAL
@@ -140,6 +141,7 @@ _METHODS = ("directional", "uniform")
 #: a small T lowers S_p (v_h T) and so admits faster approach, but caps |u_i| ≤ a_i T.
 STOP_TIME_FRACTIONS = (1.0, 0.25)
 _FRACTIONS = np.array(STOP_TIME_FRACTIONS)
+_METHOD_NAMES = ("uniform", "fallback", "directional", "nominal")  # codes of the ssm_pass kernel
 _SETTINGS = _daqp.settings(_PRIMAL_TOL)  # the DAQP settings of hrica.safety.qp
 
 __all__ = [
@@ -613,22 +615,29 @@ class SpeedSeparationMonitor:
         """
         if self.method == "uniform":
             return self.compute_uniform(state, u, distances, obstacles)
+        f = _formulas()
+        if f is _COMPILED and _daqp.available():  # _start and the loop below in one call
+            u_bar = vector(u, state.n, "u", ConfigurationError)
+            n_l, n_o = distances.distances.shape
+            if n_o == 0:
+                return self._empty(u_bar, n_l)
+            pairs = self._pairs(state, distances, obstacles)
+            a0_f, vh_f = pairs.free_terms
+            method, u, v_r, allowed, s_star, *rep = f["ssm_pass"](
+                u_bar, _FRACTIONS, pairs.rows, *pairs.within_terms, pairs.stack,
+                pairs.sep.size, pairs.free_bound, pairs.radii, pairs.free_idx, a0_f, vh_f,
+                pairs.a0, self._inv_a, self.params.reaction_time, pairs.v_h, pairs.margin,
+                pairs.sep, self._vmax, self.deceleration, RETREAT_TOLERANCE, _daqp.FUNCTION,
+                _SETTINGS,
+            )  # fmt: skip
+            return self._result(
+                pairs, u_bar, u, (s_star, s_star, None, 1.0)[method], allowed,
+                _METHOD_NAMES[method], f, v_r, rep,
+            )  # fmt: skip
         start = self._start(state, u, distances, obstacles)
         if isinstance(start, SSMResult):
             return start
         u_bar, f, pairs, tau, allowed, s_star = start
-        if f is _COMPILED and _daqp.available():  # the loop below in one compiled call
-            a0_f, vh_f = pairs.free_terms
-            method, u, v_r, *rep = f["directional"](
-                u_bar, s_star, tau, _FRACTIONS, pairs.rows, *pairs.within_terms, pairs.stack,
-                pairs.sep.size, pairs.free_bound, pairs.radii, pairs.free_idx, a0_f, vh_f,
-                self._inv_a, self.params.reaction_time, pairs.v_h, pairs.margin, pairs.sep,
-                self._vmax, self.deceleration, RETREAT_TOLERANCE, _daqp.FUNCTION, _SETTINGS,
-            )  # fmt: skip
-            return self._result(
-                pairs, u_bar, u, s_star if method < 2 else None, allowed,
-                ("uniform", "fallback", "directional")[method], f, v_r, rep,
-            )  # fmt: skip
         uniform = s_star * u_bar
         d = uniform - u_bar  # ‖·‖ as np.linalg.norm: √(dᵀd)
         best, best_dist = None, math.sqrt(float(d @ d)) * (1.0 - 1e-9)
@@ -683,7 +692,7 @@ class SpeedSeparationMonitor:
         """The part both methods share: the ``"nominal"`` result when ū is admissible (or
         there is no obstacle), else (ū, the formulas, the pairs, τ̄, s* of every pair, the
         uniform scale s)."""
-        u_bar = as_vector(u, state.n, "u")
+        u_bar = vector(u, state.n, "u", ConfigurationError)
         n_l, n_o = distances.distances.shape
         if n_o == 0:
             return self._empty(u_bar, n_l)
