@@ -310,14 +310,9 @@ def compiled():
 def _jit_closest(numba, cl) -> dict:
     """The closest-point functions and :func:`_write_hit` compiled, by name (for the
     globals of a kernel compiled from its Python source)."""
-    jit = numba.njit(cache=True)
-    cl_g = dict(vars(cl))
-    cl_g["_clamp01"], cl_g["_slope"] = jit(cl._clamp01), jit(cl._slope)
-    funcs = {"_write_hit": jit(_write_hit)}
-    for name in ("closest_segment_point", "closest_segment_segment", "closest_segment_box"):
-        f = getattr(cl, name)
-        funcs[name] = jit(type(f)(f.__code__, cl_g, name))
-    return funcs
+    from ..geometry import compiled_closest
+
+    return {"_write_hit": numba.njit(cache=True)(_write_hit), **compiled_closest()}
 
 
 def _build_compiled(numba):

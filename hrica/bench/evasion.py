@@ -45,20 +45,12 @@ from numpy.typing import NDArray
 from ..obstacles import Obstacle
 from ..robots import load_robot
 from ..state import RobotState
+from ._timing import stats_ns
 
 __all__ = ["EVASION_TARGETS_US", "format_evasion_rows", "run_evasion_bench"]
 
 #: The issue's targets for the evade cycle and its QP [µs].
 EVASION_TARGETS_US = {"evade_median_us": 300.0, "evade_p99_us": 1000.0, "qp_median_us": 50.0}
-
-
-def _stats(ns: list[int]) -> dict[str, float]:
-    us = np.asarray(ns, dtype=float) / 1e3
-    return {
-        "median_us": float(np.median(us)),
-        "p99_us": float(np.percentile(us, 99)),
-        "n": len(us),
-    }
 
 
 def _timed(fn: Callable[[NDArray], object], items, cpu: list[int] | None = None) -> list[int]:
@@ -223,7 +215,7 @@ def _qp_rows(problems: list, n: int) -> dict:
             times[name] += _timed(fn, [problems[i] for i in block])
     for name, fn in solvers.items():
         xs = [fn(p) for p in problems]
-        out[name] = _stats(times[name])
+        out[name] = stats_ns(times[name])
         if name != "daqp_as_solved":
             diffs = [float(np.max(np.abs(x - r))) for x, r in zip(xs, ref, strict=True)]
             out[name]["max_diff_vs_daqp"] = max(diffs)
@@ -254,7 +246,7 @@ def run_evasion_bench(
     for block in blocks:
         for name, cycle in cycles.items():
             times[name] += _timed(cycle, qs[block], cpu[name])
-    out: dict = {k: _stats(v) for k, v in times.items()}
+    out: dict = {k: stats_ns(v) for k, v in times.items()}
     for k, v in cpu.items():  # the thread's CPU time: preemption by other load left out
         out[k]["cpu_median_us"] = float(np.median(v)) / 1e3
     out["cpu_ratio_ssm_over_paper"] = out["ssm"]["cpu_median_us"] / out["paper"]["cpu_median_us"]

@@ -447,16 +447,20 @@ def warm_up(config: ExperimentConfig, robot: Any, scenario: Any) -> None:
     controller = build_controller(config, robot)
     layer = safety_layer(config, controller)
     state = RobotState(robot, scenario.q0)
-    # a 10 cm cube of points 0.25 m beside the tool: inside η_lim, so every term is active
+    # a 10 cm cube of points 0.25 m beside the tool, coming at it at 1 m/s: inside η_lim and
+    # d_i, so every term is active (the SSM's directional QP, the evasion dampers)
     grid = np.linspace(-0.05, 0.05, 6)
     cube = np.stack(np.meshgrid(grid, grid, grid), axis=-1).reshape(-1, 3)
     obstacle = Obstacle.from_points(
         state.ee_position + np.array([0.25, 0.0, 0.0]) + cube, 0.02,
-        velocity=np.zeros(3), label="warm-up", stamp=0.0,
+        velocity=np.array([-1.0, 0.0, 0.0]), label="warm-up", stamp=0.0,
     )  # fmt: skip
     reference = scenario.reference.sample(0.0)
     if layer is not None:
+        if layer.watchdog is not None:
+            layer.watchdog.observe(0.0)  # a fresh frame: the nominal path (SSM, dampers)
         layer.step(state, reference, [obstacle], 0.0, q=scenario.q0)
+        layer.step(state, reference, [obstacle], 1.0, q=scenario.q0)  # stale: the stop path
     elif config.avoidance:
         controller.step(state, reference, [obstacle])
     else:

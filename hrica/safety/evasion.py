@@ -360,11 +360,10 @@ def _fixtures_clear():
     if _CLEAR_COMPILED is None:
         import numba
 
-        from ..avoidance.primitive_pairs import _jit_closest
-        from ..geometry import closest as cl
+        from ..geometry import compiled_closest
 
         g = dict(globals())
-        g["closest_segment_box"] = _jit_closest(numba, cl)["closest_segment_box"]
+        g["closest_segment_box"] = compiled_closest()["closest_segment_box"]
         code = fixtures_clear.__code__
         _CLEAR_COMPILED = numba.njit(cache=True)(type(fixtures_clear)(code, g, "fixtures_clear"))
     return _CLEAR_COMPILED
