@@ -441,7 +441,7 @@ if numba is not None:
     def directional(
         u_bar, s_star, tau, fractions, rows, sep_w, vh_w, m_w, stack, n_pairs, free_bound,
         radii, free_idx, a0_f, vh_f, inv_a, t_r, v_h, margin, sep, vmax, decel, tol, fn, sett,
-    ):  # pragma: no cover - compiled
+    ):  # fmt: skip # pragma: no cover - compiled
         """The candidates of ``SpeedSeparationMonitor.compute`` after its uniform scale: per
         stop-time bound the QP (``qp_bounds``, DAQP), ``verified_candidate``, the closest
         verified one if closer than s* ū, and its report. Returns (method: 0 uniform,
@@ -487,7 +487,7 @@ if numba is not None:
             x, v, ok = verified_candidate(
                 x, lo, cap, stack, n_pairs, free_bound, radii, free_idx, a0_f, vh_f, inv_a,
                 t_r, v_h, margin, sep, vmax, tol,
-            )
+            )  # fmt: skip
             if not ok:
                 continue
             verified = True
@@ -633,7 +633,7 @@ if numba is not None:
     def pair_stack_packed(
         D, within, eta_lim, vh_o, margin_o, t_r, gradients, J, P, geoms, ends, radii, support,
         fout, iout,
-    ):  # pragma: no cover - compiled
+    ):  # fmt: skip # pragma: no cover - compiled
         """:func:`pair_stack` written into one float and one int buffer (a returned array
         costs a Python object each): floats sep, v_h, margin, a0 (P each), rows (m n), S, v_h,
         margin of the m within pairs, a0, v_h of the P − m free ones, the stack, the radii;
@@ -688,7 +688,7 @@ if numba is not None:
     def damper_rows_kept(
         D, within, normals, gradients, v_o, cap, mode, di, ds, xi, v_sep, p_link, p_obstacle,
         min_gradient2,
-    ):  # pragma: no cover - compiled
+    ):  # fmt: skip # pragma: no cover - compiled
         """``evasion._drop_flat(damper_rows(...))``'s rows: those with ‖∇η‖² ≥
         ``min_gradient2``."""
         ii, kk, d, A, b, W = damper_rows(
@@ -710,7 +710,7 @@ if numba is not None:
     def ssm_pass(
         u_bar, fractions, rows, sep_w, vh_w, m_w, stack, n_pairs, free_bound, radii, free_idx,
         a0_f, vh_f, a0, inv_a, t_r, v_h, margin, sep, vmax, decel, tol, fn, sett,
-    ):  # pragma: no cover - compiled
+    ):  # fmt: skip # pragma: no cover - compiled
         """``SpeedSeparationMonitor.compute`` (directional) after its pair table: τ̄, the
         uniform scale (``uniform``), and below 1 the candidates (``directional``). Returns
         (method: 0 uniform, 1 fallback, 2 directional, 3 nominal; u; v_r; s* of every pair;

@@ -229,8 +229,8 @@ class EvasionResult(NamedTuple):
 
 
 def vector(u, n: int, name: str, error: type[Exception] = InvalidParameterError) -> NDArray:
-    """``as_vector(u, n, name, error)``: ``u`` itself if it is already a finite float64 (n,) array (the
-    check in one dot product; an overflow of uᵀu takes the full check), else the full check."""
+    """``as_vector(u, n, name, error)``: ``u`` itself if it is already a finite float64 (n,)
+    array (checked by one dot product; an overflow of uᵀu takes the full check)."""
     if type(u) is np.ndarray and u.shape == (n,) and u.dtype == np.float64:
         if math.isfinite(float(u @ u)):
             return u

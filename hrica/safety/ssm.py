@@ -112,6 +112,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -188,12 +189,12 @@ class SSMParameters:
         ):
             positive(getattr(self, name), name, allow_zero=True)
 
-    @property
+    @cached_property
     def z_d(self) -> float:
         """Z_d = sensor uncertainty + √3 · cell size [m]."""
         return self.sensor_uncertainty + np.sqrt(3.0) * self.cell_size
 
-    @property
+    @cached_property
     def margin(self) -> float:
         """C + Z_d + Z_r [m]: the part of S_p that does not depend on any speed (a person)."""
         return self.intrusion + self.z_d + self.robot_uncertainty
@@ -205,7 +206,8 @@ class SSMParameters:
         """
         if obstacle is None:
             return self.human_speed, self.margin
-        vx, vy, vz = (float(c) for c in obstacle.velocity)
+        v = obstacle.velocity
+        vx, vy, vz = v.tolist() if type(v) is np.ndarray else (float(c) for c in v)
         speed = math.sqrt(vx * vx + vy * vy + vz * vz)
         v_h = max(self.human_speed, speed) if obstacle.is_human else speed
         sensed_terms = obstacle.is_human or obstacle.is_sensed
@@ -816,7 +818,7 @@ class SpeedSeparationMonitor:
             m, f_l, sep_min = f["pair_stack_packed"](
                 *args, state.data.J, view, geoms, ends, radii_all, support, fout, iout
             )
-            sep, v_h, margin, a0 = fout[:P], fout[P : 2 * P], fout[2 * P : 3 * P], fout[3 * P : 4 * P]
+            sep, v_h, margin, a0 = (fout[j * P : (j + 1) * P] for j in range(4))
             o = 4 * P + m * n
             rows = fout[4 * P : o].reshape(m, n)
             sep_w, vh_w, m_w = fout[o : o + m], fout[o + m : o + 2 * m], fout[o + 2 * m : o + 3 * m]
@@ -836,7 +838,7 @@ class SpeedSeparationMonitor:
         (
             sep, v_h, margin, a0, free_bound, has_free, within_idx, rows, sep_w, vh_w, m_w,
             free_idx, a0_f, vh_f, sep_min,
-        ) = table
+        ) = table  # fmt: skip
         if view is None:
             gradients = distances.gradients
             n = gradients.shape[-1]
