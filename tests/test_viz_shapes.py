@@ -109,6 +109,23 @@ def test_frustum_corners_project_to_the_image_corners():
     assert np.allclose(apex, pose.translation)
 
 
+def test_frustum_of_an_off_centre_principal_point_projects_to_the_image_corners():
+    """With (c_x, c_y) away from the image centre the far corners are the back-projections of
+    the image corners: the perception camera's own projection (eqs 23–24 inverted) maps them
+    to (0, 0), (w, 0), (w, h), (0, h); the image-centre frustum does not."""
+    from hrica.perception import DepthCamera
+
+    pose = pin.SE3(pin.rpy.rpyToMatrix(-np.pi / 2, 0.1, np.pi / 2), np.array([2.0, 0.3, 1.0]))
+    cam = DepthCamera(320, 240, 285.0, 287.0, 139.5, 131.25, pose)
+    seg = frustum_segments(pose, cam.fx, cam.fy, cam.width, cam.height, 2.0, cx=cam.cx, cy=cam.cy)
+    corners = seg[1:8:2]
+    proj = cam.project(corners)
+    np.testing.assert_allclose(proj.depth, 2.0, atol=1e-12)
+    np.testing.assert_allclose(proj.pixels, [[0, 0], [320, 0], [320, 240], [0, 240]], atol=1e-9)
+    centred = frustum_segments(pose, cam.fx, cam.fy, cam.width, cam.height, 2.0)[1:8:2]
+    assert not np.allclose(cam.project(centred).pixels, proj.pixels, atol=1.0)
+
+
 def test_distance_colour_runs_green_to_red_and_rejects_nan():
     eta = 0.4
     d = np.array([-0.1, 0.0, 0.1, 0.2, 0.3, 0.4, 5.0, np.inf])

@@ -57,7 +57,7 @@ from ..state import RobotState
 from . import cell_grid, primitive_pairs
 from .errors import DistanceComputationError
 from .link_distances import _SKIP_MARGIN, LinkDistances, _filled, _world_box
-from .repulsion import repulsion_magnitude, resultant
+from .repulsion import logistic, repulsion_magnitude, resultant
 
 __all__ = ["EERepulsionResult", "EndEffectorRepulsion"]
 
@@ -154,8 +154,9 @@ class EndEffectorRepulsion:
 
     def escape_weight(self, approach_speed: NDArray[np.float64]) -> NDArray[np.float64]:
         """w = 1 / (1 + e^{(1 − 2 a / V̇_r,max) c}) of the velocity-aware escape."""
-        x = (1.0 - 2.0 * np.asarray(approach_speed, dtype=float) / self.vdot_max) * self.c
-        return np.exp(-np.logaddexp(0.0, x))
+        return logistic(
+            (1.0 - 2.0 * np.asarray(approach_speed, dtype=float) / self.vdot_max) * self.c
+        )
 
     def _from_axis(self, distances: LinkDistances, axis, k: int, obs: Obstacle, pe: list[float]):
         """(η_E, p_O) of obstacle k from the link whose axis ends at the end effector, or

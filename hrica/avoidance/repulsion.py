@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from .._validation import positive
 from ..exceptions import InvalidParameterError
 
-__all__ = ["magnitude_of", "repulsion_magnitude", "resultant"]
+__all__ = ["logistic", "magnitude_of", "repulsion_magnitude", "resultant"]
 
 _LOG2 = math.log(2.0)
 
@@ -46,10 +46,14 @@ def repulsion_magnitude(
     if not np.all(np.isfinite(e)):
         raise InvalidParameterError(f"eta (η) must be finite, got {eta!r}")
     v_max, rho, b = positive(v_max, "v_max"), positive(rho, "rho"), positive(b, "b")
-    x = (np.maximum(e, 0.0) * (2.0 / rho) - 1.0) * b
-    # v_max / (1 + e^x) written without overflow for large x
-    v = v_max * np.exp(-np.logaddexp(0.0, x))
+    v = v_max * logistic((np.maximum(e, 0.0) * (2.0 / rho) - 1.0) * b)
     return float(v) if v.ndim == 0 else v
+
+
+def logistic(x: ArrayLike) -> NDArray[np.float64]:
+    """σ(x) = 1 / (1 + e^x), element-wise, without overflow for large x: the sigmoid of eq 19
+    (x = (2η/ρ − 1) b) and of the velocity-aware escape weight (x = (1 − 2a/V̇_r,max) c)."""
+    return np.exp(-np.logaddexp(0.0, x))
 
 
 def magnitude_of(eta: float, v_max: float, rho: float, b: float) -> float:

@@ -46,14 +46,15 @@ def joint_limit_gradient(q: ArrayLike, lower: ArrayLike, upper: ArrayLike) -> ND
     lo = np.asarray(lower, dtype=float)
     hi = np.asarray(upper, dtype=float)
     _check_limits(lo, hi)
-    num = (hi - lo) ** 2 * (2.0 * q - hi - lo)
-    den = 4.0 * (q - hi) ** 2 * (q - lo) ** 2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        g = num / den
-    at_limit = den == 0.0
-    if np.any(at_limit):
-        g = np.where(at_limit, np.copysign(np.inf, 2.0 * q - hi - lo), g)
-    return g
+    with np.errstate(divide="ignore", invalid="ignore"):  # ±inf at a limit: num / (+0)
+        return _eq9(q, lo, hi)
+
+
+def _eq9(q, lo, hi):
+    """∂H/∂θ of eq 9 as written, no checks: the one place the formula stands."""
+    dq_hi = q - hi
+    dq_lo = q - lo
+    return (hi - lo) ** 2 * (2.0 * q - hi - lo) / (4.0 * dq_hi * dq_hi * dq_lo * dq_lo)
 
 
 def joint_limit_weights(q: ArrayLike, lower: ArrayLike, upper: ArrayLike) -> NDArray[np.float64]:
@@ -70,9 +71,6 @@ def joint_limit_weights(q: ArrayLike, lower: ArrayLike, upper: ArrayLike) -> NDA
     if inside.all():  # the hot path of the control loop: no division by zero possible
         if lo.shape != hi.shape:
             _check_limits(lo, hi)
-        dq_hi = q - hi
-        dq_lo = q - lo
-        g = (hi - lo) ** 2 * (2.0 * q - hi - lo) / (4.0 * dq_hi * dq_hi * dq_lo * dq_lo)
-        return 1.0 + np.abs(g)
+        return 1.0 + np.abs(_eq9(q, lo, hi))
     w = 1.0 + np.abs(joint_limit_gradient(q, lo, hi))
     return np.where(inside, w, np.inf)

@@ -13,8 +13,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from .._cli_checks import write_json
 from .._validation import at_least_one_period, positive
 from ..control.avoidance import AvoidanceController
@@ -120,7 +118,6 @@ class ExperimentResult:
     config: ExperimentConfig
     metrics: dict[str, float | int]
     log: RunLog
-    reference_path: np.ndarray | None = None
 
     def to_json_dict(self) -> dict[str, Any]:
         """The stable JSON document (see the README)."""

@@ -35,37 +35,24 @@ class _ErdSpec:
     srdf: str | None
     ee_frame: str
     locked: Mapping[str, float]
-    description: str
+    home: tuple[float, ...]
 
 
+_UR_HOME = (0.0, -1.2, 1.6, -1.9, -1.5708, 0.0)
 _ERD: dict[str, _ErdSpec] = {
-    "panda": _ErdSpec(
+    "panda": _ErdSpec(  # Franka Emika Panda, 7 DOF (fingers locked), capsule collision model
         "panda_description/urdf/panda_collision.urdf",
         "panda_description/srdf/panda.srdf",
         "panda_hand_tcp",
         {"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02},
-        "Franka Emika Panda, 7 DOF (fingers locked), capsule collision model",
+        (0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398),
     ),
-    "ur3": _ErdSpec(
-        "ur_description/urdf/ur3_robot.urdf", None, "tool0", {}, "Universal Robots UR3, 6 DOF"
-    ),
+    # Universal Robots UR3, UR5, UR10: 6 DOF
+    "ur3": _ErdSpec("ur_description/urdf/ur3_robot.urdf", None, "tool0", {}, _UR_HOME),
     "ur5": _ErdSpec(
-        "ur_description/urdf/ur5_robot.urdf",
-        "ur_description/srdf/ur5.srdf",
-        "tool0",
-        {},
-        "Universal Robots UR5, 6 DOF",
+        "ur_description/urdf/ur5_robot.urdf", "ur_description/srdf/ur5.srdf", "tool0", {}, _UR_HOME
     ),
-    "ur10": _ErdSpec(
-        "ur_description/urdf/ur10_robot.urdf", None, "tool0", {}, "Universal Robots UR10, 6 DOF"
-    ),
-}
-
-_HOME: dict[str, tuple[float, ...]] = {
-    "panda": (0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398),
-    "ur3": (0.0, -1.2, 1.6, -1.9, -1.5708, 0.0),
-    "ur5": (0.0, -1.2, 1.6, -1.9, -1.5708, 0.0),
-    "ur10": (0.0, -1.2, 1.6, -1.9, -1.5708, 0.0),
+    "ur10": _ErdSpec("ur_description/urdf/ur10_robot.urdf", None, "tool0", {}, _UR_HOME),
 }
 
 
@@ -253,7 +240,7 @@ def _load_erd(name: str, ee_frame: str | None) -> Robot:
         ee_frame=ee_frame or spec.ee_frame,
         package_dirs=[share],
         locked_joints=spec.locked,
-        home=_HOME[name],
+        home=spec.home,
         name=name,
     )
 

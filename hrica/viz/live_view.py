@@ -575,20 +575,28 @@ class LiveView(ClosesOnExit):
 
     @_in_worker
     def show_camera(
-        self, pose: pin.SE3, fx: float, fy: float, width: int, height: int, range: float
+        self,
+        pose: pin.SE3,
+        fx: float,
+        fy: float,
+        width: int,
+        height: int,
+        range: float,
+        *,
+        cx: float | None = None,
+        cy: float | None = None,
     ) -> None:
-        """Draw a depth camera's viewing frustum (see :func:`~hrica.viz.frustum_segments`)."""
+        """Draw a depth camera's viewing frustum (see :func:`~hrica.viz.frustum_segments`;
+        ``cx``, ``cy``: the principal point [px], default the image centre)."""
         if not isinstance(pose, pin.SE3):
             raise InvalidParameterError(f"pose must be a pinocchio.SE3, got {type(pose).__name__}")
-        for value, name in (
-            (fx, "fx"),
-            (fy, "fy"),
-            (width, "width"),
-            (height, "height"),
-            (range, "range"),
-        ):
+        for value, name in ((fx, "fx"), (fy, "fy"), (width, "width"), (height, "height"),
+                            (range, "range")):  # fmt: skip
             positive(value, name)
-        seg = frustum_segments(pose, fx, fy, int(width), int(height), float(range))
+        for value, name in ((cx, "cx"), (cy, "cy")):
+            if value is not None:
+                as_vector([value], 1, name, InvalidParameterError)  # a finite number
+        seg = frustum_segments(pose, fx, fy, int(width), int(height), float(range), cx=cx, cy=cy)
         self._set_segments("camera/frustum", seg, np.tile(CAMERA_COLOUR, (len(seg), 1)))
 
     @_in_worker

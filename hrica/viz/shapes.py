@@ -173,15 +173,24 @@ def sphere_mesh(
 
 
 def frustum_segments(
-    pose: pin.SE3, fx: float, fy: float, width: int, height: int, depth: float
+    pose: pin.SE3,
+    fx: float,
+    fy: float,
+    width: int,
+    height: int,
+    depth: float,
+    *,
+    cx: float | None = None,
+    cy: float | None = None,
 ) -> NDArray[np.float64]:
     r"""Line segments of a pinhole camera's viewing frustum, shape (16, 3) [m] (8 segments).
 
     The camera's optical frame has z along the optical axis, x to the right and y down in the
-    image (the usual depth-camera convention); ``pose`` maps it to the world. The principal
-    point is the image centre, so the far corners at depth ``depth`` are
-    ``((u − w/2)·z/f_x, (v − h/2)·z/f_y, z)`` for u ∈ {0, w}, v ∈ {0, h}. Segments: the apex
-    to each corner, then the far rectangle.
+    image (the usual depth-camera convention); ``pose`` maps it to the world. With the
+    principal point (c_x, c_y) the far corners at depth ``depth`` are
+    ``((u − c_x)·z/f_x, (v − c_y)·z/f_y, z)`` for u ∈ {0, w}, v ∈ {0, h} (the inverse of the
+    projection u = f_x x/z + c_x, v = f_y y/z + c_y). Segments: the apex to each corner, then
+    the far rectangle.
 
     Args:
         pose: Camera optical frame in the world.
@@ -190,10 +199,14 @@ def frustum_segments(
         width: Image width [px].
         height: Image height [px].
         depth: Range drawn along the optical axis [m].
+        cx: Principal point column c_x [px] (``None``: the image centre w/2).
+        cy: Principal point row c_y [px] (``None``: the image centre h/2).
     """
     z = float(depth)
+    cx = width / 2 if cx is None else float(cx)
+    cy = height / 2 if cy is None else float(cy)
     corners = np.array(
-        [[(u - width / 2) * z / fx, (v - height / 2) * z / fy, z]
+        [[(u - cx) * z / fx, (v - cy) * z / fy, z]
          for u, v in ((0, 0), (width, 0), (width, height), (0, height))]
     )  # fmt: skip
     world = corners @ pose.rotation.T + pose.translation
