@@ -1,17 +1,11 @@
-"""Deprecated module: the full controller is :mod:`hrica.control.avoidance`.
-
-Use ``from hrica import AvoidanceController`` (or ``from hrica.control import ...``).
-"""
+"""Deprecated module: use ``from hrica import AvoidanceController`` (hrica.control.avoidance)."""
 
 import warnings
 
-from .control.avoidance import AvoidanceController, AvoidanceStep
-
-__all__ = ["AvoidanceController", "AvoidanceStep"]
+from .control.avoidance import AvoidanceController, AvoidanceStep  # noqa: F401
 
 warnings.warn(
-    "hrica.controller is deprecated: use `from hrica import AvoidanceController, AvoidanceStep` "
-    "(defined in hrica.control.avoidance)",
+    "hrica.controller is deprecated: use `from hrica import AvoidanceController, AvoidanceStep`",
     DeprecationWarning,
     stacklevel=2,
 )

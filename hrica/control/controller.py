@@ -1,17 +1,12 @@
-"""Deprecated module: the kinematic controller is :mod:`hrica.control.kinematic`.
-
-Use ``from hrica import KinematicController`` (or ``from hrica.control import ...``).
-"""
+"""Deprecated module: use ``from hrica import KinematicController`` (hrica.control.kinematic)."""
 
 import warnings
 
-from .kinematic import ControlResult, KinematicController
-
-__all__ = ["ControlResult", "KinematicController"]
+from .kinematic import ControlResult, KinematicController  # noqa: F401
 
 warnings.warn(
     "hrica.control.controller is deprecated: use `from hrica import KinematicController, "
-    "ControlResult` (defined in hrica.control.kinematic)",
+    "ControlResult`",
     DeprecationWarning,
     stacklevel=2,
 )

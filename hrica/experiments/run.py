@@ -255,9 +255,7 @@ class ExperimentSetup:
 
     def result(self, res: Any, cls: type = ExperimentResult, **extra: Any) -> Any:
         """``cls`` (an :class:`ExperimentResult`) of the finished run ``res``."""
-        reference = self.scenario.reference
-        path = reference.path() if hasattr(reference, "path") else None
-        return cls(self.config, res.metrics, res.log, path, **extra)
+        return cls(self.config, res.metrics, res.log, **extra)
 
 
 def experiment_setup(config: ExperimentConfig) -> ExperimentSetup:

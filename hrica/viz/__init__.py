@@ -1,11 +1,9 @@
 """MeshCat live view, recordings and headless-browser screenshots (``hrica.viz``)."""
 
-from typing import Any
-
-from . import cloud_layers
 from .background import FrameCounts
 from .browser import BrowserNotFoundError, find_chromium, meshcat_scene_ready_js, screenshot
 from .cloud_layers import CLOUD_LAYERS, PointFate, cloud_labels, split_cloud
+from .cloud_layers import __getattr__ as __getattr__  # ROBOT, ... of hrica ≤ 0.1: −PointFate
 from .colours import cluster_colours, distance_colour
 from .experiment_view import ExperimentView, link_repulsion_arrays
 from .human_meshes import HumanMeshes
@@ -16,13 +14,6 @@ from .recorder import Recorder, RecordingInfo
 from .server import MeshcatServer, ViewerError
 from .shadow import shadow_mesh
 from .shapes import TriangleMesh, arrow_mesh, capsule_mesh, frustum_segments, sphere_mesh
-
-
-def __getattr__(name: str) -> Any:
-    if name in cloud_layers._DEPRECATED:  # ROBOT, ... of hrica ≤ 0.1: −PointFate
-        return cloud_layers._deprecated_label(name, 3)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
 
 __all__ = [
     "CLOUD_LAYERS",

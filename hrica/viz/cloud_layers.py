@@ -37,19 +37,16 @@ _DEPRECATED = {
 
 
 def __getattr__(name: str) -> Any:
-    if name in _DEPRECATED:
-        return _deprecated_label(name, 3)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def _deprecated_label(name: str, stacklevel: int) -> int:
+    """The deprecated labels (also ``hrica.viz.__getattr__``), with a DeprecationWarning."""
+    if name not in _DEPRECATED:
+        raise AttributeError(f"module 'hrica.viz' has no attribute {name!r}")
     fate, value = _DEPRECATED[name]
     warnings.warn(
         f"hrica.viz.{name} is deprecated: a rejected point's label is -PointFate, "
         f"here -PointFate.{fate} == {value} (hrica.perception.PointFate; "
         "hrica.viz.cloud_labels(fate, cluster) builds the labels)",
         DeprecationWarning,
-        stacklevel=stacklevel,
+        stacklevel=2,
     )
     return value
 
