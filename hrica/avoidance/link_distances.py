@@ -287,99 +287,24 @@ class LinkDistanceCalculator:
                 raise InvalidParameterError(
                     f"obstacles[{k}] must be a hrica.obstacles.Obstacle, got {type(o).__name__}"
                 )
-        n_l, n_o, n = len(self.links), len(obstacles), state.n
-        lim = self.eta_lim
+        n_l, n_o = len(self.links), len(obstacles)
         kernel = primitive_pairs.compiled()
         if kernel is not None and n_l:
             view = self._placement_view(state)
             if view is not None:
                 return self._compute_pass(kernel, view, state, obstacles)
-        dist = _filled((n_l, n_o), lim)
-        within = np.zeros((n_l, n_o), dtype=bool)
-        p_link = np.zeros((n_l, n_o, 3))
-        p_obs = np.zeros((n_l, n_o, 3))
-        normals = np.zeros((n_l, n_o, 3))
-        grads = np.zeros((n_l, n_o, n))
-        methods = self._methods.copy() if n_o == 1 else _filled((n_l, n_o), self.distance, "<U7")
-        warm: dict[tuple[int, int], tuple[object, list[float]]] = {}
         self._spheres.begin(obstacles)
-        spheres_mode = self.distance == "spheres"
-        # boxes of the obstacles for the bounding-box test (exact path only), as centre and
-        # half extents (m, e_O): per axis, two boxes are |c − m| − e_L − e_O apart
-        boxes = [None if spheres_mode else _world_box(o) for o in obstacles]
-        skip_at = lim + _SKIP_MARGIN
-        skip2 = skip_at * skip_at
-        pruned: list[tuple[int, int]] = []  # (link, obstacle) not queried
-        fell_back: set[int] = set()  # obstacles for which Coal failed on some pair
-        hits: list[tuple[int, int, int, list[float], list[float]]] = []
-        placements = state.collision_data.oMg
         if self._placements_of is not state.collision_data:
             # the placement proxies of the measured links (they follow RobotState.update)
-            self._placements = [placements[li.geometry] for li in self.links]
+            self._placements = [state.collision_data.oMg[li.geometry] for li in self.links]
             self._placements_of = state.collision_data
-        link_placements = self._placements
-        kinds = self._kinds
-        for i, link in enumerate(self.links):
-            oMg = link_placements[i]
-            kind = kinds[i]
-            seg = None  # the capsule axis (a, b, r) in floats, made when first needed
-            if kind is not None:
-                h, r = kind
-                r0, r1, r2, _ = oMg.homogeneous.tolist()  # axis z = R[:, 2], centre c
-                c0, c1, c2 = r0[3], r1[3], r2[3]
-                z0, z1, z2 = h * r0[2], h * r1[2], h * r2[2]
-                # half extents of the capsule's box: h |z_i| + r (names used below: no reuse)
-                e0, e1, e2 = abs(z0) + r, abs(z1) + r, abs(z2) + r
-            for k, obs in enumerate(obstacles):
-                box = boxes[k]
-                if box is not None and kind is not None:
-                    m0, m1, m2, f0, f1, f2 = box
-                    g0 = abs(c0 - m0) - e0 - f0
-                    g1 = abs(c1 - m1) - e1 - f1
-                    g2 = abs(c2 - m2) - e2 - f2
-                    g0 = g0 if g0 > 0.0 else 0.0
-                    g1 = g1 if g1 > 0.0 else 0.0
-                    g2 = g2 if g2 > 0.0 else 0.0
-                    if g0 * g0 + g1 * g1 + g2 * g2 >= skip2:
-                        pruned.append((i, k))  # Coal would find nothing closer than η_lim
-                        continue
-                if seg is None and kind is not None:
-                    a0, a1, a2 = c0 - z0, c1 - z1, c2 - z2
-                    b0, b1, b2 = c0 + z0, c1 + z1, c2 + z2
-                    seg = ([a0, a1, a2], [b0, b1, b2], r)
-                hit, method = self._pair(i, link, seg, oMg, obs, warm)
-                if method != self.distance:
-                    methods[i, k] = method
-                    fell_back.add(k)
-                if hit is not None:
-                    self._store(i, k, link, hit, dist, within, p_obs, p_link, normals, hits)
-        # an obstacle the exact path failed on is measured by spheres for all its pairs
-        for i, k in pruned:
-            if k in fell_back:
-                methods[i, k] = "spheres"
-                seg = self._segment(i, placements[self.links[i].geometry])
-                hit = self._spheres.pair(_seg_arrays(seg), obstacles[k])
-                if hit is not None:
-                    self._store(
-                        i, k, self.links[i], hit, dist, within, p_obs, p_link, normals, hits
-                    )
-        self._warm = warm
-        _gradients(state, hits, grads, self._support)
-        contact = within & (dist <= 0.0)
-        return LinkDistances(
-            self.links,
-            self.skipped,
-            tuple([o.label for o in obstacles]),
-            self.eta_lim,
-            dist,
-            within,
-            contact,
-            p_link,
-            p_obs,
-            normals,
-            grads,
-            methods,
-        )
+        status = self._box_status(obstacles)
+        dist = _filled((n_l, n_o), self.eta_lim)
+        within = np.zeros((n_l, n_o), dtype=bool)
+        p_link, p_obs, normals = (np.zeros((n_l, n_o, 3)) for _ in range(3))
+        grads = np.zeros((n_l, n_o, state.n))
+        return self._finish(state, obstacles, status, True, dist, within, p_link, p_obs, normals,
+                            grads)  # fmt: skip
 
     # ----------------------------------------------------------------- private
     def _placement_view(self, state: RobotState):
@@ -413,13 +338,53 @@ class LinkDistanceCalculator:
         if n_coal:  # sensed octrees of their own points: the compiled cell search
             n_coal = self._grid_pass(view, state, obstacles, status, out, n_coal)
         within = status == primitive_pairs.HIT
+        return self._finish(state, obstacles, status, n_coal, dist, within, p_link, p_obs,
+                            normals, grads)  # fmt: skip
+
+    def _box_status(self, obstacles: list[Obstacle]) -> NDArray[np.int8]:
+        """``PRUNED`` for the pairs whose boxes are ≥ η_lim apart (the exact path's box test,
+        capsule links only), ``COAL`` for the others: the interpreted counterpart of the
+        compiled pass's prune."""
+        status = _filled((len(self.links), len(obstacles)), primitive_pairs.COAL, np.int8)
+        if self.distance == "spheres":
+            return status
+        # per axis, two boxes are |c − m| − e_L − e_O apart
+        boxes = [_world_box(o) for o in obstacles]
+        skip_at = self.eta_lim + _SKIP_MARGIN
+        skip2 = skip_at * skip_at
+        for i, kind in enumerate(self._kinds):
+            if kind is None:
+                continue
+            h, r = kind
+            r0, r1, r2, _ = self._placements[i].homogeneous.tolist()  # axis z = R[:, 2], centre c
+            c0, c1, c2 = r0[3], r1[3], r2[3]
+            # half extents of the capsule's box: h |z_i| + r
+            e0, e1, e2 = abs(h * r0[2]) + r, abs(h * r1[2]) + r, abs(h * r2[2]) + r
+            for k, box in enumerate(boxes):
+                if box is None:
+                    continue
+                m0, m1, m2, f0, f1, f2 = box
+                g0 = abs(c0 - m0) - e0 - f0
+                g1 = abs(c1 - m1) - e1 - f1
+                g2 = abs(c2 - m2) - e2 - f2
+                g0 = g0 if g0 > 0.0 else 0.0
+                g1 = g1 if g1 > 0.0 else 0.0
+                g2 = g2 if g2 > 0.0 else 0.0
+                if g0 * g0 + g1 * g1 + g2 * g2 >= skip2:
+                    status[i, k] = primitive_pairs.PRUNED  # Coal would find nothing closer
+        return status
+
+    def _finish(self, state, obstacles, status, coal_left, dist, within, p_link, p_obs, normals,
+                grads):  # fmt: skip
+        """Coal for the ``COAL`` pairs (if ``coal_left``), then the :class:`LinkDistances`."""
+        n_l, n_o = status.shape
         methods = self._methods.copy() if n_o == 1 else _filled((n_l, n_o), self.distance, "<U7")
         warm: dict[tuple[int, int], tuple[object, list[float]]] = {}
-        if spheres_mode:  # known shapes are measured exactly in sphere mode too
-            known = [k for k, o in enumerate(obstacles) if o.points is None]
-            for k in known:
-                methods[self._is_cap, k] = "exact"
-        if n_coal:
+        if self.distance == "spheres":  # known shapes are measured exactly in sphere mode too
+            for k, o in enumerate(obstacles):
+                if o.points is None:
+                    methods[self._is_cap, k] = "exact"
+        if coal_left:
             self._coal_pairs(
                 state, obstacles, status, dist, within, p_link, p_obs, normals, grads,
                 methods, warm,
