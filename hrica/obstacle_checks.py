@@ -63,11 +63,14 @@ def _sphere(g: coal.Sphere) -> str | None:
     return None if _pos(g.radius) else f"radius must be finite and > 0 [m], got {g.radius!r}"
 
 
-def _box(g: coal.Box) -> str | None:
-    h = g.halfSide
-    if _pos(float(h[0])) and _pos(float(h[1])) and _pos(float(h[2])):
+def _three(what: str, v: Any) -> str | None:
+    if _pos(float(v[0])) and _pos(float(v[1])) and _pos(float(v[2])):
         return None
-    return f"half sides must be finite and > 0 [m], got {h.tolist()!r}"
+    return f"{what} must be finite and > 0 [m], got {v.tolist()!r}"
+
+
+def _box(g: coal.Box) -> str | None:
+    return _three("half sides", g.halfSide)
 
 
 def _round(g: coal.Capsule) -> str | None:
@@ -79,10 +82,7 @@ def _round(g: coal.Capsule) -> str | None:
 
 
 def _ellipsoid(g: coal.Ellipsoid) -> str | None:
-    r = g.radii
-    if _pos(float(r[0])) and _pos(float(r[1])) and _pos(float(r[2])):
-        return None
-    return f"radii must be finite and > 0 [m], got {r.tolist()!r}"
+    return _three("radii", g.radii)
 
 
 def _plane(g: coal.Plane) -> str | None:

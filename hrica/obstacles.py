@@ -134,13 +134,9 @@ class Obstacle:
             raise InvalidParameterError("points contain NaN or inf")
         res = positive(resolution, "resolution")
         vel = np.zeros(3) if velocity is None else as_vector(velocity, 3, "velocity")
-        octree = coal.makeOctree(pts, res)
-        # a point lies in its cell, and a cell is within one resolution of it along each axis
-        bounds = np.array([pts.min(axis=0) - res, pts.max(axis=0) + res])
-        return cls(
-            octree, pin.SE3.Identity(), pts.mean(axis=0), vel, pts, res, label, stamp, bounds,
-            human,
-        )  # fmt: skip
+        octree = coal.makeOctree(pts, res)  # its bounds: from the points (_sensed_index)
+        return cls(octree, pin.SE3.Identity(), pts.mean(axis=0), vel, pts, res, label, stamp,
+                   None, human)  # fmt: skip
 
     @classmethod
     def from_mesh(

@@ -7,12 +7,7 @@ End-effector distance
     the obstacle is the same object), and n_k the unit normal from the obstacle witness point
     to the end effector. Coal is asked about the sphere's centre (a zero-radius sphere, the
     seed grown by r_E) and η_{E,O} = η_centre − r_E: the same distance, fewer octree cells
-    visited (see :mod:`hrica.avoidance.link_distances`). When the end-effector point is an end
-    of a link capsule's axis (the DIA10's wrist link ends at the flange) and this cycle's link
-    distances are given, a pair whose axis witness is that end needs no query: the closest pair
-    of the axis is then the closest pair of the point (the point lies on the axis, so it is no
-    closer; the axis' nearest cell is at η_axis from it), η_{E,O} = η_axis − r_E with the same
-    obstacle witness. An obstacle whose box
+    visited (see :mod:`hrica.avoidance.link_distances`). An obstacle whose box
     (``Obstacle.bounds``) is farther than ρ̄ from the sphere is not queried (Coal would find
     nothing closer). Beyond ρ̄ (default ρ̄ = ρ,
     where v_mag = v_max/(1 + e^b) ≈ 10⁻⁴ v_max) an obstacle contributes nothing, as the paper
@@ -56,12 +51,10 @@ from ..obstacles import Obstacle
 from ..state import RobotState
 from . import cell_grid, primitive_pairs
 from .errors import DistanceComputationError
-from .link_distances import _SKIP_MARGIN, LinkDistances, _filled, _world_box
+from .link_distances import _SKIP_MARGIN, LinkDistances, _filled, _obstacle_list, _world_box
 from .repulsion import logistic, repulsion_magnitude, resultant
 
 __all__ = ["EERepulsionResult", "EndEffectorRepulsion"]
-
-_ON_AXIS = 1e-9  # [m] the end-effector point is an axis end / the axis witness is that end
 
 
 class EERepulsionResult(NamedTuple):
@@ -148,56 +141,12 @@ class EndEffectorRepulsion:
         self._no_J = np.zeros((6, 0))
         self._no_prev = np.full((1, 3), np.nan)
         self._warm: dict[int, tuple[object, NDArray[np.float64]]] = {}
-        self._axis_key: object = None
-        self._axis_robot: object = None
-        self._axis_link: tuple[int, float] | None = None
 
     def escape_weight(self, approach_speed: NDArray[np.float64]) -> NDArray[np.float64]:
         """w = 1 / (1 + e^{(1 − 2 a / V̇_r,max) c}) of the velocity-aware escape."""
         return logistic(
             (1.0 - 2.0 * np.asarray(approach_speed, dtype=float) / self.vdot_max) * self.c
         )
-
-    def _from_axis(self, distances: LinkDistances, axis, k: int, obs: Obstacle, pe: list[float]):
-        """(η_E, p_O) of obstacle k from the link whose axis ends at the end effector, or
-        (NaN, None) when that does not apply.
-
-        It applies to an octree obstacle (cells of side res centred on the grid (j + ½)·res,
-        identity placement) whose pair with that link was measured exactly
-        in range with the axis witness at the end-effector point: the link's obstacle witness
-        lies on the nearest cell; that cell (the one containing p_O − ½ res n) is measured
-        exactly from the point (the point clamped to the box), which is what Coal's point query
-        computes, without traversing the octree again.
-        """
-        geom = obs.geometry
-        if not isinstance(geom, coal.OcTree) or not obs.placement.isIdentity():
-            return math.nan, None
-        res = geom.getResolution()  # the octree's own cell size
-        i, r_l = axis
-        if not distances.within[i, k] or distances.methods[i, k] != "exact":
-            return math.nan, None
-        if not distances.distances[i, k] + r_l > self.ee_radius:  # contact: the query path
-            return math.nan, None
-        p0, p1, p2 = distances.points_link[i, k].tolist()
-        n0, n1, n2 = distances.normals[i, k].tolist()
-        # p_axis = p_L + r_L n: the axis witness; it must be the end-effector point
-        e0, e1, e2 = pe
-        x0, x1, x2 = p0 + r_l * n0 - e0, p1 + r_l * n1 - e1, p2 + r_l * n2 - e2
-        if x0 * x0 + x1 * x1 + x2 * x2 > _ON_AXIS * _ON_AXIS:
-            return math.nan, None
-        o0, o1, o2 = distances.points_obstacle[i, k].tolist()
-        h = 0.5 * res
-        floor = math.floor
-        c0 = (floor((o0 - h * n0) / res) + 0.5) * res  # the witness cell's centre
-        c1 = (floor((o1 - h * n1) / res) + 0.5) * res
-        c2 = (floor((o2 - h * n2) / res) + 0.5) * res
-        w0 = min(max(e0, c0 - h), c0 + h)  # the closest point of the cell to the point
-        w1 = min(max(e1, c1 - h), c1 + h)
-        w2 = min(max(e2, c2 - h), c2 + h)
-        d = math.sqrt((e0 - w0) ** 2 + (e1 - w1) ** 2 + (e2 - w2) ** 2) - self.ee_radius
-        if not d > 0.0:
-            return math.nan, None
-        return d, [w0, w1, w2]
 
     def _distance(self, obs: Obstacle, tf: coal.Transform3s, seed: float):
         """One cleared, seeded query, obstacle first: (η of the sphere, p_O as floats, found)."""
@@ -252,25 +201,6 @@ class EndEffectorRepulsion:
                 )  # fmt: skip
         return status[0].tolist(), out[0, :, 0].tolist(), out[0, :, 4:7].tolist()
 
-    def _axis_end_link(self, state: RobotState, distances: LinkDistances):
-        """(index in ``distances.links``, radius r_L) of a capsule link with an axis end at the
-        end-effector point, or ``None`` (looked up once per robot and link set; each use checks
-        that the axis witness is the end-effector point of that cycle).
-
-        The DIA10's flange point lies on the last joint's axis at the end of the wrist link's
-        axis: it is that end at every configuration.
-        """
-        if self._axis_key is not distances.links or self._axis_robot is not state.robot:
-            self._axis_key, self._axis_robot, self._axis_link = distances.links, state.robot, None
-            p = state.ee_position
-            idx = [li.geometry for li in distances.links]
-            for c in state.capsules():
-                ends = min(float(np.linalg.norm(c.a - p)), float(np.linalg.norm(c.b - p)))
-                if ends <= _ON_AXIS and c.geometry in idx:
-                    self._axis_link = (idx.index(c.geometry), float(c.radius))
-                    break
-        return self._axis_link
-
     def compute(
         self,
         state: RobotState,
@@ -280,14 +210,13 @@ class EndEffectorRepulsion:
         """f_r and the per-obstacle terms at the state's configuration.
 
         ``distances``: this cycle's link distances to the same ``obstacles`` (optional; the
-        controller passes its own): a pair whose witness is the end of a link axis at the
-        end-effector point is taken from them instead of asking Coal again.
+        controller passes its own): the compiled pass then reuses their obstacle rows.
 
         Raises:
             InvalidParameterError: an entry that is not an :class:`~hrica.obstacles.Obstacle`.
             DistanceComputationError: Coal failed on an obstacle.
         """
-        obstacles = list(obstacles)
+        obstacles = _obstacle_list(obstacles)
         n_o = len(obstacles)
         p_e = state.ee_position
         pe = p_e.tolist()
@@ -302,14 +231,6 @@ class EndEffectorRepulsion:
         p_obs = np.zeros((n_o, 3))
         warm: dict[int, tuple[object, list[float]]] = {}
         near: list[tuple[int, float, list[float]]] = []  # (k, η_k, n_k) of those in range
-        axis = None
-        if distances is not None and distances.distances.shape[1] == n_o:
-            axis = self._axis_end_link(state, distances)
-        for k, obs in enumerate(obstacles):
-            if not isinstance(obs, Obstacle):
-                raise InvalidParameterError(
-                    f"obstacles[{k}] must be a hrica.obstacles.Obstacle, got {type(obs).__name__}"
-                )
         passed = self._pass(p_e, obstacles, skip_at, distances) if n_o else None
         for k, obs in enumerate(obstacles):
             d = math.nan
@@ -328,8 +249,6 @@ class EndEffectorRepulsion:
                     g0, g1, g2 = max(g0, 0.0), max(g1, 0.0), max(g2, 0.0)
                     if g0 * g0 + g1 * g1 + g2 * g2 >= skip_at * skip_at:
                         continue  # Coal would find nothing closer than ρ̄
-            if axis is not None and d != d:  # the link axis ending at the end-effector point
-                d, po = self._from_axis(distances, axis, k, obs, pe)
             found = d == d
             if not found:
                 # warm start: the previous witness (same obstacle object) bounds the distance

@@ -281,12 +281,7 @@ class LinkDistanceCalculator:
             raise InvalidParameterError(
                 f"state is of robot {state.robot.name!r}, calculator of {self.robot.name!r}"
             )
-        obstacles = list(obstacles)
-        for k, o in enumerate(obstacles):
-            if not isinstance(o, Obstacle):
-                raise InvalidParameterError(
-                    f"obstacles[{k}] must be a hrica.obstacles.Obstacle, got {type(o).__name__}"
-                )
+        obstacles = _obstacle_list(obstacles)
         n_l, n_o = len(self.links), len(obstacles)
         kernel = primitive_pairs.compiled()
         if kernel is not None and n_l:
@@ -561,6 +556,17 @@ class LinkDistanceCalculator:
         if nv < 1e-9:  # the link axis passes through the centroid: push straight up
             return np.array([0.0, 0.0, 1.0]), pl
         return v / nv, pl
+
+
+def _obstacle_list(obstacles: Sequence[Obstacle]) -> list[Obstacle]:
+    """``obstacles`` as a list, each an :class:`~hrica.obstacles.Obstacle` (else raise)."""
+    out = list(obstacles)
+    for k, o in enumerate(out):
+        if not isinstance(o, Obstacle):
+            raise InvalidParameterError(
+                f"obstacles[{k}] must be a hrica.obstacles.Obstacle, got {type(o).__name__}"
+            )
+    return out
 
 
 def _filled(shape: tuple[int, ...], value, dtype=float) -> np.ndarray:

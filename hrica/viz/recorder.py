@@ -34,7 +34,7 @@ import pinocchio as pin
 from meshcat.animation import Animation
 from numpy.typing import ArrayLike, NDArray
 
-from .._validation import as_vector, positive
+from .._validation import as_vector, positive, positive_int
 from ..exceptions import InvalidParameterError
 from ..robots.robot import Robot
 from .cloud_layers import CLOUD_LAYERS, split_cloud
@@ -143,11 +143,8 @@ class Recorder:
     ) -> None:
         self.robot = robot
         self.fps = positive(fps, "fps")
-        for value, name in ((max_cloud_points, "max_cloud_points"), (cloud_every, "cloud_every")):
-            if isinstance(value, bool) or int(value) != value or value < 1:
-                raise InvalidParameterError(f"{name} must be a positive integer, got {value!r}")
-        self.max_cloud_points = int(max_cloud_points)
-        self.cloud_every = int(cloud_every)
+        self.max_cloud_points = positive_int(max_cloud_points, "max_cloud_points")
+        self.cloud_every = positive_int(cloud_every, "cloud_every")
         self.arrow_scale = positive(arrow_scale, "arrow_scale")
         self.ee_scale = positive(ee_scale, "ee_scale")
         self.point_size = positive(point_size, "point_size")
