@@ -113,6 +113,25 @@ def test_ee_parameters_are_validated():
         EndEffectorRepulsion(v_max=-1)
 
 
+def test_eq19_and_the_escape_weight_are_one_logistic_without_overflow():
+    """σ(x) = 1/(1 + e^x) is the sigmoid of eq 19 and of the escape weight w(a): finite at
+    |x| = 1000 (where e^x overflows), 1/2 at x = 0, and w(a) crosses 1/2 at a = V̇_r,max / 2."""
+    from hrica.avoidance.repulsion import logistic
+
+    x = np.array([-1000.0, -5.0, 0.0, 2.0, 1000.0])
+    with np.errstate(over="raise"):
+        got = logistic(x)
+    np.testing.assert_allclose(got[1:4], 1.0 / (1.0 + np.exp(x[1:4])), rtol=1e-15)
+    assert got[0] == 1.0 and got[4] == 0.0 and got[2] == 0.5
+    eta = np.linspace(0.0, 0.6, 7)
+    np.testing.assert_array_equal(
+        repulsion_magnitude(eta, 0.35, 0.6, 9.0), 0.35 * logistic((eta * (2 / 0.6) - 1) * 9.0)
+    )
+    rep = EndEffectorRepulsion(vdot_max=1.2, c=7.0)
+    assert rep.escape_weight(0.6) == pytest.approx(0.5, abs=1e-15)
+    assert rep.escape_weight(0.0) == pytest.approx(1.0 / (1.0 + np.exp(7.0)), rel=1e-14)
+
+
 def test_scalar_magnitude_of_the_compiled_cycle_equals_eq19():
     """magnitude_of (one float, the compiled cycle's form) equals repulsion_magnitude, the
     definition, interpreted and compiled."""

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import coal
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
@@ -90,10 +89,6 @@ class Robot:
         if not self.model.existFrame(name):
             raise InvalidFrameError(name, self.frame_names(), self.name)
         return int(self.model.getFrameId(name))
-
-    def collision_shapes(self) -> list[tuple[int, coal.CollisionGeometry]]:
-        """(index, Coal shape) of every collision object."""
-        return [(i, g.geometry) for i, g in enumerate(self.collision_model.geometryObjects)]
 
     def random_configuration(
         self, rng: np.random.Generator, margin: float = 0.0

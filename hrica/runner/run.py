@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import copy
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import coal
@@ -51,7 +51,6 @@ class RunResult:
         scenario: What was run. metrics: The JSON ``metrics`` block. log: Per-cycle records.
         layer: The safety layer (its counts and incidents), or None.
         ssm_scale_min: Smallest SSM speed scale of any cycle (1: never slowed).
-        frames_rejected: Frames the watchdog refused, by reason.
     """
 
     scenario: Scenario
@@ -59,7 +58,6 @@ class RunResult:
     log: RunLog
     layer: Any = None
     ssm_scale_min: float = 1.0
-    frames_rejected: dict[str, int] = field(default_factory=dict)
 
     def to_json_dict(self, **settings: Any) -> dict[str, Any]:
         """``scenario``, ``robot``, ``duration_s``, ``control_rate_hz``, ``seed``, ``people``,
@@ -329,10 +327,7 @@ def run(
             safety_ssm_scale_min=loop.scale_min,
             safety_frames_rejected=sum(wd.rejected.values()) if wd is not None else 0,
         )
-    result = RunResult(
-        scenario, metrics, log, safety, loop.ssm_scale_min,
-        dict(wd.rejected) if wd is not None else {},
-    )  # fmt: skip
+    result = RunResult(scenario, metrics, log, safety, loop.ssm_scale_min)
     for o in observers:
         finish = getattr(o, "finish", None)
         if finish is not None:

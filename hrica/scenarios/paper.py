@@ -72,8 +72,11 @@ class Placement(NamedTuple):
     camera_target: tuple[float, float, float]
 
 
-def _is_dia10(robot: Robot) -> bool:
-    return robot.name.startswith("dia10")
+_DIA10 = Placement(P0, R0, _FAR, _NEAR, _ELEVATION, CAMERA_TARGET)
+
+
+def _is_dia10(robot: Robot | None) -> bool:
+    return robot is None or robot.name.startswith("dia10")
 
 
 def tool_pose(robot: Robot) -> pin.SE3:
@@ -90,10 +93,11 @@ def reach_elevation(z: float) -> float:
     return float(np.clip(np.arccos(ratio), 0.4, _ELEVATION))
 
 
-def workspace_placement(robot: Robot) -> Placement:
-    """The experiments' placement for ``robot`` (the DIA10's literal numbers for the DIA10)."""
+def workspace_placement(robot: Robot | None) -> Placement:
+    """The experiments' placement for ``robot`` (the DIA10's literal numbers for the DIA10
+    and for ``None``)."""
     if _is_dia10(robot):
-        return Placement(P0, R0, _FAR, _NEAR, _ELEVATION, CAMERA_TARGET)
+        return _DIA10
     M = tool_pose(robot)
     p0, R = M.translation.copy(), M.rotation.copy()
     beta = float(np.arctan2(p0[1], p0[0])) - float(np.arctan2(P0[1], P0[0]))
@@ -164,10 +168,6 @@ def experiment_human(number: int, robot: Robot | None = None) -> Any:
     from ..scene.walk_and_reach import WalkAndReach
 
     _check(number)
-    if robot is None or _is_dia10(robot):
-        if number == 1:
-            return WalkAndReach(near=_NEAR, walk_time=2.5, reach_time=4.0)
-        return WalkAndReach(near=_NEAR, walk_time=1.5, reach_time=2.5, cycles=3, pause=2.0)
     w = workspace_placement(robot)
     kw = dict(far=w.far, near=w.near, elevation=w.elevation)
     if number == 1:
@@ -181,7 +181,7 @@ def experiment_camera(resolution: str = "320x240", robot: Robot | None = None) -
     from ..perception import DepthCamera
     from ..perception.camera import PAPER_CAMERA_EYE
 
-    target = CAMERA_TARGET if robot is None else workspace_placement(robot).camera_target
+    target = workspace_placement(robot).camera_target
     return DepthCamera.kinect_v1(resolution).aimed(PAPER_CAMERA_EYE, target)
 
 
