@@ -1,10 +1,10 @@
 """``hrica bench control``: one controller step without obstacles, by path.
 
-The step is timed three ways in interleaved rounds (so a change of the machine's load hits all
-three alike): :meth:`~hrica.control.KinematicController.step` with the compiled path on
-(:mod:`hrica.fast`), the same call with it off (the Python path), and
-:meth:`~hrica.control.KinematicController.step_reference`, the readable composition of the
-public formulas that defines the step. Ratios are against ``step_reference`` of the same run.
+The step is timed two ways in interleaved rounds (so a change of the machine's load hits both
+alike): :meth:`~hrica.control.KinematicController.step` with the compiled path on
+(:mod:`hrica.fast`), and :meth:`~hrica.control.KinematicController.step_reference`, the
+readable composition of the public formulas that defines the step (what ``step`` runs with the
+switch off). Ratios are against ``step_reference`` of the same run.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def run_control_bench(
     Configurations are drawn at random (seeded) near the home pose, so the numbers include the
     work at varied joint weights. Returns ``{"control": {robot: {...}}}`` with ``median_us`` /
     ``p99_us`` of the default path (:meth:`step` as configured), ``paths`` → {``"compiled"``,
-    ``"python"``, ``"reference"``} → {``median_us``, ``p99_us``, ``ratio_over_reference``}
+    ``"reference"``} → {``median_us``, ``p99_us``, ``ratio_over_reference``}
     (``compiled`` only with Numba), and ``numpy_pinv_us``: ``np.linalg.pinv(J)`` alone, a
     baseline measured in the same run.
     """
@@ -47,7 +47,7 @@ def run_control_bench(
         ref = experiment_reference(1, robot).sample(0.0)
         qs = robot.q_home + rng.normal(0.0, 0.05, size=(64, robot.nq))
         qs = np.clip(qs, robot.lower + 0.05, robot.upper - 0.05)
-        paths = {"python": (False, ctrl.step), "reference": (False, ctrl.step_reference)}
+        paths = {"reference": (False, ctrl.step_reference)}
         if fast.available():
             paths = {"compiled": (True, ctrl.step), **paths}
         times: dict[str, list[np.ndarray]] = {p: [] for p in paths}
@@ -62,7 +62,7 @@ def run_control_bench(
         by_path = {p: summarize(np.concatenate(t)) for p, t in times.items()}
         for r in by_path.values():
             r["ratio_over_reference"] = r["median_us"] / by_path["reference"]["median_us"]
-        res = dict(by_path["compiled" if default and "compiled" in by_path else "python"])
+        res = dict(by_path["compiled" if default and "compiled" in by_path else "reference"])
         del res["ratio_over_reference"]
         res["paths"] = by_path
         J = state.jacobian()
