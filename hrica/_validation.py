@@ -30,6 +30,32 @@ def as_vector(
     return v
 
 
+def as_points(
+    x: ArrayLike,
+    name: str,
+    rows: int | None = None,
+    *,
+    empty: bool = True,
+    error: type[Exception] = InvalidParameterError,
+) -> NDArray[np.float64]:
+    """``x`` as a finite float64 (N, 3) array of points [m] (one point (3,) as one row when
+    ``rows`` is None or 1), with ``rows`` rows if given and at least one unless ``empty``."""
+    try:
+        a = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise error(f"{name} must be a numeric (N, 3) array, got {x!r}") from exc
+    if a.ndim == 1 and a.shape == (3,) and rows in (None, 1):
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] != 3 or (not empty and len(a) == 0):
+        kind = "an (N, 3)" if empty else "a non-empty (N, 3)"
+        raise error(f"{name} must be {kind} array, got shape {a.shape}")
+    if rows is not None and a.shape[0] != rows:
+        raise error(f"{name} must have {rows} rows, got {a.shape[0]}")
+    if not np.isfinite(a).all():
+        raise error(f"{name} has non-finite entries (NaN or inf)")
+    return a
+
+
 def positive(value: float, name: str, *, allow_zero: bool = False) -> float:
     """Return ``value`` as a float if it is finite and > 0 (>= 0 with ``allow_zero``)."""
     try:

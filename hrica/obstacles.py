@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import as_vector, positive
+from ._validation import as_points, as_vector, positive
 from .exceptions import InvalidParameterError
 from .obstacle_checks import checked_placement, validate_obstacle
 
@@ -125,13 +125,7 @@ class Obstacle:
         Raises:
             InvalidParameterError: no points, non-finite points or a resolution ≤ 0.
         """
-        pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64))
-        if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0:
-            raise InvalidParameterError(
-                f"points must be a non-empty (N, 3) array, got shape {pts.shape}"
-            )
-        if not np.all(np.isfinite(pts)):
-            raise InvalidParameterError("points contain NaN or inf")
+        pts = np.ascontiguousarray(as_points(points, "points", empty=False))
         res = positive(resolution, "resolution")
         vel = np.zeros(3) if velocity is None else as_vector(velocity, 3, "velocity")
         octree = coal.makeOctree(pts, res)  # its bounds: from the points (_sensed_index)

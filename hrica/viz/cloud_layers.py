@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._validation import as_points
 from ..exceptions import InvalidParameterError
 from ..perception.fate import PointFate
 
@@ -69,13 +70,7 @@ def cloud_labels(fate: ArrayLike, cluster: ArrayLike) -> NDArray[np.int64]:
 
 def _cloud(x: ArrayLike, name: str) -> NDArray[np.float64]:
     a = np.asarray(x, dtype=float)
-    if a.size == 0:
-        return np.zeros((0, 3))
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise InvalidParameterError(f"{name} must have shape (N, 3), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise InvalidParameterError(f"{name} has non-finite points")
-    return a
+    return np.zeros((0, 3)) if a.size == 0 else as_points(a, name)
 
 
 def split_cloud(

@@ -48,7 +48,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .._closing import ClosesOnExit
-from .._validation import as_vector, positive, positive_int
+from .._validation import as_points, as_vector, positive, positive_int
 from ..exceptions import InvalidParameterError
 from ..perception.spheres import link_spheres
 from ..robots.robot import Robot
@@ -94,22 +94,6 @@ LAYERS: tuple[str, ...] = (
 HUMAN_COLOUR = (0.96, 0.76, 0.62)
 SPHERE_COLOUR = (0.30, 0.60, 1.00)
 CAMERA_COLOUR = (0.0, 1.0, 1.0)
-
-
-def _points(x: ArrayLike, name: str, rows: int | None = None) -> NDArray[np.float64]:
-    try:
-        a = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidParameterError(f"{name} must be a numeric (N, 3) array, got {x!r}") from exc
-    if a.ndim == 1 and a.shape == (3,) and rows in (None, 1):
-        a = a[None, :]
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise InvalidParameterError(f"{name} must have shape (N, 3), got {a.shape}")
-    if rows is not None and a.shape[0] != rows:
-        raise InvalidParameterError(f"{name} must have {rows} rows, got {a.shape[0]}")
-    if not np.all(np.isfinite(a)):
-        raise InvalidParameterError(f"{name} has non-finite entries")
-    return a
 
 
 def _f32(a: NDArray) -> NDArray[np.float32]:
@@ -506,9 +490,9 @@ class LiveView(ClosesOnExit):
         if mag.shape != (n,):
             raise InvalidParameterError(f"magnitudes must have shape ({n},), got {mag.shape}")
         p, o, d = (
-            _points(np.asarray(a, dtype=float).reshape(n, 3)[rows], name)
+            as_points(np.asarray(a, dtype=float).reshape(n, 3)[rows], name)
             if np.size(a) == 3 * n
-            else _points(a, name, n)  # raises with the shape that was given
+            else as_points(a, name, n)  # raises with the shape that was given
             for a, name in (
                 (witness_link, "witness_link"),
                 (witness_obstacle, "witness_obstacle"),
@@ -554,7 +538,7 @@ class LiveView(ClosesOnExit):
     @_in_worker
     def show_reference(self, path: ArrayLike, target: pin.SE3) -> None:
         """Draw the reference path (M, 3) [m] as a yellow line and the target pose as a triad."""
-        pts = _points(path, "path")
+        pts = as_points(path, "path")
         if not isinstance(target, pin.SE3):
             raise InvalidParameterError(
                 f"target must be a pinocchio.SE3, got {type(target).__name__}"
@@ -655,7 +639,7 @@ class LiveView(ClosesOnExit):
     @_in_worker
     def show_spheres(self, centres: ArrayLike, radius: ArrayLike) -> None:
         """Draw spheres (paper §V-B): centres (S, 3) [m], radius scalar or (S,) [m]."""
-        c = _points(centres, "centres")
+        c = as_points(centres, "centres")
         r = np.broadcast_to(np.asarray(radius, dtype=float), (len(c),))
         if not np.all(np.isfinite(r)) or (r <= 0).any():
             raise InvalidParameterError(f"sphere radii must be finite and > 0, got {r.tolist()}")
