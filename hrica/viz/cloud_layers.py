@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._validation import as_points
 from ..exceptions import InvalidParameterError
 from ..perception.fate import PointFate
 
@@ -37,19 +38,16 @@ _DEPRECATED = {
 
 
 def __getattr__(name: str) -> Any:
-    if name in _DEPRECATED:
-        return _deprecated_label(name, 3)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def _deprecated_label(name: str, stacklevel: int) -> int:
+    """The deprecated labels (also ``hrica.viz.__getattr__``), with a DeprecationWarning."""
+    if name not in _DEPRECATED:
+        raise AttributeError(f"module 'hrica.viz' has no attribute {name!r}")
     fate, value = _DEPRECATED[name]
     warnings.warn(
         f"hrica.viz.{name} is deprecated: a rejected point's label is -PointFate, "
         f"here -PointFate.{fate} == {value} (hrica.perception.PointFate; "
         "hrica.viz.cloud_labels(fate, cluster) builds the labels)",
         DeprecationWarning,
-        stacklevel=stacklevel,
+        stacklevel=2,
     )
     return value
 
@@ -72,13 +70,7 @@ def cloud_labels(fate: ArrayLike, cluster: ArrayLike) -> NDArray[np.int64]:
 
 def _cloud(x: ArrayLike, name: str) -> NDArray[np.float64]:
     a = np.asarray(x, dtype=float)
-    if a.size == 0:
-        return np.zeros((0, 3))
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise InvalidParameterError(f"{name} must have shape (N, 3), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise InvalidParameterError(f"{name} has non-finite points")
-    return a
+    return np.zeros((0, 3)) if a.size == 0 else as_points(a, name)
 
 
 def split_cloud(
