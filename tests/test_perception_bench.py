@@ -25,6 +25,7 @@ def test_bench_returns_the_contract():
             assert 0.0 <= f["moving_1rad_s_latest"][key] <= 1.0
             assert 0.0 <= f["reach"][key] <= 1.0
         assert f["robot_points"] > 1000
+    assert res["blas"] in ("OpenBLAS: 1 thread", "OpenBLAS: not found")  # set at run time
     json.dumps(res)  # serialisable
     table = format_perception_table(res)
     assert "320x240" in table and "spheres" in table

@@ -37,6 +37,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .. import fast
+from .._realtime import limit_blas_threads
 from ..exceptions import InvalidParameterError
 from ..perception.camera import DepthCamera
 from ..perception.joint_history import JointHistory
@@ -233,12 +234,13 @@ def run_perception_bench(
             raise InvalidParameterError(
                 f"unknown resolution {r!r}; valid: {', '.join(PERCEPTION_TARGETS_MS)}"
             )
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    blas = limit_blas_threads(1)  # at run time: numpy (and its OpenBLAS) is loaded already
     out: dict = {
         "perception": {
             r: _bench_resolution(r, int(repeats), int(seed), int(accuracy_frames))
             for r in resolutions
-        }
+        },
+        "blas": blas,
     }
     if occlusion:
         from .occlusion import run_occlusion_bench
@@ -250,7 +252,7 @@ def run_perception_bench(
 def format_perception_table(result: dict) -> str:
     """A plain-text table of :func:`run_perception_bench`'s result."""
     res = result["perception"]
-    lines = []
+    lines = [result["blas"]] if "blas" in result else []
     for r, d in res.items():
         tgt = d.get("target_total_median_ms")
         ok = ""

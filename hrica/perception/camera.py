@@ -396,10 +396,23 @@ class DepthCamera:
             raise InvalidParameterError(f"points must have shape (N, 3), got {pts.shape}")
         if not np.all(np.isfinite(pts)):
             raise InvalidParameterError("points contain NaN or inf")
-        pd = (pts - self.pose.translation) @ self.pose.rotation
-        z = pd[:, 2]
+        u, v, z = self.image_coordinates(pts)
         pix = np.full((len(pts), 2), np.nan)
         front = z > 0
-        pix[front, 0] = self.fx * pd[front, 0] / z[front] + self.cx
-        pix[front, 1] = self.fy * pd[front, 1] / z[front] + self.cy
+        pix[front, 0] = u[front]
+        pix[front, 1] = v[front]
         return Projection(pix, z.copy())
+
+    def image_coordinates(
+        self, points: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """The pin-hole projection itself, unchecked: ``(x_p, y_p, z_d)``, shapes (N,).
+
+        p_d = R_rdᵀ (p_r − p_rd), x_p = f_d α_x x_d / z_d + x_d0, y_p = f_d α_y y_d / z_d + y_d0
+        for base-frame points (N, 3) [m]; x_p, y_p mean nothing where z_d ≤ 0. The one
+        projection of hrica (:meth:`project`, the clearing test, the renderer's windows).
+        """
+        pd = (points - self.pose.translation) @ self.pose.rotation
+        z = pd[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return self.fx * pd[:, 0] / z + self.cx, self.fy * pd[:, 1] / z + self.cy, z

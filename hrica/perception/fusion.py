@@ -71,24 +71,21 @@ def seen_free(
     """
     c = np.ascontiguousarray(np.asarray(centres, dtype=np.float64).reshape(-1, 3))
     z_img = np.ascontiguousarray(depth, dtype=np.float64)
-    R, t = camera.pose.rotation, camera.pose.translation
     pad = int(pixel_margin)
     if pad != pixel_margin or pad < 0:
         raise InvalidParameterError(f"pixel_margin must be an integer ≥ 0, got {pixel_margin!r}")
     if fast.enabled() and len(c):
         return _shadow_kernels.depth_free_kernel(
-            c, float(half), np.ascontiguousarray(R), np.ascontiguousarray(t), camera.fx,
+            c, float(half), np.ascontiguousarray(camera.pose.rotation),
+            np.ascontiguousarray(camera.pose.translation), camera.fx,
             camera.fy, camera.cx, camera.cy, camera.near, z_img, camera.width, camera.height,
             float(depth_margin), pad,
         )  # fmt: skip
     out = np.zeros(len(c), dtype=bool)
     for i in range(len(c)):
-        pd = (c[i] + half * _SIGNS - t) @ R
-        z = pd[:, 2]
+        u, v, z = camera.image_coordinates(c[i] + half * _SIGNS)
         if not z.min() > camera.near:
             continue
-        u = camera.fx * pd[:, 0] / z + camera.cx
-        v = camera.fy * pd[:, 1] / z + camera.cy
         u0, u1 = int(np.floor(u.min())) - pad, int(np.ceil(u.max())) + pad
         v0, v1 = int(np.floor(v.min())) - pad, int(np.ceil(v.max())) + pad
         if u0 < 0 or v0 < 0 or u1 >= camera.width or v1 >= camera.height:

@@ -51,15 +51,11 @@ def pixel_window(
     ``None`` when the box is entirely behind the camera; the whole image when it straddles
     the camera plane (projection is not bounded there).
     """
-    corners = np.where(_CORNERS, hi, lo)
-    pd = (corners - camera.pose.translation) @ camera.pose.rotation
-    z = pd[:, 2]
+    u, v, z = camera.image_coordinates(np.where(_CORNERS, hi, lo))
     if np.all(z <= 0):
         return None
     if np.any(z <= 1e-3):
         return 0, camera.height, 0, camera.width
-    u = camera.fx * pd[:, 0] / z + camera.cx
-    v = camera.fy * pd[:, 1] / z + camera.cy
     u0 = max(int(np.floor(u.min())), 0)
     u1 = min(int(np.ceil(u.max())) + 1, camera.width)
     v0 = max(int(np.floor(v.min())), 0)
