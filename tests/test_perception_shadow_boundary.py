@@ -3,6 +3,7 @@ no distance, and the bounded ray walk drops no shadow cell that can matter (issu
 
 from __future__ import annotations
 
+import coal
 import numpy as np
 import pytest
 
@@ -198,3 +199,47 @@ def test_labelled_shadow_cells_are_the_cells_of_each_group_on_its_own(rng, kerne
             assert {tuple(c) for c in mine} == {tuple(c) for c in alone}
     with pytest.raises(InvalidParameterError, match="non-decreasing"):
         shadow_cells(pts, origin, 0.3, RES, labels=labels[::-1])
+
+
+def test_the_boundary_pass_gives_the_octree_cells_of_the_cloud_it_keeps(rng, kernels):
+    """The compiled boundary pass also returns the distinct cells of the measured cells and
+    the boundary shadow cells, in octree_of's order: the octree built from them is the one
+    octree_of builds from the obstacle's cloud (kept points + boundary cell centres)."""
+    from hrica.perception.pipeline import octree_of
+    from hrica.perception.shadow import _boundary_and_first
+
+    fast.set_enabled(True)
+    cells = _blob(rng)
+    pts = (cells[::4] + rng.uniform(0.0, 1.0, (len(cells[::4]), 3))) * RES  # "measured"
+    query = np.concatenate([cells, cells[::7]])  # repeated rows, as with two cameras
+    outer, first, occ = _boundary_and_first(np.floor(pts * (1.0 / RES)), query)
+    assert occ is not None and 0 < outer.sum() < first.sum()
+    cloud = np.concatenate([pts, cell_centres(query[outer], RES)])
+    want = np.unique(np.floor(cloud / RES).astype(np.int64), axis=0)  # lexicographic
+    np.testing.assert_array_equal(occ, want)
+    a = coal.makeOctree(cell_centres(occ, RES), RES).toBoxes()
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(octree_of(cloud, RES).toBoxes()))
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_every_occlusion_obstacle_is_the_octree_of_its_points(robot, seed, kernels):
+    """Compiled or not, each obstacle's octree equals octree_of of its own points, and both
+    paths give the same clouds up to the order of the shadow cells (scenes in general
+    position: no ray through a cell edge)."""
+    from hrica.perception.pipeline import octree_of
+
+    rng = np.random.default_rng(200 + seed)
+    q = robot.q_home + rng.uniform(-0.3, 0.3, robot.nq)
+    cam = DepthCamera.kinect_v1(pose=look_at((2.4, 0.5, 1.3), (0.8, 0.6, 1.1)))
+    frame = SyntheticKinect(cam, KinectNoise.off()).render(_person_scene(robot, rng), 0.0, q)
+    clouds = []
+    for flag in (True, False):
+        fast.set_enabled(flag)
+        res = Perception(robot, cam, method="exact", occlusion=True).process(frame.depth, 0.0, q)
+        assert res.obstacles and len(res.shadow)
+        for o in res.obstacles:
+            want = octree_of(o.points, RES).toBoxes()
+            np.testing.assert_array_equal(np.asarray(o.geometry.toBoxes()), np.asarray(want))
+        clouds.append([o.points for o in res.obstacles])
+    for a, b in zip(*clouds, strict=True):
+        np.testing.assert_array_equal(np.unique(a, axis=0), np.unique(b, axis=0))

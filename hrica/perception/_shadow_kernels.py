@@ -292,35 +292,42 @@ if HAVE_NUMBA:
     def boundary_kernel(occupied, query, max_cells):  # pragma: no cover - compiled
         """Whether each ``query`` cell (M, 3) has a cell among its 26 neighbours that is
         neither in ``occupied`` (K, 3) nor in ``query`` (see
-        :func:`hrica.perception.shadow.boundary_cells`), and whether it is the first row of
-        its cell (``query`` may repeat cells). Returns ``(boundary, first, ok)``; ``ok``
-        False (both all True) when the dense grid of the cells' box would exceed
-        ``max_cells``."""
+        :func:`hrica.perception.shadow.boundary_cells`), whether it is the first row of its
+        cell (``query`` may repeat cells), and the distinct cells of ``occupied`` and of the
+        boundary query cells in lexicographic order (the cells of the obstacle's octree, as
+        :func:`~hrica.perception.pipeline.octree_of` orders them). Returns
+        ``(boundary, first, cells, ok)``; ``ok`` False (masks all True, no cells) when the
+        dense grid of the cells' box would exceed ``max_cells``."""
         m = query.shape[0]
+        k = occupied.shape[0]
         mask = np.ones(m, dtype=np.bool_)
         first = np.ones(m, dtype=np.bool_)
-        if m == 0:
-            return mask, first, True
         lo, hi = empty_box()
-        for i in range(m):  # with one empty layer around the query cells
+        for i in range(m):  # with one empty layer around every cell
             grow_box(lo, hi, query[i, 0], query[i, 1], query[i, 2], 1)
+        for i in range(k):
+            grow_box(lo, hi, occupied[i, 0], occupied[i, 1], occupied[i, 2], 1)
         s0, s1, s2 = hi[0] - lo[0] + 1, hi[1] - lo[1] + 1, hi[2] - lo[2] + 1
-        if s0 * s1 * s2 > max_cells:
-            return mask, first, False
-        # 0 free, 1 occupied, 2 a query cell not met yet, 3 one met
+        if m + k == 0 or s0 * s1 * s2 > max_cells:
+            return mask, first, np.empty((0, 3), dtype=np.int64), m + k == 0
+        # bit 1 occupied, 2 a query cell, 4 a query cell met, 8 a cell of the result
         grid = np.zeros((s0, s1, s2), dtype=np.uint8)
-        for i in range(occupied.shape[0]):
+        keys = np.empty(m + k, dtype=np.int64)
+        n = 0
+        for i in range(k):
             a, b, c = occupied[i, 0] - lo[0], occupied[i, 1] - lo[1], occupied[i, 2] - lo[2]
-            if 0 <= a < s0 and 0 <= b < s1 and 0 <= c < s2:
-                grid[a, b, c] = 1
+            if not grid[a, b, c] & 8:
+                keys[n] = (a * s1 + b) * s2 + c
+                n += 1
+            grid[a, b, c] |= 9
         for i in range(m):
-            grid[query[i, 0] - lo[0], query[i, 1] - lo[1], query[i, 2] - lo[2]] = 2
+            grid[query[i, 0] - lo[0], query[i, 1] - lo[1], query[i, 2] - lo[2]] |= 2
         for i in range(m):
             a, b, c = query[i, 0] - lo[0], query[i, 1] - lo[1], query[i, 2] - lo[2]
-            if grid[a, b, c] == 3:
+            if grid[a, b, c] & 4:
                 first[i] = mask[i] = False
                 continue
-            grid[a, b, c] = 3
+            grid[a, b, c] |= 4
             full = True
             for da in range(-1, 2):
                 for db in range(-1, 2):
@@ -333,7 +340,19 @@ if HAVE_NUMBA:
                 if not full:
                     break
             mask[i] = not full
-        return mask, first, True
+            if not full and not grid[a, b, c] & 8:
+                grid[a, b, c] |= 8
+                keys[n] = (a * s1 + b) * s2 + c
+                n += 1
+        keys = np.sort(keys[:n])
+        cells = np.empty((n, 3), dtype=np.int64)
+        for i in range(n):
+            rest, cells[i, 2] = divmod(keys[i], s2)
+            cells[i, 0], cells[i, 1] = divmod(rest, s1)
+            cells[i, 0] += lo[0]
+            cells[i, 1] += lo[1]
+            cells[i, 2] += lo[2]
+        return mask, first, cells, True
 
 else:  # pragma: no cover - exercised where numba is absent
     traverse_kernel = depth_free_kernel = clearance_lower_bound = boundary_kernel = None

@@ -417,17 +417,19 @@ class Perception:
         velocities, ids = self.tracker.update(centroids, stamp)
         res = self.octree_resolution
         for k in range(len(members)):
-            cloud = clouds[k]
+            cloud, octree = clouds[k], None
             if self.occlusion:
                 kept = cloud[fate[members[k]] == KEPT]
                 cells = shadows[k]
                 if len(cells):  # interior shadow cells change no distance: boundary only
-                    outer, first = _boundary_and_first(np.floor(kept * (1.0 / res)), cells)
+                    outer, first, occ = _boundary_and_first(np.floor(kept * (1.0 / res)), cells)
                     shadows[k], cells = cells[first], cells[outer]
+                    if occ is not None:  # the cells of the cloud below, in octree_of's order
+                        octree = coal.makeOctree(cell_centres(occ, res), res)
                 cloud = np.concatenate([kept, cell_centres(cells, res)])
             obstacles.append(
                 Obstacle(
-                    octree_of(cloud, res),
+                    octree_of(cloud, res) if octree is None else octree,
                     pin.SE3.Identity(),
                     centroids[k].copy(),
                     velocities[k].copy(),
@@ -501,6 +503,7 @@ class Perception:
             inner = near[pick]
             start = np.maximum(c_all[pick] - self._near_cell - 1e-9, 0.0)
             start[inner] = 0.0
+        lap("influence_crop")  # not in the next camera's back_project
         return _View(bp, fate, cand, q, stamp, z, inner, start, plausibility)
 
     @property

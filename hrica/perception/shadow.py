@@ -92,22 +92,24 @@ def boundary_cells(occupied: ArrayLike, query: ArrayLike) -> NDArray[np.bool_]:
 
 def _boundary_and_first(
     occupied: ArrayLike, query: ArrayLike
-) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
-    """:func:`boundary_cells` (at first rows only) and the mask of each cell's first row."""
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.int64] | None]:
+    """:func:`boundary_cells` (at first rows only), the mask of each cell's first row, and
+    (compiled only, else None) the distinct cells of ``occupied`` and of the boundary query
+    cells in :func:`~hrica.perception.pipeline.octree_of`'s order."""
     occ = np.ascontiguousarray(np.asarray(occupied, dtype=np.int64).reshape(-1, 3))
     qc = np.ascontiguousarray(np.asarray(query, dtype=np.int64).reshape(-1, 3))
     if not len(qc):
-        return np.zeros(0, dtype=bool), np.zeros(0, dtype=bool)
+        return np.zeros(0, dtype=bool), np.zeros(0, dtype=bool), None
     if fast.enabled():
-        mask, first, ok = _shadow_kernels.boundary_kernel(occ, qc, _DENSE_BOUNDARY_CELLS)
+        mask, first, cells, ok = _shadow_kernels.boundary_kernel(occ, qc, _DENSE_BOUNDARY_CELLS)
         if ok:
-            return mask, first
+            return mask, first, cells
     first = np.zeros(len(qc), dtype=bool)
     first[np.unique(qc, axis=0, return_index=True)[1]] = True
     lo = np.array([qc[:, j].min() for j in range(3)]) - 1
     span = np.array([qc[:, j].max() for j in range(3)]) - lo + 2
     if int(np.prod(span)) > _DENSE_BOUNDARY_CELLS:
-        return first.copy(), first
+        return first.copy(), first, None
     grid = np.zeros(tuple(int(x) for x in span), dtype=bool)
     grid[tuple((qc - lo).T)] = True
     rel = occ - lo
@@ -116,7 +118,7 @@ def _boundary_and_first(
     full = np.ones(len(qc), dtype=bool)
     for d in _NEIGHBOURS:
         full &= grid[tuple((qc - lo + d).T)]
-    return ~full & first, first
+    return ~full & first, first, None
 
 
 def shadow_lengths(
