@@ -376,3 +376,43 @@ def test_experiments_take_cameras_and_occlusion_and_report_the_error(robot):
     sensing.history.append(3.0, robot.q_home)
     frame = sensing.capture(3.0, robot.q_home)
     assert frame.n_pixels == 2 * 320 * 240 and frame.result.view.max() == 1
+
+
+@pytest.mark.parametrize("depth", [np.inf, 0.3])
+def test_no_fused_shadow_cell_is_one_the_first_camera_saw_free(robot, depth):
+    """The invariant of the fusion rule, frame by frame, in the walk-across (also at the
+    edge of the front camera's view): no shadow cell of the fused views lies where the front
+    camera saw free space (the clearing test at the pair's margins), nor does any shadow
+    cell of the front camera alone. So where the front camera judges (a cell it blocks, or
+    one it saw free) the fused views block only cells it blocks, and measured points."""
+    from hrica.bench.occlusion import WALK_ACROSS
+    from hrica.experiments.tasks import experiment_start
+    from hrica.scene import KeyframedWalk
+
+    walk = KeyframedWalk(WALK_ACROSS)
+    scene = Scene.paper(robot, [walk])
+    q = experiment_start(1, robot)
+    rig = SyntheticCameras(camera_presets("front,side"), KinectNoise.off())
+    kw = dict(method="exact", occlusion=True, shadow_depth_m=depth)
+    fused = Perception(robot, rig.cameras, **kw)
+    alone = Perception(robot, rig.cameras[:1], **kw)
+    front = rig.cameras[0]
+    assert front == camera_presets("front")[0]
+    n_shadow = n_cleared = 0
+    for t in (1.6, 2.4, 3.3, 4.2):  # the person entering the front view, then in front
+        frames = rig.render(scene, t, q)
+        z_front = front.depth_in_metres(frames[0].depth)
+        rho = fused.clear_speed * abs(frames[1].stamp - frames[0].stamp)
+        for per, fr in ((fused, frames), (alone, frames[:1])):
+            res = per.process_views([(f.depth, f.stamp) for f in fr], q)
+            free = seen_free(res.shadow, 0.5 * RES + rho, front, z_front,
+                             per.clear_noise_m, per.clear_pixel_margin)  # fmt: skip
+            assert not free.any(), (t, len(fr), int(free.sum()))
+            n_shadow += len(res.shadow)
+        # the test can fail: the side camera alone blocks cells the front camera saw free
+        side = Perception(robot, rig.cameras[1:], **kw).process_views(
+            [(frames[1].depth, frames[1].stamp)], q
+        )
+        n_cleared += int(seen_free(side.shadow, 0.5 * RES + rho, front, z_front,
+                                   alone.clear_noise_m, alone.clear_pixel_margin).sum())
+    assert n_shadow > 1000 and n_cleared > 100

@@ -26,7 +26,15 @@ of :mod:`hrica.scene.cameras`.
   from every camera that has it in view (the second camera's free-space observations bound
   each shadow), and two cameras must block less than one. Reported per camera set: mean and
   max volume over the frames, coverage, and the fraction of frames in which the set blocks
-  no more than one camera (``frames_not_above_one_camera_fraction``).
+  no more than one camera (``frames_not_above_one_camera_fraction``). That fraction is
+  below 1 because a camera treats what it does not see as free: where the person is at the
+  edge of the first camera's view, one camera blocks little. The sound, per-frame invariant
+  is inside the first camera's view: there a cell is either blocked by that camera alone or
+  seen free by it (:func:`~hrica.perception.fusion.seen_free` with the clearing rule's
+  margins), and the fused set holds no shadow cell the first camera saw free, so the fused
+  volume in that region is at most the first camera's own (``in_first_view_*``; the shadow
+  cells seen free, which must be 0, and the other cameras' measured points there are
+  counted).
 * **Cost** — total pipeline time per frame, medians over the frames of the second around
   the closest approach, for the paper's perception (one camera, no shadows: the baseline),
   shadows with one camera, and shadows with two; also without shadows but with the
@@ -52,6 +60,7 @@ from ..avoidance.link_distances import LinkDistanceCalculator
 from ..experiments.tasks import experiment_start
 from ..geometry import capsule_distances
 from ..perception.accuracy import perceived_distance_error
+from ..perception.fusion import seen_free
 from ..perception.pipeline import Perception
 from ..perception.workspace import Workspace
 from ..robots.registry import load_robot
@@ -77,6 +86,28 @@ def _keys(cells: np.ndarray) -> np.ndarray:
     """One int64 key per integer cell (N, 3) (|k| < 2²⁰ per axis)."""
     c = cells.astype(np.int64) + (1 << 20)
     return (c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2]
+
+
+def _cells(keys: np.ndarray) -> np.ndarray:
+    """The integer cells (N, 3) of :func:`_keys`."""
+    m = (1 << 21) - 1
+    return np.stack([keys >> 42, (keys >> 21) & m, keys & m], axis=1) - (1 << 20)
+
+
+def _in_first_view(occupied, shadow_only, first, per, frames) -> tuple[int, int, int]:
+    """Cells of a fused set in the region the first camera judges (its own blocked cells
+    ``first``, or seen free by it under the clearing rule), and of its shadow cells and
+    measured cells that the first camera saw free (the invariant: no shadow cell)."""
+    extra = np.setdiff1d(occupied, first)
+    dt = max(abs(f.stamp - frames[0].stamp) for f in frames[1:])
+    cam = per.cameras[0]
+    free = seen_free(
+        (_cells(extra) + 0.5) * _RES, 0.5 * _RES + per.clear_speed * dt, cam,
+        cam.depth_in_metres(frames[0].depth), per.clear_noise_m, per.clear_pixel_margin,
+    )  # fmt: skip
+    n_shadow_free = int(np.isin(extra[free], shadow_only).sum())
+    in_view = len(occupied) - len(extra) + int(free.sum())
+    return in_view, n_shadow_free, int(free.sum()) - n_shadow_free
 
 
 def _occupied(res) -> tuple[np.ndarray, np.ndarray]:
@@ -142,6 +173,7 @@ def run_occlusion_bench(
     near = true_a < _ETA
 
     error: dict[str, dict] = {}
+    first_blocked: list[np.ndarray] = []  # the first camera set's cells per close frame, to limit
     for names in camera_sets:
         rig = SyntheticCameras(camera_presets(names), KinectNoise.off())
         frames = [rig.render(scene, float(t), q) for t in times]
@@ -153,12 +185,18 @@ def run_occlusion_bench(
                 robot, rig.cameras, method="exact", occlusion=occ, shadow_depth_m=depth
             )
             calc = LinkDistanceCalculator(robot, _ETA)
-            perceived, volume, shadow, covered, excess = [], [], [], [], []
+            perceived, volume, shadow, covered, excess, view = [], [], [], [], [], []
             for t, fr, close in zip(times, frames, near, strict=True):
                 res = per.process_views([(f.depth, f.stamp) for f in fr], q)
                 perceived.append(calc.compute(state, res.obstacles).min_distance)
                 if close:
                     occupied, shadow_only = _occupied(res)
+                    if mode == "to_limit" and names == camera_sets[0]:
+                        first_blocked.append(occupied)
+                    elif mode == "to_limit" and first_blocked:
+                        first = first_blocked[len(view)]
+                        view.append((len(first), *_in_first_view(
+                            occupied, shadow_only, first, per, fr)))  # fmt: skip
                     person = _person_cells(walk, float(t), per, q)
                     volume.append(len(occupied) * _RES**3)
                     shadow.append(len(shadow_only) * _RES**3)
@@ -173,6 +211,17 @@ def run_occlusion_bench(
             entry["person_covered_fraction_mean"] = float(np.mean(covered)) if covered else 0.0
             entry["person_covered_fraction_min"] = float(np.min(covered)) if covered else 0.0
             entry["excess_volume_mean_m3"] = float(np.mean(excess)) if excess else 0.0
+            if view:
+                one_v, two_v, bad, measured = (np.array(c) for c in zip(*view, strict=True))
+                entry["in_first_view_volume_one_camera_per_frame_m3"] = (one_v * _RES**3).tolist()
+                entry["in_first_view_volume_per_frame_m3"] = (two_v * _RES**3).tolist()
+                entry["in_first_view_volume_mean_m3"] = float(two_v.mean() * _RES**3)
+                entry["in_first_view_volume_one_camera_mean_m3"] = float(one_v.mean() * _RES**3)
+                entry["in_first_view_frames_not_above_one_camera_fraction"] = float(
+                    np.mean(two_v <= one_v)
+                )
+                entry["in_first_view_shadow_cells_seen_free_max"] = int(bad.max())
+                entry["in_first_view_measured_cells_seen_free_max"] = int(measured.max())
             error[names][mode] = entry
     one = error[camera_sets[0]]["to_limit"]["occupied_volume_per_frame_m3"]
     for names in camera_sets[1:]:
@@ -259,6 +308,14 @@ def format_occlusion_table(result: dict) -> str:
             f"  {e['person_covered_fraction_mean']:.3f}"
             + ("" if extra is None else f"  frames not above one camera {extra:.3f}")
         )
+        if "in_first_view_volume_mean_m3" in e:
+            lines.append(
+                f"      in the first camera's view: {e['in_first_view_volume_mean_m3']:.4f} m³ "
+                f"vs one camera {e['in_first_view_volume_one_camera_mean_m3']:.4f} m³, frames "
+                f"not above one camera {e['in_first_view_frames_not_above_one_camera_fraction']:.3f}"
+                f", shadow cells it saw free {e['in_first_view_shadow_cells_seen_free_max']} "
+                f"(max), measured cells {e['in_first_view_measured_cells_seen_free_max']}"
+            )
     c = result["cost"]
     lines.append(
         f"  cost {c['resolution']} (noise on, {c['frames']} frames, medians; load "
