@@ -173,7 +173,7 @@ def run_occlusion_bench(
     near = true_a < _ETA
 
     error: dict[str, dict] = {}
-    first_blocked: list[np.ndarray] = []  # the first camera set's cells per close frame, to limit
+    first_blocked: list[np.ndarray] = []  # the first set's cells per close frame, to limit
     for names in camera_sets:
         rig = SyntheticCameras(camera_presets(names), KinectNoise.off())
         frames = [rig.render(scene, float(t), q) for t in times]
@@ -195,8 +195,7 @@ def run_occlusion_bench(
                         first_blocked.append(occupied)
                     elif mode == "to_limit" and first_blocked:
                         first = first_blocked[len(view)]
-                        view.append((len(first), *_in_first_view(
-                            occupied, shadow_only, first, per, fr)))  # fmt: skip
+                        view.append(_in_first_view(occupied, shadow_only, first, per, fr))
                     person = _person_cells(walk, float(t), per, q)
                     volume.append(len(occupied) * _RES**3)
                     shadow.append(len(shadow_only) * _RES**3)
@@ -212,14 +211,9 @@ def run_occlusion_bench(
             entry["person_covered_fraction_min"] = float(np.min(covered)) if covered else 0.0
             entry["excess_volume_mean_m3"] = float(np.mean(excess)) if excess else 0.0
             if view:
-                one_v, two_v, bad, measured = (np.array(c) for c in zip(*view, strict=True))
-                entry["in_first_view_volume_one_camera_per_frame_m3"] = (one_v * _RES**3).tolist()
-                entry["in_first_view_volume_per_frame_m3"] = (two_v * _RES**3).tolist()
-                entry["in_first_view_volume_mean_m3"] = float(two_v.mean() * _RES**3)
-                entry["in_first_view_volume_one_camera_mean_m3"] = float(one_v.mean() * _RES**3)
-                entry["in_first_view_frames_not_above_one_camera_fraction"] = float(
-                    np.mean(two_v <= one_v)
-                )
+                in_view, bad, measured = (np.array(c) for c in zip(*view, strict=True))
+                entry["in_first_view_volume_per_frame_m3"] = (in_view * _RES**3).tolist()
+                entry["in_first_view_volume_mean_m3"] = float(in_view.mean() * _RES**3)
                 entry["in_first_view_shadow_cells_seen_free_max"] = int(bad.max())
                 entry["in_first_view_measured_cells_seen_free_max"] = int(measured.max())
             error[names][mode] = entry
@@ -230,6 +224,11 @@ def run_occlusion_bench(
         entry["frames_not_above_one_camera_fraction"] = float(
             np.mean(np.array(two) <= np.array(one) + 1e-12)
         )
+        if "in_first_view_volume_per_frame_m3" in entry:  # one camera: all in its own view
+            two = entry["in_first_view_volume_per_frame_m3"]
+            entry["in_first_view_frames_not_above_one_camera_fraction"] = float(
+                np.mean(np.array(two) <= np.array(one) + 1e-12)
+            )
 
     # cost: noisy frames around the closest approach, configurations interleaved per frame
     t_close = float(times[int(np.argmin(true_a))])
@@ -310,9 +309,9 @@ def format_occlusion_table(result: dict) -> str:
         )
         if "in_first_view_volume_mean_m3" in e:
             lines.append(
-                f"      in the first camera's view: {e['in_first_view_volume_mean_m3']:.4f} m³ "
-                f"vs one camera {e['in_first_view_volume_one_camera_mean_m3']:.4f} m³, frames "
-                f"not above one camera {e['in_first_view_frames_not_above_one_camera_fraction']:.3f}"
+                f"      in the first camera's view: {e['in_first_view_volume_mean_m3']:.4f} m³, "
+                f"frames not above one camera "
+                f"{e['in_first_view_frames_not_above_one_camera_fraction']:.3f}"
                 f", shadow cells it saw free {e['in_first_view_shadow_cells_seen_free_max']} "
                 f"(max), measured cells {e['in_first_view_measured_cells_seen_free_max']}"
             )

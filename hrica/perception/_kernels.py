@@ -22,7 +22,6 @@ except ImportError:  # pragma: no cover - exercised where numba is absent
 __all__ = [
     "HAVE_NUMBA",
     "back_project_crop",
-    "back_project_kernel",
     "ball_indices",
     "cell_keys",
     "classify_units",
@@ -88,32 +87,6 @@ if HAVE_NUMBA:
         hi[0] = max(hi[0], k0 + pad)
         hi[1] = max(hi[1], k1 + pad)
         hi[2] = max(hi[2], k2 + pad)
-
-    @numba.njit(cache=True)
-    def back_project_kernel(z, rays_t, t, near, far):  # pragma: no cover - compiled
-        """Points of the pixels with near ≤ z ≤ far, their indices and the drop counts."""
-        n = z.shape[0]
-        idx = np.empty(n, dtype=np.int64)
-        k = 0
-        n_zero = 0
-        n_invalid = 0
-        for i in range(n):
-            zi = z[i]
-            if zi >= near and zi <= far:
-                idx[k] = i
-                k += 1
-            elif zi == 0.0:
-                n_zero += 1
-            elif not np.isfinite(zi) or zi < 0.0:
-                n_invalid += 1
-        pts = np.empty((k, 3))
-        for j in range(k):
-            i = idx[j]
-            zi = z[i]
-            pts[j, 0] = rays_t[0, i] * zi + t[0]
-            pts[j, 1] = rays_t[1, i] * zi + t[1]
-            pts[j, 2] = rays_t[2, i] * zi + t[2]
-        return pts, idx[:k].copy(), n_invalid, n_zero
 
     @numba.njit(cache=True)
     def ball_indices(pts, c, r2, floor_z):  # pragma: no cover - compiled
@@ -395,6 +368,6 @@ if HAVE_NUMBA:
         return comp, nc, 0
 
 else:  # pragma: no cover
-    back_project_kernel = voxel_components = None
+    voxel_components = None
     ball_indices = classify_units = back_project_crop = cell_keys = voxel_clusters = None
     empty_box = grow_box = None

@@ -290,14 +290,12 @@ if HAVE_NUMBA:
 
     @numba.njit(cache=True)
     def boundary_kernel(occupied, query, max_cells):  # pragma: no cover - compiled
-        """Whether each ``query`` cell (M, 3) has a cell among its 26 neighbours that is
-        neither in ``occupied`` (K, 3) nor in ``query`` (see
-        :func:`hrica.perception.shadow.boundary_cells`), whether it is the first row of its
-        cell (``query`` may repeat cells), and the distinct cells of ``occupied`` and of the
-        boundary query cells in lexicographic order (the cells of the obstacle's octree, as
-        :func:`~hrica.perception.pipeline.octree_of` orders them). Returns
-        ``(boundary, first, cells, ok)``; ``ok`` False (masks all True, no cells) when the
-        dense grid of the cells' box would exceed ``max_cells``."""
+        """Whether each ``query`` cell (M, 3) has a neighbour (of 26) in neither ``occupied``
+        (K, 3) nor ``query`` (:func:`hrica.perception.shadow.boundary_cells`), whether it is
+        its cell's first row, and the distinct cells of ``occupied`` and the boundary query
+        cells in lexicographic order (the octree's, as ``octree_of`` orders them). Returns
+        ``(boundary, first, cells, ok)``; ``ok`` False (masks True, no cells) when the dense
+        grid of the box would exceed ``max_cells``."""
         m = query.shape[0]
         k = occupied.shape[0]
         mask = np.ones(m, dtype=np.bool_)

@@ -314,13 +314,9 @@ class DepthCamera:
         Raises:
             DepthFrameError: wrong shape or dtype (see :meth:`depth_in_metres`).
         """
+        if fast.enabled():  # the compiled pass with a crop that keeps every point
+            return self.back_project_in_ball(depth, np.zeros(3), np.inf, -np.inf, depth_scale)[0]
         z = self.depth_in_metres(depth, depth_scale).reshape(-1)
-        if fast.enabled():
-            pts, idx, n_invalid, n_zero = _kernels.back_project_kernel(
-                z, self._rays_base_t, self.pose.translation, self.near, self.far
-            )
-            n_out = int(z.size - n_invalid - n_zero - len(idx))
-            return BackProjection(pts, idx, int(n_invalid), int(n_zero), n_out)
         keep = z >= self.near  # NaN compares False
         keep &= z <= self.far
         n_zero = int(np.count_nonzero(z == 0))
@@ -406,12 +402,8 @@ class DepthCamera:
     def image_coordinates(
         self, points: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """The pin-hole projection itself, unchecked: ``(x_p, y_p, z_d)``, shapes (N,).
-
-        p_d = R_rdᵀ (p_r − p_rd), x_p = f_d α_x x_d / z_d + x_d0, y_p = f_d α_y y_d / z_d + y_d0
-        for base-frame points (N, 3) [m]; x_p, y_p mean nothing where z_d ≤ 0. The one
-        projection of hrica (:meth:`project`, the clearing test, the renderer's windows).
-        """
+        """:meth:`project` unchecked, as ``(x_p, y_p, z_d)`` (N,) of points (N, 3) [m]; x_p
+        and y_p mean nothing where z_d ≤ 0 (hrica's one pin-hole projection)."""
         pd = (points - self.pose.translation) @ self.pose.rotation
         z = pd[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
