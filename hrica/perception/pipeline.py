@@ -39,7 +39,7 @@ from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
 from . import _kernels, _shadow_kernels
-from .body_filter import BodyElements, BodyFilter
+from .body_filter import BodyElements, BodyFilter, _segments
 from .camera import BackProjection, DepthCamera
 from .clustering import euclidean_clusters
 from .fate import PointFate
@@ -518,14 +518,9 @@ class Perception:
         units = self._units_at(q)
         if units is None:
             el = self.body.elements(q)
-            a, b = el.a, el.b
-            radius = el.radius if el.method != "exact" else np.zeros(len(el.a))
-            u = b - a
-            uu = np.einsum("ij,ij->i", u, u)
-            inv = np.where(uu > 1e-16, 1.0 / np.where(uu > 1e-16, uu, 1.0), 0.0)
             if el.method == "exact":  # shapes other than capsules: no bound from them
                 return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), 0.0
-            return a, u, inv, radius, self._near_cell
+            return (*_segments(el.a, el.b), el.radius, self._near_cell)
         la, lu, linv, _, lrs, *_ = units
         return la, lu, linv, lrs, self._near_cell
 
