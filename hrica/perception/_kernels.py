@@ -23,7 +23,6 @@ __all__ = [
     "HAVE_NUMBA",
     "back_project_crop",
     "ball_indices",
-    "cell_keys",
     "classify_units",
     "compiled_kernels",
     "empty_box",
@@ -249,35 +248,6 @@ if HAVE_NUMBA:
         return pts, pix, inside, p_in, n_invalid, n_zero
 
     @numba.njit(cache=True)
-    def cell_keys(points, inv, max_cells):  # pragma: no cover - compiled
-        """Occupied grid cells k = ⌊p · inv⌋ of the points, as sorted distinct keys.
-
-        key = ((k0 − lo0)·s1 + (k1 − lo1))·s2 + (k2 − lo2) with lo the smallest and s the span
-        of k per axis. Returns ``(keys, lo, span, ok)``; ``ok`` is False (and ``keys`` empty)
-        when the dense occupancy grid would exceed ``max_cells`` cells.
-        """
-        n = points.shape[0]
-        ks = np.empty((n, 3), dtype=np.int64)
-        lo, hi = empty_box()
-        for i in range(n):
-            for j in range(3):
-                ks[i, j] = np.int64(np.floor(points[i, j] * inv))
-            grow_box(lo, hi, ks[i, 0], ks[i, 1], ks[i, 2], 0)
-        span = hi - lo + 1
-        if n == 0 or span[0] * span[1] * span[2] > max_cells:
-            return np.empty(0, dtype=np.int64), lo, span, False
-        seen = np.zeros(span[0] * span[1] * span[2], dtype=np.bool_)
-        keys = np.empty(n, dtype=np.int64)
-        nk = 0
-        for i in range(n):
-            key = ((ks[i, 0] - lo[0]) * span[1] + (ks[i, 1] - lo[1])) * span[2] + (ks[i, 2] - lo[2])
-            if not seen[key]:
-                seen[key] = True
-                keys[nk] = key
-                nk += 1
-        return np.sort(keys[:nk]), lo, span, True
-
-    @numba.njit(cache=True)
     def _find(parent, x):  # pragma: no cover - compiled
         while parent[x] != x:
             parent[x] = parent[parent[x]]
@@ -369,5 +339,5 @@ if HAVE_NUMBA:
 
 else:  # pragma: no cover
     voxel_components = None
-    ball_indices = classify_units = back_project_crop = cell_keys = voxel_clusters = None
+    ball_indices = classify_units = back_project_crop = voxel_clusters = None
     empty_box = grow_box = None

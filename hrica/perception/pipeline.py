@@ -84,23 +84,12 @@ def octree_of(points: NDArray[np.float64], resolution: float) -> coal.OcTree:
     occupied cells give the same octree as all the points (``toBoxes()`` identical) with
     fewer insertions.
     """
-    inv = 1.0 / resolution
-    pts = np.ascontiguousarray(points, dtype=np.float64)
+    cells = np.floor(np.asarray(points, dtype=np.float64) * (1.0 / resolution)).astype(np.int64)
     ok = False
-    if fast.enabled() and len(pts):
-        u, lo_a, span_a, ok = _kernels.cell_keys(pts, inv, _DENSE_OCTREE_CELLS)
-        lo, span = [int(x) for x in lo_a], [int(x) for x in span_a]
-    if not ok:
-        cols = [np.floor(pts[:, k] * inv).astype(np.int64) for k in range(3)]
-        lo = [int(c.min()) for c in cols]
-        span = [int(c.max()) - m + 1 for c, m in zip(cols, lo, strict=True)]
-        key = ((cols[0] - lo[0]) * span[1] + (cols[1] - lo[1])) * span[2] + (cols[2] - lo[2])
-        u = np.unique(key)
-    rest, k2 = np.divmod(u, span[2])
-    k0, k1 = np.divmod(rest, span[1])
-    centres = np.empty((len(u), 3))
-    for j, kj in enumerate((k0, k1, k2)):
-        centres[:, j] = (kj + lo[j] + 0.5) * resolution
+    if fast.enabled() and len(cells):  # the distinct cells in lexicographic order
+        empty = np.zeros((0, 3), dtype=np.int64)
+        u, ok = _shadow_kernels.boundary_kernel(cells, empty, _DENSE_OCTREE_CELLS)[2:]
+    centres = cell_centres(u if ok else np.unique(cells, axis=0), resolution)
     return coal.makeOctree(centres, resolution)
 
 
