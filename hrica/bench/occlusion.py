@@ -26,15 +26,11 @@ of :mod:`hrica.scene.cameras`.
   from every camera that has it in view (the second camera's free-space observations bound
   each shadow), and two cameras must block less than one. Reported per camera set: mean and
   max volume over the frames, coverage, and the fraction of frames in which the set blocks
-  no more than one camera (``frames_not_above_one_camera_fraction``). That fraction is
-  below 1 because a camera treats what it does not see as free: where the person is at the
-  edge of the first camera's view, one camera blocks little. The sound, per-frame invariant
-  is inside the first camera's view: there a cell is either blocked by that camera alone or
-  seen free by it (:func:`~hrica.perception.fusion.seen_free` with the clearing rule's
-  margins), and the fused set holds no shadow cell the first camera saw free, so the fused
-  volume in that region is at most the first camera's own (``in_first_view_*``; the shadow
-  cells seen free, which must be 0, and the other cameras' measured points there are
-  counted).
+  no more than one camera (``frames_not_above_one_camera_fraction``; < 1 where the person is
+  at the edge of the first view: one camera treats what it cannot see as free). Per frame
+  sound: in the region the first camera judges (cells it blocks or saw free, by the
+  clearing rule) the fused set holds no shadow cell it saw free, so no more volume than
+  one camera (``in_first_view_*``, with the shadow cells seen free: 0, and measured ones).
 * **Cost** — total pipeline time per frame, medians over the frames of the second around
   the closest approach, for the paper's perception (one camera, no shadows: the baseline),
   shadows with one camera, and shadows with two; also without shadows but with the
