@@ -413,6 +413,21 @@ def test_no_fused_shadow_cell_is_one_the_first_camera_saw_free(robot, depth):
         side = Perception(robot, rig.cameras[1:], **kw).process_views(
             [(frames[1].depth, frames[1].stamp)], q
         )
-        n_cleared += int(seen_free(side.shadow, 0.5 * RES + rho, front, z_front,
-                                   alone.clear_noise_m, alone.clear_pixel_margin).sum())
+        n_cleared += int(
+            seen_free(
+                side.shadow,
+                0.5 * RES + rho,
+                front,
+                z_front,
+                alone.clear_noise_m,
+                alone.clear_pixel_margin,
+            ).sum()
+        )
     assert n_shadow > 1000 and n_cleared > 100
+
+
+def test_the_bench_cell_keys_round_trip(rng):
+    from hrica.bench.occlusion import _cells, _keys
+
+    cells = rng.integers(-(1 << 19), 1 << 19, (500, 3))
+    np.testing.assert_array_equal(_cells(_keys(cells)), cells)

@@ -91,9 +91,8 @@ def _cells(keys: np.ndarray) -> np.ndarray:
 
 
 def _in_first_view(occupied, shadow_only, first, per, frames) -> tuple[int, int, int]:
-    """Cells of a fused set in the region the first camera judges (its own blocked cells
-    ``first``, or seen free by it under the clearing rule), and of its shadow cells and
-    measured cells that the first camera saw free (the invariant: no shadow cell)."""
+    """Cells of a fused set where the first camera judges (it blocks them: ``first``, or saw
+    them free), and its shadow / measured cells the first camera saw free (shadow: none)."""
     extra = np.setdiff1d(occupied, first)
     dt = max(abs(f.stamp - frames[0].stamp) for f in frames[1:])
     cam = per.cameras[0]

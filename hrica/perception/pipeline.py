@@ -38,7 +38,7 @@ from .._validation import as_vector, check_perception_arguments, positive
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
-from . import _kernels, _shadow_kernels
+from . import _shadow_kernels
 from .body_filter import BodyElements, BodyFilter, _segments
 from .camera import BackProjection, DepthCamera
 from .clustering import euclidean_clusters
