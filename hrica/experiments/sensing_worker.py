@@ -49,7 +49,14 @@ from numpy.typing import ArrayLike, NDArray
 from .._closing import ClosesOnExit
 from ..exceptions import HricaError
 
-__all__ = ["FrameClusters", "JointRing", "SensingWorker", "SensingWorkerError", "worker_sensing"]
+__all__ = [
+    "FrameClusters",
+    "JointRing",
+    "SensingWorker",
+    "SensingWorkerError",
+    "WorkerRig",
+    "worker_sensing",
+]
 
 
 _THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
@@ -148,18 +155,73 @@ class JointRing:
         return rows[:, 0], rows[:, 1:], c
 
 
+class WorkerRig:
+    """The synthetic cameras of a remote run, rendering the capsules compiled.
+
+    The same frames as the sensing's :class:`~hrica.scene.SyntheticCameras` (its cameras,
+    offsets and noise streams): the robot's capsules at θ and the people's at the capture
+    time are cast in one compiled pass (:func:`~._capsule_cast.cast_capsules`, ≈ 1.5 ms
+    instead of ≈ 12 ms of numpy) in front of the room, cast once per camera; then the
+    Kinect's noise and range gating, as :meth:`~hrica.scene.SyntheticKinect.render` does.
+
+    Args:
+        rig: The sensing's :class:`~hrica.scene.SyntheticCameras`.
+    """
+
+    def __init__(self, rig: Any) -> None:
+        self.kinects, self.offsets = rig.kinects, rig.offsets
+        self._rooms: dict[int, tuple[Any, Any]] = {}
+
+    def _room(self, kinect: Any, environment: list[Any]) -> Any:
+        from ..scene import raycast
+
+        key = id(kinect)
+        env = tuple(environment)
+        c = self._rooms.get(key)
+        if c is None or len(c[0]) != len(env) or any(x is not y for x, y in zip(c[0], env)):
+            c = self._rooms[key] = (env, raycast(kinect.camera, env))
+        return c[1]
+
+    def render(self, scene: Any, t: float, q: ArrayLike) -> list[Any]:
+        """One :class:`~hrica.scene.SyntheticFrame` per camera, camera k at t + offset_k."""
+        from ..scene import HUMAN, ROBOT, SyntheticFrame
+        from ._capsule_cast import cast_capsules
+
+        robot = scene.robot_capsules(q)
+        qq = scene.state.q.copy() if scene.state is not None else np.zeros(0)
+        frames = []
+        for k, offset in zip(self.kinects, self.offsets, strict=True):
+            caps = robot + [c for person in scene.human_capsules(t + offset) for c in person]
+            labels = np.array([ROBOT] * len(robot) + [HUMAN] * (len(caps) - len(robot)))
+            rc = cast_capsules(
+                k.camera,
+                np.array([c.a for c in caps]),
+                np.array([c.b for c in caps]),
+                np.array([c.radius for c in caps]),
+                labels,
+                self._room(k, scene.environment),
+            )
+            z = k.noise.apply(rc.depth, rc.cos_incidence, k.rng)
+            z[(z < k.camera.near) | (z > k.camera.far)] = 0.0
+            frames.append(SyntheticFrame(z, rc.depth, rc.labels, float(t + offset), qq))
+        return frames
+
+
 def worker_sensing(config: Any, robot: Any) -> Any:
     """The runner's sensing strategy of ``config`` as the worker runs it.
 
     :class:`hrica.runner.KinectSensing` of the experiment's scenario — the same scene,
     cameras, noise seeds, perception and 30 Hz capture grid as a local run — with no simulated
-    latency (the worker's latency is real: it sends each frame as soon as it is processed).
+    latency (the worker's latency is real: it sends each frame as soon as it is processed),
+    rendering through a :class:`WorkerRig` (``sensing.rig``).
     """
     from ..runner.sensing import KinectSensing
     from .run import experiment_scenario
 
     scenario = experiment_scenario(config, robot).with_(perception_latency_s=0.0)
-    return KinectSensing(scenario, config.filter, config.noise, config.occlusion)
+    sensing = KinectSensing(scenario, config.filter, config.noise, config.occlusion)
+    sensing.rig = WorkerRig(sensing.rig)
+    return sensing
 
 
 def _warm_up(config: Any, robot: Any) -> None:
