@@ -31,6 +31,14 @@ from .wire import LatestValueWire
 
 __all__ = ["RemoteRobot", "RemoteState"]
 
+_STATE_FIELDS = ("ts", "seqno", "command_mode", "robot_state_flags", "joint_position",
+                 "joint_velocity", "joint_velocity_command")  # fmt: skip
+"""The ``RobotState`` members the client reads (:meth:`LatestValueWire.latest_fields`)."""
+
+
+def _number(x: Any) -> int:
+    return int(np.ravel(x)[0])
+
 
 class RemoteState(NamedTuple):
     """One ``robot_state`` sample of the remote robot.
@@ -344,13 +352,13 @@ class RemoteRobot(ClosesOnExit):
             if self._state_wire is None or self._closed_by_peer:
                 raise self._lost("the connection was closed")
             try:
-                key, s = self._state_wire.latest(self._state_key)
+                key, s = self._state_wire.latest_fields(self._state_key, _STATE_FIELDS)
             except self._RR.RobotRaconteurException as exc:
                 raise self._lost(str(exc), exc) from exc
             if s is not None:
                 self._state_key = key
-                if int(s.seqno) != seqno:
-                    self._last_seqno = int(s.seqno)
+                if _number(s["seqno"]) != seqno:
+                    self._last_seqno = _number(s["seqno"])
                     self._last_change = time.perf_counter()
                     self._skip_gap = True
                     self._last = self._parse(s)
@@ -382,13 +390,13 @@ class RemoteRobot(ClosesOnExit):
         if self._closed_by_peer:
             raise self._lost("the connection was closed")
         try:
-            key, s = self._state_wire.latest(self._state_key)
+            key, s = self._state_wire.latest_fields(self._state_key, _STATE_FIELDS)
         except self._RR.RobotRaconteurException as exc:
             raise self._lost(str(exc), exc) from exc
         now = time.perf_counter()
         if s is not None:
             self._state_key = key
-            seqno = int(s.seqno)
+            seqno = _number(s["seqno"])
             new = seqno != self._last_seqno
             if new:
                 self.last_gap_s = now - self._last_change
@@ -411,10 +419,11 @@ class RemoteRobot(ClosesOnExit):
             )
         return self._last._replace(age_s=age)
 
-    def _parse(self, s: Any) -> RemoteState:
-        """A new ``robot_state`` → :class:`RemoteState` (age 0); checks the robot's mode."""
-        q = np.asarray(s.joint_position, dtype=float)
-        qdot = np.asarray(s.joint_velocity, dtype=float)
+    def _parse(self, s: dict[str, Any]) -> RemoteState:
+        """A new ``robot_state`` (its :data:`_STATE_FIELDS`) → :class:`RemoteState` (age 0);
+        checks the robot's mode."""
+        q = np.asarray(s["joint_position"], dtype=float)
+        qdot = np.asarray(s["joint_velocity"], dtype=float)
         if q.shape != (self.n,) or not np.all(np.isfinite(q)):
             raise RemoteRobotError(
                 f"the robot at {self.url} sent joint_position {q.tolist()}; "
@@ -422,18 +431,23 @@ class RemoteRobot(ClosesOnExit):
             )
         if qdot.shape != (self.n,):
             qdot = np.zeros(self.n)
+        seqno, mode = _number(s["seqno"]), _number(s["command_mode"])
         if self._active and (
-            int(s.command_mode) != self._VEL or int(s.robot_state_flags) & self._flags["error"]
+            mode != self._VEL or _number(s["robot_state_flags"]) & self._flags["error"]
         ):
             self._active = False
             raise RobotFaultError(
                 f"the robot at {self.url} left velocity-command mode "
-                f"(command_mode {int(s.command_mode)}): {self._errors_text()}"
+                f"(command_mode {mode}): {self._errors_text()}"
             )
-        self._state_seqno = int(s.seqno)
-        self.applied_command = np.asarray(s.joint_velocity_command, dtype=float)
-        stamp = float(s.ts[0]["microseconds"]) * 1e-6 if s.ts is not None else float("nan")
-        return RemoteState(q, qdot, int(s.seqno), stamp, 0.0)
+        self._state_seqno = seqno
+        applied = s["joint_velocity_command"]
+        self.applied_command = np.zeros(0) if applied is None else np.asarray(applied, float)
+        ts = s["ts"]
+        stamp = float("nan")
+        if ts is not None and len(ts):
+            stamp = float(ts[0]["microseconds"] if ts.dtype.names else ts[0]) * 1e-6
+        return RemoteState(q, qdot, seqno, stamp, 0.0)
 
     def _errors_text(self) -> str:
         try:
