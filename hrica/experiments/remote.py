@@ -103,8 +103,15 @@ class RemoteExperimentResult(ExperimentResult):
         return doc
 
 
-class _JointStep(NamedTuple):
+class _Command(NamedTuple):
     u: np.ndarray
+
+
+class _Clock:
+    """A reference that is the loop time t (the runner samples the scenario's own)."""
+
+    def sample(self, t: float) -> float:
+        return t
 
 
 class _JointMove:
@@ -113,13 +120,8 @@ class _JointMove:
     def __init__(self, target: np.ndarray, vmax: np.ndarray, gain: float, ratio: float) -> None:
         self.target, self.limit, self.gain = target, vmax * ratio, gain
 
-    def step(self, state: RobotState, reference: Any, **_: Any) -> _JointStep:
-        return _JointStep(np.clip(self.gain * (self.target - state.q), -self.limit, self.limit))
-
-
-class _Hold:
-    def sample(self, t: float) -> None:
-        return None
+    def step(self, state: RobotState, reference: Any, **_: Any) -> _Command:
+        return _Command(np.clip(self.gain * (self.target - state.q), -self.limit, self.limit))
 
 
 def move_to(
@@ -155,7 +157,7 @@ def move_to(
         err[0] = float(np.max(np.abs(target - cycle.state.q)))
         return err[0] > tolerance
 
-    run_remote_loop(remote, move, _Hold(), timeout_s, rate_hz, on_cycle=reached, realtime=True)
+    run_remote_loop(remote, move, _Clock(), timeout_s, rate_hz, on_cycle=reached, realtime=True)
     if err[0] > tolerance:
         raise StartMoveError(
             f"the robot at {remote.url} is still {err[0]:.3g} rad from the start configuration "
@@ -363,10 +365,6 @@ class WorkerSensing:
         self.worker.close()
 
 
-class _Command(NamedTuple):
-    u: np.ndarray
-
-
 class _LoopStep:
     """:func:`~hrica.rr.run_remote_loop`'s controller: one cycle of the runner's loop."""
 
@@ -377,11 +375,6 @@ class _LoopStep:
         u = self.loop.command(self.k, t, state.q)
         self.k += 1
         return _Command(u)
-
-
-class _Clock:
-    def sample(self, t: float) -> float:
-        return t
 
 
 class RemoteDriver:

@@ -178,7 +178,11 @@ class WorkerRig:
         key = id(kinect)
         env = tuple(environment)
         c = self._rooms.get(key)
-        if c is None or len(c[0]) != len(env) or any(x is not y for x, y in zip(c[0], env)):
+        if (
+            c is None
+            or len(c[0]) != len(env)
+            or any(x is not y for x, y in zip(c[0], env, strict=True))
+        ):
             c = self._rooms[key] = (env, raycast(kinect.camera, env))
         return c[1]
 

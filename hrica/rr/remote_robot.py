@@ -176,14 +176,14 @@ class RemoteRobot(ClosesOnExit):
             self._last_seqno = -1
             self._last_change = time.perf_counter()
             self._skip_gap = True
-            state = self._wait_first_state()
+            state = self._wait_state()
             if self._enable and not state.robot_state_flags & self._flags["enabled"]:
                 self._client.enable()
             mode = int(self._client.command_mode)
             if mode not in (self._HALT, self._VEL):
                 self._client.command_mode = self._HALT
             self._client.command_mode = self._VEL
-            self._wait_mode(self._VEL)
+            self._wait_state(self._VEL)
             self._command_wire = self._client.velocity_command.Connect()
             self._command = self._node.NewStructure(
                 f"{ROBOT_SERVICE}.RobotJointCommand", self._client
@@ -205,29 +205,20 @@ class RemoteRobot(ClosesOnExit):
     def _on_closed(self, wire: Any) -> None:
         self._closed_by_peer = True
 
-    def _wait_first_state(self) -> Any:
+    def _wait_state(self, mode: int | None = None) -> Any:
+        """Wait for a published state (with ``command_mode == mode`` when given); return it."""
         deadline = time.perf_counter() + self.connect_timeout
         while time.perf_counter() < deadline:
             _, s = self._state_wire.latest()
-            if s is not None:
+            if s is not None and (mode is None or int(s.command_mode) == mode):
                 self._last_seqno = self._state_seqno = int(s.seqno)
                 self._last_change = time.perf_counter()
                 return s
             time.sleep(0.001)
-        raise RobotConnectionError(
-            f"the robot at {self.url} sent no robot_state within {self.connect_timeout} s"
-        )
-
-    def _wait_mode(self, mode: int) -> None:
-        """Wait until a published state shows ``command_mode == mode``."""
-        deadline = time.perf_counter() + self.connect_timeout
-        while time.perf_counter() < deadline:
-            _, s = self._state_wire.latest()
-            if s is not None and int(s.command_mode) == mode:
-                self._last_seqno = self._state_seqno = int(s.seqno)
-                self._last_change = time.perf_counter()
-                return
-            time.sleep(0.001)
+        if mode is None:
+            raise RobotConnectionError(
+                f"the robot at {self.url} sent no robot_state within {self.connect_timeout} s"
+            )
         raise RobotFaultError(
             f"the robot at {self.url} did not report command mode {mode} within "
             f"{self.connect_timeout} s"
@@ -534,5 +525,5 @@ class RemoteRobot(ClosesOnExit):
             raise RobotFaultError(f"the robot at {self.url} refused velocity mode: {exc}") from exc
         except RR.RobotRaconteurException as exc:
             raise self._lost(str(exc), exc) from exc
-        self._wait_mode(self._VEL)
+        self._wait_state(self._VEL)
         self._active = True
