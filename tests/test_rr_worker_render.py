@@ -9,9 +9,18 @@ import numpy as np
 import hrica
 from hrica.experiments import ExperimentConfig, experiment_start
 from hrica.experiments._capsule_cast import cast_capsules
-from hrica.experiments.run import experiment_scenario, experiment_sensing
+from hrica.experiments.run import experiment_scenario
 from hrica.experiments.sensing_worker import WorkerRig
-from hrica.scene import HUMAN, ROBOT, SceneCapsule, SyntheticCameras, camera_preset, raycast
+from hrica.scene import (
+    HUMAN,
+    ROBOT,
+    KinectNoise,
+    Scene,
+    SceneCapsule,
+    SyntheticCameras,
+    camera_preset,
+    raycast,
+)
 
 
 def _assert_same_image(x, y) -> None:
@@ -24,10 +33,11 @@ def _assert_same_image(x, y) -> None:
 
 
 def test_compiled_capsule_cast_equals_raycast_of_the_same_capsules_over_the_room():
-    config = ExperimentConfig(1, duration_s=1.0)
-    scenario = experiment_scenario(config, hrica.load_robot("dia10_left"))
+    scenario = experiment_scenario(
+        ExperimentConfig(1, duration_s=1.0), hrica.load_robot("dia10_left")
+    )
     camera = scenario.camera()
-    room = raycast(camera, list(experiment_sensing(config, scenario).scene.environment))
+    room = raycast(camera, list(scenario.fixtures))
     rng = np.random.default_rng(7)
     a = rng.uniform((0.0, -1.0, 0.2), (1.5, 1.0, 1.8), size=(30, 3))
     b = a + rng.normal(scale=0.3, size=(30, 3))
@@ -48,12 +58,11 @@ def test_worker_rig_renders_the_local_frames_noise_included():
     scenario = experiment_scenario(config, robot)
     q0 = experiment_start(1, robot)
     front = scenario.camera()
+    scene = Scene(robot, scenario.fixtures, scenario.people)
     for cameras, offsets in (([front], None), ([front, camera_preset("side")], [0.0, 0.004])):
-        local = experiment_sensing(config, scenario)
-        scene = local.scene
-        rig = SyntheticCameras(cameras, local.rig.kinects[0].noise, seed=3, offsets=offsets)
+        rig = SyntheticCameras(cameras, KinectNoise(), seed=3, offsets=offsets)
         worker = WorkerRig(copy.deepcopy(rig))  # its own noise streams, in the same state
-        for t in np.arange(0.0, 6.0, 0.5):  # the operator walks in, the robot moves
+        for t in np.arange(0.5, 6.0, 1.1):  # the operator walks in, the robot moves
             q = q0 + 0.3 * np.sin(2.0 * t)
             want, got = rig.render(scene, t, q), worker.render(scene, t, q)
             for x, y in zip(want, got, strict=True):

@@ -1,9 +1,9 @@
 r"""The operator, the synthetic Kinect and the perception in a separate process.
 
 Against a remote robot the control loop must keep its 500 Hz deadlines: a 30 Hz frame costs
-≈ 20 ms of rendering and ≈ 18 ms of perception, and Coal holds the GIL, so neither may run
-in the control process (a thread would still stall the loop past the robot's 20 ms command
-timeout). The split:
+≈ 5 ms of rendering (:class:`WorkerRig`) and ≈ 6 ms of perception, and Coal holds the GIL, so
+neither may run in the control process (a thread would still stall the loop past the robot's
+20 ms command timeout). The split:
 
 - The control loop writes every measured sample (t, θ) into a shared-memory ring
   (:class:`JointRing`, no pickling, no lock: the row first, then the count).
