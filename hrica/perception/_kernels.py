@@ -22,9 +22,7 @@ except ImportError:  # pragma: no cover - exercised where numba is absent
 __all__ = [
     "HAVE_NUMBA",
     "back_project_crop",
-    "back_project_kernel",
     "ball_indices",
-    "cell_keys",
     "classify_units",
     "compiled_kernels",
     "empty_box",
@@ -88,32 +86,6 @@ if HAVE_NUMBA:
         hi[0] = max(hi[0], k0 + pad)
         hi[1] = max(hi[1], k1 + pad)
         hi[2] = max(hi[2], k2 + pad)
-
-    @numba.njit(cache=True)
-    def back_project_kernel(z, rays_t, t, near, far):  # pragma: no cover - compiled
-        """Points of the pixels with near ≤ z ≤ far, their indices and the drop counts."""
-        n = z.shape[0]
-        idx = np.empty(n, dtype=np.int64)
-        k = 0
-        n_zero = 0
-        n_invalid = 0
-        for i in range(n):
-            zi = z[i]
-            if zi >= near and zi <= far:
-                idx[k] = i
-                k += 1
-            elif zi == 0.0:
-                n_zero += 1
-            elif not np.isfinite(zi) or zi < 0.0:
-                n_invalid += 1
-        pts = np.empty((k, 3))
-        for j in range(k):
-            i = idx[j]
-            zi = z[i]
-            pts[j, 0] = rays_t[0, i] * zi + t[0]
-            pts[j, 1] = rays_t[1, i] * zi + t[1]
-            pts[j, 2] = rays_t[2, i] * zi + t[2]
-        return pts, idx[:k].copy(), n_invalid, n_zero
 
     @numba.njit(cache=True)
     def ball_indices(pts, c, r2, floor_z):  # pragma: no cover - compiled
@@ -276,35 +248,6 @@ if HAVE_NUMBA:
         return pts, pix, inside, p_in, n_invalid, n_zero
 
     @numba.njit(cache=True)
-    def cell_keys(points, inv, max_cells):  # pragma: no cover - compiled
-        """Occupied grid cells k = ⌊p · inv⌋ of the points, as sorted distinct keys.
-
-        key = ((k0 − lo0)·s1 + (k1 − lo1))·s2 + (k2 − lo2) with lo the smallest and s the span
-        of k per axis. Returns ``(keys, lo, span, ok)``; ``ok`` is False (and ``keys`` empty)
-        when the dense occupancy grid would exceed ``max_cells`` cells.
-        """
-        n = points.shape[0]
-        ks = np.empty((n, 3), dtype=np.int64)
-        lo, hi = empty_box()
-        for i in range(n):
-            for j in range(3):
-                ks[i, j] = np.int64(np.floor(points[i, j] * inv))
-            grow_box(lo, hi, ks[i, 0], ks[i, 1], ks[i, 2], 0)
-        span = hi - lo + 1
-        if n == 0 or span[0] * span[1] * span[2] > max_cells:
-            return np.empty(0, dtype=np.int64), lo, span, False
-        seen = np.zeros(span[0] * span[1] * span[2], dtype=np.bool_)
-        keys = np.empty(n, dtype=np.int64)
-        nk = 0
-        for i in range(n):
-            key = ((ks[i, 0] - lo[0]) * span[1] + (ks[i, 1] - lo[1])) * span[2] + (ks[i, 2] - lo[2])
-            if not seen[key]:
-                seen[key] = True
-                keys[nk] = key
-                nk += 1
-        return np.sort(keys[:nk]), lo, span, True
-
-    @numba.njit(cache=True)
     def _find(parent, x):  # pragma: no cover - compiled
         while parent[x] != x:
             parent[x] = parent[parent[x]]
@@ -395,6 +338,6 @@ if HAVE_NUMBA:
         return comp, nc, 0
 
 else:  # pragma: no cover
-    back_project_kernel = voxel_components = None
-    ball_indices = classify_units = back_project_crop = cell_keys = voxel_clusters = None
+    voxel_components = None
+    ball_indices = classify_units = back_project_crop = voxel_clusters = None
     empty_box = grow_box = None

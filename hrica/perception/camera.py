@@ -314,13 +314,9 @@ class DepthCamera:
         Raises:
             DepthFrameError: wrong shape or dtype (see :meth:`depth_in_metres`).
         """
+        if fast.enabled():  # the compiled pass with a crop that keeps every point
+            return self.back_project_in_ball(depth, np.zeros(3), np.inf, -np.inf, depth_scale)[0]
         z = self.depth_in_metres(depth, depth_scale).reshape(-1)
-        if fast.enabled():
-            pts, idx, n_invalid, n_zero = _kernels.back_project_kernel(
-                z, self._rays_base_t, self.pose.translation, self.near, self.far
-            )
-            n_out = int(z.size - n_invalid - n_zero - len(idx))
-            return BackProjection(pts, idx, int(n_invalid), int(n_zero), n_out)
         keep = z >= self.near  # NaN compares False
         keep &= z <= self.far
         n_zero = int(np.count_nonzero(z == 0))
@@ -396,10 +392,19 @@ class DepthCamera:
             raise InvalidParameterError(f"points must have shape (N, 3), got {pts.shape}")
         if not np.all(np.isfinite(pts)):
             raise InvalidParameterError("points contain NaN or inf")
-        pd = (pts - self.pose.translation) @ self.pose.rotation
-        z = pd[:, 2]
+        u, v, z = self.image_coordinates(pts)
         pix = np.full((len(pts), 2), np.nan)
         front = z > 0
-        pix[front, 0] = self.fx * pd[front, 0] / z[front] + self.cx
-        pix[front, 1] = self.fy * pd[front, 1] / z[front] + self.cy
+        pix[front, 0] = u[front]
+        pix[front, 1] = v[front]
         return Projection(pix, z.copy())
+
+    def image_coordinates(
+        self, points: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """:meth:`project` unchecked, as ``(x_p, y_p, z_d)`` (N,) of points (N, 3) [m]; x_p
+        and y_p mean nothing where z_d ≤ 0 (hrica's one pin-hole projection)."""
+        pd = (points - self.pose.translation) @ self.pose.rotation
+        z = pd[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return self.fx * pd[:, 0] / z + self.cx, self.fy * pd[:, 1] / z + self.cy, z

@@ -38,8 +38,8 @@ from .._validation import as_vector, check_perception_arguments, positive
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
-from . import _kernels, _shadow_kernels
-from .body_filter import BodyElements, BodyFilter
+from . import _shadow_kernels
+from .body_filter import BodyElements, BodyFilter, _segments
 from .camera import BackProjection, DepthCamera
 from .clustering import euclidean_clusters
 from .fate import PointFate
@@ -84,23 +84,12 @@ def octree_of(points: NDArray[np.float64], resolution: float) -> coal.OcTree:
     occupied cells give the same octree as all the points (``toBoxes()`` identical) with
     fewer insertions.
     """
-    inv = 1.0 / resolution
-    pts = np.ascontiguousarray(points, dtype=np.float64)
+    cells = np.floor(np.asarray(points, dtype=np.float64) * (1.0 / resolution)).astype(np.int64)
     ok = False
-    if fast.enabled() and len(pts):
-        u, lo_a, span_a, ok = _kernels.cell_keys(pts, inv, _DENSE_OCTREE_CELLS)
-        lo, span = [int(x) for x in lo_a], [int(x) for x in span_a]
-    if not ok:
-        cols = [np.floor(pts[:, k] * inv).astype(np.int64) for k in range(3)]
-        lo = [int(c.min()) for c in cols]
-        span = [int(c.max()) - m + 1 for c, m in zip(cols, lo, strict=True)]
-        key = ((cols[0] - lo[0]) * span[1] + (cols[1] - lo[1])) * span[2] + (cols[2] - lo[2])
-        u = np.unique(key)
-    rest, k2 = np.divmod(u, span[2])
-    k0, k1 = np.divmod(rest, span[1])
-    centres = np.empty((len(u), 3))
-    for j, kj in enumerate((k0, k1, k2)):
-        centres[:, j] = (kj + lo[j] + 0.5) * resolution
+    if fast.enabled() and len(cells):  # the distinct cells in lexicographic order
+        empty = np.zeros((0, 3), dtype=np.int64)
+        u, ok = _shadow_kernels.boundary_kernel(cells, empty, _DENSE_OCTREE_CELLS)[2:]
+    centres = cell_centres(u if ok else np.unique(cells, axis=0), resolution)
     return coal.makeOctree(centres, resolution)
 
 
@@ -417,17 +406,19 @@ class Perception:
         velocities, ids = self.tracker.update(centroids, stamp)
         res = self.octree_resolution
         for k in range(len(members)):
-            cloud = clouds[k]
+            cloud, octree = clouds[k], None
             if self.occlusion:
                 kept = cloud[fate[members[k]] == KEPT]
                 cells = shadows[k]
                 if len(cells):  # interior shadow cells change no distance: boundary only
-                    outer, first = _boundary_and_first(np.floor(kept * (1.0 / res)), cells)
+                    outer, first, occ = _boundary_and_first(np.floor(kept * (1.0 / res)), cells)
                     shadows[k], cells = cells[first], cells[outer]
+                    if occ is not None:  # the cells of the cloud below, in octree_of's order
+                        octree = coal.makeOctree(cell_centres(occ, res), res)
                 cloud = np.concatenate([kept, cell_centres(cells, res)])
             obstacles.append(
                 Obstacle(
-                    octree_of(cloud, res),
+                    octree_of(cloud, res) if octree is None else octree,
                     pin.SE3.Identity(),
                     centroids[k].copy(),
                     velocities[k].copy(),
@@ -501,6 +492,7 @@ class Perception:
             inner = near[pick]
             start = np.maximum(c_all[pick] - self._near_cell - 1e-9, 0.0)
             start[inner] = 0.0
+        lap("influence_crop")  # not in the next camera's back_project
         return _View(bp, fate, cand, q, stamp, z, inner, start, plausibility)
 
     @property
@@ -515,14 +507,9 @@ class Perception:
         units = self._units_at(q)
         if units is None:
             el = self.body.elements(q)
-            a, b = el.a, el.b
-            radius = el.radius if el.method != "exact" else np.zeros(len(el.a))
-            u = b - a
-            uu = np.einsum("ij,ij->i", u, u)
-            inv = np.where(uu > 1e-16, 1.0 / np.where(uu > 1e-16, uu, 1.0), 0.0)
             if el.method == "exact":  # shapes other than capsules: no bound from them
                 return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), 0.0
-            return a, u, inv, radius, self._near_cell
+            return (*_segments(el.a, el.b), el.radius, self._near_cell)
         la, lu, linv, _, lrs, *_ = units
         return la, lu, linv, lrs, self._near_cell
 

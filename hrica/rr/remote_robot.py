@@ -31,6 +31,14 @@ from .wire import LatestValueWire
 
 __all__ = ["RemoteRobot", "RemoteState"]
 
+_STATE_FIELDS = ("ts", "seqno", "command_mode", "robot_state_flags", "joint_position",
+                 "joint_velocity", "joint_velocity_command")  # fmt: skip
+"""The ``RobotState`` members the client reads (:meth:`LatestValueWire.latest_fields`)."""
+
+
+def _number(x: Any) -> int:
+    return int(np.ravel(x)[0])
+
 
 class RemoteState(NamedTuple):
     """One ``robot_state`` sample of the remote robot.
@@ -168,14 +176,14 @@ class RemoteRobot(ClosesOnExit):
             self._last_seqno = -1
             self._last_change = time.perf_counter()
             self._skip_gap = True
-            state = self._wait_first_state()
+            state = self._wait_state()
             if self._enable and not state.robot_state_flags & self._flags["enabled"]:
                 self._client.enable()
             mode = int(self._client.command_mode)
             if mode not in (self._HALT, self._VEL):
                 self._client.command_mode = self._HALT
             self._client.command_mode = self._VEL
-            self._wait_mode(self._VEL)
+            self._wait_state(self._VEL)
             self._command_wire = self._client.velocity_command.Connect()
             self._command = self._node.NewStructure(
                 f"{ROBOT_SERVICE}.RobotJointCommand", self._client
@@ -197,29 +205,20 @@ class RemoteRobot(ClosesOnExit):
     def _on_closed(self, wire: Any) -> None:
         self._closed_by_peer = True
 
-    def _wait_first_state(self) -> Any:
+    def _wait_state(self, mode: int | None = None) -> Any:
+        """Wait for a published state (with ``command_mode == mode`` when given); return it."""
         deadline = time.perf_counter() + self.connect_timeout
         while time.perf_counter() < deadline:
             _, s = self._state_wire.latest()
-            if s is not None:
+            if s is not None and (mode is None or int(s.command_mode) == mode):
                 self._last_seqno = self._state_seqno = int(s.seqno)
                 self._last_change = time.perf_counter()
                 return s
             time.sleep(0.001)
-        raise RobotConnectionError(
-            f"the robot at {self.url} sent no robot_state within {self.connect_timeout} s"
-        )
-
-    def _wait_mode(self, mode: int) -> None:
-        """Wait until a published state shows ``command_mode == mode``."""
-        deadline = time.perf_counter() + self.connect_timeout
-        while time.perf_counter() < deadline:
-            _, s = self._state_wire.latest()
-            if s is not None and int(s.command_mode) == mode:
-                self._last_seqno = self._state_seqno = int(s.seqno)
-                self._last_change = time.perf_counter()
-                return
-            time.sleep(0.001)
+        if mode is None:
+            raise RobotConnectionError(
+                f"the robot at {self.url} sent no robot_state within {self.connect_timeout} s"
+            )
         raise RobotFaultError(
             f"the robot at {self.url} did not report command mode {mode} within "
             f"{self.connect_timeout} s"
@@ -344,13 +343,13 @@ class RemoteRobot(ClosesOnExit):
             if self._state_wire is None or self._closed_by_peer:
                 raise self._lost("the connection was closed")
             try:
-                key, s = self._state_wire.latest(self._state_key)
+                key, s = self._state_wire.latest_fields(self._state_key, _STATE_FIELDS)
             except self._RR.RobotRaconteurException as exc:
                 raise self._lost(str(exc), exc) from exc
             if s is not None:
                 self._state_key = key
-                if int(s.seqno) != seqno:
-                    self._last_seqno = int(s.seqno)
+                if _number(s["seqno"]) != seqno:
+                    self._last_seqno = _number(s["seqno"])
                     self._last_change = time.perf_counter()
                     self._skip_gap = True
                     self._last = self._parse(s)
@@ -382,13 +381,13 @@ class RemoteRobot(ClosesOnExit):
         if self._closed_by_peer:
             raise self._lost("the connection was closed")
         try:
-            key, s = self._state_wire.latest(self._state_key)
+            key, s = self._state_wire.latest_fields(self._state_key, _STATE_FIELDS)
         except self._RR.RobotRaconteurException as exc:
             raise self._lost(str(exc), exc) from exc
         now = time.perf_counter()
         if s is not None:
             self._state_key = key
-            seqno = int(s.seqno)
+            seqno = _number(s["seqno"])
             new = seqno != self._last_seqno
             if new:
                 self.last_gap_s = now - self._last_change
@@ -411,10 +410,11 @@ class RemoteRobot(ClosesOnExit):
             )
         return self._last._replace(age_s=age)
 
-    def _parse(self, s: Any) -> RemoteState:
-        """A new ``robot_state`` → :class:`RemoteState` (age 0); checks the robot's mode."""
-        q = np.asarray(s.joint_position, dtype=float)
-        qdot = np.asarray(s.joint_velocity, dtype=float)
+    def _parse(self, s: dict[str, Any]) -> RemoteState:
+        """A new ``robot_state`` (its :data:`_STATE_FIELDS`) → :class:`RemoteState` (age 0);
+        checks the robot's mode."""
+        q = np.asarray(s["joint_position"], dtype=float)
+        qdot = np.asarray(s["joint_velocity"], dtype=float)
         if q.shape != (self.n,) or not np.all(np.isfinite(q)):
             raise RemoteRobotError(
                 f"the robot at {self.url} sent joint_position {q.tolist()}; "
@@ -422,18 +422,23 @@ class RemoteRobot(ClosesOnExit):
             )
         if qdot.shape != (self.n,):
             qdot = np.zeros(self.n)
+        seqno, mode = _number(s["seqno"]), _number(s["command_mode"])
         if self._active and (
-            int(s.command_mode) != self._VEL or int(s.robot_state_flags) & self._flags["error"]
+            mode != self._VEL or _number(s["robot_state_flags"]) & self._flags["error"]
         ):
             self._active = False
             raise RobotFaultError(
                 f"the robot at {self.url} left velocity-command mode "
-                f"(command_mode {int(s.command_mode)}): {self._errors_text()}"
+                f"(command_mode {mode}): {self._errors_text()}"
             )
-        self._state_seqno = int(s.seqno)
-        self.applied_command = np.asarray(s.joint_velocity_command, dtype=float)
-        stamp = float(s.ts[0]["microseconds"]) * 1e-6 if s.ts is not None else float("nan")
-        return RemoteState(q, qdot, int(s.seqno), stamp, 0.0)
+        self._state_seqno = seqno
+        applied = s["joint_velocity_command"]
+        self.applied_command = np.zeros(0) if applied is None else np.asarray(applied, float)
+        ts = s["ts"]
+        stamp = float("nan")
+        if ts is not None and len(ts):
+            stamp = float(ts[0]["microseconds"] if ts.dtype.names else ts[0]) * 1e-6
+        return RemoteState(q, qdot, seqno, stamp, 0.0)
 
     def _errors_text(self) -> str:
         try:
@@ -520,5 +525,5 @@ class RemoteRobot(ClosesOnExit):
             raise RobotFaultError(f"the robot at {self.url} refused velocity mode: {exc}") from exc
         except RR.RobotRaconteurException as exc:
             raise self._lost(str(exc), exc) from exc
-        self._wait_mode(self._VEL)
+        self._wait_state(self._VEL)
         self._active = True
