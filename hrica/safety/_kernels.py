@@ -393,3 +393,339 @@ if numba is not None:
         return True
 
     KERNELS.update(within_limits=within_limits)
+
+    from ._daqp import quadprog
+
+    @numba.njit(cache=True)
+    def _least_distance(u_bar, C, scale, b, lo, hi, fn, sett):  # pragma: no cover - compiled
+        """``ssm._least_distance_solve``: DAQP on the unit rows C (zero rows dropped, their
+        b ≥ 0 checked), or (x, False)."""
+        n = u_bar.shape[0]
+        m = 0
+        for r in range(C.shape[0]):
+            if scale[r] > 0:
+                m += 1
+            elif b[r] < 0:
+                return np.zeros(n), False
+        A = np.empty((m, n))
+        bu = np.empty(n + m)
+        bl = np.empty(n + m)
+        for i in range(n):
+            bu[i], bl[i] = hi[i], lo[i]
+        k = 0
+        for r in range(C.shape[0]):
+            if scale[r] > 0:
+                for j in range(n):
+                    A[k, j] = C[r, j]
+                bu[n + k] = b[r] / scale[r]
+                bl[n + k] = -1e30
+                k += 1
+        f = np.empty(n)
+        for i in range(n):
+            f[i] = -u_bar[i]
+        x = np.empty(n)
+        lam = np.empty(n + m)
+        flag, _ = quadprog(
+            fn, sett, np.eye(n), f, A, bu, bl, np.zeros(n + m, dtype=np.int32), x, lam
+        )
+        if flag != 1 and flag != 2:
+            return x, False
+        for i in range(n):
+            if not math.isfinite(x[i]):
+                return x, False
+        for i in range(n):
+            x[i] = min(max(x[i], lo[i]), hi[i])
+        return x, True
+
+    @numba.njit(cache=True)
+    def directional(
+        u_bar, s_star, tau, fractions, rows, sep_w, vh_w, m_w, stack, n_pairs, free_bound,
+        radii, free_idx, a0_f, vh_f, inv_a, t_r, v_h, margin, sep, vmax, decel, tol, fn, sett,
+    ):  # fmt: skip # pragma: no cover - compiled
+        """The candidates of ``SpeedSeparationMonitor.compute`` after its uniform scale: per
+        stop-time bound the QP (``qp_bounds``, DAQP), ``verified_candidate``, the closest
+        verified one if closer than s* ū, and its report. Returns (method: 0 uniform,
+        1 fallback, 2 directional; u; v_r; T_s; S_p; the least-slack pair; v_a(T_s))."""
+        n = u_bar.shape[0]
+        uniform = s_star * u_bar
+        d = uniform - u_bar
+        best_dist = math.sqrt(np.dot(d, d)) * (1.0 - 1e-9)
+        found = False
+        tried = False
+        verified = False
+        best_u = uniform
+        best_v = np.empty(0)
+        m = rows.shape[0]
+        scale = np.empty(m)
+        C = np.empty((m, n))
+        setup = False
+        for fraction in fractions:
+            t_bound = fraction * tau
+            if not t_bound > 0:
+                continue
+            tried = True
+            if found:
+                e = np.empty(n)
+                for i in range(n):
+                    c = min(vmax[i], decel[i] * t_bound)
+                    e[i] = u_bar[i] - min(max(u_bar[i], -c), c)
+                if math.sqrt(np.dot(e, e)) > best_dist * (1.0 + 1e-9):
+                    continue
+            if not setup:
+                for r in range(m):
+                    s = 0.0
+                    for j in range(n):
+                        s += rows[r, j] * rows[r, j]
+                    scale[r] = math.sqrt(s)
+                    for j in range(n):
+                        C[r, j] = rows[r, j] / scale[r] if scale[r] > 0 else 0.0
+                setup = True
+            b, lo, cap = qp_bounds(sep_w, vh_w, m_w, t_bound, t_r, vmax, decel, tol)
+            x, ok = _least_distance(u_bar, C, scale, b, lo, cap, fn, sett)
+            if not ok:
+                continue
+            x, v, ok = verified_candidate(
+                x, lo, cap, stack, n_pairs, free_bound, radii, free_idx, a0_f, vh_f, inv_a,
+                t_r, v_h, margin, sep, vmax, tol,
+            )  # fmt: skip
+            if not ok:
+                continue
+            verified = True
+            d = x - u_bar
+            dist = math.sqrt(np.dot(d, d))
+            if dist < best_dist:
+                best_u, best_v, best_dist, found = x, v, dist, True
+        if found:
+            method = 2
+        else:
+            method = 1 if tried and not verified else 0
+            best_v = pair_speeds(np.dot(stack, best_u), n_pairs, free_bound, radii)
+        t_s, protective, j, a_s = report(best_u, inv_a, sep, v_h, margin, best_v, t_r)
+        return method, best_u, best_v, t_s, protective, j, a_s
+
+    KERNELS.update(directional=directional)
+
+    @numba.njit(cache=True)
+    def _daqp_box(H, f, A, b, lower, upper, fn, sett):  # pragma: no cover - compiled
+        """``qp.WeightedProjection._solve``: (x, flag, iterations)."""
+        n, m = lower.shape[0], b.shape[0]
+        bu = np.empty(n + m)
+        bl = np.empty(n + m)
+        for i in range(n):
+            bu[i], bl[i] = upper[i], lower[i]
+        for r in range(m):
+            bu[n + r], bl[n + r] = b[r], -1e30
+        x = np.empty(n)
+        lam = np.empty(n + m)
+        flag, it = quadprog(fn, sett, H, f, A, bu, bl, np.zeros(n + m, dtype=np.int32), x, lam)
+        return x, flag, it
+
+    @numba.njit(cache=True)
+    def projection(H, weights, u_bar, A, b, lower, upper, soft, fn, sett, active_tol):
+        """``qp.WeightedProjection.solve`` (the bisection on λ included): returns (x, status:
+        0 optimal, 1 relaxed, 2 failed, slack, active, iterations, λ*, b_λ)."""  # pragma: no cover
+        n, m = u_bar.shape[0], b.shape[0]
+        f = np.empty(n)
+        for i in range(n):
+            f[i] = -weights[i] * u_bar[i]
+        x, flag, it = _daqp_box(H, f, A, b, lower, upper, fn, sett)
+        status, lam = 0, 0.0
+        bound = b
+        if flag != 1 and flag != 2 and m:
+            need = np.zeros(m)
+            some = False
+            for r in range(m):
+                if soft[r] and b[r] < 0.0:
+                    need[r] = -b[r]
+                    some = True
+            if some:
+                x, flag, it2 = _daqp_box(H, f, A, b + need, lower, upper, fn, sett)
+                lo_l, hi_l = 0.0, 1.0
+                for _ in range(6):
+                    mid = 0.5 * (lo_l + hi_l)
+                    xm, fm, im = _daqp_box(H, f, A, b + mid * need, lower, upper, fn, sett)
+                    it2 += im
+                    if fm == 1 or fm == 2:
+                        x, flag, hi_l = xm, fm, mid
+                    else:
+                        lo_l = mid
+                it += it2
+                status, lam = 1, hi_l
+                bound = b + hi_l * need
+        ok = flag == 1 or flag == 2
+        for i in range(n):
+            if not math.isfinite(x[i]):
+                ok = False
+        if ok:
+            for i in range(n):
+                x[i] = min(max(x[i], lower[i]), upper[i])
+        else:
+            x = np.zeros(n)
+            status = 2
+        slack = np.empty(m)
+        active = np.empty(m, dtype=np.bool_)
+        if m:
+            r_ = np.dot(A, x)
+            for r in range(m):
+                e = r_[r] - b[r]
+                slack[r] = e if e > 0.0 else 0.0
+                active[r] = abs(r_[r] - bound[r]) <= active_tol
+        return x, status, slack, active, it, lam, bound
+
+    KERNELS.update(projection=projection, daqp_box=_daqp_box)
+
+    @numba.njit(cache=True)
+    def pair_stack(
+        D, within, eta_lim, vh_o, margin_o, t_r, gradients, J, P, geoms, ends, radii, support
+    ):  # pragma: no cover - compiled
+        """``pair_table`` and the stack of ``SpeedSeparationMonitor._make_pairs``: [∇η of every
+        pair; the velocities of the segment ends and ω of each link with a free pair] (P + 9 f,
+        n), with the radii (f,) of those links. The end velocities v + ω × x at the world end
+        points x (placements ``P`` (n_g, 12), ends (n_l, 2, 3) in the geometry frames) from the
+        world joint Jacobian J (6, n) on the link's ``support`` columns: the same norms as the
+        LOCAL map of the definition (to rounding)."""
+        table = pair_table(D, within, eta_lim, vh_o, margin_o, t_r, gradients)
+        has_free = table[5]
+        n_l, n_o = D.shape
+        n = gradients.shape[2]
+        f = 0
+        for i in range(n_l):
+            if has_free[i]:
+                f += 1
+        stack = np.empty((n_l * n_o + 9 * f, n))
+        for i in range(n_l):
+            for k in range(n_o):
+                for j in range(n):
+                    stack[i * n_o + k, j] = gradients[i, k, j]
+        rad = np.empty(f)
+        r = n_l * n_o
+        s = 0
+        for i in range(n_l):
+            if not has_free[i]:
+                continue
+            g = geoms[i]
+            rad[s] = radii[i]
+            s += 1
+            for e in range(2):
+                x = np.empty(3)
+                for a in range(3):
+                    x[a] = (
+                        P[g, a] * ends[i, e, 0] + P[g, 3 + a] * ends[i, e, 1]
+                        + P[g, 6 + a] * ends[i, e, 2] + P[g, 9 + a]
+                    )  # fmt: skip
+                for c in range(n):
+                    if support[i, c] != 0.0:
+                        w0, w1, w2 = J[3, c], J[4, c], J[5, c]
+                        stack[r, c] = J[0, c] + (w1 * x[2] - w2 * x[1])
+                        stack[r + 1, c] = J[1, c] + (w2 * x[0] - w0 * x[2])
+                        stack[r + 2, c] = J[2, c] + (w0 * x[1] - w1 * x[0])
+                    else:
+                        stack[r, c] = stack[r + 1, c] = stack[r + 2, c] = 0.0
+                r += 3
+            for c in range(n):
+                on = support[i, c] != 0.0
+                for a in range(3):
+                    stack[r + a, c] = J[3 + a, c] if on else 0.0
+            r += 3
+        return table, stack, rad
+
+    @numba.njit(cache=True)
+    def pair_stack_packed(
+        D, within, eta_lim, vh_o, margin_o, t_r, gradients, J, P, geoms, ends, radii, support,
+        fout, iout,
+    ):  # fmt: skip # pragma: no cover - compiled
+        """:func:`pair_stack` written into one float and one int buffer (a returned array
+        costs a Python object each): floats sep, v_h, margin, a0 (P each), rows (m n), S, v_h,
+        margin of the m within pairs, a0, v_h of the P − m free ones, the stack, the radii;
+        ints free_bound, within_idx, free_idx. Returns (m, f, sep_min), f the links with a
+        free pair."""
+        table, stack, rad = pair_stack(
+            D, within, eta_lim, vh_o, margin_o, t_r, gradients, J, P, geoms, ends, radii,
+            support,
+        )  # fmt: skip
+        sep, v_h, margin, a0, free_bound, _, within_idx, rows, sep_w, vh_w, m_w = table[:11]
+        free_idx, a0_f, vh_f, sep_min = table[11], table[12], table[13], table[14]
+        o = 0
+        for a in (sep, v_h, margin, a0):
+            fout[o : o + a.shape[0]] = a
+            o += a.shape[0]
+        m = rows.shape[0]
+        fout[o : o + rows.size] = rows.ravel()
+        o += rows.size
+        for a in (sep_w, vh_w, m_w, a0_f, vh_f):
+            fout[o : o + a.shape[0]] = a
+            o += a.shape[0]
+        fout[o : o + stack.size] = stack.ravel()
+        o += stack.size
+        fout[o : o + rad.shape[0]] = rad
+        k = 0
+        for a in (free_bound, within_idx, free_idx):
+            iout[k : k + a.shape[0]] = a
+            k += a.shape[0]
+        return m, rad.shape[0], sep_min
+
+    KERNELS.update(pair_stack=pair_stack, pair_stack_packed=pair_stack_packed)
+
+    @numba.njit(cache=True)
+    def uniform(stack, u_bar, n_pairs, free_bound, radii, a0, v_h, tau, t_r):  # pragma: no cover
+        """``SpeedSeparationMonitor._uniform``: s* of every pair, the uniform scale and v̄_r."""
+        v = pair_speeds(np.dot(stack, u_bar), n_pairs, free_bound, radii)
+        allowed = allowed_scales(a0, v_h, v, tau, t_r)
+        s = min(1.0, allowed.min()) if allowed.shape[0] else 1.0
+        return allowed, max(s, 0.0), v
+
+    @numba.njit(cache=True)
+    def admits_within(rows, u, vmax, sep, v_h, margin, inv_a, t_r, tol):  # pragma: no cover
+        """``SpeedSeparationMonitor.admits`` with ``free_pairs=False``."""
+        for i in range(u.shape[0]):
+            if not abs(u[i]) <= vmax[i]:
+                return False
+        return admissible(v_h, margin, np.dot(rows, u), _tau(u, inv_a), t_r, sep, tol)
+
+    KERNELS.update(uniform=uniform, admits_within=admits_within)
+
+    @numba.njit(cache=True)
+    def damper_rows_kept(
+        D, within, normals, gradients, v_o, cap, mode, di, ds, xi, v_sep, p_link, p_obstacle,
+        min_gradient2,
+    ):  # fmt: skip # pragma: no cover - compiled
+        """``evasion._drop_flat(damper_rows(...))``'s rows: those with ‖∇η‖² ≥
+        ``min_gradient2``."""
+        ii, kk, d, A, b, W = damper_rows(
+            D, within, normals, gradients, v_o, cap, mode, di, ds, xi, v_sep, p_link, p_obstacle
+        )
+        keep = np.empty(ii.shape[0], dtype=np.bool_)
+        for r in range(ii.shape[0]):
+            s = 0.0
+            for j in range(A.shape[1]):
+                s += A[r, j] * A[r, j]
+            keep[r] = s >= min_gradient2
+        if keep.all():
+            return ii, kk, d, A, b, W
+        return ii[keep], kk[keep], d[keep], A[keep], b[keep], W[keep]
+
+    KERNELS.update(damper_rows_kept=damper_rows_kept)
+
+    @numba.njit(cache=True)
+    def ssm_pass(
+        u_bar, fractions, rows, sep_w, vh_w, m_w, stack, n_pairs, free_bound, radii, free_idx,
+        a0_f, vh_f, a0, inv_a, t_r, v_h, margin, sep, vmax, decel, tol, fn, sett,
+    ):  # fmt: skip # pragma: no cover - compiled
+        """``SpeedSeparationMonitor.compute`` (directional) after its pair table: τ̄, the
+        uniform scale (``uniform``), and below 1 the candidates (``directional``). Returns
+        (method: 0 uniform, 1 fallback, 2 directional, 3 nominal; u; v_r; s* of every pair;
+        the uniform scale; then :func:`report`)."""
+        tau = _tau(u_bar, inv_a)
+        allowed, s, v_bar = uniform(stack, u_bar, n_pairs, free_bound, radii, a0, v_h, tau, t_r)
+        if s >= 1.0:
+            u = u_bar.copy()
+            t_s, protective, j, a_s = report(u, inv_a, sep, v_h, margin, v_bar, t_r)
+            return 3, u, v_bar, allowed, s, t_s, protective, j, a_s
+        method, u, v, t_s, protective, j, a_s = directional(
+            u_bar, s, tau, fractions, rows, sep_w, vh_w, m_w, stack, n_pairs, free_bound,
+            radii, free_idx, a0_f, vh_f, inv_a, t_r, v_h, margin, sep, vmax, decel, tol, fn,
+            sett,
+        )  # fmt: skip
+        return method, u, v, allowed, s, t_s, protective, j, a_s
+
+    KERNELS.update(ssm_pass=ssm_pass)

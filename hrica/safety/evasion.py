@@ -228,6 +228,15 @@ class EvasionResult(NamedTuple):
         return math.sqrt(float(d @ d))
 
 
+def vector(u, n: int, name: str, error: type[Exception] = InvalidParameterError) -> NDArray:
+    """``as_vector(u, n, name, error)``: ``u`` itself if it is already a finite float64 (n,)
+    array (checked by one dot product; an overflow of uᵀu takes the full check)."""
+    if type(u) is np.ndarray and u.shape == (n,) and u.dtype == np.float64:
+        if math.isfinite(float(u @ u)):
+            return u
+    return as_vector(u, n, name, error)
+
+
 def scene_fixtures(primitives: Sequence[object]) -> list[Obstacle]:
     """The boxes of a scene's environment (:func:`~hrica.scene.paper_environment`: the table
     and the box on it) as fixtures (known shapes, ``human=False``); planes (floor, wall) are
@@ -338,11 +347,6 @@ def damper_rows(
     return ii, kk, d, A, b, witness
 
 
-def _damper_rows():
-    """The compiled :func:`damper_rows` when :mod:`hrica.fast` is on, else the definition."""
-    return _KERNELS["damper_rows"] if fast.enabled() and _KERNELS else damper_rows
-
-
 #: Margin over the fixtures' cutoff d_i of :func:`fixtures_clear` [m]: far above the 10⁻⁹ m
 #: agreement of the closed form with Coal.
 _CLEAR_MARGIN = 1e-6
@@ -356,11 +360,10 @@ def _fixtures_clear():
     if _CLEAR_COMPILED is None:
         import numba
 
-        from ..avoidance.primitive_pairs import _jit_closest
-        from ..geometry import closest as cl
+        from ..geometry import compiled_closest
 
         g = dict(globals())
-        g["closest_segment_box"] = _jit_closest(numba, cl)["closest_segment_box"]
+        g["closest_segment_box"] = compiled_closest()["closest_segment_box"]
         code = fixtures_clear.__code__
         _CLEAR_COMPILED = numba.njit(cache=True)(type(fixtures_clear)(code, g, "fixtures_clear"))
     return _CLEAR_COMPILED
@@ -570,11 +573,16 @@ class EvasionLayer:
             for k in range(min(len(obstacles), len(v_o))):
                 v_o[k] = obstacles[k].velocity
         mode = 2 if stopping else (1 if cap is not None else 0)
-        ii, kk, d, A, b, witness = _damper_rows()(
+        args = (
             dist.distances, dist.within, dist.normals, dist.gradients, v_o,
             cap if cap is not None else dist.distances, mode, di, ds, xi, p.separation_speed,
             dist.points_link, dist.points_obstacle,
         )  # fmt: skip
+        compiled = fast.enabled() and _KERNELS
+        if compiled:  # _drop_flat's rows, in the same call
+            ii, kk, d, A, b, witness = _KERNELS["damper_rows_kept"](*args, _MIN_GRADIENT2)
+        else:
+            ii, kk, d, A, b, witness = damper_rows(*args)
         r = ii.size
         if not r:
             return None
@@ -582,7 +590,8 @@ class EvasionLayer:
         links, labels = dist.links, dist.labels
         il, kl = ii.tolist(), kk.tolist()
         names = [f"{links[i].name}|{labels[k]}" for i, k in zip(il, kl, strict=True)]
-        return (kind,) * r, names, d, A, b, soft, tuple(zip(il, kl, strict=True)), witness
+        block = (kind,) * r, names, d, A, b, soft, tuple(zip(il, kl, strict=True)), witness
+        return block if compiled else _drop_flat(block)
 
     def _self_rows(self, state: RobotState, H, stopping: bool = False):
         sp = self._self
@@ -731,8 +740,7 @@ class EvasionLayer:
         if obstacles and distances is None:
             distances = self._obstacle_calc.compute(state, obstacles)
         if distances is not None and distances.distances.size:
-            rows = self._pair_rows(distances, obstacles, "obstacle", approach_cap, stopping)
-            blocks.append(_drop_flat(rows))
+            blocks.append(self._pair_rows(distances, obstacles, "obstacle", approach_cap, stopping))
         oMg = state.collision_data.oMg
         view = self._placements(state)
         H = None
@@ -740,7 +748,7 @@ class EvasionLayer:
             H = np.array([oMg[g].homogeneous for g in self._geoms]) if self._geoms else None
         if self.fixtures and self._fixtures_in_range(view, H):
             fd = self._fixture_calc.compute(state, self.fixtures)
-            blocks.append(_drop_flat(self._pair_rows(fd, self.fixtures, "fixture", None, stopping)))
+            blocks.append(self._pair_rows(fd, self.fixtures, "fixture", None, stopping))
         sp = self._self
         if view is not None and sp is not None and sp.pairs:
             # the centre-distance bound of _self_rows, compiled: no pair near, no rows
@@ -808,13 +816,15 @@ class EvasionLayer:
             raise InvalidParameterError(
                 f"state is of robot {state.robot.name!r}, evasion layer of {self.robot.name!r}"
             )
-        u_bar = as_vector(u, state.n, "u", InvalidParameterError)
+        u_bar = vector(u, state.n, "u")
         cap = None
         if approach_cap is not None:
             if distances is None:
                 raise InvalidParameterError("approach_cap needs the distances it refers to")
             cap = np.asarray(approach_cap, dtype=np.float64)
-            if cap.shape != distances.distances.shape or np.isnan(cap).any():
+            if cap.shape != distances.distances.shape or (
+                math.isnan(float(cap.sum())) and np.isnan(cap).any()  # sum: NaN if one is
+            ):
                 raise InvalidParameterError(
                     f"approach_cap must have shape {distances.distances.shape} without NaN, "
                     f"got {cap.shape}"

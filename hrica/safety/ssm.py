@@ -112,6 +112,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -121,14 +122,16 @@ from numpy.typing import ArrayLike, NDArray
 from .. import fast
 from .._validation import as_vector, positive
 from ..avoidance.link_distances import LinkDistances
-from ..exceptions import InvalidParameterError
+from ..exceptions import ConfigurationError, InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.capsules import segment_of
 from ..robots.robot import Robot
 from ..state import RobotState
+from . import _daqp
 from ._kernels import KERNELS as _COMPILED
 from .deceleration import DEFAULT_STOP_TIME_S, deceleration_limits
-from .qp import WeightedProjection
+from .evasion import vector
+from .qp import _PRIMAL_TOL, WeightedProjection
 
 _LOCAL = pin.ReferenceFrame.LOCAL
 #: Approach speeds up to this count as a retreat in the verification [m/s]: the round-off of
@@ -138,6 +141,9 @@ _METHODS = ("directional", "uniform")
 #: The stop-time bounds T = f τ̄ for which the QP is solved (the closest verified result wins):
 #: a small T lowers S_p (v_h T) and so admits faster approach, but caps |u_i| ≤ a_i T.
 STOP_TIME_FRACTIONS = (1.0, 0.25)
+_FRACTIONS = np.array(STOP_TIME_FRACTIONS)
+_METHOD_NAMES = ("uniform", "fallback", "directional", "nominal")  # codes of the ssm_pass kernel
+_SETTINGS = _daqp.settings(_PRIMAL_TOL)  # the DAQP settings of hrica.safety.qp
 
 __all__ = [
     "RETREAT_TOLERANCE",
@@ -183,12 +189,12 @@ class SSMParameters:
         ):
             positive(getattr(self, name), name, allow_zero=True)
 
-    @property
+    @cached_property
     def z_d(self) -> float:
         """Z_d = sensor uncertainty + √3 · cell size [m]."""
         return self.sensor_uncertainty + np.sqrt(3.0) * self.cell_size
 
-    @property
+    @cached_property
     def margin(self) -> float:
         """C + Z_d + Z_r [m]: the part of S_p that does not depend on any speed (a person)."""
         return self.intrusion + self.z_d + self.robot_uncertainty
@@ -200,7 +206,8 @@ class SSMParameters:
         """
         if obstacle is None:
             return self.human_speed, self.margin
-        vx, vy, vz = (float(c) for c in obstacle.velocity)
+        v = obstacle.velocity
+        vx, vy, vz = v.tolist() if type(v) is np.ndarray else (float(c) for c in v)
         speed = math.sqrt(vx * vx + vy * vy + vz * vz)
         v_h = max(self.human_speed, speed) if obstacle.is_human else speed
         sensed_terms = obstacle.is_human or obstacle.is_sensed
@@ -610,6 +617,25 @@ class SpeedSeparationMonitor:
         """
         if self.method == "uniform":
             return self.compute_uniform(state, u, distances, obstacles)
+        f = _formulas()
+        if f is _COMPILED and _daqp.available():  # _start and the loop below in one call
+            u_bar = vector(u, state.n, "u", ConfigurationError)
+            n_l, n_o = distances.distances.shape
+            if n_o == 0:
+                return self._empty(u_bar, n_l)
+            pairs = self._pairs(state, distances, obstacles)
+            a0_f, vh_f = pairs.free_terms
+            method, u, v_r, allowed, s_star, *rep = f["ssm_pass"](
+                u_bar, _FRACTIONS, pairs.rows, *pairs.within_terms, pairs.stack,
+                pairs.sep.size, pairs.free_bound, pairs.radii, pairs.free_idx, a0_f, vh_f,
+                pairs.a0, self._inv_a, self.params.reaction_time, pairs.v_h, pairs.margin,
+                pairs.sep, self._vmax, self.deceleration, RETREAT_TOLERANCE, _daqp.FUNCTION,
+                _SETTINGS,
+            )  # fmt: skip
+            return self._result(
+                pairs, u_bar, u, (s_star, s_star, None, 1.0)[method], allowed,
+                _METHOD_NAMES[method], f, v_r, rep,
+            )  # fmt: skip
         start = self._start(state, u, distances, obstacles)
         if isinstance(start, SSMResult):
             return start
@@ -668,7 +694,7 @@ class SpeedSeparationMonitor:
         """The part both methods share: the ``"nominal"`` result when ū is admissible (or
         there is no obstacle), else (ū, the formulas, the pairs, τ̄, s* of every pair, the
         uniform scale s)."""
-        u_bar = as_vector(u, state.n, "u")
+        u_bar = vector(u, state.n, "u", ConfigurationError)
         n_l, n_o = distances.distances.shape
         if n_o == 0:
             return self._empty(u_bar, n_l)
@@ -707,10 +733,15 @@ class SpeedSeparationMonitor:
         f = _formulas()
         if free_pairs:
             return self._verify(pairs, u, f) is not None
+        sep, v_h, margin = pairs.within_terms
+        if f is _COMPILED:
+            return f["admits_within"](
+                pairs.rows, u, self._vmax, sep, v_h, margin, self._inv_a,
+                self.params.reaction_time, RETREAT_TOLERANCE,
+            )  # fmt: skip
         if not (np.abs(u) <= self._vmax).all():
             return False
         v_r = pairs.rows @ u  # −∇ηᵀu of the pairs within the cutoff
-        sep, v_h, margin = pairs.within_terms
         return f["admissible"](
             v_h, margin, v_r, self._tau(u), self.params.reaction_time, sep, RETREAT_TOLERANCE
         )
@@ -772,22 +803,52 @@ class SpeedSeparationMonitor:
         t_r = p.reaction_time
         terms = [p.obstacle_terms(obstacles[k] if k < len(obstacles) else None) for k in range(n_o)]
         per_obstacle = np.array(terms, dtype=np.float64).reshape(n_o, 2)
-        (
-            sep, v_h, margin, a0, free_bound, has_free, within_idx, rows, sep_w, vh_w, m_w,
-            free_idx, a0_f, vh_f, sep_min,
-        ) = _formulas()["pair_table"](
+        args = (
             distances.distances, distances.within, distances.eta_lim,
             per_obstacle[:, 0].copy(), per_obstacle[:, 1].copy(), t_r, distances.gradients,
         )  # fmt: skip
-        gradients = distances.gradients
-        n = gradients.shape[-1]
-        grads = gradients.reshape(n_l * n_o, n)
-        if not free_idx.size:
-            radii, stack = np.zeros(0), grads
+        f = _formulas()
+        view = self._placements(state) if f is _COMPILED else None
+        if view is not None:  # the table and the stack below in one compiled call
+            geoms, ends, radii_all, support = self._link_ends(state, distances)
+            n = distances.gradients.shape[-1]
+            P = n_l * n_o
+            fout = np.empty(P * (10 + 2 * n) + 9 * n_l * n + n_l)
+            iout = np.empty(3 * P, dtype=np.intp)
+            m, f_l, sep_min = f["pair_stack_packed"](
+                *args, state.data.J, view, geoms, ends, radii_all, support, fout, iout
+            )
+            sep, v_h, margin, a0 = (fout[j * P : (j + 1) * P] for j in range(4))
+            o = 4 * P + m * n
+            rows = fout[4 * P : o].reshape(m, n)
+            sep_w, vh_w, m_w = fout[o : o + m], fout[o + m : o + 2 * m], fout[o + 2 * m : o + 3 * m]
+            o += 3 * m
+            a0_f, vh_f = fout[o : o + P - m], fout[o + P - m : o + 2 * (P - m)]
+            o += 2 * (P - m)
+            stack = fout[o : o + (P + 9 * f_l) * n].reshape(-1, n)
+            o += (P + 9 * f_l) * n
+            radii = fout[o : o + f_l]
+            free_bound, within_idx, free_idx = iout[:P], iout[P : P + m], iout[P + m : 2 * P]
+            return _Pairs(
+                (n_l, n_o), sep, v_h, margin, a0, within_idx, rows, free_idx, free_bound, radii,
+                stack, sep_min, (sep_w, vh_w, m_w), (a0_f, vh_f),
+            )  # fmt: skip
         else:
-            jac, radii = self._link_speed_jacobians(state, distances, np.flatnonzero(has_free))
-            stack = np.concatenate((grads, jac.reshape(-1, n)))
-        stack = np.ascontiguousarray(stack)
+            table = f["pair_table"](*args)
+        (
+            sep, v_h, margin, a0, free_bound, has_free, within_idx, rows, sep_w, vh_w, m_w,
+            free_idx, a0_f, vh_f, sep_min,
+        ) = table  # fmt: skip
+        if view is None:
+            gradients = distances.gradients
+            n = gradients.shape[-1]
+            grads = gradients.reshape(n_l * n_o, n)
+            if not free_idx.size:
+                radii, stack = np.zeros(0), grads
+            else:
+                jac, radii = self._link_speed_jacobians(state, distances, np.flatnonzero(has_free))
+                stack = np.concatenate((grads, jac.reshape(-1, n)))
+            stack = np.ascontiguousarray(stack)
         return _Pairs(
             (n_l, n_o), sep, v_h, margin, a0, within_idx, rows, free_idx, free_bound, radii,
             stack, sep_min, (sep_w, vh_w, m_w), (a0_f, vh_f),
@@ -803,6 +864,11 @@ class SpeedSeparationMonitor:
         self, pairs: _Pairs, u_bar: NDArray[np.float64], tau: float, f: dict
     ) -> tuple[NDArray[np.float64], float, NDArray[np.float64]]:
         """s* of every pair, the uniform scale min(1, min s*) ≥ 0 and v̄_r (the speeds at ū)."""
+        if f is _COMPILED:
+            return f["uniform"](
+                pairs.stack, u_bar, pairs.sep.size, pairs.free_bound, pairs.radii, pairs.a0,
+                pairs.v_h, tau, self.params.reaction_time,
+            )  # fmt: skip
         v_bar = self._speeds(pairs, u_bar, f)
         allowed = f["allowed_scales"](pairs.a0, pairs.v_h, v_bar, tau, self.params.reaction_time)
         return allowed, max(min(1.0, float(allowed.min())), 0.0), v_bar
@@ -863,13 +929,14 @@ class SpeedSeparationMonitor:
         method: str,
         f: dict,
         v_r: NDArray[np.float64] | None = None,
+        rep: list | None = None,
     ) -> SSMResult:
-        """The full (n_l, n_o) report of the command ``u`` (``v_r``: its speeds if known)."""
-        t_r = self.params.reaction_time
+        """The full (n_l, n_o) report of the command ``u`` (``v_r``: its speeds if known;
+        ``rep``: its :func:`report` if known)."""
         if v_r is None:
             v_r = self._speeds(pairs, u, f)
-        t_s, protective, j, a_s = f["report"](
-            u, self._inv_a, pairs.sep, pairs.v_h, pairs.margin, v_r, t_r
+        t_s, protective, j, a_s = rep or f["report"](
+            u, self._inv_a, pairs.sep, pairs.v_h, pairs.margin, v_r, self.params.reaction_time
         )  # j: the first least slack
         if scale is None:
             nn = float(u_bar @ u_bar)
@@ -910,6 +977,45 @@ class SpeedSeparationMonitor:
             self._maps_key = key
             self._maps = (np.array(maps), np.array(radii))
         return self._maps
+
+    def _placements(self, state: RobotState) -> NDArray[np.float64] | None:
+        """The (n_g, 12) view of the state's ``oMg``
+        (:func:`~hrica.avoidance.primitive_pairs.placement_view`, kept per ``GeometryData``),
+        or None."""
+        data = state.collision_data
+        last = getattr(self, "_view_of", None)
+        if last is None or last[0] is not data:
+            from ..avoidance.primitive_pairs import placement_view
+
+            self._view_of = last = (data, placement_view(data.oMg))
+        return last[1]
+
+    def _link_ends(self, state: RobotState, distances: LinkDistances) -> tuple:
+        """Per link (cached): its geometry, the segment ends in the geometry frame (n_l, 2, 3)
+        (a shape that is not a capsule: its origin, with its bounding radius), the radii
+        (n_l,) [m] and the support columns (n_l, n) of its joint."""
+        key = distances.links
+        if getattr(self, "_ends_key", None) is not key:
+            from ..avoidance.link_distances import _support_masks
+
+            gm = self.robot.collision_model
+            masks = _support_masks(state.model)
+            ends, radii = [], []
+            for link in distances.links:
+                geom = gm.geometryObjects[link.geometry].geometry
+                seg = segment_of(geom, pin.SE3.Identity())
+                if seg is None:
+                    geom.computeLocalAABB()
+                    seg = (np.zeros(3), np.zeros(3), float(geom.aabb_radius))
+                ends.append((seg[0], seg[1]))
+                radii.append(float(seg[2]))
+            self._ends_key = key
+            self._ends = (
+                np.array([link.geometry for link in distances.links], dtype=np.intp),
+                np.array(ends, dtype=np.float64).reshape(-1, 2, 3), np.array(radii),
+                np.ascontiguousarray(masks[[link.joint for link in distances.links]]),
+            )  # fmt: skip
+        return self._ends
 
     def _link_speed_jacobians(
         self, state: RobotState, distances: LinkDistances, links: NDArray[np.intp]
