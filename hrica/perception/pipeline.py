@@ -46,7 +46,7 @@ from .fate import PointFate
 from .fusion import seen_free
 from .joint_history import JointHistory
 from .plausibility import warn_if_implausible
-from .shadow import _boundary_and_first, cell_centres, shadow_cells
+from .shadow import _boundary_and_first, cell_centres, shadow_cells, unique_cells
 from .tracking import CentroidTracker
 from .workspace import Workspace
 
@@ -89,7 +89,7 @@ def octree_of(points: NDArray[np.float64], resolution: float) -> coal.OcTree:
     if fast.enabled() and len(cells):  # the distinct cells in lexicographic order
         empty = np.zeros((0, 3), dtype=np.int64)
         u, ok = _shadow_kernels.boundary_kernel(cells, empty, _DENSE_OCTREE_CELLS)[2:]
-    centres = cell_centres(u if ok else np.unique(cells, axis=0), resolution)
+    centres = cell_centres(u if ok else unique_cells(cells), resolution)
     return coal.makeOctree(centres, resolution)
 
 

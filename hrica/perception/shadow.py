@@ -65,6 +65,25 @@ _NEIGHBOURS = np.array(
 )
 
 
+def unique_cells(cells: NDArray[np.int64], return_index: bool = False):
+    """The distinct rows of integer cells (N, 3) in lexicographic order, as
+    ``np.unique(cells, axis=0[, return_index=True])`` gives them, through one int64 key per
+    cell (the row-wise ``np.unique`` sorts a void view: ≈ 8× slower at 13,000 cells)."""
+    c = np.asarray(cells, dtype=np.int64).reshape(-1, 3)
+    if not len(c):
+        return (c, np.zeros(0, dtype=np.int64)) if return_index else c
+    lo = [int(c[:, j].min()) for j in range(3)]
+    span = [int(c[:, j].max()) - lo[j] + 1 for j in range(3)]
+    if span[0] * span[1] * span[2] >= 2**62:  # the key would overflow: the general path
+        return np.unique(c, axis=0, return_index=return_index)
+    key = ((c[:, 0] - lo[0]) * span[1] + (c[:, 1] - lo[1])) * span[2] + (c[:, 2] - lo[2])
+    u, first = np.unique(key, return_index=True)
+    rest, k2 = np.divmod(u, span[2])
+    k0, k1 = np.divmod(rest, span[1])
+    out = np.stack([k0 + lo[0], k1 + lo[1], k2 + lo[2]], axis=1)
+    return (out, first) if return_index else out
+
+
 def cell_centres(cells: NDArray[np.int64], resolution: float) -> NDArray[np.float64]:
     """Centres (k + ½)·res of integer cells (N, 3), shape (N, 3) [m]."""
     return (np.asarray(cells, dtype=np.float64) + 0.5) * resolution
@@ -105,7 +124,7 @@ def _boundary_and_first(
         if ok:
             return mask, first, cells
     first = np.zeros(len(qc), dtype=bool)
-    first[np.unique(qc, axis=0, return_index=True)[1]] = True
+    first[unique_cells(qc, return_index=True)[1]] = True
     lo = np.array([qc[:, j].min() for j in range(3)]) - 1
     span = np.array([qc[:, j].max() for j in range(3)]) - lo + 2
     if int(np.prod(span)) > _DENSE_BOUNDARY_CELLS:
@@ -285,4 +304,4 @@ def _shadow_cells_numpy(
     rows, cols = np.nonzero(ok)
     q = p[rows] + mid[rows, cols, None] * u[rows]
     cells = np.concatenate([np.floor(p * inv), np.floor(q * inv)]).astype(np.int64)
-    return np.unique(cells, axis=0)
+    return unique_cells(cells)
