@@ -100,13 +100,19 @@ class LatestValueWire:
         if self._inner is None:
             ok, value, ts = self.connection.TryGetInValue()
             return ((ts.seconds, ts.nanoseconds) if ok else None), (value if ok else None)
+        key, raw = self._newest(since)
+        if raw is None:
+            return key, None
+        return key, self._unpack(raw, self._kind, self._obj, self._node)
+
+    def _newest(self, since: Any) -> tuple[Any, Any]:
+        """``(key, raw message element)`` of the newest value, unconverted; the element is
+        None when there is none yet or ``key == since``."""
         res = self._inner.TryGetInValue()
         if not res.res:
             return None, None
         key = (res.ts.seconds, res.ts.nanoseconds)
-        if key == since:
-            return key, None
-        return key, self._unpack(res.value, self._kind, self._obj, self._node)
+        return key, (None if key == since else res.value)
 
     def latest_fields(self, since: Any, names: tuple[str, ...]) -> tuple[Any, dict | None]:
         """``(key, {name: value})``: only the named members of the newest structure value.
@@ -122,13 +128,10 @@ class LatestValueWire:
         if self._inner is None:
             key, v = self.latest(since)
             return key, (None if v is None else {n: getattr(v, n, None) for n in names})
-        res = self._inner.TryGetInValue()
-        if not res.res:
-            return None, None
-        key = (res.ts.seconds, res.ts.nanoseconds)
-        if key == since:
+        key, raw = self._newest(since)
+        if raw is None:
             return key, None
-        elements = res.value.GetData().Elements
+        elements = raw.GetData().Elements
         out: dict[str, Any] = {}
         for name in names:
             i = self._index.get(name)
