@@ -13,7 +13,13 @@ from .exceptions import ArgumentTypeError, ConfigurationError, InvalidParameterE
 def as_vector(
     x: ArrayLike, size: int | None, name: str, error: type[Exception] = ConfigurationError
 ) -> NDArray[np.float64]:
-    """Return ``x`` as a finite float64 vector of ``size`` entries, or raise ``error``."""
+    """Return ``x`` as a finite float64 vector of ``size`` entries, or raise ``error``.
+
+    An (size,) float64 array is returned as it is once one dot product shows it finite (the
+    hot paths pass such arrays every cycle; an overflow of xᵀx takes the full check)."""
+    if type(x) is np.ndarray and x.shape == (size,) and x.dtype == np.float64:
+        if math.isfinite(float(x @ x)):
+            return x
     try:
         v = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:

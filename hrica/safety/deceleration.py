@@ -25,7 +25,6 @@ from numpy.typing import ArrayLike, NDArray
 from .._validation import as_vector, positive
 from ..exceptions import InvalidParameterError
 from ..robots.robot import Robot
-from .evasion import vector
 
 __all__ = ["DEFAULT_STOP_TIME_S", "CommandRamp", "deceleration_limits", "stopping_time"]
 
@@ -76,7 +75,11 @@ class CommandRamp:
 
     def reset(self, u: ArrayLike | None = None) -> None:
         """Set the last command (default zero)."""
-        self.u = np.zeros_like(self.deceleration) if u is None else vector(u, self.u.size, "u")
+        self.u = (
+            np.zeros_like(self.deceleration)
+            if u is None
+            else as_vector(u, self.u.size, "u", InvalidParameterError)
+        )
 
     def __call__(self, target: ArrayLike) -> NDArray[np.float64]:
         """The next command toward ``target``, shape (n,) [rad/s]; stores it as the last one."""

@@ -228,15 +228,6 @@ class EvasionResult(NamedTuple):
         return math.sqrt(float(d @ d))
 
 
-def vector(u, n: int, name: str, error: type[Exception] = InvalidParameterError) -> NDArray:
-    """``as_vector(u, n, name, error)``: ``u`` itself if it is already a finite float64 (n,)
-    array (checked by one dot product; an overflow of uᵀu takes the full check)."""
-    if type(u) is np.ndarray and u.shape == (n,) and u.dtype == np.float64:
-        if math.isfinite(float(u @ u)):
-            return u
-    return as_vector(u, n, name, error)
-
-
 def scene_fixtures(primitives: Sequence[object]) -> list[Obstacle]:
     """The boxes of a scene's environment (:func:`~hrica.scene.paper_environment`: the table
     and the box on it) as fixtures (known shapes, ``human=False``); planes (floor, wall) are
@@ -816,7 +807,7 @@ class EvasionLayer:
             raise InvalidParameterError(
                 f"state is of robot {state.robot.name!r}, evasion layer of {self.robot.name!r}"
             )
-        u_bar = vector(u, state.n, "u")
+        u_bar = as_vector(u, state.n, "u", InvalidParameterError)
         cap = None
         if approach_cap is not None:
             if distances is None:

@@ -130,7 +130,6 @@ from ..state import RobotState
 from . import _daqp
 from ._kernels import KERNELS as _COMPILED
 from .deceleration import DEFAULT_STOP_TIME_S, deceleration_limits
-from .evasion import vector
 from .qp import _PRIMAL_TOL, WeightedProjection
 
 _LOCAL = pin.ReferenceFrame.LOCAL
@@ -619,7 +618,7 @@ class SpeedSeparationMonitor:
             return self.compute_uniform(state, u, distances, obstacles)
         f = _formulas()
         if f is _COMPILED and _daqp.available():  # _start and the loop below in one call
-            u_bar = vector(u, state.n, "u", ConfigurationError)
+            u_bar = as_vector(u, state.n, "u", ConfigurationError)
             n_l, n_o = distances.distances.shape
             if n_o == 0:
                 return self._empty(u_bar, n_l)
@@ -694,7 +693,7 @@ class SpeedSeparationMonitor:
         """The part both methods share: the ``"nominal"`` result when ū is admissible (or
         there is no obstacle), else (ū, the formulas, the pairs, τ̄, s* of every pair, the
         uniform scale s)."""
-        u_bar = vector(u, state.n, "u", ConfigurationError)
+        u_bar = as_vector(u, state.n, "u", ConfigurationError)
         n_l, n_o = distances.distances.shape
         if n_o == 0:
             return self._empty(u_bar, n_l)
