@@ -17,6 +17,10 @@ from .exceptions import HricaError
 __all__ = ["build_parser", "main"]
 
 
+#: ``--occlusion``: not given (None) = the safety profile's default (resolve_occlusion).
+_OCCLUSION = {None: None, "off": False, "on": True}
+
+
 def _config(args: argparse.Namespace, number: int, **over: Any) -> Any:
     from .experiments import ExperimentConfig
     from .robots.cli import robot_spec_from_args
@@ -27,7 +31,7 @@ def _config(args: argparse.Namespace, number: int, **over: Any) -> Any:
     kw: dict[str, Any] = dict(
         number=number, robot=robot_spec_from_args(args), duration_s=args.duration,
         human=not args.no_human, avoidance=not args.no_avoidance,
-        occlusion=args.occlusion == "on", **{k: getattr(args, k) for k in same},
+        occlusion=_OCCLUSION[args.occlusion], **{k: getattr(args, k) for k in same},
     )  # fmt: skip
     kw.update(over)
     return ExperimentConfig(**kw)
@@ -137,7 +141,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from .control.avoidance import AvoidanceController
-    from .runner import CapsuleSensing, KinectSensing, ProgressObserver, run
+    from .runner import CapsuleSensing, KinectSensing, ProgressObserver, resolve_occlusion, run
     from .runner.profiles import safety_profile
     from .scenarios import Scenario
 
@@ -151,7 +155,8 @@ def _run(args: argparse.Namespace) -> int:
     if not scenario.people:
         sensing = None
     elif args.sensing == "kinect":
-        sensing = KinectSensing(scenario, args.filter)
+        occlusion = resolve_occlusion(args.safety, _OCCLUSION[args.occlusion])
+        sensing = KinectSensing(scenario, args.filter, occlusion=occlusion)
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
     from .safety import PerceptionWatchdog
@@ -165,6 +170,8 @@ def _run(args: argparse.Namespace) -> int:
         avoidance=avoidance, sensing=args.sensing if sensing else None,
         filter=args.filter, distance=args.distance, safety=args.safety,
     )  # fmt: skip
+    if isinstance(sensing, KinectSensing):  # the occlusion setting the perception used
+        doc["occlusion"] = sensing.perception.occlusion
     if args.json:
         checks.write_json(args.json, doc)
     print(json.dumps(doc, indent=2))
@@ -191,6 +198,10 @@ def _add_controller_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--safety", default="off", choices=("off", "ssm", "evade"),
                    help="off: the paper's controller; ssm: watchdog + ISO/TS 15066 speed and "
                    "separation monitoring; evade: ssm + velocity dampers")  # fmt: skip
+    p.add_argument("--occlusion", default=None, choices=("off", "on"),
+                   help="on: the shadow behind every depth point is occupied; off: the "
+                   "paper's perception (default: on with --safety ssm/evade, off with "
+                   "off)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -204,9 +215,6 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     _add_controller_options(p)
     p.add_argument("--velocity-aware", action="store_true",
                    help="velocity-aware end-effector escape (Flacco et al. 2012)")  # fmt: skip
-    p.add_argument("--occlusion", default="off", choices=("off", "on"),
-                   help="on: the shadow behind every depth point is occupied (off: the "
-                   "paper's perception)")  # fmt: skip
     p.add_argument("--cameras", default="front",
                    help="depth cameras: front (the paper's), front,side or front,top")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="seed of every random draw")

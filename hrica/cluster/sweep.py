@@ -25,9 +25,10 @@ A sweep file (TOML)::
 Every key is a field of :class:`~hrica.safety.soak.SoakConfig` (an unknown key is refused with
 the list of valid ones). The results table has one row per scenario: the settings (one column
 per swept key, plus ``settings_id``), ``seed``, ``index`` and the scenario's outcome
-(:data:`RESULT_COLUMNS`). It is written as Parquet (``.parquet``, with pyarrow) or CSV
-(``.csv``) after every finished scenario, so a rerun of the same sweep skips the rows that are
-already there (resumable after a crash or Ctrl-C).
+(:data:`RESULT_COLUMNS`); ``occlusion`` is the setting the Kinect scenarios used (unset: the
+safety profile's default, :func:`~hrica.runner.resolve_occlusion`). It is written as Parquet
+(``.parquet``, with pyarrow) or CSV (``.csv``) after every finished scenario, so a rerun of
+the same sweep skips the rows that are already there (resumable after a crash or Ctrl-C).
 """
 
 from __future__ import annotations
@@ -77,7 +78,7 @@ RESULT_COLUMNS = (
     "compute_time_ms_median",
 )
 #: Settings written in every row, swept or not (the report groups by them).
-_ALWAYS = ("safety", "human_speed", "fault_probability", "kinect_every", "duration_s")
+_ALWAYS = ("safety", "human_speed", "fault_probability", "kinect_every", "duration_s", "occlusion")
 _SWEEPABLE = tuple(f.name for f in dataclasses.fields(SoakConfig) if f.name not in ("scenarios",))
 
 
@@ -290,7 +291,7 @@ def run_sweep(
         for i in range(sweep.scenarios):
             if (sid, i) in done:
                 continue
-            full = dataclasses.asdict(cfg)
+            full = {**dataclasses.asdict(cfg), "occlusion": cfg.resolved_occlusion()}  # used
             settings = {k: _cell(full[k]) for k in keys}
             meta[(sid, i)] = {"settings_id": sid, **settings, "seed": sweep.seed, "index": i}
             calls.append(((sid, i), (cfg, i)))

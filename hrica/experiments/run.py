@@ -21,6 +21,7 @@ from ..robots.registry import RobotSpec, load_robot
 from ..runner import CycleInfo, KinectSensing, ProgressObserver, RunLog, SafetyLogObserver, run
 from ..runner.profiles import SAFETY_PROFILES, safety_profile
 from ..runner.run import json_number
+from ..runner.sensing import resolve_occlusion
 from ..scenarios import Scenario, experiment
 from ..scenarios.timing import Timing
 from ..state import RobotState
@@ -69,8 +70,9 @@ class ExperimentConfig(Timing):
             profiles of :func:`~hrica.runner.safety_profile` (watchdog, ISO/TS 15066 SSM and
             stop ramp; ``evade`` adds the velocity dampers, the table as a fixture).
         watchdog_max_age_s: Max age of obstacle data in the safe profile [s].
-        occlusion: The shadow behind every depth point is occupied (issue 13; off: the
-            paper's perception).
+        occlusion: The shadow behind every depth point is occupied (issue 13). None (the
+            default): the safety profile's default (:func:`~hrica.runner.resolve_occlusion`:
+            on for ``ssm`` and ``evade``, off — the paper's perception — for ``off``).
         cameras: Comma-separated camera presets (:func:`~hrica.scene.camera_presets`):
             ``"front"`` (the paper's Kinect, aimed at the robot's working area: the default),
             ``"front,side"``, ``"front,top"``.
@@ -94,7 +96,7 @@ class ExperimentConfig(Timing):
     alpha: float = -1e-2
     safety: str = "off"
     watchdog_max_age_s: float = 0.1
-    occlusion: bool = False
+    occlusion: bool | None = None
     cameras: str = "front"
     approach: str = "walk_across"
     human_speed: float = 0.5
@@ -109,6 +111,10 @@ class ExperimentConfig(Timing):
 
             return tool_approach_duration(self.approach, self.human_speed)
         return 20.0 if self.number == 1 else 24.0
+
+    def resolved_occlusion(self) -> bool:
+        """The occlusion setting the run uses (``occlusion``, or the profile's default)."""
+        return resolve_occlusion(self.safety, self.occlusion)
 
 
 @dataclass
@@ -137,8 +143,9 @@ class ExperimentResult:
             doc["robot_options"] = options
         if c.human:
             doc.update(filter=c.filter, distance=c.distance, sensor_rate_hz=c.sensor_rate_hz)
-            if c.occlusion or c.cameras != "front":  # the paper's document is unchanged
-                doc.update(occlusion=c.occlusion, cameras=c.cameras)
+            occlusion = c.resolved_occlusion()  # the paper's document is unchanged
+            if occlusion or c.cameras != "front" or c.safety != "off":
+                doc.update(occlusion=occlusion, cameras=c.cameras)
         if c.number == 3:
             doc.update(approach=c.approach, human_speed=c.human_speed,
                        crossing_distance=c.crossing_distance)  # fmt: skip
@@ -167,8 +174,7 @@ def validate_config(config: ExperimentConfig) -> None:
         tool_approach_duration(config.approach, config.human_speed)  # raises if invalid
         if config.crossing_distance is not None:
             positive(config.crossing_distance, "crossing_distance")
-    if not isinstance(config.occlusion, bool):
-        raise InvalidParameterError(f"occlusion must be True or False, got {config.occlusion!r}")
+    config.resolved_occlusion()  # raises for anything but None, True, False
     from ..scene.cameras import camera_presets
 
     camera_presets(config.cameras, config.resolution)  # raises for unknown names
@@ -204,7 +210,7 @@ def experiment_sensing(config: ExperimentConfig, scenario: Scenario) -> KinectSe
     """The synthetic Kinect + perception of ``config`` (None without the operator)."""
     if not config.human:
         return None
-    return KinectSensing(scenario, config.filter, config.noise, config.occlusion)
+    return KinectSensing(scenario, config.filter, config.noise, config.resolved_occlusion())
 
 
 def safety_layer(config: ExperimentConfig, controller: AvoidanceController) -> Any:

@@ -223,7 +223,7 @@ def worker_sensing(config: Any, robot: Any) -> Any:
     from .run import experiment_scenario
 
     scenario = experiment_scenario(config, robot).with_(perception_latency_s=0.0)
-    sensing = KinectSensing(scenario, config.filter, config.noise, config.occlusion)
+    sensing = KinectSensing(scenario, config.filter, config.noise, config.resolved_occlusion())
     sensing.rig = WorkerRig(sensing.rig)
     return sensing
 

@@ -13,9 +13,18 @@ from .observers import CycleInfo, Observer, ProgressObserver, SafetyLogObserver
 from .profiles import SAFETY_PROFILES, safety_profile
 from .robot import Loop, RobotDriver, SimulatedDriver
 from .run import RunResult, run
-from .sensing import CapsuleSensing, Frame, KinectSensing, Sensing, capsule_obstacle
+from .sensing import (
+    OCCLUSION_BY_DEFAULT,
+    CapsuleSensing,
+    Frame,
+    KinectSensing,
+    Sensing,
+    capsule_obstacle,
+    resolve_occlusion,
+)
 
 __all__ = [
+    "OCCLUSION_BY_DEFAULT",
     "SAFETY_PROFILES",
     "CapsuleSensing",
     "ContactRates",
@@ -36,6 +45,7 @@ __all__ = [
     "contact_keys",
     "contact_rates",
     "human_distances",
+    "resolve_occlusion",
     "run",
     "run_metrics",
     "safety_profile",

@@ -40,9 +40,10 @@ def add_soak_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--path-clearance", type=float, default=0.0, help="walking paths keep this from p0 [m]"
     )
-    parser.add_argument("--occlusion", choices=("off", "on"), default="off",
-                        help="Kinect scenarios: the shadow behind every depth point is "
-                        "occupied")  # fmt: skip
+    parser.add_argument("--occlusion", choices=("off", "on"), default=None,
+                        help="Kinect scenarios: on: the shadow behind every depth point is "
+                        "occupied; off: the paper's perception (default: on with --safety "
+                        "ssm/evade, off otherwise)")  # fmt: skip
     parser.add_argument("--cameras", default="",
                         help="Kinect scenarios' cameras as presets, e.g. front,side (default: "
                         "the scenario's Kinect)")  # fmt: skip
@@ -63,7 +64,8 @@ def soak_main(args: argparse.Namespace) -> int:
             "cameras")  # fmt: skip
     cfg = SoakConfig(
         duration_s=args.duration, human_speed=tuple(args.human_speed),
-        stop_distance=tuple(args.stop_distance), occlusion=args.occlusion == "on",
+        stop_distance=tuple(args.stop_distance),
+        occlusion={"off": False, "on": True}.get(args.occlusion),  # None: the profile's
         ssm=SSMParameters(human_speed=args.ssm_human_speed),
         log_dir=None if args.log_dir is None else str(args.log_dir),
         **{k: getattr(args, k) for k in same},

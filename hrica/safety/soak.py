@@ -36,6 +36,7 @@ from ..runner import CapsuleSensing, KinectSensing, SafetyLogObserver, capsule_o
 from ..runner.contact import contact_keys, contact_rates
 from ..runner.metrics import command_violations
 from ..runner.profiles import safety_profile
+from ..runner.sensing import resolve_occlusion
 from ..scenarios.random import soak_scenario
 from ..scenarios.timing import Timing
 from ..scene import paper_environment
@@ -86,7 +87,10 @@ class SoakConfig(Timing):
         path_clearance: Smallest horizontal distance [m] of the person's straight walking
             paths from the task point p0 (0: any path, the person may walk through the arm).
         occlusion: The Kinect scenarios' perception treats the shadow behind every depth point
-            as occupied (issue 13; off: the paper's perception).
+            as occupied (issue 13). None (the default): the profile's default
+            (:func:`~hrica.runner.resolve_occlusion`: on for ``ssm`` and ``evade``, off for
+            ``off`` and ``watchdog``); the JSON's ``details.parameters.occlusion`` is the
+            setting used.
         cameras: The Kinect scenarios' cameras as presets (``"front,side"``,
             :func:`~hrica.scene.camera_presets`); empty: the scenario's own Kinect.
     """
@@ -103,7 +107,7 @@ class SoakConfig(Timing):
     watchdog_max_age_s: float = 0.1
     log_dir: str | None = None
     path_clearance: float = 0.0
-    occlusion: bool = False
+    occlusion: bool | None = None
     cameras: str = ""
 
     def __post_init__(self) -> None:
@@ -119,7 +123,12 @@ class SoakConfig(Timing):
                 raise InvalidParameterError(f"{name} must be a range 0 < lo ≤ hi, got {(lo, hi)}")
         if self.stop_distance[1] > self.start_distance[0]:
             raise InvalidParameterError("stop_distance must lie inside start_distance")
+        self.resolved_occlusion()  # raises for anything but None, True, False
         self.check_timing()
+
+    def resolved_occlusion(self) -> bool:
+        """The occlusion setting the Kinect scenarios use (``occlusion``, or the profile's)."""
+        return resolve_occlusion(self.safety, self.occlusion)
 
 
 class ScenarioResult(NamedTuple):
@@ -180,7 +189,7 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
             from ..scene.cameras import camera_presets
 
             scenario = scenario.with_(cameras=tuple(camera_presets(cfg.cameras)))
-        sensing: Any = KinectSensing(scenario, occlusion=cfg.occlusion)
+        sensing: Any = KinectSensing(scenario, occlusion=cfg.resolved_occlusion())
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
     links = [li.name for li in controller.field.calculator(RobotState(robot)).links]
@@ -250,7 +259,7 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
         for f in r.faults:
             faults[f] = faults.get(f, 0) + 1
     collided = [r.index for r in results if r.collisions]
-    params = asdict(cfg)
+    params = {**asdict(cfg), "occlusion": cfg.resolved_occlusion()}  # the setting used
 
     def total(*keys: str) -> dict[str, int]:
         return {k: int(sum(getattr(r, k) for r in results)) for k in keys}
