@@ -67,22 +67,13 @@ def sweep_main(args: argparse.Namespace) -> int:
         progress=False if args.no_progress else None,
     )
     b = summary.batch
-    print(
-        json.dumps(
-            {
-                "table": str(summary.table),
-                "rows": summary.rows,
-                "skipped_done": summary.skipped,
-                "ran": summary.ran,
-                "engine": b.backend,
-                "workers": b.workers,
-                "retried": [list(k) for k in b.retried],
-                "failed": {f"{k[0]}:{k[1]}": v for k, v in b.failed.items()},
-                "interrupted": b.interrupted,
-                "wall_time_s": round(b.wall_time_s, 1),
-            }
-        )
-    )
+    print(json.dumps({
+        "table": str(summary.table), "rows": summary.rows, "skipped_done": summary.skipped,
+        "ran": summary.ran, "engine": b.backend, "workers": b.workers,
+        "retried": [list(k) for k in b.retried],
+        "failed": {f"{k[0]}:{k[1]}": v for k, v in b.failed.items()},
+        "interrupted": b.interrupted, "wall_time_s": round(b.wall_time_s, 1),
+    }))  # fmt: skip
     return 130 if b.interrupted else (1 if b.failed else 0)
 
 

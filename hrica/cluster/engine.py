@@ -31,8 +31,6 @@ from ..exceptions import ConfigurationError, InvalidParameterError
 
 __all__ = ["Batch", "run_tasks"]
 
-_INSTALL = "pip install 'hrica[cluster]'"
-
 
 @dataclass
 class Batch:
@@ -54,14 +52,6 @@ class Batch:
     backend: str = "serial"
     workers: int = 1
     wall_time_s: float = 0.0
-
-
-def _ray():
-    try:
-        import ray
-    except ImportError as exc:  # pragma: no cover - depends on the install
-        raise ConfigurationError(f"running on Ray needs the `ray` package: {_INSTALL}") from exc
-    return ray
 
 
 def run_tasks(
@@ -124,8 +114,13 @@ def _serial(fn, calls, progress, label, on_result) -> Batch:
 
 
 def _on_ray(fn, calls, address, workers, progress, label, on_result) -> Batch:
-    ray = _ray()
-    from ray.exceptions import RayTaskError, WorkerCrashedError
+    try:
+        import ray
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise ConfigurationError(
+            "running on Ray needs the `ray` package: pip install 'hrica[cluster]'"
+        ) from exc
+    from ray.exceptions import RayError, RayTaskError
 
     started_here = not ray.is_initialized()
     if started_here:
@@ -155,7 +150,7 @@ def _on_ray(fn, calls, address, workers, progress, label, on_result) -> Batch:
                 except RayTaskError as exc:  # raised by fn itself: as serially
                     cause = exc.as_instanceof_cause()
                     raise cause from None
-                except (WorkerCrashedError, ray.exceptions.RayError) as exc:
+                except RayError as exc:  # the worker died (WorkerCrashedError, …)
                     if attempt == 0:
                         batch.retried.append(key)
                         pending[remote.remote(*args)] = (key, args, 1)

@@ -201,6 +201,7 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
     hd = log.human_distance
     # who moved: the robot-induced rate of the true distance in contact (issue #12)
     who = contact_keys(contact_rates(robot, scenario.people, log.t, log.q))
+    error = m.get("perceived_distance_error_max_m", np.nan) if kinect else np.nan
     return ScenarioResult(
         index, kinect, scenario.faults.kinds, speed, len(log.t), int(np.sum(hd <= 0.0)),
         float(np.min(hd)), nonfinite, too_fast,
@@ -208,7 +209,7 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
         len(layer.incidents), res.ssm_scale_min, m["compute_time_ms_median"],
         m["compute_time_ms_p99"], float(np.sum(hd < 0.1) / cfg.control_rate_hz),
         m["position_error_rms_m"], m["position_error_max_m"],
-        _max_or_minus_inf(m.get("perceived_distance_error_max_m")) if kinect else -np.inf,
+        float(error) if np.isfinite(error) else -np.inf,  # −inf: no cycle counted
         who["robot_approach_contacts"], who["contacts_robot_still_or_retreating"],
         who["contact_time_s"],
     )  # fmt: skip
@@ -241,17 +242,6 @@ def run_soak(
     return run_soak_parallel(cfg, ray=False, first=first, progress=progress, partial=partial)
 
 
-def _max_or_minus_inf(value: float | None) -> float:
-    """The run's max error, −inf for "no cycle counted" (NaN never equals itself)."""
-    return float(value) if value is not None and np.isfinite(value) else -np.inf
-
-
-def _nanmax(values: list[float]) -> float | None:
-    """max over the finite values (None without any: JSON null)."""
-    finite = [v for v in values if np.isfinite(v)]
-    return float(max(finite)) if finite else None
-
-
 def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> dict[str, Any]:
     """The soak JSON document of ``results`` (see :func:`run_soak`)."""
     faults: dict[str, int] = {}
@@ -260,6 +250,7 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
             faults[f] = faults.get(f, 0) + 1
     collided = [r.index for r in results if r.collisions]
     params = {**asdict(cfg), "occlusion": cfg.resolved_occlusion()}  # the setting used
+    errors = [e for r in results if np.isfinite(e := r.perceived_distance_error_max_m)]
 
     def total(*keys: str) -> dict[str, int]:
         return {k: int(sum(getattr(r, k) for r in results)) for k in keys}
@@ -285,8 +276,6 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
             "min_ssm_scale": float(min(r.min_ssm_scale for r in results)),
             "max_human_speed_m_s": float(max(r.human_speed for r in results)),
             # perceived − true closest distance while within η_lim, Kinect scenarios only
-            "perceived_distance_error_max_m": _nanmax(
-                [r.perceived_distance_error_max_m for r in results]
-            ),
+            "perceived_distance_error_max_m": float(max(errors)) if errors else None,
         },
     }
