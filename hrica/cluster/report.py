@@ -63,15 +63,6 @@ class Envelope(NamedTuple):
     first_contact_speed: float | None
 
 
-def _settings_columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
-    fixed = {"settings_id", "seed", "index", *RESULT_COLUMNS}
-    return [k for k in rows[0] if k not in fixed]
-
-
-def _label(row: Mapping[str, Any], varying: Sequence[str]) -> str:
-    return ", ".join(f"{k}={row[k]}" for k in varying) or "all"
-
-
 def _rate(rows: Sequence[Mapping[str, Any]]) -> RateBound:
     return clopper_pearson(sum(bool(r["contact"]) for r in rows), len(rows))
 
@@ -168,14 +159,15 @@ def write_report(table: str | Path, out: str | Path) -> Path:
     if missing:
         raise ConfigurationError(f"{table} is not a sweep results table: no {sorted(missing)}")
     out.mkdir(parents=True, exist_ok=True)
-    settings = _settings_columns(rows)
+    settings = [k for k in rows[0] if k not in {"settings_id", "seed", "index", *RESULT_COLUMNS}]
     firsts: dict[str, Mapping[str, Any]] = {}
     groups_by_id: dict[str, list[Mapping[str, Any]]] = {}
     for r in rows:
         firsts.setdefault(r["settings_id"], r)
         groups_by_id.setdefault(r["settings_id"], []).append(r)
     varying = [k for k in settings if len({json.dumps(f[k]) for f in firsts.values()}) > 1]
-    groups = {_label(firsts[s], varying): g for s, g in groups_by_id.items()}
+    groups = {", ".join(f"{k}={firsts[s][k]}" for k in varying) or "all": g
+              for s, g in groups_by_id.items()}  # fmt: skip
     by_profile: dict[str, list[Mapping[str, Any]]] = {}
     for r in rows:
         by_profile.setdefault(str(r.get("safety", "ssm")), []).append(r)

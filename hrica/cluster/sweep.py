@@ -292,7 +292,9 @@ def run_sweep(
             if (sid, i) in done:
                 continue
             full = {**dataclasses.asdict(cfg), "occlusion": cfg.resolved_occlusion()}  # used
-            settings = {k: _cell(full[k]) for k in keys}
+            # a cell per setting (ranges and tables as JSON text)
+            settings = {k: json.dumps(v) if isinstance(v := full[k], list | tuple | dict) else v
+                        for k in keys}  # fmt: skip
             meta[(sid, i)] = {"settings_id": sid, **settings, "seed": sweep.seed, "index": i}
             calls.append(((sid, i), (cfg, i)))
     rows = list(existing)
@@ -306,10 +308,3 @@ def run_sweep(
         on_result=keep,
     )  # fmt: skip
     return SweepSummary(table, len(rows), len(existing), len(batch.results), batch)
-
-
-def _cell(value: Any) -> Any:
-    """A settings value as a table cell (ranges and tables as JSON text)."""
-    if isinstance(value, (list, tuple, dict)):
-        return json.dumps(value)
-    return value
