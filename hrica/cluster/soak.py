@@ -16,7 +16,7 @@ from typing import Any
 
 from ..robots.registry import load_robot
 from ..safety.soak import MUST_BE_ZERO, ScenarioResult, SoakConfig, run_scenario, summarise
-from .engine import Batch, run_tasks
+from .engine import run_tasks
 
 __all__ = ["run_soak_parallel", "soak_scenario"]
 
@@ -61,11 +61,6 @@ def run_soak_parallel(
         soak_scenario, calls, ray=ray, workers=workers, progress=progress, label="soak",
         on_result=keep,
     )  # fmt: skip
-    return soak_document(batch, cfg)
-
-
-def soak_document(batch: Batch, cfg: SoakConfig) -> dict[str, Any]:
-    """The soak JSON of a finished batch, with ``details.backend``."""
     results = [batch.results[k] for k in sorted(batch.results)]
     if results:
         doc = summarise(results, cfg, batch.wall_time_s)
