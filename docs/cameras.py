@@ -15,8 +15,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from hrica.experiments.tasks import experiment_start  # noqa: E402
 from hrica.robots.registry import load_robot  # noqa: E402
+from hrica.scenarios.paper import experiment_start  # noqa: E402
 from hrica.scene.cameras import CAMERA_PRESETS, camera_preset  # noqa: E402
 from hrica.state import RobotState  # noqa: E402
 

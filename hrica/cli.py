@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -98,8 +97,10 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from . import bench
+    from ._realtime import limit_blas_threads
+
+    limit_blas_threads(1)  # at run time: `import hrica` has loaded numpy (and its OpenBLAS)
 
     def viewer() -> Any:
         from .viz import measure_viewer_overhead

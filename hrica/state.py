@@ -88,11 +88,6 @@ class RobotState:
 
     # ----------------------------------------------------------------- end effector
     @property
-    def ee_pose(self) -> pin.SE3:
-        """End-effector placement in the base frame (a copy)."""
-        return pin.SE3(self.data.oMf[self._ee_id])
-
-    @property
     def ee_position(self) -> NDArray[np.float64]:
         """End-effector position p, shape (3,) [m]."""
         return self.data.oMf[self._ee_id].translation.copy()
@@ -116,10 +111,6 @@ class RobotState:
         """
         fid = self._ee_id if frame is None else self.robot.frame_id(frame)
         return pin.getFrameJacobian(self.model, self.data, fid, _LWA)
-
-    def frame_pose(self, frame: str) -> pin.SE3:
-        """Placement of any frame in the base frame (a copy)."""
-        return pin.SE3(self.data.oMf[self.robot.frame_id(frame)])
 
     def point_jacobian(self, joint: int, point: ArrayLike) -> NDArray[np.float64]:
         r"""Jacobian J_p of a point fixed to joint ``joint``'s body, shape (3, n).

@@ -10,7 +10,7 @@ import pytest
 
 import hrica
 from hrica.calibration import CalibrationError, calibrate_camera, capsule_residuals
-from hrica.experiments.tasks import experiment_camera
+from hrica.scenarios.paper import experiment_camera
 from hrica.scene import KinectNoise, Scene, SyntheticKinect
 from hrica.scene.scene import paper_environment
 

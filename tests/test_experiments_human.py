@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hrica.experiments import ExperimentConfig, run_experiment
-from hrica.experiments.tasks import experiment_human
+from hrica.scenarios.paper import experiment_human
 
 
 @pytest.fixture(scope="module")

@@ -386,7 +386,7 @@ def test_no_fused_shadow_cell_is_one_the_first_camera_saw_free(robot, depth):
     cell of the front camera alone. So where the front camera judges (a cell it blocks, or
     one it saw free) the fused views block only cells it blocks, and measured points."""
     from hrica.bench.occlusion import WALK_ACROSS
-    from hrica.experiments.tasks import experiment_start
+    from hrica.scenarios.paper import experiment_start
     from hrica.scene import KeyframedWalk
 
     walk = KeyframedWalk(WALK_ACROSS)

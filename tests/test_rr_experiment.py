@@ -35,10 +35,10 @@ from hrica.experiments.sensing_worker import (
     _catch_up,
     worker_sensing,
 )
-from hrica.experiments.tasks import experiment_human
 from hrica.geometry import capsule_distances
 from hrica.rr import ServiceLostError, SimServiceProcess
 from hrica.safety.log import load_safety_log
+from hrica.scenarios.paper import experiment_human
 
 
 def _children() -> set[int]:

@@ -20,11 +20,11 @@ import hrica
 from hrica import AvoidanceController
 from hrica.exceptions import InvalidParameterError
 from hrica.experiments.run import ExperimentConfig, run_experiment, validate_config
-from hrica.experiments.tasks import experiment_reference, experiment_start
 from hrica.geometry import capsule_distances
 from hrica.safety import EvasionLayer, SafetyLayer, SpeedSeparationMonitor
 from hrica.safety.evasion import scene_fixtures
 from hrica.safety.soak import capsule_obstacle
+from hrica.scenarios.paper import experiment_reference, experiment_start
 from hrica.scene import KeyframedWalk, paper_environment
 from hrica.sim import SimulatedRobot
 from hrica.state import RobotState

@@ -47,7 +47,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validation import positive
+from .._realtime import limit_blas_threads
+from .._validation import positive, positive_int
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots import load_robot
@@ -295,12 +296,10 @@ def run_avoidance_bench(
         "ratio_unseeded_over_exact", "scaling_points": [...], "scaling_obstacles": [...],
         "build_ms": {...}, "setup": {...}}}``.
     """
-    if isinstance(repeats, bool) or int(repeats) != repeats or repeats < 1:
-        raise InvalidParameterError(f"repeats must be a positive integer, got {repeats!r}")
+    positive_int(repeats, "repeats")
     positive(resolution, "resolution")
-    if isinstance(rounds, bool) or int(rounds) != rounds or rounds < 1:
-        raise InvalidParameterError(f"rounds must be a positive integer, got {rounds!r}")
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    positive_int(rounds, "rounds")
+    blas = limit_blas_threads(1)  # at run time: numpy (and its OpenBLAS) is loaded already
     from scipy.spatial import cKDTree
 
     from ..avoidance import LinkDistanceCalculator
@@ -396,6 +395,7 @@ def run_avoidance_bench(
         "repeats": int(repeats),
         "min_link_distance_m": d.min_distance,
         "links_within_eta_lim": int(d.within.sum()),
+        "blas": blas,
     }
     return {"avoidance": out}
 

@@ -15,8 +15,8 @@ import numpy as np
 
 from .. import fast
 from ..control import KinematicController
-from ..experiments.tasks import experiment_reference
 from ..robots.registry import load_robot
+from ..scenarios.paper import experiment_reference
 from ..state import RobotState
 from ._timing import summarize, time_calls
 

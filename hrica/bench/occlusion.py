@@ -53,13 +53,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..avoidance.link_distances import LinkDistanceCalculator
-from ..experiments.tasks import experiment_start
 from ..geometry import capsule_distances
 from ..perception.accuracy import perceived_distance_error
 from ..perception.fusion import seen_free
 from ..perception.pipeline import Perception
 from ..perception.workspace import Workspace
 from ..robots.registry import load_robot
+from ..scenarios.paper import experiment_start
 from ..scene.cameras import camera_presets
 from ..scene.kinect import KinectNoise, SyntheticCameras
 from ..scene.motions import KeyframedWalk

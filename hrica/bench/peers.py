@@ -43,6 +43,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import fast
+from .._realtime import limit_blas_threads
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots import load_robot
@@ -328,7 +329,7 @@ def run_peers_bench(
     for name, v, low in (("steps", steps, 1), ("warmup", warmup, 0), ("rounds", rounds, 1)):
         if isinstance(v, bool) or int(v) != v or v < low:
             raise InvalidParameterError(f"{name} must be an integer >= {low}, got {v!r}")
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    blas = limit_blas_threads(1)  # at run time: numpy (and its OpenBLAS) is loaded already
     use_mink = _have_peers() if mink is None else bool(mink)
     scene = _Scene()
     runs: list[tuple[str, str, _Run]] = []
@@ -393,6 +394,7 @@ def run_peers_bench(
         "sphere_radius_m": _SPHERE_R,
         "mink": use_mink,
         "load_average": list(os.getloadavg()),
+        "blas": blas,
     }
     return {"peers": out}
 

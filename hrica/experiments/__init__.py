@@ -1,8 +1,8 @@
 """The paper's experiments (§VI), run closed loop in simulation."""
 
-from .metrics import RunLog, compute_metrics
+from ..runner.metrics import RunLog, compute_metrics
+from ..scenarios.paper import P0, R0, experiment_reference, experiment_start
 from .run import ExperimentConfig, ExperimentResult, run_experiment
-from .tasks import P0, R0, experiment_reference, experiment_start
 
 __all__ = [
     "P0",

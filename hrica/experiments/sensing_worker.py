@@ -372,8 +372,6 @@ class SensingWorker(ClosesOnExit):
         self._frames: collections.deque[FrameClusters] = collections.deque(maxlen=8)
         self._error: str | None = None
         self._closing = False
-        self.frames_received = 0
-        """Frames received from the worker so far."""
         self.scheduling = ""
         """How the worker runs, e.g. ``"SCHED_OTHER nice 0 on CPUs [0]"``."""
         self._proc = ctx.Process(
@@ -433,7 +431,6 @@ class SensingWorker(ClosesOnExit):
                 return
             if kind == "frame":
                 self._frames.append(payload._replace(received=time.perf_counter()))
-                self.frames_received += 1
             elif kind == "error":
                 self._error = f"the sensing worker failed: {payload}"
 

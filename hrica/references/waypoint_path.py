@@ -80,11 +80,6 @@ class WaypointPath:
         """Time of one pass (including the optional approach segment) [s]."""
         return (len(self._points) - 1) * self.segment_time
 
-    def path(self, samples_per_segment: int = 20) -> np.ndarray:
-        """The geometric path, shape (K, 3) [m] (for plots and views)."""
-        t = np.linspace(0.0, self.duration, (len(self._points) - 1) * samples_per_segment + 1)
-        return np.array([self.sample(ti).p_d for ti in t])
-
     def sample(self, t: float) -> ReferenceSample:
         """p_d(t), ṗ_d(t) and the constant orientation at time ``t`` [s]."""
         T = self.segment_time

@@ -83,7 +83,7 @@ def record_sim(
         noise: Kinect v1 depth noise.
         resolution: ``"320x240"`` or ``"640x480"``.
     """
-    from ..experiments.tasks import experiment_camera, experiment_human
+    from ..scenarios.paper import experiment_camera, experiment_human
     from ..scene import KinectNoise, Scene, SyntheticKinect
     from ..scene.scene import paper_environment
 

@@ -81,7 +81,6 @@ class RemoteRobot(ClosesOnExit):
         username: User name, for services that require authentication.
         password: Password of ``username``.
         loss_timeout: Longest time [s] without a new state before the service counts as lost.
-        stale_timeout: Former name of ``loss_timeout`` (used when given).
         connect_timeout: Longest time [s] to connect and receive the first state.
         limit_tolerance: Tolerance of the limit check [rad, rad/s].
         enable: Call the robot's ``enable()`` if it is not enabled (default: refuse instead).
@@ -101,7 +100,6 @@ class RemoteRobot(ClosesOnExit):
         username: str | None = None,
         password: str | None = None,
         loss_timeout: float = 0.5,
-        stale_timeout: float | None = None,
         connect_timeout: float = 5.0,
         limit_tolerance: float = 1e-6,
         enable: bool = False,
@@ -112,8 +110,6 @@ class RemoteRobot(ClosesOnExit):
         self.n = robot.nv
         self._username = username
         self._password = password
-        if stale_timeout is not None:
-            loss_timeout = stale_timeout
         self.loss_timeout = positive(loss_timeout, "loss_timeout")
         self.connect_timeout = positive(connect_timeout, "connect_timeout")
         self.limit_tolerance = positive(limit_tolerance, "limit_tolerance", allow_zero=True)
