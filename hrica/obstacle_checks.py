@@ -49,11 +49,6 @@ def _pos(x: float) -> bool:
     return 0.0 < x < math.inf
 
 
-def _nonneg(x: float) -> bool:
-    """0 ≤ x < inf (False for NaN)."""
-    return 0.0 <= x < math.inf
-
-
 def _finite_array(a: Any) -> bool:
     """All entries finite."""
     return bool(np.isfinite(np.asarray(a, dtype=np.float64)).all())
@@ -69,20 +64,12 @@ def _three(what: str, v: Any) -> str | None:
     return f"{what} must be finite and > 0 [m], got {v.tolist()!r}"
 
 
-def _box(g: coal.Box) -> str | None:
-    return _three("half sides", g.halfSide)
-
-
 def _round(g: coal.Capsule) -> str | None:
     """Capsule, cylinder, cone: radius > 0, half length ≥ 0 (> 0 for a cone)."""
     r, h = g.radius, g.halfLength
-    if _pos(r) and (_pos(h) if type(g) is coal.Cone else _nonneg(h)):
+    if _pos(r) and (_pos(h) if type(g) is coal.Cone else 0.0 <= h < math.inf):
         return None
     return f"radius and half length must be finite and > 0 [m], got radius {r!r}, halfLength {h!r}"
-
-
-def _ellipsoid(g: coal.Ellipsoid) -> str | None:
-    return _three("radii", g.radii)
 
 
 def _plane(g: coal.Plane) -> str | None:
@@ -128,11 +115,11 @@ def _checker(g: coal.CollisionGeometry) -> Callable[[Any], str | None] | None:
 _CHECKS: tuple[tuple[type, Callable[[Any], str | None]], ...] = (
     (coal.OcTree, _octree),
     (coal.Sphere, _sphere),
-    (coal.Box, _box),
+    (coal.Box, lambda g: _three("half sides", g.halfSide)),
     (coal.Capsule, _round),
     (coal.Cylinder, _round),
     (coal.Cone, _round),
-    (coal.Ellipsoid, _ellipsoid),
+    (coal.Ellipsoid, lambda g: _three("radii", g.radii)),
     (coal.ConvexBase, _convex),
     (coal.Halfspace, _plane),
     (coal.Plane, _plane),

@@ -163,22 +163,8 @@ def register(sub: Any) -> None:
     p = sub.add_parser("replay", help="replay a ROS bag / depth folder in shadow mode")
     add_replay_arguments(p)
     p.set_defaults(func=replay_main)
-    try:
-        from ..calibration.cli import add_calibrate_arguments, calibrate_main
-    except ImportError:  # pragma: no cover
-        return
+    from ..calibration.cli import add_calibrate_arguments, calibrate_main
+
     c = sub.add_parser("calibrate-camera", help="camera pose from one depth frame of the robot")
     add_calibrate_arguments(c)
     c.set_defaults(func=calibrate_main)
-
-
-def main(argv: list[str] | None = None) -> int:  # pragma: no cover - python -m entry
-    """``python -m hrica.replay.cli replay ...``."""
-    parser = argparse.ArgumentParser(prog="hrica")
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    return int(args.func(args))
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
