@@ -32,11 +32,6 @@ class ChildProcess(ClosesOnExit):
         """Process id."""
         return int(self._proc.pid)
 
-    @property
-    def running(self) -> bool:
-        """Whether the process is alive."""
-        return self._proc.poll() is None
-
     def _wait_or_kill(self, timeout: float) -> None:
         try:
             self._proc.wait(timeout=timeout)
