@@ -33,6 +33,7 @@ influence distance d_i, and measures its own otherwise.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
@@ -181,15 +182,10 @@ class _HricaRun(_Run):
         p_d, v_d = self.scene.target(self.k)
         ref = ReferenceSample(p_d, v_d, self.scene.quat0, self.zero)
         q = self.q
-        if self.compiled:
+        with contextlib.nullcontext() if self.compiled else fast.disabled():
             t0 = time.perf_counter_ns()
             u = self._cycle(q, ref)
             t1 = time.perf_counter_ns()
-        else:
-            with fast.disabled():
-                t0 = time.perf_counter_ns()
-                u = self._cycle(q, ref)
-                t1 = time.perf_counter_ns()
         self.advance(q, u, p_d, t1 - t0 if timed else None)
 
 
