@@ -101,6 +101,11 @@ class ExperimentView:
         """URL of the live view (None without one)."""
         return self.view.url if self.view is not None else None
 
+    def show_reference(self, path: np.ndarray | None, target: Any) -> None:
+        """Draw the reference path and target frame once."""
+        if self.view is not None and path is not None:
+            self.view.show_reference(path, target)
+
     def __call__(self, info: Any) -> None:
         if info.perception is not None:
             res = info.perception
