@@ -144,18 +144,20 @@ def test_the_package_exports_the_controllers_references_obstacles_and_safety_lay
 
 
 @pytest.mark.parametrize(
-    ("old", "names"),
+    ("old", "new", "names"),
     [
-        ("hrica.controller", ("AvoidanceController", "AvoidanceStep")),
-        ("hrica.control.controller", ("KinematicController", "ControlResult")),
+        ("hrica.controller", "hrica", ("AvoidanceController", "AvoidanceStep")),
+        ("hrica.control.controller", "hrica", ("KinematicController", "ControlResult")),
+        ("hrica.experiments.tasks", "hrica.scenarios.paper", ("experiment_human", "P0", "R0")),
+        ("hrica.experiments.metrics", "hrica.runner.metrics", ("RunLog", "run_metrics")),
     ],
 )
-def test_old_import_paths_work_with_a_deprecation_warning(old, names, monkeypatch):
+def test_old_import_paths_work_with_a_deprecation_warning(old, new, names, monkeypatch):
     monkeypatch.delitem(sys.modules, old, raising=False)
     with pytest.warns(DeprecationWarning, match="deprecated"):
         module = importlib.import_module(old)
     for name in names:
-        assert getattr(module, name) is getattr(hrica, name)
+        assert getattr(module, name) is getattr(importlib.import_module(new), name)
 
 
 def test_the_new_paths_import_without_warnings():
