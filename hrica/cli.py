@@ -16,10 +16,6 @@ from .exceptions import HricaError
 __all__ = ["build_parser", "main"]
 
 
-#: ``--occlusion``: not given (None) = the safety profile's default (resolve_occlusion).
-_OCCLUSION = {None: None, "off": False, "on": True}
-
-
 def _config(args: argparse.Namespace, number: int, **over: Any) -> Any:
     from .experiments import ExperimentConfig
     from .robots.cli import robot_spec_from_args
@@ -30,7 +26,8 @@ def _config(args: argparse.Namespace, number: int, **over: Any) -> Any:
     kw: dict[str, Any] = dict(
         number=number, robot=robot_spec_from_args(args), duration_s=args.duration,
         human=not args.no_human, avoidance=not args.no_avoidance,
-        occlusion=_OCCLUSION[args.occlusion], **{k: getattr(args, k) for k in same},
+        occlusion={"off": False, "on": True}.get(args.occlusion),  # None: the profile's
+        **{k: getattr(args, k) for k in same},
     )  # fmt: skip
     kw.update(over)
     return ExperimentConfig(**kw)
@@ -156,7 +153,7 @@ def _run(args: argparse.Namespace) -> int:
     if not scenario.people:
         sensing = None
     elif args.sensing == "kinect":
-        occlusion = resolve_occlusion(args.safety, _OCCLUSION[args.occlusion])
+        occlusion = resolve_occlusion(args.safety, {"off": False, "on": True}.get(args.occlusion))
         sensing = KinectSensing(scenario, args.filter, occlusion=occlusion)
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)

@@ -23,7 +23,8 @@ from hrica.experiments.run import (
     experiment_sensing,
     validate_config,
 )
-from hrica.runner import OCCLUSION_BY_DEFAULT, KinectSensing, resolve_occlusion
+from hrica.runner import KinectSensing, resolve_occlusion
+from hrica.runner.profiles import OCCLUSION_BY_DEFAULT
 from hrica.safety.soak import SoakConfig
 
 #: profile → the occlusion it uses when none is given

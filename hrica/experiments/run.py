@@ -19,9 +19,8 @@ from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
 from ..robots.registry import RobotSpec, load_robot
 from ..runner import CycleInfo, KinectSensing, ProgressObserver, RunLog, SafetyLogObserver, run
-from ..runner.profiles import SAFETY_PROFILES, safety_profile
+from ..runner.profiles import SAFETY_PROFILES, resolve_occlusion, safety_profile
 from ..runner.run import json_number
-from ..runner.sensing import resolve_occlusion
 from ..scenarios import Scenario, experiment
 from ..scenarios.timing import Timing
 from ..state import RobotState
@@ -70,9 +69,8 @@ class ExperimentConfig(Timing):
             profiles of :func:`~hrica.runner.safety_profile` (watchdog, ISO/TS 15066 SSM and
             stop ramp; ``evade`` adds the velocity dampers, the table as a fixture).
         watchdog_max_age_s: Max age of obstacle data in the safe profile [s].
-        occlusion: The shadow behind every depth point is occupied (issue 13). None (the
-            default): the safety profile's default (:func:`~hrica.runner.resolve_occlusion`:
-            on for ``ssm`` and ``evade``, off — the paper's perception — for ``off``).
+        occlusion: The shadow behind every depth point is occupied (issue 13); None: the safety
+            profile's default (:func:`~hrica.runner.resolve_occlusion`: off for ``off``).
         cameras: Comma-separated camera presets (:func:`~hrica.scene.camera_presets`):
             ``"front"`` (the paper's Kinect, aimed at the robot's working area: the default),
             ``"front,side"``, ``"front,top"``.

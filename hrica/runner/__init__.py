@@ -10,21 +10,12 @@ from .contact import ContactRates, contact_keys, contact_rates
 from .ground_truth import human_distances
 from .metrics import RunLog, compute_metrics, run_metrics
 from .observers import CycleInfo, Observer, ProgressObserver, SafetyLogObserver
-from .profiles import SAFETY_PROFILES, safety_profile
+from .profiles import SAFETY_PROFILES, resolve_occlusion, safety_profile
 from .robot import Loop, RobotDriver, SimulatedDriver
 from .run import RunResult, run
-from .sensing import (
-    OCCLUSION_BY_DEFAULT,
-    CapsuleSensing,
-    Frame,
-    KinectSensing,
-    Sensing,
-    capsule_obstacle,
-    resolve_occlusion,
-)
+from .sensing import CapsuleSensing, Frame, KinectSensing, Sensing, capsule_obstacle
 
 __all__ = [
-    "OCCLUSION_BY_DEFAULT",
     "SAFETY_PROFILES",
     "CapsuleSensing",
     "ContactRates",

@@ -8,9 +8,30 @@ from typing import Any
 from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
 
-__all__ = ["SAFETY_PROFILES", "safety_profile"]
+__all__ = ["OCCLUSION_BY_DEFAULT", "SAFETY_PROFILES", "resolve_occlusion", "safety_profile"]
 
 SAFETY_PROFILES = ("off", "ssm", "evade")
+#: The profiles whose depth-camera perception is occlusion-aware unless told otherwise (issue
+#: #13: what the camera cannot see is not free); ``off`` (and ``watchdog``) keep the paper's.
+OCCLUSION_BY_DEFAULT = frozenset({"ssm", "evade"})
+
+
+def resolve_occlusion(profile: str, occlusion: bool | None = None) -> bool:
+    """The occlusion setting a run with safety ``profile`` uses: ``occlusion`` if given, else
+    the profile's default — on for ``ssm`` and ``evade``, off (the paper's perception) for
+    ``off`` (the one place this default is decided, for every command and config).
+
+    Raises:
+        InvalidParameterError: ``occlusion`` is not None (the profile's default), True or False.
+    """
+    if occlusion is None:
+        return profile in OCCLUSION_BY_DEFAULT
+    if not isinstance(occlusion, bool):
+        raise InvalidParameterError(
+            f"occlusion must be None (the safety profile's default), True or False, "
+            f"got {occlusion!r}"
+        )
+    return occlusion
 
 
 def safety_profile(

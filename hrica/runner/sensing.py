@@ -27,44 +27,18 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from ..exceptions import InvalidParameterError
 from ..geometry import capsule_distances
 from ..obstacles import Obstacle
 from ..safety.faults import INVALID_FRACTION, FaultPlan
 from ..scenarios.scenario import Scenario
 
 __all__ = [
-    "OCCLUSION_BY_DEFAULT",
     "CapsuleSensing",
     "Frame",
     "KinectSensing",
     "Sensing",
     "capsule_obstacle",
-    "resolve_occlusion",
 ]
-
-#: The safety profiles whose depth-camera perception is occlusion-aware unless told otherwise
-#: (issue #13: what the camera cannot see is not free). The paper's profile ``off`` (and the
-#: bare ``watchdog``) keep the published perception.
-OCCLUSION_BY_DEFAULT = frozenset({"ssm", "evade"})
-
-
-def resolve_occlusion(safety: str, occlusion: bool | None = None) -> bool:
-    """The occlusion setting a run with safety profile ``safety`` uses: ``occlusion`` if given,
-    else the profile's default — on for ``ssm`` and ``evade``, off for the paper's ``off``
-    (the one place this default is decided, for every command and config).
-
-    Raises:
-        InvalidParameterError: ``occlusion`` is not None (the profile's default), True or False.
-    """
-    if occlusion is None:
-        return safety in OCCLUSION_BY_DEFAULT
-    if not isinstance(occlusion, bool):
-        raise InvalidParameterError(
-            f"occlusion must be None (the safety profile's default), True or False, "
-            f"got {occlusion!r}"
-        )
-    return occlusion
 
 
 class Frame(NamedTuple):

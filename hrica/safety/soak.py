@@ -35,8 +35,7 @@ from ..robots.robot import Robot
 from ..runner import CapsuleSensing, KinectSensing, SafetyLogObserver, capsule_obstacle, run
 from ..runner.contact import contact_keys, contact_rates
 from ..runner.metrics import command_violations
-from ..runner.profiles import safety_profile
-from ..runner.sensing import resolve_occlusion
+from ..runner.profiles import resolve_occlusion, safety_profile
 from ..scenarios.random import soak_scenario
 from ..scenarios.timing import Timing
 from ..scene import paper_environment
@@ -87,10 +86,8 @@ class SoakConfig(Timing):
         path_clearance: Smallest horizontal distance [m] of the person's straight walking
             paths from the task point p0 (0: any path, the person may walk through the arm).
         occlusion: The Kinect scenarios' perception treats the shadow behind every depth point
-            as occupied (issue 13). None (the default): the profile's default
-            (:func:`~hrica.runner.resolve_occlusion`: on for ``ssm`` and ``evade``, off for
-            ``off`` and ``watchdog``); the JSON's ``details.parameters.occlusion`` is the
-            setting used.
+            as occupied (issue 13); None: the profile's (:func:`~hrica.runner.resolve_occlusion`),
+            the setting used is the JSON's ``details.parameters.occlusion``.
         cameras: The Kinect scenarios' cameras as presets (``"front,side"``,
             :func:`~hrica.scene.camera_presets`); empty: the scenario's own Kinect.
     """
