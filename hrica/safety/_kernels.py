@@ -4,10 +4,12 @@ Each kernel evaluates, in one compiled loop, the numpy (or plain Python) definit
 same name: in :mod:`hrica.safety.ssm` (``pair_speeds``, ``allowed_scales``, ``allowed_speed``,
 ``protective_distances``, ``pair_terms``, ``pair_table``, ``admissible``,
 ``verified_candidate``, ``qp_bounds``, ``report``, ``stop_time``), :mod:`hrica.safety.evasion`
-(``damper_rows``, ``self_pairs_near``, ``velocity_box``, ``joints_clear``; its
-``fixtures_clear`` is compiled there, from its own source) and :mod:`hrica.safety.layer`
-(``in_box``, ``within_limits``): the same IEEE operations in the same order, so the same
-numbers bit for bit (tested; ``verified_candidate``'s matrix product to 1 ulp).
+(``self_pairs_near``) and :mod:`hrica.safety.layer` (``in_box``, ``within_limits``): the same
+IEEE operations in the same order, so the same numbers bit for bit (tested;
+``verified_candidate``'s matrix product to 1 ulp). The evasion tail (:func:`tail_kernel`:
+``EvasionLayer.compute`` after its checks — ``damper_rows``, ``joints_clear`` and the joint
+rows, ``velocity_box``, ``fixtures_clear`` compiled from its own source, the QP and the SSM's
+check) is one call, tested equal to the definitions.
 :mod:`hrica.fast` switches between both; without Numba the definitions run. A few to a few
 tens of pairs per call: one compiled call costs less than the dozen small numpy calls of the
 definition.
@@ -24,10 +26,11 @@ try:  # the import probe: numba is optional
 except ImportError:  # pragma: no cover - exercised where numba is absent
     numba = None
 
-__all__ = ["KERNELS"]
+__all__ = ["KERNELS", "tail_kernel"]
 
 #: name → compiled kernel (empty without Numba).
 KERNELS: dict = {}
+tail_kernel = None  # the evasion tail's builder (below; None without Numba)
 
 if numba is not None:
 
@@ -136,54 +139,6 @@ if numba is not None:
         return True
 
     @numba.njit(cache=True)
-    def damper_rows(
-        D, within, normals, gradients, v_o, cap, mode, di, ds, xi, v_sep, p_link, p_obstacle
-    ):
-        """The rows of the pairs (see ``evasion.damper_rows``)."""  # pragma: no cover
-        n_l, n_o = D.shape
-        n = gradients.shape[2]
-        count = 0
-        for i in range(n_l):
-            for k in range(n_o):
-                if within[i, k] and (mode == 1 or D[i, k] < (ds if mode == 2 else di)):
-                    count += 1
-        ii = np.empty(count, dtype=np.intp)
-        kk = np.empty(count, dtype=np.intp)
-        d = np.empty(count)
-        A = np.empty((count, n))
-        b = np.empty(count)
-        W = np.empty((count, 2, 3))
-        r = 0
-        for i in range(n_l):
-            for k in range(n_o):
-                x = D[i, k]
-                if not (within[i, k] and (mode == 1 or x < (ds if mode == 2 else di))):
-                    continue
-                ii[r], kk[r], d[r] = i, k, x
-                for j in range(n):
-                    A[r, j] = -gradients[i, k, j]
-                for j in range(3):
-                    W[r, 0, j] = p_link[i, k, j]
-                    W[r, 1, j] = p_obstacle[i, k, j]
-                if mode == 2:
-                    b[r] = 0.0
-                else:
-                    bound = cap[i, k] if mode == 1 else math.inf
-                    if x < di:
-                        a = (
-                            normals[i, k, 0] * v_o[k, 0]
-                            + normals[i, k, 1] * v_o[k, 1]
-                            + normals[i, k, 2] * v_o[k, 2]
-                        )
-                        damper = xi * (x - ds) / (di - ds) - (a if a > 0.0 else 0.0)
-                        bound = min(bound, damper)
-                    if x < ds:
-                        bound = min(bound, -v_sep)
-                    b[r] = bound
-                r += 1
-        return ii, kk, d, A, b, W
-
-    @numba.njit(cache=True)
     def _tau(u, inv_a):  # pragma: no cover - compiled
         t = 0.0
         for i in range(u.shape[0]):
@@ -237,9 +192,8 @@ if numba is not None:
         return x, v, ok
 
     KERNELS.update(
-        pair_terms=pair_terms, admissible=admissible, damper_rows=damper_rows,
-        verified_candidate=verified_candidate,
-    )  # fmt: skip
+        pair_terms=pair_terms, admissible=admissible, verified_candidate=verified_candidate
+    )
 
     @numba.njit(cache=True)
     def self_pairs_near(P, gi, gj, reach, limit):  # pragma: no cover - compiled
@@ -253,22 +207,7 @@ if numba is not None:
                 return True
         return False
 
-    @numba.njit(cache=True)
-    def velocity_box(q, lower, upper, vmax, margin, dt):  # pragma: no cover - compiled
-        """ℓ, h of the evasion QP's box (see ``evasion.velocity_box``)."""
-        n = q.shape[0]
-        lo = np.empty(n)
-        hi = np.empty(n)
-        for i in range(n):
-            x = (lower[i] + margin - q[i]) / dt
-            x = 0.0 if x > 0.0 else x
-            lo[i] = -vmax[i] if -vmax[i] > x else x
-            y = (upper[i] - margin - q[i]) / dt
-            y = 0.0 if y < 0.0 else y
-            hi[i] = vmax[i] if vmax[i] < y else y
-        return lo, hi
-
-    KERNELS.update(self_pairs_near=self_pairs_near, velocity_box=velocity_box)
+    KERNELS.update(self_pairs_near=self_pairs_near)
 
     @numba.njit(cache=True)
     def pair_table(D, within, eta_lim, vh_o, margin_o, t_r, gradients):  # pragma: no cover
@@ -362,14 +301,6 @@ if numba is not None:
     KERNELS.update(stop_time=_tau, qp_bounds=qp_bounds, report=report)
 
     @numba.njit(cache=True)
-    def joints_clear(q, lower, upper, room):  # pragma: no cover - compiled
-        """Every joint at least ``room`` from both bounds (see ``evasion.joints_clear``)."""
-        for i in range(q.shape[0]):
-            if not (upper[i] - q[i] >= room and q[i] - lower[i] >= room):
-                return False
-        return True
-
-    @numba.njit(cache=True)
     def in_box(q, lower, upper):  # pragma: no cover - compiled
         """lower ≤ q ≤ upper for every joint (see ``layer.in_box``)."""
         for i in range(q.shape[0]):
@@ -377,7 +308,7 @@ if numba is not None:
                 return False
         return True
 
-    KERNELS.update(joints_clear=joints_clear, in_box=in_box)
+    KERNELS.update(in_box=in_box)
 
     @numba.njit(cache=True)
     def within_limits(u, q, lower, upper, vmax, dt, margin):  # pragma: no cover - compiled
@@ -685,28 +616,6 @@ if numba is not None:
     KERNELS.update(uniform=uniform, admits_within=admits_within)
 
     @numba.njit(cache=True)
-    def damper_rows_kept(
-        D, within, normals, gradients, v_o, cap, mode, di, ds, xi, v_sep, p_link, p_obstacle,
-        min_gradient2,
-    ):  # fmt: skip # pragma: no cover - compiled
-        """``evasion._drop_flat(damper_rows(...))``'s rows: those with ‖∇η‖² ≥
-        ``min_gradient2``."""
-        ii, kk, d, A, b, W = damper_rows(
-            D, within, normals, gradients, v_o, cap, mode, di, ds, xi, v_sep, p_link, p_obstacle
-        )
-        keep = np.empty(ii.shape[0], dtype=np.bool_)
-        for r in range(ii.shape[0]):
-            s = 0.0
-            for j in range(A.shape[1]):
-                s += A[r, j] * A[r, j]
-            keep[r] = s >= min_gradient2
-        if keep.all():
-            return ii, kk, d, A, b, W
-        return ii[keep], kk[keep], d[keep], A[keep], b[keep], W[keep]
-
-    KERNELS.update(damper_rows_kept=damper_rows_kept)
-
-    @numba.njit(cache=True)
     def ssm_pass(
         u_bar, fractions, rows, sep_w, vh_w, m_w, stack, n_pairs, free_bound, radii, free_idx,
         a0_f, vh_f, a0, inv_a, t_r, v_h, margin, sep, vmax, decel, tol, fn, sett,
@@ -729,3 +638,189 @@ if numba is not None:
         return method, u, v, allowed, s, t_s, protective, j, a_s
 
     KERNELS.update(ssm_pass=ssm_pass)
+
+    @numba.njit(cache=True)
+    def _damper_block(
+        D, within, normals, gradients, v_o, cap, mode, clip_cap, di, ds, xi, v_sep, p_link,
+        p_obstacle, min_gradient2, A, b, d, W, ii, kk, r,
+    ):  # fmt: skip # pragma: no cover - compiled
+        """``evasion._drop_flat(evasion.damper_rows(...))``'s rows of one distance set,
+        written from row ``r`` of the outputs (``clip_cap``: the cap is max(cap, 0), as the
+        layer makes it from the SSM's v_r); returns the next free row."""
+        n_l, n_o = D.shape
+        n = gradients.shape[2]
+        for i in range(n_l):
+            for k in range(n_o):
+                x = D[i, k]
+                if not (within[i, k] and (mode == 1 or x < (ds if mode == 2 else di))):
+                    continue
+                s = 0.0
+                for j in range(n):
+                    s += gradients[i, k, j] * gradients[i, k, j]
+                if not s >= min_gradient2:
+                    continue  # ‖∇η‖ < 10⁻⁶ m/rad: no joint can change this distance
+                ii[r], kk[r], d[r] = i, k, x
+                for j in range(n):
+                    A[r, j] = -gradients[i, k, j]
+                for j in range(3):
+                    W[r, 0, j] = p_link[i, k, j]
+                    W[r, 1, j] = p_obstacle[i, k, j]
+                if mode == 2:
+                    b[r] = 0.0
+                else:  # np.maximum(a, 0) is a if a >= 0 else 0; np.minimum is min
+                    bound = math.inf
+                    if mode == 1:
+                        c = cap[i, k]
+                        bound = (c if c >= 0.0 else 0.0) if clip_cap else c
+                    if x < di:
+                        a = (
+                            normals[i, k, 0] * v_o[k, 0]
+                            + normals[i, k, 1] * v_o[k, 1]
+                            + normals[i, k, 2] * v_o[k, 2]
+                        )
+                        bound = min(bound, xi * (x - ds) / (di - ds) - (a if a >= 0.0 else 0.0))
+                    if x < ds:
+                        bound = min(bound, -v_sep)
+                    b[r] = bound
+                r += 1
+        return r
+
+    def _evasion_tail(
+        obs, v_o, cap, fix, v_f, extra, q, limits, par, flags, speed_cap, H, u_bar, fn, sett,
+        P, caps, boxes, self_pairs, adm, fout, iout, bout,
+    ):  # fmt: skip # pragma: no cover - compiled by tail_kernel()
+        """``EvasionLayer.compute`` after its checks, in one call (see ``tail_kernel``)."""
+        D, within, normals, gradients, p_link, p_obstacle = obs
+        Df, withinf, normalsf, gradientsf, pf_link, pf_obstacle = fix
+        Ax, bx, dx, Wx, softx = extra
+        mode, clip_cap, stopping, test_fixtures, test_self, check = flags
+        lower, upper, vmax, weights = limits[0], limits[1], limits[2], limits[3]
+        n = q.shape[0]
+        if test_fixtures:
+            geoms, half, radius = caps
+            if not fixtures_clear(P, geoms, half, radius, boxes[0], boxes[1], par[14]):
+                return -1, 0, 0, 0, 0, 0, 0.0, False
+        if test_self:
+            gi, gj, reach = self_pairs
+            if self_pairs_near(P, gi, gj, reach, par[15]):
+                return -2, 0, 0, 0, 0, 0, 0.0, False
+        rmax = bout.shape[0] // 2
+        A = np.empty((rmax, n))
+        b = np.empty(rmax)
+        d = np.empty(rmax)
+        W = np.empty((rmax, 2, 3))
+        ii = np.empty(rmax, dtype=np.intp)
+        kk = np.empty(rmax, dtype=np.intp)
+        r_o = _damper_block(
+            D, within, normals, gradients, v_o, cap, mode, clip_cap, par[0], par[1], par[2],
+            par[3], p_link, p_obstacle, par[12], A, b, d, W, ii, kk, 0,
+        )  # fmt: skip
+        r = _damper_block(
+            Df, withinf, normalsf, gradientsf, v_f, Df, 2 if stopping else 0, False, par[4],
+            par[5], par[6], par[3], pf_link, pf_obstacle, par[12], A, b, d, W, ii, kk, r_o,
+        )  # fmt: skip
+        r_f = r - r_o
+        for e in range(bx.shape[0]):  # the self rows, as given
+            A[r] = Ax[e]
+            b[r], d[r] = bx[e], dx[e]
+            W[r] = Wx[e]
+            ii[r], kk[r] = -1, -1
+            r += 1
+        r_j = 0
+        if not stopping:  # joint dampers: evasion.joints_clear, then EvasionLayer._joint_rows
+            room, safety, xi_q = par[7], par[8], par[9]
+            clear = True
+            for i in range(n):
+                if not (upper[i] - q[i] >= room and q[i] - lower[i] >= room):
+                    clear = False
+            if not clear:
+                span = room - safety
+                for i in range(n):
+                    for side in range(2):
+                        x = upper[i] - q[i] if side == 0 else q[i] - lower[i]
+                        if not x < room:
+                            continue
+                        for j in range(n):
+                            A[r, j] = 0.0
+                        A[r, i] = 1.0 if side == 0 else -1.0
+                        v = xi_q * (x - safety) / span
+                        b[r], d[r] = (0.0 if 0.0 >= v else v), x
+                        for j in range(3):
+                            W[r, 0, j] = W[r, 1, j] = math.nan
+                        ii[r], kk[r] = i, side
+                        r += 1
+                        r_j += 1
+        # the box (evasion.velocity_box; then the speed cap): np.minimum(a, b) is a if a <= b
+        margin, dt = par[10], par[11]
+        lo = np.empty(n)
+        hi = np.empty(n)
+        for i in range(n):
+            x = (lower[i] + margin - q[i]) / dt
+            x = 0.0 if 0.0 <= x else x
+            lo[i] = -vmax[i] if -vmax[i] >= x else x
+            y = (upper[i] - margin - q[i]) / dt
+            y = 0.0 if 0.0 >= y else y
+            hi[i] = vmax[i] if vmax[i] <= y else y
+            if speed_cap.shape[0]:
+                c = speed_cap[i]
+                lo[i] = lo[i] if lo[i] >= -c else -c
+                hi[i] = hi[i] if hi[i] <= c else c
+        soft = np.empty(r, dtype=np.bool_)
+        for e in range(r):
+            if e < r_o + r_f:
+                soft[e] = not stopping
+            else:
+                soft[e] = softx[e - r_o - r_f] if e < r - r_j else False
+        A_r = A[:r]
+        x, status, slack, active, it, lam, bound = projection(
+            H, weights, u_bar, A_r, b[:r], lo, hi, soft, fn, sett, par[13]
+        )
+        rate = np.dot(A_r, x) if r else np.zeros(0)
+        ok = False
+        if check:  # SpeedSeparationMonitor.admits(free_pairs=False) of the command
+            rows, sep, v_h, m_w, inv_a, vmax_s, t_r, tol = adm
+            ok = admits_within(rows, x, vmax_s, sep, v_h, m_w, inv_a, t_r, tol)
+        # packed: x (n) | d | A (r n) | b | witness (6 r) | slack | bound | rate; ii | kk;
+        # soft | active
+        fout[:n] = x
+        o = n
+        for j in range(r):
+            fout[o + j] = d[j]
+        o += r
+        for j in range(r):
+            for c in range(n):
+                fout[o + j * n + c] = A[j, c]
+        o += r * n
+        for j in range(r):
+            fout[o + j] = b[j]
+        o += r
+        for j in range(r):
+            for s in range(2):
+                for c in range(3):
+                    fout[o + 6 * j + 3 * s + c] = W[j, s, c]
+        o += 6 * r
+        for j in range(r):
+            fout[o + j] = slack[j]
+            fout[o + r + j] = bound[j]
+            fout[o + 2 * r + j] = rate[j]
+        for j in range(r):
+            iout[j], iout[r + j] = ii[j], kk[j]
+            bout[j], bout[r + j] = soft[j], active[j]
+        return r_o, r_f, r - r_o - r_f - r_j, r_j, status, it, lam, ok
+
+    def tail_kernel():
+        """The compiled :func:`_evasion_tail` (with the compiled exact capsule–box test
+        ``evasion.fixtures_clear``), built on first use."""
+        if "evasion_tail" not in KERNELS:
+            from ..geometry import compiled_closest
+            from .evasion import fixtures_clear as f
+
+            jit = numba.njit(cache=True)
+            g = dict(globals())
+            g["closest_segment_box"] = compiled_closest()["closest_segment_box"]
+            KERNELS["fixtures_clear"] = g["fixtures_clear"] = jit(
+                type(f)(f.__code__, g, "fixtures_clear")
+            )
+            f = _evasion_tail
+            KERNELS["evasion_tail"] = jit(type(f)(f.__code__, g, "evasion_tail"))
+        return KERNELS["evasion_tail"]

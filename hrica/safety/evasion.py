@@ -93,8 +93,10 @@ from ..obstacles import Obstacle
 from ..robots.capsules import segment_of
 from ..robots.robot import Robot
 from ..state import RobotState
+from . import _daqp
 from ._kernels import KERNELS as _KERNELS
-from .qp import QPSolution, WeightedProjection
+from ._kernels import tail_kernel as _tail_kernel
+from .qp import _ACTIVE_TOL, _SETTINGS, _STATUS, QPSolution, WeightedProjection
 
 __all__ = ["EvasionLayer", "EvasionParameters", "EvasionResult", "EvasionRows", "scene_fixtures"]
 
@@ -341,23 +343,6 @@ def damper_rows(
 #: Margin over the fixtures' cutoff d_i of :func:`fixtures_clear` [m]: far above the 10⁻⁹ m
 #: agreement of the closed form with Coal.
 _CLEAR_MARGIN = 1e-6
-_CLEAR_COMPILED = None
-
-
-def _fixtures_clear():
-    """The Numba compilation of :func:`fixtures_clear` (its closest-point function compiled
-    too; on first use)."""
-    global _CLEAR_COMPILED
-    if _CLEAR_COMPILED is None:
-        import numba
-
-        from ..geometry import compiled_closest
-
-        g = dict(globals())
-        g["closest_segment_box"] = compiled_closest()["closest_segment_box"]
-        code = fixtures_clear.__code__
-        _CLEAR_COMPILED = numba.njit(cache=True)(type(fixtures_clear)(code, g, "fixtures_clear"))
-    return _CLEAR_COMPILED
 
 
 def _fixture_boxes(fixtures, out=None) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
@@ -549,6 +534,25 @@ class EvasionLayer:
         self._view_of = None  # (GeometryData, its placement view) of the last state
         n_f = len(self.fixtures)
         self._box_buffers = (np.empty((n_f, 3, 4)), np.empty((n_f, 3)))  # _fixture_boxes
+        # the tail kernel's constants (_tail): limits, parameters, empty distance sets / rows
+        self._limits = np.stack((self._lo, self._hi, self._vmax, self.weights))
+        self._par = np.array([
+            p.influence, p.safety, p.xi, p.separation_speed, p.fixture_influence,
+            p.fixture_safety, p.fixture_xi, p.joint_influence, p.joint_safety, p.joint_xi,
+            self.limit_margin, self.dt, _MIN_GRADIENT2, _ACTIVE_TOL,
+            p.fixture_influence + _CLEAR_MARGIN, p.self_influence,
+        ])  # fmt: skip
+        e3 = np.zeros((0, 0, 3))
+        self._no_pairs = (np.zeros((0, 0)), np.zeros((0, 0), bool), e3, np.zeros((0, 0, n)), e3, e3)
+        self._no_rows = (np.zeros((0, n)), np.zeros(0), np.zeros(0), np.zeros((0, 2, 3)),
+                         np.zeros(0, bool))  # fmt: skip
+        self._no_admit = (np.zeros((0, n)), *(np.zeros(0),) * 3, np.ones(n), np.ones(n), 0.0, 0.0)
+        self._names_of = None  # (links, labels, their "link|obstacle" names)
+        self._no_vo, self._no_speed_cap = np.zeros((0, 3)), np.zeros(0)
+        self._caps = (self._cap_geoms, self._cap_half, self._cap_radius)
+        sp = self._self
+        self._self_arrays = (sp.i, sp.j, sp.reach) if sp is not None and sp.pairs else (
+            np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0))  # fmt: skip
 
     # ----------------------------------------------------------------- rows
     # Each builder returns a block of rows (kinds, labels, d, A, b, soft, pairs) or None, in
@@ -569,11 +573,7 @@ class EvasionLayer:
             cap if cap is not None else dist.distances, mode, di, ds, xi, p.separation_speed,
             dist.points_link, dist.points_obstacle,
         )  # fmt: skip
-        compiled = fast.enabled() and _KERNELS
-        if compiled:  # _drop_flat's rows, in the same call
-            ii, kk, d, A, b, witness = _KERNELS["damper_rows_kept"](*args, _MIN_GRADIENT2)
-        else:
-            ii, kk, d, A, b, witness = damper_rows(*args)
+        ii, kk, d, A, b, witness = damper_rows(*args)
         r = ii.size
         if not r:
             return None
@@ -581,8 +581,9 @@ class EvasionLayer:
         links, labels = dist.links, dist.labels
         il, kl = ii.tolist(), kk.tolist()
         names = [f"{links[i].name}|{labels[k]}" for i, k in zip(il, kl, strict=True)]
-        block = (kind,) * r, names, d, A, b, soft, tuple(zip(il, kl, strict=True)), witness
-        return block if compiled else _drop_flat(block)
+        return _drop_flat(
+            ((kind,) * r, names, d, A, b, soft, tuple(zip(il, kl, strict=True)), witness)
+        )
 
     def _self_rows(self, state: RobotState, H, stopping: bool = False):
         sp = self._self
@@ -645,12 +646,9 @@ class EvasionLayer:
         gap = np.maximum(np.maximum(self._box_lo[:, None] - hi, lo - self._box_hi[:, None]), 0.0)
         return bool(((gap * gap).sum(axis=2) < self.params.fixture_influence**2).any())
 
-    def _placements(self, state: RobotState) -> NDArray[np.float64] | None:
+    def _placements(self, state: RobotState) -> NDArray[np.float64]:
         """The (n_g, 12) view of the state's ``oMg``
-        (:func:`~hrica.avoidance.primitive_pairs.placement_view`, kept per ``GeometryData``)
-        when :mod:`hrica.fast` is on, else None (then the numpy definitions run)."""
-        if not (fast.enabled() and _KERNELS):
-            return None
+        (:func:`~hrica.avoidance.primitive_pairs.placement_view`, kept per ``GeometryData``)."""
         data = state.collision_data
         last = self._view_of
         if last is None or last[0] is not data:
@@ -658,25 +656,6 @@ class EvasionLayer:
 
             self._view_of = last = (data, placement_view(data.oMg))
         return last[1]
-
-    def _fixtures_in_range(self, view, H) -> bool:
-        """The fixtures' distances must be measured: :meth:`_fixtures_near` (the numpy
-        definition, ``view`` None), or, compiled, not :func:`fixtures_clear` — exact capsule–box
-        distances, which prove "nothing within d_i" wherever the boxes' bound does and more
-        (then the fixtures' calculator, whose capsule–box closed form and Coal agree to 10⁻⁹ m,
-        would find no pair within d_i: the same rows, none)."""
-        if view is None:
-            return self._fixtures_near(H)
-        boxes = _fixture_boxes(self.fixtures, self._box_buffers)
-        if boxes is None or not self._all_capsules:
-            H = np.array([self._homogeneous(view, g) for g in self._geoms])
-            return self._fixtures_near(H)
-        if not self._moving_caps:
-            return False
-        return not _fixtures_clear()(
-            view, self._cap_geoms, self._cap_half, self._cap_radius, boxes[0], boxes[1],
-            self.params.fixture_influence + _CLEAR_MARGIN,
-        )  # fmt: skip
 
     @staticmethod
     def _homogeneous(view, g: int) -> NDArray[np.float64]:
@@ -694,9 +673,7 @@ class EvasionLayer:
     def _joint_rows(self, q: NDArray[np.float64]):
         p = self.params
         span = p.joint_influence - p.joint_safety
-        if (_KERNELS["joints_clear"] if fast.enabled() and _KERNELS else joints_clear)(
-            q, self._lo, self._hi, p.joint_influence
-        ):
+        if joints_clear(q, self._lo, self._hi, p.joint_influence):
             return None
         up, down = self._hi - q, q - self._lo
         room = np.stack((up, down), axis=1)  # (n, 2): to the upper, lower bound
@@ -715,8 +692,7 @@ class EvasionLayer:
     def box(self, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """ℓ, h of the module docstring at θ = q, shape (n,) each [rad/s] (ℓ ≤ 0 ≤ h;
         :func:`velocity_box`)."""
-        f = _KERNELS["velocity_box"] if fast.enabled() and _KERNELS else velocity_box
-        return f(q, self._lo, self._hi, self._vmax, self.limit_margin, self.dt)
+        return velocity_box(q, self._lo, self._hi, self._vmax, self.limit_margin, self.dt)
 
     def rows(
         self,
@@ -733,21 +709,11 @@ class EvasionLayer:
         if distances is not None and distances.distances.size:
             blocks.append(self._pair_rows(distances, obstacles, "obstacle", approach_cap, stopping))
         oMg = state.collision_data.oMg
-        view = self._placements(state)
-        H = None
-        if view is None:
-            H = np.array([oMg[g].homogeneous for g in self._geoms]) if self._geoms else None
-        if self.fixtures and self._fixtures_in_range(view, H):
+        H = np.array([oMg[g].homogeneous for g in self._geoms]) if self._geoms else None
+        if self.fixtures and self._fixtures_near(H):
             fd = self._fixture_calc.compute(state, self.fixtures)
             blocks.append(self._pair_rows(fd, self.fixtures, "fixture", None, stopping))
-        sp = self._self
-        if view is not None and sp is not None and sp.pairs:
-            # the centre-distance bound of _self_rows, compiled: no pair near, no rows
-            if _KERNELS["self_pairs_near"](view, sp.i, sp.j, sp.reach, self.params.self_influence):
-                H = np.array([oMg[g].homogeneous for g in self._geoms])
-                blocks.append(_drop_flat(self._self_rows(state, H, stopping)))
-        else:
-            blocks.append(_drop_flat(self._self_rows(state, H, stopping)))
+        blocks.append(_drop_flat(self._self_rows(state, H, stopping)))
         if not stopping:
             blocks.append(self._joint_rows(state.q))
         blocks = [blk for blk in blocks if blk is not None]
@@ -820,13 +786,141 @@ class EvasionLayer:
                     f"approach_cap must have shape {distances.distances.shape} without NaN, "
                     f"got {cap.shape}"
                 )
-        rows, distances = self.rows(state, obstacles, distances, cap, stopping)
-        lo, hi = self.box(state.q)
+        c = None
         if speed_cap is not None:
             c = as_vector(speed_cap, state.n, "speed_cap", InvalidParameterError)
             if np.any(c < 0):
                 raise InvalidParameterError(f"speed_cap must be >= 0, got {c.tolist()}")
+        if fast.enabled() and _KERNELS and _daqp.available():
+            return self._tail(state, u_bar, obstacles, distances, cap, False, c, stopping)[0]
+        rows, distances = self.rows(state, obstacles, distances, cap, stopping)
+        lo, hi = self.box(state.q)
+        if c is not None:
             lo, hi = np.maximum(lo, -c), np.minimum(hi, c)
         sol = self._qp.solve(u_bar, rows.A, rows.b, lo, hi, rows.soft)
         rate = rows.A @ sol.u if len(rows.b) else np.zeros(0)
         return EvasionResult(sol.u, u_bar, rows, sol, rate, distances)
+
+    def _tail(self, state, u_bar, obstacles, distances, cap, clip_cap, speed_cap, stopping,
+              admit=None):  # fmt: skip
+        """:meth:`compute` after its checks, compiled (:func:`~hrica.safety._kernels.
+        tail_kernel`: the rows of :meth:`rows`, the box, the QP, the rates and, with ``admit``
+        (the SSM's within-pair terms), :meth:`SpeedSeparationMonitor.admits` of the command,
+        in one call; Coal's fixture distances and the self rows, when a pair may be in range,
+        from Python). ``clip_cap``: ``cap`` is the SSM's v_r, the cap max(v_r, 0). Returns
+        (the result, admissible)."""
+        if obstacles and distances is None:
+            distances = self._obstacle_calc.compute(state, obstacles)
+        n = state.n
+        obs, v_o, mode, r_max = self._no_pairs, self._no_vo, 0, 2 * n
+        if distances is not None and distances.distances.size:
+            dist = distances
+            obs = (dist.distances, dist.within, dist.normals, dist.gradients, dist.points_link,
+                   dist.points_obstacle)  # fmt: skip
+            n_l, n_o = dist.distances.shape
+            v_o = np.zeros((n_o, 3))
+            if not stopping:
+                for k in range(min(len(obstacles), n_o)):
+                    v_o[k] = obstacles[k].velocity
+            mode = 2 if stopping else (1 if cap is not None else 0)
+            r_max += n_l * n_o
+        view = self._placements(state)
+        fix, v_f, boxes, test_fix = self._no_pairs, self._no_vo, self._box_buffers, False
+        fixtures = self.fixtures
+        if fixtures:
+            read = _fixture_boxes(fixtures, self._box_buffers)
+            if read is None or not self._all_capsules:  # the box bound decides
+                H = np.array([self._homogeneous(view, g) for g in self._geoms])
+                if self._fixtures_near(H):
+                    fix, v_f = self._fixture_set(state, stopping)
+            else:
+                test_fix = bool(self._moving_caps)
+        sp = self._self
+        test_self = sp is not None and bool(sp.pairs)
+        extra, self_block = self._no_rows, None
+        args = [
+            obs, v_o, cap if mode == 1 else obs[0], fix, v_f, extra, state.q, self._limits,
+            self._par, (mode, bool(clip_cap), bool(stopping), test_fix, test_self, admit is not None),
+            self._no_speed_cap if speed_cap is None else speed_cap, self._qp._H, u_bar,
+            _daqp.FUNCTION, _SETTINGS, view, self._caps, boxes, self._self_arrays,
+            self._no_admit if admit is None else admit,
+        ]  # fmt: skip
+        kernel = _tail_kernel()
+        while True:
+            r_max_all = r_max + len(fixtures) * len(self._fixture_calc.links) + len(extra[1])
+            fout = np.empty(n + r_max_all * (n + 11))
+            iout = np.empty(2 * r_max_all, dtype=np.intp)
+            bout = np.empty(2 * r_max_all, dtype=bool)
+            r_o, r_f, r_x, r_j, status, it, lam, ok = kernel(*args, fout, iout, bout)
+            if r_o == -1:  # a fixture may be within d_i: Coal measures them
+                args[3], args[4] = self._fixture_set(state, stopping)
+                flags = args[9]
+                args[9] = (*flags[:3], False, *flags[4:])
+            elif r_o == -2:  # a self pair may be within d_i
+                oMg = state.collision_data.oMg
+                H = np.array([oMg[g].homogeneous for g in self._geoms])
+                self_block = _drop_flat(self._self_rows(state, H, stopping))
+                if self_block is not None:
+                    extra = (self_block[3], self_block[4], self_block[2], self_block[7],
+                             self_block[5])  # fmt: skip
+                    args[5] = extra
+                flags = args[9]
+                args[9] = (*flags[:4], False, flags[5])
+            else:
+                break
+        r = r_o + r_f + r_x + r_j
+        x = fout[:n]
+        o = n
+        d = fout[o : o + r]
+        A = fout[o + r : o + r + r * n].reshape(r, n)
+        o += r + r * n
+        b = fout[o : o + r]
+        witness = fout[o + r : o + 7 * r].reshape(r, 2, 3)
+        o += 7 * r
+        slack, bound, rate = fout[o : o + r], fout[o + r : o + 2 * r], fout[o + 2 * r : o + 3 * r]
+        il, kl = iout[:r].tolist(), iout[r : 2 * r].tolist()
+        r_p = r_o + r_f
+        kind = ("obstacle",) * r_o + ("fixture",) * r_f
+        label = []
+        if r_o:
+            grid = self._pair_names(distances)
+            label += [grid[i][k] for i, k in zip(il[:r_o], kl[:r_o], strict=True)]
+        if r_f:
+            fl = self._fixture_calc.links
+            for i, k in zip(il[r_o:r_p], kl[r_o:r_p], strict=True):
+                label.append(f"{fl[i].name}|{fixtures[k].label}")
+        pair = tuple(zip(il[:r_p], kl[:r_p], strict=True))
+        if r_x:
+            kind += self_block[0]
+            label += self_block[1]
+            pair += self_block[6]
+        if r_j:
+            kind += ("joint",) * r_j
+            jl = self._joint_labels
+            label += [jl[i][s] for i, s in zip(il[r - r_j :], kl[r - r_j :], strict=True)]
+            pair += ((-1, -1),) * r_j
+        rows = EvasionRows(kind, tuple(label), d, A, b, bout[:r], pair, witness)
+        sol = QPSolution(x, _STATUS[status], slack, bout[r : 2 * r], it, lam, bound)
+        return EvasionResult(x, u_bar, rows, sol, rate, distances), ok
+
+    def _fixture_set(self, state, stopping):
+        """The fixtures' distance set (Coal) as the tail kernel takes it, and their v_O."""
+        fd = self._fixture_calc.compute(state, self.fixtures)
+        v_f = np.zeros((len(self.fixtures), 3))
+        if not stopping:
+            for k, f in enumerate(self.fixtures):
+                v_f[k] = f.velocity
+        if not fd.distances.size:
+            return self._no_pairs, self._no_vo
+        return (fd.distances, fd.within, fd.normals, fd.gradients, fd.points_link,
+                fd.points_obstacle), v_f  # fmt: skip
+
+    def _pair_names(self, distances: LinkDistances) -> list[list[str]]:
+        """The ``"link|obstacle"`` label of every pair of ``distances`` (kept while its links
+        and labels stay the same)."""
+        key = (distances.links, distances.labels)
+        last = self._names_of
+        if last is None or last[0] != key:
+            grid = [[f"{li.name}|{lab}" for lab in key[1]] for li in key[0]]
+            self._names_of = last = (key, grid)
+        return last[1]

@@ -76,10 +76,11 @@ from ..control.velocity_limits import limit_command
 from ..obstacles import Obstacle
 from ..references.sample import ReferenceSample
 from ..state import RobotState
+from . import _daqp
 from ._kernels import KERNELS as _KERNELS
 from .deceleration import CommandRamp, deceleration_limits
 from .evasion import EvasionLayer, EvasionResult
-from .ssm import SpeedSeparationMonitor, SSMResult
+from .ssm import RETREAT_TOLERANCE, SpeedSeparationMonitor, SSMResult
 from .watchdog import PerceptionWatchdog, WatchdogStatus
 
 __all__ = ["CycleMode", "Incident", "SafeStep", "SafetyLayer"]
@@ -259,11 +260,18 @@ class SafetyLayer:
         u[above] = np.minimum(u[above], rec[above])
         return u, out
 
-    def _check_evasion(self, state, u, obstacles, distances, cap, ssm, ev) -> EvasionResult:
+    def _check_evasion(
+        self, state, u, obstacles, distances, cap, ssm, ev, admitted=None
+    ) -> EvasionResult:
         """The evasion command, verified by the SSM on the pairs within the cutoff (step 4c of
-        the module docstring)."""
-        if self.ssm.admits(state, ev.u, distances, obstacles, free_pairs=False):
+        the module docstring; ``admitted``: that check's verdict if known, ``cap`` None: the
+        cap made of the SSM's v_r)."""
+        if admitted is None:
+            admitted = self.ssm.admits(state, ev.u, distances, obstacles, free_pairs=False)
+        if admitted:
             return ev._replace(ssm_check="admissible")
+        if cap is None:
+            cap = np.where(distances.within, np.maximum(ssm.directed_speed, 0.0), np.inf)
         # the dampers' retreat raised a joint speed, so T_s and S_p of an approaching pair:
         # solve again with |u_i| ≤ a_i T1 (T1 = T_s of the first solution: its own speeds stay
         # feasible) and every approach within v_a(T1) (then v_r ≤ v_a(T1) ≤ v_a(T_s))
@@ -386,14 +394,26 @@ class SafetyLayer:
         ev = None
         if self.evasion is not None and step is not None:
             distances = step.field.distances if step.field is not None else None
-            cap = None
-            if ssm is not None and distances is not None and distances.distances.size:
-                cap = np.where(distances.within, np.maximum(ssm.directed_speed, 0.0), np.inf)
-            ev = self.evasion.compute(
-                state, u, obstacles, distances, approach_cap=cap, stopping=stop
-            )
-            if self.verify_evasion and ssm is not None and distances is not None:
-                ev = self._check_evasion(state, u, obstacles, distances, cap, ssm, ev)
+            capped = ssm is not None and distances is not None and distances.distances.size
+            if capped and self.verify_evasion and fast.enabled() and _KERNELS and _daqp.available():
+                # the rows capped by the SSM's v_r, the QP and the SSM's check in one call
+                mon = self.ssm
+                pairs = mon._cached_pairs(state, distances, obstacles)
+                admit = (pairs.rows, *pairs.within_terms, mon._inv_a, mon._vmax,
+                         mon.params.reaction_time, RETREAT_TOLERANCE)  # fmt: skip
+                ev, ok = self.evasion._tail(
+                    state, u, obstacles, distances, ssm.directed_speed, True, None, stop, admit
+                )
+                ev = self._check_evasion(state, u, obstacles, distances, None, ssm, ev, ok)
+            else:
+                cap = None
+                if capped:
+                    cap = np.where(distances.within, np.maximum(ssm.directed_speed, 0.0), np.inf)
+                ev = self.evasion.compute(
+                    state, u, obstacles, distances, approach_cap=cap, stopping=stop
+                )
+                if self.verify_evasion and ssm is not None and distances is not None:
+                    ev = self._check_evasion(state, u, obstacles, distances, cap, ssm, ev)
             u = ev.u
             if not trusted and self._touching(distances):
                 u = np.zeros_like(u)  # step 4d: stale obstacles and a person within d_s
