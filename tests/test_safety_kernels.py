@@ -1,8 +1,9 @@
-"""The compiled per-pair kernels of the SSM and the evasion rows (:mod:`hrica.safety._kernels`)
-equal their numpy definitions, on random pairs (free and within, retreating and approaching,
-contacts): bit for bit where both do the same scalar operations; the candidate kernel's matrix
-product (Numba's ``np.dot``) may differ from numpy's ``@`` in the last bit (1 ulp seen), so
-there to 1e-12 relative, with the same verdict."""
+"""The compiled per-pair kernels of the SSM and the evasion layer (:mod:`hrica.safety._kernels`;
+the evasion tail: ``test_safety_evasion_tail.py``) equal their numpy definitions, on random
+pairs (free and within, retreating and approaching, contacts): bit for bit where both do the
+same scalar operations; the candidate kernel's matrix product (Numba's ``np.dot``) may differ
+from numpy's ``@`` in the last bit (1 ulp seen), so there to 1e-12 relative, with the same
+verdict."""
 
 from __future__ import annotations
 
@@ -56,20 +57,6 @@ def test_ssm_kernels_equal_their_numpy_definitions(seed):
 
 
 @pytest.mark.parametrize("seed", range(20))
-def test_damper_row_kernel_equals_its_numpy_definition(seed):
-    rng = np.random.default_rng(100 + seed)
-    n_l, n_o = rng.integers(1, 9), rng.integers(1, 17)
-    D, within, normals, grads = _pairs(rng, n_l, n_o)
-    v_o = rng.normal(0, 1, (n_o, 3))
-    cap = np.where(rng.random((n_l, n_o)) < 0.3, np.inf, rng.uniform(0, 1, (n_l, n_o)))
-    for mode in (0, 1, 2):
-        p_link, p_obs = rng.normal(size=(2, n_l, n_o, 3))
-        args = (D, within, normals, grads, v_o, cap, mode, 0.4, 0.08, 0.8, 0.05, p_link, p_obs)
-        for w, g in zip(evasion.damper_rows(*args), KERNELS["damper_rows"](*args), strict=True):
-            np.testing.assert_array_equal(g, w)
-
-
-@pytest.mark.parametrize("seed", range(20))
 def test_the_candidate_kernel_equals_its_numpy_definition(seed):
     """Clip, free-pair scale and verification of a QP point: the same point, speeds and
     verdict (free pairs binding or not, admissible or not)."""
@@ -117,16 +104,8 @@ def test_pair_table_kernel_equals_its_numpy_definition(seed):
 
 
 @pytest.mark.parametrize("seed", range(10))
-def test_velocity_box_and_self_bound_kernels_equal_their_definitions(seed):
+def test_the_self_bound_kernel_equals_its_definition(seed):
     rng = np.random.default_rng(400 + seed)
-    n = 8
-    lower, upper = -rng.uniform(1, 3, n), rng.uniform(1, 3, n)
-    q = rng.uniform(lower - 0.01, upper + 0.01)
-    q[:2] = lower[:2] + 0.01 * rng.random(2)  # near a bound: the box is cut by Δt
-    vmax = rng.uniform(0.5, 3, n)
-    args = (q, lower, upper, vmax, 0.0174, 0.002)
-    for w, g in zip(evasion.velocity_box(*args), KERNELS["velocity_box"](*args), strict=True):
-        np.testing.assert_array_equal(g, w)
     P = rng.normal(0, 0.5, (12, 12))
     gi, gj = rng.integers(0, 12, 30), rng.integers(0, 12, 30)
     reach = rng.uniform(0.0, 1.2, 30)
@@ -147,7 +126,8 @@ def test_fixture_prune_is_exact_and_never_hides_a_fixture_row():
     from hrica.obstacles import Obstacle
     from hrica.robots import load_robot
     from hrica.safety import EvasionLayer
-    from hrica.safety.evasion import _fixture_boxes, _fixtures_clear
+    from hrica.safety._kernels import tail_kernel
+    from hrica.safety.evasion import _fixture_boxes
     from hrica.state import RobotState
 
     robot = load_robot("dia10_left")
@@ -169,7 +149,8 @@ def test_fixture_prune_is_exact_and_never_hides_a_fixture_row():
         boxes = _fixture_boxes(layer.fixtures)
         limit = layer.params.fixture_influence + 1e-6
         args = (view, layer._cap_geoms, layer._cap_half, layer._cap_radius, *boxes, limit)
-        clear = _fixtures_clear()(*args)
+        tail_kernel()
+        clear = KERNELS["fixtures_clear"](*args)
         assert clear == evasion.fixtures_clear(*args)
         with fast.disabled():  # Coal's distances
             fd = layer._fixture_calc.compute(state, layer.fixtures)
@@ -178,9 +159,10 @@ def test_fixture_prune_is_exact_and_never_hides_a_fixture_row():
             clear_count += 1
             assert not in_range
         near_count += in_range
-        got = layer.rows(state)[0]
+        u = np.zeros(robot.nv)
+        got = layer.compute(state, u).rows
         with fast.disabled():
-            want = layer.rows(state)[0]
+            want = layer.compute(state, u).rows
         assert got.kind == want.kind and got.label == want.label
         np.testing.assert_allclose(got.A, want.A, rtol=0, atol=1e-9)
         np.testing.assert_allclose(got.b, want.b, rtol=0, atol=1e-9)
@@ -215,15 +197,12 @@ def test_directional_qp_bounds_and_report_kernels_equal_their_definitions(seed):
 
 
 @pytest.mark.parametrize("seed", range(10))
-def test_joint_bound_checks_equal_their_definitions(seed):
+def test_the_joint_box_check_equals_its_definition(seed):
     from hrica.safety import layer
 
     rng = np.random.default_rng(600 + seed)
     lower, upper = -rng.uniform(1, 3, 8), rng.uniform(1, 3, 8)
     for q in (rng.uniform(lower, upper), rng.uniform(lower - 0.2, upper + 0.2), lower, upper):
-        for room in (0.0, 0.15, 1.0):
-            args = (q, lower, upper, room)
-            assert KERNELS["joints_clear"](*args) == evasion.joints_clear(*args)
         assert KERNELS["in_box"](q, lower, upper) == layer.in_box(q, lower, upper)
 
 

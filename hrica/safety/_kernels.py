@@ -698,7 +698,9 @@ if numba is not None:
         n = q.shape[0]
         if test_fixtures:
             geoms, half, radius = caps
-            if not fixtures_clear(P, geoms, half, radius, boxes[0], boxes[1], par[14]):
+            box_pose, box_half = boxes
+            clear = fixtures_clear(P, geoms, half, radius, box_pose, box_half, par[14])  # noqa: F821
+            if not clear:  # (fixtures_clear: compiled and given by tail_kernel)
                 return -1, 0, 0, 0, 0, 0, 0.0, False
         if test_self:
             gi, gj, reach = self_pairs

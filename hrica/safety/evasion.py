@@ -793,10 +793,15 @@ class EvasionLayer:
                 raise InvalidParameterError(f"speed_cap must be >= 0, got {c.tolist()}")
         if fast.enabled() and _KERNELS and _daqp.available():
             return self._tail(state, u_bar, obstacles, distances, cap, False, c, stopping)[0]
+        return self._composed(state, u_bar, obstacles, distances, cap, c, stopping)
+
+    def _composed(self, state, u_bar, obstacles, distances, cap, speed_cap, stopping):
+        """:meth:`compute` after its checks, the definition: :meth:`rows`, :meth:`box` (cut
+        to the speed cap), the QP, the rates."""
         rows, distances = self.rows(state, obstacles, distances, cap, stopping)
         lo, hi = self.box(state.q)
-        if c is not None:
-            lo, hi = np.maximum(lo, -c), np.minimum(hi, c)
+        if speed_cap is not None:
+            lo, hi = np.maximum(lo, -speed_cap), np.minimum(hi, speed_cap)
         sol = self._qp.solve(u_bar, rows.A, rows.b, lo, hi, rows.soft)
         rate = rows.A @ sol.u if len(rows.b) else np.zeros(0)
         return EvasionResult(sol.u, u_bar, rows, sol, rate, distances)
@@ -838,9 +843,10 @@ class EvasionLayer:
         sp = self._self
         test_self = sp is not None and bool(sp.pairs)
         extra, self_block = self._no_rows, None
+        flags = (mode, bool(clip_cap), bool(stopping), test_fix, test_self, admit is not None)
         args = [
             obs, v_o, cap if mode == 1 else obs[0], fix, v_f, extra, state.q, self._limits,
-            self._par, (mode, bool(clip_cap), bool(stopping), test_fix, test_self, admit is not None),
+            self._par, flags,
             self._no_speed_cap if speed_cap is None else speed_cap, self._qp._H, u_bar,
             _daqp.FUNCTION, _SETTINGS, view, self._caps, boxes, self._self_arrays,
             self._no_admit if admit is None else admit,
