@@ -561,19 +561,9 @@ if numba is not None:
         return table, stack, rad
 
     @numba.njit(cache=True)
-    def pair_stack_packed(
-        D, within, eta_lim, vh_o, margin_o, t_r, gradients, J, P, geoms, ends, radii, support,
-        fout, iout,
-    ):  # fmt: skip # pragma: no cover - compiled
-        """:func:`pair_stack` written into one float and one int buffer (a returned array
-        costs a Python object each): floats sep, v_h, margin, a0 (P each), rows (m n), S, v_h,
-        margin of the m within pairs, a0, v_h of the P − m free ones, the stack, the radii;
-        ints free_bound, within_idx, free_idx. Returns (m, f, sep_min), f the links with a
-        free pair."""
-        table, stack, rad = pair_stack(
-            D, within, eta_lim, vh_o, margin_o, t_r, gradients, J, P, geoms, ends, radii,
-            support,
-        )  # fmt: skip
+    def _pack(table, stack, rad, fout, iout):  # pragma: no cover - compiled
+        """:func:`pair_stack`'s result into ``fout``, ``iout`` (see :func:`pair_stack_packed`):
+        returns (m, f, S_min)."""
         sep, v_h, margin, a0, free_bound, _, within_idx, rows, sep_w, vh_w, m_w = table[:11]
         free_idx, a0_f, vh_f, sep_min = table[11], table[12], table[13], table[14]
         o = 0
@@ -594,6 +584,22 @@ if numba is not None:
             iout[k : k + a.shape[0]] = a
             k += a.shape[0]
         return m, rad.shape[0], sep_min
+
+    @numba.njit(cache=True)
+    def pair_stack_packed(
+        D, within, eta_lim, vh_o, margin_o, t_r, gradients, J, P, geoms, ends, radii, support,
+        fout, iout,
+    ):  # fmt: skip # pragma: no cover - compiled
+        """:func:`pair_stack` written into one float and one int buffer (a returned array
+        costs a Python object each): floats sep, v_h, margin, a0 (P each), rows (m n), S, v_h,
+        margin of the m within pairs, a0, v_h of the P − m free ones, the stack, the radii;
+        ints free_bound, within_idx, free_idx. Returns (m, f, sep_min), f the links with a
+        free pair."""
+        table, stack, rad = pair_stack(
+            D, within, eta_lim, vh_o, margin_o, t_r, gradients, J, P, geoms, ends, radii,
+            support,
+        )  # fmt: skip
+        return _pack(table, stack, rad, fout, iout)
 
     KERNELS.update(pair_stack=pair_stack, pair_stack_packed=pair_stack_packed)
 
@@ -638,6 +644,28 @@ if numba is not None:
         return method, u, v, allowed, s, t_s, protective, j, a_s
 
     KERNELS.update(ssm_pass=ssm_pass)
+
+    @numba.njit(cache=True)
+    def ssm_cycle(
+        D, within, eta_lim, vh_o, margin_o, t_r, gradients, J, P, geoms, ends, radii, support,
+        fout, iout, u_bar, fractions, inv_a, vmax, decel, tol, fn, sett,
+    ):  # fmt: skip # pragma: no cover - compiled
+        """:func:`pair_stack_packed` (the pair table into ``fout``, ``iout``) and
+        :func:`ssm_pass` on it, in one call: returns (m, f, S_min, then ssm_pass's result)."""
+        table, stack, rad = pair_stack(
+            D, within, eta_lim, vh_o, margin_o, t_r, gradients, J, P, geoms, ends, radii,
+            support,
+        )  # fmt: skip
+        m, f_l, sep_min = _pack(table, stack, rad, fout, iout)
+        sep, v_h, margin, a0, free_bound, _, _, rows, sep_w, vh_w, m_w = table[:11]
+        free_idx, a0_f, vh_f = table[11], table[12], table[13]
+        method, u, v, allowed, s, t_s, protective, j, a_s = ssm_pass(
+            u_bar, fractions, rows, sep_w, vh_w, m_w, stack, sep.shape[0], free_bound, rad,
+            free_idx, a0_f, vh_f, a0, inv_a, t_r, v_h, margin, sep, vmax, decel, tol, fn, sett,
+        )  # fmt: skip
+        return m, f_l, sep_min, method, u, v, allowed, s, t_s, protective, j, a_s
+
+    KERNELS.update(ssm_cycle=ssm_cycle)
 
     @numba.njit(cache=True)
     def _damper_block(

@@ -398,9 +398,9 @@ class SafetyLayer:
             if capped and self.verify_evasion and fast.enabled() and _KERNELS and _daqp.available():
                 # the rows capped by the SSM's v_r, the QP and the SSM's check in one call
                 mon = self.ssm
-                pairs = mon._cached_pairs(state, distances, obstacles)
-                admit = (pairs.rows, *pairs.within_terms, mon._inv_a, mon._vmax,
-                         mon.params.reaction_time, RETREAT_TOLERANCE)  # fmt: skip
+                rows, terms = mon._within_pairs(state, distances, obstacles)
+                admit = (rows, *terms, mon._inv_a, mon._vmax, mon.params.reaction_time,
+                         RETREAT_TOLERANCE)  # fmt: skip
                 ev, ok = self.evasion._tail(
                     state, u, obstacles, distances, ssm.directed_speed, True, None, stop, admit
                 )

@@ -564,6 +564,32 @@ class _Pairs(NamedTuple):
     free_terms: tuple  # (a0, v_h) of the free pairs, each (f_p,)
 
 
+def _unpack(fout, iout, m: int, f_l: int, sep_min: float, shape, n: int) -> _Pairs:
+    """The :class:`_Pairs` of the compiled ``pair_stack_packed``'s buffers (views)."""
+    P = shape[0] * shape[1]
+    sep, v_h, margin, a0 = (fout[j * P : (j + 1) * P] for j in range(4))
+    rows, within_terms = _within_view(fout, P, m, n)
+    o = 4 * P + m * n + 3 * m
+    a0_f, vh_f = fout[o : o + P - m], fout[o + P - m : o + 2 * (P - m)]
+    o += 2 * (P - m)
+    stack = fout[o : o + (P + 9 * f_l) * n].reshape(-1, n)
+    o += (P + 9 * f_l) * n
+    radii = fout[o : o + f_l]
+    free_bound, within_idx, free_idx = iout[:P], iout[P : P + m], iout[P + m : 2 * P]
+    return _Pairs(
+        shape, sep, v_h, margin, a0, within_idx, rows, free_idx, free_bound, radii, stack,
+        sep_min, within_terms, (a0_f, vh_f),
+    )  # fmt: skip
+
+
+def _within_view(fout, P: int, m: int, n: int) -> tuple:
+    """The rows −∇ηᵀ (m, n) and (S, v_h, margin) of the m pairs within the cutoff in the
+    compiled ``pair_stack_packed``'s float buffer (views)."""
+    o = 4 * P + m * n
+    return fout[4 * P : o].reshape(m, n), (fout[o : o + m], fout[o + m : o + 2 * m],
+                                           fout[o + 2 * m : o + 3 * m])  # fmt: skip
+
+
 class SpeedSeparationMonitor:
     """Limit a joint command so that every separation stays ≥ S_p (ISO/TS 15066 §5.5.4).
 
@@ -622,17 +648,16 @@ class SpeedSeparationMonitor:
             n_l, n_o = distances.distances.shape
             if n_o == 0:
                 return self._empty(u_bar, n_l)
-            pairs = self._pairs(state, distances, obstacles)
-            a0_f, vh_f = pairs.free_terms
-            method, u, v_r, allowed, s_star, *rep = f["ssm_pass"](
-                u_bar, _FRACTIONS, pairs.rows, *pairs.within_terms, pairs.stack,
-                pairs.sep.size, pairs.free_bound, pairs.radii, pairs.free_idx, a0_f, vh_f,
-                pairs.a0, self._inv_a, self.params.reaction_time, pairs.v_h, pairs.margin,
-                pairs.sep, self._vmax, self.deceleration, RETREAT_TOLERANCE, _daqp.FUNCTION,
-                _SETTINGS,
+            # the pair table (packed, unpacked when asked for) and the pass in one call
+            args, fout, iout = self._table_args(state, distances, obstacles)
+            m, f_l, sep_min, method, u, v_r, allowed, s_star, *rep = f["ssm_cycle"](
+                *args, fout, iout, u_bar, _FRACTIONS, self._inv_a, self._vmax,
+                self.deceleration, RETREAT_TOLERANCE, _daqp.FUNCTION, _SETTINGS,
             )  # fmt: skip
+            packed = (fout, iout, m, f_l, sep_min, (n_l, n_o), args[6].shape[-1])
+            self._last = (distances, state.q, tuple(obstacles), packed)
             return self._result(
-                pairs, u_bar, u, (s_star, s_star, None, 1.0)[method], allowed,
+                packed, u_bar, u, (s_star, s_star, None, 1.0)[method], allowed,
                 _METHOD_NAMES[method], f, v_r, rep,
             )  # fmt: skip
         start = self._start(state, u, distances, obstacles)
@@ -763,7 +788,9 @@ class SpeedSeparationMonitor:
         out[pairs.within_idx] = np.maximum(w - RETREAT_TOLERANCE, 0.0)
         return out.reshape(pairs.shape)
 
-    def _cached_pairs(self, state, distances, obstacles) -> _Pairs:
+    def _cached(self, state, distances, obstacles) -> _Pairs | tuple | None:
+        """The pairs of the last :meth:`compute` if it was on the same ``distances``,
+        configuration and obstacles (a tuple: packed by the compiled compute), else None."""
         last = getattr(self, "_last", None)
         if (
             last is not None
@@ -773,7 +800,25 @@ class SpeedSeparationMonitor:
             and all(a is b for a, b in zip(last[2], obstacles, strict=True))
         ):
             return last[3]
-        return self._make_pairs(state, distances, obstacles)
+        return None
+
+    def _cached_pairs(self, state, distances, obstacles) -> _Pairs:
+        pairs = self._cached(state, distances, obstacles)
+        if pairs is None:
+            return self._make_pairs(state, distances, obstacles)
+        if type(pairs) is tuple:
+            pairs = _unpack(*pairs)
+            self._last = (*self._last[:3], pairs)
+        return pairs
+
+    def _within_pairs(self, state, distances, obstacles) -> tuple:
+        """(rows, (S, v_h, margin)) of the pairs within the cutoff (:class:`_Pairs`)."""
+        pairs = self._cached(state, distances, obstacles)
+        if type(pairs) is tuple:
+            fout, _, m, _, _, shape, n = pairs
+            return _within_view(fout, shape[0] * shape[1], m, n)
+        pairs = self._cached_pairs(state, distances, obstacles)
+        return pairs.rows, pairs.within_terms
 
     # ---------------------------------------------------------------- private
     def _empty(self, u_bar: NDArray[np.float64], n_l: int) -> SSMResult:
@@ -794,60 +839,55 @@ class SpeedSeparationMonitor:
         self._last = (distances, state.q, tuple(obstacles), pairs)  # for :meth:`admits`
         return pairs
 
+    def _terms(self, distances: LinkDistances, obstacles: Sequence[Obstacle]) -> tuple:
+        """The arguments of :func:`pair_table`: the distances, η_lim, v_h and the margin of
+        each obstacle (:meth:`SSMParameters.obstacle_terms`), T_r, ∇η."""
+        n_o = distances.distances.shape[1]
+        p = self.params
+        terms = [p.obstacle_terms(obstacles[k] if k < len(obstacles) else None) for k in range(n_o)]
+        per_obstacle = np.array(terms, dtype=np.float64).reshape(n_o, 2)
+        return (
+            distances.distances, distances.within, distances.eta_lim,
+            per_obstacle[:, 0].copy(), per_obstacle[:, 1].copy(), p.reaction_time,
+            distances.gradients,
+        )  # fmt: skip
+
+    def _table_args(self, state, distances, obstacles) -> tuple:
+        """The arguments of the compiled ``pair_stack_packed`` (:meth:`_terms`, ``data.J``,
+        the placements, the links' ends and support) and its two buffers."""
+        geoms, ends, radii_all, support = self._link_ends(state, distances)
+        n_l, n_o = distances.distances.shape
+        n = distances.gradients.shape[-1]
+        P = n_l * n_o
+        args = (
+            *self._terms(distances, obstacles), state.data.J, self._placements(state), geoms,
+            ends, radii_all, support,
+        )  # fmt: skip
+        fout = np.empty(P * (10 + 2 * n) + 9 * n_l * n + n_l)
+        return args, fout, np.empty(3 * P, dtype=np.intp)
+
     def _make_pairs(
         self, state: RobotState, distances: LinkDistances, obstacles: Sequence[Obstacle]
     ) -> _Pairs:
-        n_l, n_o = distances.distances.shape
-        p = self.params
-        t_r = p.reaction_time
-        terms = [p.obstacle_terms(obstacles[k] if k < len(obstacles) else None) for k in range(n_o)]
-        per_obstacle = np.array(terms, dtype=np.float64).reshape(n_o, 2)
-        args = (
-            distances.distances, distances.within, distances.eta_lim,
-            per_obstacle[:, 0].copy(), per_obstacle[:, 1].copy(), t_r, distances.gradients,
-        )  # fmt: skip
         f = _formulas()
-        view = self._placements(state) if f is _COMPILED else None
-        if view is not None:  # the table and the stack below in one compiled call
-            geoms, ends, radii_all, support = self._link_ends(state, distances)
-            n = distances.gradients.shape[-1]
-            P = n_l * n_o
-            fout = np.empty(P * (10 + 2 * n) + 9 * n_l * n + n_l)
-            iout = np.empty(3 * P, dtype=np.intp)
-            m, f_l, sep_min = f["pair_stack_packed"](
-                *args, state.data.J, view, geoms, ends, radii_all, support, fout, iout
-            )
-            sep, v_h, margin, a0 = (fout[j * P : (j + 1) * P] for j in range(4))
-            o = 4 * P + m * n
-            rows = fout[4 * P : o].reshape(m, n)
-            sep_w, vh_w, m_w = fout[o : o + m], fout[o + m : o + 2 * m], fout[o + 2 * m : o + 3 * m]
-            o += 3 * m
-            a0_f, vh_f = fout[o : o + P - m], fout[o + P - m : o + 2 * (P - m)]
-            o += 2 * (P - m)
-            stack = fout[o : o + (P + 9 * f_l) * n].reshape(-1, n)
-            o += (P + 9 * f_l) * n
-            radii = fout[o : o + f_l]
-            free_bound, within_idx, free_idx = iout[:P], iout[P : P + m], iout[P + m : 2 * P]
-            return _Pairs(
-                (n_l, n_o), sep, v_h, margin, a0, within_idx, rows, free_idx, free_bound, radii,
-                stack, sep_min, (sep_w, vh_w, m_w), (a0_f, vh_f),
-            )  # fmt: skip
-        else:
-            table = f["pair_table"](*args)
+        if f is _COMPILED:  # the table and the stack below in one compiled call
+            args, fout, iout = self._table_args(state, distances, obstacles)
+            m, f_l, sep_min = f["pair_stack_packed"](*args, fout, iout)
+            n_l, n_o = distances.distances.shape
+            return _unpack(fout, iout, m, f_l, sep_min, (n_l, n_o), args[6].shape[-1])
+        n_l, n_o = distances.distances.shape
         (
             sep, v_h, margin, a0, free_bound, has_free, within_idx, rows, sep_w, vh_w, m_w,
             free_idx, a0_f, vh_f, sep_min,
-        ) = table  # fmt: skip
-        if view is None:
-            gradients = distances.gradients
-            n = gradients.shape[-1]
-            grads = gradients.reshape(n_l * n_o, n)
-            if not free_idx.size:
-                radii, stack = np.zeros(0), grads
-            else:
-                jac, radii = self._link_speed_jacobians(state, distances, np.flatnonzero(has_free))
-                stack = np.concatenate((grads, jac.reshape(-1, n)))
-            stack = np.ascontiguousarray(stack)
+        ) = f["pair_table"](*self._terms(distances, obstacles))  # fmt: skip
+        n = distances.gradients.shape[-1]
+        grads = distances.gradients.reshape(n_l * n_o, n)
+        if not free_idx.size:
+            radii, stack = np.zeros(0), grads
+        else:
+            jac, radii = self._link_speed_jacobians(state, distances, np.flatnonzero(has_free))
+            stack = np.concatenate((grads, jac.reshape(-1, n)))
+        stack = np.ascontiguousarray(stack)
         return _Pairs(
             (n_l, n_o), sep, v_h, margin, a0, within_idx, rows, free_idx, free_bound, radii,
             stack, sep_min, (sep_w, vh_w, m_w), (a0_f, vh_f),
@@ -940,9 +980,12 @@ class SpeedSeparationMonitor:
         if scale is None:
             nn = float(u_bar @ u_bar)
             scale = 1.0 if nn == 0.0 else min(max(float(u_bar @ u) / nn, 0.0), 1.0)
-        shape = pairs.shape
+        if type(pairs) is tuple:  # the packed table of the compiled compute
+            shape, sep_min = pairs[5], pairs[4]
+        else:
+            shape, sep_min = pairs.shape, pairs.sep_min
         return SSMResult(
-            scale, u, pairs.sep_min, float(protective[j]), divmod(j, shape[1]),
+            scale, u, sep_min, float(protective[j]), divmod(j, shape[1]),
             v_r.reshape(shape), protective.reshape(shape), allowed.reshape(shape), t_s, method,
             a_s.reshape(shape),
         )  # fmt: skip
