@@ -622,36 +622,13 @@ if numba is not None:
     KERNELS.update(uniform=uniform, admits_within=admits_within)
 
     @numba.njit(cache=True)
-    def ssm_pass(
-        u_bar, fractions, rows, sep_w, vh_w, m_w, stack, n_pairs, free_bound, radii, free_idx,
-        a0_f, vh_f, a0, inv_a, t_r, v_h, margin, sep, vmax, decel, tol, fn, sett,
-    ):  # fmt: skip # pragma: no cover - compiled
-        """``SpeedSeparationMonitor.compute`` (directional) after its pair table: τ̄, the
-        uniform scale (``uniform``), and below 1 the candidates (``directional``). Returns
-        (method: 0 uniform, 1 fallback, 2 directional, 3 nominal; u; v_r; s* of every pair;
-        the uniform scale; then :func:`report`)."""
-        tau = _tau(u_bar, inv_a)
-        allowed, s, v_bar = uniform(stack, u_bar, n_pairs, free_bound, radii, a0, v_h, tau, t_r)
-        if s >= 1.0:
-            u = u_bar.copy()
-            t_s, protective, j, a_s = report(u, inv_a, sep, v_h, margin, v_bar, t_r)
-            return 3, u, v_bar, allowed, s, t_s, protective, j, a_s
-        method, u, v, t_s, protective, j, a_s = directional(
-            u_bar, s, tau, fractions, rows, sep_w, vh_w, m_w, stack, n_pairs, free_bound,
-            radii, free_idx, a0_f, vh_f, inv_a, t_r, v_h, margin, sep, vmax, decel, tol, fn,
-            sett,
-        )  # fmt: skip
-        return method, u, v, allowed, s, t_s, protective, j, a_s
-
-    KERNELS.update(ssm_pass=ssm_pass)
-
-    @numba.njit(cache=True)
     def ssm_cycle(
         D, within, eta_lim, vh_o, margin_o, t_r, gradients, J, P, geoms, ends, radii, support,
         fout, iout, u_bar, fractions, inv_a, vmax, decel, tol, fn, sett,
     ):  # fmt: skip # pragma: no cover - compiled
-        """:func:`pair_stack_packed` (the pair table into ``fout``, ``iout``) and
-        :func:`ssm_pass` on it, in one call: returns (m, f, S_min, then ssm_pass's result)."""
+        """:func:`pair_stack_packed` (the pair table into ``fout``, ``iout``) and the monitor's
+        pass on it, in one call: returns (m, f, S_min, the method, u, v_r, s* of every pair,
+        the uniform scale, then :func:`report`)."""
         table, stack, rad = pair_stack(
             D, within, eta_lim, vh_o, margin_o, t_r, gradients, J, P, geoms, ends, radii,
             support,
@@ -659,9 +636,19 @@ if numba is not None:
         m, f_l, sep_min = _pack(table, stack, rad, fout, iout)
         sep, v_h, margin, a0, free_bound, _, _, rows, sep_w, vh_w, m_w = table[:11]
         free_idx, a0_f, vh_f = table[11], table[12], table[13]
-        method, u, v, allowed, s, t_s, protective, j, a_s = ssm_pass(
-            u_bar, fractions, rows, sep_w, vh_w, m_w, stack, sep.shape[0], free_bound, rad,
-            free_idx, a0_f, vh_f, a0, inv_a, t_r, v_h, margin, sep, vmax, decel, tol, fn, sett,
+        # SpeedSeparationMonitor.compute (directional) after its pair table: τ̄, the uniform
+        # scale, and below 1 the candidates (method 0 uniform, 1 fallback, 2 directional,
+        # 3 nominal)
+        P = sep.shape[0]
+        tau = _tau(u_bar, inv_a)
+        allowed, s, v_bar = uniform(stack, u_bar, P, free_bound, rad, a0, v_h, tau, t_r)
+        if s >= 1.0:
+            u = u_bar.copy()
+            t_s, protective, j, a_s = report(u, inv_a, sep, v_h, margin, v_bar, t_r)
+            return m, f_l, sep_min, 3, u, v_bar, allowed, s, t_s, protective, j, a_s
+        method, u, v, t_s, protective, j, a_s = directional(
+            u_bar, s, tau, fractions, rows, sep_w, vh_w, m_w, stack, P, free_bound, rad,
+            free_idx, a0_f, vh_f, inv_a, t_r, v_h, margin, sep, vmax, decel, tol, fn, sett,
         )  # fmt: skip
         return m, f_l, sep_min, method, u, v, allowed, s, t_s, protective, j, a_s
 
@@ -734,13 +721,17 @@ if numba is not None:
             gi, gj, reach = self_pairs
             if self_pairs_near(P, gi, gj, reach, par[15]):
                 return -2, 0, 0, 0, 0, 0, 0.0, False
+        # the outputs, views of the caller's buffers at fixed offsets (r_max rows each): x (n) |
+        # d | A (r_max n) | b | witness (6 r_max) | slack | bound | rate; ii | kk; soft | active
         rmax = bout.shape[0] // 2
-        A = np.empty((rmax, n))
-        b = np.empty(rmax)
-        d = np.empty(rmax)
-        W = np.empty((rmax, 2, 3))
-        ii = np.empty(rmax, dtype=np.intp)
-        kk = np.empty(rmax, dtype=np.intp)
+        d = fout[n : n + rmax]
+        o = n + rmax
+        A = fout[o : o + rmax * n].reshape(rmax, n)
+        o += rmax * n
+        b = fout[o : o + rmax]
+        W = fout[o + rmax : o + 7 * rmax].reshape(rmax, 2, 3)
+        o += 7 * rmax
+        ii, kk = iout[:rmax], iout[rmax:]
         r_o = _damper_block(
             D, within, normals, gradients, v_o, cap, mode, clip_cap, par[0], par[1], par[2],
             par[3], p_link, p_obstacle, par[12], A, b, d, W, ii, kk, 0,
@@ -795,47 +786,25 @@ if numba is not None:
                 c = speed_cap[i]
                 lo[i] = lo[i] if lo[i] >= -c else -c
                 hi[i] = hi[i] if hi[i] <= c else c
-        soft = np.empty(r, dtype=np.bool_)
+        soft = bout[:r]
         for e in range(r):
             if e < r_o + r_f:
                 soft[e] = not stopping
             else:
                 soft[e] = softx[e - r_o - r_f] if e < r - r_j else False
-        A_r = A[:r]
         x, status, slack, active, it, lam, bound = projection(
-            H, weights, u_bar, A_r, b[:r], lo, hi, soft, fn, sett, par[13]
+            H, weights, u_bar, A[:r], b[:r], lo, hi, soft, fn, sett, par[13]
         )
-        rate = np.dot(A_r, x) if r else np.zeros(0)
+        fout[:n] = x
+        fout[o : o + r] = slack
+        fout[o + rmax : o + rmax + r] = bound
+        if r:
+            fout[o + 2 * rmax : o + 2 * rmax + r] = np.dot(A[:r], x)
+        bout[rmax : rmax + r] = active
         ok = False
         if check:  # SpeedSeparationMonitor.admits(free_pairs=False) of the command
             rows, sep, v_h, m_w, inv_a, vmax_s, t_r, tol = adm
             ok = admits_within(rows, x, vmax_s, sep, v_h, m_w, inv_a, t_r, tol)
-        # packed: x (n) | d | A (r n) | b | witness (6 r) | slack | bound | rate; ii | kk;
-        # soft | active
-        fout[:n] = x
-        o = n
-        for j in range(r):
-            fout[o + j] = d[j]
-        o += r
-        for j in range(r):
-            for c in range(n):
-                fout[o + j * n + c] = A[j, c]
-        o += r * n
-        for j in range(r):
-            fout[o + j] = b[j]
-        o += r
-        for j in range(r):
-            for s in range(2):
-                for c in range(3):
-                    fout[o + 6 * j + 3 * s + c] = W[j, s, c]
-        o += 6 * r
-        for j in range(r):
-            fout[o + j] = slack[j]
-            fout[o + r + j] = bound[j]
-            fout[o + 2 * r + j] = rate[j]
-        for j in range(r):
-            iout[j], iout[r + j] = ii[j], kk[j]
-            bout[j], bout[r + j] = soft[j], active[j]
         return r_o, r_f, r - r_o - r_f - r_j, r_j, status, it, lam, ok
 
     def tail_kernel():

@@ -658,13 +658,6 @@ class EvasionLayer:
         return last[1]
 
     @staticmethod
-    def _homogeneous(view, g: int) -> NDArray[np.float64]:
-        H = np.eye(4)
-        H[:3, :3] = view[g, :9].reshape(3, 3, order="F")
-        H[:3, 3] = view[g, 9:]
-        return H
-
-    @staticmethod
     def _point_jacobian(state: RobotState, joint: int, point) -> NDArray[np.float64]:
         if joint == 0:
             return np.zeros((3, state.n))
@@ -833,13 +826,14 @@ class EvasionLayer:
         fix, v_f, boxes, test_fix = self._no_pairs, self._no_vo, self._box_buffers, False
         fixtures = self.fixtures
         if fixtures:
-            read = _fixture_boxes(fixtures, self._box_buffers)
-            if read is None or not self._all_capsules:  # the box bound decides
-                H = np.array([self._homogeneous(view, g) for g in self._geoms])
-                if self._fixtures_near(H):
-                    fix, v_f = self._fixture_set(state, stopping)
-            else:
-                test_fix = bool(self._moving_caps)
+            if _fixture_boxes(fixtures, self._box_buffers) is None or not self._all_capsules:
+                # not all boxes, or a link that is not a capsule: the definition
+                if clip_cap:
+                    cap = np.where(distances.within, np.maximum(cap, 0.0), np.inf)
+                return self._composed(
+                    state, u_bar, obstacles, distances, cap, speed_cap, stopping
+                ), None
+            test_fix = bool(self._moving_caps)
         sp = self._self
         test_self = sp is not None and bool(sp.pairs)
         extra, self_block = self._no_rows, None
@@ -859,7 +853,13 @@ class EvasionLayer:
             bout = np.empty(2 * r_max_all, dtype=bool)
             r_o, r_f, r_x, r_j, status, it, lam, ok = kernel(*args, fout, iout, bout)
             if r_o == -1:  # a fixture may be within d_i: Coal measures them
-                args[3], args[4] = self._fixture_set(state, stopping)
+                fd = self._fixture_calc.compute(state, fixtures)
+                args[3] = (fd.distances, fd.within, fd.normals, fd.gradients, fd.points_link,
+                           fd.points_obstacle)  # fmt: skip
+                args[4] = np.zeros((len(fixtures), 3))
+                if not stopping:
+                    for k, f in enumerate(fixtures):
+                        args[4][k] = f.velocity
                 flags = args[9]
                 args[9] = (*flags[:3], False, *flags[4:])
             elif r_o == -2:  # a self pair may be within d_i
@@ -874,17 +874,19 @@ class EvasionLayer:
                 args[9] = (*flags[:4], False, flags[5])
             else:
                 break
-        r = r_o + r_f + r_x + r_j
-        x = fout[:n]
-        o = n
-        d = fout[o : o + r]
-        A = fout[o + r : o + r + r * n].reshape(r, n)
-        o += r + r * n
-        b = fout[o : o + r]
-        witness = fout[o + r : o + 7 * r].reshape(r, 2, 3)
-        o += 7 * r
-        slack, bound, rate = fout[o : o + r], fout[o + r : o + 2 * r], fout[o + 2 * r : o + 3 * r]
-        il, kl = iout[:r].tolist(), iout[r : 2 * r].tolist()
+        r, m = r_o + r_f + r_x + r_j, r_max_all  # the kernel's layout of the buffers
+        x, d = fout[:n], fout[n : n + r]
+        o = n + m
+        A = fout[o : o + r * n].reshape(r, n)
+        o += m * n
+        b, witness = fout[o : o + r], fout[o + m : o + m + 6 * r].reshape(r, 2, 3)
+        o += 7 * m
+        slack, bound, rate = (
+            fout[o : o + r],
+            fout[o + m : o + m + r],
+            fout[o + 2 * m : o + 2 * m + r],
+        )
+        il, kl = iout[:r].tolist(), iout[m : m + r].tolist()
         r_p = r_o + r_f
         kind = ("obstacle",) * r_o + ("fixture",) * r_f
         label = []
@@ -906,20 +908,9 @@ class EvasionLayer:
             label += [jl[i][s] for i, s in zip(il[r - r_j :], kl[r - r_j :], strict=True)]
             pair += ((-1, -1),) * r_j
         rows = EvasionRows(kind, tuple(label), d, A, b, bout[:r], pair, witness)
-        sol = QPSolution(x, _STATUS[status], slack, bout[r : 2 * r], it, lam, bound)
-        return EvasionResult(x, u_bar, rows, sol, rate, distances), ok
-
-    def _fixture_set(self, state, stopping):
-        """The fixtures' distance set (Coal) as the tail kernel takes it, and their v_O."""
-        fd = self._fixture_calc.compute(state, self.fixtures)
-        v_f = np.zeros((len(self.fixtures), 3))
-        if not stopping:
-            for k, f in enumerate(self.fixtures):
-                v_f[k] = f.velocity
-        if not fd.distances.size:
-            return self._no_pairs, self._no_vo
-        return (fd.distances, fd.within, fd.normals, fd.gradients, fd.points_link,
-                fd.points_obstacle), v_f  # fmt: skip
+        sol = QPSolution(x, _STATUS[status], slack, bout[m : m + r], it, lam, bound)
+        check = "admissible" if ok else "unchecked"  # (admit None: ok False)
+        return EvasionResult(x, u_bar, rows, sol, rate, distances, check), ok
 
     def _pair_names(self, distances: LinkDistances) -> list[list[str]]:
         """The ``"link|obstacle"`` label of every pair of ``distances`` (kept while its links

@@ -404,7 +404,8 @@ class SafetyLayer:
                 ev, ok = self.evasion._tail(
                     state, u, obstacles, distances, ssm.directed_speed, True, None, stop, admit
                 )
-                ev = self._check_evasion(state, u, obstacles, distances, None, ssm, ev, ok)
+                if not ok:  # (ok: ev.ssm_check is "admissible")
+                    ev = self._check_evasion(state, u, obstacles, distances, None, ssm, ev, ok)
             else:
                 cap = None
                 if capped:

@@ -141,7 +141,7 @@ _METHODS = ("directional", "uniform")
 #: a small T lowers S_p (v_h T) and so admits faster approach, but caps |u_i| ≤ a_i T.
 STOP_TIME_FRACTIONS = (1.0, 0.25)
 _FRACTIONS = np.array(STOP_TIME_FRACTIONS)
-_METHOD_NAMES = ("uniform", "fallback", "directional", "nominal")  # codes of the ssm_pass kernel
+_METHOD_NAMES = ("uniform", "fallback", "directional", "nominal")  # codes of ssm_cycle
 _SETTINGS = _daqp.settings(_PRIMAL_TOL)  # the DAQP settings of hrica.safety.qp
 
 __all__ = [
