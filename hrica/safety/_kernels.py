@@ -619,7 +619,7 @@ if numba is not None:
                 return False
         return admissible(v_h, margin, np.dot(rows, u), _tau(u, inv_a), t_r, sep, tol)
 
-    KERNELS.update(uniform=uniform, admits_within=admits_within)
+    KERNELS.update(admits_within=admits_within)
 
     @numba.njit(cache=True)
     def ssm_cycle(

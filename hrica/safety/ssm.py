@@ -903,11 +903,6 @@ class SpeedSeparationMonitor:
         self, pairs: _Pairs, u_bar: NDArray[np.float64], tau: float, f: dict
     ) -> tuple[NDArray[np.float64], float, NDArray[np.float64]]:
         """s* of every pair, the uniform scale min(1, min s*) ≥ 0 and v̄_r (the speeds at ū)."""
-        if f is _COMPILED:
-            return f["uniform"](
-                pairs.stack, u_bar, pairs.sep.size, pairs.free_bound, pairs.radii, pairs.a0,
-                pairs.v_h, tau, self.params.reaction_time,
-            )  # fmt: skip
         v_bar = self._speeds(pairs, u_bar, f)
         allowed = f["allowed_scales"](pairs.a0, pairs.v_h, v_bar, tau, self.params.reaction_time)
         return allowed, max(min(1.0, float(allowed.min())), 0.0), v_bar
