@@ -436,7 +436,7 @@ class SafetyLayer:
             final = limit_command(
                 u, state.q, self._lo, self._hi, self._vmax, self.dt, self._margin
             ).u
-        self.ramp.reset(final)
+        self.ramp.u = final  # ramp.reset(final) without its check: final is (n,), finite
         self._held = self._last
         self._last = final
         return SafeStep(final.copy(), nominal, step, ssm, wd, mode, recovering, ev)
