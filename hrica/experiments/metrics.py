@@ -1,5 +1,11 @@
-"""The metrics of a closed-loop run (moved to :mod:`hrica.runner.metrics`; re-exported)."""
+"""Deprecated module: use ``hrica.runner.metrics`` (one metrics module for every run)."""
 
-from ..runner.metrics import RunLog, compute_metrics, run_metrics
+import warnings
 
-__all__ = ["RunLog", "compute_metrics", "run_metrics"]
+from ..runner.metrics import RunLog, compute_metrics, run_metrics  # noqa: F401
+
+warnings.warn(
+    "hrica.experiments.metrics is deprecated: import from hrica.runner.metrics",
+    DeprecationWarning,
+    stacklevel=2,
+)

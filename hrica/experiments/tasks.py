@@ -1,21 +1,10 @@
-"""The tasks of the paper's two experiments (§VI): now :mod:`hrica.scenarios.paper`."""
+"""Deprecated module: use ``hrica.scenarios.paper`` (the paper's experiments as Scenarios)."""
 
-from ..scenarios.paper import (
-    CAMERA_TARGET,
-    P0,
-    R0,
-    experiment_camera,
-    experiment_human,
-    experiment_reference,
-    experiment_start,
-)
+import warnings
 
-__all__ = [
-    "CAMERA_TARGET",
-    "P0",
-    "R0",
-    "experiment_camera",
-    "experiment_human",
-    "experiment_reference",
-    "experiment_start",
-]
+from ..scenarios.paper import *  # noqa: F403
+
+warnings.warn(
+    "hrica.experiments.tasks is deprecated: import from hrica.scenarios.paper", DeprecationWarning,
+    stacklevel=2,
+)  # fmt: skip
