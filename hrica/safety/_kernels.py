@@ -741,12 +741,10 @@ if numba is not None:
             par[5], par[6], par[3], pf_link, pf_obstacle, par[12], A, b, d, W, ii, kk, r_o,
         )  # fmt: skip
         r_f = r - r_o
-        for e in range(bx.shape[0]):  # the self rows, as given
-            A[r] = Ax[e]
-            b[r], d[r] = bx[e], dx[e]
-            W[r] = Wx[e]
-            ii[r], kk[r] = -1, -1
-            r += 1
+        r_x = bx.shape[0]  # the self rows, as given
+        A[r : r + r_x], b[r : r + r_x], d[r : r + r_x], W[r : r + r_x] = Ax, bx, dx, Wx
+        ii[r : r + r_x], kk[r : r + r_x] = -1, -1
+        r += r_x
         r_j = 0
         if not stopping:  # joint dampers: evasion.joints_clear, then EvasionLayer._joint_rows
             room, safety, xi_q = par[7], par[8], par[9]
@@ -787,11 +785,9 @@ if numba is not None:
                 lo[i] = lo[i] if lo[i] >= -c else -c
                 hi[i] = hi[i] if hi[i] <= c else c
         soft = bout[:r]
-        for e in range(r):
-            if e < r_o + r_f:
-                soft[e] = not stopping
-            else:
-                soft[e] = softx[e - r_o - r_f] if e < r - r_j else False
+        soft[: r_o + r_f] = not stopping
+        soft[r_o + r_f : r - r_j] = softx
+        soft[r - r_j :] = False
         x, status, slack, active, it, lam, bound = projection(
             H, weights, u_bar, A[:r], b[:r], lo, hi, soft, fn, sett, par[13]
         )
@@ -805,7 +801,7 @@ if numba is not None:
         if check:  # SpeedSeparationMonitor.admits(free_pairs=False) of the command
             rows, sep, v_h, m_w, inv_a, vmax_s, t_r, tol = adm
             ok = admits_within(rows, x, vmax_s, sep, v_h, m_w, inv_a, t_r, tol)
-        return r_o, r_f, r - r_o - r_f - r_j, r_j, status, it, lam, ok
+        return r_o, r_f, r_x, r_j, status, it, lam, ok
 
     def tail_kernel():
         """The compiled :func:`_evasion_tail` (with the compiled exact capsule–box test
