@@ -844,12 +844,12 @@ class SpeedSeparationMonitor:
         each obstacle (:meth:`SSMParameters.obstacle_terms`), T_r, ∇η."""
         n_o = distances.distances.shape[1]
         p = self.params
-        terms = [p.obstacle_terms(obstacles[k] if k < len(obstacles) else None) for k in range(n_o)]
-        per_obstacle = np.array(terms, dtype=np.float64).reshape(n_o, 2)
+        vh_o, margin_o = np.empty(n_o), np.empty(n_o)
+        for k in range(n_o):
+            vh_o[k], margin_o[k] = p.obstacle_terms(obstacles[k] if k < len(obstacles) else None)
         return (
-            distances.distances, distances.within, distances.eta_lim,
-            per_obstacle[:, 0].copy(), per_obstacle[:, 1].copy(), p.reaction_time,
-            distances.gradients,
+            distances.distances, distances.within, distances.eta_lim, vh_o, margin_o,
+            p.reaction_time, distances.gradients,
         )  # fmt: skip
 
     def _table_args(self, state, distances, obstacles) -> tuple:
