@@ -854,8 +854,11 @@ class EvasionLayer:
             r_o, r_f, r_x, r_j, status, it, lam, ok = kernel(*args, fout, iout, bout)
             if r_o == -1:  # a fixture may be within d_i: Coal measures them
                 fd = self._fixture_calc.compute(state, fixtures)
-                args[3] = (fd.distances, fd.within, fd.normals, fd.gradients, fd.points_link,
-                           fd.points_obstacle)  # fmt: skip
+                args[3] = tuple(  # C-contiguous: one specialisation of the kernel
+                    np.ascontiguousarray(a)
+                    for a in (fd.distances, fd.within, fd.normals, fd.gradients, fd.points_link,
+                              fd.points_obstacle)
+                )  # fmt: skip
                 args[4] = np.zeros((len(fixtures), 3))
                 if not stopping:
                     for k, f in enumerate(fixtures):
