@@ -3,7 +3,7 @@
 With :mod:`hrica.fast` on, :meth:`EvasionLayer.compute` after its checks is one compiled call
 (the damper rows of the obstacles and fixtures, the self rows given, the joint dampers, the box,
 the QP with its relaxation, the rates and the SSM's check). With it off, the numpy definitions
-(``damper_rows``, ``_drop_flat``, ``joints_clear``, ``velocity_box``, the QP in Python) run
+(``damper_rows``, ``_drop_flat``, the joint rows, the box, the QP in Python) run
 (``EvasionLayer._composed``: compared on the same distances, since with it off the fixtures'
 distances are Coal's, which agree with the compiled ones to 1e-9 m, not bit for bit).
 Here both run on random distance sets — contacts, pairs inside d_s, demanded retreats that

@@ -7,9 +7,9 @@ same name: in :mod:`hrica.safety.ssm` (``pair_speeds``, ``allowed_scales``, ``al
 (``self_pairs_near``) and :mod:`hrica.safety.layer` (``in_box``, ``within_limits``): the same
 IEEE operations in the same order, so the same numbers bit for bit (tested;
 ``verified_candidate``'s matrix product to 1 ulp). The evasion tail (:func:`tail_kernel`:
-``EvasionLayer.compute`` after its checks — ``damper_rows``, ``joints_clear`` and the joint
-rows, ``velocity_box``, ``fixtures_clear`` compiled from its own source, the QP and the SSM's
-check) is one call, tested equal to the definitions.
+``EvasionLayer.compute`` after its checks — ``damper_rows``, the joint rows, the box,
+``fixtures_clear`` compiled from its own source, the QP and the SSM's check) is one call,
+tested equal to the definitions.
 :mod:`hrica.fast` switches between both; without Numba the definitions run. A few to a few
 tens of pairs per call: one compiled call costs less than the dozen small numpy calls of the
 definition.
@@ -746,30 +746,22 @@ if numba is not None:
         ii[r : r + r_x], kk[r : r + r_x] = -1, -1
         r += r_x
         r_j = 0
-        if not stopping:  # joint dampers: evasion.joints_clear, then EvasionLayer._joint_rows
+        if not stopping:  # joint dampers (EvasionLayer._joint_rows)
             room, safety, xi_q = par[7], par[8], par[9]
-            clear = True
             for i in range(n):
-                if not (upper[i] - q[i] >= room and q[i] - lower[i] >= room):
-                    clear = False
-            if not clear:
-                span = room - safety
-                for i in range(n):
-                    for side in range(2):
-                        x = upper[i] - q[i] if side == 0 else q[i] - lower[i]
-                        if not x < room:
-                            continue
-                        for j in range(n):
-                            A[r, j] = 0.0
-                        A[r, i] = 1.0 if side == 0 else -1.0
-                        v = xi_q * (x - safety) / span
-                        b[r], d[r] = (0.0 if 0.0 >= v else v), x
-                        for j in range(3):
-                            W[r, 0, j] = W[r, 1, j] = math.nan
-                        ii[r], kk[r] = i, side
-                        r += 1
-                        r_j += 1
-        # the box (evasion.velocity_box; then the speed cap): np.minimum(a, b) is a if a <= b
+                for side in range(2):
+                    x = upper[i] - q[i] if side == 0 else q[i] - lower[i]
+                    if not x < room:
+                        continue
+                    A[r] = 0.0
+                    A[r, i] = 1.0 if side == 0 else -1.0
+                    v = xi_q * (x - safety) / (room - safety)
+                    b[r], d[r] = (0.0 if 0.0 >= v else v), x
+                    W[r] = math.nan
+                    ii[r], kk[r] = i, side
+                    r += 1
+                    r_j += 1
+        # the box (EvasionLayer.box; then the speed cap): np.minimum(a, b) is a if a <= b
         margin, dt = par[10], par[11]
         lo = np.empty(n)
         hi = np.empty(n)

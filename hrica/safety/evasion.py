@@ -434,21 +434,6 @@ def fixtures_clear(P, geoms, half, radius, boxes, box_half, limit: float) -> boo
     return True
 
 
-def joints_clear(q, lower, upper, room: float) -> bool:
-    """Every joint is at least ``room`` [rad] from both of its bounds (no joint damper row)."""
-    up, down = upper - q, q - lower
-    return bool(min(up.min(), down.min()) >= room)
-
-
-def velocity_box(q, lower, upper, vmax, margin: float, dt: float):
-    """ℓ, h of :meth:`EvasionLayer.box`: ℓ = max(−θ̇_max, min(0, (θ_min + m − θ)/Δt)), h =
-    min(θ̇_max, max(0, (θ_max − m − θ)/Δt)), each (n,) [rad/s] (:mod:`hrica.safety._kernels`
-    compiles it)."""
-    lo = np.maximum(-vmax, np.minimum(0.0, (lower + margin - q) / dt))
-    hi = np.minimum(vmax, np.maximum(0.0, (upper - margin - q) / dt))
-    return lo, hi
-
-
 class EvasionLayer:
     """Project a joint command onto the velocity dampers (see the module docstring).
 
@@ -666,8 +651,6 @@ class EvasionLayer:
     def _joint_rows(self, q: NDArray[np.float64]):
         p = self.params
         span = p.joint_influence - p.joint_safety
-        if joints_clear(q, self._lo, self._hi, p.joint_influence):
-            return None
         up, down = self._hi - q, q - self._lo
         room = np.stack((up, down), axis=1)  # (n, 2): to the upper, lower bound
         ji, side = np.nonzero(room < p.joint_influence)  # joint by joint, + before −
@@ -683,9 +666,11 @@ class EvasionLayer:
         return ("joint",) * r, names, x, A, b, soft, ((-1, -1),) * r, none
 
     def box(self, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """ℓ, h of the module docstring at θ = q, shape (n,) each [rad/s] (ℓ ≤ 0 ≤ h;
-        :func:`velocity_box`)."""
-        return velocity_box(q, self._lo, self._hi, self._vmax, self.limit_margin, self.dt)
+        """ℓ, h of the module docstring at θ = q, shape (n,) each [rad/s] (ℓ ≤ 0 ≤ h):
+        ℓ = max(−θ̇_max, min(0, (θ_min + m − θ)/Δt)), h = min(θ̇_max, max(0, (θ_max − m − θ)/Δt))."""
+        m, dt = self.limit_margin, self.dt
+        lo = np.maximum(-self._vmax, np.minimum(0.0, (self._lo + m - q) / dt))
+        return lo, np.minimum(self._vmax, np.maximum(0.0, (self._hi - m - q) / dt))
 
     def rows(
         self,
