@@ -59,17 +59,26 @@ def _fixtures(rng, state) -> list[Obstacle]:
     return out
 
 
+def _same_bits(got, want) -> None:
+    """Equal arrays, bit for bit (the sign of a zero and NaN included)."""
+    got, want = np.asarray(got), np.asarray(want)
+    assert got.shape == want.shape and got.dtype == want.dtype
+    if got.dtype == np.float64:
+        got, want = got.view(np.int64), want.view(np.int64)
+    np.testing.assert_array_equal(got, want)
+
+
 def _assert_same(got, want) -> None:
     assert got.rows.kind == want.rows.kind
     assert got.rows.label == want.rows.label
     assert got.rows.pair == want.rows.pair
     for name in ("distance", "A", "b", "soft", "witness"):
-        np.testing.assert_array_equal(getattr(got.rows, name), getattr(want.rows, name))
+        _same_bits(getattr(got.rows, name), getattr(want.rows, name))
     g, w = got.solution, want.solution
     assert (g.status, g.iterations, g.relaxation) == (w.status, w.iterations, w.relaxation)
     for name in ("u", "slack", "active", "bound"):
-        np.testing.assert_array_equal(getattr(g, name), getattr(w, name))
-    np.testing.assert_array_equal(got.u, want.u)
+        _same_bits(getattr(g, name), getattr(w, name))
+    _same_bits(got.u, want.u)
     np.testing.assert_allclose(got.rate, want.rate, rtol=0, atol=1e-15)
 
 

@@ -682,20 +682,21 @@ if numba is not None:
                     W[r, 1, j] = p_obstacle[i, k, j]
                 if mode == 2:
                     b[r] = 0.0
-                else:  # np.maximum(a, 0) is a if a >= 0 else 0; np.minimum is min
-                    bound = math.inf
+                else:  # np.maximum(a, b) is a if a > b else b, np.minimum(a, b) a if a < b
+                    bound = math.inf  # else b (b when equal: the sign of a zero kept too)
                     if mode == 1:
                         c = cap[i, k]
-                        bound = (c if c >= 0.0 else 0.0) if clip_cap else c
+                        bound = (c if c > 0.0 else 0.0) if clip_cap else c
                     if x < di:
                         a = (
                             normals[i, k, 0] * v_o[k, 0]
                             + normals[i, k, 1] * v_o[k, 1]
                             + normals[i, k, 2] * v_o[k, 2]
                         )
-                        bound = min(bound, xi * (x - ds) / (di - ds) - (a if a >= 0.0 else 0.0))
+                        damper = xi * (x - ds) / (di - ds) - (a if a > 0.0 else 0.0)
+                        bound = bound if bound < damper else damper
                     if x < ds:
-                        bound = min(bound, -v_sep)
+                        bound = bound if bound < -v_sep else -v_sep
                     b[r] = bound
                 r += 1
         return r
@@ -756,26 +757,26 @@ if numba is not None:
                     A[r] = 0.0
                     A[r, i] = 1.0 if side == 0 else -1.0
                     v = xi_q * (x - safety) / (room - safety)
-                    b[r], d[r] = (0.0 if 0.0 >= v else v), x
+                    b[r], d[r] = (0.0 if 0.0 > v else v), x
                     W[r] = math.nan
                     ii[r], kk[r] = i, side
                     r += 1
                     r_j += 1
-        # the box (EvasionLayer.box; then the speed cap): np.minimum(a, b) is a if a <= b
+        # the box (EvasionLayer.box; then the speed cap), np.minimum and np.maximum as above
         margin, dt = par[10], par[11]
         lo = np.empty(n)
         hi = np.empty(n)
         for i in range(n):
             x = (lower[i] + margin - q[i]) / dt
-            x = 0.0 if 0.0 <= x else x
-            lo[i] = -vmax[i] if -vmax[i] >= x else x
+            x = 0.0 if 0.0 < x else x
+            lo[i] = -vmax[i] if -vmax[i] > x else x
             y = (upper[i] - margin - q[i]) / dt
-            y = 0.0 if 0.0 >= y else y
-            hi[i] = vmax[i] if vmax[i] <= y else y
+            y = 0.0 if 0.0 > y else y
+            hi[i] = vmax[i] if vmax[i] < y else y
             if speed_cap.shape[0]:
                 c = speed_cap[i]
-                lo[i] = lo[i] if lo[i] >= -c else -c
-                hi[i] = hi[i] if hi[i] <= c else c
+                lo[i] = lo[i] if lo[i] > -c else -c
+                hi[i] = hi[i] if hi[i] < c else c
         soft = bout[:r]
         soft[: r_o + r_f] = not stopping
         soft[r_o + r_f : r - r_j] = softx
