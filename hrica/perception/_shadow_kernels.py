@@ -243,6 +243,18 @@ if HAVE_NUMBA:
         n = centres.shape[0]
         out = np.zeros(n, dtype=np.bool_)
         for i in range(n):
+            # the pixel of the centre first: it lies in the rectangle and z_d(centre) ≤ the
+            # largest corner depth, so a depth there ≤ z_d(centre) + margin already fails
+            wx = centres[i, 0] - trans[0]
+            wy = centres[i, 1] - trans[1]
+            wz = centres[i, 2] - trans[2]
+            z = rot[0, 2] * wx + rot[1, 2] * wy + rot[2, 2] * wz
+            if z > 0.0:
+                u = np.floor(fx * (rot[0, 0] * wx + rot[1, 0] * wy + rot[2, 0] * wz) / z + cx)
+                v = np.floor(fy * (rot[0, 1] * wx + rot[1, 1] * wy + rot[2, 1] * wz) / z + cy)
+                if 0 <= u < width and 0 <= v < height:
+                    if not depth[np.int64(v), np.int64(u)] > z + margin:
+                        continue
             zmin = np.inf
             zmax = -np.inf
             umin = np.inf
