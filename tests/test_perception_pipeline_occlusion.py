@@ -285,6 +285,24 @@ def test_seen_free_compiled_equals_numpy_and_zero_pixels_never_clear(rng, kernel
         got.append(seen_free(centres, 0.03, cam, depth))
     np.testing.assert_array_equal(got[0], got[1])
     assert got[0].any() and not got[0].all()
+    # a rough surface: the compiled test rejects at the centre's pixel first, then every
+    # pixel of the rectangle; both stages decide some cubes
+    rough = rng.uniform(1.2, 3.0, cam.shape)
+    rough[rng.random(cam.shape) < 0.02] = 0.0
+    cubes = (
+        cam.pose.translation
+        + rng.uniform(0.9, 2.9, (3000, 1))
+        * (cam.rays_base[rng.integers(0, cam.width * cam.height, 3000)])
+    )
+    both = []
+    for flag in (True, False):
+        fast.set_enabled(flag)
+        both.append(seen_free(cubes, 0.01, cam, rough, 0.02, 0))
+    np.testing.assert_array_equal(both[0], both[1])
+    u, v, z = cam.image_coordinates(cubes)
+    inside = (u >= 0) & (v >= 0) & (u < cam.width) & (v < cam.height)
+    at_centre = rough[v[inside].astype(int), u[inside].astype(int)] > z[inside] + 0.02
+    assert 0 < both[0].sum() < at_centre.sum() < inside.sum()  # the rectangle decides some
     # a cube at the blank pixels' direction is not free
     ray = cam.pose.rotation @ np.array([(160 - cam.cx) / cam.fx, (120 - cam.cy) / cam.fy, 1.0])
     assert not seen_free(cam.pose.translation + 1.5 * ray, 0.03, cam, depth)[0]
