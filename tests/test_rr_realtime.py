@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gc
 import os
+import subprocess
 import sys
 
 import pytest
@@ -143,3 +144,24 @@ def test_sleep_until_lets_the_other_threads_run_while_it_polls():
         stop.set()
         thread.join(5.0)
     assert during >= 5
+
+
+def test_keep_freed_memory_serves_frame_sized_blocks_from_the_heap_not_fresh_mappings():
+    code = (
+        "import ctypes, numpy as np\n"
+        "class M(ctypes.Structure):\n"
+        "    _fields_ = [(n, ctypes.c_size_t) for n in ('arena', 'ordblks', 'smblks', 'hblks',"
+        " 'hblkhd', 'usmblks', 'fsmblks', 'uordblks', 'fordblks', 'keepcost')]\n"
+        "libc = ctypes.CDLL('libc.so.6'); libc.mallinfo2.restype = M\n"
+        "def mapped(): return libc.mallinfo2().hblkhd\n"
+        # 8 MB: by default a fresh mapping per array; after keep_freed_memory from the heap
+        "m = mapped(); a = np.ones(1 << 20); before = mapped() > m; del a\n"
+        "from hrica._realtime import keep_freed_memory\n"
+        "print(keep_freed_memory())\n"
+        "m = mapped(); a = np.ones(1 << 20); print(before, mapped() == m)\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    if "mallinfo2" in run.stderr or "libc.so.6" in run.stderr:
+        pytest.skip("not glibc >= 2.33")
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split("\n")[:2] == ["heap: kept (mallopt)", "True True"]

@@ -30,7 +30,6 @@ The JSON contract: ``{"perception": {"320x240": {"total_median_ms", "stages_medi
 
 from __future__ import annotations
 
-import ctypes
 import os
 import time
 from collections.abc import Sequence
@@ -38,7 +37,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .. import fast
-from .._realtime import limit_blas_threads
+from .._realtime import keep_freed_memory, limit_blas_threads
 from ..exceptions import InvalidParameterError
 from ..perception.camera import DepthCamera
 from ..perception.joint_history import JointHistory
@@ -206,30 +205,6 @@ def _bench_resolution(resolution: str, repeats: int, seed: int, accuracy_frames:
     }
 
 
-#: glibc's ``mallopt`` parameters: M_TRIM_THRESHOLD, M_MMAP_THRESHOLD [bytes].
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
-
-
-def _keep_freed_memory(limit: int = 1 << 25) -> str:
-    """Let glibc keep freed memory for reuse (as a real-time process should), say what was done.
-
-    A frame's temporary arrays (MBs with shadows and two cameras) are by default mmap-ed
-    fresh and returned to the system on every frame, so every page is faulted in and
-    zeroed again: measured here, 35.0 → 30.5 ms of CPU per two-camera frame (one camera
-    and the paper pipeline: within noise). Blocks up to ``limit`` bytes then come from the
-    heap, which is not trimmed below 1 GiB.
-
-    Returns:
-        ``"heap: kept (mallopt)"`` or ``"heap: default (no glibc)"``.
-    """
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-        ok = libc.mallopt(_M_TRIM_THRESHOLD, 1 << 30) and libc.mallopt(_M_MMAP_THRESHOLD, limit)
-    except (OSError, AttributeError):
-        ok = 0
-    return "heap: kept (mallopt)" if ok else "heap: default (no glibc)"
-
-
 def run_perception_bench(
     resolutions: Sequence[str] = ("320x240", "640x480"),
     repeats: int = 30,
@@ -260,7 +235,7 @@ def run_perception_bench(
                 f"unknown resolution {r!r}; valid: {', '.join(PERCEPTION_TARGETS_MS)}"
             )
     blas = limit_blas_threads(1)  # at run time: numpy (and its OpenBLAS) is loaded already
-    heap = _keep_freed_memory()
+    heap = keep_freed_memory()
     out: dict = {
         "perception": {
             r: _bench_resolution(r, int(repeats), int(seed), int(accuracy_frames))
