@@ -37,7 +37,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .. import fast
-from .._realtime import limit_blas_threads
+from .._realtime import keep_freed_memory, limit_blas_threads
 from ..exceptions import InvalidParameterError
 from ..perception.camera import DepthCamera
 from ..perception.joint_history import JointHistory
@@ -235,12 +235,14 @@ def run_perception_bench(
                 f"unknown resolution {r!r}; valid: {', '.join(PERCEPTION_TARGETS_MS)}"
             )
     blas = limit_blas_threads(1)  # at run time: numpy (and its OpenBLAS) is loaded already
+    heap = keep_freed_memory()
     out: dict = {
         "perception": {
             r: _bench_resolution(r, int(repeats), int(seed), int(accuracy_frames))
             for r in resolutions
         },
         "blas": blas,
+        "heap": heap,
     }
     if occlusion:
         from .occlusion import run_occlusion_bench
@@ -252,7 +254,7 @@ def run_perception_bench(
 def format_perception_table(result: dict) -> str:
     """A plain-text table of :func:`run_perception_bench`'s result."""
     res = result["perception"]
-    lines = [result["blas"]] if "blas" in result else []
+    lines = [result[k] for k in ("blas", "heap") if k in result]
     for r, d in res.items():
         tgt = d.get("target_total_median_ms")
         ok = ""
