@@ -35,7 +35,7 @@ from ..robots.robot import Robot
 from ..runner import CapsuleSensing, KinectSensing, SafetyLogObserver, capsule_obstacle, run
 from ..runner.contact import contact_keys, contact_rates
 from ..runner.metrics import command_violations
-from ..runner.profiles import safety_profile
+from ..runner.profiles import resolve_occlusion, safety_profile
 from ..scenarios.random import soak_scenario
 from ..scenarios.timing import Timing
 from ..scene import paper_environment
@@ -86,7 +86,8 @@ class SoakConfig(Timing):
         path_clearance: Smallest horizontal distance [m] of the person's straight walking
             paths from the task point p0 (0: any path, the person may walk through the arm).
         occlusion: The Kinect scenarios' perception treats the shadow behind every depth point
-            as occupied (issue 13; off: the paper's perception).
+            as occupied (issue 13); None: the profile's (:func:`~hrica.runner.resolve_occlusion`),
+            the setting used is the JSON's ``details.parameters.occlusion``.
         cameras: The Kinect scenarios' cameras as presets (``"front,side"``,
             :func:`~hrica.scene.camera_presets`); empty: the scenario's own Kinect.
     """
@@ -103,7 +104,7 @@ class SoakConfig(Timing):
     watchdog_max_age_s: float = 0.1
     log_dir: str | None = None
     path_clearance: float = 0.0
-    occlusion: bool = False
+    occlusion: bool | None = None
     cameras: str = ""
 
     def __post_init__(self) -> None:
@@ -119,7 +120,12 @@ class SoakConfig(Timing):
                 raise InvalidParameterError(f"{name} must be a range 0 < lo ≤ hi, got {(lo, hi)}")
         if self.stop_distance[1] > self.start_distance[0]:
             raise InvalidParameterError("stop_distance must lie inside start_distance")
+        self.resolved_occlusion()  # raises for anything but None, True, False
         self.check_timing()
+
+    def resolved_occlusion(self) -> bool:
+        """The occlusion setting the Kinect scenarios use (``occlusion``, or the profile's)."""
+        return resolve_occlusion(self.safety, self.occlusion)
 
 
 class ScenarioResult(NamedTuple):
@@ -180,7 +186,7 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
             from ..scene.cameras import camera_presets
 
             scenario = scenario.with_(cameras=tuple(camera_presets(cfg.cameras)))
-        sensing: Any = KinectSensing(scenario, occlusion=cfg.occlusion)
+        sensing: Any = KinectSensing(scenario, occlusion=cfg.resolved_occlusion())
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
     links = [li.name for li in controller.field.calculator(RobotState(robot)).links]
@@ -192,6 +198,7 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
     hd = log.human_distance
     # who moved: the robot-induced rate of the true distance in contact (issue #12)
     who = contact_keys(contact_rates(robot, scenario.people, log.t, log.q))
+    error = m.get("perceived_distance_error_max_m", np.nan) if kinect else np.nan
     return ScenarioResult(
         index, kinect, scenario.faults.kinds, speed, len(log.t), int(np.sum(hd <= 0.0)),
         float(np.min(hd)), nonfinite, too_fast,
@@ -199,7 +206,7 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
         len(layer.incidents), res.ssm_scale_min, m["compute_time_ms_median"],
         m["compute_time_ms_p99"], float(np.sum(hd < 0.1) / cfg.control_rate_hz),
         m["position_error_rms_m"], m["position_error_max_m"],
-        _max_or_minus_inf(m.get("perceived_distance_error_max_m")) if kinect else -np.inf,
+        float(error) if np.isfinite(error) else -np.inf,  # −inf: no cycle counted
         who["robot_approach_contacts"], who["contacts_robot_still_or_retreating"],
         who["contact_time_s"],
     )  # fmt: skip
@@ -232,17 +239,6 @@ def run_soak(
     return run_soak_parallel(cfg, ray=False, first=first, progress=progress, partial=partial)
 
 
-def _max_or_minus_inf(value: float | None) -> float:
-    """The run's max error, −inf for "no cycle counted" (NaN never equals itself)."""
-    return float(value) if value is not None and np.isfinite(value) else -np.inf
-
-
-def _nanmax(values: list[float]) -> float | None:
-    """max over the finite values (None without any: JSON null)."""
-    finite = [v for v in values if np.isfinite(v)]
-    return float(max(finite)) if finite else None
-
-
 def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> dict[str, Any]:
     """The soak JSON document of ``results`` (see :func:`run_soak`)."""
     faults: dict[str, int] = {}
@@ -250,7 +246,8 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
         for f in r.faults:
             faults[f] = faults.get(f, 0) + 1
     collided = [r.index for r in results if r.collisions]
-    params = asdict(cfg)
+    params = {**asdict(cfg), "occlusion": cfg.resolved_occlusion()}  # the setting used
+    errors = [e for r in results if np.isfinite(e := r.perceived_distance_error_max_m)]
 
     def total(*keys: str) -> dict[str, int]:
         return {k: int(sum(getattr(r, k) for r in results)) for k in keys}
@@ -276,8 +273,6 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
             "min_ssm_scale": float(min(r.min_ssm_scale for r in results)),
             "max_human_speed_m_s": float(max(r.human_speed for r in results)),
             # perceived − true closest distance while within η_lim, Kinect scenarios only
-            "perceived_distance_error_max_m": _nanmax(
-                [r.perceived_distance_error_max_m for r in results]
-            ),
+            "perceived_distance_error_max_m": float(max(errors)) if errors else None,
         },
     }
