@@ -449,3 +449,25 @@ def test_the_bench_cell_keys_round_trip(rng):
 
     cells = rng.integers(-(1 << 19), 1 << 19, (500, 3))
     np.testing.assert_array_equal(_cells(_keys(cells)), cells)
+
+
+def test_a_caster_beyond_the_influence_ball_still_shades_the_arm(robot):
+    """A wall farther than reach + η_lim from the robot is within the casters' limit: its
+    shadow (here 0.6 m deep) reaches ≈ 0.3 m of the arm, so it must not be cropped before it
+    can cast (the workspace is padded by the casters' limit, not by η_lim)."""
+    q = robot.q_home
+    cam = DepthCamera.kinect_v1(pose=look_at((3.0, 0.66, 1.34), (0.7, 0.66, 1.34)))
+    wall = Box.from_bounds((1.78, 0.56, 1.24), (1.80, 0.76, 1.44), "wall")
+    frame = SyntheticKinect(cam, KinectNoise.off()).render(Scene(robot, [wall]), 0.0, q)
+    perception = Perception(robot, cam, method="exact", occlusion=True, shadow_depth_m=0.6)
+    on = perception.process(frame.depth, 0.0, q)
+    wall_pts = on.points[frame.labels.ravel()[on.pixels] == wall.label]
+    assert len(wall_pts) > 100
+    assert not Workspace.of_robot(robot, padding=perception.eta_lim).contains(wall_pts).any()
+    assert on.obstacles, "the wall was cropped before its shadow was cast"
+    st = RobotState(robot, q)
+    d = LinkDistanceCalculator(robot, perception.eta_lim).compute(st, on.obstacles)
+    samples = _segment_samples(wall_pts[::5], cam.pose.translation, 0.6, step=2e-3)
+    brute = min(_capsule_point_distance(c, samples).min() for c in st.capsules())
+    assert brute < perception.eta_lim - 0.2
+    assert brute - DIAG - 1e-3 <= float(d.distances.min()) <= brute + 2e-3

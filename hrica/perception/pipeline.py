@@ -203,8 +203,9 @@ class Perception:
         lam: λ for the sphere method.
         eta_lim: Range of influence η_lim [m] (the paper uses 0.6 m).
         workspace: Workspace crop (default :meth:`Workspace.of_robot`: the reach ball padded
-            by 5 cm; with ``occlusion`` padded by η_lim, since a point up to η_lim beyond the
-            reach can be within η_lim of the arm and the 5 cm ball would crop it).
+            by 5 cm; with ``occlusion`` padded by :attr:`candidate_limit`, since a point that
+            far beyond the reach casts a shadow into η_lim of the arm and a smaller ball would
+            crop it).
         cluster_cell: Voxel side of the Euclidean clustering [m].
         min_cluster_points: Smaller clusters are noise.
         octree_resolution: Octree cell size [m].
@@ -270,11 +271,6 @@ class Perception:
         if not isinstance(self.occlusion, (bool, np.bool_)):
             raise InvalidParameterError(f"occlusion must be True or False, got {self.occlusion!r}")
         self.occlusion = bool(self.occlusion)
-        if self.workspace is None:
-            # the paper's crop: the reach ball padded by 5 cm; with occlusion the ball padded
-            # by η_lim, so that no point within the range of influence is cropped
-            pad = max(0.05, self.eta_lim) if self.occlusion else 0.05
-            self.workspace = Workspace.of_robot(self.robot, padding=pad)
         depth = float(self.shadow_depth_m)
         if not depth > 0:
             raise InvalidParameterError(
@@ -282,6 +278,13 @@ class Perception:
                 f"{self.shadow_depth_m!r}"
             )
         self.shadow_depth_m = depth
+        if self.workspace is None:
+            # the paper's crop: the reach ball padded by 5 cm; with occlusion padded by the
+            # casters' limit, since a point that far from the reach casts a shadow into η_lim
+            self.workspace = Workspace.of_robot(self.robot, padding=0.05)
+            if self.occlusion:
+                pad = max(0.05, self.candidate_limit)
+                self.workspace = Workspace.of_robot(self.robot, padding=pad)
         self.clear_speed = positive(self.clear_speed, "clear_speed", allow_zero=True)
         self.clear_noise_m = positive(self.clear_noise_m, "clear_noise_m", allow_zero=True)
         self.clear_max_age_s = positive(self.clear_max_age_s, "clear_max_age_s", allow_zero=True)
