@@ -140,7 +140,7 @@ def _bench(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from .control.avoidance import AvoidanceController
     from .runner import CapsuleSensing, KinectSensing, ProgressObserver, resolve_occlusion, run
-    from .runner.profiles import safety_profile
+    from .runner.profiles import near_radius, safety_profile
     from .scenarios import Scenario
 
     scenario = Scenario.from_toml(args.scenario)
@@ -154,7 +154,9 @@ def _run(args: argparse.Namespace) -> int:
         sensing = None
     elif args.sensing == "kinect":
         occlusion = resolve_occlusion(args.safety, {"off": False, "on": True}.get(args.occlusion))
-        sensing = KinectSensing(scenario, args.filter, occlusion=occlusion)
+        sensing = KinectSensing(
+            scenario, args.filter, occlusion=occlusion, near_radius=near_radius(args.safety)
+        )
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
     from .safety import PerceptionWatchdog

@@ -19,7 +19,7 @@ from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
 from ..robots.registry import RobotSpec, load_robot
 from ..runner import CycleInfo, KinectSensing, ProgressObserver, RunLog, SafetyLogObserver, run
-from ..runner.profiles import SAFETY_PROFILES, resolve_occlusion, safety_profile
+from ..runner.profiles import SAFETY_PROFILES, near_radius, resolve_occlusion, safety_profile
 from ..runner.run import json_number
 from ..scenarios import Scenario, experiment
 from ..scenarios.timing import Timing
@@ -208,7 +208,8 @@ def experiment_sensing(config: ExperimentConfig, scenario: Scenario) -> KinectSe
     """The synthetic Kinect + perception of ``config`` (None without the operator)."""
     if not config.human:
         return None
-    return KinectSensing(scenario, config.filter, config.noise, config.resolved_occlusion())
+    return KinectSensing(scenario, config.filter, config.noise, config.resolved_occlusion(),
+                         near_radius(config.safety))  # fmt: skip
 
 
 def safety_layer(config: ExperimentConfig, controller: AvoidanceController) -> Any:

@@ -219,11 +219,13 @@ def worker_sensing(config: Any, robot: Any) -> Any:
     latency (the worker's latency is real: it sends each frame as soon as it is processed),
     rendering through a :class:`WorkerRig` (``sensing.rig``).
     """
+    from ..runner.profiles import near_radius
     from ..runner.sensing import KinectSensing
     from .run import experiment_scenario
 
     scenario = experiment_scenario(config, robot).with_(perception_latency_s=0.0)
-    sensing = KinectSensing(scenario, config.filter, config.noise, config.resolved_occlusion())
+    sensing = KinectSensing(scenario, config.filter, config.noise, config.resolved_occlusion(),
+                            near_radius(config.safety))  # fmt: skip
     sensing.rig = WorkerRig(sensing.rig)
     return sensing
 

@@ -73,6 +73,9 @@ STAGES = ("back_project", "workspace_crop", "self_filter", "influence_crop", "cl
 SHADOW_STAGE = "shadow"
 
 
+#: Clearance band [m] of a cluster's front (:meth:`Perception._near_centroids`).
+_FRONT_BAND = 0.02
+
 #: Largest dense occupancy grid [cells] the compiled cell deduplication allocates.
 _DENSE_OCTREE_CELLS = 4_000_000
 
@@ -215,6 +218,11 @@ class Perception:
             :meth:`BodyFilter.classify`; same result, less work); default 4 px per 320
             columns; 0 evaluates every point.
         tracker: Velocity estimation from frame to frame.
+        near_radius: None (the paper's): an obstacle's velocity is its cluster centroid's.
+            A radius r [m]: the velocity of the cluster's near part, its kept points within
+            r of its point closest to the robot (clearance c(p) minimal), when the tracker
+            follows it (:class:`~hrica.perception.CentroidTracker`, ``near``); a hand
+            reaching for the arm from a standing body moves it, not the centroid.
         occlusion: Treat the shadow behind every kept point as occupied.
         shadow_depth_m: Depth of the shadows [m] (> 0; ``math.inf``: to the workspace limit).
         clear_speed: v_h, the speed of hidden objects in the clearing rule [m/s] (1.6, the
@@ -240,6 +248,7 @@ class Perception:
     depth_scale: float | None = None
     tile: int | None = None
     tracker: CentroidTracker = field(default_factory=CentroidTracker)
+    near_radius: float | None = None
     occlusion: bool = False
     shadow_depth_m: float = 0.3
     clear_speed: float = 1.6
@@ -285,6 +294,8 @@ class Perception:
             if self.occlusion:
                 pad = max(0.05, self.candidate_limit)
                 self.workspace = Workspace.of_robot(self.robot, padding=pad)
+        if self.near_radius is not None:
+            self.near_radius = positive(self.near_radius, "near_radius")
         self.clear_speed = positive(self.clear_speed, "clear_speed", allow_zero=True)
         self.clear_noise_m = positive(self.clear_noise_m, "clear_noise_m", allow_zero=True)
         self.clear_max_age_s = positive(self.clear_max_age_s, "clear_max_age_s", allow_zero=True)
@@ -406,7 +417,10 @@ class Perception:
         obstacles = []
         clouds = [np.take(pts, m, axis=0) for m in members]
         centroids = np.array([[c[:, j].mean() for j in range(3)] for c in clouds]).reshape(-1, 3)
-        velocities, ids = self.tracker.update(centroids, stamp)
+        near = None
+        if self.near_radius is not None:
+            near = self._near_centroids(clouds, fate, members, views[0].q)
+        velocities, ids = self.tracker.update(centroids, stamp, near)
         res = self.octree_resolution
         for k in range(len(members)):
             cloud, octree = clouds[k], None
@@ -497,6 +511,42 @@ class Perception:
             start[inner] = 0.0
         lap("influence_crop")  # not in the next camera's back_project
         return _View(bp, fate, cand, q, stamp, z, inner, start, plausibility)
+
+    def _near_centroids(self, clouds, fate, members, q):
+        """Each cluster's near part at θ = q: (m, n̂), both (K, 3); NaN rows for a cluster
+        without kept points.
+
+        c(p) is the clearance (its lower bound, :meth:`_clearance_bound`). The front f is
+        the mean of the kept points with c ≤ min c + ``_FRONT_BAND`` (one point alone jumps
+        over a face as noise changes which is closest); m is the centroid of the kept points
+        within :attr:`near_radius` of f, and n̂ = −∇c(f)/‖∇c(f)‖ (central differences) the
+        direction from f toward the robot.
+        """
+        kept = clouds
+        if self.occlusion:
+            kept = [c[fate[m] == KEPT] for c, m in zip(clouds, members, strict=True)]
+        m_out, n_out = np.full((len(kept), 3), np.nan), np.full((len(kept), 3), np.nan)
+        sizes = [len(p) for p in kept]
+        if not sum(sizes):
+            return m_out, n_out
+        cap = self.eta_lim + self.near_radius
+        cl = np.split(self._clearance_bound(np.concatenate(kept), q, cap), np.cumsum(sizes)[:-1])
+        r2 = self.near_radius**2
+        fronts = []
+        for k, (pts, c) in enumerate(zip(kept, cl, strict=True)):
+            if len(pts):
+                f = pts[c <= c.min() + _FRONT_BAND].mean(axis=0)
+                m_out[k] = pts[np.einsum("ij,ij->i", pts - f, pts - f) <= r2].mean(axis=0)
+                fronts.append((k, f))
+        h = 1e-4
+        probe = np.array([f + s * h * e for _, f in fronts for e in np.eye(3) for s in (1, -1)])
+        g = self._clearance_bound(probe, q, cap + h).reshape(-1, 3, 2)
+        grad = (g[:, :, 0] - g[:, :, 1]) / (2 * h)
+        norm = np.linalg.norm(grad, axis=1)
+        for (k, _), gk, nk in zip(fronts, grad, norm, strict=True):
+            if nk > 0.5:  # |∇c| = 1 off the elements' axes and ridges
+                n_out[k] = -gk / nk
+        return m_out, n_out
 
     @property
     def _near_cell(self) -> float:

@@ -4,6 +4,18 @@ Each cluster of the new frame is matched to the nearest unmatched centroid of th
 frame (greedy, closest pairs first) if it is within ``max_jump`` [m]; its velocity is then
 v = (c_k − c_{k−1}) / (t_k − t_{k−1}), optionally smoothed exponentially,
 v ← α v_new + (1 − α) v_old. Unmatched clusters get zero velocity (unknown).
+
+Near part (``near`` given to :meth:`CentroidTracker.update`): a person's centroid hardly moves
+when only a hand reaches for the arm, but the hand is what comes close. Given per cluster the
+centroid m_k of its *near part* (the pipeline's: its points within a radius of its front, the
+part closest to the robot) and the unit direction n̂_k from there toward the robot, a matched
+cluster whose near part moved by at most ``near_max_speed``·Δt gets the approach speed
+a = max(n̂_kᵀ(m_k − m_{k−1})/Δt, n̂_kᵀv_c) along n̂_k and the centroid's velocity v_c across
+it: v = v_c + (a − n̂_kᵀv_c) n̂_k (then smoothed alike). The near part only ever adds approach
+toward the robot (a conservative estimate: never less than the centroid's), and its sideways
+jitter (the front sliding over a face as noise changes which point is closest) is left out.
+A larger step is a different part becoming the front (the head instead of the hand), not
+motion: the centroid's velocity is used for that frame.
 """
 
 from __future__ import annotations
@@ -23,14 +35,20 @@ class CentroidTracker:
     Args:
         max_jump: Largest centroid displacement between two frames for a match [m].
         smoothing: α ∈ (0, 1], weight of the new velocity (1 = no smoothing).
+        near_max_speed: Fastest a near part is believed to move [m/s] (default 2.0, the hand
+            speed of ISO 13855); a faster step of the near centroid falls back to the centroid.
     """
 
-    def __init__(self, max_jump: float = 0.3, smoothing: float = 1.0) -> None:
+    def __init__(
+        self, max_jump: float = 0.3, smoothing: float = 1.0, near_max_speed: float = 2.0
+    ) -> None:
         self.max_jump = positive(max_jump, "max_jump")
         if not 0 < smoothing <= 1:
             raise InvalidParameterError(f"smoothing must be in (0, 1], got {smoothing!r}")
         self.smoothing = float(smoothing)
+        self.near_max_speed = positive(near_max_speed, "near_max_speed")
         self._c = np.zeros((0, 3))
+        self._m: NDArray[np.float64] | None = None
         self._v = np.zeros((0, 3))
         self._ids = np.zeros(0, dtype=np.int64)
         self._t: float | None = None
@@ -38,13 +56,26 @@ class CentroidTracker:
 
     def reset(self) -> None:
         """Forget the previous frame."""
-        self.__init__(self.max_jump, self.smoothing)  # type: ignore[misc]
+        self.__init__(self.max_jump, self.smoothing, self.near_max_speed)  # type: ignore[misc]
 
     def update(
-        self, centroids: NDArray[np.float64], stamp: float
+        self,
+        centroids: NDArray[np.float64],
+        stamp: float,
+        near: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-        """Velocities (K, 3) [m/s] and track ids (K,) for the centroids (K, 3) of a frame."""
+        """Velocities (K, 3) [m/s] and track ids (K,) for the centroids (K, 3) of a frame;
+        ``near``: the centroids m of the clusters' near parts (K, 3) [m] and the unit
+        directions n̂ from them toward the robot (K, 3) (NaN rows: none), or None (the
+        centroids' velocities)."""
         c = np.asarray(centroids, dtype=np.float64).reshape(-1, 3)
+        m = n = None
+        if near is not None:
+            m, n = (np.asarray(a, dtype=np.float64).reshape(-1, 3) for a in near)
+            if len(m) != len(c) or len(n) != len(c):
+                raise InvalidParameterError(
+                    f"near: {len(m)} centroids and {len(n)} directions for {len(c)} clusters"
+                )
         v = np.zeros_like(c)
         ids = np.full(len(c), -1, dtype=np.int64)
         dt = None if self._t is None else stamp - self._t
@@ -60,9 +91,15 @@ class CentroidTracker:
                 used_prev.add(j)
                 ids[i] = self._ids[j]
                 v_new = (c[i] - self._c[j]) / dt
+                if m is not None and n is not None and self._m is not None:
+                    step = m[i] - self._m[j]
+                    if np.linalg.norm(step) <= self.near_max_speed * dt:  # NaN: False
+                        a_c = float(n[i] @ v_new)
+                        v_new = v_new + max(float(n[i] @ step) / dt - a_c, 0.0) * n[i]
                 v[i] = self.smoothing * v_new + (1 - self.smoothing) * self._v[j]
         for i in np.flatnonzero(ids < 0):
             ids[i] = self._next_id
             self._next_id += 1
         self._c, self._v, self._ids, self._t = c.copy(), v.copy(), ids.copy(), float(stamp)
+        self._m = None if m is None else m.copy()
         return v, ids

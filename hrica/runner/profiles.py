@@ -8,12 +8,22 @@ from typing import Any
 from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
 
-__all__ = ["OCCLUSION_BY_DEFAULT", "SAFETY_PROFILES", "resolve_occlusion", "safety_profile"]
+__all__ = [
+    "NEAR_RADIUS_M",
+    "OCCLUSION_BY_DEFAULT",
+    "SAFETY_PROFILES",
+    "near_radius",
+    "resolve_occlusion",
+    "safety_profile",
+]
 
 SAFETY_PROFILES = ("off", "ssm", "evade")
 #: The profiles whose depth-camera perception is occlusion-aware unless told otherwise (issue
 #: #13: what the camera cannot see is not free); ``off`` (and ``watchdog``) keep the paper's.
 OCCLUSION_BY_DEFAULT = frozenset({"ssm", "evade"})
+#: The near-part radius [m] of the ssm/evade profiles' cluster velocities (about a hand's
+#: length, 0.19 m, measured from its tip: the hand and wrist; issue #12).
+NEAR_RADIUS_M = 0.15
 
 
 def resolve_occlusion(profile: str, occlusion: bool | None = None) -> bool:
@@ -32,6 +42,15 @@ def resolve_occlusion(profile: str, occlusion: bool | None = None) -> bool:
             f"got {occlusion!r}"
         )
     return occlusion
+
+
+def near_radius(profile: str) -> float | None:
+    """The near-part radius [m] of the depth-camera perception of a run with safety
+    ``profile`` (:class:`~hrica.perception.Perception`, ``near_radius``): :data:`NEAR_RADIUS_M`
+    for ``ssm`` and ``evade`` — a cluster's velocity is that of its part closest to the arm,
+    the one the dampers and the monitor must outrun — None (the centroid's, the paper's) for
+    the others (the one place this is decided)."""
+    return NEAR_RADIUS_M if profile in ("ssm", "evade") else None
 
 
 def safety_profile(

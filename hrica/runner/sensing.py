@@ -176,6 +176,8 @@ class KinectSensing(_Clocked):
         filter: Robot-body filter (``spheres``, ``capsules``, ``cylinders``, ``exact``).
         noise: Kinect v1 depth noise on or off.
         occlusion: The shadow behind every point is occupied (off: the paper's perception).
+        near_radius: The clusters' velocities are those of their near parts within this
+            radius [m] (:class:`~hrica.perception.Perception`; None: the paper's centroids).
     """
 
     def __init__(
@@ -184,6 +186,7 @@ class KinectSensing(_Clocked):
         filter: str = "exact",
         noise: bool = True,
         occlusion: bool = False,
+        near_radius: float | None = None,
     ) -> None:
         super().__init__(scenario)
         from ..perception.joint_history import JointHistory
@@ -197,7 +200,9 @@ class KinectSensing(_Clocked):
             cameras, KinectNoise() if noise else KinectNoise.off(), seed=scenario.seed
         )
         self.kinect = self.rig.kinects[0]
-        self.perception = Perception(robot, cameras, method=filter, occlusion=occlusion)
+        self.perception = Perception(
+            robot, cameras, method=filter, occlusion=occlusion, near_radius=near_radius
+        )
         self.history = JointHistory(robot.nq, capacity=512)
         self.rng = np.random.default_rng(scenario.seed + 1)
         self._last: list[np.ndarray] | None = None

@@ -35,7 +35,7 @@ from ..robots.robot import Robot
 from ..runner import CapsuleSensing, KinectSensing, SafetyLogObserver, capsule_obstacle, run
 from ..runner.contact import contact_keys, contact_rates
 from ..runner.metrics import command_violations
-from ..runner.profiles import resolve_occlusion, safety_profile
+from ..runner.profiles import near_radius, resolve_occlusion, safety_profile
 from ..scenarios.random import soak_scenario
 from ..scenarios.timing import Timing
 from ..scene import paper_environment
@@ -186,7 +186,9 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
             from ..scene.cameras import camera_presets
 
             scenario = scenario.with_(cameras=tuple(camera_presets(cfg.cameras)))
-        sensing: Any = KinectSensing(scenario, occlusion=cfg.resolved_occlusion())
+        sensing: Any = KinectSensing(
+            scenario, occlusion=cfg.resolved_occlusion(), near_radius=near_radius(cfg.safety)
+        )
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
     links = [li.name for li in controller.field.calculator(RobotState(robot)).links]
