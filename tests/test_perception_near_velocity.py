@@ -103,3 +103,17 @@ def test_bad_near_arguments_raise(rig):
 def test_only_the_ssm_and_evade_profiles_use_the_near_part():
     assert near_radius("off") is None and near_radius("watchdog") is None
     assert near_radius("ssm") == near_radius("evade") == NEAR_RADIUS_M
+
+
+@pytest.mark.parametrize("frames", [1, 3])
+def test_tracker_near_baseline_of_j_frames_divides_the_jitter_by_j(frames):
+    """m_k = m_0 + s k Δt n̂ ± δ (alternating): the j-frame difference errs by 2δ/(j Δt)."""
+    speed, jitter = 0.3, 0.004
+    toward = np.array([[-1.0, 0.0, 0.0]])
+    tr = CentroidTracker(near_frames=frames)
+    c0, m0 = np.array([[1.0, 0.0, 1.0]]), np.array([0.6, 0.0, 1.2])
+    for k in range(6):
+        m = m0 + (speed * k * DT + (-1) ** k * jitter) * toward[0]
+        v, _ = tr.update(c0, k * DT, (m[None], toward))
+    # k = 5 and j odd: the jitter of m_5 − m_{5−j} is −2δ along n̂
+    assert -v[0, 0] == pytest.approx(speed - 2 * jitter / (frames * DT), abs=1e-9)

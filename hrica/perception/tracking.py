@@ -9,13 +9,17 @@ Near part (``near`` given to :meth:`CentroidTracker.update`): a person's centroi
 when only a hand reaches for the arm, but the hand is what comes close. Given per cluster the
 centroid m_k of its *near part* (the pipeline's: its points within a radius of its front, the
 part closest to the robot) and the unit direction n̂_k from there toward the robot, a matched
-cluster whose near part moved by at most ``near_max_speed``·Δt gets the approach speed
-a = max(n̂_kᵀ(m_k − m_{k−1})/Δt, n̂_kᵀv_c) along n̂_k and the centroid's velocity v_c across
-it: v = v_c + (a − n̂_kᵀv_c) n̂_k (then smoothed alike). The near part only ever adds approach
-toward the robot (a conservative estimate: never less than the centroid's), and its sideways
-jitter (the front sliding over a face as noise changes which point is closest) is left out.
+cluster whose near part moved by at most ``near_max_speed``·Δt in each of its last frames
+(j ≤ ``near_frames`` of them) gets the approach speed
+a = max(n̂_kᵀ(m_k − m_{k−j})/(t_k − t_{k−j}), n̂_kᵀv_c) along n̂_k and the centroid's
+velocity v_c across it: v = v_c + (a − n̂_kᵀv_c) n̂_k (then smoothed alike). The baseline of
+several frames divides the near centroid's jitter (points of its ball crossing η_lim as the
+arm moves, depth noise) by j at the cost of a lag of j/2 frames. The near part only ever adds
+approach toward the robot (a conservative estimate: never less than the centroid's), and its
+sideways jitter (the front sliding over a face as noise changes which point is closest) is
+left out.
 A larger step is a different part becoming the front (the head instead of the hand), not
-motion: the centroid's velocity is used for that frame.
+motion: the centroid's velocity is used for that frame and the near part's history restarts.
 """
 
 from __future__ import annotations
@@ -37,18 +41,27 @@ class CentroidTracker:
         smoothing: α ∈ (0, 1], weight of the new velocity (1 = no smoothing).
         near_max_speed: Fastest a near part is believed to move [m/s] (default 2.0, the hand
             speed of ISO 13855); a faster step of the near centroid falls back to the centroid.
+        near_frames: Longest baseline of the near part's velocity, j ≤ ``near_frames`` frames
+            (≥ 1; default 3, 0.1 s at 30 Hz).
     """
 
     def __init__(
-        self, max_jump: float = 0.3, smoothing: float = 1.0, near_max_speed: float = 2.0
+        self,
+        max_jump: float = 0.3,
+        smoothing: float = 1.0,
+        near_max_speed: float = 2.0,
+        near_frames: int = 3,
     ) -> None:
         self.max_jump = positive(max_jump, "max_jump")
         if not 0 < smoothing <= 1:
             raise InvalidParameterError(f"smoothing must be in (0, 1], got {smoothing!r}")
         self.smoothing = float(smoothing)
         self.near_max_speed = positive(near_max_speed, "near_max_speed")
+        if isinstance(near_frames, bool) or int(near_frames) != near_frames or near_frames < 1:
+            raise InvalidParameterError(f"near_frames must be an integer ≥ 1, got {near_frames!r}")
+        self.near_frames = int(near_frames)
         self._c = np.zeros((0, 3))
-        self._m: NDArray[np.float64] | None = None
+        self._h: list[list[tuple[float, NDArray[np.float64]]]] = []  # near parts (t, m)
         self._v = np.zeros((0, 3))
         self._ids = np.zeros(0, dtype=np.int64)
         self._t: float | None = None
@@ -56,7 +69,7 @@ class CentroidTracker:
 
     def reset(self) -> None:
         """Forget the previous frame."""
-        self.__init__(self.max_jump, self.smoothing, self.near_max_speed)  # type: ignore[misc]
+        self.__init__(self.max_jump, self.smoothing, self.near_max_speed, self.near_frames)  # type: ignore[misc]
 
     def update(
         self,
@@ -78,6 +91,10 @@ class CentroidTracker:
                 )
         v = np.zeros_like(c)
         ids = np.full(len(c), -1, dtype=np.int64)
+        hist: list[list[tuple[float, NDArray[np.float64]]]] = [[] for _ in range(len(c))]
+        ok = np.zeros(len(c), dtype=bool)  # a near part with a direction
+        if m is not None and n is not None:
+            ok = np.isfinite(m).all(axis=1) & np.isfinite(n).all(axis=1)
         dt = None if self._t is None else stamp - self._t
         if dt is not None and dt > 0 and len(c) and len(self._c):
             d = np.linalg.norm(c[:, None, :] - self._c[None, :, :], axis=2)
@@ -91,15 +108,19 @@ class CentroidTracker:
                 used_prev.add(j)
                 ids[i] = self._ids[j]
                 v_new = (c[i] - self._c[j]) / dt
-                if m is not None and n is not None and self._m is not None:
-                    step = m[i] - self._m[j]
-                    if np.linalg.norm(step) <= self.near_max_speed * dt:  # NaN: False
-                        a_c = float(n[i] @ v_new)
-                        v_new = v_new + max(float(n[i] @ step) / dt - a_c, 0.0) * n[i]
+                h = self._h[j] if ok[i] else []
+                if h and np.linalg.norm(m[i] - h[-1][1]) <= self.near_max_speed * dt:  # type: ignore[index]
+                    hist[i] = h[max(0, len(h) - self.near_frames) :]
+                    t0, m0 = hist[i][0]
+                    a_c = float(n[i] @ v_new)  # type: ignore[index]
+                    a = float(n[i] @ (m[i] - m0)) / (stamp - t0)  # type: ignore[index]
+                    v_new = v_new + max(a - a_c, 0.0) * n[i]  # type: ignore[index]
                 v[i] = self.smoothing * v_new + (1 - self.smoothing) * self._v[j]
         for i in np.flatnonzero(ids < 0):
             ids[i] = self._next_id
             self._next_id += 1
         self._c, self._v, self._ids, self._t = c.copy(), v.copy(), ids.copy(), float(stamp)
-        self._m = None if m is None else m.copy()
+        for i in np.flatnonzero(ok):
+            hist[i] = [*hist[i], (float(stamp), m[i].copy())]  # type: ignore[index]
+        self._h = hist
         return v, ids
