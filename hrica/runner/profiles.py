@@ -21,9 +21,10 @@ SAFETY_PROFILES = ("off", "ssm", "evade")
 #: The profiles whose depth-camera perception is occlusion-aware unless told otherwise (issue
 #: #13: what the camera cannot see is not free); ``off`` (and ``watchdog``) keep the paper's.
 OCCLUSION_BY_DEFAULT = frozenset({"ssm", "evade"})
-#: The near-part radius [m] of the ssm/evade profiles' cluster velocities (about a hand's
-#: length, 0.19 m, measured from its tip: the hand and wrist; issue #12).
-NEAR_RADIUS_M = 0.15
+#: The near-part radius [m] of the ssm/evade profiles' cluster velocities (issue #12): about a
+#: hand's breadth around its front; chosen on Experiment 1 alone among 0.10 / 0.15 / 0.25 m
+#: (min distance 10.2 / 9.8 / 9.3 cm with a 3-frame baseline).
+NEAR_RADIUS_M = 0.10
 
 
 def resolve_occlusion(profile: str, occlusion: bool | None = None) -> bool:
