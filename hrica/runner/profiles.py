@@ -23,7 +23,7 @@ SAFETY_PROFILES = ("off", "ssm", "evade")
 OCCLUSION_BY_DEFAULT = frozenset({"ssm", "evade"})
 #: The near-part radius [m] of the ssm/evade profiles' cluster velocities (issue #12): about a
 #: hand's breadth around its front; chosen on Experiment 1 alone among 0.10 / 0.15 / 0.25 m
-#: (min distance 10.2 / 9.8 / 9.3 cm with a 3-frame baseline).
+#: (min distance 10.2 / 9.7 / 9.3 cm with a 3-frame baseline).
 NEAR_RADIUS_M = 0.10
 
 
