@@ -180,6 +180,24 @@ def test_a_resumed_sweep_skips_the_rows_it_has_and_gives_the_same_table(tmp_path
     assert rows(table) == rows(whole.table)
 
 
+def test_a_row_left_to_the_profile_default_does_not_resume_rows_run_with_another_occlusion(
+    tmp_path,
+):
+    table = tmp_path / "results.csv"
+    base = {"sweep": {"scenarios": 2, "seed": 5}, "base": {**SMALL}}
+    old = Sweep.from_dict({**base, "rows": [{"safety": "ssm", "occlusion": False}]})
+    assert run_sweep(old, table).ran == 2
+    # the table as a sweep of the row {"safety": "ssm"} wrote it when the default was off
+    from hrica.cluster.sweep import settings_id, write_table
+
+    now = Sweep.from_dict({**base, "rows": [{"safety": "ssm"}]})  # the default: occlusion on
+    stale = [{**r, "settings_id": settings_id(now.rows[0])} for r in read_table(table)]
+    write_table(table, stale)
+    result = run_sweep(now, table)
+    assert result.ran == 2 and result.rows == 4  # the stale rows stay, under their own id
+    assert run_sweep(now, table).ran == 0  # and it resumes its own rows
+
+
 def test_the_envelope_is_the_highest_speed_below_the_slowest_contact():
     rows = [
         {"human_speed_m_s": v, "contact": c}

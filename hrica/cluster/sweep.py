@@ -286,8 +286,10 @@ def run_sweep(
     calls = []
     meta: dict[tuple[str, int], dict[str, Any]] = {}
     for row in sweep.rows:
-        sid = settings_id(row)
         cfg = sweep.config(row)
+        # the id names the occlusion actually used: a row that leaves it to the profile's
+        # default must not resume rows an older default ran
+        sid = settings_id({**row, "occlusion": cfg.resolved_occlusion()})
         for i in range(sweep.scenarios):
             if (sid, i) in done:
                 continue
