@@ -51,7 +51,7 @@ def near_radius(profile: str) -> float | None:
     for ``ssm`` and ``evade`` — a cluster's velocity is that of its part closest to the arm,
     the one the dampers and the monitor must outrun — None (the centroid's, the paper's) for
     the others (the one place this is decided)."""
-    return NEAR_RADIUS_M if profile in ("ssm", "evade") else None
+    return NEAR_RADIUS_M if profile in OCCLUSION_BY_DEFAULT else None  # the safe perception
 
 
 def safety_profile(

@@ -80,7 +80,7 @@ from . import _daqp
 from ._kernels import KERNELS as _KERNELS
 from .deceleration import CommandRamp, deceleration_limits
 from .evasion import EvasionLayer, EvasionResult
-from .ssm import RETREAT_TOLERANCE, SpeedSeparationMonitor, SSMResult
+from .ssm import SpeedSeparationMonitor, SSMResult
 from .watchdog import PerceptionWatchdog, WatchdogStatus
 
 __all__ = ["CycleMode", "Incident", "SafeStep", "SafetyLayer"]
@@ -271,7 +271,7 @@ class SafetyLayer:
         if admitted:
             return ev._replace(ssm_check="admissible")
         if cap is None:
-            cap = np.where(distances.within, np.maximum(ssm.directed_speed, 0.0), np.inf)
+            cap = _approach_cap(distances, ssm)
         # the dampers' retreat raised a joint speed, so T_s and S_p of an approaching pair:
         # solve again with |u_i| ≤ a_i T1 (T1 = T_s of the first solution: its own speeds stay
         # feasible) and every approach within v_a(T1) (then v_r ≤ v_a(T1) ≤ v_a(T_s))
@@ -397,19 +397,14 @@ class SafetyLayer:
             capped = ssm is not None and distances is not None and distances.distances.size
             if capped and self.verify_evasion and fast.enabled() and _KERNELS and _daqp.available():
                 # the rows capped by the SSM's v_r, the QP and the SSM's check in one call
-                mon = self.ssm
-                rows, terms = mon._within_pairs(state, distances, obstacles)
-                admit = (rows, *terms, mon._inv_a, mon._vmax, mon.params.reaction_time,
-                         RETREAT_TOLERANCE)  # fmt: skip
+                admit = self.ssm.within_check(state, distances, obstacles)
                 ev, ok = self.evasion._tail(
                     state, u, obstacles, distances, ssm.directed_speed, True, None, stop, admit
                 )
                 if not ok:  # (ok: ev.ssm_check is "admissible")
                     ev = self._check_evasion(state, u, obstacles, distances, None, ssm, ev, ok)
             else:
-                cap = None
-                if capped:
-                    cap = np.where(distances.within, np.maximum(ssm.directed_speed, 0.0), np.inf)
+                cap = _approach_cap(distances, ssm) if capped else None
                 ev = self.evasion.compute(
                     state, u, obstacles, distances, approach_cap=cap, stopping=stop
                 )
@@ -456,3 +451,9 @@ class SafetyLayer:
             )
             return self._held.copy()
         return self._last.copy()
+
+
+def _approach_cap(distances, ssm: SSMResult) -> NDArray[np.float64]:
+    """The evasion's approach cap from the SSM: max(v_r, 0) of each pair within the cutoff
+    (``directed_speed``), inf for a free pair, shape (n_l, n_o) [m/s]."""
+    return np.where(distances.within, np.maximum(ssm.directed_speed, 0.0), np.inf)

@@ -811,6 +811,14 @@ class SpeedSeparationMonitor:
             self._last = (*self._last[:3], pairs)
         return pairs
 
+    def within_check(self, state, distances, obstacles) -> tuple:
+        """The arguments after ``u`` of the compiled check of a command on the pairs within the
+        cutoff (:meth:`admits` with ``free_pairs=False``): (rows, S, v_h, margin, 1/a, θ̇_max,
+        T_r, tolerance), from the last :meth:`compute` on the same inputs."""
+        rows, (sep, v_h, margin) = self._within_pairs(state, distances, obstacles)
+        return (rows, sep, v_h, margin, self._inv_a, self._vmax, self.params.reaction_time,
+                RETREAT_TOLERANCE)  # fmt: skip
+
     def _within_pairs(self, state, distances, obstacles) -> tuple:
         """(rows, (S, v_h, margin)) of the pairs within the cutoff (:class:`_Pairs`)."""
         pairs = self._cached(state, distances, obstacles)
