@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import gc
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["interleaved_rounds", "stats_ns", "summarize", "time_calls"]
+__all__ = ["interleaved_rounds", "round_stats", "stats_ns", "summarize", "time_calls", "time_each"]
 
 
 def time_calls(
@@ -30,6 +30,34 @@ def time_calls(
     return out
 
 
+def time_each(
+    fn: Callable[[object], object],
+    items: Iterable[object],
+    cpu: list[int] | None = None,
+    check: Callable[[object], None] | None = None,
+) -> list[int]:
+    """Wall time of ``fn(x)`` for each x of ``items`` [ns], with the garbage collector off;
+    with ``cpu``, its thread CPU time [ns] is appended there too; ``check`` is called on each
+    result, untimed."""
+    out = []
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for x in items:
+            c0 = time.thread_time_ns()
+            t0 = time.perf_counter_ns()
+            r = fn(x)
+            out.append(time.perf_counter_ns() - t0)
+            if cpu is not None:
+                cpu.append(time.thread_time_ns() - c0)
+            if check is not None:
+                check(r)
+    finally:
+        if enabled:
+            gc.enable()
+    return out
+
+
 def summarize(seconds: np.ndarray) -> dict[str, float]:
     """Median and p99 of call times, in microseconds."""
     return {
@@ -47,6 +75,14 @@ def stats_ns(samples_ns: list[int]) -> dict[str, float]:
         "mean_us": float(us.mean()),
         "n": len(us),
     }
+
+
+def round_stats(blocks: list[list[int]]) -> dict[str, object]:
+    """:func:`stats_ns` over every round's times [ns] and ``round_medians_us``, each round's
+    median [µs]."""
+    out: dict[str, object] = dict(stats_ns([t for block in blocks for t in block]))
+    out["round_medians_us"] = [float(np.median(b)) / 1e3 for b in blocks]
+    return out
 
 
 def interleaved_rounds(

@@ -39,7 +39,6 @@ a standing person about 0.4 m in front of the arm (not the perception module's K
 
 from __future__ import annotations
 
-import gc
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -54,7 +53,7 @@ from ..obstacles import Obstacle
 from ..robots import load_robot
 from ..robots.capsules import segment_of
 from ..state import RobotState
-from ._timing import interleaved_rounds, stats_ns
+from ._timing import interleaved_rounds, round_stats, stats_ns, time_each
 
 __all__ = [
     "AVOIDANCE_TARGETS_US",
@@ -199,24 +198,9 @@ def _make_cycle(robot, variant: str, obstacles: list[Obstacle]) -> Callable[[NDA
     return cycle_ckdtree
 
 
-def _time_cycles(cycle, qs: NDArray, warmup: int = 1) -> list[int]:
-    """Times of ``cycle(q)`` for q in ``qs`` [ns], after ``warmup`` untimed cycles."""
-    for q in qs[:warmup]:
-        cycle(q)  # builds KD-trees / warm-start witnesses
-    out = []
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        for q in qs:
-            t0 = time.perf_counter_ns()
-            u = cycle(q)
-            out.append(time.perf_counter_ns() - t0)
-            if not np.all(np.isfinite(u)):
-                raise InvalidParameterError("a benchmark cycle produced a non-finite command")
-    finally:
-        if enabled:
-            gc.enable()
-    return out
+def _finite(u: NDArray) -> None:
+    if not np.all(np.isfinite(u)):
+        raise InvalidParameterError("a benchmark cycle produced a non-finite command")
 
 
 def _time_interleaved(
@@ -237,22 +221,14 @@ def _time_interleaved(
             cycle(q)
 
     def timed(cycle):
-        return lambda block: _time_cycles(cycle, qs[block], warmup=0)
+        return lambda block: time_each(cycle, qs[block], check=_finite)
 
     return interleaved_rounds(
         {name: timed(cycle) for name, cycle in cycles.items()},
         len(qs),
         rounds,
-        timed(_update_only(ref_state)),
+        timed(lambda q: ref_state.update(q) or q),
     )
-
-
-def _update_only(state: RobotState) -> Callable[[NDArray], NDArray]:
-    def cycle(q: NDArray) -> NDArray:
-        state.update(q)
-        return q
-
-    return cycle
 
 
 def _trajectory(robot, repeats: int) -> NDArray:
@@ -322,10 +298,8 @@ def run_avoidance_bench(
     n_rounds = max(1, min(int(rounds), len(qs)))
     times, ref = _time_interleaved(cycles, qs, n_rounds, min(len(qs), 50), RobotState(robot))
     for v in variants:
-        out[v] = stats_ns([t for block in times[v] for t in block])
-        out[v]["round_medians_us"] = [float(np.median(b)) / 1e3 for b in times[v]]
-    out["reference_update"] = stats_ns([t for block in ref for t in block])
-    out["reference_update"]["round_medians_us"] = [float(np.median(b)) / 1e3 for b in ref]
+        out[v] = round_stats(times[v])
+    out["reference_update"] = round_stats(ref)
     ex = out["exact"]["median_us"]
     out["ratio_ckdtree_over_exact"] = out["ckdtree"]["median_us"] / ex
     out["ratio_spheres_over_exact"] = out["spheres"]["median_us"] / ex
@@ -343,7 +317,9 @@ def run_avoidance_bench(
         obs = Obstacle.from_points(pts, resolution, label="person")
         build = (time.perf_counter() - t0) * 1e3
         row = {"points": int(n_pts), "octree_build_ms": build}
-        row.update(stats_ns(_time_cycles(_make_cycle(robot, "exact", [obs]), qs)))
+        cycle = _make_cycle(robot, "exact", [obs])
+        cycle(qs[0])  # builds the warm-start witnesses
+        row.update(stats_ns(time_each(cycle, qs, check=_finite)))
         scaling_p.append(row)
     out["scaling_points"] = scaling_p
 

@@ -35,41 +35,18 @@ the time the process waited for a core, the CPU time does not.
 
 from __future__ import annotations
 
-import gc
-import time
-from collections.abc import Callable
-
 import numpy as np
 from numpy.typing import NDArray
 
 from ..obstacles import Obstacle
 from ..robots import load_robot
 from ..state import RobotState
-from ._timing import stats_ns
+from ._timing import stats_ns, time_each
 
 __all__ = ["EVASION_TARGETS_US", "format_evasion_rows", "run_evasion_bench"]
 
 #: The issue's targets for the evade cycle and its QP [µs].
 EVASION_TARGETS_US = {"evade_median_us": 300.0, "evade_p99_us": 1000.0, "qp_median_us": 50.0}
-
-
-def _timed(fn: Callable[[NDArray], object], items, cpu: list[int] | None = None) -> list[int]:
-    """Wall-clock time of ``fn(x)`` per item [ns]; with ``cpu``, its thread CPU time too."""
-    out = []
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        for x in items:
-            c0 = time.thread_time_ns()
-            t0 = time.perf_counter_ns()
-            fn(x)
-            out.append(time.perf_counter_ns() - t0)
-            if cpu is not None:
-                cpu.append(time.thread_time_ns() - c0)
-    finally:
-        if enabled:
-            gc.enable()
-    return out
 
 
 def _record(problems: list | None, layer, state: RobotState, safe) -> None:
@@ -212,7 +189,7 @@ def _qp_rows(problems: list, n: int) -> dict:
     times: dict[str, list[int]] = {name: [] for name in solvers}
     for block in np.array_split(np.arange(len(problems)), 5):  # interleaved rounds
         for name, fn in solvers.items():
-            times[name] += _timed(fn, [problems[i] for i in block])
+            times[name] += time_each(fn, [problems[i] for i in block])
     for name, fn in solvers.items():
         xs = [fn(p) for p in problems]
         out[name] = stats_ns(times[name])
@@ -245,7 +222,7 @@ def run_evasion_bench(
     cpu: dict[str, list[int]] = {k: [] for k in cycles}
     for block in blocks:
         for name, cycle in cycles.items():
-            times[name] += _timed(cycle, qs[block], cpu[name])
+            times[name] += time_each(cycle, qs[block], cpu[name])
     out: dict = {k: stats_ns(v) for k, v in times.items()}
     for k, v in cpu.items():  # the thread's CPU time: preemption by other load left out
         out[k]["cpu_median_us"] = float(np.median(v)) / 1e3

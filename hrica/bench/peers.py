@@ -49,7 +49,7 @@ from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots import load_robot
 from ..state import RobotState
-from ._timing import interleaved_rounds, stats_ns
+from ._timing import interleaved_rounds, round_stats, stats_ns, time_each
 
 __all__ = ["PEERS_TARGETS_US", "format_peers_table", "run_peers_bench"]
 
@@ -344,23 +344,16 @@ def run_peers_bench(
     ref_state = RobotState(scene.robot)
 
     def reference(block: np.ndarray) -> list[int]:
-        ns = []
-        for _ in block:
-            t0 = time.perf_counter_ns()
-            ref_state.update(scene.q0)
-            ns.append(time.perf_counter_ns() - t0)
-        return ns
+        return time_each(lambda _: ref_state.update(scene.q0), block)
 
     n_rounds = max(1, min(int(rounds), int(steps)))
     times, ref = interleaved_rounds(
         {f"{kind} {key}": run.run_block for key, kind, run in runs}, steps, n_rounds, reference
     )
-    ref_ns = [t for block in ref for t in block]
     out: dict = {}
     for key, kind, run in runs:
         tr, min_d = run.metrics()
-        row = stats_ns(run.times)
-        row["round_medians_us"] = [float(np.median(b)) / 1e3 for b in times[f"{kind} {key}"]]
+        row = round_stats(times[f"{kind} {key}"])
         row["tracking_error_m"] = {"median": float(np.median(tr)), "max": float(tr.max())}
         row["min_distance_m"] = min_d
         if kind == "hrica":
@@ -378,7 +371,7 @@ def run_peers_bench(
                 out[key]["ratio_evade_over_mink"] = (
                     out[key]["evade"]["median_us"] / row["median_us"]
                 )
-    out["reference_update"] = stats_ns(ref_ns)
+    out["reference_update"] = stats_ns([t for block in ref for t in block])
     out["setup"] = {
         "robot": scene.robot.name,
         "steps": int(steps),

@@ -59,6 +59,7 @@ from ..control import KinematicController
 from ..references import ConstantPose
 from ..robots.registry import load_robot
 from ..state import RobotState
+from ._timing import time_calls
 
 __all__ = ["format_rr_table", "run_rr_bench"]
 
@@ -66,13 +67,12 @@ __all__ = ["format_rr_table", "run_rr_bench"]
 def _local_step_us(robot: Any, controller: KinematicController, reference: Any, n: int) -> float:
     state = RobotState(robot)
     sample = reference.sample(0.0)
-    times = []
-    for _ in range(n):
-        t0 = time.perf_counter()
+
+    def step() -> None:
         state.update(robot.q_home)
         controller.step(state, sample)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times) * 1e6)
+
+    return float(np.median(time_calls(step, n, warmup=0)) * 1e6)
 
 
 def _roundtrips(remote: Any, n: int, period: float, seed: int) -> tuple[np.ndarray, int]:
