@@ -370,18 +370,6 @@ def _rows(live, meta, R) -> int:
     return -1
 
 
-def _gather(addr, live) -> None:
-    """Each obstacle's live row from its own memory: at ``addr[k]`` (the addresses of its
-    placement's R column-major and t (12,), its centroid (3,) and its velocity (3,)), copied
-    into ``live[k]`` (18,). The compiled form reads the same addresses in the kernel."""
-    for k in range(addr.shape[0]):
-        at = 0
-        for j, size in enumerate((12, 3, 3)):
-            mem = (ctypes.c_double * size).from_address(int(addr[k, j]))
-            live[k, at : at + size] = np.frombuffer(mem, dtype=np.float64)
-            at += size
-
-
 def _fused(stage, q, p_d, pdot_d, q_d, omega_d, raw, G, F, J, addr, live, meta, R, status, out,
            Ge, status_e, out_e, Li, Lf, Lie, Lfe, support, noJ, limits, P, SI, offs):  # fmt: skip
     """Stage 0: the rows and both passes (links, end-effector point), then — unless a sensed
@@ -391,7 +379,7 @@ def _fused(stage, q, p_d, pdot_d, q_d, omega_d, raw, G, F, J, addr, live, meta, 
     n_l = Li.shape[0]
     n_o = live.shape[0]
     if stage == 0:
-        _gather(addr, live)
+        _gather(addr, live)  # noqa: F821 (compiled only: _compiled_gather)
         if _rows(live, meta, R) >= 0:
             return BAD_OBSTACLE
         n_coal = primitive_pairs(G, Li, Lf, R, P[0], P[1], J, support, status, out)
@@ -572,7 +560,9 @@ def _kernels_compiled() -> tuple:
 
 
 def _compiled_gather():
-    """:func:`_gather` compiled: the addresses read as float64 pointers."""
+    """``_gather(addr, live)`` of :func:`_fused`: each obstacle's live row from its own memory,
+    at ``addr[k]`` (the addresses of its placement's R column-major and t (12,), its centroid
+    (3,) and its velocity (3,)), copied into ``live[k]`` (18,), read as float64 pointers."""
     import numba
     from numba import types
     from numba.extending import intrinsic
