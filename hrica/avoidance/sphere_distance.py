@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from .._validation import positive_int
 from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..perception import link_spheres
@@ -43,10 +44,8 @@ class SphereDistance:
     """
 
     def __init__(self, eta_lim: float, lam: int | None = None) -> None:
-        if lam is not None and (isinstance(lam, bool) or int(lam) != lam or lam < 1):
-            raise InvalidParameterError(f"lam (λ) must be a positive integer or None, got {lam!r}")
+        self.lam = None if lam is None else positive_int(lam, "lam (λ)")
         self.eta_lim = float(eta_lim)
-        self.lam = None if lam is None else int(lam)
         self._trees: dict[int, tuple[NDArray[np.float64], object]] = {}
 
     def begin(self, obstacles: Sequence[Obstacle]) -> None:

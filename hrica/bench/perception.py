@@ -38,6 +38,7 @@ import numpy as np
 
 from .. import fast
 from .._realtime import keep_freed_memory, limit_blas_threads
+from .._validation import positive_int
 from ..exceptions import InvalidParameterError
 from ..perception.camera import DepthCamera
 from ..perception.joint_history import JointHistory
@@ -227,8 +228,7 @@ def run_perception_bench(
     Raises:
         InvalidParameterError: unknown resolution or repeats < 1.
     """
-    if int(repeats) != repeats or repeats < 1:
-        raise InvalidParameterError(f"repeats must be a positive integer, got {repeats!r}")
+    positive_int(repeats, "repeats")
     for r in resolutions:
         if r not in PERCEPTION_TARGETS_MS:
             raise InvalidParameterError(

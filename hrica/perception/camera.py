@@ -29,7 +29,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .. import fast
-from .._validation import as_vector, positive
+from .._validation import as_vector, positive, positive_int
 from ..exceptions import DepthFrameError, InvalidParameterError
 from . import _kernels
 
@@ -150,10 +150,7 @@ class DepthCamera:
 
     def __post_init__(self) -> None:
         for name in ("width", "height"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or int(v) != v or v < 1:
-                raise InvalidParameterError(f"{name} must be a positive integer, got {v!r}")
-            object.__setattr__(self, name, int(v))
+            object.__setattr__(self, name, positive_int(getattr(self, name), name))
         for name in ("fx", "fy", "rate"):
             object.__setattr__(self, name, positive(getattr(self, name), name))
         for name in ("cx", "cy"):

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import fast
-from .._validation import positive
+from .._validation import positive, positive_int
 from ..exceptions import InvalidParameterError
 from . import _kernels
 
@@ -63,8 +63,7 @@ def euclidean_clusters(points: ArrayLike, cell: float = 0.05, min_points: int = 
     if p.ndim != 2 or p.shape[1] != 3:
         raise InvalidParameterError(f"points must have shape (N, 3), got {p.shape}")
     cell = positive(cell, "cell")
-    if int(min_points) != min_points or min_points < 1:
-        raise InvalidParameterError(f"min_points must be a positive integer, got {min_points!r}")
+    min_points = positive_int(min_points, "min_points")
     if len(p) == 0:
         return Clusters(np.zeros(0, np.int64), np.zeros(0, np.int64))
     if fast.enabled():

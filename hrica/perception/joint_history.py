@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validation import as_vector
+from .._validation import as_vector, positive_int
 from ..exceptions import ConfigurationError, InvalidParameterError
 
 __all__ = ["JointHistory"]
@@ -29,11 +29,9 @@ class JointHistory:
     """
 
     def __init__(self, n: int, capacity: int = 256) -> None:
-        if int(n) != n or n < 1:
-            raise InvalidParameterError(f"n must be a positive integer, got {n!r}")
+        self.n = positive_int(n, "n")
         if int(capacity) != capacity or capacity < 2:
             raise InvalidParameterError(f"capacity must be an integer ≥ 2, got {capacity!r}")
-        self.n = int(n)
         self.capacity = int(capacity)
         self._t = np.empty(self.capacity)
         self._q = np.empty((self.capacity, self.n))

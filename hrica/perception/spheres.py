@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validation import as_vector, positive
+from .._validation import as_vector, positive, positive_int
 from ..exceptions import InvalidParameterError
 
 __all__ = ["LinkSpheres", "link_spheres"]
@@ -46,9 +46,7 @@ def link_spheres(p_a: ArrayLike, p_b: ArrayLike, r: float, lam: int) -> LinkSphe
     a = as_vector(p_a, 3, "p_a", InvalidParameterError)
     b = as_vector(p_b, 3, "p_b", InvalidParameterError)
     r = positive(r, "r")
-    if isinstance(lam, bool) or int(lam) != lam or lam < 1:
-        raise InvalidParameterError(f"lam (λ) must be a positive integer, got {lam!r}")
-    lam = int(lam)
+    lam = positive_int(lam, "lam (λ)")
     length = float(np.linalg.norm(b - a))
     if length == 0.0:
         return LinkSpheres(a[None, :].copy(), r, 0.0)

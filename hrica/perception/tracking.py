@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validation import positive
+from .._validation import positive, positive_int
 from ..exceptions import InvalidParameterError
 
 __all__ = ["CentroidTracker"]
@@ -57,9 +57,7 @@ class CentroidTracker:
             raise InvalidParameterError(f"smoothing must be in (0, 1], got {smoothing!r}")
         self.smoothing = float(smoothing)
         self.near_max_speed = positive(near_max_speed, "near_max_speed")
-        if isinstance(near_frames, bool) or int(near_frames) != near_frames or near_frames < 1:
-            raise InvalidParameterError(f"near_frames must be an integer ≥ 1, got {near_frames!r}")
-        self.near_frames = int(near_frames)
+        self.near_frames = positive_int(near_frames, "near_frames")
         self._c = np.zeros((0, 3))
         self._h: list[list[tuple[float, NDArray[np.float64]]]] = []  # near parts (t, m)
         self._v = np.zeros((0, 3))
