@@ -2,8 +2,7 @@ r"""Compiled paths (Numba) of the safety layer's small formulas (SSM, evasion ro
 
 The per-pair formulas of :mod:`hrica.safety.separation` are compiled from their numpy
 source (:data:`_FROM_SOURCE`). The rest are loops that evaluate a definition of the same name
-in one pass — ``verified_candidate`` and ``pair_table`` (where the loop pays: a few µs a
-call), ``in_box`` and ``within_limits`` (:mod:`hrica.safety.layer`) — with the same
+in one pass — ``in_box`` and ``within_limits`` (:mod:`hrica.safety.layer`) — with the same
 IEEE operations in the same order, so the same numbers bit for bit (tested; a compiled matrix
 product, Numba's ``np.dot``, may differ from numpy's ``@`` by 1 ulp). The evasion tail
 (:func:`tail_kernel`: ``EvasionLayer.compute`` after its checks — ``damper_rows``, the joint
@@ -32,7 +31,7 @@ __all__ = ["KERNELS", "tail_kernel"]
 #: The formulas of :mod:`hrica.safety.separation` compiled from their numpy source.
 _FROM_SOURCE = (
     "pair_speeds", "allowed_scales", "allowed_speed", "protective_distances", "stop_time",
-    "admissible", "qp_bounds", "report", "pair_terms",
+    "admissible", "qp_bounds", "report", "verified_candidate", "pair_terms", "pair_table",
 )  # fmt: skip
 
 #: name → compiled kernel (empty without Numba).
@@ -54,114 +53,8 @@ if numba is not None:
     KERNELS.update(zip(_FROM_SOURCE, _compiled, strict=True))
     (
         pair_speeds, allowed_scales, allowed_speed, protective_distances, stop_time, admissible,
-        qp_bounds, report, pair_terms,
+        qp_bounds, report, verified_candidate, _, pair_table,
     ) = _compiled  # fmt: skip
-
-    # verified_candidate and pair_table stay loops: compiled from their numpy source they took
-    # ≈ 3 µs more per call (measured, same run), ×2 candidates + 1 table per SSM cycle
-    @numba.njit(cache=True)
-    def verified_candidate(
-        u,
-        lo,
-        cap,
-        stack,
-        n_pairs,
-        free_bound,
-        radii,
-        free_idx,
-        a0_f,
-        vh_f,
-        inv_a,
-        t_r,
-        v_h,
-        margin,
-        sep,
-        vmax,
-        tol,
-    ):  # pragma: no cover - compiled
-        """The SSM's QP point clipped, scaled for the free pairs and verified (see
-        ``ssm.verified_candidate``)."""
-        n = u.shape[0]
-        x = np.empty(n)
-        for i in range(n):
-            x[i] = min(max(u[i], lo[i]), cap[i])
-        v = pair_speeds(np.dot(stack, x), n_pairs, free_bound, radii)
-        if free_idx.shape[0]:
-            vf = np.empty(free_idx.shape[0])
-            for j in range(free_idx.shape[0]):
-                vf[j] = v[free_idx[j]]
-            s = allowed_scales(a0_f, vh_f, vf, stop_time(x, inv_a), t_r)
-            sigma = s.min()
-            if sigma < 1.0:
-                k = max(sigma, 0.0) * (1.0 - 1e-9)
-                for i in range(n):
-                    x[i] = k * x[i]
-                v = pair_speeds(np.dot(stack, x), n_pairs, free_bound, radii)
-        for i in range(n):
-            if not abs(x[i]) <= vmax[i]:
-                return x, v, False
-        ok = admissible(v_h, margin, v, stop_time(x, inv_a), t_r, sep, tol)
-        return x, v, ok
-
-    KERNELS.update(verified_candidate=verified_candidate)
-
-    @numba.njit(cache=True)
-    def pair_table(D, within, eta_lim, vh_o, margin_o, t_r, gradients):  # pragma: no cover
-        """:func:`pair_terms` and the split into within and free pairs (see
-        ``ssm.pair_table``)."""
-        sep, v_h, margin, a0, free_bound, has_free = pair_terms(
-            D, within, eta_lim, vh_o, margin_o, t_r
-        )
-        n_l, n_o = D.shape
-        n = gradients.shape[2]
-        m = 0
-        for i in range(n_l):
-            for k in range(n_o):
-                if within[i, k]:
-                    m += 1
-        P = n_l * n_o
-        within_idx = np.empty(m, dtype=np.intp)
-        free_idx = np.empty(P - m, dtype=np.intp)
-        rows = np.empty((m, n))
-        sep_w, vh_w, m_w = np.empty(m), np.empty(m), np.empty(m)
-        a0_f, vh_f = np.empty(P - m), np.empty(P - m)
-        r = 0
-        f = 0
-        sep_min = math.inf
-        for i in range(n_l):
-            for k in range(n_o):
-                p = i * n_o + k
-                if sep[p] < sep_min:
-                    sep_min = sep[p]
-                if within[i, k]:
-                    within_idx[r] = p
-                    for j in range(n):
-                        rows[r, j] = -gradients[i, k, j]
-                    sep_w[r], vh_w[r], m_w[r] = sep[p], v_h[p], margin[p]
-                    r += 1
-                else:
-                    free_idx[f] = p
-                    a0_f[f], vh_f[f] = a0[p], v_h[p]
-                    f += 1
-        return (
-            sep,
-            v_h,
-            margin,
-            a0,
-            free_bound,
-            has_free,
-            within_idx,
-            rows,
-            sep_w,
-            vh_w,
-            m_w,
-            free_idx,
-            a0_f,
-            vh_f,
-            sep_min,
-        )
-
-    KERNELS.update(pair_table=pair_table)
 
     @numba.njit(cache=True)
     def in_box(q, lower, upper):  # pragma: no cover - compiled

@@ -3,9 +3,9 @@ r"""The per-pair formulas of speed and separation monitoring (ISO/TS 15066 §5.5
 Vectorised over the n_l × n_o link–obstacle pairs (row-major, pair i n_o + k: link i,
 obstacle k). These numpy functions are the definitions; with :mod:`hrica.fast` on, the
 compiled path of :class:`~hrica.safety.SpeedSeparationMonitor` runs them compiled from this
-source by Numba (:mod:`hrica.safety._kernels`; ``verified_candidate`` and ``pair_table`` as
-loops tested equal to them), so they are written in the part of numpy that Numba compiles.
-``np.maximum(x, 0.0)`` is max(x, 0); no NaN reaches them (the distances are checked).
+source by Numba (:mod:`hrica.safety._kernels`), so they are written in the part of numpy
+that Numba compiles. ``np.maximum(x, 0.0)`` is max(x, 0); no NaN reaches them (the distances
+are checked).
 """
 
 from __future__ import annotations
@@ -135,7 +135,7 @@ def pair_table(D, within, eta_lim: float, vh_o, margin_o, t_r: float, gradients)
     n_l, n_o = D.shape
     flat = within.ravel()
     within_idx = np.flatnonzero(flat)
-    rows = -gradients.reshape(n_l * n_o, -1)[within_idx]
+    rows = -np.ascontiguousarray(gradients).reshape(n_l * n_o, -1)[within_idx]
     free_idx = np.flatnonzero(~flat)
     return (
         sep, v_h, margin, a0, free_bound, has_free, within_idx, rows,
