@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from hrica.safety import evasion, ssm
-from hrica.safety._kernels import KERNELS, tail_kernel
+from hrica.safety._kernels import KERNELS
 
 pytestmark = pytest.mark.skipif(not KERNELS, reason="numba is not installed")
 
@@ -109,7 +109,6 @@ def test_the_self_bound_kernel_equals_its_definition(seed):
     P = rng.normal(0, 0.5, (12, 12))
     gi, gj = rng.integers(0, 12, 30), rng.integers(0, 12, 30)
     reach = rng.uniform(0.0, 1.2, 30)
-    tail_kernel()  # compiles the self bound from its source
     for limit in (-0.5, 0.06, 0.3, 2.0):
         args = (P, gi, gj, reach, limit)
         assert KERNELS["self_pairs_near"](*args) == evasion.self_pairs_near(*args)

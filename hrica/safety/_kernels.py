@@ -1,13 +1,16 @@
 r"""Compiled paths (Numba) of the safety layer's small formulas (SSM, evasion rows, layer).
 
-The per-pair formulas of :mod:`hrica.safety.separation` are compiled from their numpy
-source (:data:`_FROM_SOURCE`). The rest are loops that evaluate a definition of the same name
-in one pass — ``in_box`` and ``within_limits`` (:mod:`hrica.safety.layer`) — with the same
-IEEE operations in the same order, so the same numbers bit for bit (tested; a compiled matrix
-product, Numba's ``np.dot``, may differ from numpy's ``@`` by 1 ulp). The evasion tail
-(:func:`tail_kernel`: ``EvasionLayer.compute`` after its checks — ``damper_rows``, the joint
-rows, the box, ``fixtures_clear`` and ``self_pairs_near`` compiled from their source, the QP
-and the SSM's check) is one call, tested equal to the definitions.
+The formulas of :mod:`hrica.safety.separation` (``pair_speeds``, ``allowed_scales``,
+``allowed_speed``, ``protective_distances``, ``stop_time``, ``admissible``, ``qp_bounds``,
+``report``, ``verified_candidate``) are compiled from their numpy source. The rest are loops
+that evaluate a definition of the same name in one pass — ``pair_terms`` and ``pair_table``
+(:mod:`hrica.safety.separation`), ``self_pairs_near`` (:mod:`hrica.safety.evasion`), ``in_box``
+and ``within_limits`` (:mod:`hrica.safety.layer`) — with the same IEEE operations in the same
+order, so the same numbers bit for bit (tested; a compiled matrix product, Numba's ``np.dot``,
+may differ from numpy's ``@`` by 1 ulp). The evasion tail (:func:`tail_kernel`:
+``EvasionLayer.compute`` after its checks — ``damper_rows``, the joint rows, the box,
+``fixtures_clear`` compiled from its own source, the QP and the SSM's check) is one call,
+tested equal to the definitions.
 :mod:`hrica.fast` switches between both; without Numba the definitions run. A few to a few
 tens of pairs per call: one compiled call costs less than the dozen small numpy calls of the
 definition.
@@ -31,7 +34,7 @@ __all__ = ["KERNELS", "tail_kernel"]
 #: The formulas of :mod:`hrica.safety.separation` compiled from their numpy source.
 _FROM_SOURCE = (
     "pair_speeds", "allowed_scales", "allowed_speed", "protective_distances", "stop_time",
-    "admissible", "qp_bounds", "report", "verified_candidate", "pair_terms", "pair_table",
+    "admissible", "qp_bounds", "report", "verified_candidate",
 )  # fmt: skip
 
 #: name → compiled kernel (empty without Numba).
@@ -40,21 +43,121 @@ tail_kernel = None  # the evasion tail's builder (below; None without Numba)
 
 if numba is not None:
 
-    def _from_source(module, names: tuple[str, ...]) -> tuple:
+    def _from_source(module, names: tuple[str, ...]) -> dict:
         """The functions ``names`` of ``module`` compiled from their own source, each calling
         the others compiled."""
         g = dict(vars(module))
         for name in names:
             f = g[name]
             g[name] = numba.njit(cache=True)(type(f)(f.__code__, g, name))
-        return tuple(g[name] for name in names)
+        return {name: g[name] for name in names}
 
-    _compiled = _from_source(separation, _FROM_SOURCE)
-    KERNELS.update(zip(_FROM_SOURCE, _compiled, strict=True))
-    (
-        pair_speeds, allowed_scales, allowed_speed, protective_distances, stop_time, admissible,
-        qp_bounds, report, verified_candidate, _, pair_table,
-    ) = _compiled  # fmt: skip
+    KERNELS.update(_from_source(separation, _FROM_SOURCE))
+    pair_speeds, allowed_scales, allowed_speed, protective_distances = (
+        KERNELS[k] for k in _FROM_SOURCE[:4]
+    )
+    stop_time, admissible, qp_bounds, report, verified_candidate = (
+        KERNELS[k] for k in _FROM_SOURCE[4:]
+    )
+
+    @numba.njit(cache=True)
+    def pair_terms(D, within, eta_lim, vh_o, margin_o, t_r):  # pragma: no cover - compiled
+        """S, v_h, margin, a0 and the free-link slot of every pair (see ``ssm.pair_terms``)."""
+        n_l, n_o = D.shape
+        P = n_l * n_o
+        sep, v_h, margin, a0 = np.empty(P), np.empty(P), np.empty(P), np.empty(P)
+        free_bound = np.full(P, -1, dtype=np.intp)
+        has_free = np.zeros(n_l, dtype=np.bool_)
+        slot = -1
+        for i in range(n_l):
+            for k in range(n_o):
+                if not within[i, k]:
+                    has_free[i] = True
+            if has_free[i]:
+                slot += 1
+            for k in range(n_o):
+                p = i * n_o + k
+                sep[p] = D[i, k] if within[i, k] else eta_lim
+                v_h[p] = vh_o[k]
+                margin[p] = margin_o[k]
+                a0[p] = vh_o[k] * t_r + margin_o[k] - sep[p]
+                if not within[i, k]:
+                    free_bound[p] = slot
+        return sep, v_h, margin, a0, free_bound, has_free
+
+    KERNELS.update(pair_terms=pair_terms)
+
+    @numba.njit(cache=True)
+    def self_pairs_near(P, gi, gj, reach, limit):  # pragma: no cover - compiled
+        """Some self pair within the bound (see ``evasion.self_pairs_near``)."""
+        for k in range(gi.shape[0]):
+            a, b = gi[k], gj[k]
+            d0 = P[a, 9] - P[b, 9]
+            d1 = P[a, 10] - P[b, 10]
+            d2 = P[a, 11] - P[b, 11]
+            if math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - reach[k] < limit:
+                return True
+        return False
+
+    KERNELS.update(self_pairs_near=self_pairs_near)
+
+    @numba.njit(cache=True)
+    def pair_table(D, within, eta_lim, vh_o, margin_o, t_r, gradients):  # pragma: no cover
+        """:func:`pair_terms` and the split into within and free pairs (see
+        ``ssm.pair_table``)."""
+        sep, v_h, margin, a0, free_bound, has_free = pair_terms(
+            D, within, eta_lim, vh_o, margin_o, t_r
+        )
+        n_l, n_o = D.shape
+        n = gradients.shape[2]
+        m = 0
+        for i in range(n_l):
+            for k in range(n_o):
+                if within[i, k]:
+                    m += 1
+        P = n_l * n_o
+        within_idx = np.empty(m, dtype=np.intp)
+        free_idx = np.empty(P - m, dtype=np.intp)
+        rows = np.empty((m, n))
+        sep_w, vh_w, m_w = np.empty(m), np.empty(m), np.empty(m)
+        a0_f, vh_f = np.empty(P - m), np.empty(P - m)
+        r = 0
+        f = 0
+        sep_min = math.inf
+        for i in range(n_l):
+            for k in range(n_o):
+                p = i * n_o + k
+                if sep[p] < sep_min:
+                    sep_min = sep[p]
+                if within[i, k]:
+                    within_idx[r] = p
+                    for j in range(n):
+                        rows[r, j] = -gradients[i, k, j]
+                    sep_w[r], vh_w[r], m_w[r] = sep[p], v_h[p], margin[p]
+                    r += 1
+                else:
+                    free_idx[f] = p
+                    a0_f[f], vh_f[f] = a0[p], v_h[p]
+                    f += 1
+        return (
+            sep,
+            v_h,
+            margin,
+            a0,
+            free_bound,
+            has_free,
+            within_idx,
+            rows,
+            sep_w,
+            vh_w,
+            m_w,
+            free_idx,
+            a0_f,
+            vh_f,
+            sep_min,
+        )
+
+    KERNELS.update(pair_table=pair_table)
 
     @numba.njit(cache=True)
     def in_box(q, lower, upper):  # pragma: no cover - compiled
@@ -476,7 +579,7 @@ if numba is not None:
                 return -1, 0, 0, 0, 0, 0, 0.0, False
         if test_self:
             gi, gj, reach = self_pairs
-            if self_pairs_near(P, gi, gj, reach, par[15]):  # noqa: F821 (as fixtures_clear)
+            if self_pairs_near(P, gi, gj, reach, par[15]):
                 return -2, 0, 0, 0, 0, 0, 0.0, False
         # the outputs, views of the caller's buffers at fixed offsets (r_max rows each): x (n) |
         # d | A (r_max n) | b | witness (6 r_max) | slack | bound | rate; ii | kk; soft | active
@@ -553,19 +656,18 @@ if numba is not None:
         return r_o, r_f, r_x, r_j, status, it, lam, ok
 
     def tail_kernel():
-        """The compiled :func:`_evasion_tail` (with ``evasion.fixtures_clear``, the exact
-        capsule–box test, and ``evasion.self_pairs_near`` compiled from their source), built
-        on first use."""
+        """The compiled :func:`_evasion_tail` (with the compiled exact capsule–box test
+        ``evasion.fixtures_clear``), built on first use."""
         if "evasion_tail" not in KERNELS:
             from ..geometry import compiled_closest
-            from . import evasion
+            from .evasion import fixtures_clear as f
 
             jit = numba.njit(cache=True)
             g = dict(globals())
             g["closest_segment_box"] = compiled_closest()["closest_segment_box"]
-            for name in ("fixtures_clear", "self_pairs_near"):
-                f = getattr(evasion, name)
-                KERNELS[name] = g[name] = jit(type(f)(f.__code__, g, name))
+            KERNELS["fixtures_clear"] = g["fixtures_clear"] = jit(
+                type(f)(f.__code__, g, "fixtures_clear")
+            )
             f = _evasion_tail
             KERNELS["evasion_tail"] = jit(type(f)(f.__code__, g, "evasion_tail"))
         return KERNELS["evasion_tail"]

@@ -3,9 +3,9 @@ r"""The per-pair formulas of speed and separation monitoring (ISO/TS 15066 §5.5
 Vectorised over the n_l × n_o link–obstacle pairs (row-major, pair i n_o + k: link i,
 obstacle k). These numpy functions are the definitions; with :mod:`hrica.fast` on, the
 compiled path of :class:`~hrica.safety.SpeedSeparationMonitor` runs them compiled from this
-source by Numba (:mod:`hrica.safety._kernels`), so they are written in the part of numpy
-that Numba compiles. ``np.maximum(x, 0.0)`` is max(x, 0); no NaN reaches them (the distances
-are checked).
+source by Numba (:mod:`hrica.safety._kernels`; ``pair_terms`` and ``pair_table``, whose
+numpy calls Numba lacks, as loops tested equal to them). ``np.maximum(x, 0.0)`` is
+max(x, 0); no NaN reaches them (the distances are checked).
 """
 
 from __future__ import annotations
@@ -92,13 +92,12 @@ def pair_terms(D, within, eta_lim: float, vh_o, margin_o, t_r: float) -> tuple:
     """
     n_l, n_o = D.shape
     flat = within.ravel()
-    ones = np.ones((n_l, 1))  # (ones * x).ravel(): np.tile(x, n_l) in what Numba compiles
-    v_h = (ones * vh_o).ravel()
-    margin = (ones * margin_o).ravel()
+    v_h = np.tile(vh_o, n_l)
+    margin = np.tile(margin_o, n_l)
     sep = np.where(flat, D.ravel(), eta_lim)
     a0 = v_h * t_r + margin - sep
-    has_free = (~within).sum(axis=1) > 0
-    slot = np.cumsum(has_free.astype(np.intp)) - 1
+    has_free = ~within.all(axis=1)
+    slot = np.cumsum(has_free) - 1
     free_bound = np.where(flat, -1, np.repeat(slot, n_o)).astype(np.intp)
     return sep, v_h, margin, a0, free_bound, has_free
 
@@ -135,7 +134,7 @@ def pair_table(D, within, eta_lim: float, vh_o, margin_o, t_r: float, gradients)
     n_l, n_o = D.shape
     flat = within.ravel()
     within_idx = np.flatnonzero(flat)
-    rows = -np.ascontiguousarray(gradients).reshape(n_l * n_o, -1)[within_idx]
+    rows = -gradients.reshape(n_l * n_o, -1)[within_idx]
     free_idx = np.flatnonzero(~flat)
     return (
         sep, v_h, margin, a0, free_bound, has_free, within_idx, rows,
