@@ -1,13 +1,12 @@
 r"""Compiled paths (Numba) of the safety layer's small formulas (SSM, evasion rows, layer).
 
-The formulas of :mod:`hrica.safety.separation` (``pair_speeds``, ``allowed_scales``,
-``allowed_speed``, ``protective_distances``, ``stop_time``, ``admissible``, ``qp_bounds``,
-``report``, ``verified_candidate``) are compiled from their numpy source. The rest are loops
-that evaluate a definition of the same name in one pass — ``pair_terms`` and ``pair_table``
-(:mod:`hrica.safety.separation`), ``self_pairs_near`` (:mod:`hrica.safety.evasion`), ``in_box``
-and ``within_limits`` (:mod:`hrica.safety.layer`) — with the same IEEE operations in the same
-order, so the same numbers bit for bit (tested; a compiled matrix product, Numba's ``np.dot``,
-may differ from numpy's ``@`` by 1 ulp). The evasion tail (:func:`tail_kernel`:
+Each kernel evaluates, in one compiled loop, the numpy (or plain Python) definition of the
+same name: in :mod:`hrica.safety.ssm` (``pair_speeds``, ``allowed_scales``, ``allowed_speed``,
+``protective_distances``, ``pair_terms``, ``pair_table``, ``admissible``,
+``verified_candidate``, ``qp_bounds``, ``report``, ``stop_time``), :mod:`hrica.safety.evasion`
+(``self_pairs_near``) and :mod:`hrica.safety.layer` (``in_box``, ``within_limits``): the same
+IEEE operations in the same order, so the same numbers bit for bit (tested;
+``verified_candidate``'s matrix product to 1 ulp). The evasion tail (:func:`tail_kernel`:
 ``EvasionLayer.compute`` after its checks — ``damper_rows``, the joint rows, the box,
 ``fixtures_clear`` compiled from its own source, the QP and the SSM's check) is one call,
 tested equal to the definitions.
@@ -27,15 +26,7 @@ try:  # the import probe: numba is optional
 except ImportError:  # pragma: no cover - exercised where numba is absent
     numba = None
 
-from . import separation
-
 __all__ = ["KERNELS", "tail_kernel"]
-
-#: The formulas of :mod:`hrica.safety.separation` compiled from their numpy source.
-_FROM_SOURCE = (
-    "pair_speeds", "allowed_scales", "allowed_speed", "protective_distances", "stop_time",
-    "admissible", "qp_bounds", "report", "verified_candidate",
-)  # fmt: skip
 
 #: name → compiled kernel (empty without Numba).
 KERNELS: dict = {}
@@ -43,21 +34,71 @@ tail_kernel = None  # the evasion tail's builder (below; None without Numba)
 
 if numba is not None:
 
-    def _from_source(module, names: tuple[str, ...]) -> dict:
-        """The functions ``names`` of ``module`` compiled from their own source, each calling
-        the others compiled."""
-        g = dict(vars(module))
-        for name in names:
-            f = g[name]
-            g[name] = numba.njit(cache=True)(type(f)(f.__code__, g, name))
-        return {name: g[name] for name in names}
+    @numba.njit(cache=True)
+    def pair_speeds(w, n_pairs, free_bound, radii):  # pragma: no cover - compiled
+        """v_r of every pair from w = stack u (see ``ssm.pair_speeds``)."""
+        v = np.empty(n_pairs)
+        f = radii.shape[0]
+        bound = np.empty(f)
+        for j in range(f):
+            o = n_pairs + 9 * j
+            n0 = math.sqrt(w[o] * w[o] + w[o + 1] * w[o + 1] + w[o + 2] * w[o + 2])
+            n1 = math.sqrt(w[o + 3] * w[o + 3] + w[o + 4] * w[o + 4] + w[o + 5] * w[o + 5])
+            n2 = math.sqrt(w[o + 6] * w[o + 6] + w[o + 7] * w[o + 7] + w[o + 8] * w[o + 8])
+            bound[j] = (n1 if n1 > n0 else n0) + n2 * radii[j]
+        for i in range(n_pairs):
+            j = free_bound[i]
+            v[i] = -w[i] if j < 0 else bound[j]
+        return v
 
-    KERNELS.update(_from_source(separation, _FROM_SOURCE))
-    pair_speeds, allowed_scales, allowed_speed, protective_distances = (
-        KERNELS[k] for k in _FROM_SOURCE[:4]
-    )
-    stop_time, admissible, qp_bounds, report, verified_candidate = (
-        KERNELS[k] for k in _FROM_SOURCE[4:]
+    @numba.njit(cache=True)
+    def allowed_scales(a0, v_h, v, tau, t_r):  # pragma: no cover - compiled
+        """s* of every pair (see ``ssm.allowed_scales``)."""
+        out = np.empty(a0.shape[0])
+        for i in range(a0.shape[0]):
+            a, vh, x = a0[i], v_h[i], v[i]
+            if not x > 0:
+                out[i] = math.inf
+            elif a >= 0:
+                out[i] = 0.0
+            else:
+                a2 = 0.5 * x * tau
+                a1 = vh * tau + x * t_r
+                disc = a1 * a1 - 4.0 * a2 * a
+                den = a1 + math.sqrt(0.0 if disc < 0.0 else disc)
+                out[i] = -2.0 * a / den if den > 0 else math.inf
+        return out
+
+    @numba.njit(cache=True)
+    def allowed_speed(sep, v_h, margin, t_stop, t_r):  # pragma: no cover - compiled
+        """v_a(T) of every pair (see ``ssm.allowed_speed``)."""
+        t = t_r + t_stop
+        den = t_r + 0.5 * t_stop
+        out = np.empty(sep.shape[0])
+        for i in range(sep.shape[0]):
+            x = sep[i] - v_h[i] * t - margin[i]
+            if den <= 0:
+                out[i] = math.inf if x >= 0 else 0.0
+            else:
+                x = x / den
+                out[i] = 0.0 if x < 0.0 else x
+        return out
+
+    @numba.njit(cache=True)
+    def protective_distances(v_h, margin, v, t_s, t_r):  # pragma: no cover - compiled
+        """S_p of every pair (see ``ssm.protective_distances``)."""
+        t, k = t_r + t_s, t_r + 0.5 * t_s
+        out = np.empty(v.shape[0])
+        for i in range(v.shape[0]):
+            x = v[i]
+            out[i] = v_h[i] * t + (0.0 if x < 0.0 else x) * k + margin[i]
+        return out
+
+    KERNELS.update(
+        pair_speeds=pair_speeds,
+        allowed_scales=allowed_scales,
+        allowed_speed=allowed_speed,
+        protective_distances=protective_distances,
     )
 
     @numba.njit(cache=True)
@@ -85,7 +126,74 @@ if numba is not None:
                     free_bound[p] = slot
         return sep, v_h, margin, a0, free_bound, has_free
 
-    KERNELS.update(pair_terms=pair_terms)
+    @numba.njit(cache=True)
+    def admissible(v_h, margin, v, t_s, t_r, sep, tol):  # pragma: no cover - compiled
+        """Every pair retreats (v_r ≤ tol) or has S ≥ S_p (see ``ssm.admissible``)."""
+        t, k = t_r + t_s, t_r + 0.5 * t_s
+        for i in range(v.shape[0]):
+            x = v[i]
+            if x <= tol:
+                continue
+            if not v_h[i] * t + (0.0 if x < 0.0 else x) * k + margin[i] <= sep[i]:
+                return False
+        return True
+
+    @numba.njit(cache=True)
+    def _tau(u, inv_a):  # pragma: no cover - compiled
+        t = 0.0
+        for i in range(u.shape[0]):
+            x = abs(u[i]) * inv_a[i]
+            if x > t:
+                t = x
+        return t
+
+    @numba.njit(cache=True)
+    def verified_candidate(
+        u,
+        lo,
+        cap,
+        stack,
+        n_pairs,
+        free_bound,
+        radii,
+        free_idx,
+        a0_f,
+        vh_f,
+        inv_a,
+        t_r,
+        v_h,
+        margin,
+        sep,
+        vmax,
+        tol,
+    ):  # pragma: no cover - compiled
+        """The SSM's QP point clipped, scaled for the free pairs and verified (see
+        ``ssm.verified_candidate``)."""
+        n = u.shape[0]
+        x = np.empty(n)
+        for i in range(n):
+            x[i] = min(max(u[i], lo[i]), cap[i])
+        v = pair_speeds(np.dot(stack, x), n_pairs, free_bound, radii)
+        if free_idx.shape[0]:
+            vf = np.empty(free_idx.shape[0])
+            for j in range(free_idx.shape[0]):
+                vf[j] = v[free_idx[j]]
+            s = allowed_scales(a0_f, vh_f, vf, _tau(x, inv_a), t_r)
+            sigma = s.min()
+            if sigma < 1.0:
+                k = max(sigma, 0.0) * (1.0 - 1e-9)
+                for i in range(n):
+                    x[i] = k * x[i]
+                v = pair_speeds(np.dot(stack, x), n_pairs, free_bound, radii)
+        for i in range(n):
+            if not abs(x[i]) <= vmax[i]:
+                return x, v, False
+        ok = admissible(v_h, margin, v, _tau(x, inv_a), t_r, sep, tol)
+        return x, v, ok
+
+    KERNELS.update(
+        pair_terms=pair_terms, admissible=admissible, verified_candidate=verified_candidate
+    )
 
     @numba.njit(cache=True)
     def self_pairs_near(P, gi, gj, reach, limit):  # pragma: no cover - compiled
@@ -158,6 +266,39 @@ if numba is not None:
         )
 
     KERNELS.update(pair_table=pair_table)
+
+    @numba.njit(cache=True)
+    def qp_bounds(sep, v_h, margin, t_bound, t_r, vmax, a, tol):  # pragma: no cover
+        """b, −c, c of the directional QP (see ``ssm.qp_bounds``)."""
+        w = allowed_speed(sep, v_h, margin, t_bound, t_r)
+        b = np.empty(w.shape[0])
+        for i in range(w.shape[0]):
+            x = w[i] - tol
+            b[i] = 0.0 if x < 0.0 else x
+        n = vmax.shape[0]
+        lo = np.empty(n)
+        cap = np.empty(n)
+        for i in range(n):
+            x = a[i] * t_bound
+            cap[i] = vmax[i] if vmax[i] < x else x
+            lo[i] = -cap[i]
+        return b, lo, cap
+
+    @numba.njit(cache=True)
+    def report(u, inv_a, sep, v_h, margin, v_r, t_r):  # pragma: no cover - compiled
+        """T_s, S_p, the least-slack pair and v_a(T_s) (see ``ssm.report``)."""
+        t_s = _tau(u, inv_a)
+        protective = protective_distances(v_h, margin, v_r, t_s, t_r)
+        j = 0
+        best = math.inf
+        for i in range(sep.shape[0]):
+            x = sep[i] - protective[i]
+            if x < best:
+                best = x
+                j = i
+        return t_s, protective, j, allowed_speed(sep, v_h, margin, t_s, t_r)
+
+    KERNELS.update(stop_time=_tau, qp_bounds=qp_bounds, report=report)
 
     @numba.njit(cache=True)
     def in_box(q, lower, upper):  # pragma: no cover - compiled
@@ -476,7 +617,7 @@ if numba is not None:
         for i in range(u.shape[0]):
             if not abs(u[i]) <= vmax[i]:
                 return False
-        return admissible(v_h, margin, np.dot(rows, u), stop_time(u, inv_a), t_r, sep, tol)
+        return admissible(v_h, margin, np.dot(rows, u), _tau(u, inv_a), t_r, sep, tol)
 
     KERNELS.update(admits_within=admits_within)
 
@@ -499,7 +640,7 @@ if numba is not None:
         # scale, and below 1 the candidates (method 0 uniform, 1 fallback, 2 directional,
         # 3 nominal)
         P = sep.shape[0]
-        tau = stop_time(u_bar, inv_a)
+        tau = _tau(u_bar, inv_a)
         allowed, s, v_bar = uniform(stack, u_bar, P, free_bound, rad, a0, v_h, tau, t_r)
         if s >= 1.0:
             u = u_bar.copy()
