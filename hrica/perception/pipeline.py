@@ -46,7 +46,13 @@ from .fate import PointFate
 from .fusion import seen_free
 from .joint_history import JointHistory
 from .plausibility import warn_if_implausible
-from .shadow import _boundary_and_first, cell_centres, shadow_cells, unique_cells
+from .shadow import (
+    _DENSE_SHADOW_CELLS,
+    _boundary_and_first,
+    cell_centres,
+    shadow_cells,
+    unique_cells,
+)
 from .tracking import CentroidTracker
 from .workspace import Workspace
 
@@ -626,16 +632,25 @@ class Perception:
             mine_l = lab if n_views == 1 else lab[view[order] == k]
             if not len(mine):
                 continue
-            sc, sl = shadow_cells(
-                np.take(pts, mine, axis=0), self.cameras[k].pose.translation,
-                self.shadow_depth_m, res, centre=ws.centre, radius=ws.radius,
-                floor_z=ws.floor_z, start=start_all[mine], capsules=self._capsules(vw.q),
-                labels=mine_l,
-            )  # fmt: skip
+            units, p_k = self._units_at(vw.q), np.take(pts, mine, axis=0)
+            if units is not None:  # the walk and the influence crop in one compiled call
+                la, lu, linv, lr, lrs, c_s, r_s, first = units
+                sc, sl, ok = _shadow_kernels.traverse_kernel(
+                    p_k, mine_l, self.cameras[k].pose.translation, self.shadow_depth_m,
+                    ws.centre, ws.radius, ws.floor_z, start_all[mine], np.full(len(mine), np.inf),
+                    1.0 / res, _DENSE_SHADOW_CELLS, la, lu, linv, lrs, self._near_cell, lr, c_s,
+                    r_s, first, self.body.margin, self.eta_lim + hd,
+                )  # fmt: skip
+            if units is None or not ok:
+                sc, sl = shadow_cells(
+                    p_k, self.cameras[k].pose.translation, self.shadow_depth_m, res,
+                    centre=ws.centre, radius=ws.radius, floor_z=ws.floor_z,
+                    start=start_all[mine], capsules=self._capsules(vw.q), labels=mine_l,
+                )  # fmt: skip
+                if len(sc):  # the influence crop first: clearing costs more per cell
+                    sc, sl = sc[keep := self.body.classify(cell_centres(sc, res), vw.q,
+                                                           self.eta_lim + hd)[1]], sl[keep]
             centres = cell_centres(sc, res)
-            if len(centres):  # the influence crop first: clearing costs more per cell
-                keep = self.body.classify(centres, vw.q, self.eta_lim + hd)[1]
-                sc, sl, centres = sc[keep], sl[keep], centres[keep]
             for j, other in enumerate(views):
                 if j == k or other.depth is None or not len(centres):
                     continue

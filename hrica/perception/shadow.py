@@ -60,6 +60,10 @@ _DENSE_SHADOW_CELLS = 16_000_000
 #: Largest dense grid [cells] of :func:`boundary_cells` (beyond it every cell is kept).
 _DENSE_BOUNDARY_CELLS = 8_000_000
 
+#: The traverse kernel's arguments for "no body crop" (lr, centres, radius, first, margin,
+#: limit = NaN).
+_NO_CROP = (np.zeros(0), np.zeros((0, 3)), np.zeros(0), np.zeros(1, dtype=np.int64), 0.0, np.nan)
+
 _NEIGHBOURS = np.array(
     [(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if i or j or k]
 )
@@ -254,6 +258,7 @@ def shadow_cells(
         cells, lab, ok = _shadow_kernels.traverse_kernel(
             p, lab, o, depth, c, float(radius), float(floor_z), np.ascontiguousarray(t0),
             np.ascontiguousarray(t1), inv, _DENSE_SHADOW_CELLS, la, lu, linv, lr, reach,
+            *_NO_CROP,
         )  # fmt: skip
         if ok:
             return cells if labels is None else (cells, lab)
