@@ -486,12 +486,18 @@ class Perception:
         fate = np.full(len(pts), OUTSIDE_WORKSPACE, dtype=np.int8)
         lap("workspace_crop")
 
-        groups = None
-        if self.tile > 0 and not self.body.compiled:  # the compiled filter needs no tiles
-            pix = bp.pixels[inside]
-            v, u = np.divmod(pix, camera.width)
-            groups = (v // self.tile) * (camera.width // self.tile + 1) + u // self.tile
-        robot, near = self.body.classify(p_in, q, self.eta_lim, groups)
+        groups = c_all = None
+        units = self._units_at(q) if self.occlusion else None
+        if units is not None and not len(units[5]) and np.array_equal(units[3], units[4]):
+            # capsule units: their clearance up to the casters' limit is c, in one pass
+            c_all = self._clearance_bound(p_in, q, self.candidate_limit)
+            robot = c_all <= self.body.margin
+            near = ~robot & (c_all <= self.eta_lim)
+        else:
+            if self.tile > 0 and not self.body.compiled:  # the compiled filter needs no tiles
+                v, u = np.divmod(bp.pixels[inside], camera.width)
+                groups = (v // self.tile) * (camera.width // self.tile + 1) + u // self.tile
+            robot, near = self.body.classify(p_in, q, self.eta_lim, groups)
         fate[inside[robot]] = ROBOT_REMOVED
         lap("self_filter")
 
@@ -503,11 +509,12 @@ class Perception:
             if len(self.cameras) > 1:
                 z = camera.depth_in_metres(depth, self.depth_scale)
             far = np.flatnonzero(~robot & ~near)
-            c = self._clearance_bound(np.take(p_in, far, axis=0), q, self.candidate_limit)
-            caster = c <= self.candidate_limit
+            if c_all is None:
+                c_all = np.zeros(len(p_in))
+                c_all[far] = self._clearance_bound(np.take(p_in, far, axis=0), q,
+                                                   self.candidate_limit)  # fmt: skip
+            caster = c_all[far] <= self.candidate_limit
             # the candidates in point order: the near points and the casters beyond η_lim
-            c_all = np.zeros(len(p_in))
-            c_all[far] = c
             chosen = near.copy()
             chosen[far[caster]] = True
             pick = np.flatnonzero(chosen)
