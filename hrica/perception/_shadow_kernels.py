@@ -99,11 +99,10 @@ if HAVE_NUMBA:
         ``ok`` False (empty) when the dense grid of the segments' box would exceed
         ``max_cells`` cells.
 
-        Unless ``limit`` is NaN, (la, lu, linv, lr, lrs, s_centres, s_radius, first) are the body
-        filter's units (:func:`~hrica.perception._kernels.classify_units`) and only the
+        Unless ``limit`` is NaN, (la, lu, linv, lr, lrs, s_centres, s_radius, first) are the
+        body filter's units (:func:`~hrica.perception._kernels.classify_units`) and only the
         cells whose centre it calls near at η = ``limit`` (``margin`` < c ≤ limit) are
-        returned, each cell decided once, in walk order (the units' bounds carry from cell
-        to neighbouring cell).
+        returned (in walk order: the units' bounds carry from cell to neighbouring cell).
         """
         n0 = points.shape[0]
         pts = np.empty((n0, 3))
@@ -215,41 +214,11 @@ if HAVE_NUMBA:
             cells[j, 0], cells[j, 1] = divmod(rest, span[1])
             for d in range(3):
                 cells[j, d] += lo[d]
-        if not np.isnan(limit):
-            m = _crop_cells(
-                cells, keys, out_l, m, stamp, res, la, lu, linv, lrs, lr, s_centres, s_radius,
-                first, margin, limit,
-            )  # fmt: skip
-            cells = cells[:m]
-        return cells, out_l[:m].copy(), True
-
-    @numba.njit(cache=True)
-    def _crop_cells(
-        cells, keys, labels, m, verdict, res, la, lu, linv, lrs, lr, centres, radius, first,
-        margin, limit,
-    ):  # pragma: no cover - compiled
-        """Keep (in place, in order) the rows whose cell centre has margin < c ≤ limit (the
-        "near" of :func:`~hrica.perception._kernels.classify_units`, once per distinct
-        cell, in walk order); returns their count. ``verdict`` (per key) is overwritten."""
-        for j in range(m):
-            verdict[keys[j]] = -1
-        firsts = np.empty((m, 3))
-        n = 0
-        for j in range(m):
-            if verdict[keys[j]] == -1:
-                verdict[keys[j]] = n
-                for d in range(3):
-                    firsts[n, d] = (cells[j, d] + 0.5) * res
-                n += 1
-        near = classify_units(firsts[:n], la, lu, linv, lr, lrs, centres, radius, first,
-                              margin, limit)[1]  # fmt: skip
-        n = 0
-        for j in range(m):
-            if near[verdict[keys[j]]]:
-                cells[n, 0], cells[n, 1], cells[n, 2] = cells[j, 0], cells[j, 1], cells[j, 2]
-                labels[n] = labels[j]
-                n += 1
-        return n
+        if np.isnan(limit):
+            return cells, out_l[:m].copy(), True
+        near = classify_units((cells + 0.5) * res, la, lu, linv, lr, lrs, s_centres, s_radius,
+                              first, margin, limit)[1]  # fmt: skip
+        return cells[near], out_l[:m][near], True
 
     @numba.njit(cache=True)
     def clearance_lower_bound(pts, la, lu, linv, lrs, cap):  # pragma: no cover - compiled

@@ -39,20 +39,15 @@ from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
 from . import _shadow_kernels
-from .body_filter import BodyElements, BodyFilter, _segments
+from .body_filter import BodyElements, BodyFilter
 from .camera import BackProjection, DepthCamera
 from .clustering import euclidean_clusters
 from .fate import PointFate
 from .fusion import seen_free
 from .joint_history import JointHistory
 from .plausibility import warn_if_implausible
-from .shadow import (
-    _DENSE_SHADOW_CELLS,
-    _boundary_and_first,
-    cell_centres,
-    shadow_cells,
-    unique_cells,
-)
+from .shadow import _DENSE_SHADOW_CELLS as _MAX_CELLS
+from .shadow import _boundary_and_first, cell_centres, shadow_cells, unique_cells
 from .tracking import CentroidTracker
 from .workspace import Workspace
 
@@ -567,18 +562,6 @@ class Perception:
         kept cell (cells are kept when their centre is within η_lim + a half-diagonal)."""
         return self.eta_lim + 2.0 * self.half_diagonal
 
-    def _capsules(self, q: NDArray[np.float64]) -> tuple:
-        """The body elements' outer capsules at q and T₀ for :func:`shadow_cells`: the part
-        of a shadow that cannot come within T₀ of them is skipped (its cells are cropped)."""
-        units = self._units_at(q)
-        if units is None:
-            el = self.body.elements(q)
-            if el.method == "exact":  # shapes other than capsules: no bound from them
-                return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), 0.0
-            return (*_segments(el.a, el.b), el.radius, self._near_cell)
-        la, lu, linv, _, lrs, *_ = units
-        return la, lu, linv, lrs, self._near_cell
-
     def _units_at(self, q):
         """The compiled filter's units at q (segments, outer radii), or None (cached per q)."""
         if not self.body.compiled:
@@ -639,24 +622,23 @@ class Perception:
             mine_l = lab if n_views == 1 else lab[view[order] == k]
             if not len(mine):
                 continue
-            units, p_k = self._units_at(vw.q), np.take(pts, mine, axis=0)
-            if units is not None:  # the walk and the influence crop in one compiled call
+            p_k, units = np.take(pts, mine, axis=0), self._units_at(vw.q)
+            if ok := units is not None:  # the walk and the influence crop in one call
                 la, lu, linv, lr, lrs, c_s, r_s, first = units
                 sc, sl, ok = _shadow_kernels.traverse_kernel(
                     p_k, mine_l, self.cameras[k].pose.translation, self.shadow_depth_m,
                     ws.centre, ws.radius, ws.floor_z, start_all[mine], np.full(len(mine), np.inf),
-                    1.0 / res, _DENSE_SHADOW_CELLS, la, lu, linv, lrs, self._near_cell, lr, c_s,
-                    r_s, first, self.body.margin, self.eta_lim + hd,
+                    1.0 / res, _MAX_CELLS, la, lu, linv, lrs, self._near_cell, lr, c_s, r_s,
+                    first, self.body.margin, self.eta_lim + hd,
                 )  # fmt: skip
-            if units is None or not ok:
+            if not ok:  # the definition: the shadow cells, then the body filter's crop
                 sc, sl = shadow_cells(
                     p_k, self.cameras[k].pose.translation, self.shadow_depth_m, res,
                     centre=ws.centre, radius=ws.radius, floor_z=ws.floor_z,
-                    start=start_all[mine], capsules=self._capsules(vw.q), labels=mine_l,
+                    start=start_all[mine], labels=mine_l,
                 )  # fmt: skip
-                if len(sc):  # the influence crop first: clearing costs more per cell
-                    sc, sl = sc[keep := self.body.classify(cell_centres(sc, res), vw.q,
-                                                           self.eta_lim + hd)[1]], sl[keep]
+                keep = self.body.classify(cell_centres(sc, res), vw.q, self.eta_lim + hd)[1]
+                sc, sl = sc[keep], sl[keep]
             centres = cell_centres(sc, res)
             for j, other in enumerate(views):
                 if j == k or other.depth is None or not len(centres):
