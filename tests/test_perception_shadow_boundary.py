@@ -243,3 +243,35 @@ def test_every_occlusion_obstacle_is_the_octree_of_its_points(robot, seed, kerne
         clouds.append([o.points for o in res.obstacles])
     for a, b in zip(*clouds, strict=True):
         np.testing.assert_array_equal(np.unique(a, axis=0), np.unique(b, axis=0))
+
+
+@pytest.mark.parametrize("method", ["spheres", "capsules", "exact"])
+def test_the_one_pass_filter_and_cropped_walk_give_the_definitions_fates_and_cells(
+    robot, method, kernels
+):
+    """Compiled, the self-filter with occlusion is one clearance pass (capsule units) and the
+    shadow walk crops its cells in the same call; numpy, the body filter's classify and
+    shadow_cells + classify of the cell centres. Same fates, clusters, shadow cells and
+    obstacle points (up to the order of the cells), for every filter method (sphere units
+    take the classify path)."""
+    rng = np.random.default_rng(7)
+    q = robot.q_home + rng.uniform(-0.3, 0.3, robot.nq)
+    cam = DepthCamera.kinect_v1(pose=look_at((2.4, 0.5, 1.3), (0.8, 0.6, 1.1)))
+    people = [
+        SceneCapsule.human((1.1, 0.5, 0.8), (1.1, 0.5, 1.4), 0.12, "near"),
+        SceneCapsule.human((1.5, 1.0, 0.8), (1.5, 1.0, 1.5), 0.15, "beyond eta: casts"),
+        SceneCapsule.human((0.4, 0.2, 0.9), (1.7, 1.2, 1.3), 0.06, "across eta and the cap"),
+    ]
+    frame = SyntheticKinect(cam, KinectNoise.off()).render(Scene(robot, people), 0.0, q)
+    out = []
+    for flag in (True, False):
+        fast.set_enabled(flag)
+        per = Perception(robot, cam, method=method, occlusion=True, min_cluster_points=1)
+        out.append(per.process(frame.depth, 0.0, q))
+    on, off = out
+    assert len(on.shadow) > 100 and (on.fate == PointFate.OUTSIDE_INFLUENCE).any()
+    np.testing.assert_array_equal(on.fate, off.fate)
+    np.testing.assert_array_equal(on.cluster, off.cluster)
+    np.testing.assert_array_equal(np.unique(on.shadow, axis=0), np.unique(off.shadow, axis=0))
+    for a, b in zip(on.obstacles, off.obstacles, strict=True):
+        np.testing.assert_array_equal(np.unique(a.points, axis=0), np.unique(b.points, axis=0))
