@@ -2,6 +2,7 @@
 
 from ._kernels import HAVE_NUMBA, compiled_kernels
 from .accuracy import perceived_distance_error
+from .background import Background
 from .body_filter import FILTER_METHODS, BodyElements, BodyFilter
 from .camera import BackProjection, DepthCamera, Projection, look_at
 from .clustering import Clusters, euclidean_clusters
@@ -45,6 +46,7 @@ __all__ = [
     "STAGES",
     "TUM_DEPTH_SCALE",
     "BackProjection",
+    "Background",
     "BodyElements",
     "BodyFilter",
     "CentroidTracker",

@@ -24,3 +24,5 @@ class PointFate(IntEnum):
     OUTSIDE_INFLUENCE = 3
     #: In a cluster too small to be an obstacle.
     NOISE = 4
+    #: At or behind the camera's static background (:mod:`hrica.perception.background`).
+    BACKGROUND = 5

@@ -41,6 +41,7 @@ from ..robots.robot import Robot
 from . import _shadow_kernels
 from .body_filter import BodyElements, BodyFilter, _segments
 from .camera import BackProjection, DepthCamera
+from .background import Background
 from .clustering import euclidean_clusters
 from .fate import PointFate
 from .fusion import seen_free
@@ -51,6 +52,7 @@ from .tracking import CentroidTracker
 from .workspace import Workspace
 
 __all__ = [
+    "BACKGROUND",
     "KEPT",
     "NOISE",
     "OUTSIDE_INFLUENCE",
@@ -64,7 +66,7 @@ __all__ = [
 ]
 
 #: Point fate codes of :attr:`PerceptionResult.fate`: the members of :class:`PointFate`.
-KEPT, ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE, NOISE = PointFate  # 0, 1, 2, 3, 4
+KEPT, ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE, NOISE, BACKGROUND = PointFate
 
 #: Timed stages, in order.
 STAGES = ("back_project", "workspace_crop", "self_filter", "influence_crop", "clustering", "octree")
@@ -232,6 +234,9 @@ class Perception:
         clear_max_age_s: Frames farther apart in time never clear each other's shadows [s].
         clear_pixel_margin: Pixels added on every side of the clearing rectangle (depth edges
             bleed by about a pixel; 0 for exact synthetic depth).
+        background: None (the paper's), or per camera its static
+            :class:`~hrica.perception.Background` (or None): readings at or behind it are
+            BACKGROUND points, and its minimum-range rule fills the frame first.
     """
 
     robot: Robot
@@ -255,6 +260,7 @@ class Perception:
     clear_noise_m: float = 0.02
     clear_max_age_s: float = 0.1
     clear_pixel_margin: int = 1
+    background: Sequence[Background | None] | None = None
 
     def __post_init__(self) -> None:
         several = isinstance(self.camera, (list, tuple))
@@ -460,6 +466,10 @@ class Perception:
         """Stages 1–4 of camera k's frame: points, fates and the candidates for clustering."""
         camera = self.cameras[k]
         plausibility = warn_if_implausible(depth, stamp, camera, self.depth_scale, stacklevel=5)
+        bg, scale = self.background[k] if self.background else None, self.depth_scale
+        if bg is not None:  # the static background's minimum-range rule (rule 2)
+            filled = bg.fill(camera, depth, scale)
+            depth, scale = filled.depth, None
         stamp = float(stamp)  # a finite time: checked by warn_if_implausible
         q = self.configuration_at(stamp, joints)
         ws = self.workspace
@@ -467,17 +477,23 @@ class Perception:
         if fast.enabled():
             # one pass: back-projection and the workspace test (the crop lap is the rest)
             bp, inside, p_in = camera.back_project_in_ball(
-                depth, ws.centre, ws.radius, ws.floor_z, self.depth_scale
+                depth, ws.centre, ws.radius, ws.floor_z, scale
             )
             pts = bp.points
             lap("back_project")
         else:
-            bp = camera.back_project(depth, self.depth_scale)
+            bp = camera.back_project(depth, scale)
             pts = bp.points
             lap("back_project")
             inside = ws.indices(pts)
             p_in = np.take(pts, inside, axis=0)
         fate = np.full(len(pts), OUTSIDE_WORKSPACE, dtype=np.int8)
+        if bg is not None:  # rule 1: background points are no candidates; raw pixel counts
+            bp = bp._replace(n_invalid=bp.n_invalid + filled.n_invalid,
+                             n_no_measurement=bp.n_no_measurement + filled.n_zero)  # fmt: skip
+            is_bg = bg.matches(np.take(depth.reshape(-1), bp.pixels[inside]), bp.pixels[inside])
+            fate[inside[is_bg]] = BACKGROUND
+            inside, p_in = inside[~is_bg], p_in[~is_bg]
         lap("workspace_crop")
 
         groups = None
@@ -495,7 +511,7 @@ class Perception:
         if self.occlusion:
             # beyond η_lim, the points whose shadows can reach it cast shadows too
             if len(self.cameras) > 1:
-                z = camera.depth_in_metres(depth, self.depth_scale)
+                z = camera.depth_in_metres(depth, scale)
             far = np.flatnonzero(~robot & ~near)
             c = self._clearance_bound(np.take(p_in, far, axis=0), q, self.candidate_limit)
             caster = c <= self.candidate_limit

@@ -10,7 +10,7 @@ from .contact import ContactRates, contact_keys, contact_rates
 from .ground_truth import human_distances
 from .metrics import RunLog, compute_metrics, run_metrics
 from .observers import CycleInfo, Observer, ProgressObserver, SafetyLogObserver
-from .profiles import SAFETY_PROFILES, resolve_occlusion, safety_profile
+from .profiles import SAFETY_PROFILES, resolve_background, resolve_occlusion, safety_profile
 from .robot import Loop, RobotDriver, SimulatedDriver
 from .run import RunResult, run
 from .sensing import CapsuleSensing, Frame, KinectSensing, Sensing, capsule_obstacle
@@ -36,6 +36,7 @@ __all__ = [
     "contact_keys",
     "contact_rates",
     "human_distances",
+    "resolve_background",
     "resolve_occlusion",
     "run",
     "run_metrics",

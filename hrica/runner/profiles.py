@@ -13,6 +13,7 @@ __all__ = [
     "OCCLUSION_BY_DEFAULT",
     "SAFETY_PROFILES",
     "near_radius",
+    "resolve_background",
     "resolve_occlusion",
     "safety_profile",
 ]
@@ -43,6 +44,26 @@ def resolve_occlusion(profile: str, occlusion: bool | None = None) -> bool:
             f"got {occlusion!r}"
         )
     return occlusion
+
+
+def resolve_background(profile: str, background: bool | None = None) -> bool:
+    """The static-background setting (:class:`~hrica.perception.Background`, learned at
+    start-up per simulated depth camera) of a run with safety ``profile``: ``background`` if
+    given, else the profile's default — on for ``ssm`` and ``evade`` (room surfaces in the
+    workspace are no obstacles; the minimum-range rule), off (the paper's perception) for the
+    others (the one place this default is decided).
+
+    Raises:
+        InvalidParameterError: ``background`` is not None, True or False.
+    """
+    if background is None:
+        return profile in OCCLUSION_BY_DEFAULT
+    if not isinstance(background, bool):
+        raise InvalidParameterError(
+            f"background must be None (the safety profile's default), True or False, "
+            f"got {background!r}"
+        )
+    return background
 
 
 def near_radius(profile: str) -> float | None:

@@ -33,12 +33,17 @@ from ..safety.faults import INVALID_FRACTION, FaultPlan
 from ..scenarios.scenario import Scenario
 
 __all__ = [
+    "BACKGROUND_FRAMES",
     "CapsuleSensing",
     "Frame",
     "KinectSensing",
     "Sensing",
     "capsule_obstacle",
 ]
+
+
+#: K, the start-up frames a simulated camera's static background is learned from (1/3 s).
+BACKGROUND_FRAMES = 10
 
 
 class Frame(NamedTuple):
@@ -178,6 +183,10 @@ class KinectSensing(_Clocked):
         occlusion: The shadow behind every point is occupied (off: the paper's perception).
         near_radius: The clusters' velocities are those of their near parts within this
             radius [m] (:class:`~hrica.perception.Perception`; None: the paper's centroids).
+        background: Learn each camera's static :class:`~hrica.perception.Background` at the
+            first capture, from :data:`BACKGROUND_FRAMES` frames of the scene without its
+            people rendered through the same sensor (own noise stream, seed + 7919), the
+            robot's pixels found by the body filter at θ of that time (off: the paper's).
     """
 
     def __init__(
@@ -187,6 +196,7 @@ class KinectSensing(_Clocked):
         noise: bool = True,
         occlusion: bool = False,
         near_radius: float | None = None,
+        background: bool = False,
     ) -> None:
         super().__init__(scenario)
         from ..perception.joint_history import JointHistory
@@ -205,13 +215,37 @@ class KinectSensing(_Clocked):
         )
         self.history = JointHistory(robot.nq, capacity=512)
         self.rng = np.random.default_rng(scenario.seed + 1)
+        self.learn_background = background
+        if background:  # the empty cell through the same sensor, its own noise
+            self.empty = Scene(robot, scenario.fixtures, ())
+            self.empty_rig = SyntheticCameras(
+                cameras, KinectNoise() if noise else KinectNoise.off(), seed=scenario.seed + 7919
+            )
         self._last: list[np.ndarray] | None = None
 
     def poll(self, t: float, q: NDArray[np.float64]) -> list[Frame]:
         self.history.append(t, q)
         return super().poll(t, q)
 
+    def _learn_background(self, t: float, q: NDArray[np.float64]) -> None:
+        from ..perception import Background
+
+        p, self.learn_background = self.perception, False
+        frames = [self.empty_rig.render(self.empty, t, q) for _ in range(BACKGROUND_FRAMES)]
+        backgrounds = []
+        for k, cam in enumerate(p.cameras):
+            depths = [f[k].depth for f in frames]
+            robot = []
+            for d in depths:
+                bp = cam.back_project(d)
+                hit = p.body.classify(bp.points, q, p.eta_lim)[0]
+                robot.append(Background.robot_pixels(d.size, bp.pixels, hit))
+            backgrounds.append(Background.learn(cam, depths, robot))
+        p.background = tuple(backgrounds)
+
     def capture(self, t: float, q: NDArray[np.float64]) -> Frame:
+        if self.learn_background:  # at start-up: the cell is empty
+            self._learn_background(t, q)
         frames = self.rig.render(self.scene, t, q)
         depths = [f.depth for f in frames]
         if self.faults.active("frozen", t) and self._last is not None:

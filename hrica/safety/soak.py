@@ -35,7 +35,7 @@ from ..robots.robot import Robot
 from ..runner import CapsuleSensing, KinectSensing, SafetyLogObserver, capsule_obstacle, run
 from ..runner.contact import contact_keys, contact_rates
 from ..runner.metrics import command_violations
-from ..runner.profiles import near_radius, resolve_occlusion, safety_profile
+from ..runner.profiles import near_radius, resolve_background, resolve_occlusion, safety_profile
 from ..scenarios.random import soak_scenario
 from ..scenarios.timing import Timing
 from ..scene import paper_environment
@@ -88,6 +88,9 @@ class SoakConfig(Timing):
         occlusion: The Kinect scenarios' perception treats the shadow behind every depth point
             as occupied (issue 13); None: the profile's (:func:`~hrica.runner.resolve_occlusion`),
             the setting used is the JSON's ``details.parameters.occlusion``.
+        background: The Kinect scenarios learn each camera's static background at start-up;
+            None: the profile's (:func:`~hrica.runner.resolve_background`), reported as
+            ``details.parameters.background``.
         cameras: The Kinect scenarios' cameras as presets (``"front,side"``,
             :func:`~hrica.scene.camera_presets`); empty: the scenario's own Kinect.
     """
@@ -105,6 +108,7 @@ class SoakConfig(Timing):
     log_dir: str | None = None
     path_clearance: float = 0.0
     occlusion: bool | None = None
+    background: bool | None = None
     cameras: str = ""
 
     def __post_init__(self) -> None:
@@ -121,6 +125,7 @@ class SoakConfig(Timing):
         if self.stop_distance[1] > self.start_distance[0]:
             raise InvalidParameterError("stop_distance must lie inside start_distance")
         self.resolved_occlusion()  # raises for anything but None, True, False
+        resolve_background(self.safety, self.background)
         self.check_timing()
 
     def resolved_occlusion(self) -> bool:
@@ -187,7 +192,8 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
 
             scenario = scenario.with_(cameras=tuple(camera_presets(cfg.cameras)))
         sensing: Any = KinectSensing(
-            scenario, occlusion=cfg.resolved_occlusion(), near_radius=near_radius(cfg.safety)
+            scenario, occlusion=cfg.resolved_occlusion(), near_radius=near_radius(cfg.safety),
+            background=resolve_background(cfg.safety, cfg.background),
         )
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
@@ -248,7 +254,8 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
         for f in r.faults:
             faults[f] = faults.get(f, 0) + 1
     collided = [r.index for r in results if r.collisions]
-    params = {**asdict(cfg), "occlusion": cfg.resolved_occlusion()}  # the setting used
+    params = {**asdict(cfg), "occlusion": cfg.resolved_occlusion(),
+              "background": resolve_background(cfg.safety, cfg.background)}  # the settings used
     errors = [e for r in results if np.isfinite(e := r.perceived_distance_error_max_m)]
 
     def total(*keys: str) -> dict[str, int]:

@@ -28,6 +28,7 @@ _LAYER_OF_LABEL = {
     -PointFate.OUTSIDE_WORKSPACE: "outside_workspace",
     -PointFate.OUTSIDE_INFLUENCE: "outside_influence",
     -PointFate.NOISE: "outside_influence",
+    -PointFate.BACKGROUND: "outside_workspace",  # the room
 }
 #: The labels of hrica ≤ 0.1 (hrica.viz.ROBOT == −1, ...): −fate of the same points.
 _DEPRECATED = {
