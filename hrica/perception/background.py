@@ -59,6 +59,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validation import positive
 from ..exceptions import InvalidParameterError
+from .body_filter import BodyFilter
 from .camera import DepthCamera
 
 __all__ = ["KINECT_TOLERANCE", "Background", "Filled"]
@@ -118,7 +119,8 @@ class Background:
         cls,
         camera: DepthCamera,
         frames: Sequence[ArrayLike],
-        robot: Sequence[NDArray[np.bool_]] = (),
+        body: BodyFilter | None = None,
+        q: ArrayLike | None = None,
         depth_scale: float | None = None,
         **options,
     ) -> Background:
@@ -127,30 +129,32 @@ class Background:
         Args:
             camera: The depth camera.
             frames: K ≥ 1 depth frames (H, W) (``uint16`` scaled or float metres).
-            robot: Per frame, the mask (H·W,) of its robot pixels (the body filter's
-                ROBOT_REMOVED points, :meth:`robot_pixels`); those pixels are unknown.
+            body: The body filter; its robot points (c ≤ margin at θ = ``q``) in any frame
+                make their pixels unknown (None: no robot in view).
+            q: The configuration of the capture, shape (n,) [rad].
             depth_scale: Units per metre of integer frames.
             **options: ``tolerance_m``, ``kappa``, ``min_range``, ``tile``.
 
         Raises:
-            InvalidParameterError: no frame, or not one robot mask per frame.
+            InvalidParameterError: no frame, or a body filter without q.
             DepthFrameError: a frame of the wrong shape or dtype.
         """
-        if not len(frames) or (len(robot) and len(robot) != len(frames)):
+        if not len(frames) or (body is not None and q is None):
             raise InvalidParameterError(
-                f"give K ≥ 1 frames and none or one robot mask per frame, got {len(frames)} "
-                f"frames and {len(robot)} masks"
+                f"give K ≥ 1 frames (got {len(frames)}) and, with a body filter, the "
+                "configuration q of the capture"
             )
         n = camera.width * camera.height
         far = np.full(n, -np.inf)
         stable = np.ones(n, dtype=bool)
         hidden = np.zeros(n, dtype=bool)
-        for k, frame in enumerate(frames):
+        for frame in frames:
             z = camera.depth_in_metres(frame, depth_scale).reshape(-1)
             with np.errstate(invalid="ignore"):
                 valid = (z >= camera.near) & (z <= camera.far)
-            if len(robot):
-                hidden |= np.asarray(robot[k], dtype=bool).reshape(n)
+            if body is not None:  # the robot's pixels: c ≤ margin
+                bp = camera.back_project(z.reshape(camera.shape))
+                hidden[bp.pixels[body.classify(bp.points, q, body.margin)[0]]] = True
             stable &= valid
             np.maximum(far, z, out=far, where=valid)
         far[hidden | ~np.isfinite(far)] = np.nan
@@ -158,13 +162,6 @@ class Background:
         with np.errstate(invalid="ignore"):  # noise alone gates a reading beyond far out
             bg.stable[far + (far - bg._limit) > camera.far] = False
         return bg
-
-    @staticmethod
-    def robot_pixels(n_pixels: int, pixels: ArrayLike, robot: ArrayLike) -> NDArray[np.bool_]:
-        """The (H·W,) mask of the ``pixels`` (N,) of points the body filter marked ``robot``."""
-        mask = np.zeros(n_pixels, dtype=bool)
-        mask[np.asarray(pixels)[np.asarray(robot, dtype=bool)]] = True
-        return mask
 
     def fill(self, camera: DepthCamera, depth: ArrayLike, depth_scale: float | None) -> Filled:
         """Rule 2: the frame in metres with every stable pixel without a measurement set to

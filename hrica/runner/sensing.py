@@ -232,16 +232,10 @@ class KinectSensing(_Clocked):
 
         p, self.learn_background = self.perception, False
         frames = [self.empty_rig.render(self.empty, t, q) for _ in range(BACKGROUND_FRAMES)]
-        backgrounds = []
-        for k, cam in enumerate(p.cameras):
-            depths = [f[k].depth for f in frames]
-            robot = []
-            for d in depths:
-                bp = cam.back_project(d)
-                hit = p.body.classify(bp.points, q, p.eta_lim)[0]
-                robot.append(Background.robot_pixels(d.size, bp.pixels, hit))
-            backgrounds.append(Background.learn(cam, depths, robot))
-        p.background = tuple(backgrounds)
+        depths = [[f[k].depth for f in frames] for k in range(len(p.cameras))]
+        p.background = tuple(
+            Background.learn(cam, d, p.body, q) for cam, d in zip(p.cameras, depths, strict=True)
+        )
 
     def capture(self, t: float, q: NDArray[np.float64]) -> Frame:
         if self.learn_background:  # at start-up: the cell is empty
