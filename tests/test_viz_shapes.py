@@ -165,7 +165,7 @@ def test_the_viewer_layers_are_the_pipeline_fates():
     for layer, fates in [
         ("obstacle", [PointFate.KEPT]),
         ("robot", [PointFate.ROBOT_REMOVED]),
-        ("outside_workspace", [PointFate.OUTSIDE_WORKSPACE]),
+        ("outside_workspace", [PointFate.OUTSIDE_WORKSPACE, PointFate.BACKGROUND]),
         ("outside_influence", [PointFate.OUTSIDE_INFLUENCE, PointFate.NOISE]),
     ]:
         assert np.array_equal(layers[layer][0], pts[np.isin(fate, fates)]), layer
@@ -181,7 +181,7 @@ def test_one_fate_enum_for_perception_and_viewer_and_the_old_viewer_names_still_
 
     assert hrica.viz.PointFate is hrica.perception.PointFate
     assert hrica.perception.OUTSIDE_WORKSPACE is PointFate.OUTSIDE_WORKSPACE == 2
-    assert list(PointFate) == [0, 1, 2, 3, 4]
+    assert list(PointFate) == [0, 1, 2, 3, 4, 5]
     assert hrica.perception.pipeline.NOISE is PointFate.NOISE
     for name, fate in [
         ("ROBOT", PointFate.ROBOT_REMOVED),

@@ -289,7 +289,10 @@ def run_sweep(
         cfg = sweep.config(row)
         # the id names the occlusion actually used: a row that leaves it to the profile's
         # default must not resume rows an older default ran
-        sid = settings_id({**row, "occlusion": cfg.resolved_occlusion()})
+        used = {"occlusion": cfg.resolved_occlusion()}
+        if cfg.resolved_background():  # rows without it keep their ids
+            used["background"] = True
+        sid = settings_id({**row, **used})
         for i in range(sweep.scenarios):
             if (sid, i) in done:
                 continue

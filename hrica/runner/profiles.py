@@ -36,14 +36,7 @@ def resolve_occlusion(profile: str, occlusion: bool | None = None) -> bool:
     Raises:
         InvalidParameterError: ``occlusion`` is not None (the profile's default), True or False.
     """
-    if occlusion is None:
-        return profile in OCCLUSION_BY_DEFAULT
-    if not isinstance(occlusion, bool):
-        raise InvalidParameterError(
-            f"occlusion must be None (the safety profile's default), True or False, "
-            f"got {occlusion!r}"
-        )
-    return occlusion
+    return _profile_default("occlusion", profile, occlusion)
 
 
 def resolve_background(profile: str, background: bool | None = None) -> bool:
@@ -56,14 +49,18 @@ def resolve_background(profile: str, background: bool | None = None) -> bool:
     Raises:
         InvalidParameterError: ``background`` is not None, True or False.
     """
-    if background is None:
+    return _profile_default("background", profile, background)
+
+
+def _profile_default(name: str, profile: str, value: bool | None) -> bool:
+    """``value``, or for None whether ``profile`` is one of :data:`OCCLUSION_BY_DEFAULT`."""
+    if value is None:
         return profile in OCCLUSION_BY_DEFAULT
-    if not isinstance(background, bool):
+    if not isinstance(value, bool):
         raise InvalidParameterError(
-            f"background must be None (the safety profile's default), True or False, "
-            f"got {background!r}"
+            f"{name} must be None (the safety profile's default), True or False, got {value!r}"
         )
-    return background
+    return value
 
 
 def near_radius(profile: str) -> float | None:

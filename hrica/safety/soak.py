@@ -125,12 +125,17 @@ class SoakConfig(Timing):
         if self.stop_distance[1] > self.start_distance[0]:
             raise InvalidParameterError("stop_distance must lie inside start_distance")
         self.resolved_occlusion()  # raises for anything but None, True, False
-        resolve_background(self.safety, self.background)
+        self.resolved_background()
         self.check_timing()
 
     def resolved_occlusion(self) -> bool:
         """The occlusion setting the Kinect scenarios use (``occlusion``, or the profile's)."""
         return resolve_occlusion(self.safety, self.occlusion)
+
+    def resolved_background(self) -> bool:
+        """The static-background setting of the Kinect scenarios (``background``, or the
+        profile's)."""
+        return resolve_background(self.safety, self.background)
 
 
 class ScenarioResult(NamedTuple):
@@ -193,7 +198,7 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
             scenario = scenario.with_(cameras=tuple(camera_presets(cfg.cameras)))
         sensing: Any = KinectSensing(
             scenario, occlusion=cfg.resolved_occlusion(), near_radius=near_radius(cfg.safety),
-            background=resolve_background(cfg.safety, cfg.background),
+            background=cfg.resolved_background(),
         )
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
@@ -255,7 +260,7 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
             faults[f] = faults.get(f, 0) + 1
     collided = [r.index for r in results if r.collisions]
     params = {**asdict(cfg), "occlusion": cfg.resolved_occlusion(),
-              "background": resolve_background(cfg.safety, cfg.background)}  # the settings used
+              "background": cfg.resolved_background()}  # the settings used
     errors = [e for r in results if np.isfinite(e := r.perceived_distance_error_max_m)]
 
     def total(*keys: str) -> dict[str, int]:
