@@ -154,10 +154,12 @@ def _run(args: argparse.Namespace) -> int:
     if not scenario.people:
         sensing = None
     elif args.sensing == "kinect":
-        occlusion = resolve_occlusion(args.safety, {"off": False, "on": True}.get(args.occlusion))
-        background = resolve_background(args.safety, {"off": False, "on": True}.get(args.background))
+        on_off = {"off": False, "on": True}
+        occlusion = resolve_occlusion(args.safety, on_off.get(args.occlusion))
+        background = resolve_background(args.safety, on_off.get(args.background))
         sensing = KinectSensing(scenario, args.filter, occlusion=occlusion,
-                                near_radius=near_radius(args.safety), background=background)  # fmt: skip
+                                near_radius=near_radius(args.safety),
+                                background=background)  # fmt: skip
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
     from .safety import PerceptionWatchdog

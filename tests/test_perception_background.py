@@ -9,9 +9,9 @@ from hrica.avoidance.link_distances import LinkDistanceCalculator
 from hrica.exceptions import InvalidParameterError
 from hrica.geometry import segment_distances
 from hrica.perception import Background, DepthCamera, Perception, PointFate, Workspace, look_at
-from hrica.scene import KinectNoise, Plane, Scene, SceneCapsule, SyntheticKinect
-from hrica.scene.labels import ROBOT
 from hrica.runner.sensing import capsule_obstacle
+from hrica.scene import Box, KinectNoise, Plane, Scene, SceneCapsule, SyntheticKinect
+from hrica.scene.labels import ROBOT
 from hrica.state import RobotState
 
 DIAG = 0.02 * np.sqrt(3.0)
@@ -37,9 +37,7 @@ def _min_distance(robot, q, obstacles) -> float:
 
 
 @pytest.mark.parametrize("noise", [False, True])
-def test_a_wall_behind_the_arm_makes_no_obstacle_and_no_shadow_with_the_background(
-    robot, noise
-):
+def test_a_wall_behind_the_arm_makes_no_obstacle_and_no_shadow_with_the_background(robot, noise):
     q = robot.q_home
     cam = _camera()
     bg = _learned(robot, cam, [WALL], q, noise)
@@ -164,3 +162,27 @@ def test_bad_background_arguments_raise():
         Background(np.ones(4), np.ones(4, dtype=bool), tile=0)
     with pytest.raises(InvalidParameterError, match="same size"):
         Background(np.ones(4), np.ones(3, dtype=bool))
+    with pytest.raises(InvalidParameterError, match="learn it with this camera"):
+        Background(np.ones(4), np.ones(4, dtype=bool)).fill(cam, np.zeros(cam.shape), None)
+
+
+def test_a_hole_filled_at_the_minimum_range_never_clears_another_cameras_shadow(robot):
+    """A box 0.5 m from the side camera (it reads 0 there) hides space behind it from the
+    front camera: the side camera's filled reading (0.8 m) must not count as having seen the
+    front camera's shadow cells free, so the shadow is what it is without the background."""
+    q = robot.q_home
+    lo, hi = np.array([0.95, 0.20, 1.00]), np.array([1.15, 0.40, 1.20])
+    room = [Plane(np.array([0.0, 0.0, 1.0]), 0.0, "floor"), WALL,
+            Plane(np.array([0.0, 1.0, 0.0]), -1.6, "wall y")]  # fmt: skip
+    front = DepthCamera.kinect_v1(pose=look_at((2.6, 0.30, 1.10), (1.05, 0.30, 1.10)))
+    side = DepthCamera.kinect_v1(pose=look_at((1.05, 0.90, 1.10), (1.05, -1.0, 1.10)))
+    bg = _learned(robot, side, room, q, noise=False, k=1)
+    scene = Scene(robot, [*room, Box.from_bounds(lo, hi, "box")])
+    views = [(SyntheticKinect(c, KinectNoise.off()).render(scene, 0.0, q).depth, 0.0)
+             for c in (front, side)]  # fmt: skip
+    assert np.count_nonzero(views[1][0] == 0) > 10_000  # the box: too near
+    kw = dict(method="exact", occlusion=True, clear_pixel_margin=0)
+    without = Perception(robot, [front, side], **kw).process_views(views, q)
+    res = Perception(robot, [front, side], background=[None, bg], **kw).process_views(views, q)
+    behind = lambda s: {tuple(c) for c in np.round(s[s[:, 0] < lo[0]] / 0.01).astype(int)}  # noqa: E731
+    assert behind(without.shadow) and behind(without.shadow) <= behind(res.shadow)

@@ -56,6 +56,8 @@ def test_the_experiment_json_reports_the_background_its_perception_learned(robot
     assert [b is not None for b in sensing.perception.background] == [True, True]
     # the person standing there at start-up is no background: the cell was rendered empty
     res = frame.result
-    person = np.concatenate([f.labels.reshape(-1)[res.pixels[res.view == k]] == HUMAN
-                             for k, f in enumerate(sensing.rig.render(sensing.scene, 0.0, q))])  # fmt: skip
+    frames = sensing.rig.render(sensing.scene, 0.0, q)
+    person = np.concatenate(
+        [f.labels.reshape(-1)[res.pixels[res.view == k]] == HUMAN for k, f in enumerate(frames)]
+    )
     assert person.any() and not np.any(res.fate[person] == hrica.perception.PointFate.BACKGROUND)

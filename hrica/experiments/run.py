@@ -19,13 +19,7 @@ from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
 from ..robots.registry import RobotSpec, load_robot
 from ..runner import CycleInfo, KinectSensing, ProgressObserver, RunLog, SafetyLogObserver, run
-from ..runner.profiles import (
-    SAFETY_PROFILES,
-    near_radius,
-    resolve_background,
-    resolve_occlusion,
-    safety_profile,
-)
+from ..runner.profiles import SAFETY_PROFILES, near_radius, resolve_occlusion, safety_profile
 from ..runner.run import json_number
 from ..scenarios import Scenario, experiment
 from ..scenarios.timing import Timing
@@ -126,6 +120,8 @@ class ExperimentConfig(Timing):
 
     def resolved_background(self) -> bool:
         """The static-background setting the run uses (``background``, or the profile's)."""
+        from ..runner.profiles import resolve_background
+
         return resolve_background(self.safety, self.background)
 
 

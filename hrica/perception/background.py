@@ -37,15 +37,16 @@ reads 0 below 0.8 m) or the pixel dropped out. Where at least half of the stable
 its ``tile`` × ``tile`` image tile (8 px: 1.4 cm at 0.5 m for the 320 × 240 Kinect) read
 nothing, the pixel is given the reading z_p = near (the minimum range): an obstacle point
 there, and with occlusion its shadow behind it; sparser holes are dropouts and stay "no
-measurement". The object
-is somewhere on the segment [0, near) of the ray, so this covers it only beyond near (and
-the shadow, for an object up to ``shadow_depth_m`` thick); the part of the ray nearer than the
-minimum range is not represented: sound where the camera is farther than near + η_lim from
-every link (the paper's front Kinect: 2.25 m from the base). Pixels that dropped out during
-learning (grazing surfaces) are not stable and keep "no measurement = free", and so does
-whatever nearer than the minimum range covers less than half a tile; a burst of invalid
-pixels over half of the image (a fault) becomes a curtain at the minimum range. The pixel counts of the frame (invalid, no measurement) are those of the raw
-frame, so the watchdog sees the burst as before.
+measurement". The object is somewhere on the segment [0, near) of the ray, so this covers it
+only beyond near (and the shadow, for an object up to ``shadow_depth_m`` thick); the part of
+the ray nearer than the minimum range is not represented: sound where the camera is farther
+than near + η_lim from every link (the paper's front Kinect: 2.25 m from the base). Pixels
+that dropped out during learning (grazing surfaces) are not stable and keep "no measurement
+= free", and so does whatever nearer than the minimum range covers less than half a tile; a
+burst of invalid pixels over half of the image (a fault) becomes a curtain at the minimum
+range (the soak's invalid-frame fault, 30 % of the pixels, fills almost no tile). The pixel
+counts of the frame (invalid, no measurement) are those of the raw frame, so the watchdog sees
+a burst as before.
 """
 
 from __future__ import annotations
@@ -165,8 +166,18 @@ class Background:
 
     def fill(self, camera: DepthCamera, depth: ArrayLike, depth_scale: float | None) -> Filled:
         """Rule 2: the frame in metres with every stable pixel without a measurement set to
-        the minimum range ``camera.near`` (a copy; the frame itself without ``min_range``)."""
+        the minimum range ``camera.near`` (a copy; the frame itself without ``min_range``).
+
+        Raises:
+            InvalidParameterError: the background is not of this camera's size.
+            DepthFrameError: a frame of the wrong shape or dtype.
+        """
         z = camera.depth_in_metres(depth, depth_scale)
+        if z.size != self.depth.size:
+            raise InvalidParameterError(
+                f"this background has {self.depth.size} pixels, the camera {z.size}: learn it "
+                "with this camera (Background.learn)"
+            )
         if not self.min_range:
             return Filled(z, 0, 0)
         flat = z.reshape(-1)

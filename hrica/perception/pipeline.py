@@ -39,9 +39,9 @@ from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
 from . import _shadow_kernels
+from .background import Background
 from .body_filter import BodyElements, BodyFilter, _segments
 from .camera import BackProjection, DepthCamera
-from .background import Background
 from .clustering import euclidean_clusters
 from .fate import PointFate
 from .fusion import seen_free
@@ -466,7 +466,7 @@ class Perception:
         """Stages 1–4 of camera k's frame: points, fates and the candidates for clustering."""
         camera = self.cameras[k]
         plausibility = warn_if_implausible(depth, stamp, camera, self.depth_scale, stacklevel=5)
-        bg, scale = self.background[k] if self.background else None, self.depth_scale
+        bg, raw, scale = self.background[k] if self.background else None, depth, self.depth_scale
         if bg is not None:  # the static background's minimum-range rule (rule 2)
             filled = bg.fill(camera, depth, scale)
             depth, scale = filled.depth, None
@@ -511,7 +511,7 @@ class Perception:
         if self.occlusion:
             # beyond η_lim, the points whose shadows can reach it cast shadows too
             if len(self.cameras) > 1:
-                z = camera.depth_in_metres(depth, scale)
+                z = camera.depth_in_metres(raw, self.depth_scale)  # filled holes never clear
             far = np.flatnonzero(~robot & ~near)
             c = self._clearance_bound(np.take(p_in, far, axis=0), q, self.candidate_limit)
             caster = c <= self.candidate_limit

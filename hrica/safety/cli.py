@@ -45,8 +45,9 @@ def add_soak_arguments(parser: argparse.ArgumentParser) -> None:
                         "occupied; off: the paper's perception (default: on with --safety "
                         "ssm/evade, off otherwise)")  # fmt: skip
     parser.add_argument("--background", choices=("off", "on"), default=None,
-                        help="Kinect scenarios: on: learn each camera's static background at "
-                        "start-up (default: on with --safety ssm/evade, off otherwise)")  # fmt: skip
+                        help="Kinect scenarios: on: learn each camera's static background "
+                        "at start-up (default: on with --safety ssm/evade, off "
+                        "otherwise)")  # fmt: skip
     parser.add_argument("--cameras", default="",
                         help="Kinect scenarios' cameras as presets, e.g. front,side (default: "
                         "the scenario's Kinect)")  # fmt: skip

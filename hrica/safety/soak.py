@@ -196,10 +196,9 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
             from ..scene.cameras import camera_presets
 
             scenario = scenario.with_(cameras=tuple(camera_presets(cfg.cameras)))
-        sensing: Any = KinectSensing(
-            scenario, occlusion=cfg.resolved_occlusion(), near_radius=near_radius(cfg.safety),
-            background=cfg.resolved_background(),
-        )
+        sensing: Any = KinectSensing(scenario, occlusion=cfg.resolved_occlusion(),
+                                     near_radius=near_radius(cfg.safety),
+                                     background=cfg.resolved_background())  # fmt: skip
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
     links = [li.name for li in controller.field.calculator(RobotState(robot)).links]
@@ -259,8 +258,8 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
         for f in r.faults:
             faults[f] = faults.get(f, 0) + 1
     collided = [r.index for r in results if r.collisions]
-    params = {**asdict(cfg), "occlusion": cfg.resolved_occlusion(),
-              "background": cfg.resolved_background()}  # the settings used
+    used = {"occlusion": cfg.resolved_occlusion(), "background": cfg.resolved_background()}
+    params = {**asdict(cfg), **used}  # the settings used
     errors = [e for r in results if np.isfinite(e := r.perceived_distance_error_max_m)]
 
     def total(*keys: str) -> dict[str, int]:
