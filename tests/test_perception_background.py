@@ -15,7 +15,7 @@ from hrica.scene.labels import ROBOT
 from hrica.state import RobotState
 
 DIAG = 0.02 * np.sqrt(3.0)
-#: A wall 0.35 m behind the DIA10's forearm (x = 0.35 m), in range of its links.
+#: A wall 0.35 m behind the DIA10's base (x = −0.35 m), in range of its links.
 WALL = Plane(np.array([1.0, 0.0, 0.0]), -0.35, "wall")
 
 
@@ -167,22 +167,27 @@ def test_bad_background_arguments_raise():
 
 
 def test_a_hole_filled_at_the_minimum_range_never_clears_another_cameras_shadow(robot):
-    """A box 0.5 m from the side camera (it reads 0 there) hides space behind it from the
-    front camera: the side camera's filled reading (0.8 m) must not count as having seen the
-    front camera's shadow cells free, so the shadow is what it is without the background."""
+    """Camera b, 0.5 m from a box, reads 0 there; camera a, farther out on the same side,
+    sees the box and shades the space behind it. b's filled reading (0.8 m) does not count
+    as having seen a's shadow cells free (the clearing ignores cells nearer than b's minimum
+    range): those within 0.76 m of b stay, as without the background."""
     q = robot.q_home
     lo, hi = np.array([0.95, 0.20, 1.00]), np.array([1.15, 0.40, 1.20])
     room = [Plane(np.array([0.0, 0.0, 1.0]), 0.0, "floor"), WALL,
             Plane(np.array([0.0, 1.0, 0.0]), -1.6, "wall y")]  # fmt: skip
-    front = DepthCamera.kinect_v1(pose=look_at((2.6, 0.30, 1.10), (1.05, 0.30, 1.10)))
-    side = DepthCamera.kinect_v1(pose=look_at((1.05, 0.90, 1.10), (1.05, -1.0, 1.10)))
-    bg = _learned(robot, side, room, q, noise=False, k=1)
+    a = DepthCamera.kinect_v1(pose=look_at((1.05, 2.0, 1.10), (1.05, -1.0, 1.10)))
+    b = DepthCamera.kinect_v1(pose=look_at((1.05, 0.9, 1.10), (1.05, -1.0, 1.10)))
+    bg = _learned(robot, b, room, q, noise=False, k=1)
     scene = Scene(robot, [*room, Box.from_bounds(lo, hi, "box")])
     views = [(SyntheticKinect(c, KinectNoise.off()).render(scene, 0.0, q).depth, 0.0)
-             for c in (front, side)]  # fmt: skip
-    assert np.count_nonzero(views[1][0] == 0) > 10_000  # the box: too near
+             for c in (a, b)]  # fmt: skip
+    assert np.count_nonzero(views[1][0] == 0) > 10_000  # the box: too near for b
     kw = dict(method="exact", occlusion=True, clear_pixel_margin=0)
-    without = Perception(robot, [front, side], **kw).process_views(views, q)
-    res = Perception(robot, [front, side], background=[None, bg], **kw).process_views(views, q)
-    behind = lambda s: {tuple(c) for c in np.round(s[s[:, 0] < lo[0]] / 0.01).astype(int)}  # noqa: E731
-    assert behind(without.shadow) and behind(without.shadow) <= behind(res.shadow)
+    without = Perception(robot, [a, b], **kw).process_views(views, q)
+    res = Perception(robot, [a, b], background=[None, bg], **kw).process_views(views, q)
+
+    def near_b(s):  # a's shadow cells behind the box within 0.76 m of b
+        s = s[(s[:, 1] < lo[1]) & (np.abs(s[:, 0] - 1.05) < 0.08) & (np.abs(s[:, 2] - 1.1) < 0.08)]
+        return {tuple(c) for c in np.round(s[0.9 - s[:, 1] <= 0.76] / 0.01).astype(int)}
+
+    assert len(near_b(without.shadow)) > 20 and near_b(without.shadow) <= near_b(res.shadow)

@@ -44,7 +44,10 @@ than near + η_lim from every link (the paper's front Kinect: 2.25 m from the ba
 that dropped out during learning (grazing surfaces) are not stable and keep "no measurement
 = free", and so does whatever nearer than the minimum range covers less than half a tile; a
 burst of invalid pixels over half of the image (a fault) becomes a curtain at the minimum
-range (the soak's invalid-frame fault, 30 % of the pixels, fills almost no tile). The pixel
+range (the soak's invalid-frame fault, 30 % of the pixels, fills almost no tile). A filled
+reading clears no other camera's shadow: the clearing (:func:`~hrica.perception.seen_free`)
+never counts a pixel for a cell nearer than the camera's minimum range, and the filled depth
+is that range. The pixel
 counts of the frame (invalid, no measurement) are those of the raw frame, so the watchdog sees
 a burst as before.
 """

@@ -466,7 +466,7 @@ class Perception:
         """Stages 1–4 of camera k's frame: points, fates and the candidates for clustering."""
         camera = self.cameras[k]
         plausibility = warn_if_implausible(depth, stamp, camera, self.depth_scale, stacklevel=5)
-        bg, raw, scale = self.background[k] if self.background else None, depth, self.depth_scale
+        bg, scale = self.background[k] if self.background else None, self.depth_scale
         if bg is not None:  # the static background's minimum-range rule (rule 2)
             filled = bg.fill(camera, depth, scale)
             depth, scale = filled.depth, None
@@ -511,7 +511,7 @@ class Perception:
         if self.occlusion:
             # beyond η_lim, the points whose shadows can reach it cast shadows too
             if len(self.cameras) > 1:
-                z = camera.depth_in_metres(raw, self.depth_scale)  # filled holes never clear
+                z = camera.depth_in_metres(depth, scale)
             far = np.flatnonzero(~robot & ~near)
             c = self._clearance_bound(np.take(p_in, far, axis=0), q, self.candidate_limit)
             caster = c <= self.candidate_limit
