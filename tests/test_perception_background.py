@@ -154,8 +154,10 @@ def test_a_background_beyond_the_range_less_its_tolerance_is_not_stable():
     assert not bg.stable.reshape(cam.shape)[:, cam.width // 2 :].any()
 
 
-def test_bad_background_arguments_raise():
+def test_bad_background_arguments_raise(robot):
     cam = DepthCamera.kinect_v1()
+    with pytest.raises(InvalidParameterError, match="one per camera"):
+        Perception(robot, [cam, cam], background=[None])
     with pytest.raises(InvalidParameterError, match="frames"):
         Background.learn(cam, [])
     with pytest.raises(InvalidParameterError, match="tile"):

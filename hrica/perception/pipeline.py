@@ -270,6 +270,8 @@ class Perception:
         for c in cams:
             check_perception_arguments(self.robot, c)
         self.cameras: tuple[DepthCamera, ...] = cams
+        if self.background is not None and len(self.background) != len(cams):
+            raise InvalidParameterError(f"background: give one per camera ({len(cams)}) or None")
         self.camera = cams[0]
         self.eta_lim = positive(self.eta_lim, "eta_lim")
         self.octree_resolution = positive(self.octree_resolution, "octree_resolution")
