@@ -115,7 +115,7 @@ class PerceptionResult(NamedTuple):
         points: All back-projected points, shape (N, 3) [m], base frame.
         pixels: Flat pixel index of each point, shape (N,).
         fate: What became of each point, shape (N,): a :class:`PointFate` value (KEPT,
-            ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE or NOISE).
+            ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE, NOISE or BACKGROUND).
         cluster: Cluster (obstacle) index of each kept point, −1 otherwise, shape (N,).
         q: The configuration θ(t_capture) the self-filter used, shape (n,) [rad].
         elements: The body elements at that configuration (step 6 offsets included).
