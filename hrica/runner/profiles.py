@@ -13,6 +13,7 @@ __all__ = [
     "OCCLUSION_BY_DEFAULT",
     "SAFETY_PROFILES",
     "near_radius",
+    "resolve_background",
     "resolve_occlusion",
     "safety_profile",
 ]
@@ -35,14 +36,31 @@ def resolve_occlusion(profile: str, occlusion: bool | None = None) -> bool:
     Raises:
         InvalidParameterError: ``occlusion`` is not None (the profile's default), True or False.
     """
-    if occlusion is None:
+    return _profile_default("occlusion", profile, occlusion)
+
+
+def resolve_background(profile: str, background: bool | None = None) -> bool:
+    """The static-background setting (:class:`~hrica.perception.Background`, learned at
+    start-up per simulated depth camera) of a run with safety ``profile``: ``background`` if
+    given, else the profile's default — on for ``ssm`` and ``evade`` (room surfaces in the
+    workspace are no obstacles; the minimum-range rule), off (the paper's perception) for the
+    others (the one place this default is decided).
+
+    Raises:
+        InvalidParameterError: ``background`` is not None, True or False.
+    """
+    return _profile_default("background", profile, background)
+
+
+def _profile_default(name: str, profile: str, value: bool | None) -> bool:
+    """``value``, or for None whether ``profile`` is one of :data:`OCCLUSION_BY_DEFAULT`."""
+    if value is None:
         return profile in OCCLUSION_BY_DEFAULT
-    if not isinstance(occlusion, bool):
+    if not isinstance(value, bool):
         raise InvalidParameterError(
-            f"occlusion must be None (the safety profile's default), True or False, "
-            f"got {occlusion!r}"
+            f"{name} must be None (the safety profile's default), True or False, got {value!r}"
         )
-    return occlusion
+    return value
 
 
 def near_radius(profile: str) -> float | None:
