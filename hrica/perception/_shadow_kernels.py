@@ -21,7 +21,7 @@ __all__ = [
 if HAVE_NUMBA:
     import numba
 
-    from ._kernels import _seg_dist2, empty_box, grow_box
+    from ._kernels import _seg_dist2, classify_units, empty_box, grow_box
 
     @numba.njit(cache=True, inline="always")
     def _unit_distance(px, py, pz, la, lu, linv, lrs, k):  # pragma: no cover - compiled
@@ -74,6 +74,12 @@ if HAVE_NUMBA:
         linv,
         lrs,
         reach,
+        lr,
+        s_centres,
+        s_radius,
+        first,
+        margin,
+        limit,
     ):  # pragma: no cover - compiled
         """Grid cells k = ⌊x · inv⌋ of the shadow segments p + t û, t ∈ [t₀, t₁), distinct
         per label (``labels`` (N,) non-decreasing: the cluster of each point).
@@ -92,6 +98,11 @@ if HAVE_NUMBA:
         Returns ``(cells, labels, ok)``: cells (M, 3) in label order and their labels;
         ``ok`` False (empty) when the dense grid of the segments' box would exceed
         ``max_cells`` cells.
+
+        Unless ``limit`` is NaN, (la, lu, linv, lr, lrs, s_centres, s_radius, first) are the
+        body filter's units (:func:`~hrica.perception._kernels.classify_units`) and only the
+        cells whose centre it calls near at η = ``limit`` (``margin`` < c ≤ limit) are
+        returned (in walk order: the units' bounds carry from cell to neighbouring cell).
         """
         n0 = points.shape[0]
         pts = np.empty((n0, 3))
@@ -203,7 +214,11 @@ if HAVE_NUMBA:
             cells[j, 0], cells[j, 1] = divmod(rest, span[1])
             for d in range(3):
                 cells[j, d] += lo[d]
-        return cells, out_l[:m].copy(), True
+        if np.isnan(limit):
+            return cells, out_l[:m].copy(), True
+        near = classify_units((cells + 0.5) * res, la, lu, linv, lr, lrs, s_centres, s_radius,
+                              first, margin, limit)[1]  # fmt: skip
+        return cells[near], out_l[:m][near], True
 
     @numba.njit(cache=True)
     def clearance_lower_bound(pts, la, lu, linv, lrs, cap):  # pragma: no cover - compiled

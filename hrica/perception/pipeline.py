@@ -40,13 +40,14 @@ from ..obstacles import Obstacle
 from ..robots.robot import Robot
 from . import _shadow_kernels
 from .background import Background
-from .body_filter import BodyElements, BodyFilter, _segments
+from .body_filter import BodyElements, BodyFilter
 from .camera import BackProjection, DepthCamera
 from .clustering import euclidean_clusters
 from .fate import PointFate
 from .fusion import seen_free
 from .joint_history import JointHistory
 from .plausibility import warn_if_implausible
+from .shadow import _DENSE_SHADOW_CELLS as _MAX_CELLS
 from .shadow import _boundary_and_first, cell_centres, shadow_cells, unique_cells
 from .tracking import CentroidTracker
 from .workspace import Workspace
@@ -498,12 +499,18 @@ class Perception:
             inside, p_in = inside[~is_bg], p_in[~is_bg]
         lap("workspace_crop")
 
-        groups = None
-        if self.tile > 0 and not self.body.compiled:  # the compiled filter needs no tiles
-            pix = bp.pixels[inside]
-            v, u = np.divmod(pix, camera.width)
-            groups = (v // self.tile) * (camera.width // self.tile + 1) + u // self.tile
-        robot, near = self.body.classify(p_in, q, self.eta_lim, groups)
+        groups = c_all = None
+        units = self._units_at(q) if self.occlusion else None
+        if units is not None and not len(units[5]) and np.array_equal(units[3], units[4]):
+            # capsule units: their clearance up to the casters' limit is c, in one pass
+            c_all = self._clearance_bound(p_in, q, self.candidate_limit)
+            robot = c_all <= self.body.margin
+            near = ~robot & (c_all <= self.eta_lim)
+        else:
+            if self.tile > 0 and not self.body.compiled:  # the compiled filter needs no tiles
+                v, u = np.divmod(bp.pixels[inside], camera.width)
+                groups = (v // self.tile) * (camera.width // self.tile + 1) + u // self.tile
+            robot, near = self.body.classify(p_in, q, self.eta_lim, groups)
         fate[inside[robot]] = ROBOT_REMOVED
         lap("self_filter")
 
@@ -515,11 +522,12 @@ class Perception:
             if len(self.cameras) > 1:
                 z = camera.depth_in_metres(depth, scale)
             far = np.flatnonzero(~robot & ~near)
-            c = self._clearance_bound(np.take(p_in, far, axis=0), q, self.candidate_limit)
-            caster = c <= self.candidate_limit
+            if c_all is None:
+                c_all = np.zeros(len(p_in))
+                c_all[far] = self._clearance_bound(np.take(p_in, far, axis=0), q,
+                                                   self.candidate_limit)  # fmt: skip
+            caster = c_all[far] <= self.candidate_limit
             # the candidates in point order: the near points and the casters beyond η_lim
-            c_all = np.zeros(len(p_in))
-            c_all[far] = c
             chosen = near.copy()
             chosen[far[caster]] = True
             pick = np.flatnonzero(chosen)
@@ -571,18 +579,6 @@ class Perception:
         """T₀ = η_lim + two cell half-diagonals: a point farther from the robot is in no
         kept cell (cells are kept when their centre is within η_lim + a half-diagonal)."""
         return self.eta_lim + 2.0 * self.half_diagonal
-
-    def _capsules(self, q: NDArray[np.float64]) -> tuple:
-        """The body elements' outer capsules at q and T₀ for :func:`shadow_cells`: the part
-        of a shadow that cannot come within T₀ of them is skipped (its cells are cropped)."""
-        units = self._units_at(q)
-        if units is None:
-            el = self.body.elements(q)
-            if el.method == "exact":  # shapes other than capsules: no bound from them
-                return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), 0.0
-            return (*_segments(el.a, el.b), el.radius, self._near_cell)
-        la, lu, linv, _, lrs, *_ = units
-        return la, lu, linv, lrs, self._near_cell
 
     def _units_at(self, q):
         """The compiled filter's units at q (segments, outer radii), or None (cached per q)."""
@@ -644,16 +640,24 @@ class Perception:
             mine_l = lab if n_views == 1 else lab[view[order] == k]
             if not len(mine):
                 continue
-            sc, sl = shadow_cells(
-                np.take(pts, mine, axis=0), self.cameras[k].pose.translation,
-                self.shadow_depth_m, res, centre=ws.centre, radius=ws.radius,
-                floor_z=ws.floor_z, start=start_all[mine], capsules=self._capsules(vw.q),
-                labels=mine_l,
-            )  # fmt: skip
+            p_k, units = np.take(pts, mine, axis=0), self._units_at(vw.q)
+            if ok := units is not None:  # the walk and the influence crop in one call
+                la, lu, linv, lr, lrs, c_s, r_s, first = units
+                sc, sl, ok = _shadow_kernels.traverse_kernel(
+                    p_k, mine_l, self.cameras[k].pose.translation, self.shadow_depth_m,
+                    ws.centre, ws.radius, ws.floor_z, start_all[mine], np.full(len(mine), np.inf),
+                    1.0 / res, _MAX_CELLS, la, lu, linv, lrs, self._near_cell, lr, c_s, r_s,
+                    first, self.body.margin, self.eta_lim + hd,
+                )  # fmt: skip
+            if not ok:  # the definition: the shadow cells, then the body filter's crop
+                sc, sl = shadow_cells(
+                    p_k, self.cameras[k].pose.translation, self.shadow_depth_m, res,
+                    centre=ws.centre, radius=ws.radius, floor_z=ws.floor_z,
+                    start=start_all[mine], labels=mine_l,
+                )  # fmt: skip
+                keep = self.body.classify(cell_centres(sc, res), vw.q, self.eta_lim + hd)[1]
+                sc, sl = sc[keep], sl[keep]
             centres = cell_centres(sc, res)
-            if len(centres):  # the influence crop first: clearing costs more per cell
-                keep = self.body.classify(centres, vw.q, self.eta_lim + hd)[1]
-                sc, sl, centres = sc[keep], sl[keep], centres[keep]
             for j, other in enumerate(views):
                 if j == k or other.depth is None or not len(centres):
                     continue
