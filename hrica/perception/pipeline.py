@@ -39,18 +39,21 @@ from ..exceptions import InvalidParameterError
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
 from . import _shadow_kernels
-from .body_filter import BodyElements, BodyFilter, _segments
+from .background import Background
+from .body_filter import BodyElements, BodyFilter
 from .camera import BackProjection, DepthCamera
 from .clustering import euclidean_clusters
 from .fate import PointFate
 from .fusion import seen_free
 from .joint_history import JointHistory
 from .plausibility import warn_if_implausible
+from .shadow import _DENSE_SHADOW_CELLS as _MAX_CELLS
 from .shadow import _boundary_and_first, cell_centres, shadow_cells, unique_cells
 from .tracking import CentroidTracker
 from .workspace import Workspace
 
 __all__ = [
+    "BACKGROUND",
     "KEPT",
     "NOISE",
     "OUTSIDE_INFLUENCE",
@@ -64,7 +67,7 @@ __all__ = [
 ]
 
 #: Point fate codes of :attr:`PerceptionResult.fate`: the members of :class:`PointFate`.
-KEPT, ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE, NOISE = PointFate  # 0, 1, 2, 3, 4
+KEPT, ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE, NOISE, BACKGROUND = PointFate
 
 #: Timed stages, in order.
 STAGES = ("back_project", "workspace_crop", "self_filter", "influence_crop", "clustering", "octree")
@@ -113,7 +116,7 @@ class PerceptionResult(NamedTuple):
         points: All back-projected points, shape (N, 3) [m], base frame.
         pixels: Flat pixel index of each point, shape (N,).
         fate: What became of each point, shape (N,): a :class:`PointFate` value (KEPT,
-            ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE or NOISE).
+            ROBOT_REMOVED, OUTSIDE_WORKSPACE, OUTSIDE_INFLUENCE, NOISE or BACKGROUND).
         cluster: Cluster (obstacle) index of each kept point, −1 otherwise, shape (N,).
         q: The configuration θ(t_capture) the self-filter used, shape (n,) [rad].
         elements: The body elements at that configuration (step 6 offsets included).
@@ -232,6 +235,9 @@ class Perception:
         clear_max_age_s: Frames farther apart in time never clear each other's shadows [s].
         clear_pixel_margin: Pixels added on every side of the clearing rectangle (depth edges
             bleed by about a pixel; 0 for exact synthetic depth).
+        background: None (the paper's), or per camera its static
+            :class:`~hrica.perception.Background` (or None): readings at or behind it are
+            BACKGROUND points, and its minimum-range rule fills the frame first.
     """
 
     robot: Robot
@@ -255,6 +261,7 @@ class Perception:
     clear_noise_m: float = 0.02
     clear_max_age_s: float = 0.1
     clear_pixel_margin: int = 1
+    background: Sequence[Background | None] | None = None
 
     def __post_init__(self) -> None:
         several = isinstance(self.camera, (list, tuple))
@@ -264,6 +271,8 @@ class Perception:
         for c in cams:
             check_perception_arguments(self.robot, c)
         self.cameras: tuple[DepthCamera, ...] = cams
+        if self.background is not None and len(self.background) != len(cams):
+            raise InvalidParameterError(f"background: give one per camera ({len(cams)}) or None")
         self.camera = cams[0]
         self.eta_lim = positive(self.eta_lim, "eta_lim")
         self.octree_resolution = positive(self.octree_resolution, "octree_resolution")
@@ -460,6 +469,10 @@ class Perception:
         """Stages 1–4 of camera k's frame: points, fates and the candidates for clustering."""
         camera = self.cameras[k]
         plausibility = warn_if_implausible(depth, stamp, camera, self.depth_scale, stacklevel=5)
+        bg, scale = self.background[k] if self.background else None, self.depth_scale
+        if bg is not None:  # the static background's minimum-range rule (rule 2)
+            filled = bg.fill(camera, depth, scale)
+            depth, scale = filled.depth, None
         stamp = float(stamp)  # a finite time: checked by warn_if_implausible
         q = self.configuration_at(stamp, joints)
         ws = self.workspace
@@ -467,25 +480,37 @@ class Perception:
         if fast.enabled():
             # one pass: back-projection and the workspace test (the crop lap is the rest)
             bp, inside, p_in = camera.back_project_in_ball(
-                depth, ws.centre, ws.radius, ws.floor_z, self.depth_scale
+                depth, ws.centre, ws.radius, ws.floor_z, scale
             )
             pts = bp.points
             lap("back_project")
         else:
-            bp = camera.back_project(depth, self.depth_scale)
+            bp = camera.back_project(depth, scale)
             pts = bp.points
             lap("back_project")
             inside = ws.indices(pts)
             p_in = np.take(pts, inside, axis=0)
         fate = np.full(len(pts), OUTSIDE_WORKSPACE, dtype=np.int8)
+        if bg is not None:  # rule 1: background points are no candidates; raw pixel counts
+            bp = bp._replace(n_invalid=bp.n_invalid + filled.n_invalid,
+                             n_no_measurement=bp.n_no_measurement + filled.n_zero)  # fmt: skip
+            is_bg = bg.matches(np.take(depth.reshape(-1), bp.pixels[inside]), bp.pixels[inside])
+            fate[inside[is_bg]] = BACKGROUND
+            inside, p_in = inside[~is_bg], p_in[~is_bg]
         lap("workspace_crop")
 
-        groups = None
-        if self.tile > 0 and not self.body.compiled:  # the compiled filter needs no tiles
-            pix = bp.pixels[inside]
-            v, u = np.divmod(pix, camera.width)
-            groups = (v // self.tile) * (camera.width // self.tile + 1) + u // self.tile
-        robot, near = self.body.classify(p_in, q, self.eta_lim, groups)
+        groups = c_all = None
+        units = self._units_at(q) if self.occlusion else None
+        if units is not None and not len(units[5]) and np.array_equal(units[3], units[4]):
+            # capsule units: their clearance up to the casters' limit is c, in one pass
+            c_all = self._clearance_bound(p_in, q, self.candidate_limit)
+            robot = c_all <= self.body.margin
+            near = ~robot & (c_all <= self.eta_lim)
+        else:
+            if self.tile > 0 and not self.body.compiled:  # the compiled filter needs no tiles
+                v, u = np.divmod(bp.pixels[inside], camera.width)
+                groups = (v // self.tile) * (camera.width // self.tile + 1) + u // self.tile
+            robot, near = self.body.classify(p_in, q, self.eta_lim, groups)
         fate[inside[robot]] = ROBOT_REMOVED
         lap("self_filter")
 
@@ -495,13 +520,14 @@ class Perception:
         if self.occlusion:
             # beyond η_lim, the points whose shadows can reach it cast shadows too
             if len(self.cameras) > 1:
-                z = camera.depth_in_metres(depth, self.depth_scale)
+                z = camera.depth_in_metres(depth, scale)
             far = np.flatnonzero(~robot & ~near)
-            c = self._clearance_bound(np.take(p_in, far, axis=0), q, self.candidate_limit)
-            caster = c <= self.candidate_limit
+            if c_all is None:
+                c_all = np.zeros(len(p_in))
+                c_all[far] = self._clearance_bound(np.take(p_in, far, axis=0), q,
+                                                   self.candidate_limit)  # fmt: skip
+            caster = c_all[far] <= self.candidate_limit
             # the candidates in point order: the near points and the casters beyond η_lim
-            c_all = np.zeros(len(p_in))
-            c_all[far] = c
             chosen = near.copy()
             chosen[far[caster]] = True
             pick = np.flatnonzero(chosen)
@@ -553,18 +579,6 @@ class Perception:
         """T₀ = η_lim + two cell half-diagonals: a point farther from the robot is in no
         kept cell (cells are kept when their centre is within η_lim + a half-diagonal)."""
         return self.eta_lim + 2.0 * self.half_diagonal
-
-    def _capsules(self, q: NDArray[np.float64]) -> tuple:
-        """The body elements' outer capsules at q and T₀ for :func:`shadow_cells`: the part
-        of a shadow that cannot come within T₀ of them is skipped (its cells are cropped)."""
-        units = self._units_at(q)
-        if units is None:
-            el = self.body.elements(q)
-            if el.method == "exact":  # shapes other than capsules: no bound from them
-                return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), 0.0
-            return (*_segments(el.a, el.b), el.radius, self._near_cell)
-        la, lu, linv, _, lrs, *_ = units
-        return la, lu, linv, lrs, self._near_cell
 
     def _units_at(self, q):
         """The compiled filter's units at q (segments, outer radii), or None (cached per q)."""
@@ -626,16 +640,24 @@ class Perception:
             mine_l = lab if n_views == 1 else lab[view[order] == k]
             if not len(mine):
                 continue
-            sc, sl = shadow_cells(
-                np.take(pts, mine, axis=0), self.cameras[k].pose.translation,
-                self.shadow_depth_m, res, centre=ws.centre, radius=ws.radius,
-                floor_z=ws.floor_z, start=start_all[mine], capsules=self._capsules(vw.q),
-                labels=mine_l,
-            )  # fmt: skip
+            p_k, units = np.take(pts, mine, axis=0), self._units_at(vw.q)
+            if ok := units is not None:  # the walk and the influence crop in one call
+                la, lu, linv, lr, lrs, c_s, r_s, first = units
+                sc, sl, ok = _shadow_kernels.traverse_kernel(
+                    p_k, mine_l, self.cameras[k].pose.translation, self.shadow_depth_m,
+                    ws.centre, ws.radius, ws.floor_z, start_all[mine], np.full(len(mine), np.inf),
+                    1.0 / res, _MAX_CELLS, la, lu, linv, lrs, self._near_cell, lr, c_s, r_s,
+                    first, self.body.margin, self.eta_lim + hd,
+                )  # fmt: skip
+            if not ok:  # the definition: the shadow cells, then the body filter's crop
+                sc, sl = shadow_cells(
+                    p_k, self.cameras[k].pose.translation, self.shadow_depth_m, res,
+                    centre=ws.centre, radius=ws.radius, floor_z=ws.floor_z,
+                    start=start_all[mine], labels=mine_l,
+                )  # fmt: skip
+                keep = self.body.classify(cell_centres(sc, res), vw.q, self.eta_lim + hd)[1]
+                sc, sl = sc[keep], sl[keep]
             centres = cell_centres(sc, res)
-            if len(centres):  # the influence crop first: clearing costs more per cell
-                keep = self.body.classify(centres, vw.q, self.eta_lim + hd)[1]
-                sc, sl, centres = sc[keep], sl[keep], centres[keep]
             for j, other in enumerate(views):
                 if j == k or other.depth is None or not len(centres):
                     continue
