@@ -3,6 +3,8 @@ standing body approaches at the hand's speed, though the body's centroid hardly 
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -117,3 +119,23 @@ def test_tracker_near_baseline_of_j_frames_divides_the_jitter_by_j(frames):
         v, _ = tr.update(c0, k * DT, (m[None], toward))
     # k = 5 and j odd: the jitter of m_5 − m_{5−j} is −2δ along n̂
     assert -v[0, 0] == pytest.approx(speed - 2 * jitter / (frames * DT), abs=1e-9)
+
+
+def test_a_front_band_split_in_two_far_parts_gives_the_bands_centroid_not_nan(rig):
+    """Two clumps at the same clearance, far apart: no point lies within the near radius of
+    the band's mean f, so the near part is the band itself (its centroid f), finite."""
+    robot, cam, ws = rig
+    pipe = Perception(robot, cam, eta_lim=1.2, workspace=ws, near_radius=NEAR_RADIUS_M)
+    q = robot.q_home
+    rng = np.random.default_rng(7)
+    cand = ws.centre + rng.uniform(-1.0, 1.0, (20000, 3))
+    c = pipe._clearance_bound(cand, q, 2.0)
+    ring = cand[(c > 0.5) & (c < 0.505)]
+    far = np.linalg.norm(ring - ring[0], axis=1)
+    a, b = ring[0], ring[np.argmax(far)]
+    assert np.linalg.norm(a - b) > 4 * NEAR_RADIUS_M
+    cloud = np.array([a, b])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m, _ = pipe._near_centroids([cloud], np.zeros(2, np.int8), [np.arange(2)], q)
+    np.testing.assert_allclose(m[0], (a + b) / 2)

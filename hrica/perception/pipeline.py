@@ -545,8 +545,8 @@ class Perception:
         c(p) is the clearance (its lower bound, :meth:`_clearance_bound`). The front f is
         the mean of the kept points with c ≤ min c + ``_FRONT_BAND`` (one point alone jumps
         over a face as noise changes which is closest); m is the centroid of the kept points
-        within :attr:`near_radius` of f, and n̂ = −∇c(f)/‖∇c(f)‖ (central differences) the
-        direction from f toward the robot.
+        within :attr:`near_radius` of f (of the band's points where none is), and
+        n̂ = −∇c(f)/‖∇c(f)‖ (central differences) the direction from f toward the robot.
         """
         kept = clouds
         if self.occlusion:
@@ -561,8 +561,11 @@ class Perception:
         fronts = []
         for k, (pts, c) in enumerate(zip(kept, cl, strict=True)):
             if len(pts):
-                f = pts[c <= c.min() + _FRONT_BAND].mean(axis=0)
-                m_out[k] = pts[np.einsum("ij,ij->i", pts - f, pts - f) <= r2].mean(axis=0)
+                band = c <= c.min() + _FRONT_BAND
+                f = pts[band].mean(axis=0)
+                ball = np.einsum("ij,ij->i", pts - f, pts - f) <= r2
+                # a front band split in parts far apart has no point near its mean: the band
+                m_out[k] = pts[ball if ball.any() else band].mean(axis=0)
                 fronts.append((k, f))
         h = 1e-4
         probe = np.array([f + s * h * e for _, f in fronts for e in np.eye(3) for s in (1, -1)])
