@@ -35,9 +35,11 @@ of :mod:`hrica.scene.cameras`.
   the closest approach, for the paper's perception (one camera, no shadows: the baseline),
   shadows with one camera, and shadows with two; also without shadows but with the
   occlusion profile's workspace (reach + η_lim: the paper's crops this person), which isolates
-  the shadows' own cost; all in the same run, interleaved frame by frame so that the
-  machine's load hits each alike; ratios to the baseline. Beside the wall time, the
-  process CPU time of the same calls (``cpu_median_ms``): on the loaded 2-core machine a
+  the shadows' own cost; and shadows with the static background learned as the ssm/evade
+  profiles learn it (:class:`~hrica.perception.Background`, frames of the empty room: the
+  room's points leave before the self-filter); all in the same run, interleaved frame by
+  frame so that the machine's load hits each alike; ratios to the baseline. Beside the wall
+  time, the process CPU time of the same calls (``cpu_median_ms``): on the loaded 2-core machine a
   frame waits for a CPU (tens of involuntary context switches per frame, no voluntary ones,
   no page faults, one thread), so the wall time there measures the load, the CPU time the
   work.
@@ -55,10 +57,12 @@ import numpy as np
 from ..avoidance.link_distances import LinkDistanceCalculator
 from ..geometry import capsule_distances
 from ..perception.accuracy import perceived_distance_error
+from ..perception.background import Background
 from ..perception.fusion import seen_free
 from ..perception.pipeline import Perception
 from ..perception.workspace import Workspace
 from ..robots.registry import load_robot
+from ..runner.sensing import BACKGROUND_FRAMES
 from ..scenarios.paper import experiment_start
 from ..scene.cameras import camera_presets
 from ..scene.kinect import KinectNoise, SyntheticCameras
@@ -131,6 +135,20 @@ def _person_cells(walk: KeyframedWalk, t: float, per: Perception, q: np.ndarray)
         inside |= np.linalg.norm(c - a - s[:, None] * u, axis=1) <= r
     near = per.body.classify(c, q, per.eta_lim + per.half_diagonal)[1]
     return _keys(ks[inside & near])
+
+
+def _with_background(robot, rig: SyntheticCameras, q: np.ndarray) -> Perception:
+    """The ssm/evade profiles' perception of ``rig``: shadows and the static background,
+    learned from :data:`~hrica.runner.sensing.BACKGROUND_FRAMES` frames of the empty room
+    (their own noise stream, as :class:`~hrica.runner.KinectSensing` learns it)."""
+    per = Perception(robot, rig.cameras, method="exact", occlusion=True)
+    empty = SyntheticCameras(rig.cameras, KinectNoise(), seed=7919)
+    frames = [empty.render(Scene.paper(robot, []), 0.0, q) for _ in range(BACKGROUND_FRAMES)]
+    per.background = tuple(
+        Background.learn(cam, [f[k].depth for f in frames], per.body, q)
+        for k, cam in enumerate(rig.cameras)
+    )
+    return per
 
 
 def run_occlusion_bench(
@@ -237,6 +255,8 @@ def run_occlusion_bench(
         "one_camera": (Perception(robot, rig1.cameras, method="exact", occlusion=True), rig1),
         "two_cameras": (Perception(robot, rig2.cameras, method="exact", occlusion=True), rig2),
         "two_cameras_no_shadows": (Perception(robot, rig2.cameras, method="exact"), rig2),
+        "one_camera_background": (_with_background(robot, rig1, q), rig1),
+        "two_cameras_background": (_with_background(robot, rig2, q), rig2),
         # the shadows' own cost: the same workspace (reach + η_lim), no shadows
         "one_camera_no_shadows_same_workspace": (
             Perception(robot, rig1.cameras, method="exact", workspace=padded),
