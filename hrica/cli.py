@@ -27,6 +27,7 @@ def _config(args: argparse.Namespace, number: int, **over: Any) -> Any:
         number=number, robot=robot_spec_from_args(args), duration_s=args.duration,
         human=not args.no_human, avoidance=not args.no_avoidance,
         occlusion={"off": False, "on": True}.get(args.occlusion),  # None: the profile's
+        unseen=args.unseen,
         **{k: getattr(args, k) for k in same},
     )  # fmt: skip
     kw.update(over)
@@ -140,7 +141,7 @@ def _bench(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from .control.avoidance import AvoidanceController
     from .runner import CapsuleSensing, KinectSensing, ProgressObserver, resolve_occlusion, run
-    from .runner.profiles import near_radius, safety_profile
+    from .runner.profiles import near_radius, resolve_unseen, safety_profile
     from .scenarios import Scenario
 
     scenario = Scenario.from_toml(args.scenario)
@@ -155,8 +156,9 @@ def _run(args: argparse.Namespace) -> int:
     elif args.sensing == "kinect":
         occlusion = resolve_occlusion(args.safety, {"off": False, "on": True}.get(args.occlusion))
         sensing = KinectSensing(
-            scenario, args.filter, occlusion=occlusion, near_radius=near_radius(args.safety)
-        )
+            scenario, args.filter, occlusion=occlusion, near_radius=near_radius(args.safety),
+            unseen=resolve_unseen(args.safety, args.unseen),
+        )  # fmt: skip
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
     from .safety import PerceptionWatchdog
@@ -172,6 +174,7 @@ def _run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     if isinstance(sensing, KinectSensing):  # the occlusion setting the perception used
         doc["occlusion"] = sensing.perception.occlusion
+        doc["unseen"] = sensing.perception.unseen
     if args.json:
         checks.write_json(args.json, doc)
     print(json.dumps(doc, indent=2))
@@ -202,6 +205,9 @@ def _add_controller_options(p: argparse.ArgumentParser) -> None:
                    help="on: the shadow behind every depth point is occupied; off: the "
                    "paper's perception (default: on with --safety ssm/evade, off with "
                    "off)")  # fmt: skip
+    p.add_argument("--unseen", default=None, choices=("free", "occupied"),
+                   help="what no camera sees: free (the paper's) or occupied (an obstacle; "
+                   "default: hrica.runner.UNSEEN_BY_DEFAULT of the --safety profile)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

@@ -19,7 +19,13 @@ from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
 from ..robots.registry import RobotSpec, load_robot
 from ..runner import CycleInfo, KinectSensing, ProgressObserver, RunLog, SafetyLogObserver, run
-from ..runner.profiles import SAFETY_PROFILES, near_radius, resolve_occlusion, safety_profile
+from ..runner.profiles import (
+    SAFETY_PROFILES,
+    near_radius,
+    resolve_occlusion,
+    resolve_unseen,
+    safety_profile,
+)
 from ..runner.run import json_number
 from ..scenarios import Scenario, experiment
 from ..scenarios.timing import Timing
@@ -71,6 +77,8 @@ class ExperimentConfig(Timing):
         watchdog_max_age_s: Max age of obstacle data in the safe profile [s].
         occlusion: The shadow behind every depth point is occupied (issue 13); None: the safety
             profile's default (:func:`~hrica.runner.resolve_occlusion`: off for ``off``).
+        unseen: What no camera sees, ``"free"`` or ``"occupied"``; None: the safety profile's
+            default (:func:`~hrica.runner.resolve_unseen`).
         cameras: Comma-separated camera presets (:func:`~hrica.scene.camera_presets`):
             ``"front"`` (the paper's Kinect, aimed at the robot's working area: the default),
             ``"front,side"``, ``"front,top"``.
@@ -95,6 +103,7 @@ class ExperimentConfig(Timing):
     safety: str = "off"
     watchdog_max_age_s: float = 0.1
     occlusion: bool | None = None
+    unseen: str | None = None
     cameras: str = "front"
     approach: str = "walk_across"
     human_speed: float = 0.5
@@ -113,6 +122,10 @@ class ExperimentConfig(Timing):
     def resolved_occlusion(self) -> bool:
         """The occlusion setting the run uses (``occlusion``, or the profile's default)."""
         return resolve_occlusion(self.safety, self.occlusion)
+
+    def resolved_unseen(self) -> str:
+        """What no camera sees in the run (``unseen``, or the profile's default)."""
+        return resolve_unseen(self.safety, self.unseen)
 
 
 @dataclass
@@ -144,6 +157,8 @@ class ExperimentResult:
             occlusion = c.resolved_occlusion()  # the paper's document is unchanged
             if occlusion or c.cameras != "front" or c.safety != "off":
                 doc.update(occlusion=occlusion, cameras=c.cameras)
+            if c.resolved_unseen() != "free":
+                doc["unseen"] = c.resolved_unseen()
         if c.number == 3:
             doc.update(approach=c.approach, human_speed=c.human_speed,
                        crossing_distance=c.crossing_distance)  # fmt: skip
@@ -173,6 +188,7 @@ def validate_config(config: ExperimentConfig) -> None:
         if config.crossing_distance is not None:
             positive(config.crossing_distance, "crossing_distance")
     config.resolved_occlusion()  # raises for anything but None, True, False
+    config.resolved_unseen()
     from ..scene.cameras import camera_presets
 
     camera_presets(config.cameras, config.resolution)  # raises for unknown names
@@ -209,7 +225,7 @@ def experiment_sensing(config: ExperimentConfig, scenario: Scenario) -> KinectSe
     if not config.human:
         return None
     return KinectSensing(scenario, config.filter, config.noise, config.resolved_occlusion(),
-                         near_radius(config.safety))  # fmt: skip
+                         near_radius(config.safety), config.resolved_unseen())  # fmt: skip
 
 
 def safety_layer(config: ExperimentConfig, controller: AvoidanceController) -> Any:

@@ -225,7 +225,7 @@ def worker_sensing(config: Any, robot: Any) -> Any:
 
     scenario = experiment_scenario(config, robot).with_(perception_latency_s=0.0)
     sensing = KinectSensing(scenario, config.filter, config.noise, config.resolved_occlusion(),
-                            near_radius(config.safety))  # fmt: skip
+                            near_radius(config.safety), config.resolved_unseen())  # fmt: skip
     sensing.rig = WorkerRig(sensing.rig)
     return sensing
 

@@ -5,6 +5,14 @@ from .accuracy import perceived_distance_error
 from .body_filter import FILTER_METHODS, BodyElements, BodyFilter
 from .camera import BackProjection, DepthCamera, Projection, look_at
 from .clustering import Clusters, euclidean_clusters
+from .coverage import (
+    UNSEEN_OPTIONS,
+    Coverage,
+    UnseenCoverage,
+    UnseenSpace,
+    UnseenSpaceWarning,
+    seen_by,
+)
 from .depth_io import (
     KINECT_DEPTH_SCALE,
     TUM_DEPTH_SCALE,
@@ -44,11 +52,13 @@ __all__ = [
     "SHADOW_STAGE",
     "STAGES",
     "TUM_DEPTH_SCALE",
+    "UNSEEN_OPTIONS",
     "BackProjection",
     "BodyElements",
     "BodyFilter",
     "CentroidTracker",
     "Clusters",
+    "Coverage",
     "DepthCamera",
     "DepthFrame",
     "DepthSequence",
@@ -58,6 +68,9 @@ __all__ = [
     "PerceptionResult",
     "PointFate",
     "Projection",
+    "UnseenCoverage",
+    "UnseenSpace",
+    "UnseenSpaceWarning",
     "Workspace",
     "boundary_cells",
     "cell_centres",
@@ -68,6 +81,7 @@ __all__ = [
     "look_at",
     "perceived_distance_error",
     "save_depth",
+    "seen_by",
     "seen_free",
     "shadow_cells",
 ]

@@ -26,6 +26,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import NamedTuple
 
 import coal
@@ -42,6 +43,7 @@ from . import _shadow_kernels
 from .body_filter import BodyElements, BodyFilter, _segments
 from .camera import BackProjection, DepthCamera
 from .clustering import euclidean_clusters
+from .coverage import UNSEEN_OPTIONS, UnseenSpace
 from .fate import PointFate
 from .fusion import seen_free
 from .joint_history import JointHistory
@@ -232,6 +234,9 @@ class Perception:
         clear_max_age_s: Frames farther apart in time never clear each other's shadows [s].
         clear_pixel_margin: Pixels added on every side of the clearing rectangle (depth edges
             bleed by about a pixel; 0 for exact synthetic depth).
+        unseen: ``"free"`` (the paper's): what no camera sees is free; ``"occupied"``: the
+            cells no camera sees within η_lim of the reach join every frame's obstacles
+            (:attr:`unseen_space`, :mod:`~hrica.perception.coverage`).
     """
 
     robot: Robot
@@ -255,6 +260,7 @@ class Perception:
     clear_noise_m: float = 0.02
     clear_max_age_s: float = 0.1
     clear_pixel_margin: int = 1
+    unseen: str = "free"
 
     def __post_init__(self) -> None:
         several = isinstance(self.camera, (list, tuple))
@@ -303,8 +309,17 @@ class Perception:
         if isinstance(pad, bool) or int(pad) != pad or pad < 0:
             raise InvalidParameterError(f"clear_pixel_margin must be an integer ≥ 0, got {pad!r}")
         self.clear_pixel_margin = int(pad)
+        if self.unseen not in UNSEEN_OPTIONS:
+            raise InvalidParameterError(
+                f"unseen must be one of {UNSEEN_OPTIONS}, got {self.unseen!r}"
+            )
         # validate clustering parameters now rather than at the first frame
         euclidean_clusters(np.zeros((0, 3)), self.cluster_cell, self.min_cluster_points)
+
+    @cached_property
+    def unseen_space(self) -> UnseenSpace:
+        """The cells no camera sees around the robot (built on first use; static)."""
+        return UnseenSpace(self.robot, self.cameras, self.eta_lim)
 
     @property
     def half_diagonal(self) -> float:
@@ -446,6 +461,8 @@ class Perception:
                     _bounds(cloud, res),
                 )
             )
+        if self.unseen == "occupied":  # what no camera sees is not free
+            obstacles += self.unseen_space.obstacles(stamp)
         lap("octree")
         timings["total"] = (time.perf_counter() - t_start) * 1e3
         shadow_points = cell_centres(np.concatenate(shadows), res) if shadows else np.zeros((0, 3))

@@ -10,7 +10,7 @@ from .contact import ContactRates, contact_keys, contact_rates
 from .ground_truth import human_distances
 from .metrics import RunLog, compute_metrics, run_metrics
 from .observers import CycleInfo, Observer, ProgressObserver, SafetyLogObserver
-from .profiles import SAFETY_PROFILES, resolve_occlusion, safety_profile
+from .profiles import SAFETY_PROFILES, resolve_occlusion, resolve_unseen, safety_profile
 from .robot import Loop, RobotDriver, SimulatedDriver
 from .run import RunResult, run
 from .sensing import CapsuleSensing, Frame, KinectSensing, Sensing, capsule_obstacle
@@ -37,6 +37,7 @@ __all__ = [
     "contact_rates",
     "human_distances",
     "resolve_occlusion",
+    "resolve_unseen",
     "run",
     "run_metrics",
     "safety_profile",

@@ -12,8 +12,10 @@ __all__ = [
     "NEAR_RADIUS_M",
     "OCCLUSION_BY_DEFAULT",
     "SAFETY_PROFILES",
+    "UNSEEN_BY_DEFAULT",
     "near_radius",
     "resolve_occlusion",
+    "resolve_unseen",
     "safety_profile",
 ]
 
@@ -25,6 +27,9 @@ OCCLUSION_BY_DEFAULT = frozenset({"ssm", "evade"})
 #: hand's breadth around its front; chosen on Experiment 1 alone among 0.10 / 0.15 / 0.25 m
 #: (min distance 10.2 / 9.7 / 9.3 cm with a 3-frame baseline).
 NEAR_RADIUS_M = 0.10
+#: What no camera sees, per profile, unless told otherwise (issue #13): "free" for every
+#: profile — "occupied" stops the arm in the paper's one-camera layout (see README, coverage).
+UNSEEN_BY_DEFAULT = {"off": "free", "ssm": "free", "evade": "free"}
 
 
 def resolve_occlusion(profile: str, occlusion: bool | None = None) -> bool:
@@ -43,6 +48,23 @@ def resolve_occlusion(profile: str, occlusion: bool | None = None) -> bool:
             f"got {occlusion!r}"
         )
     return occlusion
+
+
+def resolve_unseen(profile: str, unseen: str | None = None) -> str:
+    """What no camera sees in a run with safety ``profile``: ``unseen`` if given, else the
+    profile's :data:`UNSEEN_BY_DEFAULT` (the one place this default is decided).
+
+    Raises:
+        InvalidParameterError: ``unseen`` is not None, ``"free"`` or ``"occupied"``.
+    """
+    if unseen is None:
+        return UNSEEN_BY_DEFAULT.get(profile, "free")
+    if unseen not in ("free", "occupied"):
+        raise InvalidParameterError(
+            f"unseen must be None (the safety profile's default), 'free' or 'occupied', "
+            f"got {unseen!r}"
+        )
+    return unseen
 
 
 def near_radius(profile: str) -> float | None:

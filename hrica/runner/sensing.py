@@ -178,6 +178,8 @@ class KinectSensing(_Clocked):
         occlusion: The shadow behind every point is occupied (off: the paper's perception).
         near_radius: The clusters' velocities are those of their near parts within this
             radius [m] (:class:`~hrica.perception.Perception`; None: the paper's centroids).
+        unseen: What no camera sees is ``"free"`` (the paper's) or ``"occupied"``; either
+            way the metrics report its coverage (:class:`~hrica.perception.UnseenCoverage`).
     """
 
     def __init__(
@@ -187,6 +189,7 @@ class KinectSensing(_Clocked):
         noise: bool = True,
         occlusion: bool = False,
         near_radius: float | None = None,
+        unseen: str = "free",
     ) -> None:
         super().__init__(scenario)
         from ..perception.joint_history import JointHistory
@@ -201,17 +204,22 @@ class KinectSensing(_Clocked):
         )
         self.kinect = self.rig.kinects[0]
         self.perception = Perception(
-            robot, cameras, method=filter, occlusion=occlusion, near_radius=near_radius
-        )
+            robot, cameras, method=filter, occlusion=occlusion, near_radius=near_radius,
+            unseen=unseen,
+        )  # fmt: skip
         self.history = JointHistory(robot.nq, capacity=512)
         self.rng = np.random.default_rng(scenario.seed + 1)
         self._last: list[np.ndarray] | None = None
+        from ..perception.coverage import UnseenCoverage
+
+        self.coverage = UnseenCoverage(self.perception)
 
     def poll(self, t: float, q: NDArray[np.float64]) -> list[Frame]:
         self.history.append(t, q)
         return super().poll(t, q)
 
     def capture(self, t: float, q: NDArray[np.float64]) -> Frame:
+        self.coverage.record(q)  # the first one warns if part of d_i is unseen
         frames = self.rig.render(self.scene, t, q)
         depths = [f.depth for f in frames]
         if self.faults.active("frozen", t) and self._last is not None:
@@ -236,6 +244,7 @@ class KinectSensing(_Clocked):
         return {
             "perception_frames": len(ft),
             "perception_time_median_ms": float(np.median(ft) * 1e3) if ft.size else float("nan"),
+            **self.coverage.metrics(),
         }
 
 
