@@ -84,7 +84,7 @@ def _influence_samples(robot, q, n, rng):
     while sum(len(o) for o in out) < n:
         p = rng.uniform(lo, hi, size=(20_000, 3))
         c = _clearance(robot, q, p)
-        out.append(p[(c > 0) & (c <= ETA)])
+        out.append(p[(c > 0) & (c <= ETA) & (p[:, 2] >= 0.05)])  # above the floor cut
     return np.concatenate(out)[:n]
 
 
@@ -195,3 +195,29 @@ def test_the_unseen_option_is_checked_and_defaults_to_free_for_every_profile(rob
         assert resolve_unseen(profile, "occupied") == "occupied"
     with pytest.raises(InvalidParameterError, match="'free' or 'occupied'"):
         resolve_unseen("evade", "on")
+
+
+def test_a_run_reports_its_coverage_and_the_config_passes_the_option_to_the_perception(
+    robot, space
+):
+    from types import SimpleNamespace
+
+    from hrica.experiments.run import ExperimentConfig, experiment_scenario, experiment_sensing
+    from hrica.perception import UnseenCoverage
+    from hrica.safety.soak import SoakConfig
+
+    run = UnseenCoverage(SimpleNamespace(unseen_space=space))
+    assert run.metrics() == {}  # no frame yet
+    q0, q1 = np.zeros(robot.nq), np.full(robot.nq, 0.3)
+    with pytest.warns(UnseenSpaceWarning):
+        run.record(q0)
+    run.record(q1)
+    m = run.metrics()
+    assert m["unseen_influence_fraction"] == space.coverage(q0).unseen_fraction
+    assert m["unseen_min_distance_m"] == min(space.coverage(q).min_distance for q in (q0, q1))
+    for unseen in ("free", "occupied"):
+        cfg = ExperimentConfig(number=1, safety="evade", unseen=unseen, duration_s=0.1)
+        assert experiment_sensing(cfg, experiment_scenario(cfg, robot)).perception.unseen == unseen
+        assert SoakConfig(safety="evade", unseen=unseen).unseen == unseen
+    with pytest.raises(InvalidParameterError):
+        SoakConfig(safety="evade", unseen="on")

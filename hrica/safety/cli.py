@@ -44,6 +44,9 @@ def add_soak_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Kinect scenarios: on: the shadow behind every depth point is "
                         "occupied; off: the paper's perception (default: on with --safety "
                         "ssm/evade, off otherwise)")  # fmt: skip
+    parser.add_argument("--unseen", choices=("free", "occupied"), default=None,
+                        help="Kinect scenarios: what no camera sees (default: the profile's, "
+                        "hrica.runner.UNSEEN_BY_DEFAULT)")  # fmt: skip
     parser.add_argument("--cameras", default="",
                         help="Kinect scenarios' cameras as presets, e.g. front,side (default: "
                         "the scenario's Kinect)")  # fmt: skip
@@ -66,6 +69,7 @@ def soak_main(args: argparse.Namespace) -> int:
         duration_s=args.duration, human_speed=tuple(args.human_speed),
         stop_distance=tuple(args.stop_distance),
         occlusion={"off": False, "on": True}.get(args.occlusion),  # None: the profile's
+        unseen=args.unseen,
         ssm=SSMParameters(human_speed=args.ssm_human_speed),
         log_dir=None if args.log_dir is None else str(args.log_dir),
         **{k: getattr(args, k) for k in same},

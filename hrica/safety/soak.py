@@ -35,7 +35,7 @@ from ..robots.robot import Robot
 from ..runner import CapsuleSensing, KinectSensing, SafetyLogObserver, capsule_obstacle, run
 from ..runner.contact import contact_keys, contact_rates
 from ..runner.metrics import command_violations
-from ..runner.profiles import near_radius, resolve_occlusion, safety_profile
+from ..runner.profiles import near_radius, resolve_occlusion, resolve_unseen, safety_profile
 from ..scenarios.random import soak_scenario
 from ..scenarios.timing import Timing
 from ..scene import paper_environment
@@ -90,6 +90,8 @@ class SoakConfig(Timing):
             the setting used is the JSON's ``details.parameters.occlusion``.
         cameras: The Kinect scenarios' cameras as presets (``"front,side"``,
             :func:`~hrica.scene.camera_presets`); empty: the scenario's own Kinect.
+        unseen: What no camera sees in the Kinect scenarios, ``"free"`` or ``"occupied"``;
+            None: the profile's (:func:`~hrica.runner.resolve_unseen`).
     """
 
     scenarios: int = 200
@@ -106,6 +108,7 @@ class SoakConfig(Timing):
     path_clearance: float = 0.0
     occlusion: bool | None = None
     cameras: str = ""
+    unseen: str | None = None
 
     def __post_init__(self) -> None:
         if int(self.scenarios) < 1:
@@ -121,6 +124,7 @@ class SoakConfig(Timing):
         if self.stop_distance[1] > self.start_distance[0]:
             raise InvalidParameterError("stop_distance must lie inside start_distance")
         self.resolved_occlusion()  # raises for anything but None, True, False
+        resolve_unseen(self.safety, self.unseen)
         self.check_timing()
 
     def resolved_occlusion(self) -> bool:
@@ -161,6 +165,10 @@ class ScenarioResult(NamedTuple):
     robot_approach_contacts: int = 0
     contacts_robot_still_or_retreating: int = 0
     contact_time_s: float = 0.0
+    #: Kinect scenarios: the unseen share of the influence region at the start and the
+    #: smallest link distance to the unseen cells [m] (:mod:`hrica.perception.coverage`).
+    unseen_influence_fraction: float = float("nan")
+    unseen_min_distance_m: float = float("inf")
 
 
 def safety_layer(robot: Robot, cfg: SoakConfig) -> SafetyLayer:
@@ -187,8 +195,9 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
 
             scenario = scenario.with_(cameras=tuple(camera_presets(cfg.cameras)))
         sensing: Any = KinectSensing(
-            scenario, occlusion=cfg.resolved_occlusion(), near_radius=near_radius(cfg.safety)
-        )
+            scenario, occlusion=cfg.resolved_occlusion(), near_radius=near_radius(cfg.safety),
+            unseen=resolve_unseen(cfg.safety, cfg.unseen),
+        )  # fmt: skip
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
     links = [li.name for li in controller.field.calculator(RobotState(robot)).links]
@@ -210,7 +219,8 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
         m["position_error_rms_m"], m["position_error_max_m"],
         float(error) if np.isfinite(error) else -np.inf,  # −inf: no cycle counted
         who["robot_approach_contacts"], who["contacts_robot_still_or_retreating"],
-        who["contact_time_s"],
+        who["contact_time_s"], m.get("unseen_influence_fraction", float("nan")),
+        m.get("unseen_min_distance_m", float("inf")),
     )  # fmt: skip
 
 
@@ -248,8 +258,10 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
         for f in r.faults:
             faults[f] = faults.get(f, 0) + 1
     collided = [r.index for r in results if r.collisions]
-    params = {**asdict(cfg), "occlusion": cfg.resolved_occlusion()}  # the setting used
+    params = {**asdict(cfg), "occlusion": cfg.resolved_occlusion(),  # the settings used
+              "unseen": resolve_unseen(cfg.safety, cfg.unseen)}  # fmt: skip
     errors = [e for r in results if np.isfinite(e := r.perceived_distance_error_max_m)]
+    unseen = min((r.unseen_min_distance_m for r in results if r.kinect), default=np.inf)
 
     def total(*keys: str) -> dict[str, int]:
         return {k: int(sum(getattr(r, k) for r in results)) for k in keys}
@@ -276,5 +288,6 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
             "max_human_speed_m_s": float(max(r.human_speed for r in results)),
             # perceived − true closest distance while within η_lim, Kinect scenarios only
             "perceived_distance_error_max_m": float(max(errors)) if errors else None,
+            "unseen_min_distance_m": unseen if np.isfinite(unseen) else None,
         },
     }
