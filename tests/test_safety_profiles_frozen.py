@@ -58,6 +58,8 @@ SCENARIOS = (1, 11)
 PROFILES = ("ssm", "evade")
 #: ScenarioResult fields that are measured wall-clock times (reported, never compared).
 MEASURED = ("compute_time_ms_median", "compute_time_ms_p99")
+#: Kinect-only fields (NaN / inf in these capsule scenarios): not in the frozen counts.
+KINECT_ONLY = ("unseen_influence_fraction", "unseen_min_distance_m")
 N_CYCLES = 40
 
 
@@ -81,7 +83,11 @@ def _soak_case(profile: str, index: int, tmp: Path, verify: bool = True) -> dict
         soak.safety_layer = make
     assert not res.kinect
     counts = np.array(
-        [float(getattr(res, k)) for k in res._fields if k not in MEASURED and k != "faults"]
+        [
+            float(getattr(res, k))
+            for k in res._fields
+            if k not in (*MEASURED, *KINECT_ONLY, "faults")
+        ]
     )
     log = load_safety_log(tmp / f"scenario_{index:04d}.npz")
     return {"counts": counts, "u": log.u[::4].copy(), "q_final": log.q[-1].copy()}
