@@ -221,3 +221,17 @@ def test_a_run_reports_its_coverage_and_the_config_passes_the_option_to_the_perc
         assert SoakConfig(safety="evade", unseen=unseen).unseen == unseen
     with pytest.raises(InvalidParameterError):
         SoakConfig(safety="evade", unseen="on")
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"), [([], "free"), (["--unseen", "occupied"], "occupied")]
+)
+def test_hrica_experiment_takes_unseen_and_its_json_names_it_when_not_free(argv, expected):
+    from hrica.cli import _config, build_parser
+    from hrica.experiments.run import ExperimentResult
+
+    args = build_parser().parse_args(["experiment", "3", "--safety", "evade", *argv])
+    config = _config(args, 3)
+    assert config.resolved_unseen() == expected
+    doc = ExperimentResult(config, {}, None).to_json_dict()
+    assert doc.get("unseen", "free") == expected

@@ -28,7 +28,9 @@ OCCLUSION_BY_DEFAULT = frozenset({"ssm", "evade"})
 #: (min distance 10.2 / 9.7 / 9.3 cm with a 3-frame baseline).
 NEAR_RADIUS_M = 0.10
 #: What no camera sees, per profile, unless told otherwise (issue #13): "free" for every
-#: profile — "occupied" stops the arm in the paper's one-camera layout (see README, coverage).
+#: profile. "occupied" stops the arm in the paper's one-camera layout (the DIA10's right arm
+#: is out of the front camera's view: an intrusion from the first frame); with front + side
+#: it keeps the walk-across's task but costs ×1.2–2.0 of the evade cycle (README, coverage).
 UNSEEN_BY_DEFAULT = {"off": "free", "ssm": "free", "evade": "free"}
 
 
