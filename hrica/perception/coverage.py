@@ -190,19 +190,24 @@ class UnseenSpace:
 
     def link_distances(self, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], tuple]:
         """Distance of each moving link capsule at θ = q to the unseen cells (boxes), shape
-        (L,) [m], and the links' names: the axis sampled every resolution/4, the nearest cell
-        centre minus the half-diagonal and the capsule radius, clipped at 0 (within res/8 of
+        (L,) [m], and the links' names: the axis sampled every resolution/2, the nearest cell
+        centre minus the half-diagonal and the capsule radius, clipped at 0 (within res/4 of
         the exact capsule–cell distance, below it by up to the half-diagonal)."""
         caps = self._capsules(q)
+        names = tuple(c.name for c in caps)
         if not caps or not len(self.cells):
-            return np.full(len(caps), math.inf), tuple(c.name for c in caps)
+            return np.full(len(caps), math.inf), names
         hd = 0.5 * math.sqrt(3.0) * self.resolution
-        out = np.empty(len(caps))
-        for i, c in enumerate(caps):
-            m = max(2, int(np.linalg.norm(c.b - c.a) / (0.25 * self.resolution)) + 2)
-            axis = c.a + np.linspace(0.0, 1.0, m)[:, None] * (c.b - c.a)
-            out[i] = max(0.0, float(self._tree.query(axis)[0].min()) - hd - c.radius)
-        return out, tuple(c.name for c in caps)
+        m = [max(2, int(np.linalg.norm(c.b - c.a) / (0.5 * self.resolution)) + 2) for c in caps]
+        axis = np.concatenate(
+            [
+                c.a + np.linspace(0.0, 1.0, k)[:, None] * (c.b - c.a)
+                for c, k in zip(caps, m, strict=True)
+            ]
+        )
+        d = self._tree.query(axis)[0]  # one query for every link's axis samples
+        nearest = np.minimum.reduceat(d, np.cumsum([0, *m[:-1]]))
+        return np.maximum(0.0, nearest - hd - np.array([c.radius for c in caps])), names
 
     def coverage(self, q: NDArray[np.float64], d_i: float = 0.4) -> Coverage:
         """The :class:`Coverage` of the robot at θ = q (d_i [m]: the dampers' influence)."""
@@ -237,8 +242,8 @@ class UnseenSpace:
         cov = self.coverage(q, d_i)
         if cov.unseen_fraction_within_d_i > 0.0:
             warnings.warn(
-                f"{100 * cov.unseen_fraction_within_d_i:.1f} % of the space within d_i = "
-                f"{d_i:g} m of the arm ({100 * cov.unseen_fraction:.1f} % of the range of "
+                f"{100 * cov.unseen_fraction_within_d_i:.2g} % of the space within d_i = "
+                f"{d_i:g} m of the arm ({100 * cov.unseen_fraction:.2g} % of the range of "
                 f"influence η_lim = {self.eta_lim:g} m) is seen by no camera; nearest unseen "
                 f"space {cov.min_distance:.3f} m from a link. It counts as free unless "
                 "Perception(unseen='occupied')",
@@ -247,10 +252,13 @@ class UnseenSpace:
             )
         return cov
 
+    @cached_property
+    def _state(self) -> RobotState:
+        return RobotState(self.robot)
+
     def _capsules(self, q):
-        st = RobotState(self.robot)
-        st.update(np.asarray(q, dtype=np.float64))
-        return [c for c in st.capsules() if c.joint > 0]
+        self._state.update(np.asarray(q, dtype=np.float64))
+        return [c for c in self._state.capsules() if c.joint > 0]
 
 
 class UnseenCoverage:

@@ -96,11 +96,6 @@ def command_violations(u: NDArray[np.float64], vmax: NDArray[np.float64]) -> tup
     return int((~finite).sum()), int((np.abs(u[finite]) > vmax * (1 + 1e-9)).any(axis=1).sum())
 
 
-def _median_ms(x: Any) -> float:
-    a = np.asarray(x, dtype=float)
-    return float(np.median(a) * 1e3) if a.size else float("nan")
-
-
 def run_metrics(
     log: RunLog,
     robot: Any,
@@ -160,6 +155,6 @@ def run_metrics(
 def compute_times(log: RunLog) -> dict[str, float]:
     """Measured controller time per cycle [ms]: reported beside, never used in a decision."""
     return {
-        "compute_time_ms_median": _median_ms(log.cycle_time),
+        "compute_time_ms_median": float(np.median(log.cycle_time) * 1e3),
         "compute_time_ms_p99": float(np.percentile(log.cycle_time, 99) * 1e3),
     }

@@ -7,6 +7,7 @@ from typing import Any
 
 from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
+from ..perception.coverage import UNSEEN_OPTIONS
 
 __all__ = [
     "NEAR_RADIUS_M",
@@ -61,7 +62,7 @@ def resolve_unseen(profile: str, unseen: str | None = None) -> str:
     """
     if unseen is None:
         return UNSEEN_BY_DEFAULT.get(profile, "free")
-    if unseen not in ("free", "occupied"):
+    if unseen not in UNSEEN_OPTIONS:
         raise InvalidParameterError(
             f"unseen must be None (the safety profile's default), 'free' or 'occupied', "
             f"got {unseen!r}"

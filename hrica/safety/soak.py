@@ -166,9 +166,10 @@ class ScenarioResult(NamedTuple):
     contacts_robot_still_or_retreating: int = 0
     contact_time_s: float = 0.0
     #: Kinect scenarios: the unseen share of the influence region at the start and the
-    #: smallest link distance to the unseen cells [m] (:mod:`hrica.perception.coverage`).
-    unseen_influence_fraction: float = float("nan")
-    unseen_min_distance_m: float = float("inf")
+    #: smallest link distance to the unseen cells [m] (:mod:`hrica.perception.coverage`);
+    #: −inf and inf in a capsule scenario (nothing measured).
+    unseen_influence_fraction: float = -np.inf
+    unseen_min_distance_m: float = np.inf
 
 
 def safety_layer(robot: Robot, cfg: SoakConfig) -> SafetyLayer:
@@ -219,8 +220,8 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
         m["position_error_rms_m"], m["position_error_max_m"],
         float(error) if np.isfinite(error) else -np.inf,  # −inf: no cycle counted
         who["robot_approach_contacts"], who["contacts_robot_still_or_retreating"],
-        who["contact_time_s"], m.get("unseen_influence_fraction", float("nan")),
-        m.get("unseen_min_distance_m", float("inf")),
+        who["contact_time_s"], m.get("unseen_influence_fraction", -np.inf),
+        m.get("unseen_min_distance_m", np.inf),
     )  # fmt: skip
 
 
