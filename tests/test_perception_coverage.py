@@ -206,11 +206,9 @@ def test_a_run_reports_its_coverage_and_the_config_passes_the_option_to_the_perc
     from hrica.perception import UnseenCoverage
     from hrica.safety.soak import SoakConfig
 
-    run = UnseenCoverage(SimpleNamespace(unseen_space=space))
-    assert run.metrics() == {}  # no frame yet
-    q0, q1 = np.zeros(robot.nq), np.full(robot.nq, 0.3)
+    q0, q1 = np.full(robot.nq, 0.3), np.zeros(robot.nq)
     with pytest.warns(UnseenSpaceWarning):
-        run.record(q0)
+        run = UnseenCoverage(SimpleNamespace(unseen_space=space), q0)
     run.record(q1)
     m = run.metrics()
     assert m["unseen_influence_fraction"] == space.coverage(q0).unseen_fraction

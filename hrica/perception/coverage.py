@@ -262,27 +262,23 @@ class UnseenSpace:
 
 
 class UnseenCoverage:
-    """The coverage of a run of ``perception`` (a :class:`~hrica.perception.Perception`,
-    whose ``unseen_space`` is built at the first frame): θ at every frame (:meth:`record`,
-    the first one checked by :meth:`UnseenSpace.warn_if_unseen`) and the run's
-    :meth:`metrics`."""
+    """The coverage of a run of ``perception`` (a :class:`~hrica.perception.Perception`): at
+    θ(0) = ``q0`` at start-up (:meth:`UnseenSpace.warn_if_unseen`), then θ at every frame
+    (:meth:`record`) for the run's :meth:`metrics`."""
 
-    def __init__(self, perception, d_i: float = 0.4) -> None:
-        self.perception, self.d_i = perception, d_i
+    def __init__(self, perception, q0: NDArray[np.float64], d_i: float = 0.4) -> None:
+        self.space: UnseenSpace = perception.unseen_space
+        self.start = self.space.warn_if_unseen(q0, d_i)
         self.q: list[NDArray[np.float64]] = []
-        self.start: Coverage | None = None
 
     def record(self, q: NDArray[np.float64]) -> None:
-        """Note θ = q of a frame (the first: the start-up check)."""
-        if self.start is None:
-            self.start = self.perception.unseen_space.warn_if_unseen(q, self.d_i)
+        """Note θ = q of a frame."""
         self.q.append(np.array(q, dtype=np.float64))
 
     def metrics(self) -> dict[str, float]:
-        """``unseen_influence_fraction`` (at the first frame) and ``unseen_min_distance_m``
-        (the smallest link distance to the unseen cells over the frames)."""
-        if self.start is None:
-            return {}
-        space = self.perception.unseen_space
-        d = min(float(space.link_distances(q)[0].min(initial=math.inf)) for q in self.q)
-        return {"unseen_influence_fraction": self.start.unseen_fraction, "unseen_min_distance_m": d}
+        """``unseen_influence_fraction`` (at the start) and ``unseen_min_distance_m`` (the
+        smallest link distance to the unseen cells at the start and over the frames)."""
+        d = [self.start.min_distance]
+        d += [float(self.space.link_distances(q)[0].min(initial=math.inf)) for q in self.q]
+        return {"unseen_influence_fraction": self.start.unseen_fraction,
+                "unseen_min_distance_m": min(d)}  # fmt: skip

@@ -212,14 +212,14 @@ class KinectSensing(_Clocked):
         self._last: list[np.ndarray] | None = None
         from ..perception.coverage import UnseenCoverage
 
-        self.coverage = UnseenCoverage(self.perception)
+        self.coverage = UnseenCoverage(self.perception, scenario.q0)  # warns at start-up
 
     def poll(self, t: float, q: NDArray[np.float64]) -> list[Frame]:
         self.history.append(t, q)
         return super().poll(t, q)
 
     def capture(self, t: float, q: NDArray[np.float64]) -> Frame:
-        self.coverage.record(q)  # the first one warns if part of d_i is unseen
+        self.coverage.record(q)
         frames = self.rig.render(self.scene, t, q)
         depths = [f.depth for f in frames]
         if self.faults.active("frozen", t) and self._last is not None:
