@@ -19,6 +19,7 @@ import pytest
 
 from hrica.avoidance.link_distances import LinkDistanceCalculator
 from hrica.exceptions import InvalidParameterError
+from hrica.obstacles import Obstacle
 from hrica.perception import (
     DepthCamera,
     Perception,
@@ -139,29 +140,34 @@ def test_a_link_distance_to_the_unseen_cells_brackets_the_nearest_unseen_sample(
         assert d >= brute - space.resolution * math.sqrt(3) - 0.03, name  # 200k samples: 3 cm
 
 
+@pytest.mark.filterwarnings("ignore::hrica.perception.plausibility.DepthPlausibilityWarning")
+@pytest.mark.parametrize("two", [False, True], ids=["one camera (boxes)", "two (cells)"])
 def test_a_sphere_outside_every_view_near_a_link_is_perceived_no_farther_than_it_is(
-    robot, camera, rng
+    robot, camera, rng, two
 ):
+    from hrica.scene.cameras import camera_preset
+
     q = np.zeros(robot.nq)
-    occupied = Perception(robot, camera, unseen="occupied")
-    free = Perception(robot, camera)
-    blank = np.full(camera.shape, 3.9)  # a far wall; the sphere is outside the view
+    cams = [camera, camera_preset("side")] if two else [camera]
+    occupied = Perception(robot, cams, unseen="occupied")
+    free = Perception(robot, cams)
+    wall = [(np.zeros(c.shape), 0.0) for c in cams]  # nothing measured; the sphere is unseen
     calc = LinkDistanceCalculator(robot, ETA)
     st = RobotState(robot)
     st.update(q)
     r_s = 0.08
     tried = 0
-    for c in rng.uniform((-0.6, -1.2, 0.3), (1.2, 1.2, 1.8), size=(4000, 3)):
+    for c in rng.uniform((-0.6, -1.2, 0.3), (1.2, 1.2, 1.8), size=(20_000, 3)):
         ball = c + r_s * np.vstack([np.eye(3), -np.eye(3), np.zeros((1, 3))])
-        if seen_by([camera], ball).any():
+        if seen_by(cams, ball).any():
             continue
         true = float(_clearance(robot, q, c[None])[0]) - r_s
         if not 0.02 < true < 0.5:
             continue
         tried += 1
-        got = calc.compute(st, occupied.process(blank, 0.0, q).obstacles).min_distance
+        got = calc.compute(st, occupied.process_views(wall, q).obstacles).min_distance
         assert got <= true + 1e-9, (c, got, true)
-        assert calc.compute(st, free.process(blank, 0.0, q).obstacles).min_distance == ETA
+        assert calc.compute(st, free.process_views(wall, q).obstacles).min_distance == ETA
         if tried == 5:
             break
     assert tried == 5
@@ -233,3 +239,43 @@ def test_hrica_experiment_takes_unseen_and_its_json_names_it_when_not_free(argv,
     assert config.resolved_unseen() == expected
     doc = ExperimentResult(config, {}, None).to_json_dict()
     assert doc.get("unseen", "free") == expected
+
+
+def _faces(cam: DepthCamera) -> list[tuple[np.ndarray, float]]:
+    """V's faces as (n, b), V = {n · p ≤ b}, base frame: planes through the camera centre and
+    the rays of two image corners, and the depth planes near and far (derived anew)."""
+    R, t = cam.pose.rotation, cam.pose.translation
+    corners = [(-0.5, -0.5), (cam.width - 0.5, -0.5), (cam.width - 0.5, cam.height - 0.5),
+               (-0.5, cam.height - 0.5)]  # fmt: skip
+    rays = [R @ np.array([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, 1.0]) for u, v in corners]
+    axis = R[:, 2]
+    out = [(-axis, -cam.near - axis @ t), (axis, cam.far + axis @ t)]
+    for r1, r2 in zip(rays, rays[1:] + rays[:1], strict=True):
+        n = np.cross(r1, r2)
+        n /= np.linalg.norm(n) * (1.0 if n @ axis < 0 else -1.0)  # outward: away from the axis
+        out.append((n, float(n @ t)))
+    return out
+
+
+def test_one_cameras_half_space_boxes_are_exact_where_the_cells_are_conservative(robot, space):
+    q = np.zeros(robot.nq)
+    st = RobotState(robot)
+    st.update(q)
+    calc = LinkDistanceCalculator(robot, 2.0)  # a cutoff beyond every link's distance to U
+    boxes = calc.compute(st, space.half_spaces()).link_min_distances()
+    grid = Obstacle.from_points(space.obstacle_cells, space.resolution)
+    cells = calc.compute(st, [grid]).link_min_distances()
+    cam = space.cameras[0]
+    caps = [c for c in st.capsules() if c.joint > 0]
+    inside = 0
+    for i, c in enumerate(caps):
+        ends = np.array([c.a, c.b])
+        if not seen_by([cam], ends).all():
+            assert boxes[i] <= 0.0 and cells[i] <= 0.0, c.name  # in U: contact
+            continue
+        inside += 1  # V is convex: the whole axis is in it; its distance to U is exact
+        exact = min(b - float((ends @ n).max()) for n, b in _faces(cam)) - c.radius
+        assert boxes[i] == pytest.approx(exact, abs=1e-6), c.name
+        assert cells[i] <= exact + 1e-9, c.name  # the cells: conservative by a diagonal
+        assert cells[i] >= exact - space.resolution * math.sqrt(3) - 1e-9, c.name
+    assert inside >= 3 and inside < len(caps)  # both cases are checked

@@ -166,7 +166,7 @@ class UnseenSpace:
         #: The cells of the obstacle: those of :attr:`cells` on U's surface (a seen
         #: face-neighbour) or within the robot's reach, shape (M_o, 3) [m].
         self.obstacle_cells: NDArray[np.float64] = np.ascontiguousarray(centres[kept])
-        self._obstacle: Obstacle | None = None
+        self._obstacles: list[Obstacle] | None = None
 
     @cached_property
     def _tree(self):
@@ -175,18 +175,57 @@ class UnseenSpace:
         return cKDTree(self.cells)
 
     def obstacles(self, stamp: float = 0.0) -> list[Obstacle]:
-        """The unseen cells as one obstacle (possibly human, velocity 0) stamped ``stamp``
-        [s], in a list (empty when every cell is seen). Built once; each call gives a shallow
-        copy (the octree and its cell grid are shared)."""
+        """U as obstacles (possibly human, velocity 0) stamped ``stamp`` [s]; empty when
+        every cell is seen. One camera: :meth:`half_spaces` (exact); several: the cells of
+        :attr:`obstacle_cells` as one octree. Built once; each call gives shallow copies (the
+        geometry and the octree's cell grid are shared)."""
         if not len(self.cells):
             return []
-        if self._obstacle is None:
-            self._obstacle = Obstacle.from_points(
-                self.obstacle_cells, self.resolution, label="unseen", human=True
-            )
-        obs = copy.copy(self._obstacle)
-        obs.stamp = float(stamp)
-        return [obs]
+        if self._obstacles is None:
+            cells = self.obstacle_cells
+            self._obstacles = (
+                self.half_spaces() if len(self.cameras) == 1
+                else [Obstacle.from_points(cells, self.resolution, label="unseen", human=True)]
+            )  # fmt: skip
+        out = [copy.copy(o) for o in self._obstacles]
+        for o in out:
+            o.stamp = float(stamp)
+        return out
+
+    def half_spaces(self) -> list[Obstacle]:
+        """One camera's U = ∪_i {p : n_i · p > b_i}, the outside of each face of V (near,
+        far, the four image edges), within the ball (centre c, radius R): per face that
+        meets the ball a ``coal.Box`` 2R × 2R (× 2R deep, or to the ball's far side) with
+        one face on the plane, centred over c's projection. Inside the ball it holds H_i's
+        points, and a point p of V ∩ ball is as far from it as from the plane (the foot of
+        p is within R of c's projection), so the distances are exact; a link in U is in
+        contact. Boxes are measured in closed form (:mod:`~hrica.avoidance.primitive_pairs`):
+        ≈ 10× cheaper than the cells.
+        """
+        import coal
+        import pinocchio as pin
+
+        cam, ws = self.cameras[0], self.workspace
+        R, c = ws.radius, ws.centre
+        left, right = (-0.5 - cam.cx) / cam.fx, (cam.width - 0.5 - cam.cx) / cam.fx
+        top, bottom = (-0.5 - cam.cy) / cam.fy, (cam.height - 0.5 - cam.cy) / cam.fy
+        faces = [((0, 0, -1), -cam.near), ((0, 0, 1), cam.far), ((-1, 0, left), 0.0),
+                 ((1, 0, -right), 0.0), ((0, -1, top), 0.0), ((0, 1, -bottom), 0.0)]  # fmt: skip
+        out = []
+        for n_d, b_d in faces:  # V: n_d · p_d ≤ b_d in the camera frame
+            k = float(np.linalg.norm(n_d))
+            n = cam.pose.rotation @ (np.array(n_d) / k)
+            b = b_d / k + float(n @ cam.pose.translation)
+            s = float(n @ c) - b  # c's signed distance outside the face
+            if s < -R:
+                continue  # the ball is inside this face's half-space of V
+            e1 = np.cross(n, (1.0, 0.0, 0.0) if abs(n[0]) < 0.9 else (0.0, 1.0, 0.0))
+            e1 /= np.linalg.norm(e1)
+            depth = max(2 * R, s + R)  # s > R: the whole ball is outside the face
+            M = pin.SE3(np.column_stack([e1, np.cross(n, e1), n]), c - (s - 0.5 * depth) * n)
+            box = coal.Box(2 * R, 2 * R, depth)
+            out.append(Obstacle.from_shape(box, M, label="unseen", human=True))
+        return out
 
     def link_distances(self, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], tuple]:
         """Distance of each moving link capsule at θ = q to the unseen cells (boxes), shape
