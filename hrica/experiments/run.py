@@ -77,6 +77,9 @@ class ExperimentConfig(Timing):
         watchdog_max_age_s: Max age of obstacle data in the safe profile [s].
         occlusion: The shadow behind every depth point is occupied (issue 13); None: the safety
             profile's default (:func:`~hrica.runner.resolve_occlusion`: off for ``off``).
+        background: Learn each camera's static background at start-up (issue 13,
+            :class:`~hrica.perception.Background`); None: the safety profile's default
+            (:func:`~hrica.runner.resolve_background`: off for ``off``).
         unseen: What no camera sees, ``"free"`` or ``"occupied"``; None: the safety profile's
             default (:func:`~hrica.runner.resolve_unseen`).
         cameras: Comma-separated camera presets (:func:`~hrica.scene.camera_presets`):
@@ -103,6 +106,7 @@ class ExperimentConfig(Timing):
     safety: str = "off"
     watchdog_max_age_s: float = 0.1
     occlusion: bool | None = None
+    background: bool | None = None
     unseen: str | None = None
     cameras: str = "front"
     approach: str = "walk_across"
@@ -122,6 +126,12 @@ class ExperimentConfig(Timing):
     def resolved_occlusion(self) -> bool:
         """The occlusion setting the run uses (``occlusion``, or the profile's default)."""
         return resolve_occlusion(self.safety, self.occlusion)
+
+    def resolved_background(self) -> bool:
+        """The static-background setting the run uses (``background``, or the profile's)."""
+        from ..runner.profiles import resolve_background
+
+        return resolve_background(self.safety, self.background)
 
     def resolved_unseen(self) -> str:
         """What no camera sees in the run (``unseen``, or the profile's default)."""
@@ -155,8 +165,9 @@ class ExperimentResult:
         if c.human:
             doc.update(filter=c.filter, distance=c.distance, sensor_rate_hz=c.sensor_rate_hz)
             occlusion = c.resolved_occlusion()  # the paper's document is unchanged
-            if occlusion or c.cameras != "front" or c.safety != "off":
-                doc.update(occlusion=occlusion, cameras=c.cameras)
+            background = c.resolved_background()
+            if occlusion or background or c.cameras != "front" or c.safety != "off":
+                doc.update(occlusion=occlusion, cameras=c.cameras, background=background)
             if c.resolved_unseen() != "free":
                 doc["unseen"] = c.resolved_unseen()
         if c.number == 3:
@@ -188,6 +199,7 @@ def validate_config(config: ExperimentConfig) -> None:
         if config.crossing_distance is not None:
             positive(config.crossing_distance, "crossing_distance")
     config.resolved_occlusion()  # raises for anything but None, True, False
+    config.resolved_background()
     config.resolved_unseen()
     from ..scene.cameras import camera_presets
 
@@ -225,7 +237,8 @@ def experiment_sensing(config: ExperimentConfig, scenario: Scenario) -> KinectSe
     if not config.human:
         return None
     return KinectSensing(scenario, config.filter, config.noise, config.resolved_occlusion(),
-                         near_radius(config.safety), config.resolved_unseen())  # fmt: skip
+                         near_radius(config.safety), config.resolved_background(),
+                         config.resolved_unseen())  # fmt: skip
 
 
 def safety_layer(config: ExperimentConfig, controller: AvoidanceController) -> Any:
