@@ -32,7 +32,8 @@ NEAR_RADIUS_M = 0.10
 #: What no camera sees, per profile, unless told otherwise (issue #13): "free" for every
 #: profile. "occupied" stops the arm in the paper's one-camera layout (the DIA10's right arm
 #: is out of the front camera's view: an intrusion from the first frame); with front + side
-#: it keeps the walk-across's task but costs ×1.2–2.0 of the evade cycle (README, coverage).
+#: it keeps the walk-across's task and meets #13's error target, but costs ×2.0–2.9 of the
+#: evade cycle, beyond #12's budget (README, "What no camera sees").
 UNSEEN_BY_DEFAULT = {"off": "free", "ssm": "free", "evade": "free"}
 
 
