@@ -28,6 +28,7 @@ def _config(args: argparse.Namespace, number: int, **over: Any) -> Any:
         human=not args.no_human, avoidance=not args.no_avoidance,
         occlusion={"off": False, "on": True}.get(args.occlusion),  # None: the profile's
         background={"off": False, "on": True}.get(args.background),
+        unseen=args.unseen,
         **{k: getattr(args, k) for k in same},
     )  # fmt: skip
     kw.update(over)
@@ -141,7 +142,7 @@ def _bench(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from .control.avoidance import AvoidanceController
     from .runner import CapsuleSensing, KinectSensing, ProgressObserver, resolve_occlusion, run
-    from .runner.profiles import near_radius, resolve_background, safety_profile
+    from .runner.profiles import near_radius, resolve_background, resolve_unseen, safety_profile
     from .scenarios import Scenario
 
     scenario = Scenario.from_toml(args.scenario)
@@ -158,8 +159,8 @@ def _run(args: argparse.Namespace) -> int:
         occlusion = resolve_occlusion(args.safety, on_off.get(args.occlusion))
         background = resolve_background(args.safety, on_off.get(args.background))
         sensing = KinectSensing(scenario, args.filter, occlusion=occlusion,
-                                near_radius=near_radius(args.safety),
-                                background=background)  # fmt: skip
+                                near_radius=near_radius(args.safety), background=background,
+                                unseen=resolve_unseen(args.safety, args.unseen))  # fmt: skip
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
     from .safety import PerceptionWatchdog
@@ -176,6 +177,7 @@ def _run(args: argparse.Namespace) -> int:
     if isinstance(sensing, KinectSensing):  # the occlusion setting the perception used
         doc["occlusion"] = sensing.perception.occlusion
         doc["background"] = background
+        doc["unseen"] = sensing.perception.unseen
     if args.json:
         checks.write_json(args.json, doc)
     print(json.dumps(doc, indent=2))
@@ -210,6 +212,9 @@ def _add_controller_options(p: argparse.ArgumentParser) -> None:
                    help="on: learn each depth camera's static background at start-up (room "
                    "surfaces are no obstacles; the minimum-range rule); default: on with "
                    "--safety ssm/evade, off with off")  # fmt: skip
+    p.add_argument("--unseen", default=None, choices=("free", "occupied"),
+                   help="what no camera sees: free (the paper's) or occupied (an obstacle; "
+                   "default: hrica.runner.UNSEEN_BY_DEFAULT of the --safety profile)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

@@ -6,6 +6,14 @@ from .background import Background
 from .body_filter import FILTER_METHODS, BodyElements, BodyFilter
 from .camera import BackProjection, DepthCamera, Projection, look_at
 from .clustering import Clusters, euclidean_clusters
+from .coverage import (
+    UNSEEN_OPTIONS,
+    Coverage,
+    UnseenCoverage,
+    UnseenSpace,
+    UnseenSpaceWarning,
+    seen_by,
+)
 from .depth_io import (
     KINECT_DEPTH_SCALE,
     TUM_DEPTH_SCALE,
@@ -45,12 +53,14 @@ __all__ = [
     "SHADOW_STAGE",
     "STAGES",
     "TUM_DEPTH_SCALE",
+    "UNSEEN_OPTIONS",
     "BackProjection",
     "Background",
     "BodyElements",
     "BodyFilter",
     "CentroidTracker",
     "Clusters",
+    "Coverage",
     "DepthCamera",
     "DepthFrame",
     "DepthSequence",
@@ -60,6 +70,9 @@ __all__ = [
     "PerceptionResult",
     "PointFate",
     "Projection",
+    "UnseenCoverage",
+    "UnseenSpace",
+    "UnseenSpaceWarning",
     "Workspace",
     "boundary_cells",
     "cell_centres",
@@ -70,6 +83,7 @@ __all__ = [
     "look_at",
     "perceived_distance_error",
     "save_depth",
+    "seen_by",
     "seen_free",
     "shadow_cells",
 ]

@@ -10,7 +10,13 @@ from .contact import ContactRates, contact_keys, contact_rates
 from .ground_truth import human_distances
 from .metrics import RunLog, compute_metrics, run_metrics
 from .observers import CycleInfo, Observer, ProgressObserver, SafetyLogObserver
-from .profiles import SAFETY_PROFILES, resolve_background, resolve_occlusion, safety_profile
+from .profiles import (
+    SAFETY_PROFILES,
+    resolve_background,
+    resolve_occlusion,
+    resolve_unseen,
+    safety_profile,
+)
 from .robot import Loop, RobotDriver, SimulatedDriver
 from .run import RunResult, run
 from .sensing import CapsuleSensing, Frame, KinectSensing, Sensing, capsule_obstacle
@@ -38,6 +44,7 @@ __all__ = [
     "human_distances",
     "resolve_background",
     "resolve_occlusion",
+    "resolve_unseen",
     "run",
     "run_metrics",
     "safety_profile",

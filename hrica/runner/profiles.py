@@ -7,14 +7,17 @@ from typing import Any
 
 from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
+from ..perception.coverage import UNSEEN_OPTIONS
 
 __all__ = [
     "NEAR_RADIUS_M",
     "OCCLUSION_BY_DEFAULT",
     "SAFETY_PROFILES",
+    "UNSEEN_BY_DEFAULT",
     "near_radius",
     "resolve_background",
     "resolve_occlusion",
+    "resolve_unseen",
     "safety_profile",
 ]
 
@@ -26,6 +29,12 @@ OCCLUSION_BY_DEFAULT = frozenset({"ssm", "evade"})
 #: hand's breadth around its front; chosen on Experiment 1 alone among 0.10 / 0.15 / 0.25 m
 #: (min distance 10.2 / 9.7 / 9.3 cm with a 3-frame baseline).
 NEAR_RADIUS_M = 0.10
+#: What no camera sees, per profile, unless told otherwise (issue #13): "free" for every
+#: profile. "occupied" stops the arm in the paper's one-camera layout (the DIA10's right arm
+#: is out of the front camera's view: an intrusion from the first frame); with front + side
+#: it keeps the walk-across's task and meets #13's error target, but costs ×2.0–2.9 of the
+#: evade cycle, beyond #12's budget (README, "What no camera sees").
+UNSEEN_BY_DEFAULT = {"off": "free", "ssm": "free", "evade": "free"}
 
 
 def resolve_occlusion(profile: str, occlusion: bool | None = None) -> bool:
@@ -61,6 +70,23 @@ def _profile_default(name: str, profile: str, value: bool | None) -> bool:
             f"{name} must be None (the safety profile's default), True or False, got {value!r}"
         )
     return value
+
+
+def resolve_unseen(profile: str, unseen: str | None = None) -> str:
+    """What no camera sees in a run with safety ``profile``: ``unseen`` if given, else the
+    profile's :data:`UNSEEN_BY_DEFAULT` (the one place this default is decided).
+
+    Raises:
+        InvalidParameterError: ``unseen`` is not None, ``"free"`` or ``"occupied"``.
+    """
+    if unseen is None:
+        return UNSEEN_BY_DEFAULT.get(profile, "free")
+    if unseen not in UNSEEN_OPTIONS:
+        raise InvalidParameterError(
+            f"unseen must be None (the safety profile's default), 'free' or 'occupied', "
+            f"got {unseen!r}"
+        )
+    return unseen
 
 
 def near_radius(profile: str) -> float | None:

@@ -187,6 +187,8 @@ class KinectSensing(_Clocked):
             first capture, from :data:`BACKGROUND_FRAMES` frames of the scene without its
             people rendered through the same sensor (own noise stream, seed + 7919), the
             robot's pixels found by the body filter at θ of that time (off: the paper's).
+        unseen: What no camera sees is ``"free"`` (the paper's) or ``"occupied"``; either
+            way the metrics report its coverage (:class:`~hrica.perception.UnseenCoverage`).
     """
 
     def __init__(
@@ -197,6 +199,7 @@ class KinectSensing(_Clocked):
         occlusion: bool = False,
         near_radius: float | None = None,
         background: bool = False,
+        unseen: str = "free",
     ) -> None:
         super().__init__(scenario)
         from ..perception.joint_history import JointHistory
@@ -211,8 +214,9 @@ class KinectSensing(_Clocked):
         )
         self.kinect = self.rig.kinects[0]
         self.perception = Perception(
-            robot, cameras, method=filter, occlusion=occlusion, near_radius=near_radius
-        )
+            robot, cameras, method=filter, occlusion=occlusion, near_radius=near_radius,
+            unseen=unseen,
+        )  # fmt: skip
         self.history = JointHistory(robot.nq, capacity=512)
         self.rng = np.random.default_rng(scenario.seed + 1)
         self.learn_background = background
@@ -222,6 +226,9 @@ class KinectSensing(_Clocked):
                 cameras, KinectNoise() if noise else KinectNoise.off(), seed=scenario.seed + 7919
             )
         self._last: list[np.ndarray] | None = None
+        from ..perception.coverage import UnseenCoverage
+
+        self.coverage = UnseenCoverage(self.perception, scenario.q0)  # warns at start-up
 
     def poll(self, t: float, q: NDArray[np.float64]) -> list[Frame]:
         self.history.append(t, q)
@@ -240,6 +247,7 @@ class KinectSensing(_Clocked):
     def capture(self, t: float, q: NDArray[np.float64]) -> Frame:
         if self.learn_background:  # at start-up: the cell is empty
             self._learn_background(t, q)
+        self.coverage.record(q)
         frames = self.rig.render(self.scene, t, q)
         depths = [f.depth for f in frames]
         if self.faults.active("frozen", t) and self._last is not None:
@@ -264,6 +272,7 @@ class KinectSensing(_Clocked):
         return {
             "perception_frames": len(ft),
             "perception_time_median_ms": float(np.median(ft) * 1e3) if ft.size else float("nan"),
+            **self.coverage.metrics(),
         }
 
 

@@ -48,6 +48,9 @@ def add_soak_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Kinect scenarios: on: learn each camera's static background "
                         "at start-up (default: on with --safety ssm/evade, off "
                         "otherwise)")  # fmt: skip
+    parser.add_argument("--unseen", choices=("free", "occupied"), default=None,
+                        help="Kinect scenarios: what no camera sees (default: the profile's, "
+                        "hrica.runner.UNSEEN_BY_DEFAULT)")  # fmt: skip
     parser.add_argument("--cameras", default="",
                         help="Kinect scenarios' cameras as presets, e.g. front,side (default: "
                         "the scenario's Kinect)")  # fmt: skip
@@ -71,6 +74,7 @@ def soak_main(args: argparse.Namespace) -> int:
         stop_distance=tuple(args.stop_distance),
         occlusion={"off": False, "on": True}.get(args.occlusion),  # None: the profile's
         background={"off": False, "on": True}.get(args.background),
+        unseen=args.unseen,
         ssm=SSMParameters(human_speed=args.ssm_human_speed),
         log_dir=None if args.log_dir is None else str(args.log_dir),
         **{k: getattr(args, k) for k in same},
