@@ -6,12 +6,13 @@ import argparse
 import importlib
 import json
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from . import _cli_checks as checks
-from .exceptions import HricaError
+from .exceptions import HricaError, HricaWarning
 
 __all__ = ["build_parser", "main"]
 
@@ -331,9 +332,22 @@ def build_parser() -> argparse.ArgumentParser:
     return checks.finish_parser(p)
 
 
+def format_warning(message, category, filename, lineno, line=None) -> str:
+    """``warnings.formatwarning`` of the ``hrica`` command: hrica's own warnings
+    (:class:`~hrica.exceptions.HricaWarning`) as one line without the source line, the
+    others as Python formats them."""
+    if issubclass(category, HricaWarning):
+        return f"hrica: warning: {message}\n"
+    return _PYTHON_FORMAT_WARNING(message, category, filename, lineno, line)
+
+
+_PYTHON_FORMAT_WARNING = warnings.formatwarning
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``hrica`` command."""
     args = build_parser().parse_args(argv)
+    previous, warnings.formatwarning = warnings.formatwarning, format_warning
     try:
         return int(args.func(args))
     except HricaError as exc:
@@ -342,6 +356,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("hrica: interrupted", file=sys.stderr)
         return 130
+    finally:
+        warnings.formatwarning = previous
 
 
 if __name__ == "__main__":  # python -m hrica.cli (python -m hrica works too)

@@ -15,6 +15,7 @@ __all__ = [
     "ConfigurationError",
     "DepthFrameError",
     "HricaError",
+    "HricaWarning",
     "InvalidFrameError",
     "InvalidObstacleError",
     "InvalidParameterError",
@@ -26,6 +27,11 @@ __all__ = [
 
 class HricaError(Exception):
     """Root of every error raised by hrica."""
+
+
+class HricaWarning(UserWarning):
+    """Root of every warning hrica gives: worth knowing, the run goes on. The ``hrica``
+    command prints them as one line, ``hrica: warning: …``."""
 
 
 class UnknownRobotError(HricaError, KeyError):

@@ -45,6 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._validation import positive
+from ..exceptions import HricaWarning
 from ..obstacles import Obstacle
 from ..robots.robot import Robot
 from ..state import RobotState
@@ -64,7 +65,7 @@ __all__ = [
 UNSEEN_OPTIONS = ("free", "occupied")
 
 
-class UnseenSpaceWarning(UserWarning):
+class UnseenSpaceWarning(HricaWarning):
     """Part of the space within d_i of the arm is seen by no camera (it counts as free)."""
 
 

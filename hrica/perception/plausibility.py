@@ -36,7 +36,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..exceptions import DepthFrameError
+from ..exceptions import DepthFrameError, HricaWarning
 
 __all__ = [
     "MAX_OUT_OF_RANGE_FRACTION",
@@ -60,7 +60,7 @@ SAMPLE_PIXELS = 4096
 _MM = 1000.0
 
 
-class DepthPlausibilityWarning(UserWarning):
+class DepthPlausibilityWarning(HricaWarning):
     """A depth frame that is a valid array but an implausible depth image of the camera."""
 
 
