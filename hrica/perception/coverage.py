@@ -286,7 +286,7 @@ class UnseenSpace:
                 f"{d_i:g} m of the arm ({100 * cov.unseen_fraction:.2g} % of the range of "
                 f"influence η_lim = {self.eta_lim:g} m) is seen by no camera; nearest unseen "
                 f"space {cov.min_distance:.3f} m from a link. It counts as free unless "
-                "Perception(unseen='occupied')",
+                "Perception(unseen='occupied') (hrica: --unseen occupied)",
                 UnseenSpaceWarning,
                 stacklevel=3,
             )
