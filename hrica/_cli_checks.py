@@ -67,6 +67,11 @@ def count(text: str) -> int:
     return v
 
 
+def on_off(value: str | None) -> bool | None:
+    """An ``off|on`` option as False / True; None (not given: the profile's default) stays."""
+    return {"off": False, "on": True}.get(value)  # argparse's choices allow no other
+
+
 def _option(dest: str) -> str:
     return "--" + dest.replace("_", "-")
 

@@ -27,8 +27,8 @@ def _config(args: argparse.Namespace, number: int, **over: Any) -> Any:
     kw: dict[str, Any] = dict(
         number=number, robot=robot_spec_from_args(args), duration_s=args.duration,
         human=not args.no_human, avoidance=not args.no_avoidance,
-        occlusion={"off": False, "on": True}.get(args.occlusion),  # None: the profile's
-        background={"off": False, "on": True}.get(args.background),
+        occlusion=checks.on_off(args.occlusion),  # None: the profile's
+        background=checks.on_off(args.background),
         unseen=args.unseen,
         **{k: getattr(args, k) for k in same},
     )  # fmt: skip
@@ -142,8 +142,8 @@ def _bench(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from .control.avoidance import AvoidanceController
-    from .runner import CapsuleSensing, KinectSensing, ProgressObserver, resolve_occlusion, run
-    from .runner.profiles import near_radius, resolve_background, resolve_unseen, safety_profile
+    from .runner import CapsuleSensing, KinectSensing, ProgressObserver, perception_settings, run
+    from .runner.profiles import safety_profile
     from .scenarios import Scenario
 
     scenario = Scenario.from_toml(args.scenario)
@@ -156,12 +156,9 @@ def _run(args: argparse.Namespace) -> int:
     if not scenario.people:
         sensing = None
     elif args.sensing == "kinect":
-        on_off = {"off": False, "on": True}
-        occlusion = resolve_occlusion(args.safety, on_off.get(args.occlusion))
-        background = resolve_background(args.safety, on_off.get(args.background))
-        sensing = KinectSensing(scenario, args.filter, occlusion=occlusion,
-                                near_radius=near_radius(args.safety), background=background,
-                                unseen=resolve_unseen(args.safety, args.unseen))  # fmt: skip
+        settings = perception_settings(args.safety, checks.on_off(args.occlusion),
+                                       checks.on_off(args.background), args.unseen)  # fmt: skip
+        sensing = KinectSensing(scenario, args.filter, **settings._asdict())
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
     from .safety import PerceptionWatchdog
@@ -175,10 +172,9 @@ def _run(args: argparse.Namespace) -> int:
         avoidance=avoidance, sensing=args.sensing if sensing else None,
         filter=args.filter, distance=args.distance, safety=args.safety,
     )  # fmt: skip
-    if isinstance(sensing, KinectSensing):  # the occlusion setting the perception used
-        doc["occlusion"] = sensing.perception.occlusion
-        doc["background"] = background
-        doc["unseen"] = sensing.perception.unseen
+    if isinstance(sensing, KinectSensing):  # the perception settings used
+        doc.update(occlusion=settings.occlusion, background=settings.background,
+                   unseen=settings.unseen)  # fmt: skip
     if args.json:
         checks.write_json(args.json, doc)
     print(json.dumps(doc, indent=2))

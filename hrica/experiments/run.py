@@ -21,7 +21,7 @@ from ..robots.registry import RobotSpec, load_robot
 from ..runner import CycleInfo, KinectSensing, ProgressObserver, RunLog, SafetyLogObserver, run
 from ..runner.profiles import (
     SAFETY_PROFILES,
-    near_radius,
+    perception_settings,
     resolve_occlusion,
     resolve_unseen,
     safety_profile,
@@ -236,9 +236,9 @@ def experiment_sensing(config: ExperimentConfig, scenario: Scenario) -> KinectSe
     """The synthetic Kinect + perception of ``config`` (None without the operator)."""
     if not config.human:
         return None
-    return KinectSensing(scenario, config.filter, config.noise, config.resolved_occlusion(),
-                         near_radius(config.safety), config.resolved_background(),
-                         config.resolved_unseen())  # fmt: skip
+    settings = perception_settings(config.safety, config.occlusion, config.background,
+                                   config.unseen)  # fmt: skip
+    return KinectSensing(scenario, config.filter, config.noise, **settings._asdict())
 
 
 def safety_layer(config: ExperimentConfig, controller: AvoidanceController) -> Any:

@@ -12,6 +12,8 @@ from .metrics import RunLog, compute_metrics, run_metrics
 from .observers import CycleInfo, Observer, ProgressObserver, SafetyLogObserver
 from .profiles import (
     SAFETY_PROFILES,
+    PerceptionSettings,
+    perception_settings,
     resolve_background,
     resolve_occlusion,
     resolve_unseen,
@@ -30,6 +32,7 @@ __all__ = [
     "KinectSensing",
     "Loop",
     "Observer",
+    "PerceptionSettings",
     "ProgressObserver",
     "RobotDriver",
     "RunLog",
@@ -42,6 +45,7 @@ __all__ = [
     "contact_keys",
     "contact_rates",
     "human_distances",
+    "perception_settings",
     "resolve_background",
     "resolve_occlusion",
     "resolve_unseen",

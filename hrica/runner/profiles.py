@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 from ..control.avoidance import AvoidanceController
 from ..exceptions import InvalidParameterError
@@ -14,7 +14,9 @@ __all__ = [
     "OCCLUSION_BY_DEFAULT",
     "SAFETY_PROFILES",
     "UNSEEN_BY_DEFAULT",
+    "PerceptionSettings",
     "near_radius",
+    "perception_settings",
     "resolve_background",
     "resolve_occlusion",
     "resolve_unseen",
@@ -96,6 +98,37 @@ def near_radius(profile: str) -> float | None:
     the one the dampers and the monitor must outrun — None (the centroid's, the paper's) for
     the others (the one place this is decided)."""
     return NEAR_RADIUS_M if profile in OCCLUSION_BY_DEFAULT else None  # the safe perception
+
+
+class PerceptionSettings(NamedTuple):
+    """The depth-camera perception settings of a run, as
+    :class:`~hrica.runner.KinectSensing` takes them (keywords: ``**settings._asdict()``)."""
+
+    occlusion: bool
+    near_radius: float | None
+    background: bool
+    unseen: str
+
+
+def perception_settings(
+    profile: str,
+    occlusion: bool | None = None,
+    background: bool | None = None,
+    unseen: str | None = None,
+) -> PerceptionSettings:
+    """The perception settings of a run with safety ``profile``: each given value, else the
+    profile's default (:func:`resolve_occlusion`, :func:`near_radius`,
+    :func:`resolve_background`, :func:`resolve_unseen`), for every command and config.
+
+    Raises:
+        InvalidParameterError: a value that is neither None nor valid.
+    """
+    return PerceptionSettings(
+        resolve_occlusion(profile, occlusion),
+        near_radius(profile),
+        resolve_background(profile, background),
+        resolve_unseen(profile, unseen),
+    )
 
 
 def safety_profile(

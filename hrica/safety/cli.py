@@ -72,8 +72,8 @@ def soak_main(args: argparse.Namespace) -> int:
     cfg = SoakConfig(
         duration_s=args.duration, human_speed=tuple(args.human_speed),
         stop_distance=tuple(args.stop_distance),
-        occlusion={"off": False, "on": True}.get(args.occlusion),  # None: the profile's
-        background={"off": False, "on": True}.get(args.background),
+        occlusion=checks.on_off(args.occlusion),  # None: the profile's
+        background=checks.on_off(args.background),
         unseen=args.unseen,
         ssm=SSMParameters(human_speed=args.ssm_human_speed),
         log_dir=None if args.log_dir is None else str(args.log_dir),

@@ -36,10 +36,9 @@ from ..runner import CapsuleSensing, KinectSensing, SafetyLogObserver, capsule_o
 from ..runner.contact import contact_keys, contact_rates
 from ..runner.metrics import command_violations
 from ..runner.profiles import (
-    near_radius,
+    perception_settings,
     resolve_background,
     resolve_occlusion,
-    resolve_unseen,
     safety_profile,
 )
 from ..scenarios.random import soak_scenario
@@ -133,9 +132,8 @@ class SoakConfig(Timing):
                 raise InvalidParameterError(f"{name} must be a range 0 < lo ≤ hi, got {(lo, hi)}")
         if self.stop_distance[1] > self.start_distance[0]:
             raise InvalidParameterError("stop_distance must lie inside start_distance")
-        self.resolved_occlusion()  # raises for anything but None, True, False
-        self.resolved_background()
-        resolve_unseen(self.safety, self.unseen)
+        # raises for a setting that is neither None nor valid
+        perception_settings(self.safety, self.occlusion, self.background, self.unseen)
         self.check_timing()
 
     def resolved_occlusion(self) -> bool:
@@ -211,10 +209,8 @@ def run_scenario(robot: Robot, cfg: SoakConfig, index: int) -> ScenarioResult:
             from ..scene.cameras import camera_presets
 
             scenario = scenario.with_(cameras=tuple(camera_presets(cfg.cameras)))
-        sensing: Any = KinectSensing(scenario, occlusion=cfg.resolved_occlusion(),
-                                     near_radius=near_radius(cfg.safety),
-                                     background=cfg.resolved_background(),
-                                     unseen=resolve_unseen(cfg.safety, cfg.unseen))  # fmt: skip
+        settings = perception_settings(cfg.safety, cfg.occlusion, cfg.background, cfg.unseen)
+        sensing: Any = KinectSensing(scenario, **settings._asdict())
     else:
         sensing = CapsuleSensing(scenario, controller.field.eta_lim)
     links = [li.name for li in controller.field.calculator(RobotState(robot)).links]
@@ -275,9 +271,9 @@ def summarise(results: list[ScenarioResult], cfg: SoakConfig, wall: float) -> di
         for f in r.faults:
             faults[f] = faults.get(f, 0) + 1
     collided = [r.index for r in results if r.collisions]
-    used = {"occlusion": cfg.resolved_occlusion(), "background": cfg.resolved_background(),
-            "unseen": resolve_unseen(cfg.safety, cfg.unseen)}  # fmt: skip
-    params = {**asdict(cfg), **used}  # the settings used
+    used = perception_settings(cfg.safety, cfg.occlusion, cfg.background, cfg.unseen)
+    params = {**asdict(cfg), "occlusion": used.occlusion, "background": used.background,
+              "unseen": used.unseen}  # the settings used  # fmt: skip
     errors = [e for r in results if np.isfinite(e := r.perceived_distance_error_max_m)]
     unseen = min((r.unseen_min_distance_m for r in results if r.kinect), default=np.inf)
 
